@@ -1,0 +1,39 @@
+cmake_minimum_required(VERSION 3.25)
+project(chutelab VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(CHUTELAB_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(CHUTELAB_BUILD_TESTS "Build the test suite" ON)
+option(CHUTELAB_BUILD_BENCH "Build the benchmarks" ON)
+option(CHUTELAB_WERROR "Treat warnings as errors in chutelab code" ON)
+
+if(CHUTELAB_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+include(cmake/Dependencies.cmake)
+include(cmake/ChutelabTarget.cmake)
+
+# Modules in data-flow order; each folder holds one library.
+foreach(module core piv calibration ptv dem synth compare)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
+    add_subdirectory(${module})
+  endif()
+endforeach()
+add_subdirectory(apps)
+
+if(CHUTELAB_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(CHUTELAB_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,11 @@
+# One source per subcommand; each registers itself (see command.h).
+file(GLOB command_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_command.cpp)
+add_executable(chutelab main.cpp ${command_sources})
+set(app_deps chutelab_core CLI11::CLI11)
+foreach(module piv calibration ptv dem synth compare)
+  if(TARGET chutelab_${module})
+    list(APPEND app_deps chutelab_${module})
+  endif()
+endforeach()
+target_link_libraries(chutelab PRIVATE ${app_deps})
+chutelab_target_defaults(chutelab)

@@ -1,0 +1,105 @@
+// chutelab: one executable, one subcommand per job. Exit status: 0 success, 2 bad input or
+// usage, 1 internal failure.
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <deque>
+#include <filesystem>
+#include <fstream>
+
+#include "chutelab/core/error.h"
+#include "chutelab/core/runtime.h"
+#include "chutelab/core/version.h"
+#include "command.h"
+
+namespace chutelab::app {
+
+std::vector<CommandSpec>& CommandTable() {
+  static std::vector<CommandSpec> table;
+  return table;
+}
+
+CommonOptions& AddCommonOptions(CLI::App* command) {
+  // Commands are set up once per process; the deque keeps the references stable.
+  static std::deque<CommonOptions> storage;
+  CommonOptions& options = storage.emplace_back();
+  command->add_option("--config", options.config_path, "YAML configuration file")
+      ->check(CLI::ExistingFile);
+  command
+      ->add_option("--set", options.overrides,
+                   "override one setting: section.key=value (repeatable)")
+      ->take_all();
+  command->add_option("--threads", options.threads, "worker threads (0 = all cores)")
+      ->check(CLI::NonNegativeNumber);
+  return options;
+}
+
+Config LoadConfig(const CommonOptions& options) {
+  Config config = options.config_path.empty() ? Config() : Config::Load(options.config_path);
+  config.ApplyOverrides(options.overrides);
+  SetThreadCount(options.threads);
+  return config;
+}
+
+void WriteEffectiveConfig(const Config& config, const std::string& output_path) {
+  const std::string path = output_path + ".config.yaml";
+  std::ofstream out(path);
+  if (!out) throw IoError(path + ": cannot write");
+  out << "# effective configuration written by chutelab " << Version() << "\n"
+      << config.EffectiveYaml();
+}
+
+}  // namespace chutelab::app
+
+int main(int argc, char** argv) {
+  using namespace chutelab;
+  CLI::App app{
+      "chutelab: granular-flow measurements (PIV, PTV, calibration) and their DEM "
+      "validation"};
+  app.set_version_flag("--version", std::string("chutelab ") + Version());
+  app.require_subcommand(1);
+  bool verbose = false, quiet = false;
+  app.add_flag("-v,--verbose", verbose, "more log output");
+  app.add_flag("-q,--quiet", quiet, "warnings and errors only");
+  auto& table = app::CommandTable();
+  std::sort(table.begin(), table.end(),
+            [](const auto& a, const auto& b) { return std::string(a.name) < b.name; });
+  for (const auto& spec : table) spec.setup(app.add_subcommand(spec.name, spec.summary));
+  // A mistyped job name gets a suggestion instead of CLI11's generic message.
+  if (argc > 1 && argv[1][0] != '-') {
+    std::vector<std::string> names;
+    for (const auto& spec : table) names.emplace_back(spec.name);
+    if (std::find(names.begin(), names.end(), argv[1]) == names.end()) {
+      const std::string near = NearestName(argv[1], names);
+      std::fprintf(stderr, "chutelab: unknown command '%s'%s; see chutelab --help\n", argv[1],
+                   near.empty() ? "" : (" (did you mean '" + near + "'?)").c_str());
+      return 2;
+    }
+  }
+  app.parse_complete_callback([&] {
+    InitLogging(quiet ? LogLevel::kQuiet : verbose ? LogLevel::kVerbose : LogLevel::kNormal);
+  });
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::fprintf(stderr, "chutelab: %s\n", e.what());
+    return 2;
+  } catch (const InputError& e) {
+    std::fprintf(stderr, "chutelab: error: %s\n", e.what());
+    return 2;
+  } catch (const Cancelled&) {
+    std::fprintf(stderr, "chutelab: cancelled\n");
+    return 1;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "chutelab: internal error: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}

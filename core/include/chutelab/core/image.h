@@ -1,0 +1,52 @@
+// Single-channel image I/O that keeps the bit depth (8- or 16-bit PNG, TIFF, BMP), multipage
+// TIFF, and image sequences from a printf pattern or a glob, sorted naturally.
+#pragma once
+
+#include <opencv2/core.hpp>
+
+#include <string>
+#include <vector>
+
+namespace chutelab {
+
+// Reads an 8- or 16-bit single-channel image (CV_8UC1 or CV_16UC1). A grey image stored with
+// three equal channels or a grey palette is accepted; a real colour image, a float image, a
+// missing or unreadable file throws InputError naming the file.
+cv::Mat ReadImage(const std::string& path);
+// Every page of a (multipage) TIFF, each checked as ReadImage does.
+std::vector<cv::Mat> ReadImagePages(const std::string& path);
+// Writes CV_8UC1 or CV_16UC1 (PNG, TIFF, BMP by extension; 16-bit BMP is refused).
+void WriteImage(const std::string& path, const cv::Mat& image);
+void WriteMultipageTiff(const std::string& path, const std::vector<cv::Mat>& pages);
+
+// Throws InputError unless a and b have the same size and depth.
+void CheckSameGeometry(const cv::Mat& a, const std::string& a_name, const cv::Mat& b,
+                       const std::string& b_name);
+
+// "img10.png" sorts after "img9.png".
+bool NaturalLess(const std::string& a, const std::string& b);
+
+// An ordered list of frames named by a printf pattern ("cam1/%05d.tif", numbered from the first
+// existing index, 0 or 1, until the first gap) or a glob ("cam1/*.tif").
+class ImageSequence {
+ public:
+  static ImageSequence FromPattern(const std::string& pattern);
+  static ImageSequence FromFiles(std::vector<std::string> files);
+
+  std::size_t size() const { return files_.size(); }
+  bool empty() const { return files_.empty(); }
+  const std::string& path(std::size_t index) const { return files_.at(index); }
+  const std::vector<std::string>& files() const { return files_; }
+  const std::string& pattern() const { return pattern_; }
+
+  // Reads frame `index`; frames must all share the size and depth of the first one read.
+  cv::Mat Read(std::size_t index) const;
+
+ private:
+  std::string pattern_;
+  std::vector<std::string> files_;
+  mutable cv::Size size_;
+  mutable int depth_ = -1;
+};
+
+}  // namespace chutelab

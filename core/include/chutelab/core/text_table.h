@@ -1,0 +1,23 @@
+// Plain-text numeric tables: rows of numbers separated by white space or commas, '#' comments,
+// an optional header line of names. The format of point lists (`x y X Y Z`) and CSV exports.
+#pragma once
+
+#include <string>
+#include <vector>
+
+namespace chutelab {
+
+struct NumericTable {
+  std::vector<std::string> header;  // column names if the file had a header line
+  std::vector<std::vector<double>> rows;
+};
+
+// Throws InputError naming the file and line for a non-number, or for a row with fewer than
+// `min_columns` values (or a column count that differs from the first row's).
+NumericTable ReadNumericTable(const std::string& path, std::size_t min_columns = 1);
+
+// Writes `header` (comma-separated) then one line per row with `precision` significant digits.
+void WriteCsv(const std::string& path, const std::vector<std::string>& header,
+              const std::vector<std::vector<double>>& rows, int precision = 9);
+
+}  // namespace chutelab

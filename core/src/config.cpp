@@ -1,0 +1,277 @@
+#include "chutelab/core/config.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <filesystem>
+
+namespace chutelab {
+
+using internal::ConfigState;
+
+int EditDistance(std::string_view a, std::string_view b) {
+  std::vector<int> row(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) row[j] = static_cast<int>(j);
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    int diagonal = row[0];
+    row[0] = static_cast<int>(i);
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      const int above = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diagonal + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      diagonal = above;
+    }
+  }
+  return row[b.size()];
+}
+
+std::string NearestName(std::string_view word, const std::vector<std::string>& candidates) {
+  std::string best;
+  int best_distance = 1 << 30;
+  for (const auto& candidate : candidates) {
+    const int d = EditDistance(word, candidate);
+    if (d < best_distance) {
+      best_distance = d;
+      best = candidate;
+    }
+  }
+  // Suggest only when at most a third of the letters differ.
+  const int limit = std::max<int>(2, static_cast<int>(word.size()) / 3);
+  return best_distance <= limit ? best : std::string{};
+}
+
+namespace {
+
+std::shared_ptr<ConfigState> MakeState(YAML::Node node, std::string path, std::string source) {
+  auto state = std::make_shared<ConfigState>();
+  state->node.reset(node);
+  state->effective.reset(YAML::Node(YAML::NodeType::Map));
+  state->path = std::move(path);
+  state->source = std::move(source);
+  return state;
+}
+
+void MarkUsed(ConfigState& state, std::string_view key) {
+  if (std::find(state.used.begin(), state.used.end(), key) == state.used.end()) {
+    state.used.emplace_back(key);
+  }
+}
+
+std::string Join(const std::string& path, std::string_view key) {
+  return path.empty() ? std::string(key) : path + "." + std::string(key);
+}
+
+void CheckState(const ConfigState& state) {
+  if (state.node.IsMap()) {
+    for (const auto& entry : state.node) {
+      const std::string key = entry.first.as<std::string>();
+      if (std::find(state.used.begin(), state.used.end(), key) != state.used.end()) continue;
+      const std::string near = NearestName(key, state.used);
+      throw InputError(
+          fmt::format("{}: unknown key '{}'{}", state.source, Join(state.path, key),
+                      near.empty() ? std::string{}
+                                   : fmt::format(" (did you mean '{}'?)", Join(state.path, near))));
+    }
+  }
+  for (const auto& [key, child] : state.children) CheckState(*child);
+  for (const auto& [key, list] : state.lists) {
+    for (const auto& element : list) CheckState(*element);
+  }
+}
+
+// Splits "a.b[2].c" into {"a", "b", "[2]", "c"}.
+std::vector<std::string> SplitPath(std::string_view path) {
+  std::vector<std::string> parts;
+  std::string current;
+  for (std::size_t i = 0; i < path.size(); ++i) {
+    const char c = path[i];
+    if (c == '.') {
+      if (!current.empty()) parts.push_back(current);
+      current.clear();
+    } else if (c == '[') {
+      if (!current.empty()) parts.push_back(current);
+      current = "[";
+    } else if (c == ']') {
+      current += c;
+      parts.push_back(current);
+      current.clear();
+    } else {
+      current += c;
+    }
+  }
+  if (!current.empty()) parts.push_back(current);
+  return parts;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------- ConfigNode
+
+YAML::Node ConfigNode::Raw(std::string_view key) const {
+  MarkUsed(*state_, key);
+  const YAML::Node& node = state_->node;
+  if (!node.IsMap()) return YAML::Node(YAML::NodeType::Undefined);
+  // A missing key yields an invalid node whose type queries throw: normalise it.
+  YAML::Node value = node[std::string(key)];
+  return value.IsDefined() ? value : YAML::Node(YAML::NodeType::Undefined);
+}
+
+bool ConfigNode::Has(std::string_view key) const {
+  const YAML::Node& node = state_->node;
+  return node.IsMap() && node[std::string(key)].IsDefined() && !node[std::string(key)].IsNull();
+}
+
+void ConfigNode::Record(std::string_view key, const YAML::Node& value) const {
+  state_->effective[std::string(key)] = value;
+}
+
+std::string ConfigNode::PathOf(std::string_view key) const { return Join(state_->path, key); }
+
+const std::string& ConfigNode::source() const { return state_->source; }
+
+void ConfigNode::Fail(std::string_view key, std::string_view problem) const {
+  throw InputError(fmt::format("{}: {} {}", state_->source, PathOf(key), problem));
+}
+
+ConfigNode ConfigNode::Child(std::string_view key) const {
+  const std::string name(key);
+  auto found = state_->children.find(name);
+  if (found != state_->children.end()) return ConfigNode(found->second);
+  YAML::Node raw = Raw(key);
+  if (raw.IsDefined() && !raw.IsNull() && !raw.IsMap()) Fail(key, "must be a map of settings");
+  auto child =
+      MakeState(raw.IsMap() ? raw : YAML::Node(YAML::NodeType::Map), PathOf(key), state_->source);
+  state_->effective[name] = YAML::Node(YAML::NodeType::Map);
+  child->effective.reset(state_->effective[name]);
+  state_->children[name] = child;
+  return ConfigNode(child);
+}
+
+std::vector<ConfigNode> ConfigNode::ChildList(std::string_view key,
+                                              std::size_t count_if_absent) const {
+  const std::string name(key);
+  YAML::Node raw = Raw(key);
+  if (raw.IsDefined() && !raw.IsNull() && !raw.IsSequence()) Fail(key, "must be a list");
+  const bool given = raw.IsSequence();
+  const std::size_t count = given ? raw.size() : count_if_absent;
+  std::vector<std::shared_ptr<ConfigState>> states;
+  YAML::Node sequence(YAML::NodeType::Sequence);
+  for (std::size_t i = 0; i < count; ++i) {
+    YAML::Node element = given ? raw[i] : YAML::Node(YAML::NodeType::Map);
+    if (!element.IsMap()) Fail(fmt::format("{}[{}]", key, i), "must be a map of settings");
+    sequence.push_back(YAML::Node(YAML::NodeType::Map));
+    states.push_back(MakeState(element, fmt::format("{}[{}]", PathOf(key), i), state_->source));
+  }
+  state_->effective[name] = sequence;
+  std::vector<ConfigNode> nodes;
+  for (std::size_t i = 0; i < count; ++i) {
+    states[i]->effective.reset(state_->effective[name][i]);
+    nodes.push_back(ConfigNode(states[i]));
+  }
+  state_->lists[name] = std::move(states);
+  return nodes;
+}
+
+// ---------------------------------------------------------------------------- Config
+
+Config::Config() : root_(MakeState(YAML::Node(YAML::NodeType::Map), "", "<defaults>")) {}
+
+Config Config::Load(const std::string& path) {
+  if (!std::filesystem::exists(path)) throw InputError(path + ": config file not found");
+  std::string text;
+  {
+    std::FILE* file = std::fopen(path.c_str(), "rb");
+    if (file == nullptr) throw InputError(path + ": cannot open config file");
+    char buffer[4096];
+    std::size_t n;
+    while ((n = std::fread(buffer, 1, sizeof buffer, file)) > 0) text.append(buffer, n);
+    std::fclose(file);
+  }
+  return FromString(text, path);
+}
+
+Config Config::FromString(const std::string& yaml_text, const std::string& source) {
+  YAML::Node node;
+  try {
+    node = YAML::Load(yaml_text);
+  } catch (const YAML::Exception& e) {
+    throw InputError(fmt::format("{}:{}:{}: YAML syntax error: {}", source, e.mark.line + 1,
+                                 e.mark.column + 1, e.msg));
+  }
+  if (node.IsNull() || !node.IsDefined()) node = YAML::Node(YAML::NodeType::Map);
+  if (!node.IsMap()) throw InputError(source + ": a config file must be a map of sections");
+  Config config;
+  config.root_ = MakeState(node, "", source);
+  return config;
+}
+
+void Config::ApplyOverride(std::string_view assignment) {
+  const auto equals = assignment.find('=');
+  if (equals == std::string_view::npos || equals == 0) {
+    throw InputError(fmt::format("--set '{}': expected section.key=value", assignment));
+  }
+  const std::vector<std::string> parts = SplitPath(assignment.substr(0, equals));
+  YAML::Node value;
+  try {
+    value = YAML::Load(std::string(assignment.substr(equals + 1)));
+  } catch (const YAML::Exception& e) {
+    throw InputError(fmt::format("--set '{}': cannot parse the value: {}", assignment, e.msg));
+  }
+  YAML::Node current;
+  current.reset(root_->node);
+  for (std::size_t i = 0; i < parts.size(); ++i) {
+    const std::string& part = parts[i];
+    const bool last = i + 1 == parts.size();
+    YAML::Node next;
+    if (part.front() == '[') {
+      std::size_t index = 0;
+      try {
+        index = std::stoul(part.substr(1, part.size() - 2));
+      } catch (const std::exception&) {
+        throw InputError(fmt::format("--set '{}': bad list index {}", assignment, part));
+      }
+      if (!current.IsSequence()) {
+        throw InputError(
+            fmt::format("--set '{}': {} is not a list in the config", assignment, parts[i - 1]));
+      }
+      while (current.size() <= index) current.push_back(YAML::Node(YAML::NodeType::Map));
+      if (last) {
+        current[index] = value;
+        return;
+      }
+      next.reset(current[index]);
+    } else {
+      if (current.IsNull() || !current.IsDefined()) current = YAML::Node(YAML::NodeType::Map);
+      if (!current.IsMap()) {
+        throw InputError(fmt::format("--set '{}': {} is not a section", assignment, part));
+      }
+      if (last) {
+        current[part] = value;
+        return;
+      }
+      const bool next_is_index = parts[i + 1].front() == '[';
+      if (!current[part].IsDefined() || current[part].IsNull()) {
+        current[part] = YAML::Node(next_is_index ? YAML::NodeType::Sequence : YAML::NodeType::Map);
+      }
+      next.reset(current[part]);
+    }
+    current.reset(next);
+  }
+}
+
+void Config::ApplyOverrides(const std::vector<std::string>& assignments) {
+  for (const auto& assignment : assignments) ApplyOverride(assignment);
+}
+
+ConfigNode Config::Root() const { return ConfigNode(root_); }
+
+void Config::CheckUnknownKeys() const { CheckState(*root_); }
+
+std::string Config::EffectiveYaml() const {
+  YAML::Emitter out;
+  out << root_->effective;
+  return std::string(out.c_str()) + "\n";
+}
+
+const std::string& Config::source() const { return root_->source; }
+
+}  // namespace chutelab

@@ -1,0 +1,79 @@
+#include "chutelab/core/text_table.h"
+
+#include <fmt/format.h>
+
+#include <cerrno>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "chutelab/core/error.h"
+
+namespace chutelab {
+
+NumericTable ReadNumericTable(const std::string& path, std::size_t min_columns) {
+  if (!std::filesystem::exists(path)) throw InputError(path + ": file not found");
+  std::ifstream in(path);
+  if (!in) throw InputError(path + ": cannot open");
+  NumericTable table;
+  std::string line;
+  int line_number = 0;
+  while (std::getline(in, line)) {
+    ++line_number;
+    if (const auto hash = line.find('#'); hash != std::string::npos) line.erase(hash);
+    for (char& c : line) {
+      if (c == ',' || c == ';' || c == '\t' || c == '\r') c = ' ';
+    }
+    std::istringstream fields(line);
+    std::vector<std::string> tokens;
+    for (std::string token; fields >> token;) tokens.push_back(token);
+    if (tokens.empty()) continue;
+    std::vector<double> row;
+    bool numeric = true;
+    for (const auto& token : tokens) {
+      char* end = nullptr;
+      errno = 0;
+      const double value = std::strtod(token.c_str(), &end);
+      if (end != token.c_str() + token.size() || errno == ERANGE) {
+        numeric = false;
+        break;
+      }
+      row.push_back(value);
+    }
+    if (!numeric) {
+      if (table.rows.empty() && table.header.empty()) {
+        table.header = tokens;  // a header line of column names
+        continue;
+      }
+      throw InputError(fmt::format("{}:{}: not a number in '{}'", path, line_number, line));
+    }
+    if (row.size() < min_columns) {
+      throw InputError(fmt::format("{}:{}: expected at least {} values, found {}", path,
+                                   line_number, min_columns, row.size()));
+    }
+    if (!table.rows.empty() && row.size() != table.rows.front().size()) {
+      throw InputError(fmt::format("{}:{}: {} values where earlier rows have {}", path, line_number,
+                                   row.size(), table.rows.front().size()));
+    }
+    table.rows.push_back(std::move(row));
+  }
+  return table;
+}
+
+void WriteCsv(const std::string& path, const std::vector<std::string>& header,
+              const std::vector<std::vector<double>>& rows, int precision) {
+  std::ofstream out(path);
+  if (!out) throw IoError(path + ": cannot write");
+  for (std::size_t i = 0; i < header.size(); ++i) out << (i ? "," : "") << header[i];
+  out << "\n";
+  for (const auto& row : rows) {
+    for (std::size_t i = 0; i < row.size(); ++i) {
+      out << (i ? "," : "") << fmt::format("{:.{}g}", row[i], precision);
+    }
+    out << "\n";
+  }
+  if (!out) throw IoError(path + ": write failed");
+}
+
+}  // namespace chutelab

@@ -1,0 +1,5 @@
+foreach(module core piv calibration ptv dem synth compare e2e)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
+    add_subdirectory(${module})
+  endif()
+endforeach()

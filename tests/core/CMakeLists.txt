@@ -1,0 +1,15 @@
+chutelab_test(NAME core_tests
+  SOURCES config_test.cpp image_test.cpp hdf5_test.cpp progress_test.cpp text_table_test.cpp
+  DEPS chutelab_core)
+
+# Products must open in Python: h5py reads a field written by core, with named dimensions.
+find_program(SYSTEM_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(SYSTEM_PYTHON3)
+  add_executable(write_sample_field write_sample_field.cpp)
+  target_link_libraries(write_sample_field PRIVATE chutelab_core)
+  add_test(NAME core_h5py_opens_field
+           COMMAND ${CMAKE_COMMAND} -DWRITER=$<TARGET_FILE:write_sample_field>
+                   -DPYTHON=${SYSTEM_PYTHON3} -DSCRIPT=${CMAKE_CURRENT_SOURCE_DIR}/check_h5py.py
+                   -DOUT=${CMAKE_CURRENT_BINARY_DIR}/sample_field.h5
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/run_h5py_check.cmake)
+endif()

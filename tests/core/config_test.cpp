@@ -1,0 +1,173 @@
+#include "chutelab/core/config.h"
+
+#include <gtest/gtest.h>
+
+namespace chutelab {
+namespace {
+
+enum class Interp { kLinear, kBspline3 };
+constexpr EnumNames<Interp, 2> kInterpNames{
+    {{"linear", Interp::kLinear}, {"bspline3", Interp::kBspline3}}};
+
+struct PassOptions {
+  int window = 32;
+  double overlap = 0.5;
+};
+
+struct Options {
+  double dt_s = 1e-3;
+  int threads = 2;
+  bool mask = false;
+  std::string name = "run";
+  Interp interpolation = Interp::kBspline3;
+  std::vector<PassOptions> passes = {{32, 0.5}, {16, 0.0}};
+};
+
+Options ReadOptions(const Config& config) {
+  Options options;
+  ConfigNode piv = config.Root().Child("piv");
+  piv.Get("dt_s", &options.dt_s);
+  piv.Get("threads", &options.threads);
+  piv.Get("mask", &options.mask);
+  piv.Get("name", &options.name);
+  piv.GetEnum("interpolation", &options.interpolation, kInterpNames);
+  const auto passes = piv.ChildList("passes", options.passes.size());
+  if (piv.Has("passes")) options.passes.assign(passes.size(), PassOptions{});
+  for (std::size_t i = 0; i < passes.size(); ++i) {
+    passes[i].Get("window", &options.passes[i].window);
+    passes[i].Get("overlap", &options.passes[i].overlap);
+  }
+  config.CheckUnknownKeys();
+  return options;
+}
+
+TEST(Config, DefaultsStayWhenKeysAreAbsent) {
+  const Options options = ReadOptions(Config());
+  EXPECT_EQ(options.threads, 2);
+  EXPECT_EQ(options.passes.size(), 2u);
+  EXPECT_EQ(options.interpolation, Interp::kBspline3);
+}
+
+TEST(Config, ReadsGivenValues) {
+  const Config config = Config::FromString(
+      "piv:\n  dt_s: 0.5\n  mask: true\n  interpolation: linear\n  passes:\n    - {window: 64}\n");
+  const Options options = ReadOptions(config);
+  EXPECT_DOUBLE_EQ(options.dt_s, 0.5);
+  EXPECT_TRUE(options.mask);
+  EXPECT_EQ(options.interpolation, Interp::kLinear);
+  ASSERT_EQ(options.passes.size(), 1u);
+  EXPECT_EQ(options.passes[0].window, 64);
+  EXPECT_DOUBLE_EQ(options.passes[0].overlap, 0.5);
+}
+
+TEST(Config, MisspeltKeyIsNamedWithSuggestion) {
+  const Config config = Config::FromString("piv:\n  dt_ss: 0.5\n", "scene.yaml");
+  try {
+    ReadOptions(config);
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_STREQ(e.what(), "scene.yaml: unknown key 'piv.dt_ss' (did you mean 'piv.dt_s'?)");
+  }
+}
+
+TEST(Config, UnknownKeyInListElement) {
+  const Config config = Config::FromString("piv:\n  passes:\n    - {windw: 64}\n", "a.yaml");
+  try {
+    ReadOptions(config);
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_STREQ(
+        e.what(),
+        "a.yaml: unknown key 'piv.passes[0].windw' (did you mean 'piv.passes[0].window'?)");
+  }
+}
+
+TEST(Config, UnknownSectionHasNoWildSuggestion) {
+  const Config config = Config::FromString("zzzzzz: {a: 1}\n", "a.yaml");
+  try {
+    ReadOptions(config);
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_STREQ(e.what(), "a.yaml: unknown key 'zzzzzz'");
+  }
+}
+
+TEST(Config, WrongTypesAreNamed) {
+  EXPECT_THROW(
+      {
+        try {
+          ReadOptions(Config::FromString("piv:\n  threads: 2.5\n", "a.yaml"));
+        } catch (const InputError& e) {
+          EXPECT_STREQ(e.what(), "a.yaml: piv.threads must be a whole number, got '2.5'");
+          throw;
+        }
+      },
+      InputError);
+  EXPECT_THROW(ReadOptions(Config::FromString("piv:\n  dt_s: fast\n")), InputError);
+  EXPECT_THROW(ReadOptions(Config::FromString("piv:\n  mask: maybe\n")), InputError);
+  EXPECT_THROW(ReadOptions(Config::FromString("piv: 3\n")), InputError);
+}
+
+TEST(Config, UnknownEnumValueListsValidOnes) {
+  try {
+    ReadOptions(Config::FromString("piv:\n  interpolation: bspline\n", "a.yaml"));
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_STREQ(e.what(),
+                 "a.yaml: piv.interpolation unknown value 'bspline' (did you mean bspline3?); "
+                 "valid: linear, bspline3");
+  }
+}
+
+TEST(Config, OverridesApplyAndCreateSections) {
+  Config config = Config::FromString("piv:\n  dt_s: 0.5\n  passes:\n    - {window: 64}\n");
+  config.ApplyOverrides({"piv.dt_s=0.25", "piv.passes[0].overlap=0.75", "piv.name=abc"});
+  const Options options = ReadOptions(config);
+  EXPECT_DOUBLE_EQ(options.dt_s, 0.25);
+  EXPECT_DOUBLE_EQ(options.passes[0].overlap, 0.75);
+  EXPECT_EQ(options.name, "abc");
+
+  Config empty;
+  empty.ApplyOverride("piv.threads=7");
+  EXPECT_EQ(ReadOptions(empty).threads, 7);
+}
+
+TEST(Config, BadOverrideIsAnInputError) {
+  Config config;
+  EXPECT_THROW(config.ApplyOverride("piv.threads"), InputError);
+  EXPECT_THROW(config.ApplyOverride("=3"), InputError);
+  config.ApplyOverride("piv.thread=3");
+  EXPECT_THROW(ReadOptions(config), InputError);  // misspelt via --set too
+}
+
+TEST(Config, EffectiveYamlHoldsDefaultsAndGivenValues) {
+  const Config config = Config::FromString("piv:\n  dt_s: 0.5\n");
+  ReadOptions(config);
+  const std::string yaml = config.EffectiveYaml();
+  const Config again = Config::FromString(yaml);
+  const Options options = ReadOptions(again);
+  EXPECT_DOUBLE_EQ(options.dt_s, 0.5);
+  EXPECT_EQ(options.threads, 2);
+  EXPECT_NE(yaml.find("bspline3"), std::string::npos);
+  EXPECT_NE(yaml.find("window: 16"), std::string::npos);
+}
+
+TEST(Config, SyntaxErrorNamesFileAndLine) {
+  try {
+    Config::FromString("piv:\n  a: [1, 2\n", "bad.yaml");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("bad.yaml:", 0), 0u) << e.what();
+  }
+  EXPECT_THROW(Config::Load("/nonexistent/file.yaml"), InputError);
+  EXPECT_THROW(Config::FromString("- a\n- b\n"), InputError);
+}
+
+TEST(Config, NearestName) {
+  EXPECT_EQ(EditDistance("kitten", "sitting"), 3);
+  EXPECT_EQ(NearestName("windw", {"window", "overlap"}), "window");
+  EXPECT_EQ(NearestName("q", {"window", "overlap"}), "");
+}
+
+}  // namespace
+}  // namespace chutelab

@@ -1,0 +1,8 @@
+execute_process(COMMAND ${WRITER} ${OUT} RESULT_VARIABLE rc)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "writer failed: ${rc}")
+endif()
+execute_process(COMMAND ${PYTHON} ${SCRIPT} ${OUT} RESULT_VARIABLE rc)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "h5py check failed: ${rc}")
+endif()
