@@ -1,0 +1,6 @@
+# Synthetic data with exact answers. Several generators (particle images, dot plates, tracer
+# sequences, DEM renderings) live side by side; each is a .cpp in src/.
+file(GLOB synth_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+if(synth_sources)
+  chutelab_module(NAME synth SOURCES ${synth_sources} DEPS chutelab_core Eigen3::Eigen)
+endif()
