@@ -22,9 +22,11 @@ endif()
 include(cmake/Dependencies.cmake)
 include(cmake/ChutelabTarget.cmake)
 
-# Modules in data-flow order; each folder holds one library.
+# Modules in data-flow order; each folder holds one library. CHUTELAB_MODULES selects a subset
+# (e.g. "core;piv") for a quicker build of one part.
+set(CHUTELAB_MODULES "core;piv;calibration;ptv;dem;synth;compare" CACHE STRING "Modules to build")
 foreach(module core piv calibration ptv dem synth compare)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
+  if(module IN_LIST CHUTELAB_MODULES AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()
 endforeach()

@@ -1,0 +1,1 @@
+chutelab_test(NAME synth_tests SOURCES scene_renderer_test.cpp DEPS chutelab_synth)
