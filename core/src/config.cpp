@@ -173,7 +173,7 @@ std::vector<ConfigNode> ConfigNode::ChildList(std::string_view key,
 
 // ---------------------------------------------------------------------------- Config
 
-Config::Config() : root_(MakeState(YAML::Node(YAML::NodeType::Map), "", "<defaults>")) {}
+Config::Config() : root_(MakeState(YAML::Node(YAML::NodeType::Map), "", "--set")) {}
 
 Config Config::Load(const std::string& path) {
   if (!std::filesystem::exists(path)) throw InputError(path + ": config file not found");

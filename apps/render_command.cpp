@@ -1,0 +1,214 @@
+// chutelab render: synthetic recordings with exact truth.
+//   chutelab render piv --out DIR [--config render.yaml]      PIV image pairs + truth.csv
+//   chutelab render tracers --rig rig.yaml --out DIR          3-camera tracer frames + truth
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include <filesystem>
+
+#include "chutelab/core/error.h"
+#include "chutelab/core/image.h"
+#include "chutelab/core/text_table.h"
+#include "chutelab/synth/particle_images.h"
+#include "chutelab/synth/rig.h"
+#include "chutelab/synth/tracers.h"
+#include "command.h"
+
+namespace chutelab::app {
+namespace {
+
+namespace fs = std::filesystem;
+
+void MakeFolder(const std::string& path) {
+  std::error_code error;
+  fs::create_directories(path, error);
+  if (error) throw IoError(fmt::format("{}: cannot create folder: {}", path, error.message()));
+}
+
+synth::AnalyticFlow ReadFlow(const ConfigNode& node, synth::AnalyticFlow flow) {
+  node.GetEnum("kind", &flow.kind, synth::kFlowKindNames);
+  node.Get("u_px", &flow.u_px);
+  node.Get("v_px", &flow.v_px);
+  node.Get("shear_rate", &flow.shear_rate);
+  node.Get("amplitude_px", &flow.amplitude_px);
+  node.Get("wavelength_px", &flow.wavelength_px);
+  node.Get("peak_px", &flow.peak_px);
+  node.Get("core_radius_px", &flow.core_radius_px);
+  node.Get("x0_px", &flow.x0_px);
+  node.Get("y0_px", &flow.y0_px);
+  return flow;
+}
+
+struct RenderPivArgs {
+  CommonOptions* common = nullptr;
+  std::string out;
+};
+
+void RenderPiv(const RenderPivArgs& args) {
+  Config config = LoadConfig(*args.common);
+  const ConfigNode node = config.Root().Child("render_piv");
+  std::string kind = "granular";
+  int pairs = 4;
+  double truth_step_px = 8;
+  node.Get("kind", &kind);
+  node.Get("pairs", &pairs);
+  node.Get("truth_step_px", &truth_step_px);
+  if (kind != "granular" && kind != "particles") {
+    node.Fail("kind", "unknown value '" + kind + "'; valid: granular, particles");
+  }
+  if (pairs < 1) node.Fail("pairs", "must be >= 1");
+  if (truth_step_px <= 0) node.Fail("truth_step_px", "must be > 0");
+  // Default: a chute-like surface flow, 3 px per pair downstream plus a gentle shear across.
+  synth::AnalyticFlow flow = synth::AnalyticFlow::Shear(0.01, 128);
+  flow.u_px = 3.0;
+  flow.v_px = 0.5;
+  flow = ReadFlow(node.Child("flow"), flow);
+
+  synth::ParticleImageOptions particles;
+  synth::GranularSurfaceOptions granular;
+  const ConfigNode image = node.Child("image");
+  int width = 256, height = 256, bit_depth = 8, seed = 1;
+  double noise = 0.02, bead_min = 6, bead_max = 6, diameter_px = 2.5, density = 0.05;
+  image.Get("width", &width);
+  image.Get("height", &height);
+  image.Get("bit_depth", &bit_depth);
+  image.Get("seed", &seed);
+  image.Get("noise_std", &noise);
+  image.Get("bead_diameter_min_px", &bead_min);
+  image.Get("bead_diameter_max_px", &bead_max);
+  image.Get("particle_diameter_px", &diameter_px);
+  image.Get("particle_density_ppp", &density);
+  config.CheckUnknownKeys();
+  particles.width = granular.width = width;
+  particles.height = granular.height = height;
+  particles.bit_depth = granular.bit_depth = bit_depth;
+  particles.noise_std = granular.noise_std = noise;
+  particles.diameter_px = diameter_px;
+  particles.density_ppp = density;
+  granular.diameter_min_px = bead_min;
+  granular.diameter_max_px = bead_max;
+
+  MakeFolder(args.out);
+  for (int pair = 0; pair < pairs; ++pair) {
+    particles.seed = granular.seed = static_cast<std::uint64_t>(seed + pair);
+    const synth::ImagePair images = kind == "granular"
+                                        ? synth::RenderGranularSurfacePair(granular, flow)
+                                        : synth::RenderParticlePair(particles, flow);
+    WriteImage(fmt::format("{}/pair_{:03d}_a.png", args.out, pair), images.a);
+    WriteImage(fmt::format("{}/pair_{:03d}_b.png", args.out, pair), images.b);
+  }
+  std::vector<std::vector<double>> rows;
+  for (double y = 0; y <= height - 1; y += truth_step_px) {
+    for (double x = 0; x <= width - 1; x += truth_step_px) {
+      const Eigen::Vector2d d = flow.Displacement(x, y);
+      rows.push_back({x, y, d.x(), d.y()});
+    }
+  }
+  WriteCsv(args.out + "/truth.csv", {"x", "y", "u", "v"}, rows);
+  WriteEffectiveConfig(config, args.out + "/render_piv");
+  spdlog::info("wrote {} {} image pairs and truth.csv to {}", pairs, kind, args.out);
+}
+
+struct RenderTracersArgs {
+  CommonOptions* common = nullptr;
+  std::string rig;
+  std::string out;
+};
+
+void RenderTracers(const RenderTracersArgs& args) {
+  Config config = LoadConfig(*args.common);
+  const auto rig = synth::LoadRig(args.rig);
+  const ConfigNode node = config.Root().Child("render_tracers");
+  synth::ChuteStreamOptions flow;
+  synth::TracerSetOptions set;
+  synth::TracerImageOptions image;
+  const ConfigNode f = node.Child("flow");
+  f.Get("radius_m", &flow.radius_m);
+  f.Get("surface_height_m", &flow.surface_height_m);
+  f.Get("surface_slope", &flow.surface_slope);
+  f.Get("surface_speed_m_s", &flow.surface_speed_m_s);
+  f.Get("drift_m_s", &flow.drift_m_s);
+  const ConfigNode s = node.Child("tracers");
+  std::vector<double> box_min = {set.box_min.x(), set.box_min.y(), set.box_min.z()};
+  std::vector<double> box_max = {set.box_max.x(), set.box_max.y(), set.box_max.z()};
+  s.Get("box_min", &box_min);
+  s.Get("box_max", &box_max);
+  if (box_min.size() != 3) s.Fail("box_min", "must be [x, y, z] in metres");
+  if (box_max.size() != 3) s.Fail("box_max", "must be [x, y, z] in metres");
+  set.box_min = {box_min[0], box_min[1], box_min[2]};
+  set.box_max = {box_max[0], box_max[1], box_max[2]};
+  s.Get("count", &set.tracers);
+  s.Get("frames", &set.frames);
+  s.Get("dt_s", &set.dt_s);
+  int seed = 1;
+  s.Get("seed", &seed);
+  set.seed = static_cast<std::uint64_t>(seed);
+  const ConfigNode im = node.Child("image");
+  im.Get("sigma_px", &image.sigma_px);
+  im.Get("peak", &image.peak);
+  im.Get("background", &image.background);
+  im.Get("noise_std", &image.noise_std);
+  im.Get("bit_depth", &image.bit_depth);
+  config.CheckUnknownKeys();
+  if (set.frames < 1) s.Fail("frames", "must be >= 1");
+
+  const auto tracks = synth::GenerateChuteTracers(flow, set);
+  MakeFolder(args.out);
+  std::vector<std::vector<double>> truth_rows;
+  for (const auto& track : tracks) {
+    for (std::size_t k = 0; k < track.positions.size(); ++k) {
+      const Eigen::Vector3d& p = track.positions[k];
+      truth_rows.push_back({static_cast<double>(track.id),
+                            static_cast<double>(track.first_frame + static_cast<std::int64_t>(k)),
+                            p.x(), p.y(), p.z()});
+    }
+  }
+  WriteCsv(args.out + "/truth_tracks.csv", {"id", "frame", "X", "Y", "Z"}, truth_rows, 12);
+  for (std::size_t c = 0; c < rig.size(); ++c) {
+    const auto& camera = rig[c].camera;
+    const std::string folder = args.out + "/" + camera.name;
+    MakeFolder(folder);
+    std::vector<std::vector<double>> pixel_rows;
+    for (int frame = 0; frame < set.frames; ++frame) {
+      const synth::FrameTruth now = synth::TruthAtFrame(tracks, frame);
+      const synth::RenderedFrame rendered = synth::RenderTracerFrame(
+          camera, now.positions, now.ids, image, static_cast<std::uint64_t>(frame * 7919 + c));
+      WriteImage(fmt::format("{}/{:05d}.png", folder, frame), rendered.image);
+      for (std::size_t i = 0; i < now.ids.size(); ++i) {
+        pixel_rows.push_back({static_cast<double>(frame), static_cast<double>(now.ids[i]),
+                              rendered.pixel[i].x(), rendered.pixel[i].y(),
+                              static_cast<double>(rendered.visible[i])});
+      }
+    }
+    WriteCsv(folder + "_truth_pixels.csv", {"frame", "id", "x", "y", "visible"}, pixel_rows);
+  }
+  synth::SaveRig(rig, args.out + "/rig.yaml");
+  WriteEffectiveConfig(config, args.out + "/render_tracers");
+  spdlog::info("wrote {} frames for {} cameras ({} tracks) to {}", set.frames, rig.size(),
+               tracks.size(), args.out);
+}
+
+void Setup(CLI::App* command) {
+  command->require_subcommand(1);
+  CLI::App* piv = command->add_subcommand("piv", "PIV image pairs of an analytic flow + truth.csv");
+  static RenderPivArgs piv_args;
+  piv_args.common = &AddCommonOptions(piv);
+  piv->add_option("--out", piv_args.out, "output folder")->required();
+  piv->callback([] { RenderPiv(piv_args); });
+
+  CLI::App* tracers = command->add_subcommand(
+      "tracers", "tracer frames of a chute-like stream for a camera rig + exact tracks");
+  static RenderTracersArgs tracer_args;
+  tracer_args.common = &AddCommonOptions(tracers);
+  tracers->add_option("--rig", tracer_args.rig, "camera rig YAML")
+      ->required()
+      ->check(CLI::ExistingFile);
+  tracers->add_option("--out", tracer_args.out, "output folder")->required();
+  tracers->callback([] { RenderTracers(tracer_args); });
+}
+
+}  // namespace
+}  // namespace chutelab::app
+
+CHUTELAB_COMMAND("render", "synthetic recordings with exact truth (PIV pairs, tracer frames)",
+                 chutelab::app::Setup);
