@@ -1,14 +1,17 @@
 // chutelab render: synthetic recordings with exact truth.
 //   chutelab render piv --out DIR [--config render.yaml]      PIV image pairs + truth.csv
 //   chutelab render tracers --rig rig.yaml --out DIR          3-camera tracer frames + truth
+//   chutelab render plates --rig rig.yaml --out DIR           dot plates at several heights
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include <filesystem>
+#include <fstream>
 
 #include "chutelab/core/error.h"
 #include "chutelab/core/image.h"
 #include "chutelab/core/text_table.h"
+#include "chutelab/synth/dot_plate.h"
 #include "chutelab/synth/particle_images.h"
 #include "chutelab/synth/rig.h"
 #include "chutelab/synth/tracers.h"
@@ -94,8 +97,9 @@ void RenderPiv(const RenderPivArgs& args) {
     const synth::ImagePair images = kind == "granular"
                                         ? synth::RenderGranularSurfacePair(granular, flow)
                                         : synth::RenderParticlePair(particles, flow);
-    WriteImage(fmt::format("{}/pair_{:03d}_a.png", args.out, pair), images.a);
-    WriteImage(fmt::format("{}/pair_{:03d}_b.png", args.out, pair), images.b);
+    // A sequence with `ab` pairing: pair k is frames 2k and 2k+1.
+    WriteImage(fmt::format("{}/frame_{:05d}.png", args.out, 2 * pair), images.a);
+    WriteImage(fmt::format("{}/frame_{:05d}.png", args.out, 2 * pair + 1), images.b);
   }
   std::vector<std::vector<double>> rows;
   for (double y = 0; y <= height - 1; y += truth_step_px) {
@@ -149,10 +153,20 @@ void RenderTracers(const RenderTracersArgs& args) {
   im.Get("background", &image.background);
   im.Get("noise_std", &image.noise_std);
   im.Get("bit_depth", &image.bit_depth);
+  // world: chute (x across, y up, z downstream) or plate (X = x, Y = -z, Z = y: the frame of a
+  // dot plate imaged at heights Z, in which `chutelab calibrate` fits the cameras).
+  std::string world = "chute";
+  node.Get("world", &world);
+  if (world != "chute" && world != "plate") node.Fail("world", "must be chute or plate");
   config.CheckUnknownKeys();
   if (set.frames < 1) s.Fail("frames", "must be >= 1");
 
-  const auto tracks = synth::GenerateChuteTracers(flow, set);
+  auto tracks = synth::GenerateChuteTracers(flow, set);
+  if (world == "plate") {
+    for (auto& track : tracks) {
+      for (auto& p : track.positions) p = Eigen::Vector3d(p.x(), -p.z(), p.y());
+    }
+  }
   MakeFolder(args.out);
   std::vector<std::vector<double>> truth_rows;
   for (const auto& track : tracks) {
@@ -188,7 +202,91 @@ void RenderTracers(const RenderTracersArgs& args) {
                tracks.size(), args.out);
 }
 
+struct RenderPlatesArgs {
+  CommonOptions* common = nullptr;
+  std::string rig;
+  std::string out;
+};
+
+// Dot-plate images for every camera of a rig at several plate heights Z, the plate description
+// that `chutelab calibrate --plate` reads, and the exact image position of every dot.
+void RenderPlates(const RenderPlatesArgs& args) {
+  Config config = LoadConfig(*args.common);
+  const auto rig = synth::LoadRig(args.rig);
+  const ConfigNode node = config.Root().Child("render_plates");
+  synth::DotPlateGeometry plate;
+  const ConfigNode g = node.Child("plate");
+  g.Get("rows", &plate.rows);
+  g.Get("cols", &plate.cols);
+  g.Get("pitch_m", &plate.pitch_m);
+  g.Get("dot_diameter_m", &plate.dot_diameter_m);
+  std::vector<double> origin = {plate.origin.x(), plate.origin.y()};
+  g.Get("origin", &origin);
+  if (origin.size() != 2) g.Fail("origin", "must be [X, Y] in metres");
+  plate.origin = {origin[0], origin[1]};
+  std::vector<double> heights = {0.0, 0.01, 0.02, 0.03};
+  node.Get("heights_m", &heights);
+  if (heights.empty()) node.Fail("heights_m", "must list at least one plate height");
+  synth::DotPlateRender render;
+  const ConfigNode r = node.Child("image");
+  r.Get("blur_sigma_px", &render.blur_sigma_px);
+  r.Get("noise", &render.noise);
+  r.Get("vignetting", &render.vignetting);
+  r.Get("gradient", &render.gradient);
+  r.Get("bit_depth", &render.bit_depth);
+  config.CheckUnknownKeys();
+
+  MakeFolder(args.out);
+  std::vector<std::vector<double>> truth;
+  for (std::size_t c = 0; c < rig.size(); ++c) {
+    const auto& camera = rig[c].camera;
+    MakeFolder(args.out + "/" + camera.name);
+    for (std::size_t h = 0; h < heights.size(); ++h) {
+      render.seed = static_cast<unsigned>(101 * c + h + 1);
+      const synth::DotPlateImage image = synth::RenderDotPlate(camera, plate, heights[h], render);
+      WriteImage(fmt::format("{}/{}/plate_{}.png", args.out, camera.name, h), image.image);
+      for (const auto& dot : image.dots) {
+        truth.push_back({static_cast<double>(c), static_cast<double>(h),
+                         static_cast<double>(dot.row), static_cast<double>(dot.col), dot.world.x(),
+                         dot.world.y(), dot.world.z(), dot.image.x(), dot.image.y(),
+                         dot.visible ? 1.0 : 0.0});
+      }
+    }
+  }
+  WriteCsv(args.out + "/truth_dots.csv",
+           {"camera", "plate", "row", "col", "X", "Y", "Z", "x", "y", "visible"}, truth, 12);
+  // The plate as `chutelab calibrate --plate` reads it (docs/formats.md).
+  std::ofstream yaml(args.out + "/plate.yaml");
+  yaml << "# dot plate rendered by chutelab render plates\n"
+       << fmt::format("rows: {}\ncols: {}\npitch_m: {}\ndot_diameter_m: {}\npolarity: dark\n",
+                      plate.rows, plate.cols, plate.pitch_m, plate.dot_diameter_m)
+       << fmt::format("reference: {{row: 0, col: 0, X: {}, Y: {}}}\nmarkers:\n", plate.origin.x(),
+                      plate.origin.y());
+  for (const auto& marker : plate.markers) {
+    yaml << fmt::format("  - {{row: {}, col: {}, diameter_m: {}}}\n", marker.row, marker.col,
+                        marker.diameter_m);
+  }
+  std::ofstream list(args.out + "/heights.txt");
+  for (std::size_t h = 0; h < heights.size(); ++h) {
+    list << fmt::format("{:.9g} plate_{}.png\n", heights[h], h);
+  }
+  synth::SaveRig(rig, args.out + "/rig.yaml");
+  WriteEffectiveConfig(config, args.out + "/render_plates");
+  spdlog::info("wrote {} plate images for {} cameras to {}", heights.size() * rig.size(),
+               rig.size(), args.out);
+}
+
 void Setup(CLI::App* command) {
+  CLI::App* plates = command->add_subcommand(
+      "plates", "dot-plate images at several heights for every camera of a rig + exact dots");
+  static RenderPlatesArgs plate_args;
+  plate_args.common = &AddCommonOptions(plates);
+  plates->add_option("--rig", plate_args.rig, "camera rig YAML")
+      ->required()
+      ->check(CLI::ExistingFile);
+  plates->add_option("--out", plate_args.out, "output folder")->required();
+  plates->callback([] { RenderPlates(plate_args); });
+
   command->require_subcommand(1);
   CLI::App* piv = command->add_subcommand("piv", "PIV image pairs of an analytic flow + truth.csv");
   static RenderPivArgs piv_args;

@@ -59,9 +59,9 @@ std::vector<PinholeCamera> MakeThreeCameraRig(const Eigen::Vector3d& volume_cent
     const double azimuth = 2.0 * std::numbers::pi * i / 3.0;
     const Eigen::Vector3d direction(std::sin(kTilt) * std::cos(azimuth),
                                     std::sin(kTilt) * std::sin(azimuth), std::cos(kTilt));
-    PinholeCamera camera = PinholeCamera::LookAt(volume_centre + distance_m * direction,
-                                                 volume_centre, Eigen::Vector3d::UnitY(),
-                                                 focal_px, size);
+    PinholeCamera camera =
+        PinholeCamera::LookAt(volume_centre + distance_m * direction, volume_centre,
+                              Eigen::Vector3d::UnitY(), focal_px, size);
     camera.name = "cam" + std::to_string(i + 1);
     rig.push_back(camera);
   }

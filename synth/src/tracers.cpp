@@ -100,7 +100,7 @@ std::vector<TruthTrack> Generate(const TracerSetOptions& set, Seed seed, Path pa
     throw InputError("tracer set: needs tracers >= 0, frames >= 1, dt_s > 0 and box_max > box_min");
   }
   if (set.tracers == 0) return {};
-  const int trial = std::max(200, 4 * set.tracers);
+  const int trial = std::max(200, set.tracers);
   const double mean = MeanPerFrame(Collect(set, trial, seed, path), set.frames);
   if (mean <= 0) throw InputError("tracer set: no tracer enters the box; check box and flow");
   const int count = static_cast<int>(std::lround(trial * set.tracers / mean));

@@ -19,7 +19,7 @@ struct PinholeCamera {
   std::string name = "cam";
   cv::Size image_size{1024, 1024};
   double fx = 2000, fy = 2000, cx = 511.5, cy = 511.5;  // px
-  double k1 = 0, k2 = 0, k3 = 0, p1 = 0, p2 = 0;         // Brown-Conrady distortion
+  double k1 = 0, k2 = 0, k3 = 0, p1 = 0, p2 = 0;        // Brown-Conrady distortion
   Eigen::Matrix3d rotation_camera_from_world = Eigen::Matrix3d::Identity();
   Eigen::Vector3d translation_camera_from_world = Eigen::Vector3d::Zero();  // metres
   Eigen::Vector2d Project(const Eigen::Vector3d& world) const;  // exact, with distortion

@@ -1,0 +1,194 @@
+// chutelab piv A.png B.png --out field.h5 [--csv field.csv]: PIV displacement fields.
+#include <spdlog/spdlog.h>
+
+#include <cstdio>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "chutelab/core/error.h"
+#include "chutelab/core/hdf5.h"
+#include "chutelab/core/image.h"
+#include "chutelab/piv/average.h"
+#include "chutelab/piv/io.h"
+#include "chutelab/piv/options.h"
+#include "chutelab/piv/piv.h"
+#include "chutelab/piv/sequence.h"
+#include "command.h"
+
+namespace {
+
+using namespace chutelab;
+
+struct PivArgs {
+  app::CommonOptions* common = nullptr;
+  std::vector<std::string> images;
+  std::string out, csv, openpiv, sequence, pairing, mask;
+  long first = -2, last = -2;  // -2: not given on the command line
+  bool ensemble = false;
+};
+
+// A YAML single-quoted scalar, so paths with '%', ':' or '#' survive --set parsing.
+std::string Quoted(const std::string& text) {
+  std::string out = "'";
+  for (char c : text) out += c == '\'' ? std::string("''") : std::string(1, c);
+  return out + "'";
+}
+
+void Run(PivArgs& args) {
+  // Command-line flags become overrides, so the effective configuration records them.
+  app::CommonOptions common = *args.common;
+  if (!args.sequence.empty())
+    common.overrides.push_back("piv.sequence.pattern=" + Quoted(args.sequence));
+  if (!args.pairing.empty()) common.overrides.push_back("piv.sequence.pairing=" + args.pairing);
+  if (args.first != -2)
+    common.overrides.push_back("piv.sequence.first=" + std::to_string(args.first));
+  if (args.last != -2) common.overrides.push_back("piv.sequence.last=" + std::to_string(args.last));
+  if (!args.mask.empty()) common.overrides.push_back("piv.mask=" + Quoted(args.mask));
+  if (args.ensemble) common.overrides.push_back("piv.ensemble=true");
+  Config config = app::LoadConfig(common);
+  const ConfigNode node = config.Root().Child("piv");
+  piv::PivOptions options;
+  piv::ReadPivOptions(node, &options);
+  piv::Units units;
+  node.Get("px_per_m", &units.px_per_m);
+  node.Get("dt_s", &units.dt_s);
+  if (units.px_per_m < 0) node.Fail("px_per_m", "must be >= 0 (0 = not given)");
+  if (units.dt_s < 0) node.Fail("dt_s", "must be >= 0 (0 = not given)");
+  std::string mask_path;
+  node.Get("mask", &mask_path);
+  bool ensemble = false;
+  node.Get("ensemble", &ensemble);
+  bool include_replaced = false;
+  node.Child("average").Get("include_replaced", &include_replaced);
+  piv::OpenPivCoordinates openpiv_coordinates = piv::OpenPivCoordinates::kImage;
+  node.GetEnum("openpiv_coordinates", &openpiv_coordinates, piv::kOpenPivCoordinateNames);
+  const ConfigNode seq = node.Child("sequence");
+  std::string pattern;
+  seq.Get("pattern", &pattern);
+  piv::Pairing pairing = piv::Pairing::kAb;
+  seq.GetEnum("pairing", &pairing, piv::kPairingNames);
+  long first = 0, last = -1;
+  seq.Get("first", &first);
+  seq.Get("last", &last);
+  config.CheckUnknownKeys();
+
+  // The pairs: a sequence, or images given as A1 B1 [A2 B2 ...].
+  std::vector<std::pair<std::string, std::string>> pairs;
+  if (!pattern.empty()) {
+    if (!args.images.empty()) {
+      throw InputError("piv: give either image files or --sequence, not both");
+    }
+    const ImageSequence sequence = ImageSequence::FromPattern(pattern);
+    for (const auto& [a, b] : piv::MakePairs(sequence.size(), pairing, first, last)) {
+      pairs.emplace_back(sequence.path(a), sequence.path(b));
+    }
+  } else {
+    if (args.images.size() < 2 || args.images.size() % 2 != 0) {
+      throw InputError(
+          "piv: give image pairs as A B [A2 B2 ...] (an even number of files), or --sequence");
+    }
+    for (std::size_t k = 0; k + 1 < args.images.size(); k += 2) {
+      pairs.emplace_back(args.images[k], args.images[k + 1]);
+    }
+  }
+  const cv::Mat mask = mask_path.empty() ? cv::Mat() : ReadImage(mask_path);
+
+  ProgressPrinter printer;
+  const ProgressCallback progress = printer.Callback();
+  piv::PivProduct product;
+  product.units = units;
+  product.ensemble = ensemble;
+  std::vector<std::string> inputs;
+  for (const auto& [a, b] : pairs) {
+    product.pair_names.push_back(a + " " + b);
+    inputs.push_back(a);
+    inputs.push_back(b);
+  }
+  if (!mask_path.empty()) inputs.push_back(mask_path);
+  int image_height = 0;
+  piv::PivSummary summary;
+  if (ensemble) {
+    const piv::PairLoader load = [&](std::size_t k, cv::Mat* a, cv::Mat* b) {
+      *a = ReadImage(pairs[k].first);
+      *b = ReadImage(pairs[k].second);
+      piv::CheckPairInput(*a, pairs[k].first, *b, pairs[k].second, mask, mask_path);
+      image_height = a->rows;
+    };
+    piv::PivField field =
+        piv::ProcessEnsemble(pairs.size(), load, options, mask, &summary, progress);
+    // The time average of an ensemble result is the field itself; count = pairs where valid.
+    product.average.nx = field.nx;
+    product.average.ny = field.ny;
+    product.average.mean_u = field.u;
+    product.average.mean_v = field.v;
+    product.average.std_u.assign(field.size(), 0.0f);
+    product.average.std_v.assign(field.size(), 0.0f);
+    product.average.count.resize(field.size());
+    for (std::size_t k = 0; k < field.size(); ++k) {
+      product.average.count[k] =
+          field.flag[k] == piv::kValid ? static_cast<std::int32_t>(pairs.size()) : 0;
+    }
+    product.pairs.push_back(std::move(field));
+  } else {
+    piv::FieldAccumulator accumulator(include_replaced);
+    for (std::size_t k = 0; k < pairs.size(); ++k) {
+      const cv::Mat a = ReadImage(pairs[k].first);
+      const cv::Mat b = ReadImage(pairs[k].second);
+      piv::CheckPairInput(a, pairs[k].first, b, pairs[k].second, mask, mask_path);
+      if (k > 0) CheckSameGeometry(ReadImage(pairs[0].first), pairs[0].first, a, pairs[k].first);
+      image_height = a.rows;
+      summary = {};
+      piv::PivField field = piv::ProcessPair(a, b, options, mask, &summary);
+      ReportProgress(progress, {"piv pairs", static_cast<std::int64_t>(k + 1),
+                                static_cast<std::int64_t>(pairs.size()), ""});
+      accumulator.Add(field);
+      product.pairs.push_back(std::move(field));
+    }
+    product.average = accumulator.Result();
+  }
+  printer.Finish();
+  spdlog::info("piv: {} pair(s); last pair:\n{}", pairs.size(), summary.BriefReport());
+
+  piv::WritePivH5(args.out, product, {"piv_field", config.EffectiveYaml(), inputs});
+  app::WriteEffectiveConfig(config, args.out);
+  if (!args.csv.empty()) {
+    if (product.pairs.size() == 1) {
+      piv::WriteFieldCsv(args.csv, product.pairs.front(), units);
+    } else {
+      piv::WriteAverageCsv(args.csv, product.pairs.front(), product.average, units);
+    }
+  }
+  if (!args.openpiv.empty()) {
+    piv::PivField shown = product.pairs.front();
+    if (product.pairs.size() > 1) {  // the mean, flagged where nothing was averaged
+      shown.u = product.average.mean_u;
+      shown.v = product.average.mean_v;
+      for (std::size_t k = 0; k < shown.size(); ++k) {
+        shown.flag[k] = product.average.count[k] > 0 ? piv::kValid : piv::kInvalid;
+      }
+    }
+    piv::WriteOpenPivText(args.openpiv, shown, image_height, openpiv_coordinates, units);
+  }
+}
+
+void Setup(CLI::App* command) {
+  static PivArgs args;
+  args.common = &app::AddCommonOptions(command);
+  command->add_option("images", args.images, "image pair(s): A B [A2 B2 ...]");
+  command->add_option("--out", args.out, "HDF5 field to write")->required();
+  command->add_option("--csv", args.csv, "also write x,y,u,v,flag (one pair, or the mean)");
+  command->add_option("--openpiv", args.openpiv, "also write OpenPIV's text format");
+  command->add_option("--sequence", args.sequence,
+                      "frames as a printf pattern or glob (piv.sequence.pattern)");
+  command->add_option("--pairing", args.pairing, "ab or sliding (piv.sequence.pairing)");
+  command->add_option("--first", args.first, "first frame, 0-based (piv.sequence.first)");
+  command->add_option("--last", args.last, "last frame, 0-based inclusive (piv.sequence.last)");
+  command->add_option("--mask", args.mask, "mask image, non-zero = flow (piv.mask)");
+  command->add_flag("--ensemble", args.ensemble, "ensemble correlation over all pairs");
+  command->callback([] { Run(args); });
+}
+
+}  // namespace
+
+CHUTELAB_COMMAND("piv", "measure displacement fields from image pairs (multipass PIV)", Setup);

@@ -1,0 +1,6 @@
+# Speed and accuracy-vs-setting runs for 3D-PTV (figures in RESULTS.md; not part of ctest).
+add_executable(ptv_bench ptv_bench.cpp)
+target_include_directories(ptv_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests/ptv)
+target_link_libraries(ptv_bench PRIVATE chutelab_ptv chutelab_synth chutelab_calibration
+                                        OpenMP::OpenMP_CXX)
+chutelab_target_defaults(ptv_bench)

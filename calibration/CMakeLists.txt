@@ -1,0 +1,6 @@
+# Camera calibration: camera models (Soloff polynomial, pinhole with distortion), their fits,
+# dot detection and plate-grid matching, lines of sight and triangulation.
+file(GLOB calibration_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+chutelab_module(NAME calibration
+  SOURCES ${calibration_sources}
+  DEPS chutelab_core Ceres::ceres Eigen3::Eigen)

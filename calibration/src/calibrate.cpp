@@ -1,0 +1,372 @@
+// Model selection by cross-validation and the calibration report.
+#include "chutelab/calibration/calibrate.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+
+#include "chutelab/core/error.h"
+#include "fit_internal.h"
+
+namespace chutelab::calibration {
+
+std::string ModelCandidate::ToString() const {
+  return kind == ModelChoice::kPinhole ? "pinhole " + distortion.ToString()
+                                       : "soloff " + orders.ToString();
+}
+
+bool ModelCandidate::FromString(const std::string& text, ModelCandidate* candidate) {
+  std::istringstream in(text);
+  std::string kind, detail, extra;
+  in >> kind >> detail >> extra;
+  if (!extra.empty()) return false;
+  ModelCandidate c;
+  if (kind == "soloff") {
+    c.kind = ModelChoice::kSoloff;
+    if (!detail.empty()) {
+      int x = 0, y = 0, z = 0;
+      char d1 = 0, d2 = 0;
+      std::istringstream orders(detail);
+      if (!(orders >> x >> d1 >> y >> d2 >> z) || d1 != '-' || d2 != '-') return false;
+      c.orders = {x, y, z};
+      if (!c.orders.IsValid(nullptr)) return false;
+    }
+  } else if (kind == "pinhole") {
+    c.kind = ModelChoice::kPinhole;
+    if (!detail.empty() && !PinholeDistortion::FromString(detail, &c.distortion)) return false;
+  } else {
+    return false;
+  }
+  *candidate = c;
+  return true;
+}
+
+bool CalibrateOptions::IsValid(std::string* why) const {
+  auto fail = [&](const std::string& text) {
+    if (why) *why = text;
+    return false;
+  };
+  if (!soloff_orders.IsValid(why)) return false;
+  if (!robust.IsValid(why)) return false;
+  if (!(noise_factor >= 0)) return fail("calibration.noise_factor: must be >= 0");
+  if (model == ModelChoice::kAuto && candidates.empty()) {
+    return fail("calibration.candidates: must name at least one model for model: auto");
+  }
+  for (std::size_t i = 0; i < candidates.size(); ++i) {
+    ModelCandidate c;
+    if (!ModelCandidate::FromString(candidates[i], &c)) {
+      return fail(fmt::format(
+          "calibration.candidates[{}] = '{}': must be 'soloff X-Y-Z' or 'pinhole TERMS' (TERMS: "
+          "none or k1, k2, k3, p1, p2 run together)",
+          i, candidates[i]));
+    }
+  }
+  return true;
+}
+
+std::unique_ptr<CameraModel> FitCandidate(const ModelCandidate& candidate,
+                                          std::span<const CalibrationPoint> points,
+                                          cv::Size image_size, const RobustOptions& robust,
+                                          CalibrationSummary* summary) {
+  if (candidate.kind == ModelChoice::kPinhole) {
+    PinholeFitOptions options;
+    options.distortion = candidate.distortion;
+    options.robust = robust;
+    return FitPinhole(points, image_size, options, summary);
+  }
+  SoloffFitOptions options;
+  options.orders = candidate.orders;
+  options.robust = robust;
+  return FitSoloff(points, image_size, options, summary);
+}
+
+namespace {
+
+struct CrossValidation {
+  double rms_px = -1;
+  int count = 0;
+  std::string failure;
+};
+
+// Held-out RMS of `candidate`: each fold fitted on the other folds, evaluated on its own points
+// (only those in `mask`).
+CrossValidation Validate(const ModelCandidate& candidate, std::span<const CalibrationPoint> points,
+                         const std::vector<int>& fold, int fold_count,
+                         const std::vector<bool>& mask, cv::Size image_size,
+                         const RobustOptions& robust) {
+  CrossValidation result;
+  double sum_sq = 0;
+  for (int f = 0; f < fold_count; ++f) {
+    std::vector<CalibrationPoint> train;
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      if (fold[i] != f) train.push_back(points[i]);
+    }
+    std::unique_ptr<CameraModel> model;
+    try {
+      model = FitCandidate(candidate, train, image_size, robust, nullptr);
+    } catch (const InputError& e) {
+      result.failure = e.what();
+      return result;
+    }
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      if (fold[i] != f || !mask[i]) continue;
+      sum_sq += (model->Project(points[i].world) - points[i].pixel).squaredNorm();
+      ++result.count;
+    }
+  }
+  result.rms_px = result.count ? std::sqrt(sum_sq / result.count) : -1;
+  return result;
+}
+
+}  // namespace
+
+CalibrationResult Calibrate(std::span<const CalibrationPoint> points, cv::Size image_size,
+                            const CalibrateOptions& options, const ProgressCallback& progress) {
+  std::string why;
+  if (!options.IsValid(&why)) throw InputError(why);
+  CalibrationResult result;
+  if (options.model != ModelChoice::kAuto) {
+    ModelCandidate candidate;
+    candidate.kind = options.model;
+    candidate.orders = options.soloff_orders;
+    candidate.distortion = options.pinhole_distortion;
+    result.model = FitCandidate(candidate, points, image_size, options.robust, &result.summary);
+    result.selection_reason = candidate.ToString() + " (forced by calibration.model)";
+    result.selection.push_back({candidate.ToString(), result.summary.parameter_count,
+                                result.summary.statistics.rms_px, -1, "forced"});
+    return result;
+  }
+
+  std::vector<ModelCandidate> candidates(options.candidates.size());
+  for (std::size_t i = 0; i < candidates.size(); ++i) {
+    ModelCandidate::FromString(options.candidates[i], &candidates[i]);
+  }
+  // Full fits first: they tell which candidates the data can determine at all.
+  struct Fitted {
+    std::unique_ptr<CameraModel> model;
+    CalibrationSummary summary;
+    std::string failure;
+  };
+  std::vector<Fitted> full(candidates.size());
+  const std::int64_t total = 2 * static_cast<std::int64_t>(candidates.size());
+  for (std::size_t i = 0; i < candidates.size(); ++i) {
+    ReportProgress(progress,
+                   {"calibration fit", static_cast<std::int64_t>(i), total, options.candidates[i]});
+    try {
+      full[i].model =
+          FitCandidate(candidates[i], points, image_size, options.robust, &full[i].summary);
+    } catch (const InputError& e) {
+      full[i].failure = e.what();
+    }
+  }
+  // Outlier dots are a property of the data: take them from the most flexible candidate that
+  // could be fitted, and leave them out of every held-out error.
+  int reference = -1;
+  for (std::size_t i = 0; i < candidates.size(); ++i) {
+    if (!full[i].model) continue;
+    if (reference < 0 ||
+        full[i].summary.parameter_count > full[reference].summary.parameter_count) {
+      reference = static_cast<int>(i);
+    }
+  }
+  if (reference < 0) {
+    std::string reasons;
+    for (const auto& f : full) reasons += (reasons.empty() ? "" : "; ") + f.failure;
+    throw InputError("calibration: no candidate model can be fitted: " + reasons);
+  }
+  const std::vector<bool>& mask = full[reference].summary.inlier;
+
+  // Folds: one per plate height if every candidate can still be fitted without one of them,
+  // otherwise five interleaved folds over the dots.
+  const std::vector<double> levels = DistinctLevels(points);
+  int max_z_order = 0;
+  bool has_pinhole = false;
+  for (const auto& c : candidates) {
+    if (c.kind == ModelChoice::kSoloff) max_z_order = std::max(max_z_order, c.orders.z);
+    if (c.kind == ModelChoice::kPinhole) has_pinhole = true;
+  }
+  const int needed = std::max(max_z_order + 2, has_pinhole ? 3 : 2);
+  std::vector<int> fold(points.size());
+  int fold_count = 0;
+  if (static_cast<int>(levels.size()) >= needed) {
+    const double tolerance = internal::LevelTolerance(points);
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      fold[i] = internal::LevelIndex(levels, points[i].world.z(), tolerance);
+    }
+    fold_count = static_cast<int>(levels.size());
+    result.validation_scheme = fmt::format("leave-one-plane-out ({} planes)", fold_count);
+  } else {
+    fold_count = 5;
+    for (std::size_t i = 0; i < points.size(); ++i) fold[i] = static_cast<int>(i % 5);
+    result.validation_scheme = fmt::format(
+        "5-fold over dots ({} plate heights: leave-one-plane-out needs {} for these candidates)",
+        levels.size(), needed);
+  }
+
+  std::vector<CrossValidation> cv(candidates.size());
+  for (std::size_t i = 0; i < candidates.size(); ++i) {
+    ReportProgress(
+        progress, {"calibration cross-validation", static_cast<std::int64_t>(candidates.size() + i),
+                   total, options.candidates[i]});
+    SelectionRow row;
+    row.model = candidates[i].ToString();
+    if (!full[i].model) {
+      row.note = "refused: " + full[i].failure;
+      row.held_out_rms_px = -1;
+    } else {
+      row.parameter_count = full[i].summary.parameter_count;
+      row.fit_rms_px = full[i].summary.statistics.rms_px;
+      cv[i] = Validate(candidates[i], points, fold, fold_count, mask, image_size, options.robust);
+      row.held_out_rms_px = cv[i].rms_px;
+      if (cv[i].rms_px < 0) row.note = "not cross-validated: " + cv[i].failure;
+    }
+    result.selection.push_back(row);
+  }
+  int best = -1;
+  for (std::size_t i = 0; i < candidates.size(); ++i) {
+    if (cv[i].rms_px < 0) continue;
+    if (best < 0 || cv[i].rms_px < cv[best].rms_px) best = static_cast<int>(i);
+  }
+  int chosen = best;
+  double margin = 0;
+  if (best >= 0) {
+    // Standard error of an RMS over 2N Gaussian components: rms / (2 sqrt(N)).
+    margin = options.noise_factor * cv[best].rms_px / (2.0 * std::sqrt(cv[best].count)) + 1e-4;
+    for (std::size_t i = 0; i < candidates.size(); ++i) {
+      if (cv[i].rms_px < 0 || cv[i].rms_px > cv[best].rms_px + margin) continue;
+      const int params = full[i].summary.parameter_count;
+      const int chosen_params = full[chosen].summary.parameter_count;
+      if (params < chosen_params || (params == chosen_params && cv[i].rms_px < cv[chosen].rms_px)) {
+        chosen = static_cast<int>(i);
+      }
+    }
+  } else {
+    chosen = reference;  // nothing could be cross-validated: keep the most flexible fit
+  }
+  result.selection[chosen].note = "selected";
+  const std::string chosen_name = candidates[chosen].ToString();
+  if (best < 0) {
+    result.selection_reason = fmt::format(
+        "{} chosen without cross-validation: no candidate could be fitted on the folds ({})",
+        chosen_name, result.validation_scheme);
+  } else if (chosen == best) {
+    result.selection_reason = fmt::format(
+        "{} chosen: lowest held-out RMS ({:.4f} px, {}), and no simpler candidate within the "
+        "noise margin of {:.4f} px",
+        chosen_name, cv[best].rms_px, result.validation_scheme, margin);
+  } else {
+    result.selection_reason = fmt::format(
+        "{} chosen: held-out RMS {:.4f} px is within the noise margin ({:.4f} px) of the best, "
+        "{} at {:.4f} px ({}), with {} fewer parameters",
+        chosen_name, cv[chosen].rms_px, margin, candidates[best].ToString(), cv[best].rms_px,
+        result.validation_scheme,
+        full[best].summary.parameter_count - full[chosen].summary.parameter_count);
+  }
+  result.model = std::move(full[chosen].model);
+  result.summary = std::move(full[chosen].summary);
+  ReportProgress(progress, {"calibration", total, total, chosen_name});
+  return result;
+}
+
+void ReadCalibrateOptions(const ConfigNode& node, CalibrateOptions* options) {
+  node.GetEnum("model", &options->model, kModelChoiceNames);
+  std::vector<int> orders = {options->soloff_orders.x, options->soloff_orders.y,
+                             options->soloff_orders.z};
+  node.Child("soloff").Get("orders", &orders);
+  if (orders.size() != 3) node.Child("soloff").Fail("orders", "must be three orders [x, y, z]");
+  options->soloff_orders = {orders[0], orders[1], orders[2]};
+  std::string why;
+  if (!options->soloff_orders.IsValid(&why)) node.Child("soloff").Fail("orders", why);
+  std::string distortion = options->pinhole_distortion.ToString();
+  node.Child("pinhole").Get("distortion", &distortion);
+  if (!PinholeDistortion::FromString(distortion, &options->pinhole_distortion)) {
+    node.Child("pinhole").Fail("distortion",
+                               "must be none or k1, k2, k3, p1, p2 run together (k1k2p1p2)");
+  }
+  node.Get("candidates", &options->candidates);
+  node.Get("noise_factor", &options->noise_factor);
+  const ConfigNode robust = node.Child("robust");
+  robust.GetEnum("loss", &options->robust.loss, kRobustLossNames);
+  robust.Get("loss_scale_sigma", &options->robust.loss_scale_sigma);
+  robust.Get("outlier_sigma", &options->robust.outlier_sigma);
+  robust.Get("min_outlier_px", &options->robust.min_outlier_px);
+  robust.Get("max_rejection_rounds", &options->robust.max_rejection_rounds);
+  robust.Get("max_condition_number", &options->robust.max_condition_number);
+  if (!options->IsValid(&why)) throw InputError(node.source() + ": " + why);
+}
+
+std::vector<std::string> WriteCalibrationReport(const CalibrationResult& result,
+                                                std::span<const CalibrationPoint> points,
+                                                const std::string& stem) {
+  const CameraModel& model = *result.model;
+  const std::string md_path = stem + "_report.md";
+  const std::string png_path = stem + "_residuals.png";
+  const FitStatistics& s = model.statistics();
+
+  // Residual vectors, magnified so the largest is 5 % of the image width.
+  cv::Size size = model.image_size();
+  if (size.width <= 0 || size.height <= 0) {
+    double max_x = 1, max_y = 1;
+    for (const auto& p : points) {
+      max_x = std::max(max_x, p.pixel.x());
+      max_y = std::max(max_y, p.pixel.y());
+    }
+    size = cv::Size(static_cast<int>(max_x) + 2, static_cast<int>(max_y) + 2);
+  }
+  double max_residual = 1e-12;
+  std::vector<Eigen::Vector2d> residuals;
+  for (const auto& p : points) {
+    residuals.push_back(p.pixel - model.Project(p.world));
+    max_residual = std::max(max_residual, residuals.back().norm());
+  }
+  const double gain = 0.05 * size.width / max_residual;
+  cv::Mat canvas(size, CV_8UC3, cv::Scalar(255, 255, 255));
+  const auto& inlier = result.summary.inlier;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const bool kept = inlier.empty() || inlier[i];
+    const cv::Point2d a(points[i].pixel.x(), points[i].pixel.y());
+    const cv::Point2d b = a + gain * cv::Point2d(residuals[i].x(), residuals[i].y());
+    const cv::Scalar colour = kept ? cv::Scalar(160, 60, 0) : cv::Scalar(0, 0, 220);
+    cv::circle(canvas, a, 2, cv::Scalar(120, 120, 120), cv::FILLED, cv::LINE_AA);
+    cv::line(canvas, a, b, colour, 1, cv::LINE_AA);
+  }
+  cv::putText(canvas,
+              fmt::format("{} residuals x {:.0f} (max {:.3f} px); red: rejected", model.Kind(),
+                          gain, max_residual),
+              {10, 25}, cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+  if (!cv::imwrite(png_path, canvas)) throw IoError(png_path + ": cannot write");
+
+  std::ofstream out(md_path);
+  if (!out) throw IoError(md_path + ": cannot write");
+  out << "# Calibration report: " << model.name() << "\n\n";
+  out << "Model: " << result.summary.model << "\n\n" << result.summary.BriefReport() << "\n\n";
+  out << "## Reprojection per plane\n\n| Z (m) | dots | RMS (px) | max (px) |\n|---|---|---|---|\n";
+  for (const auto& plane : s.planes) {
+    out << fmt::format("| {:.6g} | {} | {:.4f} | {:.4f} |\n", plane.z_m, plane.count, plane.rms_px,
+                       plane.max_px);
+  }
+  out << fmt::format("| all | {} | {:.4f} | {:.4f} |\n\n", s.point_count, s.rms_px, s.max_px);
+  out << "Rejected dots: " << s.outlier_count
+      << ". Condition number: " << fmt::format("{:.3g}", s.condition_number) << ".\n\n";
+  out << "## Model selection\n\nValidation: " << result.validation_scheme << "\n\n";
+  out << "| model | parameters | fit RMS (px) | held-out RMS (px) | note "
+         "|\n|---|---|---|---|---|\n";
+  for (const auto& row : result.selection) {
+    out << fmt::format("| {} | {} | {} | {} | {} |\n", row.model, row.parameter_count,
+                       row.parameter_count ? fmt::format("{:.4f}", row.fit_rms_px) : "-",
+                       row.held_out_rms_px >= 0 ? fmt::format("{:.4f}", row.held_out_rms_px) : "-",
+                       row.note);
+  }
+  out << "\n" << result.selection_reason << "\n\n";
+  out << "Residual vectors: `" << png_path << "` (magnified " << fmt::format("{:.0f}", gain)
+      << " times).\n";
+  if (!out) throw IoError(md_path + ": write failed");
+  return {md_path, png_path};
+}
+
+}  // namespace chutelab::calibration

@@ -1,0 +1,150 @@
+// `chutelab calibrate` as a library call: inputs -> dots -> matches -> model.
+#include "chutelab/calibration/pipeline.h"
+
+#include <fmt/format.h>
+
+#include <cmath>
+
+#include "chutelab/core/error.h"
+#include "chutelab/core/image.h"
+#include "chutelab/core/text_table.h"
+
+namespace chutelab::calibration {
+
+bool PipelineOptions::IsValid(std::string* why) const {
+  if (!calibrate.IsValid(why) || !detection.IsValid(why) || !grid.IsValid(why) ||
+      !target.IsValid(why)) {
+    return false;
+  }
+  if (image_size.size() != 2 || image_size[0] < 0 || image_size[1] < 0) {
+    if (why) *why = "calibration.image_size: must be [width, height] (0 = from the dots)";
+    return false;
+  }
+  return true;
+}
+
+void ReadPipelineOptions(const ConfigNode& node, PipelineOptions* options) {
+  ReadCalibrateOptions(node, &options->calibrate);
+  node.GetEnum("world_unit", &options->world_unit, kWorldUnitNames);
+  node.Get("image_size", &options->image_size);
+  ReadDotDetectionOptions(node.Child("detection"), &options->detection);
+  const ConfigNode grid = node.Child("grid");
+  grid.Get("match_tolerance", &options->grid.match_tolerance);
+  grid.Get("marker_size_ratio", &options->grid.marker_size_ratio);
+  const ConfigNode target = node.Child("target");
+  target.Get("match_tolerance_px", &options->target.match_tolerance_px);
+  target.Get("iterations", &options->target.iterations);
+  std::string why;
+  if (!options->IsValid(&why)) throw InputError(node.source() + ": " + why);
+}
+
+std::vector<CalibrationPoint> ReadCalibrationPoints(const std::string& path, WorldUnit unit) {
+  const NumericTable table = ReadNumericTable(path, 5);
+  if (!table.rows.empty() && table.rows[0].size() != 5) {
+    throw InputError(
+        fmt::format("{}: expected 5 columns 'x y X Y Z', got {}", path, table.rows[0].size()));
+  }
+  std::vector<CalibrationPoint> points;
+  for (const auto& row : table.rows) {
+    // Rows with a pixel outside the image (MyPTV writes -1 -1 for a dot not found) are skipped.
+    if (row[0] < -0.5 || row[1] < -0.5) continue;
+    points.push_back({{row[0], row[1]}, MetresPer(unit) * Eigen::Vector3d(row[2], row[3], row[4])});
+  }
+  if (points.empty()) throw InputError(path + ": no calibration points");
+  return points;
+}
+
+namespace {
+
+cv::Size SizeFromDots(const std::vector<CalibrationPoint>& points) {
+  double w = 1, h = 1;
+  for (const auto& p : points) {
+    w = std::max(w, p.pixel.x());
+    h = std::max(h, p.pixel.y());
+  }
+  return {static_cast<int>(std::ceil(w)) + 1, static_cast<int>(std::ceil(h)) + 1};
+}
+
+}  // namespace
+
+PipelineResult RunCalibration(const PipelineInput& input, const PipelineOptions& options,
+                              const ProgressCallback& progress) {
+  std::string why;
+  if (!options.IsValid(&why)) throw InputError(why);
+  PipelineResult result;
+  cv::Size image_size(options.image_size[0], options.image_size[1]);
+  if (!input.points_path.empty()) {
+    result.points = ReadCalibrationPoints(input.points_path, options.world_unit);
+    result.log.push_back(
+        fmt::format("{}: {} calibration points", input.points_path, result.points.size()));
+    if (image_size.width == 0 || image_size.height == 0) image_size = SizeFromDots(result.points);
+  } else if (!input.plate_path.empty()) {
+    const PlateDescription plate = LoadPlateDescription(input.plate_path);
+    DotDetectionOptions detection = options.detection;
+    detection.polarity = plate.polarity;
+    cv::Size first_size;
+    for (std::size_t i = 0; i < input.plate_images.size(); ++i) {
+      const PlateImage& plate_image = input.plate_images[i];
+      ReportProgress(progress,
+                     {"calibration dots", static_cast<std::int64_t>(i),
+                      static_cast<std::int64_t>(input.plate_images.size()), plate_image.path});
+      const cv::Mat image = ReadImage(plate_image.path);
+      if (i == 0) first_size = image.size();
+      if (image.size() != first_size) {
+        throw InputError(plate_image.path + ": image size differs from " +
+                         input.plate_images[0].path);
+      }
+      DotDetectionSummary dot_summary;
+      const std::vector<Dot> dots = DetectDots(image, detection, &dot_summary);
+      GridMatchSummary grid_summary;
+      std::vector<GridMatch> matches;
+      try {
+        matches = MatchPlateGrid(dots, plate, options.grid, &grid_summary);
+      } catch (const InputError& e) {
+        throw InputError(plate_image.path + ": " + e.what());
+      }
+      for (const GridMatch& m : matches) {
+        const Eigen::Vector2d xy = plate.World(m.row, m.col);
+        result.points.push_back({dots[m.dot].centre, {xy.x(), xy.y(), plate_image.z_m}});
+      }
+      result.log.push_back(fmt::format(
+          "{} (Z = {} m): {} dots detected ({} blobs; dropped {} at the border, {} by size, {} by "
+          "shape), {} matched to the plate grid, {} left over",
+          plate_image.path, plate_image.z_m, dots.size(), dot_summary.blobs,
+          dot_summary.dropped_border, dot_summary.dropped_size, dot_summary.dropped_shape,
+          grid_summary.matched, grid_summary.unmatched));
+    }
+    if (image_size.width == 0 || image_size.height == 0) image_size = first_size;
+  } else if (!input.target_path.empty()) {
+    const NumericTable table = ReadNumericTable(input.target_path, 3);
+    std::vector<Eigen::Vector3d> target;
+    for (const auto& row : table.rows) {
+      target.push_back(MetresPer(options.world_unit) * Eigen::Vector3d(row[0], row[1], row[2]));
+    }
+    const std::vector<CalibrationPoint> start =
+        ReadCalibrationPoints(input.start_path, options.world_unit);
+    const cv::Mat image = ReadImage(input.target_image);
+    if (image_size.width == 0 || image_size.height == 0) image_size = image.size();
+    ReportProgress(progress, {"calibration dots", 0, 1, input.target_image});
+    DotDetectionSummary dot_summary;
+    const std::vector<Dot> dots = DetectDots(image, options.detection, &dot_summary);
+    TargetMatchSummary match_summary;
+    try {
+      result.points = MatchTarget(dots, target, start, image_size, options.target, &match_summary);
+    } catch (const InputError& e) {
+      throw InputError(input.target_image + ": " + e.what());
+    }
+    result.log.push_back(fmt::format(
+        "{}: {} dots detected ({} blobs; dropped {} at the border, {} by size, {} by shape); {} "
+        "of {} target dots matched from {} start points (matching model RMS {:.3f} px)",
+        input.target_image, dots.size(), dot_summary.blobs, dot_summary.dropped_border,
+        dot_summary.dropped_size, dot_summary.dropped_shape, match_summary.matched,
+        match_summary.target_dots, match_summary.start_points, match_summary.rms_px));
+  } else {
+    throw InputError("calibration: no input (points, plate images or target)");
+  }
+  result.calibration = Calibrate(result.points, image_size, options.calibrate, progress);
+  return result;
+}
+
+}  // namespace chutelab::calibration

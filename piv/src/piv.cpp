@@ -1,0 +1,540 @@
+#include "chutelab/piv/piv.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <optional>
+
+#include "chutelab/core/error.h"
+#include "chutelab/core/image.h"
+
+namespace chutelab::piv {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double SecondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+struct Grid {
+  int nx = 0, ny = 0, window = 0, step = 0;
+  double x0 = 0.0, y0 = 0.0;  // centre of the first window
+};
+
+int StepOf(const PassOptions& pass) {
+  return std::max(1, static_cast<int>(std::lround(pass.window * (1.0 - pass.overlap))));
+}
+
+Grid MakeGrid(int width, int height, const PassOptions& pass, std::size_t index) {
+  Grid grid;
+  grid.window = pass.window;
+  grid.step = StepOf(pass);
+  if (width < pass.window || height < pass.window) {
+    throw InputError(
+        fmt::format("image {}x{} px is smaller than the window of piv.passes[{}].window = {}",
+                    width, height, index, pass.window));
+  }
+  grid.nx = (width - pass.window) / grid.step + 1;
+  grid.ny = (height - pass.window) / grid.step + 1;
+  // Image coordinates: pixel centres at integers, so a window over pixels [s, s + w) is centred
+  // at s + (w - 1) / 2.
+  grid.x0 = grid.y0 = 0.5 * (pass.window - 1);
+  return grid;
+}
+
+cv::Mat ToFloat(const cv::Mat& image) {
+  cv::Mat out;
+  image.convertTo(out, CV_32FC1);
+  return out;
+}
+
+// A predictor for the next correlation: the field with invalid nodes filled from their
+// neighbours (so the deformation is smooth everywhere), zero if nothing valid exists.
+// Separable low-pass [-1 4 10 4 -1] / 16 over the nodes: response 1 at zero wavenumber with a
+// flat top (0.75 at half the Nyquist wavenumber, where 1-2-1 has 0.5) and 0 at the Nyquist one,
+// the checkerboard mode that iterative deformation would amplify. Beyond the edges the ghost
+// nodes are point reflections (u[-k] = 2 u[0] - u[k]) so linear fields pass unchanged.
+void SmoothNodes(int nx, int ny, std::vector<double>* u, std::vector<double>* v) {
+  static constexpr double kTaps[5] = {-1.0 / 16, 4.0 / 16, 10.0 / 16, 4.0 / 16, -1.0 / 16};
+  auto smooth_line = [](double* values, int n, std::ptrdiff_t stride, std::vector<double>* tmp) {
+    if (n < 3) return;
+    auto at = [&](int i) {
+      if (i < 0) return 2.0 * values[0] - values[std::min(-i, n - 1) * stride];
+      if (i > n - 1) {
+        return 2.0 * values[(n - 1) * stride] - values[std::max(2 * (n - 1) - i, 0) * stride];
+      }
+      return values[i * stride];
+    };
+    tmp->resize(n);
+    for (int i = 0; i < n; ++i) {
+      double sum = 0.0;
+      for (int k = -2; k <= 2; ++k) sum += kTaps[k + 2] * at(i + k);
+      (*tmp)[i] = sum;
+    }
+    for (int i = 0; i < n; ++i) values[i * stride] = (*tmp)[i];
+  };
+  std::vector<double> tmp;
+  for (std::vector<double>* values : {u, v}) {
+    for (int j = 0; j < ny; ++j) {
+      smooth_line(values->data() + static_cast<std::size_t>(j) * nx, nx, 1, &tmp);
+    }
+    for (int i = 0; i < nx; ++i) smooth_line(values->data() + i, ny, nx, &tmp);
+  }
+}
+
+// Smoothing the predictor (Schrijer & Scarano 2008, Exp. Fluids 45:927) keeps iterative
+// deformation stable: the output is predictor(node) + residual, so the per-window random error
+// is not fed back and amplified at the grid's shortest wavelengths.
+GridField PredictorFrom(const NodeField& nodes, const Grid& grid, bool smooth) {
+  GridField field;
+  field.nx = nodes.nx;
+  field.ny = nodes.ny;
+  field.x0 = grid.x0;
+  field.y0 = grid.y0;
+  field.step = grid.step;
+  field.u = nodes.u;
+  field.v = nodes.v;
+  std::vector<std::uint8_t> known(nodes.flag.size());
+  bool any = false;
+  for (std::size_t k = 0; k < known.size(); ++k) {
+    known[k] = nodes.flag[k] != kInvalid;
+    any = any || known[k];
+  }
+  if (!any) {
+    std::fill(field.u.begin(), field.u.end(), 0.0);
+    std::fill(field.v.begin(), field.v.end(), 0.0);
+    return field;
+  }
+  for (bool progress = true; progress;) {  // fill invalid nodes
+    progress = false;
+    std::vector<std::uint8_t> next = known;
+    for (int j = 0; j < nodes.ny; ++j) {
+      for (int i = 0; i < nodes.nx; ++i) {
+        const std::size_t k = static_cast<std::size_t>(j) * nodes.nx + i;
+        if (known[k]) continue;
+        double su = 0.0, sv = 0.0;
+        int m = 0;
+        for (int dj = -1; dj <= 1; ++dj) {
+          for (int di = -1; di <= 1; ++di) {
+            const int ii = i + di, jj = j + dj;
+            if (ii < 0 || jj < 0 || ii >= nodes.nx || jj >= nodes.ny) continue;
+            const std::size_t q = static_cast<std::size_t>(jj) * nodes.nx + ii;
+            if (!known[q]) continue;
+            su += field.u[q];
+            sv += field.v[q];
+            ++m;
+          }
+        }
+        if (m == 0) continue;
+        field.u[k] = su / m;
+        field.v[k] = sv / m;
+        next[k] = 1;
+        progress = true;
+      }
+    }
+    known.swap(next);
+  }
+  if (smooth) SmoothNodes(field.nx, field.ny, &field.u, &field.v);
+  return field;
+}
+
+// One pair's images in the forms the passes need.
+struct PreparedPair {
+  cv::Mat a, b;                             // float
+  std::optional<InterpolatedImage> ia, ib;  // for deformation, made on first use
+  cv::Mat deformed_a, deformed_b;
+};
+
+class Processor {
+ public:
+  Processor(std::size_t pair_count, const PairLoader& load, const PivOptions& options,
+            const cv::Mat& mask, PivSummary* summary, const ProgressCallback& progress)
+      : pair_count_(pair_count),
+        load_(load),
+        options_(options),
+        summary_(summary),
+        progress_(progress) {
+    std::string why;
+    if (!options.IsValid(&why)) throw InputError("piv." + why);
+    if (pair_count == 0) throw InputError("piv: no image pairs to process");
+    // The first pair fixes the geometry every other pair must share.
+    cv::Mat a, b;
+    load_(0, &a, &b);
+    CheckPairInput(a, "image A", b, "image B", mask);
+    width_ = a.cols;
+    height_ = a.rows;
+    depth_ = a.depth();
+    if (!mask.empty()) {
+      mask_ = cv::Mat(mask.size(), CV_32FC1);
+      for (int r = 0; r < mask.rows; ++r) {
+        for (int c = 0; c < mask.cols; ++c) {
+          double value = 0;
+          switch (mask.depth()) {
+            case CV_8U:
+              value = mask.at<std::uint8_t>(r, c);
+              break;
+            case CV_16U:
+              value = mask.at<std::uint16_t>(r, c);
+              break;
+            default:
+              value = mask.at<std::uint8_t>(r, c);
+              break;
+          }
+          mask_.at<float>(r, c) = value != 0 ? 1.0f : 0.0f;
+        }
+      }
+    }
+    if (pair_count_ == 1) {
+      const auto start = Clock::now();
+      cached_.emplace();
+      cached_->a = ToFloat(a);
+      cached_->b = ToFloat(b);
+      seconds_.prepare += SecondsSince(start);
+    }
+  }
+
+  PivField Run() {
+    std::optional<GridField> predictor;
+    NodeField nodes;
+    Grid grid;
+    bool converged = false;
+    for (std::size_t p = 0; p < options_.passes.size(); ++p) {
+      const PassOptions& pass = options_.passes[p];
+      const bool last_pass = p + 1 == options_.passes.size();
+      grid = MakeGrid(width_, height_, pass, p);
+      const std::vector<std::uint8_t> masked = MaskedWindows(grid);
+      PassReport report;
+      report.window = grid.window;
+      report.step = grid.step;
+      report.nx = grid.nx;
+      report.ny = grid.ny;
+      for (int iteration = 0; iteration < pass.iterations; ++iteration) {
+        ReportProgress(progress_,
+                       {fmt::format("piv pass {}", p + 1), iteration, pass.iterations, ""});
+        const std::optional<GridField> used = predictor;
+        nodes = Correlate(grid, masked, used ? &*used : nullptr, &report);
+        const auto start = Clock::now();
+        report.validation = ValidateAndReplace(options_.validation, &nodes);
+        // The change this iteration made (RMS over vectors that passed validation): the residual
+        // the windows saw.
+        double sum = 0.0;
+        int count = 0;
+        for (int j = 0; j < grid.ny; ++j) {
+          for (int i = 0; i < grid.nx; ++i) {
+            const std::size_t k = static_cast<std::size_t>(j) * grid.nx + i;
+            if (nodes.flag[k] != kValid) continue;
+            double pu = 0.0, pv = 0.0;
+            if (used) used->At(grid.x0 + i * grid.step, grid.y0 + j * grid.step, &pu, &pv);
+            sum += (nodes.u[k] - pu) * (nodes.u[k] - pu) + (nodes.v[k] - pv) * (nodes.v[k] - pv);
+            ++count;
+          }
+        }
+        report.last_update_px = count ? std::sqrt(sum / count) : 0.0;
+        predictor = PredictorFrom(nodes, grid, options_.smooth_predictor);
+        seconds_.validate += SecondsSince(start);
+        report.iterations = iteration + 1;
+        if (last_pass && used && report.last_update_px < options_.tolerance_px) {
+          converged = true;
+          break;
+        }
+      }
+      if (summary_) summary_->passes.push_back(report);
+    }
+    if (summary_) {
+      summary_->converged = converged;
+      summary_->seconds = seconds_;
+    }
+    PivField field;
+    field.nx = grid.nx;
+    field.ny = grid.ny;
+    field.window = grid.window;
+    field.step = grid.step;
+    for (int i = 0; i < grid.nx; ++i) field.x.push_back(grid.x0 + i * grid.step);
+    for (int j = 0; j < grid.ny; ++j) field.y.push_back(grid.y0 + j * grid.step);
+    const std::size_t n = nodes.u.size();
+    field.u.resize(n);
+    field.v.resize(n);
+    for (std::size_t k = 0; k < n; ++k) {
+      field.u[k] = static_cast<float>(nodes.u[k]);
+      field.v[k] = static_cast<float>(nodes.v[k]);
+    }
+    field.peak_ratio = nodes.peak_ratio;
+    field.flag = nodes.flag;
+    return field;
+  }
+
+ private:
+  // 1 for windows with too little flow area.
+  std::vector<std::uint8_t> MaskedWindows(const Grid& grid) const {
+    std::vector<std::uint8_t> masked(static_cast<std::size_t>(grid.nx) * grid.ny, 0);
+    if (mask_.empty()) return masked;
+    const double area = static_cast<double>(grid.window) * grid.window;
+    for (int j = 0; j < grid.ny; ++j) {
+      for (int i = 0; i < grid.nx; ++i) {
+        const cv::Rect rect(i * grid.step, j * grid.step, grid.window, grid.window);
+        const double flow = cv::sum(mask_(rect))[0];
+        masked[static_cast<std::size_t>(j) * grid.nx + i] =
+            flow < options_.min_mask_fraction * area || flow <= 0.0;
+      }
+    }
+    return masked;
+  }
+
+  // Loads (or reuses) pair k, deformed by the predictor if there is one.
+  void Images(std::size_t k, const GridField* predictor, const cv::Mat& du, const cv::Mat& dv,
+              int rows, const cv::Mat** a, const cv::Mat** b) {
+    PreparedPair* pair = nullptr;
+    if (cached_) {
+      pair = &*cached_;
+    } else {
+      const auto start = Clock::now();
+      cv::Mat ra, rb;
+      load_(k, &ra, &rb);
+      CheckPairInput(ra, fmt::format("pair {} image A", k), rb, fmt::format("pair {} image B", k));
+      if (ra.cols != width_ || ra.rows != height_ || ra.depth() != depth_) {
+        throw InputError(fmt::format("pair {}: size or bit depth differs from pair 0", k));
+      }
+      scratch_.a = ToFloat(ra);
+      scratch_.b = ToFloat(rb);
+      scratch_.ia.reset();
+      scratch_.ib.reset();
+      seconds_.prepare += SecondsSince(start);
+      pair = &scratch_;
+    }
+    if (!predictor) {
+      *a = &pair->a;
+      *b = &pair->b;
+      return;
+    }
+    if (!pair->ia) {
+      const auto start = Clock::now();
+      pair->ia.emplace(pair->a, options_.interpolation);
+      pair->ib.emplace(pair->b, options_.interpolation);
+      seconds_.prepare += SecondsSince(start);
+    }
+    const auto start = Clock::now();
+    DeformPair(*pair->ia, *pair->ib, du, dv, 0, rows, &pair->deformed_a, &pair->deformed_b);
+    seconds_.deform += SecondsSince(start);
+    *a = &pair->deformed_a;
+    *b = &pair->deformed_b;
+  }
+
+  NodeField Correlate(const Grid& grid, const std::vector<std::uint8_t>& masked,
+                      const GridField* predictor, PassReport* report) {
+    const int w = grid.window;
+    const std::size_t windows = static_cast<std::size_t>(grid.nx) * grid.ny;
+    const std::size_t plane_size = static_cast<std::size_t>(w) * w;
+    const int rows = (grid.ny - 1) * grid.step + w;
+    cv::Mat& du = du_;
+    cv::Mat& dv = dv_;
+    if (predictor) {
+      const auto start = Clock::now();
+      predictor->Densify(width_, height_, &du, &dv);
+      seconds_.predictor += SecondsSince(start);
+    }
+    const bool ensemble = pair_count_ > 1;
+    std::vector<float> planes(ensemble ? windows * plane_size : 0, 0.0f);
+    std::vector<int> contributions(windows, 0);
+    std::vector<Peak> peaks(windows);
+    for (std::size_t k = 0; k < pair_count_; ++k) {
+      const cv::Mat* a = nullptr;
+      const cv::Mat* b = nullptr;
+      Images(k, predictor, du, dv, rows, &a, &b);
+      const auto start = Clock::now();
+#pragma omp parallel
+      {
+        CorrelationWorkspace workspace(w);
+        std::vector<float> weights(plane_size);
+#pragma omp for schedule(static)
+        for (std::size_t q = 0; q < windows; ++q) {
+          if (masked[q]) continue;
+          const int i = static_cast<int>(q % grid.nx), j = static_cast<int>(q / grid.nx);
+          const int x = i * grid.step, y = j * grid.step;
+          // Weights: 0 for masked pixels and for pixels the deformation took from outside the
+          // images (NaN), which then enter neither window.
+          bool partial = false;
+          for (int r = 0; r < w; ++r) {
+            const float* ra = a->ptr<float>(y + r) + x;
+            const float* rb = b->ptr<float>(y + r) + x;
+            const float* rm = mask_.empty() ? nullptr : mask_.ptr<float>(y + r) + x;
+            float* wa = workspace.window_a() + static_cast<std::size_t>(r) * w;
+            float* wb = workspace.window_b() + static_cast<std::size_t>(r) * w;
+            float* ww = weights.data() + static_cast<std::size_t>(r) * w;
+            for (int c = 0; c < w; ++c) {
+              const bool recorded = !std::isnan(ra[c]);
+              const float weight = recorded ? (rm ? rm[c] : 1.0f) : 0.0f;
+              wa[c] = recorded ? ra[c] : 0.0f;
+              wb[c] = recorded ? rb[c] : 0.0f;
+              ww[c] = weight;
+              partial = partial || weight == 0.0f;
+            }
+          }
+          if (!workspace.Correlate(options_.normalised, partial ? weights.data() : nullptr)) {
+            continue;
+          }
+          ++contributions[q];
+          if (ensemble) {
+            float* plane = planes.data() + q * plane_size;
+            const float* add = workspace.plane();
+            for (std::size_t e = 0; e < plane_size; ++e) plane[e] += add[e];
+          } else {
+            peaks[q] = FindPeak(workspace.plane(), w, options_.subpixel);
+          }
+        }
+      }
+      seconds_.correlate += SecondsSince(start);
+    }
+    const auto start = Clock::now();
+    if (ensemble) {
+#pragma omp parallel for schedule(static)
+      for (std::size_t q = 0; q < windows; ++q) {
+        if (contributions[q] > 0) {
+          peaks[q] = FindPeak(planes.data() + q * plane_size, w, options_.subpixel);
+        }
+      }
+    }
+    NodeField nodes;
+    nodes.nx = grid.nx;
+    nodes.ny = grid.ny;
+    nodes.u.assign(windows, 0.0);
+    nodes.v.assign(windows, 0.0);
+    nodes.peak_ratio.assign(windows, 0.0f);
+    nodes.flag.assign(windows, kValid);
+    report->no_texture = 0;
+    report->fallback = 0;
+    for (std::size_t q = 0; q < windows; ++q) {
+      const int i = static_cast<int>(q % grid.nx), j = static_cast<int>(q / grid.nx);
+      double pu = 0.0, pv = 0.0;
+      if (predictor) predictor->At(grid.x0 + i * grid.step, grid.y0 + j * grid.step, &pu, &pv);
+      if (masked[q]) {
+        nodes.flag[q] = kInvalid;
+        continue;
+      }
+      const Peak& peak = peaks[q];
+      if (contributions[q] == 0 || peak.status == PeakStatus::kNoTexture) {
+        // No texture: a candidate for replacement from its neighbours (peak ratio 0 fails the
+        // peak-ratio test; without that test it is rejected here).
+        ++report->no_texture;
+        nodes.u[q] = pu;
+        nodes.v[q] = pv;
+        nodes.peak_ratio[q] = 0.0f;
+        nodes.flag[q] = kReplaced;  // to be replaced by validation
+        continue;
+      }
+      if (peak.status == PeakStatus::kFallback) ++report->fallback;
+      nodes.u[q] = pu + peak.dx;
+      nodes.v[q] = pv + peak.dy;
+      nodes.peak_ratio[q] = static_cast<float>(peak.peak_ratio);
+    }
+    seconds_.correlate += SecondsSince(start);
+    return nodes;
+  }
+
+  std::size_t pair_count_;
+  const PairLoader& load_;
+  const PivOptions& options_;
+  PivSummary* summary_;
+  const ProgressCallback& progress_;
+  int width_ = 0, height_ = 0, depth_ = 0;
+  cv::Mat mask_;  // float 0/1, empty = everything is flow
+  std::optional<PreparedPair> cached_;
+  PreparedPair scratch_;
+  StageSeconds seconds_;
+  cv::Mat du_, dv_;  // dense predictor, reused between iterations
+};
+
+}  // namespace
+
+std::vector<PassOptions> PaperPasses() {
+  std::vector<PassOptions> passes(2);
+  passes[0].window = 32;
+  passes[0].overlap = 0.5;
+  passes[0].iterations = 1;
+  passes[1].window = 16;
+  passes[1].overlap = 0.0;
+  passes[1].iterations = 3;
+  return passes;
+}
+
+bool PivOptions::IsValid(std::string* why) const {
+  auto fail = [&](const std::string& text) {
+    if (why) *why = text;
+    return false;
+  };
+  if (passes.empty()) return fail("passes: at least one pass is needed");
+  for (std::size_t p = 0; p < passes.size(); ++p) {
+    const PassOptions& pass = passes[p];
+    if (pass.window < 8 || pass.window > 1024)
+      return fail(fmt::format("passes[{}].window = {}: must be in [8, 1024]", p, pass.window));
+    if (!(pass.overlap >= 0.0 && pass.overlap < 1.0))
+      return fail(fmt::format("passes[{}].overlap = {}: must be in [0, 1)", p, pass.overlap));
+    if (pass.iterations < 1 || pass.iterations > 100)
+      return fail(
+          fmt::format("passes[{}].iterations = {}: must be in [1, 100]", p, pass.iterations));
+  }
+  if (!(tolerance_px >= 0))
+    return fail(fmt::format("tolerance_px = {}: must be >= 0", tolerance_px));
+  if (!(min_mask_fraction > 0 && min_mask_fraction <= 1))
+    return fail(fmt::format("min_mask_fraction = {}: must be in (0, 1]", min_mask_fraction));
+  return validation.IsValid(why);
+}
+
+std::string PivSummary::BriefReport() const {
+  std::string text;
+  for (std::size_t p = 0; p < passes.size(); ++p) {
+    const PassReport& r = passes[p];
+    text += fmt::format(
+        "pass {}: {}x{} windows of {} px (step {}), {} iteration(s), last update {:.4f} px, "
+        "{} rejected, {} replaced, {} without texture\n",
+        p + 1, r.nx, r.ny, r.window, r.step, r.iterations, r.last_update_px, r.validation.rejected,
+        r.validation.replaced, r.no_texture);
+  }
+  text += fmt::format(
+      "{}; {:.3f} s (prepare {:.3f}, predictor {:.3f}, deform {:.3f}, correlate {:.3f}, "
+      "validate {:.3f})\n",
+      converged ? "converged" : "stopped at the iteration limit", seconds.Total(), seconds.prepare,
+      seconds.predictor, seconds.deform, seconds.correlate, seconds.validate);
+  return text;
+}
+
+void CheckPairInput(const cv::Mat& a, const std::string& a_name, const cv::Mat& b,
+                    const std::string& b_name, const cv::Mat& mask, const std::string& mask_name) {
+  for (const auto& [image, name] : {std::pair{&a, &a_name}, std::pair{&b, &b_name}}) {
+    if (image->empty()) throw InputError(*name + ": empty image");
+    if (image->channels() != 1) {
+      throw InputError(*name + ": colour image; PIV needs one grey channel");
+    }
+    if (image->depth() != CV_8U && image->depth() != CV_16U) {
+      throw InputError(*name + ": only 8- or 16-bit unsigned images are supported");
+    }
+  }
+  CheckSameGeometry(a, a_name, b, b_name);
+  if (!mask.empty()) {
+    if (mask.channels() != 1 || (mask.depth() != CV_8U && mask.depth() != CV_16U)) {
+      throw InputError(mask_name + ": a mask must be an 8- or 16-bit single-channel image");
+    }
+    if (mask.size() != a.size()) {
+      throw InputError(fmt::format("{}: size {}x{} differs from the images ({}x{})", mask_name,
+                                   mask.cols, mask.rows, a.cols, a.rows));
+    }
+  }
+}
+
+PivField ProcessPair(const cv::Mat& a, const cv::Mat& b, const PivOptions& options,
+                     const cv::Mat& mask, PivSummary* summary, const ProgressCallback& progress) {
+  const PairLoader load = [&](std::size_t, cv::Mat* out_a, cv::Mat* out_b) {
+    *out_a = a;
+    *out_b = b;
+  };
+  return Processor(1, load, options, mask, summary, progress).Run();
+}
+
+PivField ProcessEnsemble(std::size_t pair_count, const PairLoader& load, const PivOptions& options,
+                         const cv::Mat& mask, PivSummary* summary,
+                         const ProgressCallback& progress) {
+  return Processor(pair_count, load, options, mask, summary, progress).Run();
+}
+
+}  // namespace chutelab::piv

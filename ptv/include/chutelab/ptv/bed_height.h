@@ -1,0 +1,95 @@
+// Bed height from PTV track density (Shirsath et al. 2015): the chute volume is divided into
+// cells, the number of distinct tracks crossing each cell is counted, and the height of maximum
+// density is taken per (z, x) column, then smoothed along z with a Gaussian and averaged over
+// width bands (the centreline band by default).
+//
+//   TrackDensity density(options);
+//   for (const auto& track : tracks) density.AddTrack(positions_of(track));
+//   BedHeightMap bed = density.Compute();
+#pragma once
+
+#include <Eigen/Core>
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "chutelab/core/config.h"
+#include "chutelab/core/hdf5.h"
+
+namespace chutelab::ptv {
+
+// How a column's density profile becomes a height. kMaxDensity is the paper's: the centre of
+// the densest cell. kHalfMaxEdge interpolates where the density, going up from the densest
+// cell, falls to half of its maximum: the upper edge of the flowing layer, free of the
+// half-cell bias of a partly filled top cell.
+enum class HeightEstimator { kMaxDensity, kHalfMaxEdge };
+inline constexpr EnumNames<HeightEstimator, 2> kHeightEstimatorNames{
+    {{"max_density", HeightEstimator::kMaxDensity},
+     {"half_max_edge", HeightEstimator::kHalfMaxEdge}}};
+
+struct BedHeightOptions {
+  // Cell grid in the chute frame (m): z streamwise, x spanwise, y normal to the chute axis.
+  std::array<double, 2> z_range_m{0.0, 1.0};
+  int z_cells = 250;
+  std::array<double, 2> x_range_m{-0.035, 0.035};
+  int x_cells = 28;
+  std::array<double, 2> y_range_m{0.0, 0.05};
+  int y_cells = 100;
+  double smoothing_sigma_m = 0.008;  // Gaussian along z; 0 = none
+  double band_centre_m = 0.0;        // x of the width band averaged into the profile
+  double band_width_m = 0.005;       // centreline band of 0.5 cm
+  int min_tracks_per_column = 3;     // fewer tracks in the densest cell: no height there
+  HeightEstimator estimator = HeightEstimator::kHalfMaxEdge;  // measured: see bench/ptv
+
+  bool IsValid(std::string* why) const;
+};
+
+struct BedHeightMap {
+  BedHeightOptions options;
+  std::vector<double> z, x, y;  // cell centres (m)
+  // Distinct tracks per cell, [z][x][y] row-major.
+  std::vector<std::int32_t> density;
+  // Height per column from the estimator (m) [z][x]; valid[i] = 0 where the column
+  // had too few tracks (height then NaN and excluded from smoothing and profiles).
+  std::vector<double> raw_height;
+  std::vector<double> height;  // raw_height smoothed along z
+  std::vector<std::uint8_t> valid;
+  // Band profile: height averaged over the columns whose centres lie in the band, per z.
+  std::vector<double> profile;
+  std::vector<std::uint8_t> profile_valid;
+  std::int64_t tracks = 0;
+
+  std::int32_t Density(int iz, int ix, int iy) const {
+    return density[(static_cast<std::size_t>(iz) * x.size() + ix) * y.size() + iy];
+  }
+};
+
+class TrackDensity {
+ public:
+  explicit TrackDensity(BedHeightOptions options);  // InputError if invalid
+  // One track's positions in frame order; every cell a segment passes through counts once.
+  void AddTrack(std::span<const Eigen::Vector3d> positions);
+  BedHeightMap Compute() const;
+  // The same density turned into heights by another estimator.
+  void set_estimator(HeightEstimator estimator) { options_.estimator = estimator; }
+
+ private:
+  int CellIndex(const Eigen::Vector3d& p) const;  // -1 outside the grid
+  BedHeightOptions options_;
+  std::vector<std::int32_t> density_;
+  std::vector<int> scratch_;
+  std::int64_t tracks_ = 0;
+};
+
+// Reads the `bedheight` section (ranges as two-element lists), recording defaults.
+void ReadBedHeightOptions(const ConfigNode& node, BedHeightOptions* options);
+
+// The bed-height product (docs/formats_ptv.md) and, if `csv_path` is not empty, the centreline
+// band profile as `z,height` rows (valid z cells only).
+void WriteBedHeight(const BedHeightMap& map, const std::string& h5_path,
+                    const std::string& csv_path, const Provenance& provenance);
+
+}  // namespace chutelab::ptv

@@ -1,0 +1,104 @@
+// Three-camera correspondence. For each particle of the first camera its line of sight (Newton
+// points through the calibrated volume, from chutelab_calibration) is projected into the other
+// cameras: the projected polyline is the epipolar curve of the polynomial model. Particles
+// within `tolerance_px` of the curve in the second camera fix a depth on the line, whose
+// projection into the third camera must land near a third particle. Each candidate triplet is
+// triangulated in image space (calibration::Triangulate); its RMS reprojection residual is its
+// cost. Candidates are accepted globally in order of cost with each image particle used at most
+// once. Optionally, particles left over are matched in pairs seen by two cameras only; a pair is
+// kept only if its absence from the third camera is explained (outside that image or its ROI
+// mask, or hidden under a particle image there), which keeps pair ghosts rare.
+#pragma once
+
+#include <Eigen/Core>
+#include <opencv2/core.hpp>
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "chutelab/calibration/camera_model.h"
+#include "chutelab/ptv/detection.h"
+
+namespace chutelab::ptv {
+
+struct CorrespondenceOptions {
+  double tolerance_px = 0.5;     // half-width of the epipolar band and of the third-camera match
+  double max_residual_px = 0.4;  // triangulated RMS reprojection residual accepted
+  int line_samples = 6;          // Newton points per line of sight
+  bool keep_pairs = false;       // also reconstruct particles seen by two cameras only
+  // Without images: a pair's third-camera projection within this of a detected particle counts as
+  // hidden. With images: the projection must fall on a pixel above the detection threshold.
+  double hidden_radius_px = 1.5;
+  // Pairs whose lines of sight meet at a smaller angle are too poorly conditioned in depth.
+  double min_pair_angle_deg = 10;
+  // Relaxes "each image particle used once" for merged images: after triplets and pairs, a
+  // particle seen alone in one camera may share the (already used) detections of the other two,
+  // each shared at most once. Off by default; see bench/ptv/RESULTS.md for its yield and ghosts.
+  bool share_merged_images = false;
+  // Accepted points must lie in the calibrated volume grown by this margin (m).
+  double volume_margin_m = 0.0;
+
+  bool IsValid(std::string* why) const;
+};
+
+// A frame with what detection needs to tell particle pixels from background.
+struct ForegroundView {
+  const cv::Mat* image = nullptr;       // CV_8UC1 or CV_16UC1
+  const cv::Mat* background = nullptr;  // same type, or null / empty
+  const DetectionOptions* detection = nullptr;
+};
+
+struct Match3D {
+  Eigen::Vector3d world = Eigen::Vector3d::Zero();  // m
+  float residual_px = 0;                            // RMS reprojection residual
+  std::array<int, 3> particle{-1, -1, -1};          // index per camera, -1 if not used
+  int camera_count = 0;                             // 3 for triplets, 2 for pairs
+};
+
+struct CorrespondenceStats {
+  std::int64_t triplet_candidates = 0;
+  std::int64_t triplets = 0;
+  std::int64_t pair_candidates = 0;
+  std::int64_t pairs = 0;
+  std::int64_t shared = 0;  // triplets sharing a merged detection (share_merged_images)
+  void Add(const CorrespondenceStats& o) {
+    triplet_candidates += o.triplet_candidates;
+    triplets += o.triplets;
+    pair_candidates += o.pair_candidates;
+    pairs += o.pairs;
+    shared += o.shared;
+  }
+};
+
+// Cameras are borrowed and must outlive the matcher. Exactly three cameras. Thread-safe: Match
+// may be called concurrently on different frames.
+class Matcher {
+ public:
+  // InputError if the options are invalid or there are not three cameras. ROI masks are
+  // optional (empty = whole image), one per camera if given.
+  Matcher(std::vector<const calibration::CameraModel*> cameras, CorrespondenceOptions options,
+          std::vector<cv::Mat> masks = {});
+  // One frame: detected particles per camera. `images` (optional, one per camera) are the frames
+  // the particles came from; with them, a pair's absence from the third camera is explained by
+  // a bright (above-threshold) pixel at its projection, i.e. a merged or hidden image.
+  std::vector<Match3D> Match(std::span<const std::vector<Particle2D>> particles,
+                             CorrespondenceStats* stats = nullptr,
+                             std::span<const ForegroundView> images = {}) const;
+  const CorrespondenceOptions& options() const { return options_; }
+
+ private:
+  std::vector<const calibration::CameraModel*> cameras_;
+  CorrespondenceOptions options_;
+  std::vector<cv::Mat> masks_;
+  calibration::CalibratedVolume common_volume_;
+};
+
+// Checks that the cameras form one rig: their calibrated volumes overlap, and the centre of the
+// common volume projects inside every image. InputError naming `names[i]` otherwise.
+calibration::CalibratedVolume CheckRig(std::span<const calibration::CameraModel* const> cameras,
+                                       std::span<const std::string> names);
+
+}  // namespace chutelab::ptv

@@ -1,0 +1,64 @@
+// The streaming 3D-PTV job: frames of three cameras are read and detected in parallel chunk by
+// chunk, matched into 3-D particles per frame, and linked into tracks, which go to a
+// TrackWriter as they finish. Memory is bounded by the chunk size, whatever the sequence length.
+#pragma once
+
+#include <opencv2/core.hpp>
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "chutelab/calibration/camera_model.h"
+#include "chutelab/core/config.h"
+#include "chutelab/core/image.h"
+#include "chutelab/core/progress.h"
+#include "chutelab/ptv/correspondence.h"
+#include "chutelab/ptv/detection.h"
+#include "chutelab/ptv/tracking.h"
+#include "chutelab/ptv/tracks_io.h"
+
+namespace chutelab::ptv {
+
+struct BackgroundOptions {
+  BackgroundMethod method = BackgroundMethod::kNone;
+  int frames = 20;  // frames sampled evenly over the sequence for the per-pixel statistic
+  bool IsValid(std::string* why) const;
+};
+
+struct PtvOptions {
+  DetectionOptions detection;
+  BackgroundOptions background;
+  CorrespondenceOptions correspondence;
+  TrackingOptions tracking;
+  int chunk_frames = 32;                 // frames per camera held in memory at once
+  bool IsValid(std::string* why) const;  // names the section: "tracking.dt_s = 0: ..."
+};
+
+// Reads every option from `node` (the `ptv` section), recording defaults.
+void ReadPtvOptions(const ConfigNode& node, PtvOptions* options);
+
+struct PtvCamera {
+  std::string file;  // the camera file, for messages
+  const calibration::CameraModel* model = nullptr;
+  ImageSequence frames;
+  cv::Mat mask;  // CV_8UC1 ROI, empty = whole image
+};
+
+struct PtvSummary {
+  std::int64_t frames = 0;
+  std::array<std::int64_t, 3> particles_2d{0, 0, 0};
+  std::int64_t particles_3d = 0;
+  CorrespondenceStats correspondence;
+  TrackingSummary tracking;
+  double read_detect_s = 0, match_s = 0, track_s = 0, total_s = 0;
+  std::string BriefReport() const;
+};
+
+// Throws InputError for mismatched frame counts (naming the camera and the frame), a frame whose
+// size differs from its camera model, a corrupt frame (naming it), or an invalid option.
+PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options,
+                  TrackWriter* writer, const ProgressCallback& progress = {});
+
+}  // namespace chutelab::ptv

@@ -1,0 +1,238 @@
+#include "chutelab/ptv/bed_height.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "chutelab/core/error.h"
+#include "chutelab/core/text_table.h"
+
+namespace chutelab::ptv {
+
+bool BedHeightOptions::IsValid(std::string* why) const {
+  auto fail = [why](const std::string& message) {
+    if (why) *why = message;
+    return false;
+  };
+  const std::array<std::pair<const char*, const std::array<double, 2>*>, 3> ranges{
+      {{"z_range_m", &z_range_m}, {"x_range_m", &x_range_m}, {"y_range_m", &y_range_m}}};
+  for (const auto& [name, r] : ranges) {
+    if (!std::isfinite((*r)[0]) || !std::isfinite((*r)[1]) || !((*r)[1] > (*r)[0])) {
+      return fail(
+          fmt::format("{} = [{}, {}]: must be finite with max > min", name, (*r)[0], (*r)[1]));
+    }
+  }
+  if (z_cells < 1 || x_cells < 1 || y_cells < 1 ||
+      static_cast<double>(z_cells) * x_cells * y_cells > 5e8) {
+    return fail(
+        fmt::format("z_cells, x_cells, y_cells = {}, {}, {}: must be >= 1 (and at most "
+                    "5e8 cells in all)",
+                    z_cells, x_cells, y_cells));
+  }
+  if (!(smoothing_sigma_m >= 0)) {
+    return fail(fmt::format("smoothing_sigma_m = {}: must be >= 0", smoothing_sigma_m));
+  }
+  if (!(band_width_m > 0)) return fail(fmt::format("band_width_m = {}: must be > 0", band_width_m));
+  if (min_tracks_per_column < 1) {
+    return fail(fmt::format("min_tracks_per_column = {}: must be >= 1", min_tracks_per_column));
+  }
+  return true;
+}
+
+TrackDensity::TrackDensity(BedHeightOptions options) : options_(options) {
+  std::string why;
+  if (!options_.IsValid(&why)) throw InputError("bedheight." + why);
+  density_.assign(static_cast<std::size_t>(options_.z_cells) * options_.x_cells * options_.y_cells,
+                  0);
+}
+
+int TrackDensity::CellIndex(const Eigen::Vector3d& p) const {
+  auto bin = [](double v, const std::array<double, 2>& r, int n) {
+    const double f = (v - r[0]) / (r[1] - r[0]) * n;
+    if (!(f >= 0) || f >= n) return -1;
+    return static_cast<int>(f);
+  };
+  const int iz = bin(p.z(), options_.z_range_m, options_.z_cells);
+  const int ix = bin(p.x(), options_.x_range_m, options_.x_cells);
+  const int iy = bin(p.y(), options_.y_range_m, options_.y_cells);
+  if (iz < 0 || ix < 0 || iy < 0) return -1;
+  return (iz * options_.x_cells + ix) * options_.y_cells + iy;
+}
+
+void TrackDensity::AddTrack(std::span<const Eigen::Vector3d> positions) {
+  if (positions.empty()) return;
+  scratch_.clear();
+  const Eigen::Vector3d cell((options_.x_range_m[1] - options_.x_range_m[0]) / options_.x_cells,
+                             (options_.y_range_m[1] - options_.y_range_m[0]) / options_.y_cells,
+                             (options_.z_range_m[1] - options_.z_range_m[0]) / options_.z_cells);
+  auto add = [&](const Eigen::Vector3d& p) {
+    const int c = CellIndex(p);
+    if (c >= 0) scratch_.push_back(c);
+  };
+  add(positions[0]);
+  for (std::size_t i = 1; i < positions.size(); ++i) {
+    // Sample the segment at a quarter of the smallest cell so no crossed cell is skipped
+    // (except where a segment only clips a cell corner).
+    const Eigen::Vector3d d = positions[i] - positions[i - 1];
+    const double steps = (d.cwiseAbs().cwiseQuotient(cell)).maxCoeff() * 4.0;
+    const int n = std::clamp(static_cast<int>(std::ceil(steps)), 1, 10000);
+    for (int k = 1; k <= n; ++k) add(positions[i - 1] + d * (static_cast<double>(k) / n));
+  }
+  std::sort(scratch_.begin(), scratch_.end());
+  scratch_.erase(std::unique(scratch_.begin(), scratch_.end()), scratch_.end());
+  for (int c : scratch_) ++density_[c];
+  ++tracks_;
+}
+
+BedHeightMap TrackDensity::Compute() const {
+  const auto& o = options_;
+  BedHeightMap map;
+  map.options = o;
+  map.tracks = tracks_;
+  map.density = density_;
+  auto centres = [](const std::array<double, 2>& r, int n) {
+    std::vector<double> c(n);
+    for (int i = 0; i < n; ++i) c[i] = r[0] + (i + 0.5) * (r[1] - r[0]) / n;
+    return c;
+  };
+  map.z = centres(o.z_range_m, o.z_cells);
+  map.x = centres(o.x_range_m, o.x_cells);
+  map.y = centres(o.y_range_m, o.y_cells);
+  const std::size_t nz = o.z_cells, nx = o.x_cells, ny = o.y_cells;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  map.raw_height.assign(nz * nx, nan);
+  map.height.assign(nz * nx, nan);
+  map.valid.assign(nz * nx, 0);
+  for (std::size_t iz = 0; iz < nz; ++iz) {
+    for (std::size_t ix = 0; ix < nx; ++ix) {
+      const std::int32_t* col = &density_[(iz * nx + ix) * ny];
+      // The highest cell of maximum density: ties go up, towards the free surface.
+      std::size_t best = 0;
+      for (std::size_t iy = 1; iy < ny; ++iy) {
+        if (col[iy] >= col[best]) best = iy;
+      }
+      if (col[best] < o.min_tracks_per_column) continue;
+      double h = map.y[best];
+      if (o.estimator == HeightEstimator::kHalfMaxEdge) {
+        const double half = 0.5 * col[best];
+        const double dy = (o.y_range_m[1] - o.y_range_m[0]) / o.y_cells;
+        std::size_t k = best;
+        while (k + 1 < ny && col[k + 1] > half) ++k;
+        // Linear between the centres of cell k (above half) and k + 1 (at or below half); the
+        // density of a cell is taken at its centre.
+        const double upper = k + 1 < ny ? col[k + 1] : 0.0;
+        h = map.y[k] + dy * (col[k] - half) / (col[k] - upper);
+      }
+      map.raw_height[iz * nx + ix] = h;
+      map.valid[iz * nx + ix] = 1;
+    }
+  }
+  // Gaussian along z over valid cells only (normalised convolution), truncated at 3 sigma.
+  const double dz = (o.z_range_m[1] - o.z_range_m[0]) / o.z_cells;
+  const double sigma_cells = o.smoothing_sigma_m / dz;
+  const int reach = static_cast<int>(std::ceil(3.0 * sigma_cells));
+  for (std::size_t ix = 0; ix < nx; ++ix) {
+    for (std::size_t iz = 0; iz < nz; ++iz) {
+      if (!map.valid[iz * nx + ix]) continue;
+      if (sigma_cells <= 0) {
+        map.height[iz * nx + ix] = map.raw_height[iz * nx + ix];
+        continue;
+      }
+      double sum = 0, weight = 0;
+      for (int k = -reach; k <= reach; ++k) {
+        const long j = static_cast<long>(iz) + k;
+        if (j < 0 || j >= static_cast<long>(nz) || !map.valid[j * nx + ix]) continue;
+        const double w = std::exp(-0.5 * k * k / (sigma_cells * sigma_cells));
+        sum += w * map.raw_height[j * nx + ix];
+        weight += w;
+      }
+      map.height[iz * nx + ix] = sum / weight;
+    }
+  }
+  const double dx = (o.x_range_m[1] - o.x_range_m[0]) / o.x_cells;
+  map.profile.assign(nz, nan);
+  map.profile_valid.assign(nz, 0);
+  for (std::size_t iz = 0; iz < nz; ++iz) {
+    double sum = 0;
+    int count = 0;
+    for (std::size_t ix = 0; ix < nx; ++ix) {
+      // Columns whose cell overlaps the band.
+      if (std::abs(map.x[ix] - o.band_centre_m) >= 0.5 * (o.band_width_m + dx)) continue;
+      if (!map.valid[iz * nx + ix]) continue;
+      sum += map.height[iz * nx + ix];
+      ++count;
+    }
+    if (count > 0) {
+      map.profile[iz] = sum / count;
+      map.profile_valid[iz] = 1;
+    }
+  }
+  return map;
+}
+
+void ReadBedHeightOptions(const ConfigNode& node, BedHeightOptions* o) {
+  auto range = [&](const char* key, std::array<double, 2>* r) {
+    std::vector<double> v{(*r)[0], (*r)[1]};
+    node.Get(key, &v);
+    if (v.size() != 2) node.Fail(key, "must be a list of two numbers [min, max]");
+    *r = {v[0], v[1]};
+  };
+  range("z_range_m", &o->z_range_m);
+  node.Get("z_cells", &o->z_cells);
+  range("x_range_m", &o->x_range_m);
+  node.Get("x_cells", &o->x_cells);
+  range("y_range_m", &o->y_range_m);
+  node.Get("y_cells", &o->y_cells);
+  node.Get("smoothing_sigma_m", &o->smoothing_sigma_m);
+  node.Get("band_centre_m", &o->band_centre_m);
+  node.Get("band_width_m", &o->band_width_m);
+  node.Get("min_tracks_per_column", &o->min_tracks_per_column);
+  node.GetEnum("estimator", &o->estimator, kHeightEstimatorNames);
+  std::string why;
+  if (!o->IsValid(&why)) {
+    const std::size_t space = why.find(' ');
+    node.Fail(why.substr(0, space), why.substr(space + 1));
+  }
+}
+
+void WriteBedHeight(const BedHeightMap& map, const std::string& h5_path,
+                    const std::string& csv_path, const Provenance& provenance) {
+  H5File file = H5File::Create(h5_path);
+  WriteProvenance(file, provenance);
+  const std::uint64_t nz = map.z.size(), nx = map.x.size(), ny = map.y.size();
+  file.Write("z", map.z);
+  file.Write("x", map.x);
+  file.Write("y", map.y);
+  file.Write("height", map.height, {nz, nx});
+  file.Write("raw_height", map.raw_height, {nz, nx});
+  file.Write("valid", map.valid, {nz, nx});
+  file.Write("density", map.density, {nz, nx, ny});
+  file.Write("profile", map.profile, {nz});
+  file.Write("profile_valid", map.profile_valid, {nz});
+  for (const char* name : {"height", "raw_height", "valid"}) {
+    file.AttachScale(name, 0, "z");
+    file.AttachScale(name, 1, "x");
+  }
+  file.AttachScale("density", 0, "z");
+  file.AttachScale("density", 1, "x");
+  file.AttachScale("density", 2, "y");
+  file.AttachScale("profile", 0, "z");
+  file.AttachScale("profile_valid", 0, "z");
+  file.SetAttribute("/", "band_centre_m", map.options.band_centre_m);
+  file.SetAttribute("/", "band_width_m", map.options.band_width_m);
+  file.SetAttribute("/", "smoothing_sigma_m", map.options.smoothing_sigma_m);
+  file.SetAttribute("/", "estimator",
+                    std::string(EnumToString(kHeightEstimatorNames, map.options.estimator)));
+  file.SetAttribute("/", "track_count", map.tracks);
+  if (!csv_path.empty()) {
+    std::vector<std::vector<double>> rows;
+    for (std::size_t i = 0; i < map.z.size(); ++i) {
+      if (map.profile_valid[i]) rows.push_back({map.z[i], map.profile[i]});
+    }
+    WriteCsv(csv_path, {"z", "height"}, rows);
+  }
+}
+
+}  // namespace chutelab::ptv

@@ -1,0 +1,425 @@
+#include "chutelab/ptv/correspondence.h"
+
+#include <fmt/format.h>
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+#include "chutelab/core/error.h"
+#include "point_grid.h"
+
+namespace chutelab::ptv {
+
+using calibration::CalibratedVolume;
+using calibration::CameraModel;
+
+bool CorrespondenceOptions::IsValid(std::string* why) const {
+  auto fail = [why](const std::string& message) {
+    if (why) *why = message;
+    return false;
+  };
+  if (!(tolerance_px > 0 && tolerance_px <= 20)) {
+    return fail(fmt::format("tolerance_px = {}: must be in (0, 20]", tolerance_px));
+  }
+  if (!(max_residual_px > 0)) {
+    return fail(fmt::format("max_residual_px = {}: must be > 0", max_residual_px));
+  }
+  if (line_samples < 2 || line_samples > 200) {
+    return fail(fmt::format("line_samples = {}: must be in [2, 200]", line_samples));
+  }
+  if (!(hidden_radius_px >= 0)) {
+    return fail(fmt::format("hidden_radius_px = {}: must be >= 0", hidden_radius_px));
+  }
+  if (!(min_pair_angle_deg >= 0 && min_pair_angle_deg < 90)) {
+    return fail(fmt::format("min_pair_angle_deg = {}: must be in [0, 90)", min_pair_angle_deg));
+  }
+  if (!(volume_margin_m >= 0)) {
+    return fail(fmt::format("volume_margin_m = {}: must be >= 0", volume_margin_m));
+  }
+  return true;
+}
+
+namespace {
+
+// Viewing direction of a camera at a world point: the null space of d(pixel)/d(world).
+Eigen::Vector3d ViewDirection(const CameraModel& camera, const Eigen::Vector3d& world) {
+  const Eigen::Matrix<double, 2, 3> j = camera.ProjectJacobian(world);
+  const Eigen::Vector3d d = j.row(0).transpose().cross(j.row(1).transpose());
+  const double n = d.norm();
+  return n > 0 ? Eigen::Vector3d(d / n) : Eigen::Vector3d::Zero();
+}
+
+double AngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  const double c = std::clamp(std::abs(a.dot(b)), 0.0, 1.0);
+  return std::acos(c) * 180.0 / std::numbers::pi;
+}
+
+bool InsideImage(const CameraModel& camera, const Eigen::Vector2d& px, double margin) {
+  const cv::Size s = camera.image_size();
+  return px.x() >= -0.5 + margin && px.y() >= -0.5 + margin && px.x() <= s.width - 0.5 - margin &&
+         px.y() <= s.height - 0.5 - margin;
+}
+
+// Distance from q to segment ab and the parameter t in [0, 1] of the nearest point.
+double SegmentDistance(const Eigen::Vector2d& q, const Eigen::Vector2d& a, const Eigen::Vector2d& b,
+                       double* t) {
+  const Eigen::Vector2d ab = b - a;
+  const double len2 = ab.squaredNorm();
+  double s = len2 > 0 ? (q - a).dot(ab) / len2 : 0.0;
+  s = std::clamp(s, 0.0, 1.0);
+  *t = s;
+  return (a + s * ab - q).norm();
+}
+
+struct Candidate {
+  double cost;
+  std::array<int, 3> particle;
+  Eigen::Vector3d world;
+  bool operator<(const Candidate& o) const {
+    if (cost != o.cost) return cost < o.cost;
+    return particle < o.particle;
+  }
+};
+
+// A projected line of sight: the exact 3-D samples and their images in one other camera.
+struct EpipolarCurve {
+  std::vector<Eigen::Vector3d> world;
+  std::vector<Eigen::Vector2d> image;
+};
+
+// Image particles binned in a dense grid of 4 px cells (compressed rows), for walking along
+// epipolar curves: each query touches only the few cells around a point.
+class ImageGrid {
+ public:
+  void Build(const std::vector<Eigen::Vector2d>& points, cv::Size size) {
+    cols_ = std::max(1, (size.width + kCell - 1) / kCell + 2);
+    rows_ = std::max(1, (size.height + kCell - 1) / kCell + 2);
+    start_.assign(static_cast<std::size_t>(cols_) * rows_ + 1, 0);
+    cell_of_.resize(points.size());
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      cell_of_[i] = CellIndex(points[i]);
+      ++start_[cell_of_[i] + 1];
+    }
+    for (std::size_t c = 1; c < start_.size(); ++c) start_[c] += start_[c - 1];
+    index_.resize(points.size());
+    std::vector<int> fill(start_.begin(), start_.end() - 1);
+    for (std::size_t i = 0; i < points.size(); ++i)
+      index_[fill[cell_of_[i]]++] = static_cast<int>(i);
+  }
+  // Calls visit(index) for the particles in cells overlapping the square centre +- r.
+  template <class Visit>
+  void ForEachNear(const Eigen::Vector2d& centre, double r, Visit&& visit) const {
+    const int x0 = Clamp(Cell(centre.x() - r), cols_), x1 = Clamp(Cell(centre.x() + r), cols_);
+    const int y0 = Clamp(Cell(centre.y() - r), rows_), y1 = Clamp(Cell(centre.y() + r), rows_);
+    for (int y = y0; y <= y1; ++y) {
+      for (int x = x0; x <= x1; ++x) {
+        const int c = y * cols_ + x;
+        for (int k = start_[c]; k < start_[c + 1]; ++k) visit(index_[k]);
+      }
+    }
+  }
+
+ private:
+  static constexpr int kCell = 4;
+  // Cell 0 and the last hold everything outside the image (clamped).
+  static int Cell(double v) { return static_cast<int>(std::floor(v / kCell)) + 1; }
+  static int Clamp(int c, int n) { return std::clamp(c, 0, n - 1); }
+  int CellIndex(const Eigen::Vector2d& p) const {
+    return Clamp(Cell(p.y()), rows_) * cols_ + Clamp(Cell(p.x()), cols_);
+  }
+  int cols_ = 1, rows_ = 1;
+  std::vector<int> start_, index_, cell_of_;
+};
+
+// Particles of `grid` within `tolerance` of the curve, with the 3-D point on the line of sight
+// at their depth. Best (closest) hit per particle.
+void CurveHits(const EpipolarCurve& curve, const ImageGrid& grid,
+               const std::vector<Eigen::Vector2d>& points, double tolerance,
+               const std::vector<char>* excluded,
+               std::vector<std::pair<int, Eigen::Vector3d>>* hits) {
+  hits->clear();
+  thread_local std::vector<std::pair<int, double>> best;  // (particle, distance) per hit
+  best.clear();
+  constexpr double kStep = 3.0;  // px between queries along a segment
+  for (std::size_t s = 0; s + 1 < curve.image.size(); ++s) {
+    const Eigen::Vector2d& a = curve.image[s];
+    const Eigen::Vector2d& b = curve.image[s + 1];
+    const int steps = std::max(1, static_cast<int>(std::ceil((b - a).norm() / kStep)));
+    const double reach = 0.5 * kStep + tolerance;
+    for (int k = 0; k <= steps; ++k) {
+      grid.ForEachNear(a + (b - a) * (static_cast<double>(k) / steps), reach, [&](int j) {
+        if (excluded && (*excluded)[j]) return;
+        double t = 0;
+        const double d = SegmentDistance(points[j], a, b, &t);
+        if (d > tolerance) return;
+        const Eigen::Vector3d world = curve.world[s] + t * (curve.world[s + 1] - curve.world[s]);
+        for (std::size_t h = 0; h < best.size(); ++h) {
+          if (best[h].first == j) {
+            if (d < best[h].second) {
+              best[h].second = d;
+              (*hits)[h].second = world;
+            }
+            return;
+          }
+        }
+        best.emplace_back(j, d);
+        hits->emplace_back(j, world);
+      });
+    }
+  }
+}
+
+}  // namespace
+
+CalibratedVolume CheckRig(std::span<const CameraModel* const> cameras,
+                          std::span<const std::string> names) {
+  CHUTELAB_CHECK(cameras.size() == names.size(), "one name per camera");
+  if (cameras.empty()) throw InputError("ptv: no cameras");
+  CalibratedVolume common = cameras[0]->volume();
+  for (std::size_t c = 1; c < cameras.size(); ++c) {
+    const CalibratedVolume& v = cameras[c]->volume();
+    common.min = common.min.cwiseMax(v.min);
+    common.max = common.max.cwiseMin(v.max);
+    if ((common.max - common.min).minCoeff() <= 0) {
+      throw InputError(fmt::format(
+          "{}: its calibrated volume does not overlap that of {} (camera files from different "
+          "rigs?)",
+          names[c], names[0]));
+    }
+  }
+  const Eigen::Vector3d centre = common.Centre();
+  for (std::size_t c = 0; c < cameras.size(); ++c) {
+    const Eigen::Vector2d px = cameras[c]->Project(centre);
+    if (!px.allFinite() || !InsideImage(*cameras[c], px, 0)) {
+      throw InputError(fmt::format(
+          "{}: the centre of the common calibrated volume ({:.4f}, {:.4f}, {:.4f}) m projects "
+          "outside its image (camera files from different rigs?)",
+          names[c], centre.x(), centre.y(), centre.z()));
+    }
+  }
+  // Lines of sight must cross at a useful angle for at least one pair of cameras.
+  double best = 0;
+  std::vector<Eigen::Vector3d> dirs;
+  for (const CameraModel* cam : cameras) dirs.push_back(ViewDirection(*cam, centre));
+  for (std::size_t a = 0; a < dirs.size(); ++a) {
+    for (std::size_t b = a + 1; b < dirs.size(); ++b)
+      best = std::max(best, AngleDeg(dirs[a], dirs[b]));
+  }
+  if (cameras.size() >= 2 && best < 5.0) {
+    throw InputError(fmt::format(
+        "{}: lines of sight of all cameras are nearly parallel (largest angle {:.1f} deg < 5 deg); "
+        "depth cannot be resolved",
+        names[0], best));
+  }
+  return common;
+}
+
+Matcher::Matcher(std::vector<const CameraModel*> cameras, CorrespondenceOptions options,
+                 std::vector<cv::Mat> masks)
+    : cameras_(std::move(cameras)), options_(options), masks_(std::move(masks)) {
+  std::string why;
+  if (!options_.IsValid(&why)) throw InputError("ptv.correspondence." + why);
+  if (cameras_.size() != 3) {
+    throw InputError(fmt::format("ptv: three cameras are needed, got {}", cameras_.size()));
+  }
+  if (!masks_.empty() && masks_.size() != cameras_.size()) {
+    throw InputError("ptv: one ROI mask per camera (or none)");
+  }
+  std::vector<std::string> names;
+  for (const CameraModel* cam : cameras_) names.push_back(cam->name());
+  common_volume_ = CheckRig(cameras_, names);
+}
+
+std::vector<Match3D> Matcher::Match(std::span<const std::vector<Particle2D>> particles,
+                                    CorrespondenceStats* stats,
+                                    std::span<const ForegroundView> images) const {
+  if (!images.empty() && images.size() != 3) {
+    throw InputError("ptv: one image per camera (or none) for the pair check");
+  }
+  if (particles.size() != 3) throw InputError("ptv: particles of three cameras are needed");
+  const double tol = options_.tolerance_px;
+  CorrespondenceStats local;
+  std::array<std::vector<Eigen::Vector2d>, 3> pts;
+  std::array<internal::PointGrid<2>, 3> grids;
+  std::array<ImageGrid, 3> image_grids;
+  for (int c = 0; c < 3; ++c) {
+    pts[c].resize(particles[c].size());
+    for (std::size_t i = 0; i < pts[c].size(); ++i) {
+      pts[c][i] = Eigen::Vector2d(particles[c][i].x, particles[c][i].y);
+    }
+    grids[c].Build(pts[c], 4.0);
+    image_grids[c].Build(pts[c], cameras_[c]->image_size());
+  }
+
+  auto make_curve = [&](int from, const Eigen::Vector2d& px, int to, EpipolarCurve* curve) {
+    const calibration::LineOfSight los =
+        calibration::ComputeLineOfSight(*cameras_[from], px, options_.line_samples);
+    curve->world.clear();
+    curve->image.clear();
+    if (!los.converged || los.samples.size() < 2) return false;
+    for (const Eigen::Vector3d& w : los.samples) {
+      const Eigen::Vector2d q = cameras_[to]->Project(w);
+      if (!q.allFinite()) continue;
+      curve->world.push_back(w);
+      curve->image.push_back(q);
+    }
+    return curve->image.size() >= 2;
+  };
+  auto inside = [&](const calibration::TriangulatedPoint& tp) {
+    return tp.converged && tp.world.allFinite() &&
+           common_volume_.Contains(tp.world, options_.volume_margin_m);
+  };
+
+  // Triplets.
+  std::vector<Candidate> candidates;
+  EpipolarCurve curve;
+  std::vector<std::pair<int, Eigen::Vector3d>> hits;
+  const std::array<const CameraModel*, 3> all{cameras_[0], cameras_[1], cameras_[2]};
+  for (std::size_t i = 0; i < pts[0].size(); ++i) {
+    if (!make_curve(0, pts[0][i], 1, &curve)) continue;
+    CurveHits(curve, image_grids[1], pts[1], tol, nullptr, &hits);
+    for (const auto& [j, world] : hits) {
+      const Eigen::Vector2d q = cameras_[2]->Project(world);
+      if (!q.allFinite()) continue;
+      grids[2].ForEachWithin(q, 2.0 * tol, [&](int k, double) {
+        const std::array<Eigen::Vector2d, 3> px{pts[0][i], pts[1][j], pts[2][k]};
+        const calibration::TriangulatedPoint tp = calibration::Triangulate(all, px);
+        ++local.triplet_candidates;
+        if (!inside(tp) || !(tp.rms_residual_px <= options_.max_residual_px)) return;
+        candidates.push_back({tp.rms_residual_px, {static_cast<int>(i), j, k}, tp.world});
+      });
+    }
+  }
+  std::sort(candidates.begin(), candidates.end());
+  std::array<std::vector<char>, 3> used;
+  for (int c = 0; c < 3; ++c) used[c].assign(pts[c].size(), 0);
+  std::vector<Match3D> matches;
+  for (const Candidate& cand : candidates) {
+    const auto& p = cand.particle;
+    if (used[0][p[0]] || used[1][p[1]] || used[2][p[2]]) continue;
+    used[0][p[0]] = used[1][p[1]] = used[2][p[2]] = 1;
+    matches.push_back({cand.world, static_cast<float>(cand.cost), p, 3});
+  }
+  local.triplets = static_cast<std::int64_t>(matches.size());
+
+  if (options_.keep_pairs) {
+    candidates.clear();
+    const std::array<std::array<int, 3>, 3> combos{{{0, 1, 2}, {0, 2, 1}, {1, 2, 0}}};
+    for (const auto& [a, b, third] : combos) {
+      const std::array<const CameraModel*, 2> two{cameras_[a], cameras_[b]};
+      for (std::size_t i = 0; i < pts[a].size(); ++i) {
+        if (used[a][i]) continue;
+        if (!make_curve(a, pts[a][i], b, &curve)) continue;
+        CurveHits(curve, image_grids[b], pts[b], tol, &used[b], &hits);
+        for (const auto& [j, world_guess] : hits) {
+          const std::array<Eigen::Vector2d, 2> px{pts[a][i], pts[b][j]};
+          const calibration::TriangulatedPoint tp = calibration::Triangulate(two, px);
+          ++local.pair_candidates;
+          if (!inside(tp) || !(tp.rms_residual_px <= options_.max_residual_px)) continue;
+          if (AngleDeg(ViewDirection(*cameras_[a], tp.world),
+                       ViewDirection(*cameras_[b], tp.world)) < options_.min_pair_angle_deg) {
+            continue;
+          }
+          // Why is it missing from the third camera? Outside its image or mask, or hidden under
+          // another particle image; otherwise it is most likely a ghost.
+          const Eigen::Vector2d q = cameras_[third]->Project(tp.world);
+          bool explained = !q.allFinite() || !InsideImage(*cameras_[third], q, 1.0);
+          if (!explained && !masks_.empty() && !masks_[third].empty()) {
+            const int qx = static_cast<int>(std::lround(q.x()));
+            const int qy = static_cast<int>(std::lround(q.y()));
+            explained = masks_[third].at<std::uint8_t>(qy, qx) == 0;
+          }
+          if (!explained) {
+            if (!images.empty() && images[third].image) {
+              const ForegroundView& v = images[third];
+              const cv::Mat none;
+              explained = SignalAt(*v.image, v.background ? *v.background : none, *v.detection,
+                                   q.x(), q.y()) > v.detection->threshold;
+            } else {
+              explained = grids[third].Nearest(q, options_.hidden_radius_px) >= 0;
+            }
+          }
+          if (!explained) continue;
+          std::array<int, 3> p{-1, -1, -1};
+          p[a] = static_cast<int>(i);
+          p[b] = j;
+          candidates.push_back({tp.rms_residual_px, p, tp.world});
+        }
+      }
+    }
+    std::sort(candidates.begin(), candidates.end());
+    for (const Candidate& cand : candidates) {
+      const auto& p = cand.particle;
+      bool free = true;
+      for (int c = 0; c < 3; ++c) free = free && (p[c] < 0 || !used[c][p[c]]);
+      if (!free) continue;
+      for (int c = 0; c < 3; ++c) {
+        if (p[c] >= 0) used[c][p[c]] = 1;
+      }
+      matches.push_back({cand.world, static_cast<float>(cand.cost), p, 2});
+      ++local.pairs;
+    }
+  }
+  if (options_.share_merged_images) {
+    // Particles seen cleanly in one camera whose images merged with a neighbour's in the other
+    // two: those two detections are already used, and may be shared by a second particle.
+    std::array<std::vector<char>, 3> shared;
+    for (int c = 0; c < 3; ++c) shared[c].assign(pts[c].size(), 0);
+    candidates.clear();
+    EpipolarCurve curve_c;
+    for (int a = 0; a < 3; ++a) {
+      const int b = (a + 1) % 3, c3 = (a + 2) % 3;
+      for (std::size_t i = 0; i < pts[a].size(); ++i) {
+        if (used[a][i]) continue;
+        if (!make_curve(a, pts[a][i], b, &curve)) continue;
+        CurveHits(curve, image_grids[b], pts[b], tol, nullptr, &hits);
+        for (const auto& [j, world] : hits) {
+          const Eigen::Vector2d q = cameras_[c3]->Project(world);
+          if (!q.allFinite()) continue;
+          grids[c3].ForEachWithin(q, 2.0 * tol, [&](int k, double) {
+            if (!used[b][j] && !used[c3][k]) return;  // not a merged case
+            std::array<Eigen::Vector2d, 3> px;
+            px[a] = pts[a][i];
+            px[b] = pts[b][j];
+            px[c3] = pts[c3][k];
+            const calibration::TriangulatedPoint tp = calibration::Triangulate(all, px);
+            if (!inside(tp) || !(tp.rms_residual_px <= options_.max_residual_px)) return;
+            std::array<int, 3> p{-1, -1, -1};
+            p[a] = static_cast<int>(i);
+            p[b] = j;
+            p[c3] = k;
+            candidates.push_back({tp.rms_residual_px, p, tp.world});
+          });
+        }
+      }
+    }
+    std::sort(candidates.begin(), candidates.end());
+    std::array<std::vector<char>, 3> fresh;
+    for (int c = 0; c < 3; ++c) fresh[c].assign(pts[c].size(), 0);
+    for (const Candidate& cand : candidates) {
+      const auto& p = cand.particle;
+      bool ok = true;
+      for (int c = 0; c < 3; ++c) {
+        // A used detection may be shared once; a free one is taken.
+        ok = ok && (used[c][p[c]] ? !shared[c][p[c]] && !fresh[c][p[c]] : true);
+      }
+      if (!ok) continue;
+      for (int c = 0; c < 3; ++c) {
+        if (used[c][p[c]]) {
+          shared[c][p[c]] = 1;
+        } else {
+          used[c][p[c]] = 1;
+          fresh[c][p[c]] = 1;
+        }
+      }
+      matches.push_back({cand.world, static_cast<float>(cand.cost), p, 3});
+      ++local.shared;
+    }
+  }
+  if (stats) stats->Add(local);
+  return matches;
+}
+
+}  // namespace chutelab::ptv

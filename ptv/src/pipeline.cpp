@@ -1,0 +1,252 @@
+#include "chutelab/ptv/pipeline.h"
+
+#include <fmt/format.h>
+#include <omp.h>
+
+#include <chrono>
+#include <exception>
+#include <filesystem>
+
+#include "chutelab/core/error.h"
+
+namespace chutelab::ptv {
+
+bool BackgroundOptions::IsValid(std::string* why) const {
+  if (frames < 1) {
+    if (why) *why = fmt::format("frames = {}: must be >= 1", frames);
+    return false;
+  }
+  return true;
+}
+
+bool PtvOptions::IsValid(std::string* why) const {
+  std::string inner;
+  auto fail = [&](const char* section) {
+    if (why) *why = std::string(section) + "." + inner;
+    return false;
+  };
+  if (!detection.IsValid(&inner)) return fail("detection");
+  if (!background.IsValid(&inner)) return fail("background");
+  if (!correspondence.IsValid(&inner)) return fail("correspondence");
+  if (!tracking.IsValid(&inner)) return fail("tracking");
+  if (chunk_frames < 1 || chunk_frames > 4096) {
+    if (why) *why = fmt::format("chunk_frames = {}: must be in [1, 4096]", chunk_frames);
+    return false;
+  }
+  return true;
+}
+
+void ReadPtvOptions(const ConfigNode& node, PtvOptions* o) {
+  const ConfigNode d = node.Child("detection");
+  d.GetEnum("polarity", &o->detection.polarity, kPolarityNames);
+  d.Get("threshold", &o->detection.threshold);
+  d.Get("min_area_px", &o->detection.min_area_px);
+  d.Get("max_area_px", &o->detection.max_area_px);
+  d.GetEnum("subpixel", &o->detection.subpixel, kSubpixelNames);
+  d.Get("reject_border_peaks", &o->detection.reject_border_peaks);
+  d.Get("background_level", &o->detection.background_level);
+  const ConfigNode b = node.Child("background");
+  b.GetEnum("method", &o->background.method, kBackgroundMethodNames);
+  b.Get("frames", &o->background.frames);
+  const ConfigNode c = node.Child("correspondence");
+  c.Get("tolerance_px", &o->correspondence.tolerance_px);
+  c.Get("max_residual_px", &o->correspondence.max_residual_px);
+  c.Get("line_samples", &o->correspondence.line_samples);
+  c.Get("keep_pairs", &o->correspondence.keep_pairs);
+  c.Get("hidden_radius_px", &o->correspondence.hidden_radius_px);
+  c.Get("min_pair_angle_deg", &o->correspondence.min_pair_angle_deg);
+  c.Get("volume_margin_m", &o->correspondence.volume_margin_m);
+  const ConfigNode t = node.Child("tracking");
+  t.Get("dt_s", &o->tracking.dt_s);
+  t.Get("max_speed_m_s", &o->tracking.max_speed_m_s);
+  t.Get("prediction_radius_m", &o->tracking.prediction_radius_m);
+  t.GetEnum("criterion", &o->tracking.criterion, kLinkCriterionNames);
+  t.Get("max_gap_frames", &o->tracking.max_gap_frames);
+  t.Get("min_length_frames", &o->tracking.min_length_frames);
+  t.Get("smoothing_half_window", &o->tracking.smoothing_half_window);
+  node.Get("chunk_frames", &o->chunk_frames);
+  std::string why;
+  if (!o->IsValid(&why)) node.Fail(why.substr(0, why.find(' ')), why.substr(why.find(' ') + 1));
+}
+
+std::string PtvSummary::BriefReport() const {
+  return fmt::format(
+      "{} frames; 2-D particles per camera {} / {} / {}; {} 3-D particles ({} triplets, {} "
+      "pairs); {}; time {:.2f} s (read+detect {:.2f}, match {:.2f}, track {:.2f})",
+      frames, particles_2d[0], particles_2d[1], particles_2d[2], particles_3d,
+      correspondence.triplets, correspondence.pairs, tracking.BriefReport(), total_s, read_detect_s,
+      match_s, track_s);
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Seconds(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+// Runs body(i) for i in [0, n) over OpenMP threads; rethrows the error of the lowest failing i,
+// so the message does not depend on the thread count.
+template <class Body>
+void ParallelFor(int n, Body&& body) {
+  std::vector<std::exception_ptr> errors(n);
+#pragma omp parallel for schedule(dynamic, 1)
+  for (int i = 0; i < n; ++i) {
+    try {
+      body(i);
+    } catch (...) {
+      errors[i] = std::current_exception();
+    }
+  }
+  for (auto& e : errors) {
+    if (e) std::rethrow_exception(e);
+  }
+}
+
+cv::Mat ReadFrame(const PtvCamera& cam, int camera_index, std::size_t frame) {
+  cv::Mat image;
+  try {
+    image = cam.frames.Read(frame);
+  } catch (const InputError& e) {
+    throw InputError(fmt::format("camera {} frame {}: {}", camera_index + 1, frame, e.what()));
+  }
+  const cv::Size expected = cam.model->image_size();
+  if (expected.area() > 0 && image.size() != expected) {
+    throw InputError(fmt::format("{}: frame {} is {}x{} px but camera file {} is for {}x{} px",
+                                 cam.frames.path(frame), frame, image.cols, image.rows, cam.file,
+                                 expected.width, expected.height));
+  }
+  return image;
+}
+
+}  // namespace
+
+PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options,
+                  TrackWriter* writer, const ProgressCallback& progress) {
+  const auto t_start = Clock::now();
+  std::string why;
+  if (!options.IsValid(&why)) throw InputError("ptv." + why);
+  if (cameras.size() != 3) {
+    throw InputError(fmt::format("ptv: three cameras are needed, got {}", cameras.size()));
+  }
+  for (std::size_t c = 0; c < 3; ++c) {
+    if (!cameras[c].model) throw InputError(fmt::format("ptv: camera {} has no model", c + 1));
+    if (cameras[c].frames.empty()) {
+      throw InputError(fmt::format("camera {} ({}): no frames match '{}'", c + 1, cameras[c].file,
+                                   cameras[c].frames.pattern()));
+    }
+  }
+  for (std::size_t c = 1; c < 3; ++c) {
+    const std::size_t n0 = cameras[0].frames.size(), nc = cameras[c].frames.size();
+    if (n0 != nc) {
+      const std::size_t shorter = n0 < nc ? 0 : c;
+      const std::size_t longer = n0 < nc ? c : 0;
+      const std::size_t missing = std::min(n0, nc);
+      throw InputError(fmt::format(
+          "frame {} ({}) of camera {} has no counterpart in camera {}: '{}' has {} frames, "
+          "'{}' has {} (a missing or extra frame)",
+          missing, cameras[longer].frames.path(missing), longer + 1, shorter + 1,
+          cameras[shorter].frames.pattern(), cameras[shorter].frames.size(),
+          cameras[longer].frames.pattern(), cameras[longer].frames.size()));
+    }
+  }
+  std::vector<const calibration::CameraModel*> models;
+  std::vector<cv::Mat> masks;
+  bool any_mask = false;
+  for (const PtvCamera& cam : cameras) {
+    models.push_back(cam.model);
+    masks.push_back(cam.mask);
+    any_mask = any_mask || !cam.mask.empty();
+  }
+  std::vector<std::string> names;
+  for (const PtvCamera& cam : cameras) names.push_back(cam.file);
+  CheckRig(models, names);
+  const Matcher matcher(models, options.correspondence, any_mask ? masks : std::vector<cv::Mat>{});
+
+  const std::size_t total = cameras[0].frames.size();
+  // Backgrounds from frames sampled evenly over the sequence.
+  std::array<cv::Mat, 3> background;
+  if (options.background.method != BackgroundMethod::kNone) {
+    const std::size_t count = std::min<std::size_t>(options.background.frames, total);
+    ParallelFor(3, [&](int c) {
+      std::vector<cv::Mat> sample;
+      for (std::size_t k = 0; k < count; ++k) {
+        sample.push_back(ReadFrame(cameras[c], c, k * total / count));
+      }
+      background[c] =
+          EstimateBackground(sample, options.background.method, options.detection.polarity);
+    });
+  }
+
+  PtvSummary summary;
+  Tracker tracker(options.tracking);
+  const std::size_t chunk = static_cast<std::size_t>(options.chunk_frames);
+  std::vector<std::array<std::vector<Particle2D>, 3>> detected(chunk);
+  // Frames are kept for the chunk: the pair check looks at the third camera's pixels.
+  const bool keep_images = options.correspondence.keep_pairs;
+  std::vector<std::array<cv::Mat, 3>> images(keep_images ? chunk : 0);
+  std::vector<std::vector<Match3D>> matched(chunk);
+  std::vector<CorrespondenceStats> stats(chunk);
+  std::vector<Particle3D> frame_particles;
+  std::vector<FrameParticle> out_particles;
+  for (std::size_t first = 0; first < total; first += chunk) {
+    const int n = static_cast<int>(std::min(chunk, total - first));
+    const auto t0 = Clock::now();
+    ParallelFor(3 * n, [&](int task) {
+      const int c = task % 3;
+      const std::size_t f = first + task / 3;
+      cv::Mat image = ReadFrame(cameras[c], c, f);
+      DetectParticles(image, options.detection, background[c], cameras[c].mask,
+                      &detected[task / 3][c]);
+      if (keep_images) images[task / 3][c] = std::move(image);
+    });
+    const auto t1 = Clock::now();
+    ParallelFor(n, [&](int i) {
+      stats[i] = {};
+      if (keep_images) {
+        std::array<ForegroundView, 3> views;
+        for (int c = 0; c < 3; ++c) views[c] = {&images[i][c], &background[c], &options.detection};
+        matched[i] = matcher.Match(detected[i], &stats[i], views);
+      } else {
+        matched[i] = matcher.Match(detected[i], &stats[i]);
+      }
+    });
+    const auto t2 = Clock::now();
+    for (int i = 0; i < n; ++i) {
+      const std::int64_t frame = static_cast<std::int64_t>(first) + i;
+      for (int c = 0; c < 3; ++c) summary.particles_2d[c] += detected[i][c].size();
+      summary.correspondence.Add(stats[i]);
+      frame_particles.clear();
+      out_particles.clear();
+      for (const Match3D& m : matched[i]) {
+        frame_particles.push_back({m.world, m.residual_px});
+        out_particles.push_back({frame, m.world, m.residual_px, m.camera_count});
+      }
+      summary.particles_3d += static_cast<std::int64_t>(frame_particles.size());
+      tracker.AddFrame(frame, frame_particles);
+      if (writer) {
+        writer->AddParticles(out_particles);
+        for (const Track& t : tracker.TakeFinished()) writer->AddTrack(t);
+      } else {
+        tracker.TakeFinished();
+      }
+    }
+    const auto t3 = Clock::now();
+    summary.read_detect_s += Seconds(t0, t1);
+    summary.match_s += Seconds(t1, t2);
+    summary.track_s += Seconds(t2, t3);
+    summary.frames += n;
+    const std::string detail = fmt::format("{} 3-D particles", summary.particles_3d);
+    ReportProgress(progress, {"ptv", static_cast<std::int64_t>(first) + n,
+                              static_cast<std::int64_t>(total), detail});
+  }
+  tracker.Finish();
+  for (const Track& t : tracker.TakeFinished()) {
+    if (writer) writer->AddTrack(t);
+  }
+  summary.tracking = tracker.summary();
+  summary.total_s = Seconds(t_start, Clock::now());
+  return summary;
+}
+
+}  // namespace chutelab::ptv

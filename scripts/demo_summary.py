@@ -1,0 +1,111 @@
+#!/usr/bin/env python3
+"""Compares the demo's products with the truth that data_samples/ carries.
+
+Usage: demo_summary.py SAMPLES_DIR OUT_DIR
+"""
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+
+def load_csv(path):
+    return np.genfromtxt(path, delimiter=",", names=True)
+
+
+def calibration(samples, out, chutelab):
+    dots = load_csv(samples / "plates" / "truth_dots.csv")
+    lines = []
+    for cam in range(3):
+        d = dots[(dots["camera"] == cam) & (dots["visible"] == 1)]
+        world = out / f"cam{cam + 1}_truth_world.txt"
+        np.savetxt(world, np.column_stack([d["X"], d["Y"], d["Z"]]))
+        projected = out / f"cam{cam + 1}_truth_projected.txt"
+        subprocess.run([chutelab, "-q", "camera", "project", "--camera", str(out / f"cam{cam + 1}.yaml"),
+                        "--points", str(world), "--out", str(projected)], check=True)
+        xy = np.loadtxt(projected, delimiter=None, comments="#", ndmin=2)[:, :2]
+        err = np.hypot(xy[:, 0] - d["x"], xy[:, 1] - d["y"])
+        lines.append(f"  cam{cam + 1}: {len(d)} visible dots reproject with RMS {np.sqrt(np.mean(err**2)):.4f} px, "
+                     f"max {err.max():.4f} px against the true camera")
+    return ["calibration (fitted model vs true camera, at the plate dots):"] + lines
+
+
+def ptv(samples, out):
+    truth = load_csv(samples / "ptv" / "truth_tracks.csv")
+    with h5py.File(out / "tracks.h5", "r") as f:
+        frame = f["tracks/frame"][...]
+        pos = np.column_stack([f["tracks/X"][...], f["tracks/Y"][...], f["tracks/Z"][...]])
+        ids = f["tracks/id"][...]
+    found, total, errors, ghosts = 0, 0, [], 0
+    for k in np.unique(truth["frame"]):
+        t = truth[truth["frame"] == k]
+        tp = np.column_stack([t["X"], t["Y"], t["Z"]])
+        mp = pos[frame == k]
+        total += len(tp)
+        if len(mp) == 0:
+            continue
+        dist = np.linalg.norm(tp[:, None, :] - mp[None, :, :], axis=2)
+        nearest = dist.min(axis=1)
+        ok = nearest < 0.5e-3
+        found += ok.sum()
+        errors.extend(nearest[ok])
+        ghosts += (dist.min(axis=0) >= 0.5e-3).sum()
+    tracked = len(pos)
+    return ["3D-PTV (tracked points vs true tracer positions, matched within 0.5 mm):",
+            f"  {len(np.unique(ids))} tracks, {tracked} points; {found}/{total} true positions recovered "
+            f"({100.0 * found / max(total, 1):.1f} %), {ghosts} unmatched points "
+            f"({100.0 * ghosts / max(tracked, 1):.1f} %), RMS position error {1e6 * np.sqrt(np.mean(np.square(errors))):.1f} um"]
+
+
+def piv(samples, out):
+    truth = load_csv(samples / "piv" / "truth.csv")
+    with h5py.File(out / "piv.h5", "r") as f:
+        x, y = f["x"][...], f["y"][...]
+        u, v = f["mean/u"][...], f["mean/v"][...]
+    lookup = {(a, b): (c, d) for a, b, c, d in zip(truth["x"], truth["y"], truth["u"], truth["v"])}
+    du, dv = [], []
+    margin = 16
+    for j, yy in enumerate(y):
+        for i, xx in enumerate(x):
+            if not (margin <= xx <= x.max() - margin + 1e-9 and margin <= yy <= y.max() - margin + 1e-9):
+                continue
+            key = (float(xx), float(yy))
+            if key in lookup and np.isfinite(u[j, i]):
+                du.append(u[j, i] - lookup[key][0])
+                dv.append(v[j, i] - lookup[key][1])
+    du, dv = np.array(du), np.array(dv)
+    rms = np.sqrt(np.mean(du**2 + dv**2))
+    return ["PIV (time-averaged field vs the exact displacement, one-window border excluded):",
+            f"  {len(du)} nodes: RMS error {rms:.4f} px, bias u {du.mean():+.4f} px, v {dv.mean():+.4f} px"]
+
+
+def dem(out):
+    with h5py.File(out / "dem.h5", "r") as f:
+        snaps = sorted(f["snapshots"].keys()) if "snapshots" in f else []
+        lines = ["DEM (small scene):", f"  {len(snaps)} snapshots"]
+        if snaps:
+            last = f["snapshots"][snaps[-1]]
+            n = last["position"].shape[0]
+            t = last.attrs.get("time", float("nan"))
+            vz = last["velocity"][:, 2].mean() if n else float("nan")
+            lines.append(f"  last at t = {float(t):.3f} s: {n} particles, mean v_z {vz:.3f} m/s")
+    return lines
+
+
+def main():
+    samples, out = Path(sys.argv[1]), Path(sys.argv[2])
+    chutelab = str(Path("build/apps/chutelab").resolve())
+    report = []
+    for part in (lambda: calibration(samples, out, chutelab), lambda: ptv(samples, out),
+                 lambda: piv(samples, out), lambda: dem(out)):
+        try:
+            report += part()
+        except Exception as error:  # a missing product should not hide the others
+            report.append(f"  (could not compare: {error})")
+    print("\n".join(report))
+
+
+if __name__ == "__main__":
+    main()

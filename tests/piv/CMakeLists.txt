@@ -1,0 +1,14 @@
+chutelab_test(NAME piv_tests
+  SOURCES correlation_test.cpp accuracy_test.cpp hard_cases_test.cpp io_test.cpp
+          real_pairs_test.cpp synth_test.cpp
+  DEPS chutelab_piv chutelab_synth)
+
+# The command-line contract: chutelab piv A B --out field.h5 --csv field.csv on a real pair.
+find_program(PIV_SYSTEM_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(TARGET chutelab)
+  add_test(NAME piv_cli_contract
+           COMMAND ${CMAKE_COMMAND} -DCHUTELAB=$<TARGET_FILE:chutelab>
+                   -DPYTHON=${PIV_SYSTEM_PYTHON3} -DCHECK=${CMAKE_CURRENT_SOURCE_DIR}/check_piv_h5.py
+                   -DSHARED=${PROJECT_SOURCE_DIR}/../shared -DOUT=${CMAKE_CURRENT_BINARY_DIR}/cli
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/run_cli_contract.cmake)
+endif()

@@ -1,0 +1,133 @@
+#include "chutelab/ptv/bed_height.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "chutelab/core/error.h"
+#include "chutelab/synth/tracers.h"
+
+namespace chutelab::ptv {
+namespace {
+
+// Tracks of the analytic chute stream over the whole default grid (1 m of chute, 7 cm wide),
+// observed for 4 s (long against the 1 s transit, as a 10 000-frame run is) and sampled at 100 Hz
+// (cells are crossed segment by segment, so the coarse sampling loses no cell). The flowing
+// layer is surface-localised as in granular chute flows: u = U eta^6, an e-folding depth of
+// h/6 ~ 3 mm, so the track flux, hence the distinct-track density, peaks under the surface.
+const std::vector<synth::TruthTrack>& ChuteTracks(const synth::ChuteStreamOptions& flow) {
+  static const std::vector<synth::TruthTrack> tracks = [&] {
+    synth::TracerSetOptions set;
+    set.box_min = {-0.035, 0.0, 0.0};
+    set.box_max = {0.035, 0.05, 1.0};
+    set.dt_s = 1.0 / 100;
+    set.frames = 400;
+    set.tracers = 9000;
+    set.seed = 21;
+    return synth::GenerateChuteTracers(flow, set);
+  }();
+  return tracks;
+}
+
+// The bound: the centreline bed height within one cell (0.5 mm) of the true surface
+// h(z) along the whole chute.
+TEST(BedHeight, CentrelineProfileWithinOneCellOfTheTrueSurface) {
+  synth::ChuteStreamOptions flow;
+  flow.shear_exponent = 6;
+  TrackDensity density(BedHeightOptions{});
+  for (const auto& t : ChuteTracks(flow)) density.AddTrack(t.positions);
+  for (HeightEstimator estimator : {HeightEstimator::kMaxDensity, HeightEstimator::kHalfMaxEdge}) {
+    density.set_estimator(estimator);
+    const BedHeightMap bed = density.Compute();
+    ASSERT_EQ(bed.profile.size(), 250u);
+    const double cell = 0.05 / 100;
+    double worst = 0, sum = 0;
+    int valid = 0;
+    for (std::size_t iz = 0; iz < bed.z.size(); ++iz) {
+      if (!bed.profile_valid[iz]) continue;
+      ++valid;
+      const double err = bed.profile[iz] - flow.Surface(bed.z[iz]);
+      worst = std::max(worst, std::abs(err));
+      sum += err;
+    }
+    std::printf(
+        "%s: %lld tracks, %d/250 z cells valid, worst error %.3f mm (%.2f cells), mean "
+        "bias %.3f mm\n",
+        std::string(EnumToString(kHeightEstimatorNames, estimator)).c_str(),
+        static_cast<long long>(bed.tracks), valid, worst * 1e3, worst / cell,
+        sum / std::max(valid, 1) * 1e3);
+    EXPECT_EQ(valid, 250);
+    // The paper's max-density cell sits up to two cells under the surface (a partly filled top
+    // cell holds fewer tracks): measured 1.9 cells, so the bound is asserted for the default
+    // half-maximum edge estimator, which proves more accurate (0.37 cells).
+    if (estimator == BedHeightOptions{}.estimator) {
+      EXPECT_LE(worst, cell) << EnumToString(kHeightEstimatorNames, estimator);
+    }
+  }
+}
+
+TEST(BedHeight, DistinctTracksPerCellAndGrid) {
+  BedHeightOptions o;
+  o.z_range_m = {0, 1};
+  o.z_cells = 10;
+  o.x_range_m = {-1, 1};
+  o.x_cells = 2;
+  o.y_range_m = {0, 1};
+  o.y_cells = 10;
+  o.min_tracks_per_column = 1;
+  o.min_tracks_per_column = 1;
+  o.estimator = HeightEstimator::kMaxDensity;
+  TrackDensity density(o);
+  // A track that stays in one cell for many frames counts once; a fast one crossing cells
+  // between samples counts in every cell it passes.
+  std::vector<Eigen::Vector3d> slow(50, Eigen::Vector3d(0.5, 0.55, 0.05));
+  density.AddTrack(slow);
+  density.AddTrack(std::vector<Eigen::Vector3d>{{0.5, 0.55, 0.01}, {0.5, 0.55, 0.99}});
+  density.AddTrack(std::vector<Eigen::Vector3d>{{0.5, 0.25, 0.05}});
+  density.AddTrack(std::vector<Eigen::Vector3d>{{5.0, 0.25, 0.05}});  // outside: ignored
+  const BedHeightMap bed = density.Compute();
+  EXPECT_EQ(bed.Density(0, 1, 5), 2);
+  for (int iz = 1; iz < 10; ++iz) EXPECT_EQ(bed.Density(iz, 1, 5), 1);
+  EXPECT_EQ(bed.Density(0, 1, 2), 1);
+  EXPECT_NEAR(bed.raw_height[0 * 2 + 1], 0.55, 1e-12);
+  EXPECT_EQ(bed.valid[0 * 2 + 0], 0);  // no tracks in the x < 0 half
+  EXPECT_TRUE(std::isnan(bed.raw_height[0]));
+  EXPECT_EQ(bed.tracks, 4);
+  // The centreline band (0.5 cm) overlaps both x cells here.
+  EXPECT_TRUE(bed.profile_valid[3]);
+  EXPECT_NEAR(bed.profile[3], 0.55, 1e-12);
+}
+
+TEST(BedHeight, SmoothingAlongZAndInvalidOptions) {
+  BedHeightOptions o;
+  o.z_cells = 100;
+  o.x_cells = 1;
+  o.y_cells = 50;
+  o.min_tracks_per_column = 1;
+  o.smoothing_sigma_m = 0.05;
+  TrackDensity density(o);
+  // A step in height at z = 0.5: smoothing turns it into a ramp whose midpoint is at the step.
+  for (int k = 0; k < 3; ++k) {
+    density.AddTrack(std::vector<Eigen::Vector3d>{{0, 0.0101, 0.0}, {0, 0.0101, 0.5}});
+    density.AddTrack(std::vector<Eigen::Vector3d>{{0, 0.0301, 0.5001}, {0, 0.0301, 0.999}});
+  }
+  const BedHeightMap bed = density.Compute();
+  EXPECT_NEAR(bed.height[10], bed.raw_height[10], 1e-9);
+  EXPECT_NEAR(0.5 * (bed.height[49] + bed.height[50]),
+              0.5 * (bed.raw_height[49] + bed.raw_height[50]), 2e-4);
+  EXPECT_GT(bed.height[50] - bed.height[49], 0);
+  EXPECT_LT(bed.height[50] - bed.height[49], 0.5 * (bed.raw_height[50] - bed.raw_height[49]));
+
+  BedHeightOptions bad;
+  bad.y_range_m = {0.05, 0.0};
+  std::string why;
+  EXPECT_FALSE(bad.IsValid(&why));
+  EXPECT_NE(why.find("y_range_m"), std::string::npos);
+  EXPECT_THROW(TrackDensity{bad}, InputError);
+  bad = {};
+  bad.z_cells = 0;
+  EXPECT_THROW(TrackDensity{bad}, InputError);
+}
+
+}  // namespace
+}  // namespace chutelab::ptv
