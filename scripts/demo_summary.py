@@ -64,17 +64,26 @@ def piv(samples, out):
     with h5py.File(out / "piv.h5", "r") as f:
         x, y = f["x"][...], f["y"][...]
         u, v = f["mean/u"][...], f["mean/v"][...]
-    lookup = {(a, b): (c, d) for a, b, c, d in zip(truth["x"], truth["y"], truth["u"], truth["v"])}
+    # The truth is tabulated on a regular grid; interpolate it bilinearly at the PIV nodes.
+    tx, ty = np.unique(truth["x"]), np.unique(truth["y"])
+    tu = truth["u"].reshape(len(ty), len(tx))
+    tv = truth["v"].reshape(len(ty), len(tx))
+
+    def at(table, xx, yy):
+        i = min(max(np.searchsorted(tx, xx) - 1, 0), len(tx) - 2)
+        j = min(max(np.searchsorted(ty, yy) - 1, 0), len(ty) - 2)
+        fx, fy = (xx - tx[i]) / (tx[i + 1] - tx[i]), (yy - ty[j]) / (ty[j + 1] - ty[j])
+        return ((1 - fx) * (1 - fy) * table[j, i] + fx * (1 - fy) * table[j, i + 1] +
+                (1 - fx) * fy * table[j + 1, i] + fx * fy * table[j + 1, i + 1])
+
     du, dv = [], []
-    margin = 16
+    border = x[1] - x[0]  # one window step
     for j, yy in enumerate(y):
         for i, xx in enumerate(x):
-            if not (margin <= xx <= x.max() - margin + 1e-9 and margin <= yy <= y.max() - margin + 1e-9):
-                continue
-            key = (float(xx), float(yy))
-            if key in lookup and np.isfinite(u[j, i]):
-                du.append(u[j, i] - lookup[key][0])
-                dv.append(v[j, i] - lookup[key][1])
+            inside = x[0] + border <= xx <= x[-1] - border and y[0] + border <= yy <= y[-1] - border
+            if inside and np.isfinite(u[j, i]):
+                du.append(u[j, i] - at(tu, xx, yy))
+                dv.append(v[j, i] - at(tv, xx, yy))
     du, dv = np.array(du), np.array(dv)
     rms = np.sqrt(np.mean(du**2 + dv**2))
     return ["PIV (time-averaged field vs the exact displacement, one-window border excluded):",

@@ -1,0 +1,118 @@
+// Side-by-side with LAMMPS on ../shared/dem_bench: the same initial state (chute_init.data,
+// LAMMPS frame turned into the chute frame), the same forces (gran/hooke/history coefficients
+// from params.py, velocity Verlet as nve/sphere), 2000 warm-up + 5000 timed steps.
+// Prints kinetic energy, mean v_z and particle-steps/s per thread count.
+//   dem_peer_check DATA_FILE [threads...] [--steps W N]   (DATA_FILE unpacked from the .gz)
+//   dem_peer_check DATA_FILE --soft KN NDT T   softer spring: k_n = KN, dt = t_c / NDT, T seconds
+//                                              (the soft_summary.md table)
+#include <omp.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <numbers>
+#include <vector>
+
+#include "chutelab/dem/engine.h"
+#include "chutelab/dem/scene.h"
+
+using namespace chutelab::dem;
+
+int main(int argc, char** argv) {
+  if (argc < 2) {
+    std::fprintf(stderr, "usage: dem_peer_check chute_init.data [threads...] [--steps W N]\n");
+    return 2;
+  }
+  std::vector<int> threads;
+  int warm = 2000, timed = 5000;
+  double soft_kn = 0, soft_ndt = 0, soft_time = 0;
+  for (int k = 2; k < argc; ++k) {
+    if (std::string(argv[k]) == "--soft" && k + 3 < argc) {
+      soft_kn = std::atof(argv[k + 1]);
+      soft_ndt = std::atof(argv[k + 2]);
+      soft_time = std::atof(argv[k + 3]);
+      k += 3;
+    } else if (std::string(argv[k]) == "--steps" && k + 2 < argc) {
+      warm = std::atoi(argv[k + 1]);
+      timed = std::atoi(argv[k + 2]);
+      k += 2;
+    } else {
+      threads.push_back(std::atoi(argv[k]));
+    }
+  }
+  if (threads.empty()) threads = {1};
+  const double R = 0.035, L = 0.2394;
+  const auto lammps = ReadLammpsData(argv[1]);
+  std::vector<ParticleState> particles;
+  for (const auto& p : lammps) particles.push_back(ChuteFromLammps(p, R));
+
+  EngineOptions o;
+  o.integrator = Integrator::kVelocityVerlet;
+  o.dt = 2.5e-6;
+  o.skin = 3e-4;
+  const double th = 25 * std::numbers::pi / 180;
+  o.gravity = 9.81 * Eigen::Vector3d(0, -std::cos(th), std::sin(th));
+  o.box_lo = {-0.04, -0.005, 0};
+  o.box_hi = {0.04, 0.075, L};
+  o.periodic_z = true;
+  o.k_n_particle = o.k_n_wall = 7.0e4;
+  o.particle_particle.friction = 0.12;
+  o.particle_wall.friction = 0.22;
+  if (soft_kn > 0) {
+    o.k_n_particle = o.k_n_wall = soft_kn;
+    const double m = 2550 * std::numbers::pi / 6 * 27e-9;
+    const auto c = CoefficientsFromRestitution(o.particle_particle, soft_kn, m / 2);
+    o.dt = ContactTime(c.k_n, c.eta_n, m / 2) / soft_ndt;
+    warm = 0;
+    timed = static_cast<int>(std::round(soft_time / o.dt));
+  }
+  Wall cylinder;
+  cylinder.kind = Wall::Kind::kCylinder;
+  cylinder.point = {0, R, 0};
+  cylinder.radius = R;
+  cylinder.name = "cylinder";
+
+  for (int t : threads) {
+    omp_set_num_threads(t);
+    Engine engine(o, {cylinder});
+    engine.AddParticles(particles, /*check_overlap=*/false);
+    engine.Step(warm);
+    const auto start = std::chrono::steady_clock::now();
+    engine.Step(timed);
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    double ke = 0, vz = 0;
+    for (std::size_t i = 0; i < engine.size(); ++i) {
+      ke += 0.5 * engine.mass()[i] *
+            (engine.vx()[i] * engine.vx()[i] + engine.vy()[i] * engine.vy()[i] +
+             engine.vz()[i] * engine.vz()[i]);
+      vz += engine.vz()[i];
+    }
+    vz /= static_cast<double>(engine.size());
+    double rot = 0;
+    for (const auto& p : engine.Particles()) {
+      rot += 0.5 * 0.4 * engine.mass()[0] * p.radius * p.radius * p.omega.squaredNorm();
+    }
+    if (soft_kn > 0) {
+      std::printf(
+          "soft k_n %.3g N/m  dt %.3g s  steps %d  loop %.2f s  ms/step %.3f  "
+          "rebuilds %lld  vz %.4f m/s  KE %.4f J  rot KE %.5f J  max_overlap %.3g d\n",
+          soft_kn, o.dt, timed, seconds, 1e3 * seconds / timed,
+          static_cast<long long>(engine.stats().rebuilds), vz, ke, rot,
+          engine.stats().max_overlap / 3e-3);
+      continue;
+    }
+    std::printf(
+        "threads %d  particles %zu  steps %d+%d  KE %.6f J  mean_vz %.6f m/s  loop %.3f s  "
+        "particle-steps/s %.4g  rebuilds %lld  contacts %lld  wall_contacts %lld  "
+        "max_overlap %.3g d\n",
+        t, engine.size(), warm, timed, ke, vz, seconds,
+        static_cast<double>(engine.size()) * timed / seconds,
+        static_cast<long long>(engine.stats().rebuilds),
+        static_cast<long long>(engine.stats().contacts),
+        static_cast<long long>(engine.stats().wall_contacts), engine.stats().max_overlap / 3e-3);
+    std::fflush(stdout);
+  }
+  return 0;
+}

@@ -1,0 +1,118 @@
+// A rotating-chute scene read from YAML (the `dem:` section), and the run that feeds it,
+// removes the outflow, decides when the flow is steady, averages the fields the experiment
+// sees, and writes the run file of DESIGN.md.
+//
+//   SceneOptions scene = SceneOptions::FromConfig(config.Root().Child("dem"));
+//   RunSummary summary = RunScene(scene, "run.h5", progress, config.EffectiveYaml());
+#pragma once
+
+#include <Eigen/Core>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "chutelab/core/config.h"
+#include "chutelab/core/progress.h"
+#include "chutelab/dem/engine.h"
+
+namespace chutelab::dem {
+
+// The chute in the chute frame of DESIGN.md: z down the axis, x across, y up from the lowest
+// line of the semi-cylinder, whose axis is at (0, radius).
+struct ChuteOptions {
+  double radius = 0.035;        // m
+  double inclination_deg = 25;  // theta
+  double z_start = -0.1;        // the closed upper end (a plane wall), m
+  double z_outlet = 0.8;        // the outlet plane: particles beyond are counted out, m
+  double z_axis = -0.035;       // rotation axis through (0, 0, z_axis), m
+  double rpm = 0;               // table rotation, + = counter-clockwise seen from above
+  bool IsValid(std::string* why) const;
+};
+
+// bcc-lattice insertion of whole slabs in a rectangle near the top at a mass flow rate.
+struct FeedOptions {
+  double mass_rate = 2.9;                                 // kg/s; 0 = no feeding
+  double x_min = -0.025, x_max = 0.025;                   // m
+  double y_min = 0.002, y_max = 0.03;                     // m
+  double z = -0.09;                                       // plane of the slab's upstream face, m
+  Eigen::Vector3d velocity = Eigen::Vector3d(0, 0, 1.5);  // initial velocity, m/s
+  // Lattice nearest-neighbour distance = diameter (1 + gap); a negative gap would overlap.
+  double lattice_gap = 0.02;
+  double tracer_fraction = 0;  // share of inserted particles flagged as tracers
+  bool IsValid(std::string* why) const;
+};
+
+struct RunOptions {
+  double end_time = 6;              // s
+  bool stop_when_steady = false;    // stop once steady and averaged
+  double steady_window = 0.25;      // s; outflow rate and hold-up compared over two windows
+  double steady_tolerance = 0.03;   // relative
+  double average_time = 1.0;        // s of averaging (after steady, or before end_time)
+  double sample_interval = 2e-3;    // s between samples of fields, outflow and tracers
+  double snapshot_interval = 0.5;   // s; 0 = only the final state
+  double checkpoint_interval = 0;   // s; 0 = none
+  double progress_interval = 0.01;  // s of simulated time
+  bool IsValid(std::string* why) const;
+};
+
+struct FieldOptions {
+  int nx = 28, ny = 20, nz = 150;  // the paper's averaging grid over x, y, z
+  bool IsValid(std::string* why) const;
+};
+
+struct SceneOptions {
+  EngineOptions engine;
+  ChuteOptions chute;
+  FeedOptions feed;
+  RunOptions run;
+  FieldOptions fields;
+  double particle_diameter = 3e-3;  // m
+  double particle_density = 2550;   // kg/m^3
+  // Optional soft-spring choice: k_n from a maximum overlap (fraction of d) at impact_speed,
+  // and dt = t_c / steps_per_contact. 0 keeps the given k_n / dt.
+  double max_overlap = 0;
+  double impact_speed = 2;
+  double steps_per_contact = 0;
+
+  // Reads the `dem` section; the engine's gravity and rotation follow from the chute.
+  static SceneOptions FromConfig(const ConfigNode& dem);
+  bool IsValid(std::string* why) const;
+  // Fills engine.gravity/frame_omega/axis_point/box and the soft-spring choice.
+  void Derive();
+};
+
+struct RunSummary {
+  double simulated_time = 0;  // s
+  std::int64_t steps = 0;
+  double wall_seconds = 0;
+  double particle_steps_per_second = 0;
+  std::int64_t inserted = 0;
+  std::int64_t out_outlet = 0;
+  std::int64_t out_rim = 0;
+  std::int64_t escaped = 0;
+  std::int64_t in_chute = 0;
+  double mass_rate_out = 0;  // kg/s over the averaging interval
+  bool steady = false;
+  double steady_time = -1;
+  double average_from = 0, average_to = 0;
+  std::string stop_reason;
+  std::vector<std::string> warnings;
+  std::string BriefReport() const;
+};
+
+// Runs the scene, writing `out_path` (HDF5) and `out_path` with .xdmf. `restart_path`: a
+// checkpoint written by an earlier run of the same scene.
+RunSummary RunScene(const SceneOptions& scene, const std::string& out_path,
+                    const ProgressCallback& progress = {}, const std::string& config_yaml = "",
+                    const std::string& restart_path = "");
+
+// Reads a LAMMPS data file (atom_style sphere: id type diameter density x y z, plus
+// Velocities id vx vy vz wx wy wz); gzip is not handled here, pass the unpacked file.
+std::vector<ParticleState> ReadLammpsData(const std::string& path);
+
+// LAMMPS dem_bench frame -> chute frame: x_chute = -y, y_chute = x + R, z_chute = z (a proper
+// rotation; gravity (-cos, 0, sin) becomes (0, -cos, sin)).
+ParticleState ChuteFromLammps(const ParticleState& lammps, double radius);
+
+}  // namespace chutelab::dem

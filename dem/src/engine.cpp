@@ -1,0 +1,1326 @@
+#include "chutelab/dem/engine.h"
+
+#include <omp.h>
+
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <numeric>
+#include <string>
+
+#include "chutelab/core/error.h"
+#include "chutelab/core/hdf5.h"
+
+namespace chutelab::dem {
+
+namespace {
+
+// Per material pair: what the kernel needs. Damping is stored per sqrt(kg) so that polydisperse
+// pairs get eta = c sqrt(m*) with their own effective mass.
+struct Coef {
+  double k_n = 0, k_t = 0, c_n = 0, c_t = 0, mu = 0;
+  bool tangential = false;
+};
+
+Coef MakeCoef(const ContactOptions& options, double k_n, const std::string& where) {
+  // Coefficients for m* = 1 kg: eta scales as sqrt(m*), k_t does not depend on m*.
+  const ContactCoefficients c = CoefficientsFromRestitution(options, k_n, 1.0, where);
+  return Coef{c.k_n, c.k_t, c.eta_n, c.eta_t, c.mu, c.tangential};
+}
+
+std::string Fmt(double v) {
+  char buffer[64];
+  std::snprintf(buffer, sizeof buffer, "%.6g", v);
+  return buffer;
+}
+
+struct HistoryEntry {
+  std::int64_t a, b;  // ids, a < b
+  double s[3];        // oriented as seen by particle a
+};
+
+bool KeyLess(const HistoryEntry& h, std::pair<std::int64_t, std::int64_t> key) {
+  return h.a < key.first || (h.a == key.first && h.b < key.second);
+}
+
+}  // namespace
+
+bool EngineOptions::IsValid(std::string* why) const {
+  auto fail = [&](const std::string& message) {
+    if (why) *why = message;
+    return false;
+  };
+  if (!(dt > 0) || !std::isfinite(dt)) return fail("dem.dt = " + Fmt(dt) + ": must be positive");
+  if (!(skin > 0)) return fail("dem.skin = " + Fmt(skin) + ": must be positive");
+  if (!(k_n_particle > 0) || !std::isfinite(k_n_particle)) {
+    return fail("dem.contact.particle_particle.k_n = " + Fmt(k_n_particle) + ": must be positive");
+  }
+  if (!(k_n_wall > 0) || !std::isfinite(k_n_wall)) {
+    return fail("dem.contact.particle_wall.k_n = " + Fmt(k_n_wall) + ": must be positive");
+  }
+  if (!particle_particle.IsValid(why, "dem.contact.particle_particle.")) return false;
+  if (!particle_wall.IsValid(why, "dem.contact.particle_wall.")) return false;
+  for (int k = 0; k < 3; ++k) {
+    if (!(box_hi[k] > box_lo[k])) return fail("dem.box: upper corner must exceed lower corner");
+  }
+  if (!gravity.allFinite() || !frame_omega.allFinite() || !axis_point.allFinite()) {
+    return fail("dem: gravity, rotation and axis must be finite");
+  }
+  if (!(min_steps_per_contact > 0)) {
+    return fail("dem.min_steps_per_contact = " + Fmt(min_steps_per_contact) + ": must be positive");
+  }
+  return true;
+}
+
+Eigen::Vector3d FrameAcceleration(const Eigen::Vector3d& omega_frame,
+                                  const Eigen::Vector3d& axis_point, const Eigen::Vector3d& r,
+                                  const Eigen::Vector3d& v) {
+  return -2 * omega_frame.cross(v) - omega_frame.cross(omega_frame.cross(r - axis_point));
+}
+
+struct Engine::Impl {
+  EngineOptions opt;
+  std::vector<Wall> walls;
+  std::vector<Sink> sinks;
+  Coef pp, pw;
+
+  // Particle state, structure of arrays.
+  std::vector<double> x, y, z, vx, vy, vz, wx, wy, wz;
+  std::vector<double> fx, fy, fz, tx, ty, tz;
+  std::vector<double> rad, mass, inv_mass, inv_inertia, density;
+  std::vector<double> x0, y0, z0;  // positions at the last rebuild
+  std::vector<std::int64_t> id;
+  std::vector<std::uint8_t> tracer;
+  std::vector<double> wall_shear;  // [particle][wall][3]
+  std::vector<std::uint8_t> wall_touch;
+  std::vector<double> diss;   // per particle, this step (track_energy)
+  std::vector<double> ended;  // per particle: spring energy of its pair contacts that ended
+
+  // Half Verlet list in CSR form, j > i, with its contact history and per-pair results.
+  std::vector<int> nbr_start, nbr;
+  std::vector<int> pair_i;                      // first member of each pair
+  std::vector<std::vector<int>> contact_lists;  // per thread: pairs in contact this step
+  std::vector<double> acc_f, acc_c, acc_d;      // per particle: summed pair forces
+  std::vector<double> shear, pair_f, pair_c, pair_diss;
+  std::vector<std::uint8_t> touching;
+
+  // Linked cells.
+  int ncx = 1, ncy = 1, ncz = 1;
+  double cell_x = 1, cell_y = 1, cell_z = 1;
+  Eigen::Vector3d grid_lo = Eigen::Vector3d::Zero();
+  std::vector<int> cell_start;
+  std::vector<int> cell_of;
+
+  double time = 0;
+  std::int64_t step = 0;
+  double dissipated = 0;
+  double max_radius = 0;
+  bool need_rebuild = true;
+  bool forces_valid = false;
+  EngineStats stats;
+  std::vector<SinkCount> sink_counts;
+
+  std::size_t n() const { return x.size(); }
+  Coef CoefFor(bool wall) const { return wall ? pw : pp; }
+
+  void CheckTimeStep();
+  void Rebuild(const std::vector<HistoryEntry>* history = nullptr);
+  std::vector<HistoryEntry> CollectHistory() const;
+  void SetupCells();
+  void ComputeForces();
+  void Kick(double h);
+  void DriftAndCheck();
+  void RemoveFlagged(const std::vector<std::uint8_t>& flag);
+  void ThrowNonFinite();
+  template <class F>
+  void ForEachPerParticleArray(F&& f);
+};
+
+template <class F>
+void Engine::Impl::ForEachPerParticleArray(F&& f) {
+  for (auto* v :
+       {&x,  &y,  &z,  &vx,  &vy,   &vz,       &wx,          &wy,      &wz, &fx, &fy, &fz,
+        &tx, &ty, &tz, &rad, &mass, &inv_mass, &inv_inertia, &density, &x0, &y0, &z0, &diss}) {
+    f(*v, 1);
+  }
+  f(id, 1);
+  f(tracer, 1);
+  f(wall_shear, 3 * walls.size());
+  f(wall_touch, walls.size());
+}
+
+void Engine::Impl::CheckTimeStep() {
+  if (n() == 0) return;
+  // The lightest particle sets the shortest contact.
+  double m_min = std::numeric_limits<double>::infinity();
+  for (double m : mass) m_min = std::min(m_min, m);
+  const double m_pp = m_min / 2, m_pw = m_min;
+  const double t_pp = ContactTime(pp.k_n, pp.c_n * std::sqrt(m_pp), m_pp);
+  const double t_pw = ContactTime(pw.k_n, pw.c_n * std::sqrt(m_pw), m_pw);
+  stats.contact_time_particle = t_pp;
+  stats.contact_time_wall = t_pw;
+  const double ratio = std::min(t_pp, t_pw) / opt.dt;
+  if (ratio < opt.min_steps_per_contact) {
+    const std::string message = "dem.dt = " + Fmt(opt.dt) + " s is too large: the contact time " +
+                                Fmt(std::min(t_pp, t_pw)) + " s is only " + Fmt(ratio) +
+                                " steps (need " + Fmt(opt.min_steps_per_contact) +
+                                "); lower dt or k_n (see dem.stiffness.max_overlap)";
+    if (opt.dt_check == DtCheck::kRefuse) throw InputError(message);
+    if (std::find(stats.warnings.begin(), stats.warnings.end(), message) == stats.warnings.end()) {
+      stats.warnings.push_back(message);
+    }
+  }
+}
+
+void Engine::Impl::SetupCells() {
+  // The grid covers the particles' bounding box (the whole period along a periodic z), so a
+  // large, mostly empty domain costs nothing; cells are at least one cutoff wide.
+  const double cut = 2 * max_radius + opt.skin;
+  grid_lo = opt.box_lo;
+  Eigen::Vector3d hi = opt.box_hi;
+  if (n() > 0) {
+    Eigen::Vector3d p_lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+    Eigen::Vector3d p_hi = -p_lo;
+    for (std::size_t i = 0; i < n(); ++i) {
+      p_lo = p_lo.cwiseMin(Eigen::Vector3d(x[i], y[i], z[i]));
+      p_hi = p_hi.cwiseMax(Eigen::Vector3d(x[i], y[i], z[i]));
+    }
+    for (int k = 0; k < (opt.periodic_z ? 2 : 3); ++k) {
+      grid_lo[k] = std::max(opt.box_lo[k], p_lo[k] - 1e-9);
+      hi[k] = std::min(opt.box_hi[k], p_hi[k] + 1e-9);
+      if (hi[k] <= grid_lo[k]) hi[k] = grid_lo[k] + cut;
+    }
+  }
+  const Eigen::Vector3d extent = hi - grid_lo;
+  auto count = [&](double e) { return std::max(1, static_cast<int>(std::floor(e / cut))); };
+  ncx = count(extent.x());
+  ncy = count(extent.y());
+  ncz = count(extent.z());
+  // At most ~8 cells per particle; coarser cells stay correct, only slower.
+  const double cap = 8.0 * static_cast<double>(n()) + 64;
+  while (static_cast<double>(ncx) * ncy * ncz > cap) {
+    if (ncx >= ncy && ncx >= ncz) {
+      ncx = std::max(1, ncx / 2);
+    } else if (ncy >= ncz) {
+      ncy = std::max(1, ncy / 2);
+    } else {
+      ncz = std::max(1, ncz / 2);
+    }
+  }
+  if (opt.periodic_z && ncz < 3) {
+    throw InputError("dem.box: a periodic z length of " + Fmt(extent.z()) +
+                     " m is shorter than three neighbour cells (" + Fmt(3 * cut) + " m)");
+  }
+  cell_x = extent.x() / ncx;
+  cell_y = extent.y() / ncy;
+  cell_z = extent.z() / ncz;
+}
+
+std::vector<HistoryEntry> Engine::Impl::CollectHistory() const {
+  std::vector<HistoryEntry> history;
+  // The list may predate particles just appended (AddParticles): only listed ones have history.
+  const int count = nbr_start.empty() ? 0 : static_cast<int>(nbr_start.size()) - 1;
+  for (int i = 0; i < count; ++i) {
+    for (int p = nbr_start[i]; p < nbr_start[i + 1]; ++p) {
+      if (!touching[p]) continue;
+      const int j = nbr[p];
+      const double* s = &shear[3 * p];
+      if (s[0] == 0 && s[1] == 0 && s[2] == 0) continue;
+      HistoryEntry h;
+      const double sign = id[i] < id[j] ? 1.0 : -1.0;
+      h.a = std::min(id[i], id[j]);
+      h.b = std::max(id[i], id[j]);
+      for (int k = 0; k < 3; ++k) h.s[k] = sign * s[k];
+      history.push_back(h);
+    }
+  }
+  std::sort(history.begin(), history.end(), [](const HistoryEntry& l, const HistoryEntry& r) {
+    return l.a < r.a || (l.a == r.a && l.b < r.b);
+  });
+  return history;
+}
+
+void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
+  const std::vector<HistoryEntry> history = given_history ? *given_history : CollectHistory();
+  const int count = static_cast<int>(n());
+  SetupCells();
+  const double lo_z = opt.box_lo.z(), len_z = opt.box_hi.z() - opt.box_lo.z();
+  if (opt.periodic_z) {
+    for (int i = 0; i < count; ++i) {
+      z[i] = lo_z + (z[i] - lo_z) - len_z * std::floor((z[i] - lo_z) / len_z);
+      if (z[i] >= lo_z + len_z) z[i] -= len_z;
+    }
+  }
+  // Counting sort by cell (stable, so the order only depends on the state).
+  const int ncell = ncx * ncy * ncz;
+  std::vector<int> cell(count);
+  for (int i = 0; i < count; ++i) {
+    const int cx = std::clamp(static_cast<int>((x[i] - grid_lo.x()) / cell_x), 0, ncx - 1);
+    const int cy = std::clamp(static_cast<int>((y[i] - grid_lo.y()) / cell_y), 0, ncy - 1);
+    const int cz = std::clamp(static_cast<int>((z[i] - grid_lo.z()) / cell_z), 0, ncz - 1);
+    cell[i] = (cz * ncy + cy) * ncx + cx;
+  }
+  cell_start.assign(ncell + 1, 0);
+  for (int i = 0; i < count; ++i) ++cell_start[cell[i] + 1];
+  for (int c = 0; c < ncell; ++c) cell_start[c + 1] += cell_start[c];
+  std::vector<int> order(count);
+  {
+    std::vector<int> fill(cell_start.begin(), cell_start.end() - 1);
+    for (int i = 0; i < count; ++i) order[fill[cell[i]]++] = i;
+  }
+  ForEachPerParticleArray([&](auto& v, std::size_t stride) {
+    auto copy = v;
+    for (int k = 0; k < count; ++k) {
+      std::copy_n(copy.begin() + order[k] * stride, stride, v.begin() + k * stride);
+    }
+  });
+  cell_of.resize(count);
+  for (int k = 0; k < count; ++k) cell_of[k] = cell[order[k]];
+
+  // Neighbour list: count, prefix sum, fill (both passes parallel and deterministic).
+  nbr_start.assign(count + 1, 0);
+  const double skin = opt.skin;
+  const bool periodic = opt.periodic_z;
+  auto visit = [&](int i, auto&& emit) {
+    const int c = cell_of[i];
+    const int cx = c % ncx, cy = (c / ncx) % ncy, cz = c / (ncx * ncy);
+    for (int dz = -1; dz <= 1; ++dz) {
+      int zz = cz + dz;
+      if (periodic) {
+        zz = (zz + ncz) % ncz;
+      } else if (zz < 0 || zz >= ncz) {
+        continue;
+      }
+      for (int dy = -1; dy <= 1; ++dy) {
+        const int yy = cy + dy;
+        if (yy < 0 || yy >= ncy) continue;
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int xx = cx + dx;
+          if (xx < 0 || xx >= ncx) continue;
+          const int cc = (zz * ncy + yy) * ncx + xx;
+          for (int j = cell_start[cc]; j < cell_start[cc + 1]; ++j) {
+            if (j <= i) continue;
+            const double ddx = x[i] - x[j], ddy = y[i] - y[j];
+            double ddz = z[i] - z[j];
+            if (periodic) {
+              if (ddz > 0.5 * len_z) ddz -= len_z;
+              if (ddz < -0.5 * len_z) ddz += len_z;
+            }
+            const double cut = rad[i] + rad[j] + skin;
+            if (ddx * ddx + ddy * ddy + ddz * ddz < cut * cut) emit(j);
+          }
+        }
+      }
+    }
+  };
+#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
+  for (int i = 0; i < count; ++i) {
+    int k = 0;
+    visit(i, [&](int) { ++k; });
+    nbr_start[i + 1] = k;
+  }
+  for (int i = 0; i < count; ++i) nbr_start[i + 1] += nbr_start[i];
+  const int pairs = nbr_start[count];
+  nbr.resize(pairs);
+#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
+  for (int i = 0; i < count; ++i) {
+    int k = nbr_start[i];
+    // Cells are visited in a fixed order: the list depends on the state only.
+    visit(i, [&](int j) { nbr[k++] = j; });
+  }
+  pair_i.resize(pairs);
+  for (int i = 0; i < count; ++i) {
+    for (int p = nbr_start[i]; p < nbr_start[i + 1]; ++p) pair_i[p] = i;
+  }
+  shear.assign(3 * static_cast<std::size_t>(pairs), 0.0);
+  touching.assign(pairs, 0);
+  pair_f.resize(3 * static_cast<std::size_t>(pairs));
+  pair_c.resize(3 * static_cast<std::size_t>(pairs));
+  if (opt.track_energy) pair_diss.assign(pairs, 0.0);
+  // Carry the tangential springs over, keyed by particle ids.
+  if (!history.empty()) {
+    for (int i = 0; i < count; ++i) {
+      for (int p = nbr_start[i]; p < nbr_start[i + 1]; ++p) {
+        const int j = nbr[p];
+        const double ddx = x[i] - x[j], ddy = y[i] - y[j];
+        double ddz = z[i] - z[j];
+        if (periodic) ddz -= len_z * std::nearbyint(ddz / len_z);
+        const double rs = rad[i] + rad[j];
+        // Apart now: the contact has ended (its spring energy is dissipated when tracked).
+        const bool apart = ddx * ddx + ddy * ddy + ddz * ddz >= rs * rs;
+        if (apart && !opt.track_energy) continue;
+        const std::pair<std::int64_t, std::int64_t> key{std::min(id[i], id[j]),
+                                                        std::max(id[i], id[j])};
+        auto it = std::lower_bound(history.begin(), history.end(), key, KeyLess);
+        if (it == history.end() || it->a != key.first || it->b != key.second) continue;
+        if (apart) {
+          dissipated +=
+              0.5 * pp.k_t * (it->s[0] * it->s[0] + it->s[1] * it->s[1] + it->s[2] * it->s[2]);
+          continue;
+        }
+        const double sign = id[i] < id[j] ? 1.0 : -1.0;
+        for (int k = 0; k < 3; ++k) shear[3 * p + k] = sign * it->s[k];
+        touching[p] = 1;
+      }
+    }
+  }
+  x0 = x;
+  y0 = y;
+  z0 = z;
+  stats.pairs = pairs;
+  ++stats.rebuilds;
+  need_rebuild = false;
+}
+
+void Engine::Impl::ComputeForces() {
+  const int count = static_cast<int>(n());
+  const double dt = opt.dt;
+  const bool periodic = opt.periodic_z;
+  const double len_z = opt.box_hi.z() - opt.box_lo.z(), half_z = 0.5 * len_z;
+  const double ox = opt.frame_omega.x(), oy = opt.frame_omega.y(), oz = opt.frame_omega.z();
+  const bool track = opt.track_energy;
+  const Coef c_pp = pp;
+  const double* X = x.data();
+  const double* Y = y.data();
+  const double* Z = z.data();
+  const double* VX = vx.data();
+  const double* VY = vy.data();
+  const double* VZ = vz.data();
+  const double* WX = wx.data();
+  const double* WY = wy.data();
+  const double* WZ = wz.data();
+  const double* R = rad.data();
+  const double* M = mass.data();
+  const int* NS = nbr_start.data();
+  const int* NB = nbr.data();
+  double* S = shear.data();
+  double* PF = pair_f.data();
+  double* PC = pair_c.data();
+  double* PD = track ? pair_diss.data() : nullptr;
+  std::uint8_t* TOUCH = touching.data();
+  std::int64_t contacts = 0;
+  double max_overlap = 0;
+  if (track) ended.assign(count, 0.0);
+  double* ENDED = track ? ended.data() : nullptr;
+  const double* FXP = fx.data();  // still the previous step's forces in the pair loop
+  const double* FYP = fy.data();
+  const double* FZP = fz.data();
+  const double* TXP = tx.data();
+  const double* TYP = ty.data();
+  const double* TZP = tz.data();
+  const double* IMP = inv_mass.data();
+  const double* IIP = inv_inertia.data();
+
+  // 1. Particle pairs, each into its own slot; every thread lists the pairs in contact in its
+  // (contiguous, ascending) share of i, so the concatenated list is in pair order whatever the
+  // thread count.
+  const int nthreads = count > opt.parallel_min_particles ? omp_get_max_threads() : 1;
+  contact_lists.resize(nthreads);
+#pragma omp parallel num_threads(nthreads) reduction(+ : contacts) reduction(max : max_overlap)
+  {
+    std::vector<int>& mine = contact_lists[omp_get_thread_num()];
+    mine.clear();
+#pragma omp for schedule(static)
+    for (int i = 0; i < count; ++i) {
+      const double xi = X[i], yi = Y[i], zi = Z[i], ri = R[i], mi = M[i];
+      const double vxi = VX[i], vyi = VY[i], vzi = VZ[i];
+      const double wxi = WX[i] - ox, wyi = WY[i] - oy, wzi = WZ[i] - oz;
+      double ended_i = 0;  // spring energy lost by contacts that ended this step
+      for (int p = NS[i]; p < NS[i + 1]; ++p) {
+        const int j = NB[p];
+        const double dx = xi - X[j], dy = yi - Y[j];
+        double dz = zi - Z[j];
+        if (periodic) {
+          if (dz > half_z) dz -= len_z;
+          if (dz < -half_z) dz += len_z;
+        }
+        const double r2 = dx * dx + dy * dy + dz * dz;
+        const double rs = ri + R[j];
+        if (r2 >= rs * rs) {
+          if (TOUCH[p]) {
+            TOUCH[p] = 0;
+            if (track) {
+              ended_i +=
+                  0.5 * c_pp.k_t *
+                  (S[3 * p] * S[3 * p] + S[3 * p + 1] * S[3 * p + 1] + S[3 * p + 2] * S[3 * p + 2]);
+            }
+            S[3 * p] = S[3 * p + 1] = S[3 * p + 2] = 0;
+          }
+          continue;
+        }
+        // n points from j to i; the force stored is the force on i.
+        const double r = std::sqrt(r2);
+        const double inv_r = 1.0 / r;
+        const double nx = dx * inv_r, ny = dy * inv_r, nz = dz * inv_r;
+        const double delta = rs - r;
+        const double rvx = vxi - VX[j], rvy = vyi - VY[j], rvz = vzi - VZ[j];
+        const double vn = rvx * nx + rvy * ny + rvz * nz;
+        const double mj = M[j];
+        const double sqrt_m = std::sqrt(mi * mj / (mi + mj));
+        const double fn_spring = c_pp.k_n * delta;
+        double fn = fn_spring - c_pp.c_n * sqrt_m * vn;
+        if (fn < 0) fn = 0;  // never attractive
+        double fxp = fn * nx, fyp = fn * ny, fzp = fn * nz;
+        double cx = 0, cy = 0, cz = 0;
+        // The tally of dissipated energy uses the velocities half a step on (from the previous
+        // step's forces): the force acts over the step around that time, so the balance closes to
+        // second order in dt.
+        double ex = 0, ey = 0, ez = 0, ewx = 0, ewy = 0, ewz = 0;
+        if (track) {
+          const double h = 0.5 * dt;
+          ex = h * (FXP[i] * IMP[i] - FXP[j] * IMP[j]);
+          ey = h * (FYP[i] * IMP[i] - FYP[j] * IMP[j]);
+          ez = h * (FZP[i] * IMP[i] - FZP[j] * IMP[j]);
+          ewx = h * (ri * TXP[i] * IIP[i] + R[j] * TXP[j] * IIP[j]);
+          ewy = h * (ri * TYP[i] * IIP[i] + R[j] * TYP[j] * IIP[j]);
+          ewz = h * (ri * TZP[i] * IIP[i] + R[j] * TZP[j] * IIP[j]);
+        }
+        const double vn_e = vn + ex * nx + ey * ny + ez * nz;
+        double diss_p = 0;
+        if (track) diss_p = -(fn - fn_spring) * vn_e * dt;
+        if (c_pp.tangential) {
+          const double rj = R[j];
+          const double swx = ri * wxi + rj * (WX[j] - ox);
+          const double swy = ri * wyi + rj * (WY[j] - oy);
+          const double swz = ri * wzi + rj * (WZ[j] - oz);
+          // slip of the contact points: v_rel - v_n n - (r_i w_i + r_j w_j) x n
+          const double vtx = rvx - vn * nx - (swy * nz - swz * ny);
+          const double vty = rvy - vn * ny - (swz * nx - swx * nz);
+          const double vtz = rvz - vn * nz - (swx * ny - swy * nx);
+          double* s = &S[3 * p];
+          double sx = s[0], sy = s[1], sz = s[2];
+          const double old2 = sx * sx + sy * sy + sz * sz;
+          if (old2 > 0) {
+            // Turn the spring with the contact plane, keeping its length.
+            const double sn = sx * nx + sy * ny + sz * nz;
+            sx -= sn * nx;
+            sy -= sn * ny;
+            sz -= sn * nz;
+            const double new2 = sx * sx + sy * sy + sz * sz;
+            if (new2 > 0) {
+              const double scale = std::sqrt(old2 / new2);
+              sx *= scale;
+              sy *= scale;
+              sz *= scale;
+            }
+          }
+          sx += vtx * dt;
+          sy += vty * dt;
+          sz += vtz * dt;
+          const double eta_t = c_pp.c_t * sqrt_m;
+          double ftx = -c_pp.k_t * sx - eta_t * vtx;
+          double fty = -c_pp.k_t * sy - eta_t * vty;
+          double ftz = -c_pp.k_t * sz - eta_t * vtz;
+          const double ft2 = ftx * ftx + fty * fty + ftz * ftz;
+          const double cap = c_pp.mu * fn;
+          if (ft2 > cap * cap) {
+            // Sliding: cap the force and shorten the spring to match it.
+            const double scale = cap / std::sqrt(ft2);
+            ftx *= scale;
+            fty *= scale;
+            ftz *= scale;
+            const double inv_k = 1.0 / c_pp.k_t;
+            sx = -(ftx + eta_t * vtx) * inv_k;
+            sy = -(fty + eta_t * vty) * inv_k;
+            sz = -(ftz + eta_t * vtz) * inv_k;
+          }
+          if (track) {
+            const double dn = ex * nx + ey * ny + ez * nz;
+            const double ux = vtx + ex - dn * nx - (ewy * nz - ewz * ny);
+            const double uy = vty + ey - dn * ny - (ewz * nx - ewx * nz);
+            const double uz = vtz + ez - dn * nz - (ewx * ny - ewy * nx);
+            diss_p += -(ftx * ux + fty * uy + ftz * uz) * dt -
+                      0.5 * c_pp.k_t * (sx * sx + sy * sy + sz * sz - old2);
+          }
+          s[0] = sx;
+          s[1] = sy;
+          s[2] = sz;
+          fxp += ftx;
+          fyp += fty;
+          fzp += ftz;
+          cx = ny * ftz - nz * fty;
+          cy = nz * ftx - nx * ftz;
+          cz = nx * fty - ny * ftx;
+        }
+        PF[3 * p] = fxp;
+        PF[3 * p + 1] = fyp;
+        PF[3 * p + 2] = fzp;
+        PC[3 * p] = cx;
+        PC[3 * p + 1] = cy;
+        PC[3 * p + 2] = cz;
+        if (track) PD[p] = diss_p;
+        TOUCH[p] = 1;
+        mine.push_back(p);
+        ++contacts;
+        if (delta > max_overlap) max_overlap = delta;
+      }
+      if (track) ENDED[i] = ended_i;
+    }
+  }
+
+  // 2. Scatter the pair forces in pair order (serial: contacts are few, and the order of every
+  // particle's sum is then fixed).
+  acc_f.assign(3 * static_cast<std::size_t>(count), 0.0);
+  acc_c.assign(3 * static_cast<std::size_t>(count), 0.0);
+  if (track) acc_d.assign(count, 0.0);
+  for (const std::vector<int>& list : contact_lists) {
+    for (const int p : list) {
+      const int i = pair_i[p], j = NB[p];
+      for (int k = 0; k < 3; ++k) {
+        acc_f[3 * i + k] += PF[3 * p + k];
+        acc_f[3 * j + k] -= PF[3 * p + k];
+        acc_c[3 * i + k] += PC[3 * p + k];
+        acc_c[3 * j + k] += PC[3 * p + k];
+      }
+      if (track) acc_d[i] += PD[p];
+    }
+  }
+  const double* AF = acc_f.data();
+  const double* AC = acc_c.data();
+  const double* AD = track ? acc_d.data() : nullptr;
+
+  // 3. Each particle adds its walls.
+  const int nwall = static_cast<int>(walls.size());
+  const Wall* W = walls.data();
+  const Coef c_pw = pw;
+  double* WS = wall_shear.data();
+  std::uint8_t* WT = wall_touch.data();
+  double* FX = fx.data();
+  double* FY = fy.data();
+  double* FZ = fz.data();
+  double* TX = tx.data();
+  double* TY = ty.data();
+  double* TZ = tz.data();
+  double* DI = diss.data();
+  std::int64_t wall_contacts = 0;
+#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles) reduction(+ : wall_contacts) \
+    reduction(max : max_overlap)
+  for (int i = 0; i < count; ++i) {
+    double f0 = AF[3 * i], f1 = AF[3 * i + 1], f2 = AF[3 * i + 2];
+    const double c0 = AC[3 * i], c1 = AC[3 * i + 1], c2 = AC[3 * i + 2];
+    double d = track ? ENDED[i] + AD[i] : 0.0;
+    const double ri = R[i];
+    double t0 = -ri * c0, t1 = -ri * c1, t2 = -ri * c2;
+    const double xi = X[i], yi = Y[i], zi = Z[i];
+    for (int w = 0; w < nwall; ++w) {
+      const Wall& wall = W[w];
+      double nx = 0, ny = 0, nz = 0, gap = 0;  // n from the wall to the centre
+      bool hit = false;
+      if (wall.kind == Wall::Kind::kPlane) {
+        gap = (xi - wall.point.x()) * wall.normal.x() + (yi - wall.point.y()) * wall.normal.y() +
+              (zi - wall.point.z()) * wall.normal.z();
+        nx = wall.normal.x();
+        ny = wall.normal.y();
+        nz = wall.normal.z();
+        hit = gap < ri && gap > -ri;
+      } else {
+        const double ax = xi - wall.point.x(), ay = yi - wall.point.y();
+        if (wall.kind == Wall::Kind::kSemiCylinder && ay > 0) {
+          // Above the axis only the rim edges at (+-R, 0) remain.
+          const double ex = ax - (ax >= 0 ? wall.radius : -wall.radius);
+          const double e = std::sqrt(ex * ex + ay * ay);
+          if (e < ri && e > 0) {
+            gap = e;
+            nx = ex / e;
+            ny = ay / e;
+            hit = true;
+          }
+        } else {
+          const double rho = std::sqrt(ax * ax + ay * ay);
+          gap = wall.radius - rho;
+          if (gap < ri && gap > -ri && rho > 0) {
+            nx = -ax / rho;
+            ny = -ay / rho;
+            hit = true;
+          }
+        }
+      }
+      double* s = &WS[(static_cast<std::size_t>(i) * nwall + w) * 3];
+      if (!hit) {
+        if (WT[i * nwall + w]) {
+          WT[i * nwall + w] = 0;
+          if (track) d += 0.5 * c_pw.k_t * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]);
+          s[0] = s[1] = s[2] = 0;
+        }
+        continue;
+      }
+      WT[i * nwall + w] = 1;
+      ++wall_contacts;
+      const double delta = ri - gap;
+      if (delta > max_overlap) max_overlap = delta;
+      const double vxi = VX[i], vyi = VY[i], vzi = VZ[i];
+      const double vn = vxi * nx + vyi * ny + vzi * nz;
+      const double sqrt_m = std::sqrt(M[i]);
+      const double fn_spring = c_pw.k_n * delta;
+      double fn = fn_spring - c_pw.c_n * sqrt_m * vn;
+      if (fn < 0) fn = 0;
+      f0 += fn * nx;
+      f1 += fn * ny;
+      f2 += fn * nz;
+      double ex = 0, ey = 0, ez = 0, ewx = 0, ewy = 0, ewz = 0;
+      if (track) {
+        const double h = 0.5 * dt;
+        ex = h * (FX[i] * IMP[i] + opt.gravity.x());
+        ey = h * (FY[i] * IMP[i] + opt.gravity.y());
+        ez = h * (FZ[i] * IMP[i] + opt.gravity.z());
+        ewx = h * ri * TX[i] * IIP[i];
+        ewy = h * ri * TY[i] * IIP[i];
+        ewz = h * ri * TZ[i] * IIP[i];
+        d += -(fn - fn_spring) * (vn + ex * nx + ey * ny + ez * nz) * dt;
+      }
+      if (!c_pw.tangential) continue;
+      const double swx = ri * (WX[i] - ox), swy = ri * (WY[i] - oy), swz = ri * (WZ[i] - oz);
+      const double vtx = vxi - vn * nx - (swy * nz - swz * ny);
+      const double vty = vyi - vn * ny - (swz * nx - swx * nz);
+      const double vtz = vzi - vn * nz - (swx * ny - swy * nx);
+      double sx = s[0], sy = s[1], sz = s[2];
+      const double old2 = sx * sx + sy * sy + sz * sz;
+      if (old2 > 0) {
+        const double sn = sx * nx + sy * ny + sz * nz;
+        sx -= sn * nx;
+        sy -= sn * ny;
+        sz -= sn * nz;
+        const double new2 = sx * sx + sy * sy + sz * sz;
+        if (new2 > 0) {
+          const double scale = std::sqrt(old2 / new2);
+          sx *= scale;
+          sy *= scale;
+          sz *= scale;
+        }
+      }
+      sx += vtx * dt;
+      sy += vty * dt;
+      sz += vtz * dt;
+      const double eta_t = c_pw.c_t * sqrt_m;
+      double ftx = -c_pw.k_t * sx - eta_t * vtx;
+      double fty = -c_pw.k_t * sy - eta_t * vty;
+      double ftz = -c_pw.k_t * sz - eta_t * vtz;
+      const double ft2 = ftx * ftx + fty * fty + ftz * ftz;
+      const double cap = c_pw.mu * fn;
+      if (ft2 > cap * cap) {
+        const double scale = cap / std::sqrt(ft2);
+        ftx *= scale;
+        fty *= scale;
+        ftz *= scale;
+        const double inv_k = 1.0 / c_pw.k_t;
+        sx = -(ftx + eta_t * vtx) * inv_k;
+        sy = -(fty + eta_t * vty) * inv_k;
+        sz = -(ftz + eta_t * vtz) * inv_k;
+      }
+      if (track) {
+        const double dn = ex * nx + ey * ny + ez * nz;
+        const double ux = vtx + ex - dn * nx - (ewy * nz - ewz * ny);
+        const double uy = vty + ey - dn * ny - (ewz * nx - ewx * nz);
+        const double uz = vtz + ez - dn * nz - (ewx * ny - ewy * nx);
+        d += -(ftx * ux + fty * uy + ftz * uz) * dt -
+             0.5 * c_pw.k_t * (sx * sx + sy * sy + sz * sz - old2);
+      }
+      s[0] = sx;
+      s[1] = sy;
+      s[2] = sz;
+      f0 += ftx;
+      f1 += fty;
+      f2 += ftz;
+      // torque = (-r n) x F_t
+      t0 += -ri * (ny * ftz - nz * fty);
+      t1 += -ri * (nz * ftx - nx * ftz);
+      t2 += -ri * (nx * fty - ny * ftx);
+    }
+    FX[i] = f0;
+    FY[i] = f1;
+    FZ[i] = f2;
+    TX[i] = t0;
+    TY[i] = t1;
+    TZ[i] = t2;
+    if (track) DI[i] = d;
+  }
+  if (track) {
+    double sum = 0;
+    for (int i = 0; i < count; ++i) sum += diss[i];
+    dissipated += sum;
+  }
+  stats.contacts = contacts;
+  stats.wall_contacts = wall_contacts;
+  stats.max_overlap = max_overlap;
+  forces_valid = true;
+}
+
+void Engine::Impl::Kick(double h) {
+  const int count = static_cast<int>(n());
+  const double gx = opt.gravity.x(), gy = opt.gravity.y(), gz = opt.gravity.z();
+  const Eigen::Vector3d omega = opt.frame_omega;
+  const bool rotating = omega.squaredNorm() > 0;
+  double* VX = vx.data();
+  double* VY = vy.data();
+  double* VZ = vz.data();
+  double* WX = wx.data();
+  double* WY = wy.data();
+  double* WZ = wz.data();
+  const double* FX = fx.data();
+  const double* FY = fy.data();
+  const double* FZ = fz.data();
+  const double* TX = tx.data();
+  const double* TY = ty.data();
+  const double* TZ = tz.data();
+  const double* IM = inv_mass.data();
+  const double* II = inv_inertia.data();
+  if (!rotating) {
+#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
+    for (int i = 0; i < count; ++i) {
+      VX[i] += h * (FX[i] * IM[i] + gx);
+      VY[i] += h * (FY[i] * IM[i] + gy);
+      VZ[i] += h * (FZ[i] * IM[i] + gz);
+      WX[i] += h * TX[i] * II[i];
+      WY[i] += h * TY[i] * II[i];
+      WZ[i] += h * TZ[i] * II[i];
+    }
+    return;
+  }
+  const Eigen::Vector3d b = h * omega;             // Coriolis: v' + b x v' = v - b x v + h a
+  const Eigen::Vector3d b_spin = 0.5 * h * omega;  // spin: w' + b x w' = w - b x w + h T / I
+  const double b2 = b.squaredNorm(), bs2 = b_spin.squaredNorm();
+  const Eigen::Vector3d axis = opt.axis_point;
+  const double* X = x.data();
+  const double* Y = y.data();
+  const double* Z = z.data();
+  auto cayley = [](const Eigen::Vector3d& bb, double bb2, const Eigen::Vector3d& c) {
+    return Eigen::Vector3d((c + bb.dot(c) * bb - bb.cross(c)) / (1 + bb2));
+  };
+#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
+  for (int i = 0; i < count; ++i) {
+    const Eigen::Vector3d r(X[i] - axis.x(), Y[i] - axis.y(), Z[i] - axis.z());
+    const Eigen::Vector3d centrifugal = -omega.cross(omega.cross(r));
+    const Eigen::Vector3d a(FX[i] * IM[i] + gx + centrifugal.x(),
+                            FY[i] * IM[i] + gy + centrifugal.y(),
+                            FZ[i] * IM[i] + gz + centrifugal.z());
+    const Eigen::Vector3d v(VX[i], VY[i], VZ[i]);
+    const Eigen::Vector3d v_new = cayley(b, b2, v - b.cross(v) + h * a);
+    VX[i] = v_new.x();
+    VY[i] = v_new.y();
+    VZ[i] = v_new.z();
+    const Eigen::Vector3d w(WX[i], WY[i], WZ[i]);
+    const Eigen::Vector3d torque(TX[i], TY[i], TZ[i]);
+    const Eigen::Vector3d w_new = cayley(b_spin, bs2, w - b_spin.cross(w) + h * II[i] * torque);
+    WX[i] = w_new.x();
+    WY[i] = w_new.y();
+    WZ[i] = w_new.z();
+  }
+}
+
+void Engine::Impl::ThrowNonFinite() {
+  for (std::size_t i = 0; i < n(); ++i) {
+    if (!std::isfinite(x[i] + y[i] + z[i] + vx[i] + vy[i] + vz[i] + wx[i] + wy[i] + wz[i])) {
+      throw InputError("dem: particle id " + std::to_string(id[i]) +
+                       " has a non-finite position, velocity or spin at step " +
+                       std::to_string(step) + " (t = " + Fmt(time) +
+                       " s); the time step is probably too large for the stiffness");
+    }
+  }
+  CHUTELAB_CHECK(false, "non-finite state reported but not found");
+}
+
+void Engine::Impl::DriftAndCheck() {
+  const int count = static_cast<int>(n());
+  const double dt = opt.dt;
+  double* X = x.data();
+  double* Y = y.data();
+  double* Z = z.data();
+  const double* VX = vx.data();
+  const double* VY = vy.data();
+  const double* VZ = vz.data();
+  const double* WX = wx.data();
+  const double* WY = wy.data();
+  const double* WZ = wz.data();
+  const double* X0 = x0.data();
+  const double* Y0 = y0.data();
+  const double* Z0 = z0.data();
+  const Eigen::Vector3d lo = opt.box_lo, hi = opt.box_hi;
+  const bool periodic = opt.periodic_z;
+  const int nsink = static_cast<int>(sinks.size());
+  const Sink* SK = sinks.data();
+  double max_d2 = 0;
+  int bad = 0, leaving = 0;
+#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles) reduction(max : max_d2) reduction(+ : bad, leaving)
+  for (int i = 0; i < count; ++i) {
+    X[i] += dt * VX[i];
+    Y[i] += dt * VY[i];
+    Z[i] += dt * VZ[i];
+    if (!std::isfinite(X[i] + Y[i] + Z[i] + VX[i] + VY[i] + VZ[i] + WX[i] + WY[i] + WZ[i])) {
+      ++bad;
+      continue;
+    }
+    const double dx = X[i] - X0[i], dy = Y[i] - Y0[i], dz = Z[i] - Z0[i];
+    const double d2 = dx * dx + dy * dy + dz * dz;
+    if (d2 > max_d2) max_d2 = d2;
+    bool out = X[i] < lo.x() || X[i] >= hi.x() || Y[i] < lo.y() || Y[i] >= hi.y();
+    if (!periodic) out = out || Z[i] < lo.z() || Z[i] >= hi.z();
+    for (int k = 0; k < nsink && !out; ++k) {
+      out = (X[i] - SK[k].point.x()) * SK[k].normal.x() +
+                (Y[i] - SK[k].point.y()) * SK[k].normal.y() +
+                (Z[i] - SK[k].point.z()) * SK[k].normal.z() >
+            0;
+    }
+    if (out) ++leaving;
+  }
+  time += dt;
+  ++step;
+  if (bad) ThrowNonFinite();
+  if (leaving) {
+    std::vector<std::uint8_t> flag(count, 0);
+    for (int i = 0; i < count; ++i) {
+      for (int k = 0; k < nsink; ++k) {
+        if ((X[i] - SK[k].point.x()) * SK[k].normal.x() +
+                (Y[i] - SK[k].point.y()) * SK[k].normal.y() +
+                (Z[i] - SK[k].point.z()) * SK[k].normal.z() >
+            0) {
+          flag[i] = static_cast<std::uint8_t>(2 + k);
+          break;
+        }
+      }
+      bool out = X[i] < lo.x() || X[i] >= hi.x() || Y[i] < lo.y() || Y[i] >= hi.y();
+      if (!periodic) out = out || Z[i] < lo.z() || Z[i] >= hi.z();
+      if (!flag[i] && out) flag[i] = 1;
+    }
+    RemoveFlagged(flag);
+    need_rebuild = true;
+  }
+  const double half_skin = 0.5 * opt.skin;
+  if (max_d2 > half_skin * half_skin) need_rebuild = true;
+  if (need_rebuild) Rebuild();
+}
+
+void Engine::Impl::RemoveFlagged(const std::vector<std::uint8_t>& flag) {
+  const std::size_t count = n();
+  for (std::size_t i = 0; i < count; ++i) {
+    if (flag[i] == 1) {
+      ++stats.escaped;
+    } else if (flag[i] >= 2) {
+      auto& sink = sink_counts[flag[i] - 2];
+      ++sink.particles;
+      sink.mass += mass[i];
+    }
+  }
+  // History of the surviving pairs is kept through the id-keyed transfer at the rebuild.
+  const std::vector<HistoryEntry> history = CollectHistory();
+  ForEachPerParticleArray([&](auto& v, std::size_t stride) {
+    std::size_t k = 0;
+    for (std::size_t i = 0; i < count; ++i) {
+      if (flag[i]) continue;
+      if (k != i) std::copy_n(v.begin() + i * stride, stride, v.begin() + k * stride);
+      ++k;
+    }
+    v.resize(k * stride);
+  });
+  Rebuild(&history);
+}
+
+// ----------------------------------------------------------------------------------------------
+
+Engine::Engine(const EngineOptions& options, std::vector<Wall> walls, std::vector<Sink> sinks)
+    : impl_(std::make_unique<Impl>()) {
+  std::string why;
+  if (!options.IsValid(&why)) throw InputError(why);
+  for (const Wall& wall : walls) {
+    if (wall.kind == Wall::Kind::kPlane && std::abs(wall.normal.norm() - 1) > 1e-9) {
+      throw InputError("dem wall '" + wall.name + "': the normal must be a unit vector");
+    }
+    if (wall.kind != Wall::Kind::kPlane && !(wall.radius > 0)) {
+      throw InputError("dem wall '" + wall.name + "': radius must be positive");
+    }
+  }
+  auto& d = *impl_;
+  d.opt = options;
+  d.walls = std::move(walls);
+  d.sinks = std::move(sinks);
+  for (Sink& sink : d.sinks) {
+    sink.normal.normalize();
+    d.sink_counts.push_back(SinkCount{sink.name, 0, 0});
+  }
+  d.pp =
+      MakeCoef(options.particle_particle, options.k_n_particle, "dem.contact.particle_particle.");
+  d.pw = MakeCoef(options.particle_wall, options.k_n_wall, "dem.contact.particle_wall.");
+}
+
+Engine::~Engine() = default;
+Engine::Engine(Engine&&) noexcept = default;
+Engine& Engine::operator=(Engine&&) noexcept = default;
+
+bool Engine::IsFree(const Eigen::Vector3d& position, double radius, double gap) const {
+  const auto& d = *impl_;
+  for (std::size_t i = 0; i < d.n(); ++i) {
+    const double dx = d.x[i] - position.x(), dy = d.y[i] - position.y(), dz = d.z[i] - position.z();
+    const double rs = d.rad[i] + radius + gap;
+    if (dx * dx + dy * dy + dz * dz < rs * rs) return false;
+  }
+  return true;
+}
+
+void Engine::AddParticles(const std::vector<ParticleState>& particles, bool check_overlap) {
+  auto& d = *impl_;
+  if (particles.empty()) return;
+  double r_max = d.max_radius;
+  for (const ParticleState& p : particles) {
+    const std::string who = "dem: particle id " + std::to_string(p.id);
+    if (!(p.radius > 0) || !std::isfinite(p.radius)) {
+      throw InputError(who + ": radius = " + Fmt(p.radius) + " must be positive");
+    }
+    if (!(p.density > 0) || !std::isfinite(p.density)) {
+      throw InputError(who + ": density = " + Fmt(p.density) + " must be positive");
+    }
+    if (!p.position.allFinite() || !p.velocity.allFinite() || !p.omega.allFinite()) {
+      throw InputError(who + ": position, velocity and spin must be finite");
+    }
+    for (int k = 0; k < 3; ++k) {
+      if (k == 2 && d.opt.periodic_z) continue;
+      if (p.position[k] < d.opt.box_lo[k] || p.position[k] >= d.opt.box_hi[k]) {
+        throw InputError(who + ": position is outside the domain box");
+      }
+    }
+    r_max = std::max(r_max, p.radius);
+  }
+  if (check_overlap) {
+    // Candidates: the new particles and the old ones near them, swept along x.
+    Eigen::Vector3d lo = particles[0].position, hi = lo;
+    for (const auto& p : particles) {
+      lo = lo.cwiseMin(p.position);
+      hi = hi.cwiseMax(p.position);
+    }
+    lo.array() -= 2 * r_max;
+    hi.array() += 2 * r_max;
+    struct Item {
+      double x, y, z, r;
+      std::int64_t id;
+      bool is_new;
+    };
+    std::vector<Item> items;
+    for (std::size_t i = 0; i < d.n(); ++i) {
+      if (d.x[i] >= lo.x() && d.x[i] <= hi.x() && d.y[i] >= lo.y() && d.y[i] <= hi.y() &&
+          (d.opt.periodic_z || (d.z[i] >= lo.z() && d.z[i] <= hi.z()))) {
+        items.push_back({d.x[i], d.y[i], d.z[i], d.rad[i], d.id[i], false});
+      }
+    }
+    for (const auto& p : particles) {
+      items.push_back({p.position.x(), p.position.y(), p.position.z(), p.radius, p.id, true});
+    }
+    std::sort(items.begin(), items.end(), [](const Item& a, const Item& b) { return a.x < b.x; });
+    for (std::size_t a = 0; a < items.size(); ++a) {
+      for (std::size_t b = a + 1; b < items.size() && items[b].x - items[a].x < 2 * r_max; ++b) {
+        if (!items[a].is_new && !items[b].is_new) continue;
+        const double dx = items[a].x - items[b].x, dy = items[a].y - items[b].y,
+                     dz = items[a].z - items[b].z;
+        const double rs = items[a].r + items[b].r;
+        if (dx * dx + dy * dy + dz * dz < rs * rs) {
+          throw InputError("dem: inserting particle id " + std::to_string(items[a].id) +
+                           " overlaps particle id " + std::to_string(items[b].id) + " (distance " +
+                           Fmt(std::sqrt(dx * dx + dy * dy + dz * dz)) + " m < " + Fmt(rs) + " m)");
+        }
+      }
+    }
+  }
+  const std::size_t nw = d.walls.size();
+  for (const ParticleState& p : particles) {
+    const double m = p.density * 4.0 / 3.0 * std::numbers::pi * p.radius * p.radius * p.radius;
+    d.x.push_back(p.position.x());
+    d.y.push_back(p.position.y());
+    d.z.push_back(p.position.z());
+    d.vx.push_back(p.velocity.x());
+    d.vy.push_back(p.velocity.y());
+    d.vz.push_back(p.velocity.z());
+    d.wx.push_back(p.omega.x());
+    d.wy.push_back(p.omega.y());
+    d.wz.push_back(p.omega.z());
+    for (auto* v : {&d.fx, &d.fy, &d.fz, &d.tx, &d.ty, &d.tz, &d.diss}) v->push_back(0);
+    d.x0.push_back(p.position.x());
+    d.y0.push_back(p.position.y());
+    d.z0.push_back(p.position.z());
+    d.rad.push_back(p.radius);
+    d.mass.push_back(m);
+    d.inv_mass.push_back(1 / m);
+    d.inv_inertia.push_back(1 / (0.4 * m * p.radius * p.radius));  // solid sphere
+    d.density.push_back(p.density);
+    d.id.push_back(p.id);
+    d.tracer.push_back(p.tracer ? 1 : 0);
+    for (std::size_t w = 0; w < nw; ++w) {
+      for (int k = 0; k < 3; ++k) d.wall_shear.push_back(0);
+      d.wall_touch.push_back(0);
+    }
+  }
+  d.max_radius = r_max;
+  d.CheckTimeStep();
+  // New particles keep the history of the old ones; the list is rebuilt before the next step.
+  const std::vector<HistoryEntry> history = d.CollectHistory();
+  d.Rebuild(&history);
+}
+
+void Engine::Step(std::int64_t steps) {
+  auto& d = *impl_;
+  for (std::int64_t s = 0; s < steps; ++s) {
+    if (d.need_rebuild) d.Rebuild();
+    if (d.opt.integrator == Integrator::kSymplecticEuler) {
+      d.ComputeForces();
+      d.Kick(d.opt.dt);
+      d.DriftAndCheck();
+    } else {
+      if (!d.forces_valid) d.ComputeForces();
+      d.Kick(0.5 * d.opt.dt);
+      d.DriftAndCheck();
+      d.ComputeForces();
+      d.Kick(0.5 * d.opt.dt);
+    }
+    ++d.stats.steps;
+  }
+}
+
+void Engine::Rebuild() { impl_->Rebuild(); }
+
+std::size_t Engine::size() const { return impl_->n(); }
+double Engine::time() const { return impl_->time; }
+std::int64_t Engine::step() const { return impl_->step; }
+
+ParticleState Engine::Particle(std::size_t i) const {
+  const auto& d = *impl_;
+  CHUTELAB_CHECK(i < d.n(), "particle index");
+  ParticleState p;
+  p.position = {d.x[i], d.y[i], d.z[i]};
+  p.velocity = {d.vx[i], d.vy[i], d.vz[i]};
+  p.omega = {d.wx[i], d.wy[i], d.wz[i]};
+  p.radius = d.rad[i];
+  p.density = d.density[i];
+  p.id = d.id[i];
+  p.tracer = d.tracer[i] != 0;
+  return p;
+}
+
+std::vector<ParticleState> Engine::Particles() const {
+  std::vector<ParticleState> out;
+  out.reserve(size());
+  for (std::size_t i = 0; i < size(); ++i) out.push_back(Particle(i));
+  return out;
+}
+
+void Engine::SetParticle(std::size_t i, const ParticleState& p) {
+  auto& d = *impl_;
+  CHUTELAB_CHECK(i < d.n(), "particle index");
+  d.x[i] = p.position.x();
+  d.y[i] = p.position.y();
+  d.z[i] = p.position.z();
+  d.vx[i] = p.velocity.x();
+  d.vy[i] = p.velocity.y();
+  d.vz[i] = p.velocity.z();
+  d.wx[i] = p.omega.x();
+  d.wy[i] = p.omega.y();
+  d.wz[i] = p.omega.z();
+  d.need_rebuild = true;
+  d.forces_valid = false;
+}
+
+const std::vector<double>& Engine::x() const { return impl_->x; }
+const std::vector<double>& Engine::y() const { return impl_->y; }
+const std::vector<double>& Engine::z() const { return impl_->z; }
+const std::vector<double>& Engine::vx() const { return impl_->vx; }
+const std::vector<double>& Engine::vy() const { return impl_->vy; }
+const std::vector<double>& Engine::vz() const { return impl_->vz; }
+const std::vector<double>& Engine::radius() const { return impl_->rad; }
+const std::vector<double>& Engine::mass() const { return impl_->mass; }
+const std::vector<std::int64_t>& Engine::id() const { return impl_->id; }
+const EngineStats& Engine::stats() const { return impl_->stats; }
+const std::vector<SinkCount>& Engine::sink_counts() const { return impl_->sink_counts; }
+const EngineOptions& Engine::options() const { return impl_->opt; }
+const std::vector<Wall>& Engine::walls() const { return impl_->walls; }
+
+EnergyReport Engine::Energies() const {
+  const auto& d = *impl_;
+  EnergyReport e;
+  const Eigen::Vector3d omega = d.opt.frame_omega;
+  for (std::size_t i = 0; i < d.n(); ++i) {
+    const double m = d.mass[i];
+    e.kinetic += 0.5 * m * (d.vx[i] * d.vx[i] + d.vy[i] * d.vy[i] + d.vz[i] * d.vz[i]);
+    e.rotational +=
+        0.5 / d.inv_inertia[i] * (d.wx[i] * d.wx[i] + d.wy[i] * d.wy[i] + d.wz[i] * d.wz[i]);
+    const Eigen::Vector3d r(d.x[i], d.y[i], d.z[i]);
+    e.potential +=
+        -m * d.opt.gravity.dot(r) - 0.5 * m * omega.cross(r - d.opt.axis_point).squaredNorm();
+  }
+  const double len_z = d.opt.box_hi.z() - d.opt.box_lo.z();
+  for (std::size_t i = 0; i < d.n() && !d.nbr_start.empty(); ++i) {
+    for (int p = d.nbr_start[i]; p < d.nbr_start[i + 1]; ++p) {
+      const int j = d.nbr[p];
+      const double dx = d.x[i] - d.x[j], dy = d.y[i] - d.y[j];
+      double dz = d.z[i] - d.z[j];
+      if (d.opt.periodic_z) dz -= len_z * std::nearbyint(dz / len_z);
+      const double delta = d.rad[i] + d.rad[j] - std::sqrt(dx * dx + dy * dy + dz * dz);
+      if (delta > 0) e.elastic += 0.5 * d.pp.k_n * delta * delta;
+      if (d.touching[p]) {
+        const double* s = &d.shear[3 * p];
+        e.elastic += 0.5 * d.pp.k_t * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]);
+      }
+    }
+  }
+  const std::size_t nw = d.walls.size();
+  for (std::size_t i = 0; i < d.n(); ++i) {
+    for (std::size_t w = 0; w < nw; ++w) {
+      const Wall& wall = d.walls[w];
+      double gap = 0;
+      if (wall.kind == Wall::Kind::kPlane) {
+        gap = (Eigen::Vector3d(d.x[i], d.y[i], d.z[i]) - wall.point).dot(wall.normal);
+      } else {
+        const double ax = d.x[i] - wall.point.x(), ay = d.y[i] - wall.point.y();
+        if (wall.kind == Wall::Kind::kSemiCylinder && ay > 0) {
+          const double ex = ax - (ax >= 0 ? wall.radius : -wall.radius);
+          gap = std::sqrt(ex * ex + ay * ay);
+        } else {
+          gap = wall.radius - std::sqrt(ax * ax + ay * ay);
+        }
+      }
+      const double delta = d.rad[i] - gap;
+      if (delta > 0 && delta < 2 * d.rad[i]) e.elastic += 0.5 * d.pw.k_n * delta * delta;
+      if (d.wall_touch[i * nw + w]) {
+        const double* s = &d.wall_shear[(i * nw + w) * 3];
+        e.elastic += 0.5 * d.pw.k_t * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]);
+      }
+    }
+  }
+  e.dissipated = d.dissipated;
+  return e;
+}
+
+void Engine::Save(H5File& file, const std::string& group) const {
+  const auto& d = *impl_;
+  const std::uint64_t count = d.n();
+  auto pack3 = [&](const std::vector<double>& a, const std::vector<double>& b,
+                   const std::vector<double>& c) {
+    std::vector<double> out(3 * count);
+    for (std::size_t i = 0; i < count; ++i) {
+      out[3 * i] = a[i];
+      out[3 * i + 1] = b[i];
+      out[3 * i + 2] = c[i];
+    }
+    return out;
+  };
+  file.Write(group + "/position", pack3(d.x, d.y, d.z), {count, 3});
+  file.Write(group + "/velocity", pack3(d.vx, d.vy, d.vz), {count, 3});
+  file.Write(group + "/omega", pack3(d.wx, d.wy, d.wz), {count, 3});
+  file.Write(group + "/force", pack3(d.fx, d.fy, d.fz), {count, 3});
+  file.Write(group + "/torque", pack3(d.tx, d.ty, d.tz), {count, 3});
+  file.Write(group + "/radius", d.rad, {count});
+  file.Write(group + "/density", d.density, {count});
+  file.Write(group + "/id", d.id, {count});
+  file.Write(group + "/tracer", d.tracer, {count});
+  file.Write(group + "/wall_shear", d.wall_shear, {count, d.walls.size(), 3});
+  file.Write(group + "/wall_touch", d.wall_touch, {count, d.walls.size()});
+  const std::vector<HistoryEntry> history = d.CollectHistory();
+  std::vector<std::int64_t> ids(2 * history.size());
+  std::vector<double> springs(3 * history.size());
+  for (std::size_t k = 0; k < history.size(); ++k) {
+    ids[2 * k] = history[k].a;
+    ids[2 * k + 1] = history[k].b;
+    for (int c = 0; c < 3; ++c) springs[3 * k + c] = history[k].s[c];
+  }
+  file.Write(group + "/pair_ids", ids, {history.size(), 2});
+  file.Write(group + "/pair_spring", springs, {history.size(), 3});
+  std::vector<std::int64_t> sink_particles;
+  std::vector<double> sink_mass;
+  for (const auto& s : d.sink_counts) {
+    sink_particles.push_back(s.particles);
+    sink_mass.push_back(s.mass);
+  }
+  file.Write(group + "/sink_particles", sink_particles, {sink_particles.size()});
+  file.Write(group + "/sink_mass", sink_mass, {sink_mass.size()});
+  file.SetAttribute(group, "time", d.time);
+  file.SetAttribute(group, "step", static_cast<std::int64_t>(d.step));
+  file.SetAttribute(group, "escaped", static_cast<std::int64_t>(d.stats.escaped));
+  file.SetAttribute(group, "dissipated", d.dissipated);
+  file.SetAttribute(group, "forces_valid", static_cast<std::int64_t>(d.forces_valid));
+}
+
+void Engine::Load(const H5File& file, const std::string& group) {
+  auto& d = *impl_;
+  const auto position = file.Read<double>(group + "/position");
+  const auto velocity = file.Read<double>(group + "/velocity");
+  const auto omega = file.Read<double>(group + "/omega");
+  const auto force = file.Read<double>(group + "/force");
+  const auto torque = file.Read<double>(group + "/torque");
+  const auto radius = file.Read<double>(group + "/radius");
+  const auto density = file.Read<double>(group + "/density");
+  const auto ids = file.Read<std::int64_t>(group + "/id");
+  const auto tracer = file.Read<std::uint8_t>(group + "/tracer");
+  const auto wall_shear = file.Read<double>(group + "/wall_shear");
+  const auto wall_touch = file.Read<std::uint8_t>(group + "/wall_touch");
+  const std::size_t count = radius.size();
+  if (position.size() != 3 * count || ids.size() != count ||
+      wall_touch.size() != count * d.walls.size()) {
+    throw InputError(file.path() + ": checkpoint " + group +
+                     " does not match this scene (particle or wall count)");
+  }
+  std::vector<ParticleState> particles(count);
+  for (std::size_t i = 0; i < count; ++i) {
+    auto& p = particles[i];
+    p.position = {position.data[3 * i], position.data[3 * i + 1], position.data[3 * i + 2]};
+    p.velocity = {velocity.data[3 * i], velocity.data[3 * i + 1], velocity.data[3 * i + 2]};
+    p.omega = {omega.data[3 * i], omega.data[3 * i + 1], omega.data[3 * i + 2]};
+    p.radius = radius.data[i];
+    p.density = density.data[i];
+    p.id = ids.data[i];
+    p.tracer = tracer.data[i] != 0;
+  }
+  // Rebuild from scratch in the saved order, then restore histories and forces.
+  const EngineOptions opt = d.opt;
+  std::vector<Wall> walls = d.walls;
+  std::vector<Sink> sinks = d.sinks;
+  *this = Engine(opt, walls, sinks);
+  auto& e = *impl_;
+  e.time = file.GetDoubleAttribute(group, "time");
+  e.step = file.GetIntAttribute(group, "step");
+  e.stats.escaped = file.GetIntAttribute(group, "escaped");
+  e.dissipated = file.GetDoubleAttribute(group, "dissipated");
+  AddParticles(particles, /*check_overlap=*/false);
+  // AddParticles rebuilt (and re-sorted); restore per-particle history by id.
+  std::vector<std::size_t> slot_of(count);
+  {
+    std::vector<std::pair<std::int64_t, std::size_t>> by_id(count);
+    for (std::size_t k = 0; k < count; ++k) by_id[k] = {ids.data[k], k};
+    std::sort(by_id.begin(), by_id.end());
+    for (std::size_t i = 0; i < count; ++i) {
+      auto it = std::lower_bound(by_id.begin(), by_id.end(),
+                                 std::pair<std::int64_t, std::size_t>{e.id[i], 0});
+      slot_of[i] = it->second;
+    }
+  }
+  const std::size_t nw = e.walls.size();
+  for (std::size_t i = 0; i < count; ++i) {
+    const std::size_t k = slot_of[i];
+    e.fx[i] = force.data[3 * k];
+    e.fy[i] = force.data[3 * k + 1];
+    e.fz[i] = force.data[3 * k + 2];
+    e.tx[i] = torque.data[3 * k];
+    e.ty[i] = torque.data[3 * k + 1];
+    e.tz[i] = torque.data[3 * k + 2];
+    for (std::size_t w = 0; w < nw; ++w) {
+      e.wall_touch[i * nw + w] = wall_touch.data[k * nw + w];
+      for (int c = 0; c < 3; ++c) {
+        e.wall_shear[(i * nw + w) * 3 + c] = wall_shear.data[(k * nw + w) * 3 + c];
+      }
+    }
+  }
+  const auto pair_ids = file.Read<std::int64_t>(group + "/pair_ids");
+  const auto pair_spring = file.Read<double>(group + "/pair_spring");
+  std::vector<HistoryEntry> history(pair_spring.size() / 3);
+  for (std::size_t k = 0; k < history.size(); ++k) {
+    history[k].a = pair_ids.data[2 * k];
+    history[k].b = pair_ids.data[2 * k + 1];
+    for (int c = 0; c < 3; ++c) history[k].s[c] = pair_spring.data[3 * k + c];
+  }
+  e.Rebuild(&history);
+  const auto sink_particles = file.Read<std::int64_t>(group + "/sink_particles");
+  const auto sink_mass = file.Read<double>(group + "/sink_mass");
+  for (std::size_t k = 0; k < e.sink_counts.size() && k < sink_particles.size(); ++k) {
+    e.sink_counts[k].particles = sink_particles.data[k];
+    e.sink_counts[k].mass = sink_mass.data[k];
+  }
+  e.forces_valid = file.GetIntAttribute(group, "forces_valid") != 0;
+}
+
+}  // namespace chutelab::dem

@@ -1,0 +1,507 @@
+// RunScene: feeding, outflow, steady detection, averaging and the run file.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+
+#include "chutelab/core/error.h"
+#include "chutelab/core/hdf5.h"
+#include "chutelab/dem/scene.h"
+
+namespace chutelab::dem {
+
+namespace {
+
+std::string Num(double v, const char* format = "%.4g") {
+  char buffer[64];
+  std::snprintf(buffer, sizeof buffer, format, v);
+  return buffer;
+}
+
+// bcc slab positions (one cube layer along z) inside the feed rectangle and the chute.
+std::vector<Eigen::Vector3d> FeedSlab(const SceneOptions& s, double* slab_depth) {
+  const double d = s.particle_diameter, r = d / 2;
+  const double a = 2 * d * (1 + s.feed.lattice_gap) / std::sqrt(3.0);  // cube edge
+  *slab_depth = a;
+  const double R = s.chute.radius;
+  std::vector<Eigen::Vector3d> out;
+  for (int layer = 0; layer < 2; ++layer) {
+    const double off = layer * a / 2;
+    for (double x = s.feed.x_min + r + off; x <= s.feed.x_max - r + 1e-12; x += a) {
+      for (double y = s.feed.y_min + r + off; y <= s.feed.y_max - r + 1e-12; y += a) {
+        const double rho = std::hypot(x, y - R);
+        if (y <= R && rho > R - r * 1.01) continue;  // outside the semi-cylinder
+        if (std::abs(x) > R - r * 1.01) continue;
+        out.emplace_back(x, y, s.feed.z + r + off);
+      }
+    }
+  }
+  return out;
+}
+
+struct Accumulators {
+  int nx, ny, nz;
+  double x0, y0, z0, dx, dy, dz;
+  std::vector<double> volume, mass, mvx, mvy, mvz;  // [z][y][x]
+  std::vector<double> surf_vz, surf_vx;             // [z][x] sums over samples
+  std::vector<double> surf_count;
+  int samples = 0;
+};
+
+void Sample(const Engine& engine, Accumulators& acc, double d) {
+  const auto& x = engine.x();
+  const auto& y = engine.y();
+  const auto& z = engine.z();
+  const auto& vx = engine.vx();
+  const auto& vz = engine.vz();
+  const auto& vy = engine.vy();
+  const auto& m = engine.mass();
+  const auto& r = engine.radius();
+  const int ncol = acc.nx * acc.nz;
+  std::vector<double> top(ncol, -1e30);
+  std::vector<int> col_of(engine.size(), -1);
+  for (std::size_t i = 0; i < engine.size(); ++i) {
+    const int ix = static_cast<int>(std::floor((x[i] - acc.x0) / acc.dx));
+    const int iy = static_cast<int>(std::floor((y[i] - acc.y0) / acc.dy));
+    const int iz = static_cast<int>(std::floor((z[i] - acc.z0) / acc.dz));
+    if (ix < 0 || ix >= acc.nx || iz < 0 || iz >= acc.nz) continue;
+    col_of[i] = iz * acc.nx + ix;
+    top[col_of[i]] = std::max(top[col_of[i]], y[i]);
+    // Volume is shared among the y cells the sphere spans (exact slice volumes), so the
+    // solid-fraction profile that gives the bed height is not broken up by cells thinner
+    // than a particle; mass and momentum go to the centre's cell.
+    const double ri = r[i];
+    auto below = [&](double t) {  // volume of the sphere below y_i + t
+      t = std::clamp(t, -ri, ri);
+      return std::numbers::pi * (ri + t) * (ri + t) * (2 * ri - t) / 3;
+    };
+    const int iy_lo = std::max(0, static_cast<int>(std::floor((y[i] - ri - acc.y0) / acc.dy)));
+    const int iy_hi =
+        std::min(acc.ny - 1, static_cast<int>(std::floor((y[i] + ri - acc.y0) / acc.dy)));
+    for (int k = iy_lo; k <= iy_hi; ++k) {
+      const double ya = acc.y0 + k * acc.dy - y[i], yb = ya + acc.dy;
+      acc.volume[(iz * acc.ny + k) * acc.nx + ix] += below(yb) - below(ya);
+    }
+    if (iy < 0 || iy >= acc.ny) continue;
+    const int c = (iz * acc.ny + iy) * acc.nx + ix;
+    acc.mass[c] += m[i];
+    acc.mvx[c] += m[i] * vx[i];
+    acc.mvy[c] += m[i] * vy[i];
+    acc.mvz[c] += m[i] * vz[i];
+  }
+  // Surface velocity: the particles within one diameter of the column's highest one.
+  std::vector<double> svz(ncol, 0), svx(ncol, 0), sn(ncol, 0);
+  for (std::size_t i = 0; i < engine.size(); ++i) {
+    const int c = col_of[i];
+    if (c < 0 || y[i] < top[c] - d) continue;
+    svz[c] += vz[i];
+    svx[c] += vx[i];
+    sn[c] += 1;
+  }
+  for (int c = 0; c < ncol; ++c) {
+    if (sn[c] == 0) continue;
+    acc.surf_vz[c] += svz[c] / sn[c];
+    acc.surf_vx[c] += svx[c] / sn[c];
+    acc.surf_count[c] += 1;
+  }
+  ++acc.samples;
+}
+
+void WriteXdmf(const std::string& h5_path, const std::vector<std::pair<std::string, double>>& snaps,
+               const std::vector<std::size_t>& counts) {
+  std::ofstream out(h5_path + ".xdmf");
+  if (!out) throw IoError(h5_path + ".xdmf: cannot write");
+  const std::string file = std::filesystem::path(h5_path).filename().string();
+  out << "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\">\n<Domain>\n"
+      << "<Grid Name=\"particles\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
+  for (std::size_t k = 0; k < snaps.size(); ++k) {
+    const std::string g = "snapshots/" + snaps[k].first;
+    const std::size_t n = counts[k];
+    out << "<Grid Name=\"" << snaps[k].first << "\"><Time Value=\"" << snaps[k].second << "\"/>\n"
+        << "<Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" << n << "\"/>\n"
+        << "<Geometry GeometryType=\"XYZ\"><DataItem Dimensions=\"" << n
+        << " 3\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">" << file << ":/" << g
+        << "/position</DataItem></Geometry>\n";
+    for (const char* name : {"velocity", "omega"}) {
+      out << "<Attribute Name=\"" << name << "\" AttributeType=\"Vector\" Center=\"Node\">"
+          << "<DataItem Dimensions=\"" << n << " 3\" NumberType=\"Float\" Precision=\"8\" "
+          << "Format=\"HDF\">" << file << ":/" << g << "/" << name << "</DataItem></Attribute>\n";
+    }
+    out << "<Attribute Name=\"radius\" AttributeType=\"Scalar\" Center=\"Node\"><DataItem "
+        << "Dimensions=\"" << n << "\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">" << file
+        << ":/" << g << "/radius</DataItem></Attribute>\n"
+        << "<Attribute Name=\"id\" AttributeType=\"Scalar\" Center=\"Node\"><DataItem "
+        << "Dimensions=\"" << n << "\" NumberType=\"Int\" Precision=\"8\" Format=\"HDF\">" << file
+        << ":/" << g << "/id</DataItem></Attribute>\n</Grid>\n";
+  }
+  out << "</Grid>\n</Domain>\n</Xdmf>\n";
+}
+
+}  // namespace
+
+std::string RunSummary::BriefReport() const {
+  std::string s = "dem: " + Num(simulated_time) + " s simulated in " + std::to_string(steps) +
+                  " steps, " + Num(wall_seconds) + " s wall (" +
+                  Num(particle_steps_per_second, "%.3g") + " particle-steps/s); inserted " +
+                  std::to_string(inserted) + ", out " + std::to_string(out_outlet) +
+                  " (outlet) + " + std::to_string(out_rim) + " (rim) + " + std::to_string(escaped) +
+                  " (escaped), " + std::to_string(in_chute) + " in the chute; outflow " +
+                  Num(mass_rate_out) + " kg/s; " +
+                  (steady ? "steady from t = " + Num(steady_time) + " s" : "not steady") +
+                  "; stopped: " + stop_reason;
+  for (const auto& w : warnings) s += "\nwarning: " + w;
+  return s;
+}
+
+RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
+                    const ProgressCallback& progress, const std::string& config_yaml,
+                    const std::string& restart_path) {
+  SceneOptions scene = scene_in;
+  std::string why;
+  if (!scene.IsValid(&why)) throw InputError(why);
+  const double d = scene.particle_diameter, R = scene.chute.radius;
+  const double m_particle = scene.particle_density * std::numbers::pi / 6 * d * d * d;
+
+  Wall chute;
+  chute.kind = Wall::Kind::kSemiCylinder;
+  chute.point = {0, R, 0};
+  chute.radius = R;
+  chute.name = "chute";
+  Wall top_end;
+  top_end.kind = Wall::Kind::kPlane;
+  top_end.point = {0, 0, scene.chute.z_start};
+  top_end.normal = {0, 0, 1};
+  top_end.name = "upper end";
+  Sink outlet{{0, 0, scene.chute.z_outlet}, {0, 0, 1}, "outlet"};
+  Sink rim_right{{R + d / 2, 0, 0}, {1, 0, 0}, "rim+x"};
+  Sink rim_left{{-R - d / 2, 0, 0}, {-1, 0, 0}, "rim-x"};
+  Engine engine(scene.engine, {chute, top_end}, {outlet, rim_right, rim_left});
+
+  // Feeding: whole slabs once enough mass is owed.
+  double slab_depth = 0;
+  const std::vector<Eigen::Vector3d> slab = FeedSlab(scene, &slab_depth);
+  if (scene.feed.mass_rate > 0) {
+    if (slab.empty()) throw InputError("dem.feed: the insertion rectangle holds no particle");
+    const double slab_mass = m_particle * static_cast<double>(slab.size());
+    const double period = slab_mass / scene.feed.mass_rate;
+    const double needed = slab_depth / period;
+    if (scene.feed.velocity.z() < needed) {
+      throw InputError("dem.feed: " + Num(scene.feed.mass_rate) + " kg/s through this rectangle (" +
+                       std::to_string(slab.size()) +
+                       " particles per slab) needs feed.velocity z >= " + Num(needed) +
+                       " m/s so that slabs do not overlap; got " + Num(scene.feed.velocity.z()));
+    }
+  }
+  double owed_mass = 0;
+  std::int64_t next_id = 1, inserted = 0;
+  const std::int64_t tracer_every =
+      scene.feed.tracer_fraction > 0
+          ? std::max<std::int64_t>(1, std::llround(1 / scene.feed.tracer_fraction))
+          : 0;
+
+  if (!restart_path.empty()) {
+    const H5File checkpoint = H5File::OpenReadOnly(restart_path);
+    engine.Load(checkpoint, "state");
+    owed_mass = checkpoint.GetDoubleAttribute("state", "owed_mass");
+    next_id = checkpoint.GetIntAttribute("state", "next_id");
+    inserted = checkpoint.GetIntAttribute("state", "inserted");
+  }
+
+  H5File out = H5File::Create(out_path);
+  WriteProvenance(out, Provenance{"dem_run", config_yaml,
+                                  restart_path.empty() ? std::vector<std::string>{}
+                                                       : std::vector<std::string>{restart_path}});
+  Accumulators acc;
+  acc.nx = scene.fields.nx;
+  acc.ny = scene.fields.ny;
+  acc.nz = scene.fields.nz;
+  acc.x0 = -R;
+  acc.y0 = 0;
+  acc.z0 = scene.chute.z_start;
+  acc.dx = 2 * R / acc.nx;
+  acc.dy = R / acc.ny;
+  acc.dz = (scene.chute.z_outlet - scene.chute.z_start) / acc.nz;
+  const std::size_t ncell = static_cast<std::size_t>(acc.nx) * acc.ny * acc.nz;
+  for (auto* v : {&acc.volume, &acc.mass, &acc.mvx, &acc.mvy, &acc.mvz}) v->assign(ncell, 0);
+  for (auto* v : {&acc.surf_vz, &acc.surf_vx, &acc.surf_count}) v->assign(acc.nx * acc.nz, 0);
+
+  std::vector<double> series_t, series_rate, series_holdup;
+  std::vector<std::int64_t> series_count;
+  std::vector<std::int64_t> tr_id, tr_frame;
+  std::vector<double> tr_t, tr_x, tr_y, tr_z;
+  std::vector<std::pair<std::string, double>> snaps;
+  std::vector<std::size_t> snap_counts;
+  auto write_snapshot = [&] {
+    const std::string name = Num(static_cast<double>(snaps.size()), "%06.0f");
+    const std::string g = "snapshots/" + name;
+    const std::uint64_t n = engine.size();
+    std::vector<double> pos(3 * n), vel(3 * n), om(3 * n), rad(n);
+    std::vector<std::int64_t> ids(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const ParticleState p = engine.Particle(i);
+      for (int k = 0; k < 3; ++k) {
+        pos[3 * i + k] = p.position[k];
+        vel[3 * i + k] = p.velocity[k];
+        om[3 * i + k] = p.omega[k];
+      }
+      rad[i] = p.radius;
+      ids[i] = p.id;
+    }
+    out.Write(g + "/position", pos, {n, 3});
+    out.Write(g + "/velocity", vel, {n, 3});
+    out.Write(g + "/omega", om, {n, 3});
+    out.Write(g + "/radius", rad, {n});
+    out.Write(g + "/id", ids, {n});
+    out.SetAttribute(g, "time", engine.time());
+    snaps.emplace_back(name, engine.time());
+    snap_counts.push_back(n);
+  };
+  auto mass_out = [&] {
+    double m = 0;
+    for (const auto& s : engine.sink_counts()) m += s.mass;
+    return m;
+  };
+
+  const RunOptions& run = scene.run;
+  const double dt = scene.engine.dt;
+  auto steps_of = [&](double t) { return std::max<std::int64_t>(1, std::llround(t / dt)); };
+  const std::int64_t sample_steps = steps_of(run.sample_interval);
+  const std::int64_t progress_steps = steps_of(run.progress_interval);
+  const std::int64_t snapshot_steps =
+      run.snapshot_interval > 0 ? steps_of(run.snapshot_interval) : 0;
+  const std::int64_t checkpoint_steps =
+      run.checkpoint_interval > 0 ? steps_of(run.checkpoint_interval) : 0;
+  const std::int64_t window_samples =
+      std::max<std::int64_t>(2, std::llround(run.steady_window / run.sample_interval));
+  const std::int64_t end_step = steps_of(run.end_time);
+  RunSummary summary;
+  double average_from = run.stop_when_steady ? 1e300 : run.end_time - run.average_time;
+  double average_to = run.end_time;
+  double last_mass_out = mass_out();
+  double mass_out_at_average = 0;
+  bool averaging = false;
+  const auto wall_start = std::chrono::steady_clock::now();
+  std::int64_t particle_steps = 0;
+  if (snapshot_steps > 0) write_snapshot();
+  summary.stop_reason = "end time";
+  while (engine.step() < end_step) {
+    // Feed.
+    if (scene.feed.mass_rate > 0) {
+      owed_mass += scene.feed.mass_rate * dt;
+      const double slab_mass = m_particle * static_cast<double>(slab.size());
+      if (owed_mass >= slab_mass) {
+        std::vector<ParticleState> batch;
+        for (const Eigen::Vector3d& p : slab) {
+          if (!engine.IsFree(p, d / 2)) continue;
+          ParticleState s;
+          s.position = p;
+          s.velocity = scene.feed.velocity;
+          s.radius = d / 2;
+          s.density = scene.particle_density;
+          s.id = next_id++;
+          s.tracer = tracer_every > 0 && s.id % tracer_every == 0;
+          batch.push_back(s);
+        }
+        owed_mass -= m_particle * static_cast<double>(batch.size());
+        inserted += static_cast<std::int64_t>(batch.size());
+        engine.AddParticles(batch, /*check_overlap=*/false);
+      }
+    }
+    engine.Step(1);
+    particle_steps += static_cast<std::int64_t>(engine.size());
+    const std::int64_t step = engine.step();
+    const double t = engine.time();
+    if (step % sample_steps == 0) {
+      const double m_out = mass_out();
+      series_t.push_back(t);
+      series_rate.push_back((m_out - last_mass_out) / (sample_steps * dt));
+      last_mass_out = m_out;
+      double holdup = 0;
+      for (double m : engine.mass()) holdup += m;
+      series_holdup.push_back(holdup);
+      series_count.push_back(static_cast<std::int64_t>(engine.size()));
+      // Steady: the last two windows agree in outflow rate and hold-up.
+      if (run.stop_when_steady && !summary.steady &&
+          static_cast<std::int64_t>(series_t.size()) >= 2 * window_samples) {
+        auto mean = [&](const std::vector<double>& v, std::size_t from) {
+          double s = 0;
+          for (std::size_t k = from; k < from + window_samples; ++k) s += v[k];
+          return s / window_samples;
+        };
+        const std::size_t n = series_t.size();
+        const double r1 = mean(series_rate, n - 2 * window_samples),
+                     r2 = mean(series_rate, n - window_samples);
+        const double h1 = mean(series_holdup, n - 2 * window_samples),
+                     h2 = mean(series_holdup, n - window_samples);
+        if (r2 > 0 && std::abs(r2 - r1) <= run.steady_tolerance * r2 &&
+            std::abs(h2 - h1) <= run.steady_tolerance * h2) {
+          summary.steady = true;
+          summary.steady_time = t;
+          average_from = t;
+          average_to = std::min(run.end_time, t + run.average_time);
+        }
+      }
+      if (!averaging && t >= average_from - 0.5 * dt) {
+        averaging = true;
+        mass_out_at_average = m_out;
+        summary.average_from = t;
+      }
+      if (averaging) Sample(engine, acc, d);
+      for (std::size_t i = 0; i < engine.size() && tracer_every > 0; ++i) {
+        if (engine.id()[i] % tracer_every != 0) continue;
+        tr_id.push_back(engine.id()[i]);
+        tr_frame.push_back(step / sample_steps);
+        tr_t.push_back(t);
+        tr_x.push_back(engine.x()[i]);
+        tr_y.push_back(engine.y()[i]);
+        tr_z.push_back(engine.z()[i]);
+      }
+      if (averaging && t >= average_to - 0.5 * dt) {
+        summary.average_to = t;
+        if (t < run.end_time - 0.5 * dt) summary.stop_reason = "steady and averaged";
+        break;
+      }
+    }
+    if (snapshot_steps > 0 && step % snapshot_steps == 0) write_snapshot();
+    if (checkpoint_steps > 0 && step % checkpoint_steps == 0) {
+      engine.Rebuild();  // so that a restart continues bit for bit
+      H5File checkpoint = H5File::Create(out_path + ".checkpoint.h5");
+      WriteProvenance(checkpoint, Provenance{"dem_checkpoint", config_yaml, {}});
+      engine.Save(checkpoint, "state");
+      checkpoint.SetAttribute("state", "owed_mass", owed_mass);
+      checkpoint.SetAttribute("state", "next_id", next_id);
+      checkpoint.SetAttribute("state", "inserted", inserted);
+    }
+    if (step % progress_steps == 0) {
+      const double wall =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+      const std::string detail =
+          "t = " + Num(t) + " s, " + std::to_string(engine.size()) + " particles, " +
+          Num(particle_steps / std::max(wall, 1e-9), "%.3g") + " particle-steps/s";
+      ReportProgress(progress, {"dem", step, end_step, detail});
+    }
+  }
+  if (summary.average_to == 0) summary.average_to = engine.time();
+  const double wall =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+  summary.simulated_time = engine.time();
+  summary.steps = engine.stats().steps;
+  summary.wall_seconds = wall;
+  summary.particle_steps_per_second = particle_steps / std::max(wall, 1e-9);
+  summary.inserted = inserted;
+  summary.out_outlet = engine.sink_counts()[0].particles;
+  summary.out_rim = engine.sink_counts()[1].particles + engine.sink_counts()[2].particles;
+  summary.escaped = engine.stats().escaped;
+  summary.in_chute = static_cast<std::int64_t>(engine.size());
+  const double span = summary.average_to - summary.average_from;
+  summary.mass_rate_out = span > 0 ? (mass_out() - mass_out_at_average) / span : 0;
+  summary.warnings = engine.stats().warnings;
+  if (acc.samples == 0)
+    summary.warnings.push_back("no averaging sample was taken: fields are empty");
+  if (snaps.empty() || snaps.back().second < engine.time() - 0.5 * dt) write_snapshot();
+
+  // Fields [z, y, x] and surface fields [z, x].
+  const std::uint64_t nx = acc.nx, ny = acc.ny, nz = acc.nz;
+  const double cell_volume = acc.dx * acc.dy * acc.dz;
+  std::vector<double> phi(ncell, 0), ux(ncell, 0), uy(ncell, 0), uz(ncell, 0);
+  for (std::size_t c = 0; c < ncell; ++c) {
+    if (acc.samples > 0) phi[c] = acc.volume[c] / (cell_volume * acc.samples);
+    if (acc.mass[c] > 0) {
+      ux[c] = acc.mvx[c] / acc.mass[c];
+      uy[c] = acc.mvy[c] / acc.mass[c];
+      uz[c] = acc.mvz[c] / acc.mass[c];
+    }
+  }
+  std::vector<double> sx(nx * nz), sz(nx * nz), height(nx * nz, 0);
+  std::vector<std::uint8_t> valid(nx * nz, 0);
+  for (std::size_t c = 0; c < nx * nz; ++c) {
+    const double n = acc.surf_count[c];
+    sz[c] = n > 0 ? acc.surf_vz[c] / n : 0;
+    sx[c] = n > 0 ? acc.surf_vx[c] / n : 0;
+  }
+  // Bed height: where the column's solid fraction, scanned from the top, first reaches half of
+  // its maximum (linear interpolation between cell centres).
+  for (std::size_t iz = 0; iz < nz; ++iz) {
+    for (std::size_t ix = 0; ix < nx; ++ix) {
+      double peak = 0;
+      for (std::size_t iy = 0; iy < ny; ++iy) peak = std::max(peak, phi[(iz * ny + iy) * nx + ix]);
+      if (peak <= 0) continue;
+      const double half = 0.5 * peak;
+      for (std::size_t iy = ny; iy-- > 0;) {
+        const double f = phi[(iz * ny + iy) * nx + ix];
+        if (f < half) continue;
+        const double above = iy + 1 < ny ? phi[(iz * ny + iy + 1) * nx + ix] : 0;
+        const double frac = (f - half) / (f - above);
+        height[iz * nx + ix] = acc.y0 + (iy + 0.5 + frac) * acc.dy;
+        valid[iz * nx + ix] = 1;
+        break;
+      }
+    }
+  }
+  std::vector<double> xs(nx), ys(ny), zs(nz);
+  for (std::size_t k = 0; k < nx; ++k) xs[k] = acc.x0 + (k + 0.5) * acc.dx;
+  for (std::size_t k = 0; k < ny; ++k) ys[k] = acc.y0 + (k + 0.5) * acc.dy;
+  for (std::size_t k = 0; k < nz; ++k) zs[k] = acc.z0 + (k + 0.5) * acc.dz;
+  out.Write("fields/x", xs);
+  out.Write("fields/y", ys);
+  out.Write("fields/z", zs);
+  for (const auto& [name, data] :
+       {std::pair<const char*, const std::vector<double>*>{"solid_fraction", &phi},
+        {"velocity_x", &ux},
+        {"velocity_y", &uy},
+        {"velocity_z", &uz}}) {
+    const std::string path = std::string("fields/") + name;
+    out.Write(path, *data, {nz, ny, nx});
+    out.AttachScale(path, 0, "fields/z");
+    out.AttachScale(path, 1, "fields/y");
+    out.AttachScale(path, 2, "fields/x");
+  }
+  for (const auto& [name, data] :
+       {std::pair<const char*, const std::vector<double>*>{"surface_velocity_z", &sz},
+        {"surface_velocity_x", &sx},
+        {"bed_height", &height},
+        {"surface_samples", &acc.surf_count}}) {
+    const std::string path = std::string("fields/") + name;
+    out.Write(path, *data, {nz, nx});
+    out.AttachScale(path, 0, "fields/z");
+    out.AttachScale(path, 1, "fields/x");
+  }
+  out.Write("fields/bed_height_valid", valid, {nz, nx});
+  out.SetAttribute("fields", "samples", static_cast<std::int64_t>(acc.samples));
+  out.SetAttribute("fields", "average_from", summary.average_from);
+  out.SetAttribute("fields", "average_to", summary.average_to);
+  out.Write("outflow/time", series_t);
+  out.Write("outflow/mass_rate", series_rate);
+  out.Write("outflow/holdup_mass", series_holdup);
+  out.Write("outflow/particles", series_count);
+  // Tracers sorted by id then frame, as PTV tracks.
+  std::vector<std::size_t> order(tr_id.size());
+  for (std::size_t k = 0; k < order.size(); ++k) order[k] = k;
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::size_t a, std::size_t b) { return tr_id[a] < tr_id[b]; });
+  auto pick = [&](const auto& v) {
+    std::remove_cvref_t<decltype(v)> o;
+    for (std::size_t k : order) o.push_back(v[k]);
+    return o;
+  };
+  if (!order.empty()) {
+    out.Write("tracers/id", pick(tr_id));
+    out.Write("tracers/frame", pick(tr_frame));
+    out.Write("tracers/time", pick(tr_t));
+    out.Write("tracers/X", pick(tr_x));
+    out.Write("tracers/Y", pick(tr_y));
+    out.Write("tracers/Z", pick(tr_z));
+  }
+  out.SetAttribute("/", "dt", dt);  // after dem.stiffness, which may change dt and k_n
+  out.SetAttribute("/", "k_n_particle", scene.engine.k_n_particle);
+  out.SetAttribute("/", "k_n_wall", scene.engine.k_n_wall);
+  out.SetAttribute("/", "simulated_time", summary.simulated_time);
+  out.SetAttribute("/", "summary", summary.BriefReport());
+  WriteXdmf(out_path, snaps, snap_counts);
+  return summary;
+}
+
+}  // namespace chutelab::dem

@@ -1,0 +1,231 @@
+// Scene files, feeding, outflow, run outputs, checkpoint/restart and the LAMMPS import.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <numbers>
+
+#include "chutelab/core/config.h"
+#include "chutelab/core/error.h"
+#include "chutelab/core/hdf5.h"
+#include "chutelab/dem/scene.h"
+
+namespace chutelab::dem {
+namespace {
+
+std::string Sci(double v) {
+  char buffer[32];
+  std::snprintf(buffer, sizeof buffer, "%.3e", v);
+  return buffer;
+}
+
+std::string TempPath(const std::string& name) {
+  return (std::filesystem::temp_directory_path() / ("chutelab_dem_" + name)).string();
+}
+
+// A short chute (outlet 5 cm below the feed) with a soft spring: particles leave within 0.1 s.
+const char* kShortScene = R"(
+dem:
+  rpm: 16
+  chute: {z_start: -0.05, z_outlet: 0.03}
+  stiffness: {max_overlap: 0.02, impact_speed: 2.0, steps_per_contact: 20}
+  feed: {mass_rate: 0.2, x_min: -0.01, x_max: 0.01, y_min: 0.002, y_max: 0.012, z: -0.045,
+         velocity: [0, 0, 1.0], tracer_fraction: 0.05}
+  run: {end_time: 0.12, average_time: 0.04, sample_interval: 0.002, snapshot_interval: 0.05}
+  fields: {nx: 28, ny: 20, nz: 20}
+)";
+
+SceneOptions Scene(const std::string& yaml, const std::vector<std::string>& overrides = {}) {
+  Config config = Config::FromString(yaml, "scene.yaml");
+  config.ApplyOverrides(overrides);
+  SceneOptions scene = SceneOptions::FromConfig(config.Root().Child("dem"));
+  config.CheckUnknownKeys();
+  return scene;
+}
+
+TEST(DemScene, PaperSceneHoldsTable1) {
+  const std::string path =
+      std::string(CHUTELAB_SOURCE_DIR) + "/data_samples/scenes/shirsath2015.yaml";
+  Config config = Config::Load(path);
+  config.ApplyOverride("dem.rpm=16");
+  const SceneOptions s = SceneOptions::FromConfig(config.Root().Child("dem"));
+  EXPECT_NO_THROW(config.CheckUnknownKeys());
+  EXPECT_DOUBLE_EQ(s.chute.rpm, 16);
+  EXPECT_DOUBLE_EQ(s.chute.z_outlet - s.chute.z_start, 0.9);
+  EXPECT_DOUBLE_EQ(s.chute.inclination_deg, 25);
+  EXPECT_DOUBLE_EQ(s.particle_diameter, 3e-3);
+  EXPECT_DOUBLE_EQ(s.particle_density, 2550);
+  EXPECT_DOUBLE_EQ(s.engine.particle_particle.restitution_normal, 0.97);
+  EXPECT_DOUBLE_EQ(s.engine.particle_wall.restitution_tangential, 0.33);
+  EXPECT_DOUBLE_EQ(s.engine.particle_particle.friction, 0.12);
+  EXPECT_DOUBLE_EQ(s.engine.particle_wall.friction, 0.22);
+  EXPECT_DOUBLE_EQ(s.feed.mass_rate, 2.9);
+  EXPECT_DOUBLE_EQ(s.engine.dt, 2.5e-6);
+  EXPECT_DOUBLE_EQ(s.run.end_time, 6.0);
+  EXPECT_EQ(s.fields.nx * 1000000 + s.fields.ny * 1000 + s.fields.nz, 28020150);
+  // Omega along the lab vertical (0, cos 25, -sin 25) at 16 rpm.
+  const double w = 16 * 2 * std::numbers::pi / 60;
+  EXPECT_NEAR(s.engine.frame_omega.y(), w * std::cos(25 * std::numbers::pi / 180), 1e-12);
+  EXPECT_NEAR(s.engine.gravity.z(), 9.81 * std::sin(25 * std::numbers::pi / 180), 1e-12);
+}
+
+TEST(DemScene, UnknownKeysAndBadValuesAreNamed) {
+  EXPECT_THROW(Scene(kShortScene, {"dem.feed.rate=2"}), InputError);
+  try {
+    Scene(kShortScene, {"dem.contact.particle_wall.e_n=1.5"});
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("particle_wall.e_n"), std::string::npos) << e.what();
+  }
+  try {
+    Scene(kShortScene, {"dem.integrator=leapfrog"});
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("velocity_verlet"), std::string::npos) << e.what();
+  }
+}
+
+TEST(DemScene, ExtremeRotationRateIsRefusedByName) {
+  try {
+    Scene(kShortScene, {"dem.rpm=5000"});
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("dem.rpm = 5000"), std::string::npos) << e.what();
+  }
+  EXPECT_NO_THROW(Scene(kShortScene, {"dem.rpm=-600"}));
+}
+
+TEST(DemScene, OverlappingFeedLatticeIsRefused) {
+  try {
+    Scene(kShortScene, {"dem.feed.lattice_gap=-0.1"});
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("overlapping insertion"), std::string::npos) << e.what();
+  }
+  // Feeding too fast for the insertion velocity would stack slabs into each other.
+  const SceneOptions fast = Scene(kShortScene, {"dem.feed.mass_rate=5"});
+  EXPECT_THROW(RunScene(fast, TempPath("fast.h5")), InputError);
+}
+
+TEST(DemRun, FeedsOutflowsAndWritesTheRunFile) {
+  const SceneOptions scene = Scene(kShortScene);
+  const std::string path = TempPath("run.h5");
+  int calls = 0;
+  const RunSummary summary = RunScene(scene, path, [&](const ProgressEvent&) {
+    ++calls;
+    return true;
+  });
+  EXPECT_GT(calls, 5);
+  // Mass balance of the particle count, and the feed rate within one slab.
+  EXPECT_EQ(summary.inserted,
+            summary.in_chute + summary.out_outlet + summary.out_rim + summary.escaped);
+  const double m = 2550 * std::numbers::pi / 6 * 27e-9;
+  EXPECT_NEAR(summary.inserted * m, 0.2 * 0.12, 0.2 * 0.12 * 0.15);
+  EXPECT_GT(summary.out_outlet, 50);
+  EXPECT_GT(summary.mass_rate_out, 0.1);
+  EXPECT_EQ(summary.escaped, 0);
+
+  const H5File file = H5File::OpenReadOnly(path);
+  EXPECT_EQ(file.GetStringAttribute("/", "kind"), "dem_run");
+  const auto snaps = file.List("snapshots");
+  ASSERT_GE(snaps.size(), 3u);
+  for (const char* name : {"position", "velocity", "omega", "radius", "id"}) {
+    EXPECT_TRUE(file.Exists("snapshots/" + snaps.back() + "/" + name)) << name;
+  }
+  EXPECT_NEAR(file.GetDoubleAttribute("snapshots/" + snaps.back(), "time"), 0.12, 1e-4);
+  EXPECT_EQ(file.Shape("fields/solid_fraction"), (std::vector<std::uint64_t>{20, 20, 28}));
+  EXPECT_EQ(file.Shape("fields/surface_velocity_z"), (std::vector<std::uint64_t>{20, 28}));
+  const auto phi = file.Read<double>("fields/solid_fraction").data;
+  const auto height = file.Read<double>("fields/bed_height").data;
+  const auto valid = file.Read<std::uint8_t>("fields/bed_height_valid").data;
+  const auto surface_vz = file.Read<double>("fields/surface_velocity_z").data;
+  double phi_max = 0, h_max = 0;
+  for (double f : phi) phi_max = std::max(phi_max, f);
+  int valid_columns = 0;
+  for (std::size_t c = 0; c < height.size(); ++c) {
+    if (!valid[c]) continue;
+    ++valid_columns;
+    h_max = std::max(h_max, height[c]);
+    EXPECT_TRUE(std::isfinite(surface_vz[c]));
+  }
+  EXPECT_GT(phi_max, 0.1);
+  EXPECT_LE(phi_max, 1.0);
+  EXPECT_GT(valid_columns, 20);
+  EXPECT_GT(h_max, 0.002);
+  EXPECT_LT(h_max, 0.035);
+  EXPECT_GT(file.Shape("outflow/mass_rate")[0], 50u);
+  EXPECT_TRUE(file.Exists("tracers/id"));
+  EXPECT_TRUE(std::filesystem::exists(path + ".xdmf"));
+}
+
+TEST(DemRun, RestartFromCheckpointContinuesBitForBit) {
+  const std::string full = TempPath("full.h5"), part = TempPath("part.h5"),
+                    rest = TempPath("rest.h5");
+  const SceneOptions scene = Scene(
+      kShortScene,
+      {"dem.run.end_time=0.06", "dem.run.snapshot_interval=0", "dem.run.checkpoint_interval=0.03"});
+  RunScene(scene, full);
+  // The same run stopped at 0.03 s wrote the checkpoint the full run also wrote at 0.03 s.
+  const SceneOptions first = Scene(
+      kShortScene,
+      {"dem.run.end_time=0.03", "dem.run.snapshot_interval=0", "dem.run.checkpoint_interval=0.03"});
+  RunScene(first, part);
+  RunScene(scene, rest, {}, "", part + ".checkpoint.h5");
+  const H5File a = H5File::OpenReadOnly(full), b = H5File::OpenReadOnly(rest);
+  const std::string last_a = "snapshots/" + a.List("snapshots").back();
+  const std::string last_b = "snapshots/" + b.List("snapshots").back();
+  EXPECT_EQ(a.Read<std::int64_t>(last_a + "/id").data, b.Read<std::int64_t>(last_b + "/id").data);
+  EXPECT_EQ(a.Read<double>(last_a + "/position").data, b.Read<double>(last_b + "/position").data);
+  EXPECT_EQ(a.Read<double>(last_a + "/omega").data, b.Read<double>(last_b + "/omega").data);
+}
+
+TEST(DemLammps, ImportedBenchStateMatchesLammpsAfter1000Steps) {
+  const std::string gz = std::string(CHUTELAB_SHARED_DIR) + "/dem_bench/chute_init.data.gz";
+  if (!std::filesystem::exists(gz)) GTEST_SKIP() << gz << " not found";
+  const std::string data = TempPath("chute_init.data");
+  if (std::system(("gzip -dc '" + gz + "' > '" + data + "'").c_str()) != 0) {
+    GTEST_SKIP() << "gzip could not unpack " << gz;
+  }
+  const auto lammps = ReadLammpsData(data);
+  ASSERT_EQ(lammps.size(), 14060u);
+  const double R = 0.035;
+  EngineOptions o;
+  o.integrator = Integrator::kVelocityVerlet;
+  const double th = 25 * std::numbers::pi / 180;
+  o.gravity = 9.81 * Eigen::Vector3d(0, -std::cos(th), std::sin(th));
+  o.box_lo = {-0.04, -0.005, 0};
+  o.box_hi = {0.04, 0.075, 0.2394};
+  o.periodic_z = true;
+  Wall cylinder;
+  cylinder.kind = Wall::Kind::kCylinder;
+  cylinder.point = {0, R, 0};
+  cylinder.radius = R;
+  Engine engine(o, {cylinder});
+  std::vector<ParticleState> particles;
+  for (const auto& p : lammps) particles.push_back(ChuteFromLammps(p, R));
+  engine.AddParticles(particles, false);
+  auto ke_vz = [&] {
+    double ke = 0, vz = 0;
+    for (std::size_t i = 0; i < engine.size(); ++i) {
+      ke += 0.5 * engine.mass()[i] *
+            (engine.vx()[i] * engine.vx()[i] + engine.vy()[i] * engine.vy()[i] +
+             engine.vz()[i] * engine.vz()[i]);
+      vz += engine.vz()[i];
+    }
+    return std::pair{ke, vz / engine.size()};
+  };
+  // LAMMPS thermo of in.chute_lammps (this machine, Debian LAMMPS 20220623): step 0 and 1000.
+  EXPECT_NEAR(ke_vz().first, 0.36926542, 1e-6);
+  engine.Step(1000);
+  const auto [ke, vz] = ke_vz();
+  EXPECT_LE(std::abs(ke / 0.37205716 - 1), 0.005) << "KE " << ke;
+  EXPECT_LE(std::abs(vz / 1.2046812 - 1), 0.005) << "mean v_z " << vz;
+  RecordProperty("ke_rel", Sci(ke / 0.37205716 - 1));
+  RecordProperty("vz_rel", Sci(vz / 1.2046812 - 1));
+  std::filesystem::remove(data);
+}
+
+}  // namespace
+}  // namespace chutelab::dem
