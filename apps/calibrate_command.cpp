@@ -1,5 +1,5 @@
 // chutelab calibrate: one camera model from calibration points, dot-plate images or a 3-D
-// target image (docs/cli_calibration.md).
+// target image (docs/cli.md).
 #include <spdlog/spdlog.h>
 
 #include <filesystem>

@@ -1,4 +1,4 @@
-// chutelab camera project|triangulate: use camera files (docs/cli_calibration.md).
+// chutelab camera project|triangulate: use camera files (docs/cli.md).
 #include <spdlog/spdlog.h>
 
 #include <cstdio>

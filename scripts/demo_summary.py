@@ -1,14 +1,26 @@
 #!/usr/bin/env python3
 """Compares the demo's products with the truth that data_samples/ carries.
 
-Usage: demo_summary.py SAMPLES_DIR OUT_DIR
+Usage: demo_summary.py SAMPLES_DIR OUT_DIR [--check]
+
+With --check, exits 1 unless every comparison is within the bounds below (the end-to-end
+test runs it so).
 """
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import h5py
 import numpy as np
+
+
+# Bounds the synthetic truth allows (issue 7): the fitted cameras reproduce the true ones within
+# 0.1 px inside the volume; PIV on 6 px beads within 0.03 px RMS (as the PIV tests); PTV at
+# ~0.004 particles per pixel recovers >= 90 % of the true positions with <= 5 % unmatched.
+BOUNDS = {"calibration_rms_px": 0.1, "piv_rms_px": 0.03, "ptv_recovered": 0.90,
+          "ptv_unmatched": 0.05}
+measured = {}
 
 
 def load_csv(path):
@@ -27,6 +39,8 @@ def calibration(samples, out, chutelab):
                         "--points", str(world), "--out", str(projected)], check=True)
         xy = np.loadtxt(projected, delimiter=None, comments="#", ndmin=2)[:, :2]
         err = np.hypot(xy[:, 0] - d["x"], xy[:, 1] - d["y"])
+        measured["calibration_rms_px"] = max(measured.get("calibration_rms_px", 0),
+                                             float(np.sqrt(np.mean(err**2))))
         lines.append(f"  cam{cam + 1}: {len(d)} visible dots reproject with RMS {np.sqrt(np.mean(err**2)):.4f} px, "
                      f"max {err.max():.4f} px against the true camera")
     return ["calibration (fitted model vs true camera, at the plate dots):"] + lines
@@ -53,6 +67,8 @@ def ptv(samples, out):
         errors.extend(nearest[ok])
         ghosts += (dist.min(axis=0) >= 0.5e-3).sum()
     tracked = len(pos)
+    measured["ptv_recovered"] = found / max(total, 1)
+    measured["ptv_unmatched"] = ghosts / max(tracked, 1)
     return ["3D-PTV (tracked points vs true tracer positions, matched within 0.5 mm):",
             f"  {len(np.unique(ids))} tracks, {tracked} points; {found}/{total} true positions recovered "
             f"({100.0 * found / max(total, 1):.1f} %), {ghosts} unmatched points "
@@ -86,6 +102,7 @@ def piv(samples, out):
                 dv.append(v[j, i] - at(tv, xx, yy))
     du, dv = np.array(du), np.array(dv)
     rms = np.sqrt(np.mean(du**2 + dv**2))
+    measured["piv_rms_px"] = float(rms)
     return ["PIV (time-averaged field vs the exact displacement, one-window border excluded):",
             f"  {len(du)} nodes: RMS error {rms:.4f} px, bias u {du.mean():+.4f} px, v {dv.mean():+.4f} px"]
 
@@ -105,7 +122,7 @@ def dem(out):
 
 def main():
     samples, out = Path(sys.argv[1]), Path(sys.argv[2])
-    chutelab = str(Path("build/apps/chutelab").resolve())
+    chutelab = os.environ.get("CHUTELAB", str(Path("build/apps/chutelab").resolve()))
     report = []
     for part in (lambda: calibration(samples, out, chutelab), lambda: ptv(samples, out),
                  lambda: piv(samples, out), lambda: dem(out)):
@@ -114,6 +131,16 @@ def main():
         except Exception as error:  # a missing product should not hide the others
             report.append(f"  (could not compare: {error})")
     print("\n".join(report))
+    if "--check" in sys.argv:
+        failed = []
+        for key, bound in BOUNDS.items():
+            value = measured.get(key)
+            lower_is_better = key != "ptv_recovered"
+            ok = value is not None and (value <= bound if lower_is_better else value >= bound)
+            print(f"check {key}: {value} {'<=' if lower_is_better else '>='} {bound}: {'ok' if ok else 'FAILED'}")
+            if not ok:
+                failed.append(key)
+        sys.exit(1 if failed else 0)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 // Calibration speed (issue 4): calibrating one camera from four 2-megapixel plate images
 // (target < 2 s) and three-camera triangulation (target >= 1e6 points/s/core).
-// Figures: bench/calibration/RESULTS.md.
+// Figures: bench/RESULTS.md.
 #include <benchmark/benchmark.h>
 
 #include <filesystem>

@@ -1,4 +1,4 @@
-// Camera files (YAML): see docs/formats_calibration.md.
+// Camera files (YAML): see docs/formats.md.
 #include <yaml-cpp/yaml.h>
 
 #include <chrono>
@@ -138,7 +138,7 @@ namespace {
 void WriteText(const std::string& text, const std::string& yaml_path) {
   std::ofstream out(yaml_path);
   if (!out) throw IoError(yaml_path + ": cannot write");
-  out << "# chutelab camera model (docs/formats_calibration.md)\n" << text;
+  out << "# chutelab camera model (docs/formats.md)\n" << text;
   if (!out) throw IoError(yaml_path + ": write failed");
 }
 }  // namespace

@@ -232,10 +232,17 @@ std::vector<GridMatch> MatchPlateGrid(const std::vector<Dot>& dots, const PlateD
 
   const double spacing = Median(NearestNeighbourDistances(dots));
   // Hypotheses: which candidate is marker 0 (and marker 1), and the lattice orientation.
+  // A symmetric marker set (e.g. two identical markers) leaves a 180-degree ambiguity: both
+  // lattices put the markers on markers and match every dot unless the plate's edge is in view
+  // (then the wrong one runs off the plate and scores lower). Equal scores are decided by the
+  // single-marker convention: the plate's columns run along image +x (the larger x component
+  // of the column step wins), so every plane of a camera gets the same orientation.
   struct Best {
     Growth growth;
     int score = -1;
+    double column_x = -2;  // x component of the unit column step
   } best;
+  int tied_orientations = 0;
   const double sign = plate.viewed_from_positive_z ? -1.0 : 1.0;  // det[e_col e_row]
   for (int first : marker_candidates) {
     // Basis from the nearest neighbours of the first marker.
@@ -277,8 +284,14 @@ std::vector<GridMatch> MatchPlateGrid(const std::vector<Dot>& dots, const PlateD
                          marker_candidates.end();
       }
       const int score = markers_ok ? static_cast<int>(growth.assigned.size()) : -1;
-      if (score > best.score) {
+      const double column_x = e_col.normalized().x();
+      if (score >= 0 && score == best.score && growth.assigned != best.growth.assigned) {
+        ++tied_orientations;
+      }
+      if (score > best.score || (score >= 0 && score == best.score && column_x > best.column_x)) {
+        if (score > best.score) tied_orientations = 0;
         best.score = score;
+        best.column_x = column_x;
         best.growth = std::move(growth);
       }
     }
@@ -296,6 +309,7 @@ std::vector<GridMatch> MatchPlateGrid(const std::vector<Dot>& dots, const PlateD
     summary->matched = static_cast<int>(matches.size());
     summary->markers_found = static_cast<int>(std::min(marker_candidates.size(), marker_count));
     summary->unmatched = summary->detected - summary->matched;
+    summary->orientation_by_convention = tied_orientations > 0;
   }
   return matches;
 }

@@ -113,6 +113,12 @@ PipelineResult RunCalibration(const PipelineInput& input, const PipelineOptions&
           plate_image.path, plate_image.z_m, dots.size(), dot_summary.blobs,
           dot_summary.dropped_border, dot_summary.dropped_size, dot_summary.dropped_shape,
           grid_summary.matched, grid_summary.unmatched));
+      if (grid_summary.orientation_by_convention) {
+        result.log.push_back(fmt::format(
+            "{}: the marker dots allow two plate orientations and the plate's edges are out of "
+            "view; took the one with the plate's columns nearest image +x",
+            plate_image.path));
+      }
     }
     if (image_size.width == 0 || image_size.height == 0) image_size = first_size;
   } else if (!input.target_path.empty()) {

@@ -71,7 +71,7 @@ double RmsError(const std::vector<Particle2D>& found, const std::vector<Eigen::V
 }
 
 // The measured choice of estimator: the three-point Gaussian fit beats the centroids for
-// 2-3 px particle images (figures in bench/ptv/RESULTS.md).
+// 2-3 px particle images (figures in bench/RESULTS.md).
 TEST(Detection, GaussianSubpixelIsMostAccurateAndFindsEveryIsolatedParticle) {
   for (double sigma : {0.55, 0.8}) {
     const auto pixels = Lattice(240, 5);

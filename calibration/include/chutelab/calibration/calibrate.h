@@ -77,7 +77,7 @@ std::unique_ptr<CameraModel> FitCandidate(const ModelCandidate& candidate,
                                           CalibrationSummary* summary);
 
 // Reads the `calibration` section of a config into options (keys documented in
-// docs/cli_calibration.md).
+// docs/cli.md).
 void ReadCalibrateOptions(const ConfigNode& node, CalibrateOptions* options);
 
 // `<stem>_report.md` (per-plane RMS/max, selection table and reason) and `<stem>_residuals.png`

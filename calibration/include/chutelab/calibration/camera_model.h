@@ -85,7 +85,7 @@ class CameraModel {
   Eigen::Matrix<double, 3, 4> linear_ = Eigen::Matrix<double, 3, 4>::Zero();
 };
 
-// Reads a camera file (docs/formats_calibration.md). InputError names the file and the key.
+// Reads a camera file (docs/formats.md). InputError names the file and the key.
 std::unique_ptr<CameraModel> LoadCameraModel(const std::string& yaml_path);
 // Writes a camera file; IoError if it cannot be written.
 void SaveCameraModel(const CameraModel& model, const std::string& yaml_path);

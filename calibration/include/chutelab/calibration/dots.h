@@ -19,7 +19,7 @@ inline constexpr EnumNames<DotPolarity, 2> kDotPolarityNames{
 
 // Sub-pixel centre estimators. kCentroid: intensity-weighted centroid of the normalised
 // contrast over the dilated blob. kGaussian: least-squares fit of an elliptical Gaussian plus
-// background (Ceres). Measured accuracy: docs/formats_calibration.md and bench/calibration.
+// background (Ceres). Measured accuracy: docs/formats.md and bench/calibration.
 enum class DotCentre { kCentroid, kGaussian };
 inline constexpr EnumNames<DotCentre, 2> kDotCentreNames{
     {{"centroid", DotCentre::kCentroid}, {"gaussian", DotCentre::kGaussian}}};

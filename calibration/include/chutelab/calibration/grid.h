@@ -35,7 +35,7 @@ struct PlateDescription {
   bool IsValid(std::string* why) const;
 };
 
-// Reads a plate file (docs/formats_calibration.md); InputError names the file and key.
+// Reads a plate file (docs/formats.md); InputError names the file and key.
 PlateDescription LoadPlateDescription(const std::string& yaml_path);
 
 struct GridMatchOptions {
@@ -54,6 +54,9 @@ struct GridMatchSummary {
   int matched = 0;
   int markers_found = 0;
   int unmatched = 0;  // detections left over (spurious blobs)
+  // Several lattice orientations (e.g. 180 degrees apart, for a symmetric marker pair with the
+  // plate's edges out of view) fitted equally well; the one with columns nearest image +x won.
+  bool orientation_by_convention = false;
 };
 
 // Throws InputError if the markers cannot be found or the lattice cannot be followed.

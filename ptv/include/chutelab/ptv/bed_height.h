@@ -87,7 +87,7 @@ class TrackDensity {
 // Reads the `bedheight` section (ranges as two-element lists), recording defaults.
 void ReadBedHeightOptions(const ConfigNode& node, BedHeightOptions* options);
 
-// The bed-height product (docs/formats_ptv.md) and, if `csv_path` is not empty, the centreline
+// The bed-height product (docs/formats.md) and, if `csv_path` is not empty, the centreline
 // band profile as `z,height` rows (valid z cells only).
 void WriteBedHeight(const BedHeightMap& map, const std::string& h5_path,
                     const std::string& csv_path, const Provenance& provenance);

@@ -36,7 +36,7 @@ struct CorrespondenceOptions {
   double min_pair_angle_deg = 10;
   // Relaxes "each image particle used once" for merged images: after triplets and pairs, a
   // particle seen alone in one camera may share the (already used) detections of the other two,
-  // each shared at most once. Off by default; see bench/ptv/RESULTS.md for its yield and ghosts.
+  // each shared at most once. Off by default; see bench/RESULTS.md for its yield and ghosts.
   bool share_merged_images = false;
   // Accepted points must lie in the calibrated volume grown by this margin (m).
   double volume_margin_m = 0.0;

@@ -1,4 +1,4 @@
-// PTV products on disk (docs/formats_ptv.md): tracks/{id, frame, X, Y, Z, U, V, W, AX, AY, AZ,
+// PTV products on disk (docs/formats.md): tracks/{id, frame, X, Y, Z, U, V, W, AX, AY, AZ,
 // residual_px} as parallel 1-D arrays sorted by id then frame, and the per-frame 3-D particles
 // particles/{frame, X, Y, Z, residual_px, cameras}. Written through a spool file so a run of any
 // length holds only one column in memory at the end.
