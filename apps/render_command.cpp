@@ -133,14 +133,8 @@ void RenderTracers(const RenderTracersArgs& args) {
   f.Get("surface_speed_m_s", &flow.surface_speed_m_s);
   f.Get("drift_m_s", &flow.drift_m_s);
   const ConfigNode s = node.Child("tracers");
-  std::vector<double> box_min = {set.box_min.x(), set.box_min.y(), set.box_min.z()};
-  std::vector<double> box_max = {set.box_max.x(), set.box_max.y(), set.box_max.z()};
-  s.Get("box_min", &box_min);
-  s.Get("box_max", &box_max);
-  if (box_min.size() != 3) s.Fail("box_min", "must be [x, y, z] in metres");
-  if (box_max.size() != 3) s.Fail("box_max", "must be [x, y, z] in metres");
-  set.box_min = {box_min[0], box_min[1], box_min[2]};
-  set.box_max = {box_max[0], box_max[1], box_max[2]};
+  s.Get("box_min", &set.box_min);
+  s.Get("box_max", &set.box_max);
   s.Get("count", &set.tracers);
   s.Get("frames", &set.frames);
   s.Get("dt_s", &set.dt_s);

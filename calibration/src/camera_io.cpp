@@ -52,8 +52,9 @@ std::vector<double> GetVector(const ConfigNode& node, std::string_view key, std:
 }
 
 Eigen::Vector3d GetVector3(const ConfigNode& node, std::string_view key) {
-  const auto v = GetVector(node, key, 3);
-  return {v[0], v[1], v[2]};
+  Eigen::Vector3d value = Eigen::Vector3d::Zero();
+  node.Require(key, &value);
+  return value;
 }
 
 }  // namespace

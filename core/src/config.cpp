@@ -124,6 +124,13 @@ void ConfigNode::Record(std::string_view key, const YAML::Node& value) const {
   state_->effective[std::string(key)] = value;
 }
 
+void ConfigNode::Get(std::string_view key, Eigen::Vector3d* value) const {
+  std::vector<double> values = {value->x(), value->y(), value->z()};
+  Get(key, &values);
+  if (values.size() != 3) Fail(key, "must be a list of 3 numbers");
+  *value = Eigen::Vector3d(values[0], values[1], values[2]);
+}
+
 std::string ConfigNode::PathOf(std::string_view key) const { return Join(state_->path, key); }
 
 const std::string& ConfigNode::source() const { return state_->source; }

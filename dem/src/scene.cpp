@@ -19,12 +19,6 @@ bool Fail(std::string* why, const std::string& message) {
   if (why) *why = message;
   return false;
 }
-Eigen::Vector3d GetVector(const ConfigNode& node, const std::string& key, Eigen::Vector3d v) {
-  std::vector<double> values{v.x(), v.y(), v.z()};
-  node.Get(key, &values);
-  if (values.size() != 3) node.Fail(key, "must be a list of three numbers");
-  return {values[0], values[1], values[2]};
-}
 }  // namespace
 
 bool ChuteOptions::IsValid(std::string* why) const {
@@ -113,7 +107,7 @@ SceneOptions SceneOptions::FromConfig(const ConfigNode& dem) {
   feed.Get("y_min", &s.feed.y_min);
   feed.Get("y_max", &s.feed.y_max);
   feed.Get("z", &s.feed.z);
-  s.feed.velocity = GetVector(feed, "velocity", s.feed.velocity);
+  feed.Get("velocity", &s.feed.velocity);
   feed.Get("lattice_gap", &s.feed.lattice_gap);
   feed.Get("tracer_fraction", &s.feed.tracer_fraction);
   const ConfigNode run = dem.Child("run");

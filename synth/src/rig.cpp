@@ -10,22 +10,6 @@
 #include "chutelab/core/error.h"
 
 namespace chutelab::synth {
-namespace {
-
-Eigen::Vector3d GetVector(const ConfigNode& node, const char* key, const Eigen::Vector3d& fallback,
-                          bool required) {
-  std::vector<double> values = {fallback.x(), fallback.y(), fallback.z()};
-  if (required) {
-    node.Require(key, &values);
-  } else {
-    node.Get(key, &values);
-  }
-  if (values.size() != 3) node.Fail(key, "must be a list of 3 numbers (metres)");
-  return {values[0], values[1], values[2]};
-}
-
-}  // namespace
-
 std::vector<RigCamera> ReadRig(const ConfigNode& node) {
   std::vector<RigCamera> rig;
   const auto entries = node.ChildList("cameras");
@@ -41,9 +25,9 @@ std::vector<RigCamera> ReadRig(const ConfigNode& node) {
     }
     entry.Require("focal_px", &rc.focal_px);
     if (rc.focal_px <= 0) entry.Fail("focal_px", "must be > 0");
-    rc.eye = GetVector(entry, "eye", rc.eye, true);
-    rc.target = GetVector(entry, "target", rc.target, true);
-    rc.up = GetVector(entry, "up", rc.up, false);
+    entry.Require("eye", &rc.eye);
+    entry.Require("target", &rc.target);
+    entry.Get("up", &rc.up);
     const Eigen::Vector3d view = rc.target - rc.eye;
     if (view.norm() <= 0) entry.Fail("target", "must differ from eye");
     if (view.normalized().cross(rc.up).norm() < 1e-6)

@@ -39,11 +39,7 @@ bool SceneRenderOptions::IsValid(std::string* why) const {
 }
 
 void ReadSceneRenderOptions(const ConfigNode& node, SceneRenderOptions* options) {
-  std::vector<double> light = {options->light_towards.x(), options->light_towards.y(),
-                               options->light_towards.z()};
-  node.Get("light_towards", &light);
-  if (light.size() != 3) node.Fail("light_towards", "must be a list of 3 numbers");
-  options->light_towards = Eigen::Vector3d(light[0], light[1], light[2]);
+  node.Get("light_towards", &options->light_towards);
   node.Get("ambient", &options->ambient);
   node.Get("diffuse", &options->diffuse);
   node.Get("specular", &options->specular);

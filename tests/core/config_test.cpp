@@ -171,3 +171,26 @@ TEST(Config, NearestName) {
 
 }  // namespace
 }  // namespace chutelab
+
+namespace chutelab {
+namespace {
+
+TEST(Config, ThreeVectorsReadAsEigen) {
+  const Config config = Config::FromString("rig:\n  eye: [1, 2.5, -3]\n  bad: [1, 2]\n", "r.yaml");
+  const ConfigNode rig = config.Root().Child("rig");
+  Eigen::Vector3d eye = Eigen::Vector3d::Zero(), up(0, 0, 1), bad = Eigen::Vector3d::Zero();
+  rig.Require("eye", &eye);
+  rig.Get("up", &up);
+  EXPECT_EQ(eye, Eigen::Vector3d(1, 2.5, -3));
+  EXPECT_EQ(up, Eigen::Vector3d(0, 0, 1));  // default kept
+  try {
+    rig.Get("bad", &bad);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_STREQ(e.what(), "r.yaml: rig.bad must be a list of 3 numbers");
+  }
+  EXPECT_NE(config.EffectiveYaml().find("up"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace chutelab

@@ -13,6 +13,8 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <Eigen/Core>
+
 #include <array>
 #include <map>
 #include <memory>
@@ -64,6 +66,8 @@ class ConfigNode {
   // Reads `key` into *value if present; records the value in use either way.
   template <class T>
   void Get(std::string_view key, T* value) const;
+  // A point or direction written as a list of three numbers: [x, y, z].
+  void Get(std::string_view key, Eigen::Vector3d* value) const;
   // Like Get, but the key must be present.
   template <class T>
   void Require(std::string_view key, T* value) const;
