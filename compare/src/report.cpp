@@ -1,0 +1,389 @@
+// summary.json, the figure script and the self-contained HTML report.
+#include "chutelab/compare/report.h"
+
+#include <fmt/format.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "chutelab/core/error.h"
+#include "chutelab/core/version.h"
+
+namespace chutelab::compare {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+json SeriesJson(const Series& s) {
+  return {{"coord_m", s.coord},
+          {"exp", s.exp},
+          {"exp_se", s.exp_se},
+          {"dem", s.dem},
+          {"dem_se", s.dem_se}};
+}
+
+json MetricsJson(const Metrics& m) {
+  return {{"points", m.points},
+          {"rms", m.rms},
+          {"bias", m.bias},
+          {"max_abs", m.max_abs},
+          {"scale", m.scale},
+          {"nrms", m.nrms},
+          {"within_fraction", m.within_fraction},
+          {"pass", m.pass},
+          {"reason", m.reason}};
+}
+
+json ToleranceJson(const Tolerance& t) {
+  return {{"nrms_max", t.nrms_max},
+          {"rms_abs_max", t.rms_abs_max},
+          {"within_fraction_min", t.within_fraction_min}};
+}
+
+std::string UtcNow() {
+  const std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buffer[32];
+  std::strftime(buffer, sizeof buffer, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buffer;
+}
+
+std::string Html(const std::string& text) {
+  std::string out;
+  for (char c : text) {
+    switch (c) {
+      case '<':
+        out += "&lt;";
+        break;
+      case '>':
+        out += "&gt;";
+        break;
+      case '&':
+        out += "&amp;";
+        break;
+      case '"':
+        out += "&quot;";
+        break;
+      default:
+        out += c;
+    }
+  }
+  return out;
+}
+
+std::string ReadFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw IoError(path + ": cannot read");
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+std::string Fmt(double v) { return fmt::format("{:.4g}", v); }
+
+std::string Status(const std::string& s) {
+  const char* cls = s == "pass" ? "pass" : (s == "fail" ? "fail" : "na");
+  return fmt::format("<span class=\"{}\">{}</span>", cls, Html(s));
+}
+
+std::string PassCell(bool pass) { return Status(pass ? "pass" : "fail"); }
+
+std::string MetricsRow(const std::string& label, const Metrics& m, const char* unit,
+                       double factor) {
+  return fmt::format(
+      "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.0f} "
+      "%</td><td>{}</td></tr>\n",
+      label, m.points, Fmt(m.rms * factor) + " " + unit, Fmt(m.bias * factor) + " " + unit,
+      Fmt(m.max_abs * factor) + " " + unit, Fmt(m.scale * factor) + " " + unit, Fmt(m.nrms),
+      100 * m.within_fraction, PassCell(m.pass) + " <small>" + Html(m.reason) + "</small>");
+}
+
+// Runs `argv` (no shell), returning its exit status and its merged output.
+int Run(const std::vector<std::string>& argv, std::string* output) {
+  int pipe_fd[2];
+  if (pipe(pipe_fd) != 0) throw IoError("compare: cannot create a pipe");
+  const pid_t pid = fork();
+  if (pid < 0) throw IoError("compare: cannot fork");
+  if (pid == 0) {
+    dup2(pipe_fd[1], 1);
+    dup2(pipe_fd[1], 2);
+    close(pipe_fd[0]);
+    close(pipe_fd[1]);
+    std::vector<char*> args;
+    for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+    args.push_back(nullptr);
+    execv(args[0], args.data());
+    std::fprintf(stderr, "cannot run %s\n", args[0]);
+    _exit(127);
+  }
+  close(pipe_fd[1]);
+  char buffer[4096];
+  ssize_t n;
+  while ((n = read(pipe_fd[0], buffer, sizeof buffer)) > 0) output->append(buffer, n);
+  close(pipe_fd[0]);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128;
+}
+
+}  // namespace
+
+json SummaryJson(const CompareResult& r) {
+  const CompareOptions& o = r.options;
+  json j;
+  j["format"] = "chutelab_validation_summary";
+  j["format_version"] = 1;
+  j["program"] = "chutelab";
+  j["program_version"] = Version();
+  j["created"] = UtcNow();
+  j["title"] = o.title;
+  j["verdict"] = r.verdict;
+  j["pass"] = r.pass;
+  j["options"] = {{"stations_m", o.stations_m},
+                  {"profile_half_width_m", o.profile_half_width_m},
+                  {"profile_spacing_m", o.profile_spacing_m},
+                  {"band_centre_m", o.band_centre_m},
+                  {"band_width_m", o.band_width_m},
+                  {"bed_spacing_m", o.bed_spacing_m},
+                  {"k_sigma", o.k_sigma},
+                  {"axis_tolerance_m", o.axis_tolerance_m},
+                  {"tolerances",
+                   {{"streamwise", ToleranceJson(o.streamwise)},
+                    {"spanwise", ToleranceJson(o.spanwise)},
+                    {"bed_height", ToleranceJson(o.bed_height)}}}};
+  j["alignment"] = {{"shift_m", r.shift_m},
+                    {"shift_source", r.shift_source},
+                    {"convention",
+                     "a DEM point at z_dem is compared with the experiment at "
+                     "z_dem - shift_m"},
+                    {"search_shift_m", r.shift_grid_m},
+                    {"search_mismatch", r.mismatch}};
+  j["axis_check"] = {
+      {"status", r.axis.status},
+      {"experiment_z_m", r.axis.experiment_z_m ? json(*r.axis.experiment_z_m) : json(nullptr)},
+      {"dem_z_m_in_experiment_frame", r.axis.dem_z_m},
+      {"detail", r.axis.detail}};
+  json rates = json::array();
+  for (const RateResult& rate : r.rates) {
+    json stations = json::array();
+    for (const StationResult& st : rate.stations) {
+      stations.push_back({{"z_m", st.z_m},
+                          {"pass", st.pass},
+                          {"streamwise", SeriesJson(st.streamwise)},
+                          {"spanwise", SeriesJson(st.spanwise)},
+                          {"streamwise_metrics", MetricsJson(st.streamwise_metrics)},
+                          {"spanwise_metrics", MetricsJson(st.spanwise_metrics)}});
+    }
+    const PivAlignment& al = rate.inputs.alignment;
+    rates.push_back({{"rpm", rate.rpm},
+                     {"pass", rate.pass},
+                     {"inputs",
+                      {{"piv", rate.inputs.piv},
+                       {"piv_geometry", rate.inputs.piv_geometry},
+                       {"bed", rate.inputs.bed},
+                       {"dem", rate.inputs.dem}}},
+                     {"piv_alignment",
+                      {{"source", al.source},
+                       {"z_from_px", al.z_from_px},
+                       {"x_from_px", al.x_from_px},
+                       {"px_per_m", rate.piv_px_per_m},
+                       {"dt_s", rate.piv_dt_s}}},
+                     {"dem_axis_z_m", rate.dem_axis_z_m},
+                     {"piv_uncertainty", rate.piv_uncertainty},
+                     {"dem_uncertainty", rate.dem_uncertainty},
+                     {"snapshot", {{"group", rate.snapshot}, {"time_s", rate.snapshot_time_s}}},
+                     {"stations", stations},
+                     {"bed_height", SeriesJson(rate.bed)},
+                     {"bed_height_metrics", MetricsJson(rate.bed_metrics)},
+                     {"max_spanwise_exp", rate.max_spanwise_exp},
+                     {"max_spanwise_dem", rate.max_spanwise_dem},
+                     {"centre_bed_exp_m", rate.centre_bed_exp},
+                     {"centre_bed_dem_m", rate.centre_bed_dem}});
+  }
+  j["rates"] = rates;
+  json qual = json::array();
+  for (const QualitativeCheck& q : r.qualitative) {
+    qual.push_back({{"name", q.name},
+                    {"finding", q.finding},
+                    {"experiment", q.exp_status},
+                    {"dem", q.dem_status},
+                    {"experiment_detail", q.exp_detail},
+                    {"dem_detail", q.dem_detail}});
+  }
+  j["qualitative"] = qual;
+  json inputs = json::array();
+  for (const InputFile& f : r.inputs) {
+    inputs.push_back({{"role", f.role},
+                      {"path", f.path},
+                      {"rpm", f.rpm >= 0 ? json(f.rpm) : json(nullptr)},
+                      {"sha256", f.sha256},
+                      {"bytes", f.bytes},
+                      {"kind", f.kind},
+                      {"program_version", f.program_version}});
+  }
+  j["provenance"] = {
+      {"config_file", o.config_source}, {"config_yaml", o.config_yaml}, {"inputs", inputs}};
+  j["notes"] = r.notes;
+  return j;
+}
+
+void WriteSummaryJson(const CompareResult& result, const std::string& path) {
+  std::ofstream out(path);
+  if (!out) throw IoError(path + ": cannot write");
+  out << SummaryJson(result).dump(1) << "\n";
+  if (!out) throw IoError(path + ": write failed");
+}
+
+std::string FindReportScript(const std::string& executable_path) {
+  if (const char* env = std::getenv("CHUTELAB_REPORT_SCRIPT"); env && *env) return env;
+  std::vector<fs::path> candidates;
+  std::error_code ec;
+  fs::path exe = fs::canonical(fs::path(executable_path), ec);
+  if (ec) exe = fs::canonical("/proc/self/exe", ec);
+  if (!ec) {
+    const fs::path dir = exe.parent_path();
+    candidates.push_back(dir / "../share/chutelab/report_figures.py");
+    candidates.push_back(dir / "../../share/chutelab/report_figures.py");
+  }
+  candidates.push_back(fs::path(CHUTELAB_COMPARE_SOURCE_DIR) / "scripts/report_figures.py");
+  for (const auto& c : candidates) {
+    if (fs::exists(c)) return c.lexically_normal().string();
+  }
+  return "";
+}
+
+ReportFiles WriteReport(const CompareResult& r, const std::string& out_dir,
+                        const ReportOptions& options) {
+  ReportFiles files;
+  fs::create_directories(fs::path(out_dir) / "figures");
+  files.summary = (fs::path(out_dir) / "summary.json").string();
+  WriteSummaryJson(r, files.summary);
+
+  std::string figure_note;
+  if (options.script.empty()) {
+    figure_note = "Figures not drawn: report_figures.py was not found.";
+  } else {
+    const std::string python = options.python.empty() ? r.options.python : options.python;
+    std::string output;
+    const int status = Run(
+        {python, options.script, files.summary, (fs::path(out_dir) / "figures").string()}, &output);
+    if (status != 0) {
+      throw IoError(
+          fmt::format("{} {} failed (exit {}): {}", python, options.script, status, output));
+    }
+  }
+  struct Figure {
+    const char* file;
+    const char* caption;
+  };
+  const Figure figures[] = {
+      {"fig2.png",
+       "Top view of the last DEM snapshot of each rate, particles coloured by streamwise velocity "
+       "(cf. fig. 2 of Shirsath et al. 2015)."},
+      {"fig3.png",
+       "Streamwise surface velocity across the width at the stations, per rotation rate: symbols "
+       "experiment (PIV, error bars k sigma), lines DEM (cf. fig. 3)."},
+      {"fig4.png", "Spanwise surface velocity across the width at the stations (cf. fig. 4)."},
+      {"fig5.png",
+       "Bed height along the chute in the centreline band: symbols experiment (PTV track "
+       "density), lines DEM (cf. fig. 5)."},
+      {"shift.png", "Streamwise shift search: mismatch against the shift (lowest rate)."}};
+
+  const CompareOptions& o = r.options;
+  std::string h;
+  h += "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>" + Html(o.title) +
+       "</title>\n<style>body{font-family:sans-serif;margin:2em;max-width:1200px}"
+       "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:3px 6px;"
+       "font-size:90%;text-align:left}th{background:#eee}.pass{color:#070;font-weight:bold}"
+       ".fail{color:#b00;font-weight:bold}.na{color:#666}img{max-width:100%;border:1px solid #ddd}"
+       "figure{margin:1.5em 0}.verdict{font-size:130%;padding:.5em;border:2px solid}"
+       "small{color:#444}</style></head><body>\n";
+  h += "<h1>" + Html(o.title) + "</h1>\n";
+  h += fmt::format("<p class=\"verdict {}\" id=\"verdict\">Verdict: {}</p>\n",
+                   r.pass ? "pass" : "fail", Html(r.verdict));
+  h += "<h2>Alignment</h2>\n<ul>";
+  h += "<li>Streamwise shift: " + Fmt(r.shift_m) + " m &mdash; " + Html(r.shift_source) +
+       " (a DEM point at z<sub>dem</sub> is compared with the experiment at z<sub>dem</sub> "
+       "&minus; shift)</li>\n";
+  h +=
+      "<li>Rotation axis: " + Status(r.axis.status) + " &mdash; " + Html(r.axis.detail) + "</li>\n";
+  for (const RateResult& rate : r.rates) {
+    h +=
+        fmt::format("<li>{:g} rpm: PIV mapped by {} ({} px/m, dt {} s)</li>\n", rate.rpm,
+                    Html(rate.inputs.alignment.source), Fmt(rate.piv_px_per_m), Fmt(rate.piv_dt_s));
+  }
+  h += "</ul>\n<h2>Figures</h2>\n";
+  if (!figure_note.empty()) h += "<p class=\"fail\">" + Html(figure_note) + "</p>\n";
+  for (const Figure& f : figures) {
+    const fs::path path = fs::path(out_dir) / "figures" / f.file;
+    if (!fs::exists(path)) continue;
+    files.figures.push_back(path.string());
+    h += fmt::format(
+        "<figure><img alt=\"{}\" src=\"data:image/png;base64,{}\"><figcaption>{}</figcaption>"
+        "</figure>\n",
+        f.file, Base64(ReadFile(path.string())), Html(f.caption));
+  }
+  h += "<h2>Metrics</h2>\n<p>Differences are DEM &minus; experiment; scale = max |experiment|; "
+       "within = share of points with |difference| &le; " +
+       Fmt(o.k_sigma) + " &times; the combined standard error.</p>\n";
+  const char* head =
+      "<tr><th>station</th><th>points</th><th>RMS</th><th>bias</th><th>max |diff|</th>"
+      "<th>scale</th><th>normalised RMS</th><th>within</th><th>verdict</th></tr>\n";
+  for (const RateResult& rate : r.rates) {
+    h += fmt::format("<h3>{:g} rpm: {}</h3>\n", rate.rpm, PassCell(rate.pass));
+    h += "<p><small>" + Html(rate.piv_uncertainty) + ". " + Html(rate.dem_uncertainty) +
+         ".</small></p>\n";
+    h += std::string("<table><caption>streamwise surface velocity</caption>") + head;
+    for (const StationResult& st : rate.stations) {
+      h += MetricsRow("z = " + Fmt(st.z_m) + " m", st.streamwise_metrics, "m/s", 1);
+    }
+    h += std::string("</table>\n<table><caption>spanwise surface velocity</caption>") + head;
+    for (const StationResult& st : rate.stations) {
+      h += MetricsRow("z = " + Fmt(st.z_m) + " m", st.spanwise_metrics, "m/s", 1);
+    }
+    h += std::string("</table>\n<table><caption>bed height, centreline band</caption>") + head;
+    h += MetricsRow(
+        "band " + Fmt(o.band_centre_m * 100) + " &plusmn; " + Fmt(o.band_width_m * 50) + " cm",
+        rate.bed_metrics, "mm", 1000);
+    h += "</table>\n";
+  }
+  h += "<h2>Qualitative findings of the paper</h2>\n<table><tr><th>finding</th><th>experiment"
+       "</th><th>DEM</th></tr>\n";
+  for (const QualitativeCheck& q : r.qualitative) {
+    h += "<tr><td>" + Html(q.finding) + "</td><td>" + Status(q.exp_status) + "<br><small>" +
+         Html(q.exp_detail) + "</small></td><td>" + Status(q.dem_status) + "<br><small>" +
+         Html(q.dem_detail) + "</small></td></tr>\n";
+  }
+  h += "</table>\n<h2>Notes</h2>\n<ul>";
+  for (const auto& n : r.notes) h += "<li>" + Html(n) + "</li>\n";
+  h += "</ul>\n<h2>Provenance</h2>\n<p>chutelab " + Html(Version()) + ", " + UtcNow() +
+       "; every number is in <code>summary.json</code>.</p>\n<table><tr><th>role</th><th>rpm"
+       "</th><th>file</th><th>bytes</th><th>kind / version</th><th>SHA-256</th></tr>\n";
+  for (const InputFile& f : r.inputs) {
+    h += fmt::format(
+        "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td><code>{}"
+        "</code></td></tr>\n",
+        Html(f.role), f.rpm >= 0 ? Fmt(f.rpm) : "", Html(f.path), f.bytes,
+        Html(f.kind + (f.program_version.empty() ? "" : " " + f.program_version)), f.sha256);
+  }
+  h += "</table>\n<h3>Configuration</h3>\n<pre>" + Html(o.config_yaml) + "</pre>\n</body></html>\n";
+  files.html = (fs::path(out_dir) / "report.html").string();
+  std::ofstream out(files.html);
+  if (!out) throw IoError(files.html + ": cannot write");
+  out << h;
+  if (!out) throw IoError(files.html + ": write failed");
+  return files;
+}
+
+}  // namespace chutelab::compare

@@ -1,0 +1,8 @@
+chutelab_test(NAME compare_tests
+  SOURCES compare_test.cpp report_render_test.cpp cli_test.cpp
+  DEPS chutelab_compare)
+# The command-line contract runs the built executable when it is part of this build.
+if(TARGET chutelab)
+  target_compile_definitions(compare_tests PRIVATE CHUTELAB_EXE="$<TARGET_FILE:chutelab>")
+  add_dependencies(compare_tests chutelab)
+endif()

@@ -1,0 +1,215 @@
+// Comparison of synthetic products: exact agreement passes, perturbations fail, the shift is
+// recovered, and bad inputs give one clear error naming the file.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "chutelab/compare/compare.h"
+#include "chutelab/compare/report.h"
+#include "chutelab/core/config.h"
+#include "chutelab/core/error.h"
+#include "test_products.h"
+
+namespace chutelab::compare {
+namespace {
+
+using testing::Options;
+using testing::Perturbation;
+using testing::WriteRate;
+
+std::string Dir(const std::string& name) {
+  const auto d = std::filesystem::temp_directory_path() / ("chutelab_compare_" + name);
+  std::filesystem::remove_all(d);
+  return d.string();
+}
+
+std::string ErrorOf(const CompareOptions& o) {
+  try {
+    Compare(o);
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
+TEST(Compare, ExactProductsAgreeAndPass) {
+  const std::string dir = Dir("exact");
+  const CompareResult r =
+      Compare(Options({WriteRate(dir, 16), WriteRate(dir, 0), WriteRate(dir, 8)}));
+  ASSERT_EQ(r.rates.size(), 3u);
+  EXPECT_EQ(r.rates[0].rpm, 0);  // sorted by rate
+  EXPECT_LE(std::abs(r.shift_m), 1e-9);
+  for (const RateResult& rate : r.rates) {
+    for (const StationResult& st : rate.stations) {
+      EXPECT_EQ(st.streamwise_metrics.points, 28);
+      EXPECT_LT(st.streamwise_metrics.rms, 1e-6);  // float32 PIV storage
+      EXPECT_LT(st.spanwise_metrics.rms, 1e-6);
+      EXPECT_LT(st.streamwise_metrics.max_abs, 2e-6);
+      EXPECT_DOUBLE_EQ(st.streamwise_metrics.within_fraction, 1.0);
+      EXPECT_TRUE(st.pass);
+    }
+    EXPECT_GE(rate.bed_metrics.points, 40);
+    EXPECT_LT(rate.bed_metrics.rms, 1e-12);
+  }
+  EXPECT_TRUE(r.pass) << r.verdict;
+  EXPECT_EQ(r.verdict, "pass");
+  EXPECT_EQ(r.axis.status, "pass");
+  ASSERT_EQ(r.qualitative.size(), 3u);
+  for (const auto& q : r.qualitative) {
+    EXPECT_EQ(q.exp_status, "pass") << q.name << ": " << q.exp_detail;
+    EXPECT_EQ(q.dem_status, "pass") << q.name << ": " << q.dem_detail;
+  }
+  // Inputs hashed: 4 files per rate.
+  EXPECT_EQ(r.inputs.size(), 12u);
+  EXPECT_EQ(r.inputs[0].sha256.size(), 64u);
+}
+
+TEST(Compare, ScaledDemVelocityFailsTheVerdict) {
+  const std::string dir = Dir("scaled");
+  Perturbation p;
+  p.dem_velocity_scale = 1.3;
+  CompareOptions o = Options({WriteRate(dir, 0, p)});
+  o.auto_shift = false;
+  const CompareResult r = Compare(o);
+  EXPECT_FALSE(r.pass);
+  EXPECT_NE(r.verdict.find("streamwise velocity"), std::string::npos) << r.verdict;
+  for (const StationResult& st : r.rates[0].stations) {
+    // The largest difference is 30 % of the largest velocity; the RMS is 30 % of the profile's.
+    EXPECT_NEAR(st.streamwise_metrics.max_abs / st.streamwise_metrics.scale, 0.3, 1e-4);
+    EXPECT_GT(st.streamwise_metrics.nrms, o.streamwise.nrms_max);
+    EXPECT_GT(st.streamwise_metrics.bias, 0);
+    EXPECT_FALSE(st.streamwise_metrics.pass);
+  }
+  // One rate only: the rate-to-rate findings cannot be checked.
+  EXPECT_EQ(r.qualitative[1].exp_status, "not applicable");
+  EXPECT_EQ(r.qualitative[2].dem_status, "not applicable");
+}
+
+TEST(Compare, AutomaticShiftRecoversTheOffset) {
+  const std::string dir = Dir("shift");
+  Perturbation p;
+  p.dem_z_offset = 0.0123;
+  const CompareResult r = Compare(Options({WriteRate(dir, 0, p), WriteRate(dir + "/b", 16, p)}));
+  EXPECT_NEAR(r.shift_m, 0.0123, 5e-4);
+  EXPECT_EQ(r.axis.status, "pass") << r.axis.detail;
+  for (const RateResult& rate : r.rates) {
+    EXPECT_LT(rate.stations[0].streamwise_metrics.nrms, 0.01);
+  }
+  // A DEM whose axis is not where the experiment's is fails the axis check.
+  CompareOptions o = Options({WriteRate(dir, 0, p)});
+  o.experiment_axis_z_m = -0.045;
+  const CompareResult bad = Compare(o);
+  EXPECT_EQ(bad.axis.status, "fail");
+  EXPECT_FALSE(bad.pass);
+}
+
+TEST(Compare, DemTemporalStandardErrorFromSnapshotsInTheAveragingWindow) {
+  const std::string dir = Dir("snapshots");
+  Perturbation p;
+  p.window_snapshots = 3;  // velocities x 0.99, 1, 1.01: std 0.01 v, standard error 0.01 v / sqrt 3
+  CompareOptions o = Options({WriteRate(dir, 16, p)});
+  o.auto_shift = false;
+  const CompareResult r = Compare(o);
+  EXPECT_NE(r.rates[0].dem_uncertainty.find("spread of 3 snapshots"), std::string::npos)
+      << r.rates[0].dem_uncertainty;
+  for (const StationResult& st : r.rates[0].stations) {
+    for (std::size_t k = 0; k < st.streamwise.coord.size(); ++k) {
+      EXPECT_NEAR(st.streamwise.dem_se[k], 0.01 * std::abs(st.streamwise.dem[k]) / std::sqrt(3.0),
+                  1e-9);
+      EXPECT_NEAR(st.spanwise.dem_se[k], 0.01 * std::abs(st.spanwise.dem[k]) / std::sqrt(3.0),
+                  1e-9);
+    }
+  }
+  for (double se : r.rates[0].bed.dem_se) EXPECT_LT(se, 1e-9);  // the same bed each time (m)
+  // Without: no temporal standard error, and the report says so.
+  const CompareResult none = Compare(Options({WriteRate(dir + "/one", 16)}));
+  EXPECT_NE(none.rates[0].dem_uncertainty.find("not available"), std::string::npos);
+  EXPECT_EQ(none.rates[0].stations[0].streamwise.dem_se[3], 0);
+}
+
+TEST(Compare, MissingInputsAreNamed) {
+  const std::string dir = Dir("missing");
+  RunInputs run = WriteRate(dir, 0);
+  std::filesystem::remove(run.dem);
+  const std::string e = ErrorOf(Options({run}));
+  EXPECT_NE(e.find("missing inputs"), std::string::npos) << e;
+  EXPECT_NE(e.find(run.dem), std::string::npos) << e;
+  RunInputs no_bed = WriteRate(dir + "/b", 0);
+  no_bed.bed.clear();
+  EXPECT_NE(ErrorOf(Options({no_bed})).find("compare.runs[0].bed (0 rpm) not given"),
+            std::string::npos);
+  RunInputs no_geometry = WriteRate(dir + "/c", 0);
+  no_geometry.piv_geometry.clear();
+  EXPECT_NE(ErrorOf(Options({no_geometry})).find("needs piv_geometry"), std::string::npos);
+}
+
+TEST(Compare, InconsistentRateUnitsAndEmptyProductsAreClearErrors) {
+  const std::string dir = Dir("bad");
+  Perturbation rpm;
+  rpm.dem_rpm = 16;
+  const RunInputs a = WriteRate(dir + "/rpm", 8, rpm);
+  const std::string e1 = ErrorOf(Options({a}));
+  EXPECT_NE(e1.find(a.dem + ": rotation rate 16 rpm"), std::string::npos) << e1;
+  EXPECT_NE(e1.find("compare.runs[0].rpm = 8"), std::string::npos) << e1;
+
+  Perturbation units;
+  units.piv_units = "mm/s";
+  const RunInputs b = WriteRate(dir + "/units", 0, units);
+  const std::string e2 = ErrorOf(Options({b}));
+  EXPECT_NE(e2.find(b.piv + ": unknown units 'mm/s'"), std::string::npos) << e2;
+
+  Perturbation empty;
+  empty.piv_empty = true;
+  const RunInputs c = WriteRate(dir + "/empty", 0, empty);
+  const std::string e3 = ErrorOf(Options({c}));
+  EXPECT_NE(e3.find(c.piv + ": empty PIV product"), std::string::npos) << e3;
+
+  // Swapped files: a bed-height product given as the DEM run.
+  RunInputs d = WriteRate(dir + "/swap", 0);
+  d.dem = d.bed;
+  const std::string e4 = ErrorOf(Options({d}));
+  EXPECT_NE(e4.find("a bed_height product, expected dem_run"), std::string::npos) << e4;
+}
+
+TEST(Compare, ConfigResolvesPathsAndRejectsUnknownUnits) {
+  Config config = Config::FromString(R"(
+compare:
+  samples_dir: /samples
+  length_unit: cm
+  runs:
+    - {rpm: 16, piv: piv.h5, piv_geometry: "${samples_dir}/piv/geometry.yaml", bed: bed.h5,
+       dem: dem.h5}
+  stations: [0, 5, 10]
+  experiment: {axis_z: -3.5}
+)",
+                                     "v.yaml");
+  const CompareOptions o = CompareOptions::FromConfig(config.Root().Child("compare"), "/out");
+  config.CheckUnknownKeys();
+  ASSERT_EQ(o.runs.size(), 1u);
+  EXPECT_EQ(o.runs[0].piv, "/out/piv.h5");
+  EXPECT_EQ(o.runs[0].piv_geometry, "/samples/piv/geometry.yaml");
+  EXPECT_DOUBLE_EQ(o.stations_m[2], 0.1);
+  EXPECT_DOUBLE_EQ(*o.experiment_axis_z_m, -0.035);
+
+  Config bad = Config::FromString("compare: {length_unit: furlong, runs: [{rpm: 0}]}", "w.yaml");
+  try {
+    CompareOptions::FromConfig(bad.Root().Child("compare"), "/out");
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("unknown unit 'furlong'"), std::string::npos) << e.what();
+  }
+  Config twice = Config::FromString("compare: {runs: [{rpm: 4}, {rpm: 4}]}", "t.yaml");
+  EXPECT_THROW(CompareOptions::FromConfig(twice.Root().Child("compare"), "/out"), InputError);
+}
+
+TEST(Compare, Sha256AndBase64MatchTheStandardVectors) {
+  EXPECT_EQ(Sha256Hex("abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+  EXPECT_EQ(Sha256Hex(""), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+  EXPECT_EQ(Sha256Hex(std::string(1000, 'a')).substr(0, 16), "41edece42d63e8d9");
+  EXPECT_EQ(Base64("foobar"), "Zm9vYmFy");
+  EXPECT_EQ(Base64("fooba"), "Zm9vYmE=");
+  EXPECT_EQ(Base64("foob"), "Zm9vYg==");
+}
+
+}  // namespace
+}  // namespace chutelab::compare
