@@ -1,7 +1,9 @@
 // Speed of the PIV engine on the 1008x1012 OpenPIV pair (CHUTELAB_SHARED_DIR/piv_ref) with the
-// paper's window scheme, per preset, with the time split by stage (counters, seconds per pair).
+// paper's window scheme, per preset, with the time split by stage (counters, wall seconds per
+// pair; search_s = the initial search, which on this pair finds it does not need to be used).
 //
 //   piv_speed --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
+//   piv_speed --benchmark_filter='preset:0/threads:2'   # the figure
 #include <benchmark/benchmark.h>
 #include <omp.h>
 
@@ -51,6 +53,7 @@ void BM_PivPair(benchmark::State& state, const cv::Mat& a, const cv::Mat& b) {
     total.deform += summary.seconds.deform;
     total.correlate += summary.seconds.correlate;
     total.validate += summary.seconds.validate;
+    total.search += summary.seconds.search;
   }
   const double n = static_cast<double>(state.iterations());
   state.counters["pairs_per_s"] = benchmark::Counter(n, benchmark::Counter::kIsRate);
@@ -60,6 +63,7 @@ void BM_PivPair(benchmark::State& state, const cv::Mat& a, const cv::Mat& b) {
   state.counters["deform_s"] = total.deform / n;
   state.counters["correlate_s"] = total.correlate / n;
   state.counters["validate_s"] = total.validate / n;
+  state.counters["search_s"] = total.search / n;
   state.SetLabel(kPresetNames[state.range(0)]);
 }
 

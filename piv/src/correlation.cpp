@@ -76,24 +76,66 @@ CorrelationWorkspace::~CorrelationWorkspace() {
 
 namespace {
 
-// Removes the (weighted) mean, zeroes masked pixels; returns the sum of squares left.
+// Sums in kParts interleaved partial sums (vectorised; the order is fixed, so the result does
+// not depend on the thread).
+constexpr int kParts = 8;
+
+double Total(const float (&part)[kParts]) {
+  double total = 0.0;
+  for (float p : part) total += p;
+  return total;
+}
+
+// Removes the (weighted) mean, zeroes masked pixels; returns the sum of squares left. Element i
+// goes to partial sum i % kParts.
 double Centre(float* w, std::size_t n, const float* weights) {
-  double sum = 0.0, count = 0.0;
-  for (std::size_t i = 0; i < n; ++i) {
-    const double m = weights ? weights[i] : 1.0;
-    sum += m * w[i];
-    count += m;
+  float sum[kParts] = {}, count[kParts] = {};
+  for (std::size_t i = 0; i < n; i += kParts) {
+    const std::size_t lanes = std::min<std::size_t>(kParts, n - i);
+    if (lanes == kParts) {  // the common case, vectorised
+      for (int l = 0; l < kParts; ++l) {
+        const float m = weights ? weights[i + l] : 1.0f;
+        sum[l] += m * w[i + l];
+        count[l] += m;
+      }
+    } else {
+      for (std::size_t l = 0; l < lanes; ++l) {
+        const float m = weights ? weights[i + l] : 1.0f;
+        sum[l] += m * w[i + l];
+        count[l] += m;
+      }
+    }
   }
-  if (count <= 0.0) return 0.0;
-  const float mean = static_cast<float>(sum / count);
-  double energy = 0.0;
-  for (std::size_t i = 0; i < n; ++i) {
-    float value = w[i] - mean;
-    if (weights) value *= weights[i];
-    w[i] = value;
-    energy += static_cast<double>(value) * value;
+  const double total_count = Total(count);
+  if (total_count <= 0.0) return 0.0;
+  const float mean = static_cast<float>(Total(sum) / total_count);
+  float energy[kParts] = {};
+  for (std::size_t i = 0; i < n; i += kParts) {
+    const std::size_t lanes = std::min<std::size_t>(kParts, n - i);
+    for (std::size_t l = 0; l < lanes; ++l) {
+      float value = w[i + l] - mean;
+      if (weights) value *= weights[i + l];
+      w[i + l] = value;
+      energy[l] += value * value;
+    }
   }
-  return energy;
+  return Total(energy);
+}
+
+// The largest of n >= 1 values (exact in any order, so taken in kParts lanes).
+float MaxOf(const float* values, int n) {
+  float highest = values[0];
+  int k = 0;
+  if (n >= kParts) {
+    float part[kParts];
+    for (int l = 0; l < kParts; ++l) part[l] = values[l];
+    for (k = kParts; k + kParts <= n; k += kParts) {
+      for (int l = 0; l < kParts; ++l) part[l] = values[k + l] > part[l] ? values[k + l] : part[l];
+    }
+    for (int l = 0; l < kParts; ++l) highest = part[l] > highest ? part[l] : highest;
+  }
+  for (; k < n; ++k) highest = values[k] > highest ? values[k] : highest;
+  return highest;
 }
 
 }  // namespace
@@ -144,10 +186,10 @@ double ParabolicOffset(double left, double centre, double right) {
 Peak FindPeak(const float* plane, int size, Subpixel method) {
   Peak peak;
   const int n = size * size;
+  // The first index of the maximum: the maximum, then where it first occurs.
+  const float highest = MaxOf(plane, n);
   int best = 0;
-  for (int k = 1; k < n; ++k) {
-    if (plane[k] > plane[best]) best = k;
-  }
+  while (best < n - 1 && !(plane[best] == highest)) ++best;
   const int py = best / size, px = best % size;
   auto at = [&](int y, int x) {
     return static_cast<double>(plane[((y + size) % size) * size + (x + size) % size]);
@@ -195,15 +237,21 @@ Peak FindPeak(const float* plane, int size, Subpixel method) {
   const int sy = py < size / 2 ? py : py - size;
   peak.dx = sx + ox;
   peak.dy = sy + oy;
-  double second = 0.0;
+  // The highest value outside the 5x5 neighbourhood of the peak (circular distances).
+  float second = 0.0f;
   for (int y = 0; y < size; ++y) {
     int ddy = std::abs(y - py);
     ddy = std::min(ddy, size - ddy);
+    const float* row = plane + static_cast<std::size_t>(y) * size;
+    if (ddy > 2) {
+      const float row_max = MaxOf(row, size);
+      second = row_max > second ? row_max : second;
+      continue;
+    }
     for (int x = 0; x < size; ++x) {
       int ddx = std::abs(x - px);
       ddx = std::min(ddx, size - ddx);
-      if (ddx <= 2 && ddy <= 2) continue;
-      second = std::max(second, static_cast<double>(plane[y * size + x]));
+      if (ddx > 2) second = row[x] > second ? row[x] : second;
     }
   }
   peak.peak_ratio = second > c / kMaxPeakRatio ? c / second : kMaxPeakRatio;

@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstring>
 #include <limits>
+#include <vector>
 
 #include "chutelab/core/error.h"
 
@@ -84,12 +86,32 @@ void PrefilterLines(float* data, int n, std::ptrdiff_t stride, int count, const 
   }
 }
 
-cv::Mat Prefilter(const cv::Mat& image, const double* poles, int pole_count) {
-  cv::Mat out = image.clone();
+cv::Mat Prefilter(const cv::Mat& image, const double* poles, int pole_count, cv::Mat out) {
+  image.copyTo(out);
   const int w = out.cols, h = out.rows;
   const std::ptrdiff_t stride = static_cast<std::ptrdiff_t>(out.step1());
-#pragma omp parallel for schedule(static)
-  for (int r = 0; r < h; ++r) PrefilterLines(out.ptr<float>(r), w, 1, 1, poles, pole_count);
+  // Rows in blocks of kBlock, interleaved into a buffer (a local transpose) so the recursion runs
+  // over kBlock lines at once like the column pass; each line's arithmetic is the same as alone.
+  constexpr int kBlock = 16;
+  const int blocks = (h + kBlock - 1) / kBlock;
+#pragma omp parallel
+  {
+    std::vector<float> buffer(static_cast<std::size_t>(w) * kBlock);
+#pragma omp for schedule(static)
+    for (int block = 0; block < blocks; ++block) {
+      const int r0 = block * kBlock;
+      const int count = std::min(kBlock, h - r0);
+      for (int l = 0; l < count; ++l) {
+        const float* row = out.ptr<float>(r0 + l);
+        for (int k = 0; k < w; ++k) buffer[static_cast<std::size_t>(k) * count + l] = row[k];
+      }
+      PrefilterLines(buffer.data(), w, count, count, poles, pole_count);
+      for (int l = 0; l < count; ++l) {
+        float* row = out.ptr<float>(r0 + l);
+        for (int k = 0; k < w; ++k) row[k] = buffer[static_cast<std::size_t>(k) * count + l];
+      }
+    }
+  }
   // Columns in vertical strips, one strip per thread task.
   constexpr int kStrip = 64;
   const int strips = (w + kStrip - 1) / kStrip;
@@ -184,19 +206,27 @@ inline float Evaluate(const cv::Mat& c, double x, double y) {
 
 }  // namespace
 
-InterpolatedImage::InterpolatedImage(const cv::Mat& image, Interpolation method) : method_(method) {
+InterpolatedImage::InterpolatedImage(const cv::Mat& image, Interpolation method)
+    : InterpolatedImage(image, method, cv::Mat()) {}
+
+InterpolatedImage::InterpolatedImage(const cv::Mat& image, Interpolation method, cv::Mat storage)
+    : method_(method) {
   CHUTELAB_CHECK(image.type() == CV_32FC1 && !image.empty(), "float image expected");
+  const bool reusable = storage.size() == image.size() && storage.type() == CV_32FC1 &&
+                        storage.u != nullptr && storage.u->refcount == 1;
+  if (!reusable) storage = cv::Mat();
   static constexpr double kCubicPoles[] = {-0.267949192431122706};  // sqrt(3) - 2
   static constexpr double kQuinticPoles[] = {-0.430575347099973791, -0.0430962882032647};
   switch (method) {
     case Interpolation::kBilinear:
-      coefficients_ = image.clone();
+      image.copyTo(storage);
+      coefficients_ = storage;
       break;
     case Interpolation::kBspline3:
-      coefficients_ = Prefilter(image, kCubicPoles, 1);
+      coefficients_ = Prefilter(image, kCubicPoles, 1, storage);
       break;
     case Interpolation::kBspline5:
-      coefficients_ = Prefilter(image, kQuinticPoles, 2);
+      coefficients_ = Prefilter(image, kQuinticPoles, 2, storage);
       break;
   }
 }
@@ -303,6 +333,7 @@ void GridField::Densify(int width, int height, cv::Mat* u_out, cv::Mat* v_out) c
   // Along x for every node row, then along y for every pixel row.
   std::vector<double> row_u(static_cast<std::size_t>(ny) * width);
   std::vector<double> row_v(row_u.size());
+#pragma omp parallel for schedule(static)
   for (int c = 0; c < width; ++c) {
     int ix[4];
     double wx[4];
@@ -342,9 +373,10 @@ void GridField::Densify(int width, int height, cv::Mat* u_out, cv::Mat* v_out) c
 
 namespace {
 
-// Built for AVX2+FMA as well as the baseline; the loader picks what the CPU has.
-template <int kTaps>
-__attribute__((target_clones("arch=haswell", "default"))) void DeformRows(
+// Bilinear: the generic point evaluation. Built for x86-64-v3 (AVX2, FMA) as well as the
+// baseline; the loader picks what the CPU has ("arch=haswell" would test for that Intel model
+// and pick the baseline on every AMD CPU).
+__attribute__((target_clones("arch=x86-64-v3", "default"))) void DeformRowsBilinear(
     const cv::Mat& ca, const cv::Mat& cb, const cv::Mat& du, const cv::Mat& dv, int row0, int row1,
     cv::Mat* a_out, cv::Mat* b_out) {
   const int width = ca.cols;
@@ -363,8 +395,122 @@ __attribute__((target_clones("arch=haswell", "default"))) void DeformRows(
         pa[c] = pb[c] = std::numeric_limits<float>::quiet_NaN();  // nothing recorded there
         continue;
       }
-      pa[c] = Evaluate<kTaps>(ca, ax, ay);
-      pb[c] = Evaluate<kTaps>(cb, bx, by);
+      pa[c] = Evaluate<2>(ca, ax, ay);
+      pb[c] = Evaluate<2>(cb, bx, by);
+    }
+  }
+}
+
+// 8 floats; an unaligned load of one row of taps.
+using Lanes = float __attribute__((vector_size(32)));
+using Quad = float __attribute__((vector_size(16)));
+
+// B-spline weights as polynomials in t = x - floor(x): WeightPolynomial<kTaps>::kC[p][k] is the
+// coefficient of t^p in the weight of tap k (samples floor(x) - (kTaps - 1) / 2 + k), lanes
+// beyond kTaps zero. Expanded from the piecewise B-spline; evaluated by Horner's rule on all
+// taps at once.
+template <int kTaps>
+struct WeightPolynomial;
+template <>
+struct WeightPolynomial<4> {
+  static constexpr int kDegree = 3;
+  static constexpr float kC[4][8] = {{1.f / 6, 2.f / 3, 1.f / 6, 0, 0, 0, 0, 0},
+                                     {-1.f / 2, 0, 1.f / 2, 0, 0, 0, 0, 0},
+                                     {1.f / 2, -1, 1.f / 2, 0, 0, 0, 0, 0},
+                                     {-1.f / 6, 1.f / 2, -1.f / 2, 1.f / 6, 0, 0, 0, 0}};
+};
+template <>
+struct WeightPolynomial<6> {
+  static constexpr int kDegree = 5;
+  static constexpr float kC[6][8] = {
+      {1.f / 120, 13.f / 60, 11.f / 20, 13.f / 60, 1.f / 120, 0, 0, 0},
+      {-1.f / 24, -5.f / 12, 0, 5.f / 12, 1.f / 24, 0, 0, 0},
+      {1.f / 12, 1.f / 6, -1.f / 2, 1.f / 6, 1.f / 12, 0, 0, 0},
+      {-1.f / 12, 1.f / 6, 0, -1.f / 6, 1.f / 12, 0, 0, 0},
+      {1.f / 24, -1.f / 6, 1.f / 4, -1.f / 6, 1.f / 24, 0, 0, 0},
+      {-1.f / 120, 1.f / 24, -1.f / 12, 1.f / 12, -1.f / 24, 1.f / 120, 0, 0}};
+};
+
+// The coefficient image at pixel (c, r) shifted by the small offset (ox, oy): the fraction is
+// taken from the offset alone, so no precision is lost to the pixel index. Inside the image
+// each of the kTaps rows is one 8-lane load (lanes beyond kTaps weigh 0); near the border the
+// indices are mirrored.
+template <int kTaps>
+inline float Sample(const float* coefficients, int w, int h, std::size_t stride, int c, int r,
+                    float ox, float oy) {
+  using P = WeightPolynomial<kTaps>;
+  constexpr int kBefore = (kTaps - 1) / 2;
+  const float fx = std::floor(ox), fy = std::floor(oy);
+  const float tx = ox - fx, ty = oy - fy;
+  Lanes wx, wy;
+  std::memcpy(&wx, P::kC[P::kDegree], sizeof wx);
+  wy = wx;
+  for (int p = P::kDegree - 1; p >= 0; --p) {
+    Lanes coefficient;
+    std::memcpy(&coefficient, P::kC[p], sizeof coefficient);
+    wx = wx * tx + coefficient;
+    wy = wy * ty + coefficient;
+  }
+  const int x0 = c + static_cast<int>(fx) - kBefore, y0 = r + static_cast<int>(fy) - kBefore;
+  if (x0 >= 0 && y0 >= 0 && x0 + 8 <= w && y0 + kTaps <= h) {
+    const float* base = coefficients + static_cast<std::size_t>(y0) * stride + x0;
+    // Two partial sums and a tree reduction keep the dependency chains short.
+    Lanes even = {0, 0, 0, 0, 0, 0, 0, 0}, odd = even;
+    for (int j = 0; j < kTaps; j += 2) {
+      Lanes row0, row1;
+      std::memcpy(&row0, base + j * stride, sizeof row0);
+      std::memcpy(&row1, base + (j + 1) * stride, sizeof row1);
+      even += wy[j] * row0;
+      odd += wy[j + 1] * row1;
+    }
+    const Lanes sum = (even + odd) * wx;  // lanes beyond kTaps are 0
+    const Quad quad = __builtin_shufflevector(sum, sum, 0, 1, 2, 3) +
+                      __builtin_shufflevector(sum, sum, 4, 5, 6, 7);
+    const Quad pair = quad + __builtin_shufflevector(quad, quad, 2, 3, 0, 1);
+    return pair[0] + pair[1];
+  }
+  int cols[kTaps];
+  for (int i = 0; i < kTaps; ++i) cols[i] = Mirror(x0 + i, w);
+  float total = 0.0f;
+  for (int j = 0; j < kTaps; ++j) {
+    const float* row = coefficients + static_cast<std::size_t>(Mirror(y0 + j, h)) * stride;
+    float line = 0.0f;
+    for (int i = 0; i < kTaps; ++i) line += wx[i] * row[cols[i]];
+    total += wy[j] * line;
+  }
+  return total;
+}
+
+// B-splines: the weights of each sample by Horner's rule on 8 lanes, then one separable 8-lane
+// evaluation; no per-pixel memory traffic besides the taps.
+template <int kTaps>
+__attribute__((target_clones("arch=x86-64-v3", "default"))) void DeformRowsBspline(
+    const cv::Mat& ca, const cv::Mat& cb, const cv::Mat& du, const cv::Mat& dv, int row0, int row1,
+    cv::Mat* a_out, cv::Mat* b_out) {
+  const int width = ca.cols, height = ca.rows;
+  const float max_x = width - 1.0f, max_y = height - 1.0f;
+  CHUTELAB_CHECK(ca.step1() == cb.step1(), "coefficient images of the same layout expected");
+  const std::size_t stride = ca.step1();
+  const float* data_a = ca.ptr<float>(0);
+  const float* data_b = cb.ptr<float>(0);
+#pragma omp parallel for schedule(static)
+  for (int r = row0; r < row1; ++r) {
+    const float* pu = du.ptr<float>(r);
+    const float* pv = dv.ptr<float>(r);
+    float* pa = a_out->ptr<float>(r);
+    float* pb = b_out->ptr<float>(r);
+    const float fr = static_cast<float>(r);
+    for (int c = 0; c < width; ++c) {
+      const float hx = 0.5f * pu[c], hy = 0.5f * pv[c];
+      const float fc = static_cast<float>(c);
+      const float ax = fc - hx, ay = fr - hy, bx = fc + hx, by = fr + hy;
+      if (!(ax >= 0 && ay >= 0 && bx >= 0 && by >= 0 && ax <= max_x && bx <= max_x && ay <= max_y &&
+            by <= max_y)) {
+        pa[c] = pb[c] = std::numeric_limits<float>::quiet_NaN();  // nothing recorded there
+        continue;
+      }
+      pa[c] = Sample<kTaps>(data_a, width, height, stride, c, r, -hx, -hy);
+      pb[c] = Sample<kTaps>(data_b, width, height, stride, c, r, hx, hy);
     }
   }
 }
@@ -380,13 +526,13 @@ void DeformPair(const InterpolatedImage& a, const InterpolatedImage& b, const cv
   if (b_out->size() != size || b_out->type() != CV_32FC1) b_out->create(size, CV_32FC1);
   switch (a.method()) {
     case Interpolation::kBilinear:
-      DeformRows<2>(a.coefficients(), b.coefficients(), du, dv, row0, row1, a_out, b_out);
+      DeformRowsBilinear(a.coefficients(), b.coefficients(), du, dv, row0, row1, a_out, b_out);
       break;
     case Interpolation::kBspline3:
-      DeformRows<4>(a.coefficients(), b.coefficients(), du, dv, row0, row1, a_out, b_out);
+      DeformRowsBspline<4>(a.coefficients(), b.coefficients(), du, dv, row0, row1, a_out, b_out);
       break;
     case Interpolation::kBspline5:
-      DeformRows<6>(a.coefficients(), b.coefficients(), du, dv, row0, row1, a_out, b_out);
+      DeformRowsBspline<6>(a.coefficients(), b.coefficients(), du, dv, row0, row1, a_out, b_out);
       break;
   }
 }

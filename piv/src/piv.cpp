@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <mutex>
 #include <optional>
 
 #include "chutelab/core/error.h"
@@ -14,6 +15,13 @@ namespace chutelab::piv {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+// The initial search's field is used when at least kSearchShare of its valid vectors are beyond
+// kSearchFraction of the first window. Up to a third of the window the first pass alone is
+// accurate (a uniform 12 px shift with 32 px windows: RMS < 0.02 px, no outliers), so pairs such
+// as openpiv_test2 (median 8 px) do not pay for a deformed first pass.
+constexpr double kSearchShare = 0.05;
+constexpr double kSearchFraction = 1.0 / 3.0;
 double SecondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
 }
@@ -44,8 +52,48 @@ Grid MakeGrid(int width, int height, const PassOptions& pass, std::size_t index)
   return grid;
 }
 
+// Float image buffers kept between pairs (at most kMaxBuffers, any sizes). Freed multi-megabyte
+// buffers go back to the system, and touching a fresh one costs a page fault per 4 KiB page:
+// about a tenth of the time of a megapixel pair.
+class BufferPool {
+ public:
+  static BufferPool& Instance() {
+    static BufferPool pool;
+    return pool;
+  }
+  // A CV_32FC1 buffer of this size (contents undefined).
+  cv::Mat Take(int rows, int cols) {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      for (auto it = free_.begin(); it != free_.end(); ++it) {
+        if (it->rows == rows && it->cols == cols) {
+          cv::Mat buffer = *it;
+          free_.erase(it);
+          return buffer;
+        }
+      }
+    }
+    return cv::Mat(rows, cols, CV_32FC1);
+  }
+  // Keeps `buffer` for reuse if nobody else holds it.
+  void Give(cv::Mat&& buffer) {
+    if (buffer.empty() || buffer.type() != CV_32FC1 || buffer.u == nullptr ||
+        buffer.u->refcount != 1 || !buffer.isContinuous()) {
+      return;
+    }
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (free_.size() >= kMaxBuffers) free_.erase(free_.begin());
+    free_.push_back(std::move(buffer));
+  }
+
+ private:
+  static constexpr std::size_t kMaxBuffers = 16;
+  std::mutex mutex_;
+  std::vector<cv::Mat> free_;
+};
+
 cv::Mat ToFloat(const cv::Mat& image) {
-  cv::Mat out;
+  cv::Mat out = BufferPool::Instance().Take(image.rows, image.cols);
   image.convertTo(out, CV_32FC1);
   return out;
 }
@@ -145,6 +193,19 @@ struct PreparedPair {
   cv::Mat a, b;                             // float
   std::optional<InterpolatedImage> ia, ib;  // for deformation, made on first use
   cv::Mat deformed_a, deformed_b;
+
+  // Hands every buffer back to the pool.
+  void Recycle() {
+    BufferPool& pool = BufferPool::Instance();
+    pool.Give(std::move(a));
+    pool.Give(std::move(b));
+    if (ia) pool.Give(ia->Release());
+    if (ib) pool.Give(ib->Release());
+    ia.reset();
+    ib.reset();
+    pool.Give(std::move(deformed_a));
+    pool.Give(std::move(deformed_b));
+  }
 };
 
 class Processor {
@@ -195,8 +256,18 @@ class Processor {
     }
   }
 
+  ~Processor() {
+    if (cached_) cached_->Recycle();
+    scratch_.Recycle();
+    BufferPool::Instance().Give(std::move(du_));
+    BufferPool::Instance().Give(std::move(dv_));
+  }
+  Processor(const Processor&) = delete;
+  Processor& operator=(const Processor&) = delete;
+
   PivField Run() {
     std::optional<GridField> predictor;
+    if (options_.initial_search) predictor = InitialSearch();
     NodeField nodes;
     Grid grid;
     bool converged = false;
@@ -266,6 +337,112 @@ class Processor {
   }
 
  private:
+  // Float images of pair k (the cached pair, or loaded).
+  void FloatPair(std::size_t k, cv::Mat* a, cv::Mat* b) {
+    if (cached_) {
+      *a = cached_->a;
+      *b = cached_->b;
+      return;
+    }
+    cv::Mat ra, rb;
+    load_(k, &ra, &rb);
+    CheckPairInput(ra, fmt::format("pair {} image A", k), rb, fmt::format("pair {} image B", k));
+    if (ra.cols != width_ || ra.rows != height_ || ra.depth() != depth_) {
+      throw InputError(fmt::format("pair {}: size or bit depth differs from pair 0", k));
+    }
+    ra.convertTo(*a, CV_32FC1);
+    rb.convertTo(*b, CV_32FC1);
+  }
+
+  // 2x2 block sums of a float image made from 8-bit samples (exact in 16 bits), or block means
+  // of 16-bit samples, as a 16-bit image of half the size.
+  cv::Mat Downsample(const cv::Mat& image) const {
+    const int w = image.cols / 2, h = image.rows / 2;
+    cv::Mat out(h, w, CV_16UC1);
+    const float scale = depth_ == CV_8U ? 1.0f : 0.25f;
+#pragma omp parallel for schedule(static)
+    for (int r = 0; r < h; ++r) {
+      const float* p0 = image.ptr<float>(2 * r);
+      const float* p1 = image.ptr<float>(2 * r + 1);
+      auto* q = out.ptr<std::uint16_t>(r);
+      for (int c = 0; c < w; ++c) {
+        const float sum = p0[2 * c] + p0[2 * c + 1] + p1[2 * c] + p1[2 * c + 1];
+        q[c] = static_cast<std::uint16_t>(std::lround(std::min(65535.0f, scale * sum)));
+      }
+    }
+    return out;
+  }
+
+  // The initial search (see PivOptions::initial_search): a predictor for the first pass, or none.
+  std::optional<GridField> InitialSearch() {
+    const PassOptions& first = options_.passes[0];
+    if (width_ / 2 < first.window || height_ / 2 < first.window) return std::nullopt;
+    const auto start = Clock::now();
+    PivOptions coarse = options_;
+    coarse.passes = {{first.window, 0.0, 1}};
+    coarse.initial_search = false;
+    cv::Mat small_mask;
+    if (!mask_.empty()) {  // a half-resolution pixel is flow if all four of its pixels are
+      small_mask = cv::Mat(height_ / 2, width_ / 2, CV_8UC1);
+      for (int r = 0; r < small_mask.rows; ++r) {
+        const float* m0 = mask_.ptr<float>(2 * r);
+        const float* m1 = mask_.ptr<float>(2 * r + 1);
+        for (int c = 0; c < small_mask.cols; ++c) {
+          const bool flow =
+              m0[2 * c] > 0 && m0[2 * c + 1] > 0 && m1[2 * c] > 0 && m1[2 * c + 1] > 0;
+          small_mask.at<std::uint8_t>(r, c) = flow ? 255 : 0;
+        }
+      }
+    }
+    const PairLoader load = [&](std::size_t k, cv::Mat* a, cv::Mat* b) {
+      cv::Mat fa, fb;
+      FloatPair(k, &fa, &fb);
+      *a = Downsample(fa);
+      *b = Downsample(fb);
+    };
+    const PivField field = Processor(pair_count_, load, coarse, small_mask, nullptr, {}).Run();
+    // Back to full-resolution pixels: a half-resolution window starting at s covers pixels
+    // [2 s, 2 s + 2 w), centred at 2 s + w - 1/2; displacements double.
+    Grid grid;
+    grid.nx = field.nx;
+    grid.ny = field.ny;
+    grid.window = 2 * field.window;
+    grid.step = 2 * field.step;
+    grid.x0 = grid.y0 = field.window - 0.5;
+    NodeField nodes;
+    nodes.nx = field.nx;
+    nodes.ny = field.ny;
+    nodes.flag = field.flag;
+    nodes.peak_ratio = field.peak_ratio;
+    // Needed when a fair share of the vectors that passed validation are beyond a third of the
+    // first window; a few outliers (low-texture corners) are not a reason.
+    const double limit = kSearchFraction * first.window;
+    double largest = 0.0;
+    int valid = 0, beyond = 0;
+    for (std::size_t k = 0; k < field.size(); ++k) {
+      nodes.u.push_back(2.0 * field.u[k]);
+      nodes.v.push_back(2.0 * field.v[k]);
+      if (field.flag[k] != kValid) continue;
+      const double length = std::hypot(nodes.u[k], nodes.v[k]);
+      largest = std::max(largest, length);
+      ++valid;
+      beyond += length > limit;
+    }
+    const double share = valid ? static_cast<double>(beyond) / valid : 0.0;
+    std::optional<GridField> predictor;
+    if (share >= kSearchShare) {
+      predictor = PredictorFrom(nodes, grid, options_.smooth_predictor);
+    }
+    seconds_.search += SecondsSince(start);
+    if (summary_) {
+      summary_->search_run = true;
+      summary_->search_used = predictor.has_value();
+      summary_->search_max_px = largest;
+      summary_->search_share = share;
+    }
+    return predictor;
+  }
+
   // 1 for windows with too little flow area.
   std::vector<std::uint8_t> MaskedWindows(const Grid& grid) const {
     std::vector<std::uint8_t> masked(static_cast<std::size_t>(grid.nx) * grid.ny, 0);
@@ -296,8 +473,10 @@ class Processor {
       if (ra.cols != width_ || ra.rows != height_ || ra.depth() != depth_) {
         throw InputError(fmt::format("pair {}: size or bit depth differs from pair 0", k));
       }
-      scratch_.a = ToFloat(ra);
-      scratch_.b = ToFloat(rb);
+      ra.convertTo(scratch_.a, CV_32FC1);  // reuses the buffers of the previous pair
+      rb.convertTo(scratch_.b, CV_32FC1);
+      if (scratch_.ia) BufferPool::Instance().Give(scratch_.ia->Release());
+      if (scratch_.ib) BufferPool::Instance().Give(scratch_.ib->Release());
       scratch_.ia.reset();
       scratch_.ib.reset();
       seconds_.prepare += SecondsSince(start);
@@ -308,12 +487,15 @@ class Processor {
       *b = &pair->b;
       return;
     }
+    BufferPool& pool = BufferPool::Instance();
     if (!pair->ia) {
       const auto start = Clock::now();
-      pair->ia.emplace(pair->a, options_.interpolation);
-      pair->ib.emplace(pair->b, options_.interpolation);
+      pair->ia.emplace(pair->a, options_.interpolation, pool.Take(height_, width_));
+      pair->ib.emplace(pair->b, options_.interpolation, pool.Take(height_, width_));
       seconds_.prepare += SecondsSince(start);
     }
+    if (pair->deformed_a.empty()) pair->deformed_a = pool.Take(height_, width_);
+    if (pair->deformed_b.empty()) pair->deformed_b = pool.Take(height_, width_);
     const auto start = Clock::now();
     DeformPair(*pair->ia, *pair->ib, du, dv, 0, rows, &pair->deformed_a, &pair->deformed_b);
     seconds_.deform += SecondsSince(start);
@@ -331,6 +513,8 @@ class Processor {
     cv::Mat& dv = dv_;
     if (predictor) {
       const auto start = Clock::now();
+      if (du.empty()) du = BufferPool::Instance().Take(height_, width_);
+      if (dv.empty()) dv = BufferPool::Instance().Take(height_, width_);
       predictor->Densify(width_, height_, &du, &dv);
       seconds_.predictor += SecondsSince(start);
     }
@@ -491,11 +675,19 @@ std::string PivSummary::BriefReport() const {
         p + 1, r.nx, r.ny, r.window, r.step, r.iterations, r.last_update_px, r.validation.rejected,
         r.validation.replaced, r.no_texture);
   }
+  if (search_run) {
+    text += fmt::format(
+        "initial search: largest displacement {:.1f} px, {:.1f} % beyond a third of the first "
+        "window: {}\n",
+        search_max_px, 100.0 * search_share,
+        search_used ? "used as the first pass's predictor" : "not needed");
+  }
   text += fmt::format(
-      "{}; {:.3f} s (prepare {:.3f}, predictor {:.3f}, deform {:.3f}, correlate {:.3f}, "
+      "{}; {:.3f} s (search {:.3f}, prepare {:.3f}, predictor {:.3f}, deform {:.3f}, correlate "
+      "{:.3f}, "
       "validate {:.3f})\n",
-      converged ? "converged" : "stopped at the iteration limit", seconds.Total(), seconds.prepare,
-      seconds.predictor, seconds.deform, seconds.correlate, seconds.validate);
+      converged ? "converged" : "stopped at the iteration limit", seconds.Total(), seconds.search,
+      seconds.prepare, seconds.predictor, seconds.deform, seconds.correlate, seconds.validate);
   return text;
 }
 

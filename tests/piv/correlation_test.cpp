@@ -119,5 +119,26 @@ TEST(ThreadsTest, ResultIsIdenticalForAnyThreadCount) {
   }
 }
 
+// The same with the initial search used as the first pass's predictor (a 20 px shift).
+TEST(ThreadsTest, InitialSearchResultIsIdenticalForAnyThreadCount) {
+  synth::ParticleImageOptions image;
+  image.seed = 43;
+  const auto pair = synth::RenderParticlePair(image, synth::AnalyticFlow::Uniform(20.0, -11.0));
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+  PivSummary summary;
+  const PivField one = ProcessPair(pair.a, pair.b, PivOptions{}, {}, &summary);
+  omp_set_num_threads(3);
+  const PivField three = ProcessPair(pair.a, pair.b, PivOptions{});
+  omp_set_num_threads(saved);
+  EXPECT_TRUE(summary.search_used);
+  ASSERT_EQ(one.size(), three.size());
+  for (std::size_t k = 0; k < one.size(); ++k) {
+    ASSERT_EQ(one.u[k], three.u[k]) << k;  // bit for bit
+    ASSERT_EQ(one.v[k], three.v[k]) << k;
+    ASSERT_EQ(one.flag[k], three.flag[k]) << k;
+  }
+}
+
 }  // namespace
 }  // namespace chutelab::piv

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
+#include <tuple>
 
 #include "chutelab/core/error.h"
 #include "chutelab/core/image.h"
@@ -205,6 +206,40 @@ TEST(HardCasesTest, DisplacementLargerThanHalfTheWindowWithALargerFirstWindow) {
   const PivField field = ProcessPair(pair.a, pair.b, options_piv);
   const auto e = ErrorAgainst(field, flow, 256, 256, 32);
   EXPECT_LE(e.rms, 0.02);
+  EXPECT_EQ(e.outlier_fraction, 0.0);
+}
+
+// Displacements beyond a quarter of the default 32 px first window. The first pass alone handles
+// about a third of it (12 px was recovered before the initial search existed); the automatic
+// initial search (a pass on half-resolution images) is used beyond 32/3 px.
+TEST(HardCasesTest, LargeUniformShiftsWithTheDefaultScheme) {
+  for (const auto& [u, v, seed] : {std::tuple{12.0, 0.0, 42}, std::tuple{14.0, 4.0, 46},
+                                   std::tuple{20.0, -11.0, 43}, std::tuple{-20.0, 0.0, 44}}) {
+    synth::ParticleImageOptions options;
+    options.seed = seed;
+    const auto flow = synth::AnalyticFlow::Uniform(u, v);
+    const auto pair = synth::RenderParticlePair(options, flow);
+    PivSummary summary;
+    const PivField field = ProcessPair(pair.a, pair.b, PivOptions{}, {}, &summary);
+    const auto e = ErrorAgainst(field, flow, 256, 256, 32);
+    EXPECT_EQ(summary.search_used, std::hypot(u, v) > 32.0 / 3) << "shift " << u << ", " << v;
+    EXPECT_LE(e.rms, 0.02) << "shift " << u << ", " << v;
+    EXPECT_EQ(e.outlier_fraction, 0.0) << "shift " << u << ", " << v;
+  }
+}
+
+// A flow reversing sign with displacements beyond a quarter of the first window: linear shear
+// u = 0.1 (y - 127.5), from -12.8 px at the top to +12.8 px at the bottom, with the default
+// options (initial search on): the search's field, if used, must not confuse the two signs.
+TEST(HardCasesTest, LargeFlowReversingSignWithTheDefaultScheme) {
+  synth::ParticleImageOptions options;
+  options.seed = 45;
+  const auto flow = synth::AnalyticFlow::Shear(0.1, 127.5);
+  const auto pair = synth::RenderParticlePair(options, flow);
+  const PivField field = ProcessPair(pair.a, pair.b, PivOptions{});
+  const auto e = ErrorAgainst(field, flow, 256, 256, 32);
+  RecordProperty("rms_px", std::to_string(e.rms));
+  EXPECT_LE(e.rms, 0.1);
   EXPECT_EQ(e.outlier_fraction, 0.0);
 }
 

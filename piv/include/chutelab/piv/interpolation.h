@@ -23,6 +23,11 @@ class InterpolatedImage {
   InterpolatedImage() = default;
   // `image`: CV_32FC1.
   InterpolatedImage(const cv::Mat& image, Interpolation method);
+  // The same, writing the coefficients into `storage` if it is a CV_32FC1 buffer of the image's
+  // size that nobody else holds (so buffers can be reused between pairs).
+  InterpolatedImage(const cv::Mat& image, Interpolation method, cv::Mat storage);
+  // Hands the coefficient buffer over; the object is empty afterwards.
+  cv::Mat Release() { return std::move(coefficients_); }
 
   Interpolation method() const { return method_; }
   int width() const { return coefficients_.cols; }

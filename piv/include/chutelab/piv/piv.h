@@ -45,7 +45,15 @@ struct PivOptions {
   bool normalised = false;
   // Low-pass filtering of the predictor between iterations (keeps iterations stable; the result
   // at each node is still the smoothed predictor plus the measured residual).
-  bool smooth_predictor = true;  // correlation coefficient planes (peak ratio is unaffected)
+  bool smooth_predictor = true;
+  // Initial search: before the first pass, the first pass's window (no overlap) on images
+  // downsampled 2x2, so it spans twice the pixels and sees half the displacement. When at least
+  // 5 % of its valid vectors exceed a third of the first window, its field is the first pass's
+  // predictor; otherwise it is dropped (nothing changes; the first pass alone is accurate up to
+  // about a third of its window). Finds displacements up to about a third of twice
+  // the first window (20 px with the default 32 px); costs about a sixteenth of the first
+  // pass's correlations.
+  bool initial_search = true;
   ValidationOptions validation;
   // Windows whose share of flow pixels (mask != 0) is below this are kInvalid.
   double min_mask_fraction = 0.5;
@@ -72,7 +80,8 @@ struct StageSeconds {
   double deform = 0;     // image deformation
   double correlate = 0;  // window extraction, FFT correlation, peak fit
   double validate = 0;   // median test and replacement
-  double Total() const { return prepare + predictor + deform + correlate + validate; }
+  double search = 0;     // the initial search (all its stages)
+  double Total() const { return prepare + predictor + deform + correlate + validate + search; }
 };
 
 struct PassReport {
@@ -86,7 +95,11 @@ struct PassReport {
 
 struct PivSummary {
   std::vector<PassReport> passes;
-  bool converged = false;  // the last pass met tolerance_px
+  bool converged = false;    // the last pass met tolerance_px
+  bool search_run = false;   // the initial search ran (enabled and the images large enough)
+  bool search_used = false;  // its field was the first pass's predictor
+  double search_max_px = 0;  // the largest displacement among its valid vectors
+  double search_share = 0;   // share of its valid vectors beyond a third of the first window
   StageSeconds seconds;
   std::string BriefReport() const;
 };
