@@ -269,6 +269,20 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   const double dt = scene.engine.dt;
   auto steps_of = [&](double t) { return std::max<std::int64_t>(1, std::llround(t / dt)); };
   const std::int64_t sample_steps = steps_of(run.sample_interval);
+  const std::int64_t tracer_steps =
+      run.tracer_interval > 0 ? steps_of(run.tracer_interval) : sample_steps;
+  // Tracer states (frame = step / tracer_steps), at the PTV frame rate if tracer_interval is set.
+  auto sample_tracers = [&](std::int64_t step, double t) {
+    for (std::size_t i = 0; i < engine.size() && tracer_every > 0; ++i) {
+      if (engine.id()[i] % tracer_every != 0) continue;
+      tr_id.push_back(engine.id()[i]);
+      tr_frame.push_back(step / tracer_steps);
+      tr_t.push_back(t);
+      tr_x.push_back(engine.x()[i]);
+      tr_y.push_back(engine.y()[i]);
+      tr_z.push_back(engine.z()[i]);
+    }
+  };
   const std::int64_t progress_steps = steps_of(run.progress_interval);
   const std::int64_t snapshot_steps =
       run.snapshot_interval > 0 ? steps_of(run.snapshot_interval) : 0;
@@ -314,6 +328,7 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
     particle_steps += static_cast<std::int64_t>(engine.size());
     const std::int64_t step = engine.step();
     const double t = engine.time();
+    if (tracer_steps != sample_steps && step % tracer_steps == 0) sample_tracers(step, t);
     if (step % sample_steps == 0) {
       const double m_out = mass_out();
       series_t.push_back(t);
@@ -350,15 +365,7 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
         summary.average_from = t;
       }
       if (averaging) Sample(engine, acc, d);
-      for (std::size_t i = 0; i < engine.size() && tracer_every > 0; ++i) {
-        if (engine.id()[i] % tracer_every != 0) continue;
-        tr_id.push_back(engine.id()[i]);
-        tr_frame.push_back(step / sample_steps);
-        tr_t.push_back(t);
-        tr_x.push_back(engine.x()[i]);
-        tr_y.push_back(engine.y()[i]);
-        tr_z.push_back(engine.z()[i]);
-      }
+      if (tracer_steps == sample_steps) sample_tracers(step, t);
       if (averaging && t >= average_to - 0.5 * dt) {
         summary.average_to = t;
         if (t < run.end_time - 0.5 * dt) summary.stop_reason = "steady and averaged";

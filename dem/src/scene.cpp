@@ -55,6 +55,7 @@ bool RunOptions::IsValid(std::string* why) const {
   if (!(end_time > 0))
     return Fail(why, "dem.run.end_time = " + Num(end_time) + ": must be positive");
   if (!(sample_interval > 0)) return Fail(why, "dem.run.sample_interval must be positive");
+  if (!(tracer_interval >= 0)) return Fail(why, "dem.run.tracer_interval must be >= 0");
   if (!(average_time >= 0)) return Fail(why, "dem.run.average_time must be >= 0");
   if (!(steady_window > 0) || !(steady_tolerance > 0)) {
     return Fail(why, "dem.run.steady_window and steady_tolerance must be positive");
@@ -117,6 +118,7 @@ SceneOptions SceneOptions::FromConfig(const ConfigNode& dem) {
   run.Get("steady_tolerance", &s.run.steady_tolerance);
   run.Get("average_time", &s.run.average_time);
   run.Get("sample_interval", &s.run.sample_interval);
+  run.Get("tracer_interval", &s.run.tracer_interval);
   run.Get("snapshot_interval", &s.run.snapshot_interval);
   run.Get("checkpoint_interval", &s.run.checkpoint_interval);
   run.Get("progress_interval", &s.run.progress_interval);

@@ -11,6 +11,26 @@
 
 namespace chutelab::ptv {
 
+bool WorldToChute::IsValid(std::string* why) const {
+  std::array<int, 3> seen{0, 0, 0};
+  for (int k = 0; k < 3; ++k) {
+    if (axis[k] < 0 || axis[k] > 2 || std::abs(sign[k]) != 1) {
+      if (why) *why = "world_to_chute: each of x, y, z must be X, Y or Z with an optional sign";
+      return false;
+    }
+    ++seen[static_cast<std::size_t>(axis[k])];
+  }
+  if (seen != std::array<int, 3>{1, 1, 1}) {
+    if (why) *why = "world_to_chute: x, y, z must use each world axis X, Y, Z once";
+    return false;
+  }
+  if (!offset_m.allFinite()) {
+    if (why) *why = "world_to_chute: offset_m must be finite";
+    return false;
+  }
+  return true;
+}
+
 bool BedHeightOptions::IsValid(std::string* why) const {
   auto fail = [why](const std::string& message) {
     if (why) *why = message;
@@ -38,6 +58,7 @@ bool BedHeightOptions::IsValid(std::string* why) const {
   if (min_tracks_per_column < 1) {
     return fail(fmt::format("min_tracks_per_column = {}: must be >= 1", min_tracks_per_column));
   }
+  if (!world_to_chute.IsValid(why)) return false;
   return true;
 }
 
@@ -61,8 +82,13 @@ int TrackDensity::CellIndex(const Eigen::Vector3d& p) const {
   return (iz * options_.x_cells + ix) * options_.y_cells + iy;
 }
 
-void TrackDensity::AddTrack(std::span<const Eigen::Vector3d> positions) {
-  if (positions.empty()) return;
+void TrackDensity::AddTrack(std::span<const Eigen::Vector3d> world_positions) {
+  if (world_positions.empty()) return;
+  chute_.resize(world_positions.size());
+  for (std::size_t i = 0; i < world_positions.size(); ++i) {
+    chute_[i] = options_.world_to_chute.Apply(world_positions[i]);
+  }
+  const std::span<const Eigen::Vector3d> positions(chute_);
   scratch_.clear();
   const Eigen::Vector3d cell((options_.x_range_m[1] - options_.x_range_m[0]) / options_.x_cells,
                              (options_.y_range_m[1] - options_.y_range_m[0]) / options_.y_cells,
@@ -190,6 +216,26 @@ void ReadBedHeightOptions(const ConfigNode& node, BedHeightOptions* o) {
   node.Get("band_width_m", &o->band_width_m);
   node.Get("min_tracks_per_column", &o->min_tracks_per_column);
   node.GetEnum("estimator", &o->estimator, kHeightEstimatorNames);
+  const ConfigNode frame = node.Child("world_to_chute");
+  const char* names[3] = {"x", "y", "z"};
+  for (int k = 0; k < 3; ++k) {
+    const char* axis_names[3] = {"X", "Y", "Z"};
+    std::string signed_axis = o->world_to_chute.sign[k] < 0 ? "-" : "";
+    signed_axis += axis_names[o->world_to_chute.axis[k]];
+    frame.Get(names[k], &signed_axis);
+    std::string axis = signed_axis;
+    double sign = 1;
+    if (!axis.empty() && (axis[0] == '-' || axis[0] == '+')) {
+      sign = axis[0] == '-' ? -1 : 1;
+      axis = axis.substr(1);
+    }
+    if (axis != "X" && axis != "Y" && axis != "Z") {
+      frame.Fail(names[k], "'" + signed_axis + "': must be X, Y or Z, optionally signed (-Y)");
+    }
+    o->world_to_chute.axis[k] = axis[0] - 'X';
+    o->world_to_chute.sign[k] = sign;
+  }
+  frame.Get("offset_m", &o->world_to_chute.offset_m);
   std::string why;
   if (!o->IsValid(&why)) {
     const std::size_t space = why.find(' ');

@@ -251,7 +251,7 @@ cv::Mat SceneRenderer::RenderRadiance(std::span<const Sphere> spheres, double ti
   return radiance;
 }
 
-cv::Mat SceneRenderer::ToSensor(const cv::Mat& fine_radiance) const {
+cv::Mat SceneRenderer::ToSensor(const cv::Mat& fine_radiance, std::uint64_t noise_seed) const {
   cv::Mat radiance;
   if (options_.supersample > 1) {
     cv::resize(fine_radiance, radiance, camera_.image_size, 0, 0, cv::INTER_AREA);
@@ -277,7 +277,7 @@ cv::Mat SceneRenderer::ToSensor(const cv::Mat& fine_radiance) const {
   cv::Mat counts = radiance * (max_value / options_.full_scale);
   if (options_.noise_sigma > 0) {
     cv::Mat noise(counts.size(), CV_32FC1);
-    cv::RNG rng(options_.seed);
+    cv::RNG rng(noise_seed);
     rng.fill(noise, cv::RNG::NORMAL, 0.0, options_.noise_sigma * max_value);
     counts += noise;
   }
@@ -289,6 +289,11 @@ cv::Mat SceneRenderer::ToSensor(const cv::Mat& fine_radiance) const {
 
 cv::Mat SceneRenderer::Render(std::span<const Sphere> spheres,
                               std::vector<VisibleSphere>* visible) const {
+  return Render(spheres, visible, options_.seed);
+}
+
+cv::Mat SceneRenderer::Render(std::span<const Sphere> spheres, std::vector<VisibleSphere>* visible,
+                              std::uint64_t noise_seed) const {
   const int samples = options_.exposure_s > 0 ? options_.blur_samples : 1;
   cv::Mat accumulated;
   cv::Mat ids;
@@ -318,7 +323,7 @@ cv::Mat SceneRenderer::Render(std::span<const Sphere> spheres,
                           (counts[i] + per_pixel - 1) / per_pixel, spheres[i].tracer});
     }
   }
-  return ToSensor(accumulated);
+  return ToSensor(accumulated, noise_seed);
 }
 
 }  // namespace chutelab::synth

@@ -1,8 +1,19 @@
-# The README's main job on the bundled samples, with its comparison against the truth checked.
+# Bed height from plate-frame tracks in the chute frame (bedheight.world_to_chute).
+if(TARGET chutelab_ptv AND TARGET chutelab_synth)
+  chutelab_test(NAME e2e_frames_tests SOURCES bed_height_frames_test.cpp
+                DEPS chutelab_ptv chutelab_synth)
+endif()
+# The DEM's tracer rate (dem.run.tracer_interval) that `chutelab render dem` renders PTV from.
+if(TARGET chutelab_dem)
+  chutelab_test(NAME e2e_dem_tracer_rate_tests SOURCES dem_tracer_rate_test.cpp DEPS chutelab_dem)
+endif()
+# The README's main job on the bundled samples (a DEM run rendered by `chutelab render dem`),
+# with its comparison against the DEM truth checked (scripts/demo_summary.py --check).
 find_program(SYSTEM_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 if(SYSTEM_PYTHON3 AND TARGET chutelab_piv AND TARGET chutelab_ptv AND TARGET chutelab_dem)
   add_test(NAME e2e_sample_chain
            COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/run_chain $<TARGET_FILE:chutelab>
                    ${PROJECT_SOURCE_DIR}/data_samples ${CMAKE_CURRENT_BINARY_DIR}/chain --check)
-  set_tests_properties(e2e_sample_chain PROPERTIES TIMEOUT 600)
+  # Measured 32 s wall (13 s CPU) at load 8 on 2 cores; the issue asks < 3 min in Release.
+  set_tests_properties(e2e_sample_chain PROPERTIES TIMEOUT 180)
 endif()

@@ -44,12 +44,15 @@ struct FeedOptions {
 };
 
 struct RunOptions {
-  double end_time = 6;              // s
-  bool stop_when_steady = false;    // stop once steady and averaged
-  double steady_window = 0.25;      // s; outflow rate and hold-up compared over two windows
-  double steady_tolerance = 0.03;   // relative
-  double average_time = 1.0;        // s of averaging (after steady, or before end_time)
-  double sample_interval = 2e-3;    // s between samples of fields, outflow and tracers
+  double end_time = 6;             // s
+  bool stop_when_steady = false;   // stop once steady and averaged
+  double steady_window = 0.25;     // s; outflow rate and hold-up compared over two windows
+  double steady_tolerance = 0.03;  // relative
+  double average_time = 1.0;       // s of averaging (after steady, or before end_time)
+  double sample_interval = 2e-3;   // s between samples of fields, outflow and tracers
+  // s between tracer samples (the PTV cameras' frame period, e.g. 5e-4 for 2000 fps);
+  // 0 = sample tracers with the fields every sample_interval.
+  double tracer_interval = 0;
   double snapshot_interval = 0.5;   // s; 0 = only the final state
   double checkpoint_interval = 0;   // s; 0 = none
   double progress_interval = 0.01;  // s of simulated time

@@ -30,7 +30,26 @@ inline constexpr EnumNames<HeightEstimator, 2> kHeightEstimatorNames{
     {{"max_density", HeightEstimator::kMaxDensity},
      {"half_max_edge", HeightEstimator::kHalfMaxEdge}}};
 
+// The chute frame from the tracks' world frame: each chute axis is a signed world axis, then
+// `offset_m` (chute metres) is added: chute[k] = sign[k] * world[axis[k]] + offset_m[k].
+// PTV cameras calibrated on the dot plate give plate-frame tracks (X = chute x, Y = -chute z,
+// Z = chute y); read them with  world_to_chute: {x: X, y: Z, z: -Y}  (YAML; offset_m optional).
+// Default: identity (tracks already in the chute frame).
+struct WorldToChute {
+  std::array<int, 3> axis{0, 1, 2};     // world axis (0 = X, 1 = Y, 2 = Z) of chute x, y, z
+  std::array<double, 3> sign{1, 1, 1};  // +1 or -1
+  Eigen::Vector3d offset_m = Eigen::Vector3d::Zero();
+  Eigen::Vector3d Apply(const Eigen::Vector3d& world) const {
+    return {sign[0] * world[axis[0]] + offset_m.x(), sign[1] * world[axis[1]] + offset_m.y(),
+            sign[2] * world[axis[2]] + offset_m.z()};
+  }
+  // A permutation with signs +-1 and a finite offset.
+  bool IsValid(std::string* why) const;
+};
+
 struct BedHeightOptions {
+  // Track positions are mapped to the chute frame with this before binning.
+  WorldToChute world_to_chute;
   // Cell grid in the chute frame (m): z streamwise, x spanwise, y normal to the chute axis.
   std::array<double, 2> z_range_m{0.0, 1.0};
   int z_cells = 250;
@@ -70,7 +89,8 @@ struct BedHeightMap {
 class TrackDensity {
  public:
   explicit TrackDensity(BedHeightOptions options);  // InputError if invalid
-  // One track's positions in frame order; every cell a segment passes through counts once.
+  // One track's positions (world frame, see BedHeightOptions::world_to_chute) in frame order;
+  // every cell a segment passes through counts once.
   void AddTrack(std::span<const Eigen::Vector3d> positions);
   BedHeightMap Compute() const;
   // The same density turned into heights by another estimator.
@@ -81,6 +101,7 @@ class TrackDensity {
   BedHeightOptions options_;
   std::vector<std::int32_t> density_;
   std::vector<int> scratch_;
+  std::vector<Eigen::Vector3d> chute_;  // the current track in the chute frame
   std::int64_t tracks_ = 0;
 };
 

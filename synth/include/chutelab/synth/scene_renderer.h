@@ -83,6 +83,10 @@ class SceneRenderer {
   // does not depend on it.
   cv::Mat Render(std::span<const Sphere> spheres,
                  std::vector<VisibleSphere>* visible = nullptr) const;
+  // The same with the sensor noise drawn from `noise_seed` instead of options.seed, so the
+  // frames of a sequence carry independent noise.
+  cv::Mat Render(std::span<const Sphere> spheres, std::vector<VisibleSphere>* visible,
+                 std::uint64_t noise_seed) const;
 
   // Linear radiance image (float, before optics and sensor), for tests.
   cv::Mat RenderRadiance(std::span<const Sphere> spheres, double time_offset_s,
@@ -91,7 +95,7 @@ class SceneRenderer {
   const PinholeCamera& camera() const { return camera_; }
 
  private:
-  cv::Mat ToSensor(const cv::Mat& radiance) const;
+  cv::Mat ToSensor(const cv::Mat& radiance, std::uint64_t noise_seed) const;
   PinholeCamera camera_;
   PinholeCamera fine_camera_;  // the camera at supersampled resolution
   SceneRenderOptions options_;
