@@ -2,10 +2,12 @@
 // LAMMPS frame turned into the chute frame), the same forces (gran/hooke/history coefficients
 // from params.py, velocity Verlet as nve/sphere), 2000 warm-up + 5000 timed steps.
 // Prints kinetic energy, mean v_z and particle-steps/s per thread count.
-//   dem_peer_check DATA_FILE [threads...] [--steps W N]   (DATA_FILE unpacked from the .gz)
+//   dem_peer_check DATA_FILE [threads...] [--steps W N] [--skin S]   (DATA_FILE unpacked from
+//                                              the .gz; S the Verlet skin in m, default 3e-4)
 //   dem_peer_check DATA_FILE --soft KN NDT T   softer spring: k_n = KN, dt = t_c / NDT, T seconds
 //                                              (the soft_summary.md table)
 #include <omp.h>
+#include <time.h>
 
 #include <chrono>
 #include <cmath>
@@ -26,13 +28,15 @@ int main(int argc, char** argv) {
   }
   std::vector<int> threads;
   int warm = 2000, timed = 5000;
-  double soft_kn = 0, soft_ndt = 0, soft_time = 0;
+  double soft_kn = 0, soft_ndt = 0, soft_time = 0, skin = 3e-4;
   for (int k = 2; k < argc; ++k) {
     if (std::string(argv[k]) == "--soft" && k + 3 < argc) {
       soft_kn = std::atof(argv[k + 1]);
       soft_ndt = std::atof(argv[k + 2]);
       soft_time = std::atof(argv[k + 3]);
       k += 3;
+    } else if (std::string(argv[k]) == "--skin" && k + 1 < argc) {
+      skin = std::atof(argv[++k]);
     } else if (std::string(argv[k]) == "--steps" && k + 2 < argc) {
       warm = std::atoi(argv[k + 1]);
       timed = std::atoi(argv[k + 2]);
@@ -50,7 +54,7 @@ int main(int argc, char** argv) {
   EngineOptions o;
   o.integrator = Integrator::kVelocityVerlet;
   o.dt = 2.5e-6;
-  o.skin = 3e-4;
+  o.skin = skin;
   const double th = 25 * std::numbers::pi / 180;
   o.gravity = 9.81 * Eigen::Vector3d(0, -std::cos(th), std::sin(th));
   o.box_lo = {-0.04, -0.005, 0};
@@ -78,10 +82,19 @@ int main(int argc, char** argv) {
     Engine engine(o, {cylinder});
     engine.AddParticles(particles, /*check_overlap=*/false);
     engine.Step(warm);
+    // Process CPU time beside wall time: on a shared machine the CPU time of a 1-thread run is
+    // the figure to compare (LAMMPS prints its %CPU, run_peer_bench.sh turns it into seconds).
+    auto cpu_now = [] {
+      timespec ts;
+      clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+      return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+    };
+    const double cpu_start = cpu_now();
     const auto start = std::chrono::steady_clock::now();
     engine.Step(timed);
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const double cpu_seconds = cpu_now() - cpu_start;
     double ke = 0, vz = 0;
     for (std::size_t i = 0; i < engine.size(); ++i) {
       ke += 0.5 * engine.mass()[i] *
@@ -105,11 +118,14 @@ int main(int argc, char** argv) {
     }
     std::printf(
         "threads %d  particles %zu  steps %d+%d  KE %.6f J  mean_vz %.6f m/s  loop %.3f s  "
-        "particle-steps/s %.4g  rebuilds %lld  contacts %lld  wall_contacts %lld  "
+        "particle-steps/s %.4g  cpu %.3f s  cpu_psteps %.4g  rebuilds %lld  pairs %lld  contacts "
+        "%lld  wall_contacts %lld  "
         "max_overlap %.3g d\n",
         t, engine.size(), warm, timed, ke, vz, seconds,
-        static_cast<double>(engine.size()) * timed / seconds,
+        static_cast<double>(engine.size()) * timed / seconds, cpu_seconds,
+        static_cast<double>(engine.size()) * timed / cpu_seconds,
         static_cast<long long>(engine.stats().rebuilds),
+        static_cast<long long>(engine.stats().pairs),
         static_cast<long long>(engine.stats().contacts),
         static_cast<long long>(engine.stats().wall_contacts), engine.stats().max_overlap / 3e-3);
     std::fflush(stdout);

@@ -18,8 +18,11 @@ for k in $(seq 1 "$n"); do
       -var warm 2000 -var nrun 5000 -log lmp_$k.log > /dev/null
   fi
   loop=$(grep "for 5000 steps" lmp_$k.log | awk '{print $4}')
+  # %CPU of the timed run (per MPI task): CPU seconds = loop * %CPU / 100 (with -np 2 this is
+  # per task, so cpu_psteps is then per core).
+  pcpu=$(grep "CPU use" lmp_$k.log | tail -1 | awk '{print $1}' | tr -d %)
   ke=$(awk '/^ +7000 /{print $3, $5}' lmp_$k.log)
-  echo "lammps threads=$threads run=$k loop=$loop psteps=$(python3 -c "print(f'{$particles*5000/$loop:.4g}')") ke_vz=$ke"
+  echo "lammps threads=$threads run=$k loop=$loop psteps=$(python3 -c "print(f'{$particles*5000/$loop:.4g}')") cpu=$(python3 -c "print(f'{$loop*$pcpu/100:.3f}')") cpu_psteps=$(python3 -c "print(f'{$particles*5000/($loop*$pcpu/100):.4g}')") ke_vz=$ke"
   OMP_NUM_THREADS=$threads OMP_PROC_BIND=true "$build/bench/dem/dem_peer_check" chute_init.data "$threads" |
     sed "s/^/chutelab run=$k /"
 done

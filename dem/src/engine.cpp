@@ -37,6 +37,10 @@ std::string Fmt(double v) {
   return buffer;
 }
 
+// Safety margin of the pair skip test (m): far above the rounding of the float gap (~1e-11 m)
+// and of the positions.
+constexpr double kGapMargin = 1e-9;
+
 struct HistoryEntry {
   std::int64_t a, b;  // ids, a < b
   double s[3];        // oriented as seen by particle a
@@ -103,9 +107,29 @@ struct Engine::Impl {
   std::vector<int> nbr_start, nbr;
   std::vector<int> pair_i;                      // first member of each pair
   std::vector<std::vector<int>> contact_lists;  // per thread: pairs in contact this step
-  std::vector<double> acc_f, acc_c, acc_d;      // per particle: summed pair forces
   std::vector<double> shear, pair_f, pair_c, pair_diss;
   std::vector<std::uint8_t> touching;
+  std::vector<std::vector<int>> nbr_local;  // per thread: its share of the list at a rebuild
+
+  // Wall candidates: particles that can touch a wall before the next rebuild (ascending), and
+  // their wall forces of this step (force, torque, dissipated energy).
+  std::vector<int> wall_cand;
+  std::vector<double> wall_buf;
+  // Particles whose force or torque may be non-zero, each once (all others hold exact zeros);
+  // after a rebuild (which permutes the arrays) every force is cleared once.
+  std::vector<int> dirty;
+  bool zero_all = true;
+  // Per particle: 1 if its force or torque may be non-zero. The kicks skip reading the force
+  // arrays of the others (most particles touch nothing in a dilute flow).
+  std::vector<std::uint8_t> has_force;
+  // Per listed pair: the gap |d| - (r_i + r_j) at the rebuild (float, rounded down by a margin),
+  // and the largest displacement of any particle since the rebuild. A pair cannot touch while
+  // gap0 > 2 max_disp, so the force loop skips it without loading the partner's position.
+  std::vector<float> gap0;
+  double max_disp = 0;
+  std::vector<int> active;  // pairs that may touch (gap0 <= active_level), in pair order
+  float active_level = -1;
+  std::vector<double> scratch;  // re-sorting buffer
 
   // Linked cells.
   int ncx = 1, ncy = 1, ncz = 1;
@@ -130,9 +154,15 @@ struct Engine::Impl {
   void Rebuild(const std::vector<HistoryEntry>* history = nullptr);
   std::vector<HistoryEntry> CollectHistory() const;
   void SetupCells();
+  void FindWallCandidates();
   void ComputeForces();
+  template <bool kPeriodic, bool kTrack>
+  void PairForces(std::int64_t& contacts, double& max_overlap);
+  void WallForces(std::int64_t& wall_contacts, double& max_overlap);
   void Kick(double h);
-  void DriftAndCheck();
+  // `kicks` kicks of h each (0, 1 or 2: the end of one velocity-Verlet step and the start of the
+  // next use the same forces), then the drift, in one pass; then the removal and rebuild checks.
+  void KickDriftAndCheck(int kicks, double h);
   void RemoveFlagged(const std::vector<std::uint8_t>& flag);
   void ThrowNonFinite();
   template <class F>
@@ -257,6 +287,7 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
   // Counting sort by cell (stable, so the order only depends on the state).
   const int ncell = ncx * ncy * ncz;
   std::vector<int> cell(count);
+#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
   for (int i = 0; i < count; ++i) {
     const int cx = std::clamp(static_cast<int>((x[i] - grid_lo.x()) / cell_x), 0, ncx - 1);
     const int cy = std::clamp(static_cast<int>((y[i] - grid_lo.y()) / cell_y), 0, ncy - 1);
@@ -272,15 +303,26 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
     for (int i = 0; i < count; ++i) order[fill[cell[i]]++] = i;
   }
   ForEachPerParticleArray([&](auto& v, std::size_t stride) {
-    auto copy = v;
-    for (int k = 0; k < count; ++k) {
-      std::copy_n(copy.begin() + order[k] * stride, stride, v.begin() + k * stride);
+    using T = typename std::decay_t<decltype(v)>::value_type;
+    // The buffer is reused across rebuilds (no allocation once it has grown).
+    const std::size_t bytes = v.size() * sizeof(T);
+    if (scratch.size() * sizeof(double) < bytes) scratch.resize(bytes / sizeof(double) + 1);
+    T* copy = reinterpret_cast<T*>(scratch.data());
+    std::copy(v.begin(), v.end(), copy);
+    if (stride == 1) {
+#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
+      for (int k = 0; k < count; ++k) v[k] = copy[order[k]];
+    } else {
+#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
+      for (int k = 0; k < count; ++k) {
+        std::copy_n(copy + order[k] * stride, stride, v.begin() + k * stride);
+      }
     }
   });
   cell_of.resize(count);
   for (int k = 0; k < count; ++k) cell_of[k] = cell[order[k]];
 
-  // Neighbour list: count, prefix sum, fill (both passes parallel and deterministic).
+  // Neighbour list (half list, j > i, within r_i + r_j + skin).
   nbr_start.assign(count + 1, 0);
   const double skin = opt.skin;
   const bool periodic = opt.periodic_z;
@@ -301,8 +343,8 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
           const int xx = cx + dx;
           if (xx < 0 || xx >= ncx) continue;
           const int cc = (zz * ncy + yy) * ncx + xx;
-          for (int j = cell_start[cc]; j < cell_start[cc + 1]; ++j) {
-            if (j <= i) continue;
+          // Particles are sorted by cell: only j > i is listed (a half list).
+          for (int j = std::max(cell_start[cc], i + 1); j < cell_start[cc + 1]; ++j) {
             const double ddx = x[i] - x[j], ddy = y[i] - y[j];
             double ddz = z[i] - z[j];
             if (periodic) {
@@ -316,22 +358,35 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
       }
     }
   };
-#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
-  for (int i = 0; i < count; ++i) {
-    int k = 0;
-    visit(i, [&](int) { ++k; });
-    nbr_start[i + 1] = k;
+  // One pass: each thread lists its share of i (static schedule: contiguous and ascending with
+  // the thread number) into its own buffer; the buffers are then concatenated in thread order.
+  // Cells are visited in a fixed order: the list depends on the state only.
+  const int nthreads = count > opt.parallel_min_particles ? omp_get_max_threads() : 1;
+  nbr_local.resize(nthreads);
+  for (auto& buffer : nbr_local) buffer.clear();
+#pragma omp parallel num_threads(nthreads)
+  {
+    std::vector<int>& mine = nbr_local[omp_get_thread_num()];
+#pragma omp for schedule(static)
+    for (int i = 0; i < count; ++i) {
+      const std::size_t before = mine.size();
+      visit(i, [&](int j) { mine.push_back(j); });
+      nbr_start[i + 1] = static_cast<int>(mine.size() - before);
+    }
   }
   for (int i = 0; i < count; ++i) nbr_start[i + 1] += nbr_start[i];
   const int pairs = nbr_start[count];
   nbr.resize(pairs);
-#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
-  for (int i = 0; i < count; ++i) {
-    int k = nbr_start[i];
-    // Cells are visited in a fixed order: the list depends on the state only.
-    visit(i, [&](int j) { nbr[k++] = j; });
+  {
+    std::size_t at = 0;
+    for (const auto& buffer : nbr_local) {
+      std::copy(buffer.begin(), buffer.end(), nbr.begin() + at);
+      at += buffer.size();
+    }
+    CHUTELAB_CHECK(at == static_cast<std::size_t>(pairs), "neighbour list shares");
   }
   pair_i.resize(pairs);
+#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
   for (int i = 0; i < count; ++i) {
     for (int p = nbr_start[i]; p < nbr_start[i + 1]; ++p) pair_i[p] = i;
   }
@@ -340,10 +395,43 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
   pair_f.resize(3 * static_cast<std::size_t>(pairs));
   pair_c.resize(3 * static_cast<std::size_t>(pairs));
   if (opt.track_energy) pair_diss.assign(pairs, 0.0);
+  gap0.resize(pairs);
+#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
+  for (int i = 0; i < count; ++i) {
+    for (int p = nbr_start[i]; p < nbr_start[i + 1]; ++p) {
+      const int j = nbr[p];
+      const double ddx = x[i] - x[j], ddy = y[i] - y[j];
+      double ddz = z[i] - z[j];
+      if (periodic) ddz -= len_z * std::nearbyint(ddz / len_z);
+      gap0[p] = static_cast<float>(std::sqrt(ddx * ddx + ddy * ddy + ddz * ddz) -
+                                   (rad[i] + rad[j]) - kGapMargin);
+    }
+    // Each particle's partners by ascending gap (ties by index): the force loop stops at the
+    // first one that cannot touch yet.
+    for (int p = nbr_start[i] + 1; p < nbr_start[i + 1]; ++p) {
+      const float g = gap0[p];
+      const int j = nbr[p];
+      int q = p;
+      for (; q > nbr_start[i] && (gap0[q - 1] > g || (gap0[q - 1] == g && nbr[q - 1] > j)); --q) {
+        gap0[q] = gap0[q - 1];
+        nbr[q] = nbr[q - 1];
+      }
+      gap0[q] = g;
+      nbr[q] = j;
+    }
+  }
+  max_disp = 0;
+  active_level = -std::numeric_limits<float>::infinity();
   // Carry the tangential springs over, keyed by particle ids.
   if (!history.empty()) {
+    const bool track = opt.track_energy;
+    // Without the energy tally every row is independent (own slots only).
+#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles && !track)
     for (int i = 0; i < count; ++i) {
       for (int p = nbr_start[i]; p < nbr_start[i + 1]; ++p) {
+        // Rows are sorted by gap: from a clear gap on, no pair touches (gap0 > 0 means apart
+        // by more than the margin).
+        if (!track && gap0[p] > 0) break;
         const int j = nbr[p];
         const double ddx = x[i] - x[j], ddy = y[i] - y[j];
         double ddz = z[i] - z[j];
@@ -351,7 +439,7 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
         const double rs = rad[i] + rad[j];
         // Apart now: the contact has ended (its spring energy is dissipated when tracked).
         const bool apart = ddx * ddx + ddy * ddy + ddz * ddz >= rs * rs;
-        if (apart && !opt.track_energy) continue;
+        if (apart && !track) continue;
         const std::pair<std::int64_t, std::int64_t> key{std::min(id[i], id[j]),
                                                         std::max(id[i], id[j])};
         auto it = std::lower_bound(history.begin(), history.end(), key, KeyLess);
@@ -370,42 +458,158 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
   x0 = x;
   y0 = y;
   z0 = z;
+  FindWallCandidates();
+  // Forces may have been restored (Load): every particle counts as having one until the next
+  // force evaluation clears them all.
+  zero_all = true;
+  has_force.assign(count, 1);
+  dirty.resize(count);
+  std::iota(dirty.begin(), dirty.end(), 0);
   stats.pairs = pairs;
   ++stats.rebuilds;
   need_rebuild = false;
 }
 
-void Engine::Impl::ComputeForces() {
+namespace {
+
+// Contact of a sphere (centre p, reach = radius, or radius plus a margin for candidates) with a
+// wall: the unit normal from the wall to the centre and the gap (centre to wall surface).
+bool WallContact(const Wall& wall, double px, double py, double pz, double reach, double* n,
+                 double* gap) {
+  if (wall.kind == Wall::Kind::kPlane) {
+    *gap = (px - wall.point.x()) * wall.normal.x() + (py - wall.point.y()) * wall.normal.y() +
+           (pz - wall.point.z()) * wall.normal.z();
+    n[0] = wall.normal.x();
+    n[1] = wall.normal.y();
+    n[2] = wall.normal.z();
+    return *gap<reach&& * gap> - reach;
+  }
+  const double ax = px - wall.point.x(), ay = py - wall.point.y();
+  if (wall.kind == Wall::Kind::kSemiCylinder && ay > 0) {
+    // Above the axis only the rim edges at (+-R, 0) remain.
+    const double ex = ax - (ax >= 0 ? wall.radius : -wall.radius);
+    const double e = std::sqrt(ex * ex + ay * ay);
+    if (!(e < reach && e > 0)) return false;
+    *gap = e;
+    n[0] = ex / e;
+    n[1] = ay / e;
+    n[2] = 0;
+    return true;
+  }
+  const double rho = std::sqrt(ax * ax + ay * ay);
+  *gap = wall.radius - rho;
+  if (!(*gap<reach&& * gap> - reach && rho > 0)) return false;
+  n[0] = -ax / rho;
+  n[1] = -ay / rho;
+  n[2] = 0;
+  return true;
+}
+
+// The tangential spring of one contact (particle-particle and particle-wall alike): turned with
+// the contact plane keeping its length, advanced by the slip v_t dt, and, while sliding,
+// shortened so that k_t |s| + eta_t v_t matches the Coulomb cap mu f_n. Returns the tangential
+// force; `s` is updated in place and `old2` receives |s|^2 before the step (energy tally).
+void TangentialSpring(const Coef& c, double eta_t, double fn, const double n[3], const double vt[3],
+                      double dt, double s[3], double f[3], double* old2) {
+  double sx = s[0], sy = s[1], sz = s[2];
+  *old2 = sx * sx + sy * sy + sz * sz;
+  if (*old2 > 0) {
+    const double sn = sx * n[0] + sy * n[1] + sz * n[2];
+    sx -= sn * n[0];
+    sy -= sn * n[1];
+    sz -= sn * n[2];
+    const double new2 = sx * sx + sy * sy + sz * sz;
+    if (new2 > 0) {
+      const double scale = std::sqrt(*old2 / new2);
+      sx *= scale;
+      sy *= scale;
+      sz *= scale;
+    }
+  }
+  sx += vt[0] * dt;
+  sy += vt[1] * dt;
+  sz += vt[2] * dt;
+  double ftx = -c.k_t * sx - eta_t * vt[0];
+  double fty = -c.k_t * sy - eta_t * vt[1];
+  double ftz = -c.k_t * sz - eta_t * vt[2];
+  const double ft2 = ftx * ftx + fty * fty + ftz * ftz;
+  const double cap = c.mu * fn;
+  if (ft2 > cap * cap) {
+    // Sliding: cap the force and shorten the spring to match it.
+    const double scale = cap / std::sqrt(ft2);
+    ftx *= scale;
+    fty *= scale;
+    ftz *= scale;
+    const double inv_k = 1.0 / c.k_t;
+    sx = -(ftx + eta_t * vt[0]) * inv_k;
+    sy = -(fty + eta_t * vt[1]) * inv_k;
+    sz = -(ftz + eta_t * vt[2]) * inv_k;
+  }
+  s[0] = sx;
+  s[1] = sy;
+  s[2] = sz;
+  f[0] = ftx;
+  f[1] = fty;
+  f[2] = ftz;
+}
+
+}  // namespace
+
+void Engine::Impl::FindWallCandidates() {
+  // A particle moves less than half the skin between rebuilds and every wall's gap is a distance
+  // (1-Lipschitz in the position), so one farther than radius + skin cannot touch before the
+  // next rebuild. Particles in contact now stay candidates whatever the geometry says.
+  wall_cand.clear();
+  const std::size_t nw = walls.size();
+  const int count = static_cast<int>(n());
+  std::vector<std::uint8_t> near(count, 0);
+#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
+  for (int i = 0; i < count; ++i) {
+    for (std::size_t w = 0; w < nw && !near[i]; ++w) {
+      double normal[3], gap;
+      near[i] = wall_touch[i * nw + w] ||
+                WallContact(walls[w], x[i], y[i], z[i], rad[i] + opt.skin, normal, &gap);
+    }
+  }
+  for (int i = 0; i < count; ++i) {
+    if (near[i]) wall_cand.push_back(i);
+  }
+  wall_buf.resize(7 * wall_cand.size());
+}
+
+template <bool kPeriodic, bool kTrack>
+void Engine::Impl::PairForces(std::int64_t& contacts_out, double& max_overlap_out) {
   const int count = static_cast<int>(n());
   const double dt = opt.dt;
-  const bool periodic = opt.periodic_z;
   const double len_z = opt.box_hi.z() - opt.box_lo.z(), half_z = 0.5 * len_z;
   const double ox = opt.frame_omega.x(), oy = opt.frame_omega.y(), oz = opt.frame_omega.z();
-  const bool track = opt.track_energy;
   const Coef c_pp = pp;
-  const double* X = x.data();
-  const double* Y = y.data();
-  const double* Z = z.data();
-  const double* VX = vx.data();
-  const double* VY = vy.data();
-  const double* VZ = vz.data();
-  const double* WX = wx.data();
-  const double* WY = wy.data();
-  const double* WZ = wz.data();
-  const double* R = rad.data();
-  const double* M = mass.data();
-  const int* NS = nbr_start.data();
-  const int* NB = nbr.data();
-  double* S = shear.data();
-  double* PF = pair_f.data();
-  double* PC = pair_c.data();
-  double* PD = track ? pair_diss.data() : nullptr;
-  std::uint8_t* TOUCH = touching.data();
-  std::int64_t contacts = 0;
-  double max_overlap = 0;
-  if (track) ended.assign(count, 0.0);
-  double* ENDED = track ? ended.data() : nullptr;
-  const double* FXP = fx.data();  // still the previous step's forces in the pair loop
+  const double* __restrict X = x.data();
+  const double* __restrict Y = y.data();
+  const double* __restrict Z = z.data();
+  const double* __restrict VX = vx.data();
+  const double* __restrict VY = vy.data();
+  const double* __restrict VZ = vz.data();
+  const double* __restrict WX = wx.data();
+  const double* __restrict WY = wy.data();
+  const double* __restrict WZ = wz.data();
+  const double* __restrict R = rad.data();
+  const double* __restrict M = mass.data();
+  const int* __restrict NS = nbr_start.data();
+  const int* __restrict NB = nbr.data();
+  const float* __restrict G0 = gap0.data();
+  // Pairs with gap0 > 2 max_disp cannot touch (each partner moved at most max_disp); a pair in
+  // contact last step is never skipped, so its history is cleared below when it separates.
+  // Partners are sorted by gap0 at the rebuild, so the first such pair ends the row.
+  const float skip_above = static_cast<float>(2 * max_disp + kGapMargin);
+  double* __restrict S = shear.data();
+  double* __restrict PF = pair_f.data();
+  double* __restrict PC = pair_c.data();
+  double* PD = kTrack ? pair_diss.data() : nullptr;
+  std::uint8_t* __restrict TOUCH = touching.data();
+  if (kTrack) ended.assign(count, 0.0);
+  double* ENDED = kTrack ? ended.data() : nullptr;
+  const double* FXP = fx.data();  // still the previous step's forces here
   const double* FYP = fy.data();
   const double* FZP = fz.data();
   const double* TXP = tx.data();
@@ -413,37 +617,54 @@ void Engine::Impl::ComputeForces() {
   const double* TZP = tz.data();
   const double* IMP = inv_mass.data();
   const double* IIP = inv_inertia.data();
+  std::int64_t contacts = 0;
+  double max_overlap = 0;
 
-  // 1. Particle pairs, each into its own slot; every thread lists the pairs in contact in its
-  // (contiguous, ascending) share of i, so the concatenated list is in pair order whatever the
-  // thread count.
-  const int nthreads = count > opt.parallel_min_particles ? omp_get_max_threads() : 1;
+  // The active pairs: those with gap0 up to a level a little above the skip bound, in pair
+  // order, listed again only when the bound passes the level (a few times between rebuilds).
+  // The loop then streams through them instead of visiting every particle's row.
+  if (!(skip_above <= active_level)) {
+    active_level = skip_above + static_cast<float>(0.125 * opt.skin);
+    active.clear();
+    for (int i = 0; i < count; ++i) {
+      for (int p = NS[i]; p < NS[i + 1] && G0[p] <= active_level; ++p) active.push_back(p);
+    }
+  }
+  const int nactive = static_cast<int>(active.size());
+  const int* __restrict ACT = active.data();
+  const int* __restrict PI = pair_i.data();
+  // Each pair into its own slot; every thread lists the pairs in contact in its (contiguous,
+  // ascending) share of the active pairs, so the concatenated list is in pair order whatever the
+  // thread count. The energy tally sums per particle (ENDED): one thread then.
+  const int nthreads = !kTrack && count > opt.parallel_min_particles ? omp_get_max_threads() : 1;
   contact_lists.resize(nthreads);
-#pragma omp parallel num_threads(nthreads) reduction(+ : contacts) reduction(max : max_overlap)
+  for (auto& list : contact_lists) list.clear();
+    // firstprivate: the constants become locals of the outlined region, so the stores to the
+    // double arrays cannot alias them (they would be reloaded after every store otherwise).
+#pragma omp parallel num_threads(nthreads) reduction(+ : contacts) reduction(max : max_overlap) \
+    firstprivate(dt, len_z, half_z, ox, oy, oz, c_pp, skip_above)
   {
     std::vector<int>& mine = contact_lists[omp_get_thread_num()];
-    mine.clear();
 #pragma omp for schedule(static)
-    for (int i = 0; i < count; ++i) {
-      const double xi = X[i], yi = Y[i], zi = Z[i], ri = R[i], mi = M[i];
-      const double vxi = VX[i], vyi = VY[i], vzi = VZ[i];
-      const double wxi = WX[i] - ox, wyi = WY[i] - oy, wzi = WZ[i] - oz;
-      double ended_i = 0;  // spring energy lost by contacts that ended this step
-      for (int p = NS[i]; p < NS[i + 1]; ++p) {
-        const int j = NB[p];
+    for (int k = 0; k < nactive; ++k) {
+      {
+        const int p = ACT[k];
+        if (G0[p] > skip_above) continue;
+        const int i = PI[p], j = NB[p];
+        const double xi = X[i], yi = Y[i], zi = Z[i], ri = R[i];
         const double dx = xi - X[j], dy = yi - Y[j];
         double dz = zi - Z[j];
-        if (periodic) {
-          if (dz > half_z) dz -= len_z;
-          if (dz < -half_z) dz += len_z;
+        if constexpr (kPeriodic) {
+          dz += (dz > half_z ? -len_z : 0.0) + (dz < -half_z ? len_z : 0.0);
         }
         const double r2 = dx * dx + dy * dy + dz * dz;
         const double rs = ri + R[j];
+        // Most listed pairs are not in contact: this test is all they cost.
         if (r2 >= rs * rs) {
           if (TOUCH[p]) {
             TOUCH[p] = 0;
-            if (track) {
-              ended_i +=
+            if constexpr (kTrack) {
+              ENDED[i] +=
                   0.5 * c_pp.k_t *
                   (S[3 * p] * S[3 * p] + S[3 * p + 1] * S[3 * p + 1] + S[3 * p + 2] * S[3 * p + 2]);
             }
@@ -454,11 +675,12 @@ void Engine::Impl::ComputeForces() {
         // n points from j to i; the force stored is the force on i.
         const double r = std::sqrt(r2);
         const double inv_r = 1.0 / r;
-        const double nx = dx * inv_r, ny = dy * inv_r, nz = dz * inv_r;
+        const double n3[3] = {dx * inv_r, dy * inv_r, dz * inv_r};
+        const double nx = n3[0], ny = n3[1], nz = n3[2];
         const double delta = rs - r;
-        const double rvx = vxi - VX[j], rvy = vyi - VY[j], rvz = vzi - VZ[j];
+        const double rvx = VX[i] - VX[j], rvy = VY[i] - VY[j], rvz = VZ[i] - VZ[j];
         const double vn = rvx * nx + rvy * ny + rvz * nz;
-        const double mj = M[j];
+        const double mi = M[i], mj = M[j];
         const double sqrt_m = std::sqrt(mi * mj / (mi + mj));
         const double fn_spring = c_pp.k_n * delta;
         double fn = fn_spring - c_pp.c_n * sqrt_m * vn;
@@ -469,7 +691,7 @@ void Engine::Impl::ComputeForces() {
         // step's forces): the force acts over the step around that time, so the balance closes to
         // second order in dt.
         double ex = 0, ey = 0, ez = 0, ewx = 0, ewy = 0, ewz = 0;
-        if (track) {
+        if constexpr (kTrack) {
           const double h = 0.5 * dt;
           ex = h * (FXP[i] * IMP[i] - FXP[j] * IMP[j]);
           ey = h * (FYP[i] * IMP[i] - FYP[j] * IMP[j]);
@@ -478,72 +700,37 @@ void Engine::Impl::ComputeForces() {
           ewy = h * (ri * TYP[i] * IIP[i] + R[j] * TYP[j] * IIP[j]);
           ewz = h * (ri * TZP[i] * IIP[i] + R[j] * TZP[j] * IIP[j]);
         }
-        const double vn_e = vn + ex * nx + ey * ny + ez * nz;
         double diss_p = 0;
-        if (track) diss_p = -(fn - fn_spring) * vn_e * dt;
+        if constexpr (kTrack) {
+          const double vn_e = vn + ex * nx + ey * ny + ez * nz;
+          diss_p = -(fn - fn_spring) * vn_e * dt;
+        }
         if (c_pp.tangential) {
           const double rj = R[j];
-          const double swx = ri * wxi + rj * (WX[j] - ox);
-          const double swy = ri * wyi + rj * (WY[j] - oy);
-          const double swz = ri * wzi + rj * (WZ[j] - oz);
+          const double swx = ri * (WX[i] - ox) + rj * (WX[j] - ox);
+          const double swy = ri * (WY[i] - oy) + rj * (WY[j] - oy);
+          const double swz = ri * (WZ[i] - oz) + rj * (WZ[j] - oz);
           // slip of the contact points: v_rel - v_n n - (r_i w_i + r_j w_j) x n
-          const double vtx = rvx - vn * nx - (swy * nz - swz * ny);
-          const double vty = rvy - vn * ny - (swz * nx - swx * nz);
-          const double vtz = rvz - vn * nz - (swx * ny - swy * nx);
+          const double vt[3] = {rvx - vn * nx - (swy * nz - swz * ny),
+                                rvy - vn * ny - (swz * nx - swx * nz),
+                                rvz - vn * nz - (swx * ny - swy * nx)};
+          double ft[3], old2;
           double* s = &S[3 * p];
-          double sx = s[0], sy = s[1], sz = s[2];
-          const double old2 = sx * sx + sy * sy + sz * sz;
-          if (old2 > 0) {
-            // Turn the spring with the contact plane, keeping its length.
-            const double sn = sx * nx + sy * ny + sz * nz;
-            sx -= sn * nx;
-            sy -= sn * ny;
-            sz -= sn * nz;
-            const double new2 = sx * sx + sy * sy + sz * sz;
-            if (new2 > 0) {
-              const double scale = std::sqrt(old2 / new2);
-              sx *= scale;
-              sy *= scale;
-              sz *= scale;
-            }
-          }
-          sx += vtx * dt;
-          sy += vty * dt;
-          sz += vtz * dt;
-          const double eta_t = c_pp.c_t * sqrt_m;
-          double ftx = -c_pp.k_t * sx - eta_t * vtx;
-          double fty = -c_pp.k_t * sy - eta_t * vty;
-          double ftz = -c_pp.k_t * sz - eta_t * vtz;
-          const double ft2 = ftx * ftx + fty * fty + ftz * ftz;
-          const double cap = c_pp.mu * fn;
-          if (ft2 > cap * cap) {
-            // Sliding: cap the force and shorten the spring to match it.
-            const double scale = cap / std::sqrt(ft2);
-            ftx *= scale;
-            fty *= scale;
-            ftz *= scale;
-            const double inv_k = 1.0 / c_pp.k_t;
-            sx = -(ftx + eta_t * vtx) * inv_k;
-            sy = -(fty + eta_t * vty) * inv_k;
-            sz = -(ftz + eta_t * vtz) * inv_k;
-          }
-          if (track) {
+          TangentialSpring(c_pp, c_pp.c_t * sqrt_m, fn, n3, vt, dt, s, ft, &old2);
+          if constexpr (kTrack) {
             const double dn = ex * nx + ey * ny + ez * nz;
-            const double ux = vtx + ex - dn * nx - (ewy * nz - ewz * ny);
-            const double uy = vty + ey - dn * ny - (ewz * nx - ewx * nz);
-            const double uz = vtz + ez - dn * nz - (ewx * ny - ewy * nx);
-            diss_p += -(ftx * ux + fty * uy + ftz * uz) * dt -
-                      0.5 * c_pp.k_t * (sx * sx + sy * sy + sz * sz - old2);
+            const double ux = vt[0] + ex - dn * nx - (ewy * nz - ewz * ny);
+            const double uy = vt[1] + ey - dn * ny - (ewz * nx - ewx * nz);
+            const double uz = vt[2] + ez - dn * nz - (ewx * ny - ewy * nx);
+            diss_p += -(ft[0] * ux + ft[1] * uy + ft[2] * uz) * dt -
+                      0.5 * c_pp.k_t * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2] - old2);
           }
-          s[0] = sx;
-          s[1] = sy;
-          s[2] = sz;
-          fxp += ftx;
-          fyp += fty;
-          fzp += ftz;
-          cx = ny * ftz - nz * fty;
-          cy = nz * ftx - nx * ftz;
-          cz = nx * fty - ny * ftx;
+          fxp += ft[0];
+          fyp += ft[1];
+          fzp += ft[2];
+          cx = ny * ft[2] - nz * ft[1];
+          cy = nz * ft[0] - nx * ft[2];
+          cz = nx * ft[1] - ny * ft[0];
         }
         PF[3 * p] = fxp;
         PF[3 * p + 1] = fyp;
@@ -551,109 +738,56 @@ void Engine::Impl::ComputeForces() {
         PC[3 * p] = cx;
         PC[3 * p + 1] = cy;
         PC[3 * p + 2] = cz;
-        if (track) PD[p] = diss_p;
+        if constexpr (kTrack) PD[p] = diss_p;
         TOUCH[p] = 1;
         mine.push_back(p);
         ++contacts;
         if (delta > max_overlap) max_overlap = delta;
       }
-      if (track) ENDED[i] = ended_i;
     }
   }
+  contacts_out = contacts;
+  max_overlap_out = std::max(max_overlap_out, max_overlap);
+}
 
-  // 2. Scatter the pair forces in pair order (serial: contacts are few, and the order of every
-  // particle's sum is then fixed).
-  acc_f.assign(3 * static_cast<std::size_t>(count), 0.0);
-  acc_c.assign(3 * static_cast<std::size_t>(count), 0.0);
-  if (track) acc_d.assign(count, 0.0);
-  for (const std::vector<int>& list : contact_lists) {
-    for (const int p : list) {
-      const int i = pair_i[p], j = NB[p];
-      for (int k = 0; k < 3; ++k) {
-        acc_f[3 * i + k] += PF[3 * p + k];
-        acc_f[3 * j + k] -= PF[3 * p + k];
-        acc_c[3 * i + k] += PC[3 * p + k];
-        acc_c[3 * j + k] += PC[3 * p + k];
-      }
-      if (track) acc_d[i] += PD[p];
-    }
-  }
-  const double* AF = acc_f.data();
-  const double* AC = acc_c.data();
-  const double* AD = track ? acc_d.data() : nullptr;
-
-  // 3. Each particle adds its walls.
+void Engine::Impl::WallForces(std::int64_t& wall_contacts_out, double& max_overlap_out) {
+  // Only the candidates found at the rebuild; the results go to wall_buf (force, torque,
+  // dissipated energy per candidate) because the energy tally still reads the previous forces.
+  const int ncand = static_cast<int>(wall_cand.size());
   const int nwall = static_cast<int>(walls.size());
-  const Wall* W = walls.data();
+  const double dt = opt.dt;
+  const double ox = opt.frame_omega.x(), oy = opt.frame_omega.y(), oz = opt.frame_omega.z();
+  const bool track = opt.track_energy;
   const Coef c_pw = pw;
-  double* WS = wall_shear.data();
-  std::uint8_t* WT = wall_touch.data();
-  double* FX = fx.data();
-  double* FY = fy.data();
-  double* FZ = fz.data();
-  double* TX = tx.data();
-  double* TY = ty.data();
-  double* TZ = tz.data();
-  double* DI = diss.data();
   std::int64_t wall_contacts = 0;
-#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles) reduction(+ : wall_contacts) \
-    reduction(max : max_overlap)
-  for (int i = 0; i < count; ++i) {
-    double f0 = AF[3 * i], f1 = AF[3 * i + 1], f2 = AF[3 * i + 2];
-    const double c0 = AC[3 * i], c1 = AC[3 * i + 1], c2 = AC[3 * i + 2];
-    double d = track ? ENDED[i] + AD[i] : 0.0;
-    const double ri = R[i];
-    double t0 = -ri * c0, t1 = -ri * c1, t2 = -ri * c2;
-    const double xi = X[i], yi = Y[i], zi = Z[i];
+  double max_overlap = 0;
+#pragma omp parallel for schedule(static) if (ncand > opt.parallel_min_particles / 4) \
+    reduction(+ : wall_contacts) reduction(max : max_overlap)
+  for (int c = 0; c < ncand; ++c) {
+    const int i = wall_cand[c];
+    double f0 = 0, f1 = 0, f2 = 0, t0 = 0, t1 = 0, t2 = 0, d = 0;
+    const double ri = rad[i];
     for (int w = 0; w < nwall; ++w) {
-      const Wall& wall = W[w];
-      double nx = 0, ny = 0, nz = 0, gap = 0;  // n from the wall to the centre
-      bool hit = false;
-      if (wall.kind == Wall::Kind::kPlane) {
-        gap = (xi - wall.point.x()) * wall.normal.x() + (yi - wall.point.y()) * wall.normal.y() +
-              (zi - wall.point.z()) * wall.normal.z();
-        nx = wall.normal.x();
-        ny = wall.normal.y();
-        nz = wall.normal.z();
-        hit = gap < ri && gap > -ri;
-      } else {
-        const double ax = xi - wall.point.x(), ay = yi - wall.point.y();
-        if (wall.kind == Wall::Kind::kSemiCylinder && ay > 0) {
-          // Above the axis only the rim edges at (+-R, 0) remain.
-          const double ex = ax - (ax >= 0 ? wall.radius : -wall.radius);
-          const double e = std::sqrt(ex * ex + ay * ay);
-          if (e < ri && e > 0) {
-            gap = e;
-            nx = ex / e;
-            ny = ay / e;
-            hit = true;
-          }
-        } else {
-          const double rho = std::sqrt(ax * ax + ay * ay);
-          gap = wall.radius - rho;
-          if (gap < ri && gap > -ri && rho > 0) {
-            nx = -ax / rho;
-            ny = -ay / rho;
-            hit = true;
-          }
-        }
-      }
-      double* s = &WS[(static_cast<std::size_t>(i) * nwall + w) * 3];
+      double n3[3], gap = 0;  // n from the wall to the centre
+      const bool hit = WallContact(walls[w], x[i], y[i], z[i], ri, n3, &gap);
+      const double nx = n3[0], ny = n3[1], nz = n3[2];
+      double* s = &wall_shear[(static_cast<std::size_t>(i) * nwall + w) * 3];
+      std::uint8_t& touch = wall_touch[static_cast<std::size_t>(i) * nwall + w];
       if (!hit) {
-        if (WT[i * nwall + w]) {
-          WT[i * nwall + w] = 0;
+        if (touch) {
+          touch = 0;
           if (track) d += 0.5 * c_pw.k_t * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]);
           s[0] = s[1] = s[2] = 0;
         }
         continue;
       }
-      WT[i * nwall + w] = 1;
+      touch = 1;
       ++wall_contacts;
       const double delta = ri - gap;
       if (delta > max_overlap) max_overlap = delta;
-      const double vxi = VX[i], vyi = VY[i], vzi = VZ[i];
+      const double vxi = vx[i], vyi = vy[i], vzi = vz[i];
       const double vn = vxi * nx + vyi * ny + vzi * nz;
-      const double sqrt_m = std::sqrt(M[i]);
+      const double sqrt_m = std::sqrt(mass[i]);
       const double fn_spring = c_pw.k_n * delta;
       double fn = fn_spring - c_pw.c_n * sqrt_m * vn;
       if (fn < 0) fn = 0;
@@ -663,79 +797,131 @@ void Engine::Impl::ComputeForces() {
       double ex = 0, ey = 0, ez = 0, ewx = 0, ewy = 0, ewz = 0;
       if (track) {
         const double h = 0.5 * dt;
-        ex = h * (FX[i] * IMP[i] + opt.gravity.x());
-        ey = h * (FY[i] * IMP[i] + opt.gravity.y());
-        ez = h * (FZ[i] * IMP[i] + opt.gravity.z());
-        ewx = h * ri * TX[i] * IIP[i];
-        ewy = h * ri * TY[i] * IIP[i];
-        ewz = h * ri * TZ[i] * IIP[i];
+        ex = h * (fx[i] * inv_mass[i] + opt.gravity.x());
+        ey = h * (fy[i] * inv_mass[i] + opt.gravity.y());
+        ez = h * (fz[i] * inv_mass[i] + opt.gravity.z());
+        ewx = h * ri * tx[i] * inv_inertia[i];
+        ewy = h * ri * ty[i] * inv_inertia[i];
+        ewz = h * ri * tz[i] * inv_inertia[i];
         d += -(fn - fn_spring) * (vn + ex * nx + ey * ny + ez * nz) * dt;
       }
       if (!c_pw.tangential) continue;
-      const double swx = ri * (WX[i] - ox), swy = ri * (WY[i] - oy), swz = ri * (WZ[i] - oz);
-      const double vtx = vxi - vn * nx - (swy * nz - swz * ny);
-      const double vty = vyi - vn * ny - (swz * nx - swx * nz);
-      const double vtz = vzi - vn * nz - (swx * ny - swy * nx);
-      double sx = s[0], sy = s[1], sz = s[2];
-      const double old2 = sx * sx + sy * sy + sz * sz;
-      if (old2 > 0) {
-        const double sn = sx * nx + sy * ny + sz * nz;
-        sx -= sn * nx;
-        sy -= sn * ny;
-        sz -= sn * nz;
-        const double new2 = sx * sx + sy * sy + sz * sz;
-        if (new2 > 0) {
-          const double scale = std::sqrt(old2 / new2);
-          sx *= scale;
-          sy *= scale;
-          sz *= scale;
-        }
-      }
-      sx += vtx * dt;
-      sy += vty * dt;
-      sz += vtz * dt;
-      const double eta_t = c_pw.c_t * sqrt_m;
-      double ftx = -c_pw.k_t * sx - eta_t * vtx;
-      double fty = -c_pw.k_t * sy - eta_t * vty;
-      double ftz = -c_pw.k_t * sz - eta_t * vtz;
-      const double ft2 = ftx * ftx + fty * fty + ftz * ftz;
-      const double cap = c_pw.mu * fn;
-      if (ft2 > cap * cap) {
-        const double scale = cap / std::sqrt(ft2);
-        ftx *= scale;
-        fty *= scale;
-        ftz *= scale;
-        const double inv_k = 1.0 / c_pw.k_t;
-        sx = -(ftx + eta_t * vtx) * inv_k;
-        sy = -(fty + eta_t * vty) * inv_k;
-        sz = -(ftz + eta_t * vtz) * inv_k;
-      }
+      const double swx = ri * (wx[i] - ox), swy = ri * (wy[i] - oy), swz = ri * (wz[i] - oz);
+      const double vt[3] = {vxi - vn * nx - (swy * nz - swz * ny),
+                            vyi - vn * ny - (swz * nx - swx * nz),
+                            vzi - vn * nz - (swx * ny - swy * nx)};
+      double ft[3], old2;
+      TangentialSpring(c_pw, c_pw.c_t * sqrt_m, fn, n3, vt, dt, s, ft, &old2);
       if (track) {
         const double dn = ex * nx + ey * ny + ez * nz;
-        const double ux = vtx + ex - dn * nx - (ewy * nz - ewz * ny);
-        const double uy = vty + ey - dn * ny - (ewz * nx - ewx * nz);
-        const double uz = vtz + ez - dn * nz - (ewx * ny - ewy * nx);
-        d += -(ftx * ux + fty * uy + ftz * uz) * dt -
-             0.5 * c_pw.k_t * (sx * sx + sy * sy + sz * sz - old2);
+        const double ux = vt[0] + ex - dn * nx - (ewy * nz - ewz * ny);
+        const double uy = vt[1] + ey - dn * ny - (ewz * nx - ewx * nz);
+        const double uz = vt[2] + ez - dn * nz - (ewx * ny - ewy * nx);
+        d += -(ft[0] * ux + ft[1] * uy + ft[2] * uz) * dt -
+             0.5 * c_pw.k_t * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2] - old2);
       }
-      s[0] = sx;
-      s[1] = sy;
-      s[2] = sz;
-      f0 += ftx;
-      f1 += fty;
-      f2 += ftz;
+      f0 += ft[0];
+      f1 += ft[1];
+      f2 += ft[2];
       // torque = (-r n) x F_t
-      t0 += -ri * (ny * ftz - nz * fty);
-      t1 += -ri * (nz * ftx - nx * ftz);
-      t2 += -ri * (nx * fty - ny * ftx);
+      t0 += -ri * (ny * ft[2] - nz * ft[1]);
+      t1 += -ri * (nz * ft[0] - nx * ft[2]);
+      t2 += -ri * (nx * ft[1] - ny * ft[0]);
     }
-    FX[i] = f0;
-    FY[i] = f1;
-    FZ[i] = f2;
-    TX[i] = t0;
-    TY[i] = t1;
-    TZ[i] = t2;
-    if (track) DI[i] = d;
+    double* b = &wall_buf[7 * static_cast<std::size_t>(c)];
+    b[0] = f0;
+    b[1] = f1;
+    b[2] = f2;
+    b[3] = t0;
+    b[4] = t1;
+    b[5] = t2;
+    b[6] = d;
+  }
+  wall_contacts_out = wall_contacts;
+  max_overlap_out = std::max(max_overlap_out, max_overlap);
+}
+
+void Engine::Impl::ComputeForces() {
+  const int count = static_cast<int>(n());
+  const bool track = opt.track_energy;
+  std::int64_t contacts = 0, wall_contacts = 0;
+  double max_overlap = 0;
+  // 1. Particle pairs, each into its own slot.
+  if (opt.periodic_z) {
+    track ? PairForces<true, true>(contacts, max_overlap)
+          : PairForces<true, false>(contacts, max_overlap);
+  } else {
+    track ? PairForces<false, true>(contacts, max_overlap)
+          : PairForces<false, false>(contacts, max_overlap);
+  }
+  // 2. The wall candidates.
+  WallForces(wall_contacts, max_overlap);
+
+  // 3. Clear the previous forces: only the particles that had any (a rebuild clears all).
+  double* FX = fx.data();
+  double* FY = fy.data();
+  double* FZ = fz.data();
+  double* TX = tx.data();
+  double* TY = ty.data();
+  double* TZ = tz.data();
+  std::uint8_t* HF = has_force.data();
+  if (zero_all) {
+    for (auto* v : {&fx, &fy, &fz, &tx, &ty, &tz}) std::fill(v->begin(), v->end(), 0.0);
+    std::fill(has_force.begin(), has_force.end(), 0);
+    zero_all = false;
+  } else {
+    for (const int i : dirty) {
+      FX[i] = FY[i] = FZ[i] = TX[i] = TY[i] = TZ[i] = 0;
+      HF[i] = 0;
+    }
+  }
+  dirty.clear();
+
+  // 4. Walls, then the pair forces in pair order (serial: contacts are few, and the order of
+  // every particle's sum is then fixed whatever the thread count).
+  double* DI = diss.data();
+  if (track) std::copy(ended.begin(), ended.end(), diss.begin());
+  for (std::size_t c = 0; c < wall_cand.size(); ++c) {
+    const int i = wall_cand[c];
+    const double* b = &wall_buf[7 * c];
+    if (b[0] == 0 && b[1] == 0 && b[2] == 0 && b[3] == 0 && b[4] == 0 && b[5] == 0) {
+      if (track) DI[i] += b[6];
+      continue;
+    }
+    FX[i] = b[0];
+    FY[i] = b[1];
+    FZ[i] = b[2];
+    TX[i] = b[3];
+    TY[i] = b[4];
+    TZ[i] = b[5];
+    if (track) DI[i] += b[6];
+    if (!HF[i]) dirty.push_back(i);
+    HF[i] = 1;
+  }
+  const int* NB = nbr.data();
+  const double* R = rad.data();
+  const double* PF = pair_f.data();
+  const double* PC = pair_c.data();
+  for (const std::vector<int>& list : contact_lists) {
+    for (const int p : list) {
+      const int i = pair_i[p], j = NB[p];
+      FX[i] += PF[3 * p];
+      FY[i] += PF[3 * p + 1];
+      FZ[i] += PF[3 * p + 2];
+      FX[j] -= PF[3 * p];
+      FY[j] -= PF[3 * p + 1];
+      FZ[j] -= PF[3 * p + 2];
+      TX[i] -= R[i] * PC[3 * p];
+      TY[i] -= R[i] * PC[3 * p + 1];
+      TZ[i] -= R[i] * PC[3 * p + 2];
+      TX[j] -= R[j] * PC[3 * p];
+      TY[j] -= R[j] * PC[3 * p + 1];
+      TZ[j] -= R[j] * PC[3 * p + 2];
+      if (track) DI[i] += pair_diss[p];
+      if (!HF[i]) dirty.push_back(i);
+      if (!HF[j]) dirty.push_back(j);
+      HF[i] = HF[j] = 1;
+    }
   }
   if (track) {
     double sum = 0;
@@ -748,65 +934,112 @@ void Engine::Impl::ComputeForces() {
   forces_valid = true;
 }
 
-void Engine::Impl::Kick(double h) {
-  const int count = static_cast<int>(n());
-  const double gx = opt.gravity.x(), gy = opt.gravity.y(), gz = opt.gravity.z();
-  const Eigen::Vector3d omega = opt.frame_omega;
-  const bool rotating = omega.squaredNorm() > 0;
-  double* VX = vx.data();
-  double* VY = vy.data();
-  double* VZ = vz.data();
-  double* WX = wx.data();
-  double* WY = wy.data();
-  double* WZ = wz.data();
-  const double* FX = fx.data();
-  const double* FY = fy.data();
-  const double* FZ = fz.data();
-  const double* TX = tx.data();
-  const double* TY = ty.data();
-  const double* TZ = tz.data();
-  const double* IM = inv_mass.data();
-  const double* II = inv_inertia.data();
-  if (!rotating) {
-#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
-    for (int i = 0; i < count; ++i) {
-      VX[i] += h * (FX[i] * IM[i] + gx);
-      VY[i] += h * (FY[i] * IM[i] + gy);
-      VZ[i] += h * (FZ[i] * IM[i] + gz);
-      WX[i] += h * TX[i] * II[i];
-      WY[i] += h * TY[i] * II[i];
-      WZ[i] += h * TZ[i] * II[i];
-    }
-    return;
-  }
-  const Eigen::Vector3d b = h * omega;             // Coriolis: v' + b x v' = v - b x v + h a
-  const Eigen::Vector3d b_spin = 0.5 * h * omega;  // spin: w' + b x w' = w - b x w + h T / I
-  const double b2 = b.squaredNorm(), bs2 = b_spin.squaredNorm();
-  const Eigen::Vector3d axis = opt.axis_point;
-  const double* X = x.data();
-  const double* Y = y.data();
-  const double* Z = z.data();
-  auto cayley = [](const Eigen::Vector3d& bb, double bb2, const Eigen::Vector3d& c) {
+namespace {
+
+// One kick of h for particle i: v += h (F/m + g + frame terms), w += h T/I (with the Coriolis
+// terms by the implicit midpoint rule). Shared by the separate kick and the fused kick-drift pass
+// so that both give the same bits.
+struct Kicker {
+  double h = 0, gx = 0, gy = 0, gz = 0;
+  bool rotating = false;
+  Eigen::Vector3d omega, b, b_spin, axis;
+  double b2 = 0, bs2 = 0;
+  double *VX, *VY, *VZ, *WX, *WY, *WZ;
+  const double *FX, *FY, *FZ, *TX, *TY, *TZ, *IM, *II, *X, *Y, *Z;
+
+  static Eigen::Vector3d Cayley(const Eigen::Vector3d& bb, double bb2, const Eigen::Vector3d& c) {
     return Eigen::Vector3d((c + bb.dot(c) * bb - bb.cross(c)) / (1 + bb2));
-  };
-#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
-  for (int i = 0; i < count; ++i) {
+  }
+  // Without force and torque (has_force 0) the kick is gravity only, the same bits as with
+  // zero forces: v + h g + h 0 = v + h g, w + h 0 = w.
+  void Plain(int i, bool with_force) const {
+    VX[i] += h * gx;
+    VY[i] += h * gy;
+    VZ[i] += h * gz;
+    if (!with_force) return;
+    VX[i] += h * FX[i] * IM[i];
+    VY[i] += h * FY[i] * IM[i];
+    VZ[i] += h * FZ[i] * IM[i];
+    WX[i] += h * TX[i] * II[i];
+    WY[i] += h * TY[i] * II[i];
+    WZ[i] += h * TZ[i] * II[i];
+  }
+  void Rotating(int i, bool with_force) const {
+    // Coriolis: v' + b x v' = v - b x v + h a; spin: w' + b x w' = w - b x w + h T / I.
     const Eigen::Vector3d r(X[i] - axis.x(), Y[i] - axis.y(), Z[i] - axis.z());
     const Eigen::Vector3d centrifugal = -omega.cross(omega.cross(r));
-    const Eigen::Vector3d a(FX[i] * IM[i] + gx + centrifugal.x(),
-                            FY[i] * IM[i] + gy + centrifugal.y(),
-                            FZ[i] * IM[i] + gz + centrifugal.z());
+    Eigen::Vector3d a(gx + centrifugal.x(), gy + centrifugal.y(), gz + centrifugal.z());
+    if (with_force) a += Eigen::Vector3d(FX[i] * IM[i], FY[i] * IM[i], FZ[i] * IM[i]);
     const Eigen::Vector3d v(VX[i], VY[i], VZ[i]);
-    const Eigen::Vector3d v_new = cayley(b, b2, v - b.cross(v) + h * a);
+    const Eigen::Vector3d v_new = Cayley(b, b2, v - b.cross(v) + h * a);
     VX[i] = v_new.x();
     VY[i] = v_new.y();
     VZ[i] = v_new.z();
     const Eigen::Vector3d w(WX[i], WY[i], WZ[i]);
-    const Eigen::Vector3d torque(TX[i], TY[i], TZ[i]);
-    const Eigen::Vector3d w_new = cayley(b_spin, bs2, w - b_spin.cross(w) + h * II[i] * torque);
+    Eigen::Vector3d c = w - b_spin.cross(w);
+    if (with_force) c += h * II[i] * Eigen::Vector3d(TX[i], TY[i], TZ[i]);
+    const Eigen::Vector3d w_new = Cayley(b_spin, bs2, c);
     WX[i] = w_new.x();
     WY[i] = w_new.y();
     WZ[i] = w_new.z();
+  }
+};
+
+}  // namespace
+
+namespace {
+Kicker MakeKicker(const EngineOptions& opt, double h, std::vector<double>& vx,
+                  std::vector<double>& vy, std::vector<double>& vz, std::vector<double>& wx,
+                  std::vector<double>& wy, std::vector<double>& wz, const std::vector<double>& fx,
+                  const std::vector<double>& fy, const std::vector<double>& fz,
+                  const std::vector<double>& tx, const std::vector<double>& ty,
+                  const std::vector<double>& tz, const std::vector<double>& inv_mass,
+                  const std::vector<double>& inv_inertia, const std::vector<double>& x,
+                  const std::vector<double>& y, const std::vector<double>& z) {
+  Kicker k;
+  k.h = h;
+  k.gx = opt.gravity.x();
+  k.gy = opt.gravity.y();
+  k.gz = opt.gravity.z();
+  k.omega = opt.frame_omega;
+  k.rotating = k.omega.squaredNorm() > 0;
+  k.b = h * k.omega;
+  k.b_spin = 0.5 * h * k.omega;
+  k.b2 = k.b.squaredNorm();
+  k.bs2 = k.b_spin.squaredNorm();
+  k.axis = opt.axis_point;
+  k.VX = vx.data();
+  k.VY = vy.data();
+  k.VZ = vz.data();
+  k.WX = wx.data();
+  k.WY = wy.data();
+  k.WZ = wz.data();
+  k.FX = fx.data();
+  k.FY = fy.data();
+  k.FZ = fz.data();
+  k.TX = tx.data();
+  k.TY = ty.data();
+  k.TZ = tz.data();
+  k.IM = inv_mass.data();
+  k.II = inv_inertia.data();
+  k.X = x.data();
+  k.Y = y.data();
+  k.Z = z.data();
+  return k;
+}
+}  // namespace
+
+void Engine::Impl::Kick(double h) {
+  const int count = static_cast<int>(n());
+  const Kicker k = MakeKicker(opt, h, vx, vy, vz, wx, wy, wz, fx, fy, fz, tx, ty, tz, inv_mass,
+                              inv_inertia, x, y, z);
+  const std::uint8_t* HF = has_force.data();
+  if (!k.rotating) {
+#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles) firstprivate(k)
+    for (int i = 0; i < count; ++i) k.Plain(i, HF[i] != 0);
+  } else {
+#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles) firstprivate(k)
+    for (int i = 0; i < count; ++i) k.Rotating(i, HF[i] != 0);
   }
 }
 
@@ -822,15 +1055,17 @@ void Engine::Impl::ThrowNonFinite() {
   CHUTELAB_CHECK(false, "non-finite state reported but not found");
 }
 
-void Engine::Impl::DriftAndCheck() {
+void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
   const int count = static_cast<int>(n());
   const double dt = opt.dt;
+  const Kicker kicker = MakeKicker(opt, h, vx, vy, vz, wx, wy, wz, fx, fy, fz, tx, ty, tz, inv_mass,
+                                   inv_inertia, x, y, z);
   double* X = x.data();
   double* Y = y.data();
   double* Z = z.data();
-  const double* VX = vx.data();
-  const double* VY = vy.data();
-  const double* VZ = vz.data();
+  const double* VX = kicker.VX;  // based on the kicker's pointers
+  const double* VY = kicker.VY;
+  const double* VZ = kicker.VZ;
   const double* WX = wx.data();
   const double* WY = wy.data();
   const double* WZ = wz.data();
@@ -841,29 +1076,87 @@ void Engine::Impl::DriftAndCheck() {
   const bool periodic = opt.periodic_z;
   const int nsink = static_cast<int>(sinks.size());
   const Sink* SK = sinks.data();
+  const bool rotating = kicker.rotating;
+  const std::uint8_t* HF = has_force.data();
   double max_d2 = 0;
   int bad = 0, leaving = 0;
-#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles) reduction(max : max_d2) reduction(+ : bad, leaving)
-  for (int i = 0; i < count; ++i) {
-    X[i] += dt * VX[i];
-    Y[i] += dt * VY[i];
-    Z[i] += dt * VZ[i];
-    if (!std::isfinite(X[i] + Y[i] + Z[i] + VX[i] + VY[i] + VZ[i] + WX[i] + WY[i] + WZ[i])) {
-      ++bad;
-      continue;
+  if (!rotating && nsink == 0) {
+    // The common case, as a loop the compiler vectorises: the particles with a force (few, in
+    // `dirty`) get their kicks first; all others get gravity only, which is the same bits
+    // (Kicker::Plain). A non-finite value anywhere makes the sum non-finite.
+    for (const int i : dirty) {
+      for (int kick = 0; kick < kicks; ++kick) kicker.Plain(i, true);
     }
-    const double dx = X[i] - X0[i], dy = Y[i] - Y0[i], dz = Z[i] - Z0[i];
-    const double d2 = dx * dx + dy * dy + dz * dz;
-    if (d2 > max_d2) max_d2 = d2;
-    bool out = X[i] < lo.x() || X[i] >= hi.x() || Y[i] < lo.y() || Y[i] >= hi.y();
-    if (!periodic) out = out || Z[i] < lo.z() || Z[i] >= hi.z();
-    for (int k = 0; k < nsink && !out; ++k) {
-      out = (X[i] - SK[k].point.x()) * SK[k].normal.x() +
-                (Y[i] - SK[k].point.y()) * SK[k].normal.y() +
-                (Z[i] - SK[k].point.z()) * SK[k].normal.z() >
-            0;
+    double* UX = kicker.VX;
+    double* UY = kicker.VY;
+    double* UZ = kicker.VZ;
+    const double hgx = kicker.h * kicker.gx, hgy = kicker.h * kicker.gy, hgz = kicker.h * kicker.gz;
+    const int twice = kicks == 2;
+    const double lox = lo.x(), loy = lo.y(), loz = lo.z(), hix = hi.x(), hiy = hi.y(), hiz = hi.z();
+    const bool check_z = !periodic;
+    double finite_sum = 0;
+#pragma omp parallel for simd schedule(static) if (count > opt.parallel_min_particles) \
+    reduction(max : max_d2) reduction(+ : leaving, finite_sum)
+    for (int i = 0; i < count; ++i) {
+      double ux = UX[i], uy = UY[i], uz = UZ[i];
+      double gx = ux + hgx, gy = uy + hgy, gz = uz + hgz;
+      if (twice) {
+        gx += hgx;
+        gy += hgy;
+        gz += hgz;
+      }
+      const bool done = HF[i] != 0;
+      ux = done ? ux : gx;
+      uy = done ? uy : gy;
+      uz = done ? uz : gz;
+      UX[i] = ux;
+      UY[i] = uy;
+      UZ[i] = uz;
+      const double px = X[i] + dt * ux, py = Y[i] + dt * uy, pz = Z[i] + dt * uz;
+      X[i] = px;
+      Y[i] = py;
+      Z[i] = pz;
+      finite_sum += px + py + pz + ux + uy + uz;
+      const double dx = px - X0[i], dy = py - Y0[i], dz = pz - Z0[i];
+      const double d2 = dx * dx + dy * dy + dz * dz;
+      max_d2 = d2 > max_d2 ? d2 : max_d2;
+      const bool out_xy = (px < lox) | (px >= hix) | (py < loy) | (py >= hiy);
+      const bool out_z = check_z & ((pz < loz) | (pz >= hiz));
+      leaving += out_xy | out_z;
     }
-    if (out) ++leaving;
+    // Spins change only with a torque here.
+    for (const int i : dirty) finite_sum += WX[i] + WY[i] + WZ[i];
+    if (!std::isfinite(finite_sum)) bad = 1;
+  } else {
+#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles) \
+    reduction(max : max_d2) reduction(+ : bad, leaving) firstprivate(kicker, dt, lo, hi, kicks)
+    for (int i = 0; i < count; ++i) {
+      const bool with_force = HF[i] != 0;
+      for (int kick = 0; kick < kicks; ++kick) {
+        rotating ? kicker.Rotating(i, with_force) : kicker.Plain(i, with_force);
+      }
+      X[i] += dt * VX[i];
+      Y[i] += dt * VY[i];
+      Z[i] += dt * VZ[i];
+      // Without rotation or torque the spin did not change (and was finite).
+      const double spin = rotating || with_force ? WX[i] + WY[i] + WZ[i] : 0.0;
+      if (!std::isfinite(X[i] + Y[i] + Z[i] + VX[i] + VY[i] + VZ[i] + spin)) {
+        ++bad;
+        continue;
+      }
+      const double dx = X[i] - X0[i], dy = Y[i] - Y0[i], dz = Z[i] - Z0[i];
+      const double d2 = dx * dx + dy * dy + dz * dz;
+      if (d2 > max_d2) max_d2 = d2;
+      bool out = X[i] < lo.x() || X[i] >= hi.x() || Y[i] < lo.y() || Y[i] >= hi.y();
+      if (!periodic) out = out || Z[i] < lo.z() || Z[i] >= hi.z();
+      for (int s = 0; s < nsink && !out; ++s) {
+        out = (X[i] - SK[s].point.x()) * SK[s].normal.x() +
+                  (Y[i] - SK[s].point.y()) * SK[s].normal.y() +
+                  (Z[i] - SK[s].point.z()) * SK[s].normal.z() >
+              0;
+      }
+      if (out) ++leaving;
+    }
   }
   time += dt;
   ++step;
@@ -888,6 +1181,7 @@ void Engine::Impl::DriftAndCheck() {
     need_rebuild = true;
   }
   const double half_skin = 0.5 * opt.skin;
+  max_disp = std::max(max_disp, std::sqrt(max_d2));
   if (max_d2 > half_skin * half_skin) need_rebuild = true;
   if (need_rebuild) Rebuild();
 }
@@ -1057,21 +1351,29 @@ void Engine::AddParticles(const std::vector<ParticleState>& particles, bool chec
 
 void Engine::Step(std::int64_t steps) {
   auto& d = *impl_;
-  for (std::int64_t s = 0; s < steps; ++s) {
-    if (d.need_rebuild) d.Rebuild();
-    if (d.opt.integrator == Integrator::kSymplecticEuler) {
+  if (steps <= 0) return;
+  const double dt = d.opt.dt;
+  if (d.opt.integrator == Integrator::kSymplecticEuler) {
+    for (std::int64_t s = 0; s < steps; ++s) {
+      if (d.need_rebuild) d.Rebuild();
       d.ComputeForces();
-      d.Kick(d.opt.dt);
-      d.DriftAndCheck();
-    } else {
-      if (!d.forces_valid) d.ComputeForces();
-      d.Kick(0.5 * d.opt.dt);
-      d.DriftAndCheck();
-      d.ComputeForces();
-      d.Kick(0.5 * d.opt.dt);
+      d.KickDriftAndCheck(1, dt);
+      ++d.stats.steps;
     }
+    return;
+  }
+  // Velocity Verlet: the closing half kick of a step and the opening one of the next use the
+  // same forces, so they run in one pass with the drift (the same operations as kick, kick,
+  // drift). A Step() call ends with its closing half kick, so the state between calls is the same
+  // whatever the split.
+  if (d.need_rebuild) d.Rebuild();
+  if (!d.forces_valid) d.ComputeForces();
+  for (std::int64_t s = 0; s < steps; ++s) {
+    d.KickDriftAndCheck(s == 0 ? 1 : 2, 0.5 * dt);
+    d.ComputeForces();
     ++d.stats.steps;
   }
+  d.Kick(0.5 * dt);
 }
 
 void Engine::Rebuild() { impl_->Rebuild(); }
