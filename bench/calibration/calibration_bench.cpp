@@ -53,6 +53,7 @@ const PipelineInput& PlateSet() {
 }
 
 // Whole `chutelab calibrate --plate` work: read 4 images, detect, match, fit (and select).
+// Time: wall clock; CPU: all threads of the process (OMP_NUM_THREADS=1 for one core).
 void BM_CalibrateFourTwoMegapixelPlates(benchmark::State& state) {
   const PipelineInput& input = PlateSet();
   PipelineOptions options;
@@ -71,6 +72,8 @@ BENCHMARK(BM_CalibrateFourTwoMegapixelPlates)
     ->Arg(static_cast<int>(ModelChoice::kPinhole))
     ->Arg(static_cast<int>(ModelChoice::kAuto))
     ->Unit(benchmark::kMillisecond)
+    ->MeasureProcessCPUTime()  // the plates and the model fits run on OpenMP threads
+    ->UseRealTime()
     ->Iterations(3);
 
 // Dot detection alone on one 2-MP image.

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <exception>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -93,31 +94,78 @@ struct CrossValidation {
   std::string failure;
 };
 
-// Held-out RMS of `candidate`: each fold fitted on the other folds, evaluated on its own points
-// (only those in `mask`).
-CrossValidation Validate(const ModelCandidate& candidate, std::span<const CalibrationPoint> points,
-                         const std::vector<int>& fold, int fold_count,
-                         const std::vector<bool>& mask, cv::Size image_size,
-                         const RobustOptions& robust) {
+// `candidate` fitted to `points`, warm-started from the fit of the same candidate to all points
+// (`full_model`) with that fit's inlier flags for these points: the rejection rounds then
+// usually settle at once, and the pinhole solve starts next to its answer.
+std::unique_ptr<CameraModel> FitCandidateFrom(const ModelCandidate& candidate,
+                                              std::span<const CalibrationPoint> points,
+                                              cv::Size image_size, const RobustOptions& robust,
+                                              const CameraModel& full_model,
+                                              const std::vector<bool>& inlier) {
+  if (candidate.kind == ModelChoice::kPinhole) {
+    PinholeFitOptions options;
+    options.distortion = candidate.distortion;
+    options.robust = robust;
+    if (const auto* pinhole = dynamic_cast<const PinholeModel*>(&full_model)) {
+      options.start = pinhole->parameters();
+    }
+    options.start_inlier = inlier;
+    return FitPinhole(points, image_size, options, nullptr);
+  }
+  SoloffFitOptions options;
+  options.orders = candidate.orders;
+  options.robust = robust;
+  options.start_inlier = inlier;
+  return FitSoloff(points, image_size, options, nullptr);
+}
+
+// One fold of the cross-validation: `candidate` fitted on the points outside fold `f`, its
+// squared reprojection errors summed over the fold's points in `mask`.
+struct FoldFit {
+  double sum_sq = 0;
+  int count = 0;
+  std::string failure;  // the fit was refused (InputError)
+  std::exception_ptr error;
+};
+
+FoldFit FitFold(const ModelCandidate& candidate, const CameraModel& full_model,
+                const CalibrationSummary& full_summary, std::span<const CalibrationPoint> points,
+                const std::vector<int>& fold, int f, const std::vector<bool>& mask,
+                cv::Size image_size, const RobustOptions& robust) {
+  FoldFit result;
+  std::vector<CalibrationPoint> train;
+  std::vector<bool> train_inlier;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (fold[i] == f) continue;
+    train.push_back(points[i]);
+    train_inlier.push_back(full_summary.inlier.empty() || full_summary.inlier[i]);
+  }
+  std::unique_ptr<CameraModel> model;
+  try {
+    model = FitCandidateFrom(candidate, train, image_size, robust, full_model, train_inlier);
+  } catch (const InputError& e) {
+    result.failure = e.what();
+    return result;
+  }
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (fold[i] != f || !mask[i]) continue;
+    result.sum_sq += (model->Project(points[i].world) - points[i].pixel).squaredNorm();
+    ++result.count;
+  }
+  return result;
+}
+
+// Held-out RMS over the folds of one candidate.
+CrossValidation Combine(std::span<const FoldFit> folds) {
   CrossValidation result;
   double sum_sq = 0;
-  for (int f = 0; f < fold_count; ++f) {
-    std::vector<CalibrationPoint> train;
-    for (std::size_t i = 0; i < points.size(); ++i) {
-      if (fold[i] != f) train.push_back(points[i]);
-    }
-    std::unique_ptr<CameraModel> model;
-    try {
-      model = FitCandidate(candidate, train, image_size, robust, nullptr);
-    } catch (const InputError& e) {
-      result.failure = e.what();
+  for (const FoldFit& f : folds) {
+    if (!f.failure.empty()) {
+      result.failure = f.failure;
       return result;
     }
-    for (std::size_t i = 0; i < points.size(); ++i) {
-      if (fold[i] != f || !mask[i]) continue;
-      sum_sq += (model->Project(points[i].world) - points[i].pixel).squaredNorm();
-      ++result.count;
-    }
+    sum_sq += f.sum_sq;
+    result.count += f.count;
   }
   result.rms_px = result.count ? std::sqrt(sum_sq / result.count) : -1;
   return result;
@@ -154,15 +202,42 @@ CalibrationResult Calibrate(std::span<const CalibrationPoint> points, cv::Size i
   };
   std::vector<Fitted> full(candidates.size());
   const std::int64_t total = 2 * static_cast<std::int64_t>(candidates.size());
+  // A candidate listed twice is fitted once: same_as[i] is the first index with its name.
+  std::vector<int> same_as(candidates.size());
   for (std::size_t i = 0; i < candidates.size(); ++i) {
-    ReportProgress(progress,
-                   {"calibration fit", static_cast<std::int64_t>(i), total, options.candidates[i]});
+    same_as[i] = static_cast<int>(i);
+    for (std::size_t j = 0; j < i; ++j) {
+      if (candidates[j].ToString() == candidates[i].ToString()) {
+        same_as[i] = static_cast<int>(j);
+        break;
+      }
+    }
+  }
+  ReportProgress(progress, {"calibration fit", 0, total, "full fits"});
+  // The candidates are independent: fit them in parallel (errors kept per candidate).
+  std::vector<std::exception_ptr> errors(candidates.size());
+  const int candidate_count = static_cast<int>(candidates.size());
+#pragma omp parallel for schedule(dynamic, 1)
+  for (int i = 0; i < candidate_count; ++i) {
+    if (same_as[i] != i) continue;
     try {
       full[i].model =
           FitCandidate(candidates[i], points, image_size, options.robust, &full[i].summary);
     } catch (const InputError& e) {
       full[i].failure = e.what();
+    } catch (...) {
+      errors[i] = std::current_exception();
     }
+  }
+  for (const auto& e : errors) {
+    if (e) std::rethrow_exception(e);
+  }
+  for (std::size_t i = 0; i < candidates.size(); ++i) {
+    const Fitted& first = full[same_as[i]];
+    if (same_as[i] == static_cast<int>(i)) continue;
+    full[i].model = first.model ? first.model->Clone() : nullptr;
+    full[i].summary = first.summary;
+    full[i].failure = first.failure;
   }
   // Outlier dots are a property of the data: take them from the most flexible candidate that
   // could be fitted, and leave them out of every held-out error.
@@ -209,10 +284,26 @@ CalibrationResult Calibrate(std::span<const CalibrationPoint> points, cv::Size i
   }
 
   std::vector<CrossValidation> cv(candidates.size());
+  ReportProgress(
+      progress, {"calibration cross-validation", candidate_count, total, result.validation_scheme});
+  // Every (candidate, fold) fit is independent: run them in parallel, then sum per candidate.
+  std::vector<FoldFit> folds(candidates.size() * fold_count);
+  const int task_count = static_cast<int>(folds.size());
+#pragma omp parallel for schedule(dynamic, 1)
+  for (int task = 0; task < task_count; ++task) {
+    const int i = task / fold_count, f = task % fold_count;
+    if (same_as[i] != i || !full[i].model) continue;
+    try {
+      folds[task] = FitFold(candidates[i], *full[i].model, full[i].summary, points, fold, f, mask,
+                            image_size, options.robust);
+    } catch (...) {
+      folds[task].error = std::current_exception();
+    }
+  }
+  for (const auto& f : folds) {
+    if (f.error) std::rethrow_exception(f.error);
+  }
   for (std::size_t i = 0; i < candidates.size(); ++i) {
-    ReportProgress(
-        progress, {"calibration cross-validation", static_cast<std::int64_t>(candidates.size() + i),
-                   total, options.candidates[i]});
     SelectionRow row;
     row.model = candidates[i].ToString();
     if (!full[i].model) {
@@ -221,7 +312,7 @@ CalibrationResult Calibrate(std::span<const CalibrationPoint> points, cv::Size i
     } else {
       row.parameter_count = full[i].summary.parameter_count;
       row.fit_rms_px = full[i].summary.statistics.rms_px;
-      cv[i] = Validate(candidates[i], points, fold, fold_count, mask, image_size, options.robust);
+      cv[i] = Combine(std::span(folds).subspan(same_as[i] * fold_count, fold_count));
       row.held_out_rms_px = cv[i].rms_px;
       if (cv[i].rms_px < 0) row.note = "not cross-validated: " + cv[i].failure;
     }

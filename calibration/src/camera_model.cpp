@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "chutelab/core/error.h"
 
@@ -200,10 +201,15 @@ struct GaussNewtonResult {
   bool converged = false;
 };
 
+// Image-space Gauss-Newton. Stops when the step moves the images by less than
+// `tolerance_px` in total (or the world point by less than `tolerance_m`): the step is applied,
+// and the residual after it taken from the linearisation (exact to second order in the step,
+// which is then far below anything that matters), so no further evaluation is needed.
 GaussNewtonResult GaussNewton(std::span<const CameraModel* const> cameras,
                               std::span<const Eigen::Vector2d> pixels, Eigen::Vector3d world,
-                              double tolerance_m) {
+                              double tolerance_m, double tolerance_px) {
   GaussNewtonResult result;
+  const double tolerance_px_sq = tolerance_px * tolerance_px;
   for (int iteration = 0; iteration < 30; ++iteration) {
     Eigen::Matrix3d normal = Eigen::Matrix3d::Zero();
     Eigen::Vector3d gradient = Eigen::Vector3d::Zero();
@@ -222,10 +228,12 @@ GaussNewtonResult GaussNewton(std::span<const CameraModel* const> cameras,
     const Eigen::Vector3d step = normal.ldlt().solve(gradient);
     if (!step.allFinite()) return result;
     world -= step;
-    if (step.norm() < tolerance_m) {
-      // The last step is below the tolerance: the residual and normal matrix evaluated just
-      // before it differ from those at the final point by far less than they matter.
+    // |J step|^2 summed over the cameras: how far the step moves the images.
+    const double moved_sq = step.dot(normal * step);
+    if (moved_sq < tolerance_px_sq || step.norm() < tolerance_m) {
       result.world = world;
+      // |r - J step|^2 = |r|^2 - 2 step.g + step.N.step with N step = g.
+      result.sum_sq_px = std::max(0.0, sum_sq - step.dot(gradient));
       result.converged = std::isfinite(sum_sq);
       return result;
     }
@@ -247,6 +255,9 @@ TriangulatedPoint Triangulate(std::span<const CameraModel* const> cameras,
   }
   centre /= static_cast<double>(cameras.size());
   const double tolerance_m = 1e-9 * scale;  // 0.1 um in a 0.1 m volume
+  // Converged once a step moves the images by less than this (px, all cameras together): the
+  // point is then off its optimum by a second-order amount, ~1e-6 px.
+  constexpr double kTolerancePx = 1e-3;
 
   // Start: least-squares intersection of the rays of each camera's linear (projective)
   // approximation, x (P3 . w) = P1 . w and y (P3 . w) = P2 . w; else the volume centre (where the
@@ -275,7 +286,7 @@ TriangulatedPoint Triangulate(std::span<const CameraModel* const> cameras,
       if (w.allFinite() && (w - centre).norm() < 2 * scale) start = w;
     }
   }
-  GaussNewtonResult fit = GaussNewton(cameras, pixels, start, tolerance_m);
+  GaussNewtonResult fit = GaussNewton(cameras, pixels, start, tolerance_m, kTolerancePx);
   const bool near_volume = (fit.world - centre).norm() < 2 * scale;
   if (!fit.converged || !near_volume) {
     Eigen::Matrix3d a = Eigen::Matrix3d::Zero();
@@ -289,7 +300,7 @@ TriangulatedPoint Triangulate(std::span<const CameraModel* const> cameras,
     }
     const Eigen::Vector3d ray_start = a.ldlt().solve(b);
     if (ray_start.allFinite()) {
-      GaussNewtonResult second = GaussNewton(cameras, pixels, ray_start, tolerance_m);
+      GaussNewtonResult second = GaussNewton(cameras, pixels, ray_start, tolerance_m, kTolerancePx);
       if (second.converged || !fit.converged) fit = second;
     }
   }
@@ -299,9 +310,11 @@ TriangulatedPoint Triangulate(std::span<const CameraModel* const> cameras,
   point.converged = fit.converged && fit.world.allFinite();
   point.rms_residual_px = std::sqrt(fit.sum_sq_px / (2.0 * static_cast<double>(cameras.size())));
   if (point.converged) {
-    Eigen::FullPivLU<Eigen::Matrix3d> lu(fit.normal);
-    if (lu.isInvertible()) {
-      point.covariance = lu.inverse();
+    // Closed-form 3x3 inverse; singular (rank < 3 to working precision) is not converged.
+    const double determinant = fit.normal.determinant();
+    const double norm = fit.normal.norm();
+    if (determinant > 3 * std::numeric_limits<double>::epsilon() * norm * norm * norm) {
+      point.covariance = fit.normal.inverse();
     } else {
       point.converged = false;
     }

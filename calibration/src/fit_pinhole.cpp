@@ -165,8 +165,13 @@ std::unique_ptr<PinholeModel> FitPinhole(std::span<const CalibrationPoint> point
 
   PinholeParameters start;
   double dlt_condition = 0;
-  if (!DirectLinearTransform(points, shift, &start, &dlt_condition) ||
-      !(dlt_condition <= options.robust.max_condition_number)) {
+  if (options.start) {
+    // Warm start: the given camera, its translation for the shifted world.
+    start = *options.start;
+    start.translation_camera_from_world =
+        start.translation_camera_from_world + start.rotation_camera_from_world * shift;
+  } else if (!DirectLinearTransform(points, shift, &start, &dlt_condition) ||
+             !(dlt_condition <= options.robust.max_condition_number)) {
     throw InputError(fmt::format(
         "{}: the dots cannot determine a pinhole camera (linear start condition number {:.3g})",
         what, dlt_condition));
@@ -174,6 +179,14 @@ std::unique_ptr<PinholeModel> FitPinhole(std::span<const CalibrationPoint> point
 
   double intrinsics[4] = {start.fx, start.fy, start.cx, start.cy};
   double distortion[5] = {0, 0, 0, 0, 0};
+  if (options.start) {
+    const PinholeDistortion& d = options.distortion;
+    distortion[0] = d.k1 ? start.k1 : 0;
+    distortion[1] = d.k2 ? start.k2 : 0;
+    distortion[2] = d.k3 ? start.k3 : 0;
+    distortion[3] = d.p1 ? start.p1 : 0;
+    distortion[4] = d.p2 ? start.p2 : 0;
+  }
   double rotation[3], translation[3];
   {
     Eigen::Matrix<double, 3, 3, Eigen::ColMajor> r = start.rotation_camera_from_world;
@@ -198,7 +211,26 @@ std::unique_ptr<PinholeModel> FitPinhole(std::span<const CalibrationPoint> point
     PinholeResidual(p.pixel, p.world - shift)(intrinsics, distortion, rotation, translation, r);
     return Eigen::Vector2d(r[0], r[1]);
   };
-  for (int round = 0;; ++round) {
+  int first_round = 0;
+  if (options.start) {
+    // The start is close: go straight to the robust rounds, scaled by its residuals.
+    if (!options.start_inlier.empty()) {
+      CHUTELAB_CHECK(static_cast<int>(options.start_inlier.size()) == n,
+                     "pinhole fit: one start_inlier flag per point");
+      inlier = options.start_inlier;
+    }
+    std::vector<double> components;
+    for (int i = 0; i < n; ++i) {
+      if (!inlier[i]) continue;
+      const Eigen::Vector2d r = project(points[i]);
+      components.push_back(std::abs(r.x()));
+      components.push_back(std::abs(r.y()));
+    }
+    loss_scale =
+        std::max(options.robust.loss_scale_sigma * internal::RobustSigma(components), 1e-9);
+    first_round = 1;
+  }
+  for (int round = first_round;; ++round) {
     // Round 0 is plain least squares (the start may be far off); later rounds are robust.
     ceres::Problem problem;
     std::vector<ceres::ResidualBlockId> blocks;
@@ -238,22 +270,6 @@ std::unique_ptr<PinholeModel> FitPinhole(std::span<const CalibrationPoint> point
     local.solver_iterations += static_cast<int>(solver_summary.iterations.size());
     local.termination = solver_summary.message;
 
-    // Condition number of the column-normalised Jacobian over the free parameters.
-    ceres::CRSMatrix crs;
-    ceres::Problem::EvaluateOptions evaluate_options;
-    problem.Evaluate(evaluate_options, nullptr, nullptr, nullptr, &crs);
-    Eigen::MatrixXd jacobian = Eigen::MatrixXd::Zero(crs.num_rows, crs.num_cols);
-    for (int r = 0; r < crs.num_rows; ++r) {
-      for (int k = crs.rows[r]; k < crs.rows[r + 1]; ++k) jacobian(r, crs.cols[k]) = crs.values[k];
-    }
-    for (Eigen::Index c = 0; c < jacobian.cols(); ++c) {
-      const double norm = jacobian.col(c).norm();
-      if (norm > 0) jacobian.col(c) /= norm;
-    }
-    Eigen::JacobiSVD<Eigen::MatrixXd> svd(jacobian);
-    const auto& sv = svd.singularValues();
-    condition = sv[sv.size() - 1] > 0 ? sv[0] / sv[sv.size() - 1] : INFINITY;
-
     std::vector<double> components;
     std::vector<double> norms(n);
     for (int i = 0; i < n; ++i) {
@@ -276,7 +292,25 @@ std::unique_ptr<PinholeModel> FitPinhole(std::span<const CalibrationPoint> point
     }
     local.rejection_rounds = round;
     const bool robust_done = round >= 1 || options.robust.loss == RobustLoss::kNone;
-    if ((robust_done && !changed) || round >= options.robust.max_rejection_rounds + 1) break;
+    if ((robust_done && !changed) || round >= options.robust.max_rejection_rounds + 1) {
+      // Condition number of the column-normalised Jacobian over the free parameters.
+      ceres::CRSMatrix crs;
+      ceres::Problem::EvaluateOptions evaluate_options;
+      problem.Evaluate(evaluate_options, nullptr, nullptr, nullptr, &crs);
+      Eigen::MatrixXd jacobian = Eigen::MatrixXd::Zero(crs.num_rows, crs.num_cols);
+      for (int r = 0; r < crs.num_rows; ++r) {
+        for (int k = crs.rows[r]; k < crs.rows[r + 1]; ++k)
+          jacobian(r, crs.cols[k]) = crs.values[k];
+      }
+      for (Eigen::Index c = 0; c < jacobian.cols(); ++c) {
+        const double norm = jacobian.col(c).norm();
+        if (norm > 0) jacobian.col(c) /= norm;
+      }
+      Eigen::JacobiSVD<Eigen::MatrixXd> svd(jacobian);
+      const auto& sv = svd.singularValues();
+      condition = sv[sv.size() - 1] > 0 ? sv[0] / sv[sv.size() - 1] : INFINITY;
+      break;
+    }
   }
   if (!(condition <= options.robust.max_condition_number)) {
     throw InputError(fmt::format(

@@ -113,6 +113,11 @@ std::unique_ptr<SoloffModel> FitSoloff(std::span<const CalibrationPoint> points,
   }
 
   std::vector<bool> inlier(n, true);
+  if (!options.start_inlier.empty()) {
+    CHUTELAB_CHECK(static_cast<int>(options.start_inlier.size()) == n,
+                   "soloff fit: one start_inlier flag per point");
+    inlier = options.start_inlier;
+  }
   CalibrationSummary local;
   local.model = "soloff " + orders.ToString();
   local.parameter_count = 2 * m;
@@ -166,7 +171,11 @@ std::unique_ptr<SoloffModel> FitSoloff(std::span<const CalibrationPoint> points,
                                  MakeLoss(options.robust.loss, loss_scale), cx.data(), cy.data());
       }
       ceres::Solver::Options solver_options;
-      solver_options.linear_solver_type = ceres::DENSE_QR;
+      // The normal equations square the condition number: use them (much faster than QR for
+      // a few dozen coefficients and thousands of dots) only while that loses at most 8 of the
+      // 16 digits.
+      solver_options.linear_solver_type =
+          condition < 1e4 ? ceres::DENSE_NORMAL_CHOLESKY : ceres::DENSE_QR;
       solver_options.max_num_iterations = 50;
       solver_options.function_tolerance = 1e-14;
       solver_options.gradient_tolerance = 1e-14;

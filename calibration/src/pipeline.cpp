@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 
 #include <cmath>
+#include <exception>
 
 #include "chutelab/core/error.h"
 #include "chutelab/core/image.h"
@@ -82,44 +83,65 @@ PipelineResult RunCalibration(const PipelineInput& input, const PipelineOptions&
     const PlateDescription plate = LoadPlateDescription(input.plate_path);
     DotDetectionOptions detection = options.detection;
     detection.polarity = plate.polarity;
-    cv::Size first_size;
-    for (std::size_t i = 0; i < input.plate_images.size(); ++i) {
+    // The plate images are independent: read, detect and match them in parallel (one thread
+    // each), then merge in input order. Errors are kept per image and the first one rethrown.
+    struct PlateResult {
+      cv::Size size;
+      std::vector<CalibrationPoint> points;
+      std::vector<std::string> log;
+      std::exception_ptr error;
+    };
+    const int count = static_cast<int>(input.plate_images.size());
+    std::vector<PlateResult> plates(count);
+    ReportProgress(progress, {"calibration dots", 0, count, input.plate_path});
+#pragma omp parallel for schedule(dynamic, 1)
+    for (int i = 0; i < count; ++i) {
       const PlateImage& plate_image = input.plate_images[i];
-      ReportProgress(progress,
-                     {"calibration dots", static_cast<std::int64_t>(i),
-                      static_cast<std::int64_t>(input.plate_images.size()), plate_image.path});
-      const cv::Mat image = ReadImage(plate_image.path);
-      if (i == 0) first_size = image.size();
-      if (image.size() != first_size) {
-        throw InputError(plate_image.path + ": image size differs from " +
-                         input.plate_images[0].path);
-      }
-      DotDetectionSummary dot_summary;
-      const std::vector<Dot> dots = DetectDots(image, detection, &dot_summary);
-      GridMatchSummary grid_summary;
-      std::vector<GridMatch> matches;
+      PlateResult& out = plates[i];
       try {
-        matches = MatchPlateGrid(dots, plate, options.grid, &grid_summary);
-      } catch (const InputError& e) {
-        throw InputError(plate_image.path + ": " + e.what());
-      }
-      for (const GridMatch& m : matches) {
-        const Eigen::Vector2d xy = plate.World(m.row, m.col);
-        result.points.push_back({dots[m.dot].centre, {xy.x(), xy.y(), plate_image.z_m}});
-      }
-      result.log.push_back(fmt::format(
-          "{} (Z = {} m): {} dots detected ({} blobs; dropped {} at the border, {} by size, {} by "
-          "shape), {} matched to the plate grid, {} left over",
-          plate_image.path, plate_image.z_m, dots.size(), dot_summary.blobs,
-          dot_summary.dropped_border, dot_summary.dropped_size, dot_summary.dropped_shape,
-          grid_summary.matched, grid_summary.unmatched));
-      if (grid_summary.orientation_by_convention) {
-        result.log.push_back(fmt::format(
-            "{}: the marker dots allow two plate orientations and the plate's edges are out of "
-            "view; took the one with the plate's columns nearest image +x",
-            plate_image.path));
+        const cv::Mat image = ReadImage(plate_image.path);
+        out.size = image.size();
+        DotDetectionSummary dot_summary;
+        const std::vector<Dot> dots = DetectDots(image, detection, &dot_summary);
+        GridMatchSummary grid_summary;
+        std::vector<GridMatch> matches;
+        try {
+          matches = MatchPlateGrid(dots, plate, options.grid, &grid_summary);
+        } catch (const InputError& e) {
+          throw InputError(plate_image.path + ": " + e.what());
+        }
+        for (const GridMatch& m : matches) {
+          const Eigen::Vector2d xy = plate.World(m.row, m.col);
+          out.points.push_back({dots[m.dot].centre, {xy.x(), xy.y(), plate_image.z_m}});
+        }
+        out.log.push_back(fmt::format(
+            "{} (Z = {} m): {} dots detected ({} blobs; dropped {} at the border, {} by size, {} "
+            "by shape), {} matched to the plate grid, {} left over",
+            plate_image.path, plate_image.z_m, dots.size(), dot_summary.blobs,
+            dot_summary.dropped_border, dot_summary.dropped_size, dot_summary.dropped_shape,
+            grid_summary.matched, grid_summary.unmatched));
+        if (grid_summary.orientation_by_convention) {
+          out.log.push_back(fmt::format(
+              "{}: the marker dots allow two plate orientations and the plate's edges are out of "
+              "view; took the one with the plate's columns nearest image +x",
+              plate_image.path));
+        }
+      } catch (...) {
+        out.error = std::current_exception();
       }
     }
+    cv::Size first_size;
+    for (int i = 0; i < count; ++i) {
+      if (plates[i].error) std::rethrow_exception(plates[i].error);
+      if (i == 0) first_size = plates[i].size;
+      if (plates[i].size != first_size) {
+        throw InputError(input.plate_images[i].path + ": image size differs from " +
+                         input.plate_images[0].path);
+      }
+      result.points.insert(result.points.end(), plates[i].points.begin(), plates[i].points.end());
+      result.log.insert(result.log.end(), plates[i].log.begin(), plates[i].log.end());
+    }
+    ReportProgress(progress, {"calibration dots", count, count, input.plate_path});
     if (image_size.width == 0 || image_size.height == 0) image_size = first_size;
   } else if (!input.target_path.empty()) {
     const NumericTable table = ReadNumericTable(input.target_path, 3);

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -56,6 +57,43 @@ TEST(SoloffModel, JacobianMatchesFiniteDifferences) {
       numeric.col(axis) = (model->Project(w + h) - model->Project(w - h)) / 2e-7;
     }
     EXPECT_LE((model->ProjectJacobian(w) - numeric).norm(), 1e-5 * numeric.norm());
+  }
+}
+
+// The unrolled evaluators (common orders) and the generic loop (others) agree with the design
+// row, and their Jacobians with finite differences.
+TEST(SoloffModel, EveryOrderAgreesWithItsDesignRowAndDerivatives) {
+  const std::vector<SoloffOrders> all = {{3, 3, 2}, {2, 2, 1}, {2, 2, 2}, {3, 3, 1},
+                                         {3, 3, 3}, {2, 3, 1}, {4, 4, 2}, {1, 1, 0}};
+  for (const SoloffOrders& orders : all) {
+    const int m = static_cast<int>(SoloffTerms(orders).size());
+    Eigen::VectorXd cx(m), cy(m);
+    for (int t = 0; t < m; ++t) {
+      cx[t] = 100.0 * std::sin(1.0 + t);
+      cy[t] = 80.0 * std::cos(2.0 + t);
+    }
+    const SoloffModel model(orders, {0.01, -0.02, 0.005}, {0.05, 0.04, 0.02}, cx, cy);
+    std::vector<double> row(m);
+    for (int s = 0; s < 25; ++s) {
+      const Eigen::Vector3d w(0.01 + 0.04 * std::sin(s), -0.02 + 0.03 * std::cos(3.0 * s),
+                              0.005 + 0.02 * std::sin(7.0 * s));
+      model.DesignRow(w, row.data());
+      const Eigen::Map<const Eigen::VectorXd> r(row.data(), m);
+      const Eigen::Vector2d expected(r.dot(cx), r.dot(cy));
+      EXPECT_LE((model.Project(w) - expected).norm(), 1e-9 * (1 + expected.norm()))
+          << orders.ToString();
+      Eigen::Matrix<double, 2, 3> jacobian;
+      EXPECT_LE((model.ProjectWithJacobian(w, &jacobian) - expected).norm(),
+                1e-9 * (1 + expected.norm()))
+          << orders.ToString();
+      Eigen::Matrix<double, 2, 3> numeric;
+      for (int axis = 0; axis < 3; ++axis) {
+        const Eigen::Vector3d h = 1e-7 * Eigen::Vector3d::Unit(axis);
+        numeric.col(axis) = (model.Project(w + h) - model.Project(w - h)) / 2e-7;
+      }
+      EXPECT_LE((jacobian - numeric).norm(), 1e-5 * numeric.norm()) << orders.ToString();
+      EXPECT_LE((model.ProjectJacobian(w) - jacobian).norm(), 1e-12 * jacobian.norm());
+    }
   }
 }
 

@@ -47,6 +47,9 @@ struct RobustOptions {
 struct SoloffFitOptions {
   SoloffOrders orders;
   RobustOptions robust;
+  // Warm start (cross-validation folds): the inlier set to begin the rejection rounds with, one
+  // flag per point (empty = all points). A good start usually settles in one round.
+  std::vector<bool> start_inlier;
   bool IsValid(std::string* why) const;
 };
 

@@ -4,8 +4,10 @@
 #pragma once
 
 #include <memory>
+#include <optional>
 #include <span>
 #include <string>
+#include <vector>
 
 #include "chutelab/calibration/fit.h"
 #include "chutelab/calibration/pinhole.h"
@@ -24,6 +26,11 @@ struct PinholeDistortion {
 struct PinholeFitOptions {
   PinholeDistortion distortion;
   RobustOptions robust;
+  // Warm start (cross-validation folds): begin at these parameters (the terms not free in
+  // `distortion` are set to 0) with this inlier set (one flag per point, empty = all), and skip
+  // the plain least-squares round that the linear start needs.
+  std::optional<PinholeParameters> start;
+  std::vector<bool> start_inlier;
   bool IsValid(std::string* why) const { return robust.IsValid(why); }
 };
 

@@ -56,6 +56,14 @@ class SoloffModel : public CameraModel {
   Eigen::Vector3d world_centre_, world_scale_;
   Eigen::VectorXd coefficients_x_, coefficients_y_;
   std::vector<std::array<int, 3>> terms_;
+  // Unrolled evaluation for common orders (null otherwise): the monomials are computed once and
+  // shared between the value and the three derivatives. `jacobian` (normalised coordinates, px)
+  // may be null.
+  using FixedEvaluator = Eigen::Vector2d (*)(const double* cx, const double* cy,
+                                             const Eigen::Vector3d& normalised,
+                                             double (*jacobian)[3]);
+  FixedEvaluator fixed_value_ = nullptr;
+  FixedEvaluator fixed_jacobian_ = nullptr;
 };
 
 }  // namespace chutelab::calibration
