@@ -122,18 +122,21 @@ void Sweep(const char* label, cv::Size size, double ppp, double focal) {
   const int tracers = static_cast<int>(ppp * size.area() * 1.12);
   std::printf("\n%s (%dx%d, %.4f ppp target, 4 frames)\n\n", label, size.width, size.height, ppp);
   std::printf(
-      "| tolerance_px | max_residual_px | pairs | shared | yield | ghosts | match ms/frame |\n");
-  std::printf("|---|---|---|---|---|---|---|\n");
+      "| tolerance_px | max_residual_px | pairs | shared | IPR passes | yield | ghosts | match "
+      "ms/frame |\n");
+  std::printf("|---|---|---|---|---|---|---|---|\n");
   const Scene s = MakeScene(size, tracers, 4, focal, 0.55);
   ptv::DetectionOptions det;
   det.background_level = 10;
   for (double tol : {0.3, 0.5, 0.8, 1.2}) {
-    for (int mode = 0; mode < 3; ++mode) {
+    // Modes: triplets; + pairs; + pairs and shared images; + pairs with 3 IPR passes.
+    for (int mode = 0; mode < 4; ++mode) {
       ptv::CorrespondenceOptions co;
       co.tolerance_px = tol;
       co.max_residual_px = 0.8 * tol;
       co.keep_pairs = mode >= 1;
       co.share_merged_images = mode == 2;
+      co.ipr_passes = mode == 3 ? 3 : 0;
       const ptv::Matcher matcher(s.rig.pointers(), co);
       double good = 0, truth_n = 0, all = 0, ms = 0;
       for (int f = 0; f < 4; ++f) {
@@ -166,9 +169,9 @@ void Sweep(const char* label, cv::Size size, double ppp, double focal) {
         truth_n += static_cast<double>(now.positions.size());
         all += static_cast<double>(matches.size());
       }
-      std::printf("| %.1f | %.2f | %s | %s | %.4f | %.4f | %.1f |\n", tol, co.max_residual_px,
+      std::printf("| %.1f | %.2f | %s | %s | %d | %.4f | %.4f | %.1f |\n", tol, co.max_residual_px,
                   co.keep_pairs ? "yes" : "no", co.share_merged_images ? "yes" : "no",
-                  good / truth_n, all > 0 ? 1 - good / all : 0.0, ms / 4);
+                  co.ipr_passes, good / truth_n, all > 0 ? 1 - good / all : 0.0, ms / 4);
     }
   }
 }
@@ -182,9 +185,12 @@ int main(int argc, char** argv) {
   std::printf("# ptv_bench: %d frames, 3 cameras %dx%d, 500 tracers/frame, %d threads\n", frames,
               mp.width, mp.height, omp_get_max_threads());
   const Scene s = MakeScene(mp, 500, frames, 6800, 0.55);
-  for (const bool pairs : {false, true}) {
+  // Triplets only; with pairs; with pairs and 3 iterative-reconstruction passes.
+  for (const int mode : {0, 1, 2}) {
+    const bool pairs = mode >= 1;
     ptv::CorrespondenceOptions co;
     co.keep_pairs = pairs;
+    co.ipr_passes = mode == 2 ? 3 : 0;
     if (const char* ls = std::getenv("PTV_LINE_SAMPLES")) co.line_samples = std::atoi(ls);
     std::vector<double> total, det, match, track;
     Timing last;
@@ -196,10 +202,11 @@ int main(int argc, char** argv) {
       track.push_back(last.track);
     }
     std::printf(
-        "\nkeep_pairs=%s: median of %d: %.1f frames/s (total %.3f s: detect %.3f, match+"
-        "triangulate %.3f, track %.3f); %lld 3-D particles (%.1f/frame), %lld tracks\n",
-        pairs ? "true" : "false", repeats, frames / Median(total), Median(total), Median(det),
-        Median(match), Median(track), static_cast<long long>(last.particles3d),
+        "\nkeep_pairs=%s ipr_passes=%d: median of %d: %.1f frames/s (total %.3f s: detect "
+        "%.3f, match+triangulate %.3f, track %.3f); %lld 3-D particles (%.1f/frame), %lld "
+        "tracks\n",
+        pairs ? "true" : "false", co.ipr_passes, repeats, frames / Median(total), Median(total),
+        Median(det), Median(match), Median(track), static_cast<long long>(last.particles3d),
         static_cast<double>(last.particles3d) / frames, static_cast<long long>(last.tracks));
   }
   if (std::getenv("PTV_NO_SWEEP")) return 0;

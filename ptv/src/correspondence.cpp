@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include "chutelab/core/error.h"
@@ -37,6 +38,13 @@ bool CorrespondenceOptions::IsValid(std::string* why) const {
   }
   if (!(volume_margin_m >= 0)) {
     return fail(fmt::format("volume_margin_m = {}: must be >= 0", volume_margin_m));
+  }
+  if (ipr_passes < 0 || ipr_passes > 10) {
+    return fail(fmt::format("ipr_passes = {}: must be in [0, 10]", ipr_passes));
+  }
+  if (!(particle_sigma_px == 0 || (particle_sigma_px >= 0.2 && particle_sigma_px <= 10))) {
+    return fail(fmt::format("particle_sigma_px = {}: must be 0 (estimate) or in [0.2, 10]",
+                            particle_sigma_px));
   }
   return true;
 }
@@ -232,13 +240,10 @@ Matcher::Matcher(std::vector<const CameraModel*> cameras, CorrespondenceOptions 
   common_volume_ = CheckRig(cameras_, names);
 }
 
-std::vector<Match3D> Matcher::Match(std::span<const std::vector<Particle2D>> particles,
-                                    CorrespondenceStats* stats,
-                                    std::span<const ForegroundView> images) const {
-  if (!images.empty() && images.size() != 3) {
-    throw InputError("ptv: one image per camera (or none) for the pair check");
-  }
-  if (particles.size() != 3) throw InputError("ptv: particles of three cameras are needed");
+std::vector<Match3D> Matcher::MatchOnce(std::span<const std::vector<Particle2D>> particles,
+                                        CorrespondenceStats* stats,
+                                        std::span<const ForegroundView> images, bool keep_pairs,
+                                        bool share_merged_images) const {
   const double tol = options_.tolerance_px;
   CorrespondenceStats local;
   std::array<std::vector<Eigen::Vector2d>, 3> pts;
@@ -304,7 +309,7 @@ std::vector<Match3D> Matcher::Match(std::span<const std::vector<Particle2D>> par
   }
   local.triplets = static_cast<std::int64_t>(matches.size());
 
-  if (options_.keep_pairs) {
+  if (keep_pairs) {
     candidates.clear();
     const std::array<std::array<int, 3>, 3> combos{{{0, 1, 2}, {0, 2, 1}, {1, 2, 0}}};
     for (const auto& [a, b, third] : combos) {
@@ -362,7 +367,7 @@ std::vector<Match3D> Matcher::Match(std::span<const std::vector<Particle2D>> par
       ++local.pairs;
     }
   }
-  if (options_.share_merged_images) {
+  if (share_merged_images) {
     // Particles seen cleanly in one camera whose images merged with a neighbour's in the other
     // two: those two detections are already used, and may be shared by a second particle.
     std::array<std::vector<char>, 3> shared;
@@ -417,6 +422,142 @@ std::vector<Match3D> Matcher::Match(std::span<const std::vector<Particle2D>> par
       matches.push_back({cand.world, static_cast<float>(cand.cost), p, 3});
       ++local.shared;
     }
+  }
+  if (stats) stats->Add(local);
+  return matches;
+}
+
+namespace {
+
+// Median Gaussian radius of the detected peaks: ln(signal) across a sampled Gaussian peak has
+// second difference -1 / sigma^2 per axis. 0 if too few peaks can tell.
+double EstimateSigma(const ForegroundView& view, std::span<const Particle2D> particles) {
+  const cv::Mat none;
+  const cv::Mat& background = view.background ? *view.background : none;
+  auto at = [&](int c, int r) { return SignalAt(*view.image, background, *view.detection, c, r); };
+  std::vector<double> sigmas;
+  for (const Particle2D& p : particles) {
+    const int c = static_cast<int>(std::lround(p.x)), r = static_cast<int>(std::lround(p.y));
+    const float b = at(c, r), a = at(c - 1, r), e = at(c + 1, r), u = at(c, r - 1),
+                d = at(c, r + 1);
+    if (!(a > 0 && b > 0 && e > 0 && u > 0 && d > 0)) continue;
+    const double dx = std::log(a) - 2.0 * std::log(b) + std::log(e);
+    const double dy = std::log(u) - 2.0 * std::log(b) + std::log(d);
+    if (dx < 0 && dy < 0) sigmas.push_back(std::sqrt(-2.0 / (dx + dy)));
+  }
+  if (sigmas.size() < 5) return 0;
+  auto middle = sigmas.begin() + sigmas.size() / 2;
+  std::nth_element(sigmas.begin(), middle, sigmas.end());
+  return *middle;
+}
+
+// Removes from `residual` (a copy of the view's frame) a pixel-integrated Gaussian image of
+// radius sigma centred at `at`, its amplitude the least-squares fit to the frame's signal over
+// the 3x3 pixels around the centre. The residual keeps the frame's type and polarity, so
+// detection reads it as it read the frame.
+template <class T>
+void SubtractParticle(const ForegroundView& view, const Eigen::Vector2d& at, double sigma,
+                      cv::Mat* residual) {
+  const int cx = static_cast<int>(std::lround(at.x())), cy = static_cast<int>(std::lround(at.y()));
+  constexpr int kReach = 3;
+  const cv::Mat& image = *view.image;
+  if (!(cx >= -kReach && cy >= -kReach && cx < image.cols + kReach && cy < image.rows + kReach)) {
+    return;
+  }
+  const cv::Mat none;
+  const cv::Mat& background = view.background ? *view.background : none;
+  const double s = std::sqrt(2.0) * sigma;
+  double gx[2 * kReach + 1], gy[2 * kReach + 1];
+  for (int k = -kReach; k <= kReach; ++k) {
+    const double ox = cx + k - at.x(), oy = cy + k - at.y();
+    gx[k + kReach] = 0.5 * (std::erf((ox + 0.5) / s) - std::erf((ox - 0.5) / s));
+    gy[k + kReach] = 0.5 * (std::erf((oy + 0.5) / s) - std::erf((oy - 0.5) / s));
+  }
+  double sg = 0, gg = 0;
+  for (int dr = -1; dr <= 1; ++dr) {
+    for (int dc = -1; dc <= 1; ++dc) {
+      const double g = gx[dc + kReach] * gy[dr + kReach];
+      sg += SignalAt(image, background, *view.detection, cx + dc, cy + dr) * g;
+      gg += g * g;
+    }
+  }
+  if (!(gg > 0) || !(sg > 0)) return;
+  const double amplitude = sg / gg;
+  const double sign = view.detection->polarity == Polarity::kDark ? 1.0 : -1.0;
+  constexpr double kMax = std::numeric_limits<T>::max();
+  for (int dr = -kReach; dr <= kReach; ++dr) {
+    const int r = cy + dr;
+    if (r < 0 || r >= residual->rows) continue;
+    T* row = residual->ptr<T>(r);
+    for (int dc = -kReach; dc <= kReach; ++dc) {
+      const int c = cx + dc;
+      if (c < 0 || c >= residual->cols) continue;
+      const double v = row[c] + sign * amplitude * gx[dc + kReach] * gy[dr + kReach];
+      row[c] = static_cast<T>(std::clamp(std::round(v), 0.0, kMax));
+    }
+  }
+}
+
+}  // namespace
+
+std::vector<Match3D> Matcher::Match(std::span<const std::vector<Particle2D>> particles,
+                                    CorrespondenceStats* stats,
+                                    std::span<const ForegroundView> images) const {
+  if (!images.empty() && images.size() != 3) {
+    throw InputError("ptv: one image per camera (or none) for the pair check");
+  }
+  if (particles.size() != 3) throw InputError("ptv: particles of three cameras are needed");
+  bool have_images = !images.empty();
+  for (const ForegroundView& v : images) {
+    have_images = have_images && v.image && !v.image->empty() && v.detection;
+  }
+  if (options_.ipr_passes == 0 || !have_images) {
+    return MatchOnce(particles, stats, images, options_.keep_pairs, options_.share_merged_images);
+  }
+  CorrespondenceStats local;
+  std::vector<Match3D> matches = MatchOnce(particles, &local, images, false, false);
+  // Residual frames: copies of the frames with the reconstructed particles' images removed.
+  std::array<cv::Mat, 3> residual;
+  std::array<double, 3> sigma{};
+  for (int c = 0; c < 3; ++c) {
+    residual[c] = images[c].image->clone();
+    sigma[c] = options_.particle_sigma_px > 0 ? options_.particle_sigma_px
+                                              : EstimateSigma(images[c], particles[c]);
+    if (!(sigma[c] > 0)) sigma[c] = 0.7;
+  }
+  std::array<std::vector<Particle2D>, 3> found;
+  std::size_t subtracted = 0;
+  // Passes 1..ipr_passes: triplets, and pairs if asked, among the residual detections; then one
+  // more pass for shared images, if asked. Stops early when a pass finds nothing new.
+  const int last = options_.ipr_passes + (options_.share_merged_images ? 1 : 0);
+  for (int pass = 1; pass <= last; ++pass) {
+    for (int c = 0; c < 3; ++c) {
+      for (std::size_t m = subtracted; m < matches.size(); ++m) {
+        const Eigen::Vector2d q = cameras_[c]->Project(matches[m].world);
+        if (residual[c].depth() == CV_8U) {
+          SubtractParticle<std::uint8_t>(images[c], q, sigma[c], &residual[c]);
+        } else {
+          SubtractParticle<std::uint16_t>(images[c], q, sigma[c], &residual[c]);
+        }
+      }
+      const cv::Mat none;
+      DetectParticles(residual[c], *images[c].detection,
+                      images[c].background ? *images[c].background : none,
+                      masks_.empty() ? cv::Mat() : masks_[c], &found[c]);
+    }
+    subtracted = matches.size();
+    const bool share_pass = pass > options_.ipr_passes;
+    // `images` (the frames, not the residuals) for the pair check: a pair missing from the third
+    // camera's residual is explained by a bright pixel in its frame (a particle image there).
+    std::vector<Match3D> more =
+        MatchOnce(found, &local, images, options_.keep_pairs && !share_pass, share_pass);
+    for (Match3D& m : more) {
+      m.particle = {-1, -1, -1};
+      m.pass = pass;
+      matches.push_back(m);
+    }
+    local.residual += static_cast<std::int64_t>(more.size());
+    if (more.empty() && !share_pass) pass = options_.ipr_passes;  // nothing new: go to the end
   }
   if (stats) stats->Add(local);
   return matches;

@@ -56,6 +56,9 @@ void ReadPtvOptions(const ConfigNode& node, PtvOptions* o) {
   c.Get("hidden_radius_px", &o->correspondence.hidden_radius_px);
   c.Get("min_pair_angle_deg", &o->correspondence.min_pair_angle_deg);
   c.Get("volume_margin_m", &o->correspondence.volume_margin_m);
+  c.Get("share_merged_images", &o->correspondence.share_merged_images);
+  c.Get("ipr_passes", &o->correspondence.ipr_passes);
+  c.Get("particle_sigma_px", &o->correspondence.particle_sigma_px);
   const ConfigNode t = node.Child("tracking");
   t.Get("dt_s", &o->tracking.dt_s);
   t.Get("max_speed_m_s", &o->tracking.max_speed_m_s);
@@ -182,8 +185,10 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options,
   Tracker tracker(options.tracking);
   const std::size_t chunk = static_cast<std::size_t>(options.chunk_frames);
   std::vector<std::array<std::vector<Particle2D>, 3>> detected(chunk);
-  // Frames are kept for the chunk: the pair check looks at the third camera's pixels.
-  const bool keep_images = options.correspondence.keep_pairs;
+  // Frames are kept for the chunk: the pair check looks at the third camera's pixels, and the
+  // iterative reconstruction subtracts particle images from them.
+  const bool keep_images =
+      options.correspondence.keep_pairs || options.correspondence.ipr_passes > 0;
   std::vector<std::array<cv::Mat, 3>> images(keep_images ? chunk : 0);
   std::vector<std::vector<Match3D>> matched(chunk);
   std::vector<CorrespondenceStats> stats(chunk);

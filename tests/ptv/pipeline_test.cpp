@@ -194,13 +194,17 @@ TEST(Pipeline, MismatchedMissingAndCorruptFramesAreNamed) {
 
 TEST(Pipeline, ConfigReadsEveryOptionAndRejectsBadValues) {
   Config config = Config::FromString(
-      "ptv:\n  correspondence: {tolerance_px: 0.7, keep_pairs: true}\n"
+      "ptv:\n  correspondence: {tolerance_px: 0.7, keep_pairs: true, ipr_passes: 2,\n"
+      "    particle_sigma_px: 0.6, share_merged_images: true}\n"
       "  tracking: {criterion: nearest_neighbour, dt_s: 0.001}\n  chunk_frames: 4\n");
   PtvOptions o;
   ReadPtvOptions(config.Root().Child("ptv"), &o);
   EXPECT_NO_THROW(config.CheckUnknownKeys());
   EXPECT_DOUBLE_EQ(o.correspondence.tolerance_px, 0.7);
   EXPECT_TRUE(o.correspondence.keep_pairs);
+  EXPECT_EQ(o.correspondence.ipr_passes, 2);
+  EXPECT_DOUBLE_EQ(o.correspondence.particle_sigma_px, 0.6);
+  EXPECT_TRUE(o.correspondence.share_merged_images);
   EXPECT_EQ(o.tracking.criterion, LinkCriterion::kNearestNeighbour);
   EXPECT_EQ(o.chunk_frames, 4);
   EXPECT_NE(config.EffectiveYaml().find("max_speed_m_s"), std::string::npos);

@@ -40,6 +40,15 @@ struct CorrespondenceOptions {
   bool share_merged_images = false;
   // Accepted points must lie in the calibrated volume grown by this margin (m).
   double volume_margin_m = 0.0;
+  // Iterative reconstruction (the IPR idea of Wieneke 2013; needs the images): after the
+  // triplets, the images of the reconstructed particles (Gaussians of the measured size at their
+  // reprojections, amplitudes fitted to the frame) are subtracted, particles are detected again
+  // in the residual, and triplets (and pairs, if asked) are matched among those; repeated up to
+  // `ipr_passes` times. Shared images, if asked, are matched in one last pass. 0 = off.
+  int ipr_passes = 0;
+  // Gaussian radius of the particle images for the subtraction (px); 0 = estimated per camera
+  // and frame from the curvature of the detected peaks (median).
+  double particle_sigma_px = 0;
 
   bool IsValid(std::string* why) const;
 };
@@ -54,8 +63,11 @@ struct ForegroundView {
 struct Match3D {
   Eigen::Vector3d world = Eigen::Vector3d::Zero();  // m
   float residual_px = 0;                            // RMS reprojection residual
-  std::array<int, 3> particle{-1, -1, -1};          // index per camera, -1 if not used
-  int camera_count = 0;                             // 3 for triplets, 2 for pairs
+  // Index per camera into the particles given to Match, -1 if not used or if the image was only
+  // found in an iterative-reconstruction residual (pass > 0).
+  std::array<int, 3> particle{-1, -1, -1};
+  int camera_count = 0;  // 3 for triplets, 2 for pairs
+  int pass = 0;          // iterative-reconstruction pass that found it (0: the first matching)
 };
 
 struct CorrespondenceStats {
@@ -63,8 +75,10 @@ struct CorrespondenceStats {
   std::int64_t triplets = 0;
   std::int64_t pair_candidates = 0;
   std::int64_t pairs = 0;
-  std::int64_t shared = 0;  // triplets sharing a merged detection (share_merged_images)
+  std::int64_t shared = 0;    // triplets sharing a merged detection (share_merged_images)
+  std::int64_t residual = 0;  // matches found in iterative-reconstruction residuals
   void Add(const CorrespondenceStats& o) {
+    residual += o.residual;
     triplet_candidates += o.triplet_candidates;
     triplets += o.triplets;
     pair_candidates += o.pair_candidates;
@@ -90,6 +104,10 @@ class Matcher {
   const CorrespondenceOptions& options() const { return options_; }
 
  private:
+  // One matching: triplets, then pairs and shared images if asked.
+  std::vector<Match3D> MatchOnce(std::span<const std::vector<Particle2D>> particles,
+                                 CorrespondenceStats* stats, std::span<const ForegroundView> images,
+                                 bool keep_pairs, bool share_merged_images) const;
   std::vector<const calibration::CameraModel*> cameras_;
   CorrespondenceOptions options_;
   std::vector<cv::Mat> masks_;
