@@ -5,6 +5,7 @@
 #include <CLI/CLI.hpp>
 
 #include <functional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -26,6 +27,12 @@ CommonOptions& AddCommonOptions(CLI::App* command);
 Config LoadConfig(const CommonOptions& options);
 // Writes the effective configuration as `<output>.config.yaml` beside an output file.
 void WriteEffectiveConfig(const Config& config, const std::string& output_path);
+
+// A job that ran to the end but whose result fails a check the user asked for (e.g.
+// `compare --check` with a failing verdict): exit status 3, after every output is written.
+struct CheckFailed : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
 
 struct CommandSpec {
   const char* name;

@@ -16,6 +16,7 @@ namespace {
 struct CompareArgs {
   std::string out, inputs, samples, python;
   bool no_figures = false;
+  bool check = false;
 };
 
 void Run(const chutelab::app::CommonOptions& common, const CompareArgs& args) {
@@ -51,6 +52,7 @@ void Run(const chutelab::app::CommonOptions& common, const CompareArgs& args) {
                result.shift_m, result.verdict);
   spdlog::info("compare: report {} ({} figures), numbers {}", files.html, files.figures.size(),
                files.summary);
+  if (args.check && !result.pass) throw app::CheckFailed("compare: verdict " + result.verdict);
 }
 
 void Setup(CLI::App* command) {
@@ -64,6 +66,8 @@ void Setup(CLI::App* command) {
   command->add_option("--samples", args.samples, "value of ${samples_dir} in the YAML's paths");
   command->add_option("--python", args.python, "Python interpreter for the figures");
   command->add_flag("--no-figures", args.no_figures, "skip the figures (no matplotlib needed)");
+  command->add_flag("--check", args.check,
+                    "exit with status 3 when the verdict fails (the report is written first)");
   command->callback([&common] { Run(common, args); });
 }
 

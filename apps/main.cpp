@@ -94,6 +94,9 @@ int main(int argc, char** argv) {
   } catch (const InputError& e) {
     std::fprintf(stderr, "chutelab: error: %s\n", e.what());
     return 2;
+  } catch (const app::CheckFailed& e) {
+    std::fprintf(stderr, "chutelab: check failed: %s\n", e.what());
+    return 3;
   } catch (const Cancelled&) {
     std::fprintf(stderr, "chutelab: cancelled\n");
     return 1;

@@ -31,13 +31,11 @@ BOUNDS = {
     "ptv_rms_um": ("<=", 20.0),            # position error of the recovered points
     "ptv_completeness": (">=", 0.80),       # mean share of a true track in one measured track
     "bed_chain_max_error_cells": ("<=", 1.0),  # max |bed - bed of the true tracks| / cell
+    # The issue's bound against the DEM's own bed height (fields/bed_height, the half-maximum of
+    # the solid fraction): the samples' bedheight config uses the solid_fraction estimator, the
+    # same definition applied to the tracks (the density estimators sit a bead radius lower).
+    "bed_dem_max_error_cells": ("<=", 1.0),
 }
-# The issue's bed-height bound against the DEM's own bed height is NOT met on the bundled set and
-# is printed, not enforced: the DEM's bed height is the half-maximum of the solid fraction (each
-# sphere's volume spread over its height), the track-density estimator locates tracer CENTRES,
-# and on this thin (~1.7 d) layer the two differ by -1.3 mm on average (max 2.7 mm = 1.8 cells of
-# 1.5 mm). The chain itself is checked against the same estimator on the DEM's true tracer tracks.
-REPORTED = {"bed_dem_max_error_cells": ("<=", 1.0)}
 MATCH_M = 0.5e-3  # a measured point within 0.5 mm of a true tracer position is that tracer
 measured = {}
 
@@ -243,14 +241,13 @@ def bed(samples, out, chutelab):
             f"= {worst_chain / cell_height:.2f} cells",
             f"  vs the DEM bed height (fields/bed_height): {valid.sum()}/{len(z)} z cells over "
             f"z = [{z[0]:.3f}, {z[-1]:.3f}] m, mean {1e3 * dem_err.mean():+.2f} mm, max |error| "
-            f"{1e3 * worst_dem:.2f} mm = {worst_dem / cell_height:.2f} cells (track density "
-            "locates bead centres, the DEM the solid's volume)"]
+            f"{1e3 * worst_dem:.2f} mm = {worst_dem / cell_height:.2f} cells"]
 
 
 def dem(out):
     with h5py.File(out / "dem.h5", "r") as f:
         snaps = sorted(f["snapshots"].keys()) if "snapshots" in f else []
-        lines = ["DEM (small scene):", f"  {len(snaps)} snapshots"]
+        lines = ["DEM (the sample scene, simulated):", f"  {len(snaps)} snapshots"]
         if snaps:
             last = f["snapshots"][snaps[-1]]
             n = last["position"].shape[0]
@@ -279,9 +276,6 @@ def main():
             print(f"check {key}: {value} {op} {bound}: {'ok' if ok else 'FAILED'}")
             if not ok:
                 failed.append(key)
-        for key, (op, bound) in REPORTED.items():
-            print(f"reported {key}: {measured.get(key)} (issue bound {op} {bound}; not enforced, "
-                  "see REPORTED in demo_summary.py)")
         sys.exit(1 if failed else 0)
 
 

@@ -1,10 +1,11 @@
 # Validation of the bundled samples (data_samples/): the products that scripts/run_chain writes
-# into its output folder, against the small DEM scene (16 rpm, a 0.25 m chute).
+# into its output folder, against its DEM simulation of the sample scene (scenes/lab.yaml,
+# 16 rpm, a 0.3 m chute).
 #   chutelab compare --config compare/examples/validation_samples.yaml --inputs OUT \
 #     --samples data_samples --out OUT/report
 # Relative paths resolve against --inputs (the run_chain output folder); ${samples_dir} is
-# --samples. One rate only: the shift is found on it, and the rate-to-rate findings of the
-# paper are reported as not applicable.
+# --samples. One rate only: the rate-to-rate findings of the paper are reported as not
+# applicable.
 compare:
   runs:
     - rpm: 16
@@ -18,9 +19,11 @@ compare:
   stations: [-0.1, -0.05, 0.0, 0.05]
   profile: {half_width: 0.035, spacing: 0.0025}
   bed: {band_centre: 0, band_width: 0.005, spacing: 0.005}
-  # Wide enough for the small scene (fed 0.1 m further down than the lab scene the samples are
-  # rendered from) as well as for the lab scene itself (shift ~ 0).
-  alignment: {shift: auto, search_min: -0.12, search_max: 0.12, search_step: 0.0005}
+  # The samples are rendered in the DEM's own chute frame and only one rate is bundled: the
+  # automatic shift (fitted on the lowest rate) has no non-rotating case to fit here, and over
+  # the 6 cm PTV section the developing flow leaves it ill-posed (it lands 1.7 cm off), so the
+  # shift is given. The large set (data_samples/make --large: 0/4/8/16 rpm) uses shift: auto.
+  alignment: {shift: 0}
   experiment: {axis_z: -0.035}      # the rendering places the table axis where the DEM has it
   tolerances:
     k_sigma: 2

@@ -13,3 +13,7 @@ bedheight:
   band_centre_m: 0.0
   band_width_m: 0.01
   min_tracks_per_column: 3
+  # The DEM's definition (half-maximum of the solid fraction, each bead's volume spread over its
+  # height), so that the product compares with the DEM's fields/bed_height.
+  estimator: solid_fraction
+  particle_diameter_m: 3.0e-3

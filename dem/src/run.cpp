@@ -47,6 +47,7 @@ struct Accumulators {
   double x0, y0, z0, dx, dy, dz;
   std::vector<double> volume, mass, mvx, mvy, mvz;  // [z][y][x]
   std::vector<double> surf_vz, surf_vx;             // [z][x] sums over samples
+  std::vector<double> surf_vz2, surf_vx2;           // [z][x] sums of squares (temporal spread)
   std::vector<double> surf_count;
   int samples = 0;
 };
@@ -105,6 +106,8 @@ void Sample(const Engine& engine, Accumulators& acc, double d) {
     if (sn[c] == 0) continue;
     acc.surf_vz[c] += svz[c] / sn[c];
     acc.surf_vx[c] += svx[c] / sn[c];
+    acc.surf_vz2[c] += (svz[c] / sn[c]) * (svz[c] / sn[c]);
+    acc.surf_vx2[c] += (svx[c] / sn[c]) * (svx[c] / sn[c]);
     acc.surf_count[c] += 1;
   }
   ++acc.samples;
@@ -226,7 +229,9 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   acc.dz = (scene.chute.z_outlet - scene.chute.z_start) / acc.nz;
   const std::size_t ncell = static_cast<std::size_t>(acc.nx) * acc.ny * acc.nz;
   for (auto* v : {&acc.volume, &acc.mass, &acc.mvx, &acc.mvy, &acc.mvz}) v->assign(ncell, 0);
-  for (auto* v : {&acc.surf_vz, &acc.surf_vx, &acc.surf_count}) v->assign(acc.nx * acc.nz, 0);
+  for (auto* v : {&acc.surf_vz, &acc.surf_vx, &acc.surf_vz2, &acc.surf_vx2, &acc.surf_count}) {
+    v->assign(acc.nx * acc.nz, 0);
+  }
 
   std::vector<double> series_t, series_rate, series_holdup;
   std::vector<std::int64_t> series_count;
@@ -423,11 +428,17 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
     }
   }
   std::vector<double> sx(nx * nz), sz(nx * nz), height(nx * nz, 0);
+  std::vector<double> sz_std(nx * nz, 0), sx_std(nx * nz, 0);
   std::vector<std::uint8_t> valid(nx * nz, 0);
   for (std::size_t c = 0; c < nx * nz; ++c) {
     const double n = acc.surf_count[c];
     sz[c] = n > 0 ? acc.surf_vz[c] / n : 0;
     sx[c] = n > 0 ? acc.surf_vx[c] / n : 0;
+    // Sample standard deviation over the samples (n - 1); 0 with fewer than two.
+    if (n > 1) {
+      sz_std[c] = std::sqrt(std::max(0.0, (acc.surf_vz2[c] - n * sz[c] * sz[c]) / (n - 1)));
+      sx_std[c] = std::sqrt(std::max(0.0, (acc.surf_vx2[c] - n * sx[c] * sx[c]) / (n - 1)));
+    }
   }
   // Bed height: where the column's solid fraction, scanned from the top, first reaches half of
   // its maximum (linear interpolation between cell centres).
@@ -469,6 +480,8 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   for (const auto& [name, data] :
        {std::pair<const char*, const std::vector<double>*>{"surface_velocity_z", &sz},
         {"surface_velocity_x", &sx},
+        {"surface_velocity_z_std", &sz_std},
+        {"surface_velocity_x_std", &sx_std},
         {"bed_height", &height},
         {"surface_samples", &acc.surf_count}}) {
     const std::string path = std::string("fields/") + name;

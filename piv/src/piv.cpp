@@ -20,7 +20,10 @@ using Clock = std::chrono::steady_clock;
 // kSearchFraction of the first window. Up to a third of the window the first pass alone is
 // accurate (a uniform 12 px shift with 32 px windows: RMS < 0.02 px, no outliers), so pairs such
 // as openpiv_test2 (median 8 px) do not pay for a deformed first pass.
+// On small images the coarse grid has few windows, and two stray vectors would already be 5 %:
+// at least kSearchMinVectors must agree.
 constexpr double kSearchShare = 0.05;
+constexpr int kSearchMinVectors = 4;
 constexpr double kSearchFraction = 1.0 / 3.0;
 double SecondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
@@ -430,7 +433,7 @@ class Processor {
     }
     const double share = valid ? static_cast<double>(beyond) / valid : 0.0;
     std::optional<GridField> predictor;
-    if (share >= kSearchShare) {
+    if (share >= kSearchShare && beyond >= kSearchMinVectors) {
       predictor = PredictorFrom(nodes, grid, options_.smooth_predictor);
     }
     seconds_.search += SecondsSince(start);

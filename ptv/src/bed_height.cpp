@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numbers>
 
 #include "chutelab/core/error.h"
 #include "chutelab/core/text_table.h"
@@ -55,6 +56,9 @@ bool BedHeightOptions::IsValid(std::string* why) const {
     return fail(fmt::format("smoothing_sigma_m = {}: must be >= 0", smoothing_sigma_m));
   }
   if (!(band_width_m > 0)) return fail(fmt::format("band_width_m = {}: must be > 0", band_width_m));
+  if (!(particle_diameter_m > 0) || !std::isfinite(particle_diameter_m)) {
+    return fail(fmt::format("particle_diameter_m = {}: must be > 0", particle_diameter_m));
+  }
   if (min_tracks_per_column < 1) {
     return fail(fmt::format("min_tracks_per_column = {}: must be >= 1", min_tracks_per_column));
   }
@@ -65,8 +69,10 @@ bool BedHeightOptions::IsValid(std::string* why) const {
 TrackDensity::TrackDensity(BedHeightOptions options) : options_(options) {
   std::string why;
   if (!options_.IsValid(&why)) throw InputError("bedheight." + why);
-  density_.assign(static_cast<std::size_t>(options_.z_cells) * options_.x_cells * options_.y_cells,
-                  0);
+  const std::size_t cells =
+      static_cast<std::size_t>(options_.z_cells) * options_.x_cells * options_.y_cells;
+  density_.assign(cells, 0);
+  volume_.assign(cells, 0.0);
 }
 
 int TrackDensity::CellIndex(const Eigen::Vector3d& p) const {
@@ -110,6 +116,29 @@ void TrackDensity::AddTrack(std::span<const Eigen::Vector3d> world_positions) {
   scratch_.erase(std::unique(scratch_.begin(), scratch_.end()), scratch_.end());
   for (int c : scratch_) ++density_[c];
   ++tracks_;
+  // Volume of each track point's sphere, slice by slice over the cells of its column (as the
+  // DEM's solid fraction is made).
+  const double r = 0.5 * options_.particle_diameter_m;
+  const double y0 = options_.y_range_m[0];
+  const double dy = cell.y();
+  auto below = [r](double t) {  // volume of the sphere below centre + t
+    t = std::clamp(t, -r, r);
+    return std::numbers::pi * (r + t) * (r + t) * (2 * r - t) / 3;
+  };
+  for (const Eigen::Vector3d& p : positions) {
+    Eigen::Vector3d in_column = p;
+    in_column.y() = std::clamp(p.y(), y0 + 0.5 * dy, options_.y_range_m[1] - 0.5 * dy);
+    const int c = CellIndex(in_column);
+    if (c < 0 || p.y() + r < y0 || p.y() - r > options_.y_range_m[1]) continue;
+    const int column = c - c % options_.y_cells;
+    const int lo = std::max(0, static_cast<int>(std::floor((p.y() - r - y0) / dy)));
+    const int hi =
+        std::min(options_.y_cells - 1, static_cast<int>(std::floor((p.y() + r - y0) / dy)));
+    for (int k = lo; k <= hi; ++k) {
+      const double a = y0 + k * dy - p.y();
+      volume_[column + k] += below(a + dy) - below(a);
+    }
+  }
 }
 
 BedHeightMap TrackDensity::Compute() const {
@@ -141,6 +170,18 @@ BedHeightMap TrackDensity::Compute() const {
       }
       if (col[best] < o.min_tracks_per_column) continue;
       double h = map.y[best];
+      if (o.estimator == HeightEstimator::kSolidFraction) {
+        const double* v = &volume_[(iz * nx + ix) * ny];
+        const double peak = *std::max_element(v, v + ny);
+        if (!(peak > 0)) continue;  // crossed by track segments, but no track point inside
+        const double half = 0.5 * peak;
+        const double dy = (o.y_range_m[1] - o.y_range_m[0]) / o.y_cells;
+        std::size_t k = ny;
+        while (k-- > 0 && v[k] < half) {
+        }
+        const double upper = k + 1 < ny ? v[k + 1] : 0.0;
+        h = map.y[k] + dy * (v[k] - half) / (v[k] - upper);
+      }
       if (o.estimator == HeightEstimator::kHalfMaxEdge) {
         const double half = 0.5 * col[best];
         const double dy = (o.y_range_m[1] - o.y_range_m[0]) / o.y_cells;
@@ -215,6 +256,7 @@ void ReadBedHeightOptions(const ConfigNode& node, BedHeightOptions* o) {
   node.Get("band_centre_m", &o->band_centre_m);
   node.Get("band_width_m", &o->band_width_m);
   node.Get("min_tracks_per_column", &o->min_tracks_per_column);
+  node.Get("particle_diameter_m", &o->particle_diameter_m);
   node.GetEnum("estimator", &o->estimator, kHeightEstimatorNames);
   const ConfigNode frame = node.Child("world_to_chute");
   const char* names[3] = {"x", "y", "z"};

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <numbers>
 
 #include "chutelab/core/error.h"
 #include "chutelab/synth/tracers.h"
@@ -64,6 +65,53 @@ TEST(BedHeight, CentrelineProfileWithinOneCellOfTheTrueSurface) {
       EXPECT_LE(worst, cell) << EnumToString(kHeightEstimatorNames, estimator);
     }
   }
+}
+
+// Bead centres spread uniformly over y in [0, H]: the solid-fraction profile is that step
+// convolved with a sphere's slice volumes, a kernel symmetric about the centre, so it passes half
+// of its plateau exactly at H; the centre density's half-maximum edge is at H too. Then one layer
+// of centres at y = c: the solid reaches half its peak above c (the slice profile of a sphere,
+// integrated over 1 mm cells), the centre-density estimators stay at c.
+TEST(BedHeight, SolidFractionEstimatorMatchesTheSolidsHalfMaximum) {
+  BedHeightOptions o;
+  o.z_range_m = {0, 0.01};
+  o.z_cells = 1;
+  o.x_range_m = {-0.005, 0.005};
+  o.x_cells = 1;
+  o.y_range_m = {0, 0.02};
+  o.y_cells = 20;  // 1 mm cells
+  o.smoothing_sigma_m = 0;
+  o.particle_diameter_m = 3e-3;
+  o.estimator = HeightEstimator::kSolidFraction;
+  const double height = 6.5e-3;
+  TrackDensity uniform(o);
+  for (int k = 0; k < 6500; ++k) {
+    const double y = height * (k + 0.5) / 6500;
+    uniform.AddTrack(std::vector<Eigen::Vector3d>{{0, y, 0.002}, {0, y, 0.008}});
+  }
+  EXPECT_NEAR(uniform.Compute().height[0], height, 0.05e-3);
+  uniform.set_estimator(HeightEstimator::kHalfMaxEdge);
+  EXPECT_NEAR(uniform.Compute().height[0], height, 0.05e-3);
+
+  // One layer at c = 4.5 mm, the centre of cell 4: the sphere (radius 1.5 mm) puts V4 in cell 4
+  // and the 0.5-1.5 mm cap V5 in cell 5, V5 > V4 / 2, nothing in cell 6; the half-maximum lies
+  // between the centres of cells 5 and 6 by linear interpolation (as the DEM's fields do).
+  TrackDensity layer(o);
+  for (int k = 0; k < 10; ++k) {
+    layer.AddTrack(std::vector<Eigen::Vector3d>{{0, 4.5e-3, 0.002}, {0, 4.5e-3, 0.008}});
+  }
+  const double r = 1.5e-3;
+  auto below = [r](double t) { return std::numbers::pi * (r + t) * (r + t) * (2 * r - t) / 3; };
+  const double v4 = below(0.5e-3) - below(-0.5e-3), v5 = below(1.5e-3) - below(0.5e-3);
+  ASSERT_GT(v5, 0.5 * v4);
+  const double expected = 5.5e-3 + 1e-3 * (v5 - 0.5 * v4) / v5;
+  EXPECT_NEAR(layer.Compute().height[0], expected, 1e-9);
+  EXPECT_GT(expected, 4.5e-3 + 0.5e-3);  // half a cell above the centres
+  layer.set_estimator(HeightEstimator::kMaxDensity);
+  EXPECT_NEAR(layer.Compute().height[0], 4.5e-3, 1e-9);
+
+  o.particle_diameter_m = 0;
+  EXPECT_THROW(TrackDensity{o}, InputError);
 }
 
 TEST(BedHeight, DistinctTracksPerCellAndGrid) {

@@ -24,11 +24,16 @@ namespace chutelab::ptv {
 // How a column's density profile becomes a height. kMaxDensity is the paper's: the centre of
 // the densest cell. kHalfMaxEdge interpolates where the density, going up from the densest
 // cell, falls to half of its maximum: the upper edge of the flowing layer, free of the
-// half-cell bias of a partly filled top cell.
-enum class HeightEstimator { kMaxDensity, kHalfMaxEdge };
-inline constexpr EnumNames<HeightEstimator, 2> kHeightEstimatorNames{
+// half-cell bias of a partly filled top cell. kSolidFraction is the DEM's definition measured
+// on the tracks: every track point (one per frame) spreads a sphere of particle_diameter_m over
+// the cells of its column by exact slice volumes, and the height is where that profile, scanned
+// from the top, first reaches half of its maximum. Tracks mark bead centres, so the two
+// density estimators sit about a radius below the solid's surface; this one does not.
+enum class HeightEstimator { kMaxDensity, kHalfMaxEdge, kSolidFraction };
+inline constexpr EnumNames<HeightEstimator, 3> kHeightEstimatorNames{
     {{"max_density", HeightEstimator::kMaxDensity},
-     {"half_max_edge", HeightEstimator::kHalfMaxEdge}}};
+     {"half_max_edge", HeightEstimator::kHalfMaxEdge},
+     {"solid_fraction", HeightEstimator::kSolidFraction}}};
 
 // The chute frame from the tracks' world frame: each chute axis is a signed world axis, then
 // `offset_m` (chute metres) is added: chute[k] = sign[k] * world[axis[k]] + offset_m[k].
@@ -57,10 +62,11 @@ struct BedHeightOptions {
   int x_cells = 28;
   std::array<double, 2> y_range_m{0.0, 0.05};
   int y_cells = 100;
-  double smoothing_sigma_m = 0.008;  // Gaussian along z; 0 = none
-  double band_centre_m = 0.0;        // x of the width band averaged into the profile
-  double band_width_m = 0.005;       // centreline band of 0.5 cm
-  int min_tracks_per_column = 3;     // fewer tracks in the densest cell: no height there
+  double smoothing_sigma_m = 0.008;   // Gaussian along z; 0 = none
+  double band_centre_m = 0.0;         // x of the width band averaged into the profile
+  double band_width_m = 0.005;        // centreline band of 0.5 cm
+  int min_tracks_per_column = 3;      // fewer tracks in the densest cell: no height there
+  double particle_diameter_m = 3e-3;  // kSolidFraction: the tracers' (and bulk's) diameter
   HeightEstimator estimator = HeightEstimator::kHalfMaxEdge;  // measured: see bench/ptv
 
   bool IsValid(std::string* why) const;
@@ -100,6 +106,7 @@ class TrackDensity {
   int CellIndex(const Eigen::Vector3d& p) const;  // -1 outside the grid
   BedHeightOptions options_;
   std::vector<std::int32_t> density_;
+  std::vector<double> volume_;  // sphere volume of every track point, [z][x][y] (m^3)
   std::vector<int> scratch_;
   std::vector<Eigen::Vector3d> chute_;  // the current track in the chute frame
   std::int64_t tracks_ = 0;
