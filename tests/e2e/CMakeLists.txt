@@ -7,13 +7,20 @@ endif()
 if(TARGET chutelab_dem)
   chutelab_test(NAME e2e_dem_tracer_rate_tests SOURCES dem_tracer_rate_test.cpp DEPS chutelab_dem)
 endif()
-# The README's main job on the bundled samples (a DEM run rendered by `chutelab render dem`),
-# with its comparison against the DEM truth checked (scripts/demo_summary.py --check).
+# The README's main job on the bundled samples (a DEM run rendered by `chutelab render dem`):
+# every measurement checked against the DEM truth (scripts/demo_summary.py --check), the
+# validation report's verdict must pass, and a doubled-friction DEM must fail it.
 find_program(SYSTEM_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
-if(SYSTEM_PYTHON3 AND TARGET chutelab_piv AND TARGET chutelab_ptv AND TARGET chutelab_dem)
+if(SYSTEM_PYTHON3 AND TARGET chutelab_piv AND TARGET chutelab_ptv AND TARGET chutelab_dem AND
+   TARGET chutelab_compare)
   add_test(NAME e2e_sample_chain
            COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/run_chain $<TARGET_FILE:chutelab>
                    ${PROJECT_SOURCE_DIR}/data_samples ${CMAKE_CURRENT_BINARY_DIR}/chain --check)
-  # Measured 32 s wall (13 s CPU) at load 8 on 2 cores; the issue asks < 3 min in Release.
-  set_tests_properties(e2e_sample_chain PROPERTIES TIMEOUT 180)
+  # Release: measured 29 s wall on an idle 2-core machine (two DEM runs of 7 s each); the issue
+  # asks < 3 min. Sanitized builds run several times slower.
+  if(CHUTELAB_SANITIZE)
+    set_tests_properties(e2e_sample_chain PROPERTIES TIMEOUT 1200)
+  else()
+    set_tests_properties(e2e_sample_chain PROPERTIES TIMEOUT 180)
+  endif()
 endif()
