@@ -102,12 +102,41 @@ TEST(AccuracyTest, NoiseAndOutOfPlaneLoss) {
   EXPECT_LE(e.rms, 0.13);
   // The issue asks for 0.05 px. With 16 px windows at 0.05 ppp (about 13 particles, 2.6 of them
   // unpaired) the unpaired particles alone give about 0.1 px (0.10-0.11 px with loss and no
-  // noise; 0.035 px with noise and no loss), and 32 px final windows still give 0.07 px: the
-  // bound is out of reach for this scheme and density, so it is reported, not asserted.
+  // noise; 0.035 px with noise and no loss), and 32 px final windows still give 0.07 px. Even a
+  // perfect predictor leaves 0.104 px (NoiseAndLossErrorRemainsWithAPerfectPredictor): the bound
+  // is out of physical reach for this scheme and density, so it is reported, not asserted.
   if (e.rms > 0.05) {
     GTEST_SKIP() << "issue bound RMS <= 0.05 px not reached: measured " << e.rms << " px (outliers "
                  << e.outlier_fraction << ")";
   }
+}
+
+// Why the bound above is out of reach: the same particle images with zero displacement are what
+// a perfect predictor would deform the pair into, so one correlation of the final 16 px windows on
+// them gives the error that no iteration scheme can remove. With 20 % unpaired particles the
+// cross-terms of the correlation are no longer symmetric about the peak, and that alone exceeds
+// the issue's 0.05 px.
+TEST(AccuracyTest, NoiseAndLossErrorRemainsWithAPerfectPredictor) {
+  PivOptions oracle;
+  oracle.passes = {{16, 0.0, 1}};
+  oracle.initial_search = false;
+  double sum2 = 0;
+  int nodes = 0;
+  for (int seed = 11; seed < 14; ++seed) {
+    synth::ParticleImageOptions image;
+    image.seed = seed;
+    image.noise_std = 0.05;
+    image.background = 0.1;
+    image.out_of_plane_loss = 0.2;
+    const FieldError e = Measure(image, synth::AnalyticFlow::Uniform(0, 0), oracle);
+    sum2 += e.rms * e.rms * e.nodes;
+    nodes += e.nodes;
+  }
+  const double rms = std::sqrt(sum2 / nodes);
+  RecordProperty("perfect_predictor_rms_px", std::to_string(rms));
+  std::printf("16 px windows on perfectly deformed images, 5 %% noise + 20 %% loss: RMS %.4f px\n",
+              rms);
+  EXPECT_GT(rms, 0.05);
 }
 
 }  // namespace
