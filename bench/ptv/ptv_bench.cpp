@@ -191,6 +191,17 @@ int main(int argc, char** argv) {
     ptv::CorrespondenceOptions co;
     co.keep_pairs = pairs;
     co.ipr_passes = mode == 2 ? 3 : 0;
+    if (const char* passes = std::getenv("PTV_IPR_PASSES"); passes && mode == 2) {
+      co.ipr_passes = std::atoi(passes);
+    }
+    // Ghost-control settings of iterative reconstruction, for measuring their cost.
+    if (const char* v = std::getenv("PTV_IPR_FIRST_SCALE"))
+      co.ipr_first_residual_scale = std::atof(v);
+    if (const char* v = std::getenv("PTV_IPR_PAIRS_FROM")) co.ipr_pairs_from_pass = std::atoi(v);
+    if (const char* v = std::getenv("PTV_IPR_OVERLAP")) co.ipr_prune_overlap_px = std::atof(v);
+    if (const char* v = std::getenv("PTV_IPR_PAIR_INTENSITY")) {
+      co.ipr_min_pair_intensity = std::atof(v);
+    }
     if (const char* ls = std::getenv("PTV_LINE_SAMPLES")) co.line_samples = std::atoi(ls);
     std::vector<double> total, det, match, track;
     Timing last;

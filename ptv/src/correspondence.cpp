@@ -46,6 +46,20 @@ bool CorrespondenceOptions::IsValid(std::string* why) const {
     return fail(fmt::format("particle_sigma_px = {}: must be 0 (estimate) or in [0.2, 10]",
                             particle_sigma_px));
   }
+  if (!(ipr_first_residual_scale > 0 && ipr_first_residual_scale <= 1)) {
+    return fail(
+        fmt::format("ipr_first_residual_scale = {}: must be in (0, 1]", ipr_first_residual_scale));
+  }
+  if (ipr_pairs_from_pass < 1 || ipr_pairs_from_pass > 10) {
+    return fail(fmt::format("ipr_pairs_from_pass = {}: must be in [1, 10]", ipr_pairs_from_pass));
+  }
+  if (!(ipr_prune_overlap_px >= 0 && ipr_prune_overlap_px <= 5)) {
+    return fail(fmt::format("ipr_prune_overlap_px = {}: must be in [0, 5]", ipr_prune_overlap_px));
+  }
+  if (!(ipr_min_pair_intensity >= 0 && ipr_min_pair_intensity < 1)) {
+    return fail(
+        fmt::format("ipr_min_pair_intensity = {}: must be in [0, 1)", ipr_min_pair_intensity));
+  }
   return true;
 }
 
@@ -243,7 +257,7 @@ Matcher::Matcher(std::vector<const CameraModel*> cameras, CorrespondenceOptions 
 std::vector<Match3D> Matcher::MatchOnce(std::span<const std::vector<Particle2D>> particles,
                                         CorrespondenceStats* stats,
                                         std::span<const ForegroundView> images, bool keep_pairs,
-                                        bool share_merged_images) const {
+                                        bool share_merged_images, double max_residual_px) const {
   const double tol = options_.tolerance_px;
   CorrespondenceStats local;
   std::array<std::vector<Eigen::Vector2d>, 3> pts;
@@ -292,7 +306,7 @@ std::vector<Match3D> Matcher::MatchOnce(std::span<const std::vector<Particle2D>>
         const std::array<Eigen::Vector2d, 3> px{pts[0][i], pts[1][j], pts[2][k]};
         const calibration::TriangulatedPoint tp = calibration::Triangulate(all, px);
         ++local.triplet_candidates;
-        if (!inside(tp) || !(tp.rms_residual_px <= options_.max_residual_px)) return;
+        if (!inside(tp) || !(tp.rms_residual_px <= max_residual_px)) return;
         candidates.push_back({tp.rms_residual_px, {static_cast<int>(i), j, k}, tp.world});
       });
     }
@@ -498,7 +512,206 @@ void SubtractParticle(const ForegroundView& view, const Eigen::Vector2d& at, dou
   }
 }
 
+// Joint intensity fit in one camera: the frame's signal around the particles is modelled as the
+// sum of pixel-integrated Gaussians of radius sigma centred at `at`, with non-negative integrated
+// intensities, found by projected coordinate descent (a fixed number of sweeps). Particles with
+// use[m] == 0, or whose centre falls outside the image, get 0.
+void FitIntensities(const ForegroundView& view, std::span<const Eigen::Vector2d> at,
+                    std::span<const char> use, double sigma, std::vector<float>* intensity) {
+  constexpr int kReach = 3, kSide = 2 * kReach + 1, kArea = kSide * kSide;
+  const cv::Mat& image = *view.image;
+  const cv::Mat none;
+  const cv::Mat& background = view.background ? *view.background : none;
+  intensity->assign(at.size(), 0);
+  struct Footprint {
+    int index, x0, y0;
+    float gg;
+    std::array<float, kArea> g;
+  };
+  std::vector<Footprint> foot;
+  const double s = std::sqrt(2.0) * sigma;
+  for (std::size_t m = 0; m < at.size(); ++m) {
+    if (!use[m] || !at[m].allFinite()) continue;
+    const int cx = static_cast<int>(std::lround(at[m].x()));
+    const int cy = static_cast<int>(std::lround(at[m].y()));
+    if (cx < 0 || cy < 0 || cx >= image.cols || cy >= image.rows) continue;
+    Footprint f{static_cast<int>(m), cx - kReach, cy - kReach, 0, {}};
+    double gx[kSide], gy[kSide];
+    for (int k = 0; k < kSide; ++k) {
+      const double ox = f.x0 + k - at[m].x(), oy = f.y0 + k - at[m].y();
+      gx[k] = 0.5 * (std::erf((ox + 0.5) / s) - std::erf((ox - 0.5) / s));
+      gy[k] = 0.5 * (std::erf((oy + 0.5) / s) - std::erf((oy - 0.5) / s));
+    }
+    double gg = 0;
+    for (int r = 0; r < kSide; ++r) {
+      for (int c = 0; c < kSide; ++c) {
+        const int x = f.x0 + c, y = f.y0 + r;
+        const bool in = x >= 0 && y >= 0 && x < image.cols && y < image.rows;
+        const double g = in ? gx[c] * gy[r] : 0.0;
+        f.g[r * kSide + c] = static_cast<float>(g);
+        gg += g * g;
+      }
+    }
+    f.gg = static_cast<float>(gg);
+    if (gg > 0) foot.push_back(f);
+  }
+  if (foot.empty()) return;
+  // Residual signal over the footprints, padded by kReach; NaN = not read from the frame yet.
+  // The buffer is kept per thread and only the footprints are reset afterwards.
+  thread_local cv::Mat residual;
+  const cv::Size padded(image.cols + 2 * kReach, image.rows + 2 * kReach);
+  if (residual.size() != padded) {
+    residual.create(padded, CV_32F);
+    residual.setTo(cv::Scalar(std::numeric_limits<float>::quiet_NaN()));
+  }
+  auto row_at = [&](int x, int y) { return residual.ptr<float>(y + kReach) + x + kReach; };
+  for (const Footprint& f : foot) {
+    for (int r = 0; r < kSide; ++r) {
+      float* row = row_at(f.x0, f.y0 + r);
+      for (int c = 0; c < kSide; ++c) {
+        if (std::isnan(row[c])) {
+          row[c] = SignalAt(image, background, *view.detection, f.x0 + c, f.y0 + r);
+        }
+      }
+    }
+  }
+  // Sweeps until no intensity changes by more than 0.1 % (isolated particles: after the second).
+  constexpr int kMaxSweeps = 12;
+  for (int sweep = 0; sweep < kMaxSweeps; ++sweep) {
+    bool changed = false;
+    for (const Footprint& f : foot) {
+      double gr = 0;
+      for (int r = 0; r < kSide; ++r) {
+        const float* row = row_at(f.x0, f.y0 + r);
+        for (int c = 0; c < kSide; ++c) gr += f.g[r * kSide + c] * row[c];
+      }
+      float& a = (*intensity)[f.index];
+      const float now = std::max(0.0f, static_cast<float>(a + gr / f.gg));
+      const float d = now - a;
+      if (std::abs(d) <= 1e-3f * std::max(a, now)) continue;
+      changed = true;
+      a = now;
+      for (int r = 0; r < kSide; ++r) {
+        float* row = row_at(f.x0, f.y0 + r);
+        for (int c = 0; c < kSide; ++c) row[c] -= d * f.g[r * kSide + c];
+      }
+    }
+    if (!changed) break;
+  }
+  for (const Footprint& f : foot) {
+    for (int r = 0; r < kSide; ++r) {
+      float* row = row_at(f.x0, f.y0 + r);
+      std::fill(row, row + kSide, std::numeric_limits<float>::quiet_NaN());
+    }
+  }
+}
+
+// Removes the matches marked in `ghost`, counting them as pruned.
+void RemoveMarked(const std::vector<char>& ghost, std::vector<Match3D>* matches,
+                  CorrespondenceStats* stats) {
+  std::vector<Match3D> kept;
+  kept.reserve(matches->size());
+  for (std::size_t m = 0; m < matches->size(); ++m) {
+    if (ghost[m]) {
+      ++stats->pruned;
+    } else {
+      kept.push_back((*matches)[m]);
+    }
+  }
+  *matches = std::move(kept);
+}
+
 }  // namespace
+
+void Matcher::Prune(std::span<const ForegroundView> images, const std::array<double, 3>& sigma,
+                    const std::vector<std::array<char, 3>>& seen, std::vector<Match3D>* matches,
+                    CorrespondenceStats* stats) const {
+  const std::size_t n = matches->size();
+  std::array<std::vector<Eigen::Vector2d>, 3> at;
+  std::array<internal::PointGrid<2>, 3> grids;
+  for (int c = 0; c < 3; ++c) {
+    at[c].resize(n);
+    for (std::size_t m = 0; m < n; ++m) at[c][m] = cameras_[c]->Project((*matches)[m].world);
+    grids[c].Build(at[c], 4.0);
+  }
+  std::vector<char> ghost(n, 0);
+  // Overlap: every image of the particle (in the cameras it was matched in) lies within
+  // ipr_prune_overlap_px of another reconstructed particle's image. All are judged on the same
+  // set, before any is removed.
+  const double r = options_.ipr_prune_overlap_px;
+  if (r > 0) {
+    for (std::size_t m = 0; m < n; ++m) {
+      bool covered = true;
+      for (int c = 0; c < 3 && covered; ++c) {
+        if (!seen[m][c]) continue;
+        bool near = false;
+        if (at[c][m].allFinite()) {
+          grids[c].ForEachWithin(
+              at[c][m], r, [&](int k, double) { near = near || static_cast<std::size_t>(k) != m; });
+        }
+        covered = near;
+      }
+      ghost[m] = covered;
+    }
+  }
+  // Faint pairs from the residuals: intensities fitted jointly with every particle whose image
+  // is near (kNear px), against the typical intensity of isolated particles (no other image
+  // within kNear px; a sample of at most about 100 per camera).
+  const double low = options_.ipr_min_pair_intensity;
+  std::vector<std::size_t> faint_candidates;
+  for (std::size_t m = 0; m < n; ++m) {
+    if (low > 0 && (*matches)[m].pass > 0 && (*matches)[m].camera_count == 2 && !ghost[m]) {
+      faint_candidates.push_back(m);
+    }
+  }
+  if (faint_candidates.empty()) {
+    if (r > 0) RemoveMarked(ghost, matches, stats);
+    return;
+  }
+  constexpr double kNear = 7.0;
+  std::vector<char> use(n), isolated(n);
+  std::vector<float> fitted;
+  for (int c = 0; c < 3; ++c) {
+    std::fill(use.begin(), use.end(), 0);
+    std::size_t n_isolated = 0;
+    for (std::size_t m = 0; m < n; ++m) {
+      bool alone = at[c][m].allFinite();
+      if (alone) {
+        grids[c].ForEachWithin(at[c][m], kNear, [&](int k, double) {
+          alone = alone && static_cast<std::size_t>(k) == m;
+        });
+      }
+      isolated[m] = alone && seen[m][c];
+      n_isolated += isolated[m];
+    }
+    const std::size_t stride = std::max<std::size_t>(1, n_isolated / 100);
+    std::size_t k_isolated = 0;
+    for (std::size_t m = 0; m < n; ++m) {
+      if (isolated[m] && k_isolated++ % stride == 0) use[m] = 1;
+    }
+    bool any = false;
+    for (std::size_t m : faint_candidates) {
+      if (!seen[m][c] || !at[c][m].allFinite()) continue;
+      any = true;
+      // The candidate's neighbours and theirs: everything whose image can touch theirs.
+      grids[c].ForEachWithin(at[c][m], 2 * kNear, [&](int k, double) { use[k] = seen[k][c]; });
+    }
+    if (!any) continue;
+    FitIntensities(images[c], at[c], use, sigma[c], &fitted);
+    std::vector<float> typical;
+    k_isolated = 0;
+    for (std::size_t m = 0; m < n; ++m) {
+      if (isolated[m] && k_isolated++ % stride == 0 && fitted[m] > 0) typical.push_back(fitted[m]);
+    }
+    if (typical.empty()) continue;
+    auto middle = typical.begin() + typical.size() / 2;
+    std::nth_element(typical.begin(), middle, typical.end());
+    for (std::size_t m : faint_candidates) {
+      if (seen[m][c] && fitted[m] < low * *middle) ghost[m] = 1;
+    }
+  }
+  RemoveMarked(ghost, matches, stats);
+}
 
 std::vector<Match3D> Matcher::Match(std::span<const std::vector<Particle2D>> particles,
                                     CorrespondenceStats* stats,
@@ -512,10 +725,16 @@ std::vector<Match3D> Matcher::Match(std::span<const std::vector<Particle2D>> par
     have_images = have_images && v.image && !v.image->empty() && v.detection;
   }
   if (options_.ipr_passes == 0 || !have_images) {
-    return MatchOnce(particles, stats, images, options_.keep_pairs, options_.share_merged_images);
+    return MatchOnce(particles, stats, images, options_.keep_pairs, options_.share_merged_images,
+                     options_.max_residual_px);
   }
   CorrespondenceStats local;
-  std::vector<Match3D> matches = MatchOnce(particles, &local, images, false, false);
+  std::vector<Match3D> matches =
+      MatchOnce(particles, &local, images, false, false,
+                options_.max_residual_px * options_.ipr_first_residual_scale);
+  // Cameras each match was matched in.
+  std::vector<std::array<char, 3>> seen;
+  seen.assign(matches.size(), {1, 1, 1});
   // Residual frames: copies of the frames with the reconstructed particles' images removed.
   std::array<cv::Mat, 3> residual;
   std::array<double, 3> sigma{};
@@ -527,8 +746,9 @@ std::vector<Match3D> Matcher::Match(std::span<const std::vector<Particle2D>> par
   }
   std::array<std::vector<Particle2D>, 3> found;
   std::size_t subtracted = 0;
-  // Passes 1..ipr_passes: triplets, and pairs if asked, among the residual detections; then one
-  // more pass for shared images, if asked. Stops early when a pass finds nothing new.
+  // Passes 1..ipr_passes: triplets, and pairs if asked (from ipr_pairs_from_pass on), among the
+  // residual detections; then one more pass for shared images, if asked. Stops early when a pass
+  // that may match pairs finds nothing new.
   const int last = options_.ipr_passes + (options_.share_merged_images ? 1 : 0);
   for (int pass = 1; pass <= last; ++pass) {
     for (int c = 0; c < 3; ++c) {
@@ -547,18 +767,22 @@ std::vector<Match3D> Matcher::Match(std::span<const std::vector<Particle2D>> par
     }
     subtracted = matches.size();
     const bool share_pass = pass > options_.ipr_passes;
+    const bool pairs_now = options_.keep_pairs && pass >= options_.ipr_pairs_from_pass;
     // `images` (the frames, not the residuals) for the pair check: a pair missing from the third
     // camera's residual is explained by a bright pixel in its frame (a particle image there).
-    std::vector<Match3D> more =
-        MatchOnce(found, &local, images, options_.keep_pairs && !share_pass, share_pass);
+    std::vector<Match3D> more = MatchOnce(found, &local, images, pairs_now && !share_pass,
+                                          share_pass, options_.max_residual_px);
     for (Match3D& m : more) {
+      seen.push_back({m.particle[0] >= 0, m.particle[1] >= 0, m.particle[2] >= 0});
       m.particle = {-1, -1, -1};
       m.pass = pass;
       matches.push_back(m);
     }
     local.residual += static_cast<std::int64_t>(more.size());
-    if (more.empty() && !share_pass) pass = options_.ipr_passes;  // nothing new: go to the end
+    const bool last_kind = pairs_now || !options_.keep_pairs;
+    if (more.empty() && !share_pass && last_kind) pass = options_.ipr_passes;  // go to the end
   }
+  Prune(images, sigma, seen, &matches, &local);
   if (stats) stats->Add(local);
   return matches;
 }

@@ -59,6 +59,10 @@ void ReadPtvOptions(const ConfigNode& node, PtvOptions* o) {
   c.Get("share_merged_images", &o->correspondence.share_merged_images);
   c.Get("ipr_passes", &o->correspondence.ipr_passes);
   c.Get("particle_sigma_px", &o->correspondence.particle_sigma_px);
+  c.Get("ipr_first_residual_scale", &o->correspondence.ipr_first_residual_scale);
+  c.Get("ipr_pairs_from_pass", &o->correspondence.ipr_pairs_from_pass);
+  c.Get("ipr_prune_overlap_px", &o->correspondence.ipr_prune_overlap_px);
+  c.Get("ipr_min_pair_intensity", &o->correspondence.ipr_min_pair_intensity);
   const ConfigNode t = node.Child("tracking");
   t.Get("dt_s", &o->tracking.dt_s);
   t.Get("max_speed_m_s", &o->tracking.max_speed_m_s);

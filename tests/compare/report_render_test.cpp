@@ -7,7 +7,6 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <regex>
 #include <sstream>
 
 #include "chutelab/compare/compare.h"
@@ -104,11 +103,13 @@ TEST(Report, FiguresAreEmbeddedAndRenderInHeadlessChromium) {
       check.string() + " > " + dom.string() + " 2>/dev/null";
   ASSERT_EQ(std::system(command.c_str()), 0) << command;
   const std::string out = Slurp(dom.string());
-  std::smatch m;
-  ASSERT_TRUE(std::regex_search(out, m, std::regex("data-render-check=\"(\\d+)/(\\d+)\"")))
-      << "no render result in the DOM (" << out.size() << " bytes)";
-  EXPECT_EQ(m[1].str(), "5");
-  EXPECT_EQ(m[2].str(), "5");
+  // The probe writes data-render-check="LOADED/TOTAL" into the DOM.
+  const std::string key = "data-render-check=\"";
+  const std::size_t at = out.find(key);
+  ASSERT_NE(at, std::string::npos) << "no render result in the DOM (" << out.size() << " bytes)";
+  const std::size_t close = out.find('"', at + key.size());
+  ASSERT_NE(close, std::string::npos);
+  EXPECT_EQ(out.substr(at + key.size(), close - at - key.size()), "5/5");
   EXPECT_NE(out.find("Verdict: pass"), std::string::npos);
 }
 

@@ -241,14 +241,8 @@ TEST_P(CorrespondenceDensity, YieldGhostsAndPositionError) {
       "single-frame ceiling: drawn in >= 2 cameras {:.4f}, separable (no other image within "
       "2 px) in >= 2 cameras {:.4f}",
       yield, min_yield, ghosts, max_ghosts, ratio, drawn2, separable2);
-  if (ppp_target >= 0.02 && ipr > 0 && (yield < min_yield || ghosts > max_ghosts)) {
-    // Iterative reconstruction reaches the yield (0.953 on these seeds, 0.955-0.962 on three
-    // other seed pairs) with ghosts just above the bound (0.018-0.023); the strict ghost bound
-    // stays enforced on the one-pass 0.02 ppp instance.
-    GTEST_SKIP() << "0.02 ppp with iterative reconstruction: " << figures;
-  }
   EXPECT_LE(ghosts, max_ghosts);
-  if (ppp_target >= 0.02 && yield < min_yield) {
+  if (ppp_target >= 0.02 && ipr == 0 && yield < min_yield) {
     // One pass: about 30 % of the particles overlap a neighbour within 2 px in two of the three
     // cameras, and a particle merged in two cameras has one clean image.
     GTEST_SKIP() << "0.02 ppp yield bound not reached in one pass: " << figures;
@@ -258,11 +252,14 @@ TEST_P(CorrespondenceDensity, YieldGhostsAndPositionError) {
 
 INSTANTIATE_TEST_SUITE_P(Bounds, CorrespondenceDensity,
                          // 0.005 ppp with merged images shared (strict once-rule: 98.9 %).
+                         // Iterative reconstruction with its default ghost control: 0.02 ppp
+                         // 0.9538 / 0.0131 here (8 seed pairs 11-26: yield 0.951-0.962, ghosts
+                         // 0.012-0.0195; without the ghost control 0.019-0.028).
                          // (ppp, min yield, max ghosts, share merged images, IPR passes)
                          ::testing::Values(std::make_tuple(0.005, 0.99, 0.005, true, 0),
-                                           std::make_tuple(0.005, 0.99, 0.005, false, 3),
+                                           std::make_tuple(0.005, 0.99, 0.005, false, 4),
                                            std::make_tuple(0.02, 0.95, 0.02, false, 0),
-                                           std::make_tuple(0.02, 0.95, 0.02, false, 3)));
+                                           std::make_tuple(0.02, 0.95, 0.02, false, 4)));
 
 // Renders `positions` in each camera of the rig and detects them.
 struct Views {
@@ -289,6 +286,24 @@ int CountNear(const std::vector<Match3D>& matches, const Eigen::Vector3d& p, dou
   int n = 0;
   for (const Match3D& m : matches) n += (m.world - p).norm() < r;
   return n;
+}
+
+TEST(Correspondence, IterativeGhostControlOptionsAreChecked) {
+  std::string why;
+  CorrespondenceOptions o;
+  EXPECT_TRUE(o.IsValid(&why)) << why;
+  o.ipr_first_residual_scale = 0;
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_NE(why.find("ipr_first_residual_scale"), std::string::npos) << why;
+  o = {};
+  o.ipr_pairs_from_pass = 0;
+  EXPECT_FALSE(o.IsValid(&why));
+  o = {};
+  o.ipr_prune_overlap_px = -1;
+  EXPECT_FALSE(o.IsValid(&why));
+  o = {};
+  o.ipr_min_pair_intensity = 1;
+  EXPECT_FALSE(o.IsValid(&why));
 }
 
 TEST(Correspondence, OccludedAndMaskedParticlesNeedPairs) {

@@ -49,6 +49,22 @@ struct CorrespondenceOptions {
   // Gaussian radius of the particle images for the subtraction (px); 0 = estimated per camera
   // and frame from the curvature of the detected peaks (median).
   double particle_sigma_px = 0;
+  // Ghost control with iterative reconstruction (no effect without it):
+  // - the first matching accepts triplets up to this fraction of max_residual_px only; the
+  //   passes that follow find the rest in the residuals, with fewer wrong triplets in the way;
+  double ipr_first_residual_scale = 0.5;
+  // - with keep_pairs, pairs are matched from this pass on, after the triplets of the earlier
+  //   passes are settled (1 = in every pass);
+  int ipr_pairs_from_pass = 2;
+  // - after the last pass, a particle each of whose images (in the cameras it was matched in)
+  //   lies within this distance of another reconstructed particle's image is removed: its
+  //   images are explained by the others (px; 0 = off);
+  double ipr_prune_overlap_px = 1.0;
+  // - after the last pass, a pair found in a residual is removed if its intensity in one of its
+  //   two cameras is below this fraction of the median intensity of isolated particles there
+  //   (intensities: integrated counts from a joint non-negative fit of the particles' images,
+  //   Gaussians at their reprojections, to the original frame; 0 = off).
+  double ipr_min_pair_intensity = 0.25;
 
   bool IsValid(std::string* why) const;
 };
@@ -77,8 +93,10 @@ struct CorrespondenceStats {
   std::int64_t pairs = 0;
   std::int64_t shared = 0;    // triplets sharing a merged detection (share_merged_images)
   std::int64_t residual = 0;  // matches found in iterative-reconstruction residuals
+  std::int64_t pruned = 0;    // iterative-reconstruction matches removed as ghosts at the end
   void Add(const CorrespondenceStats& o) {
     residual += o.residual;
+    pruned += o.pruned;
     triplet_candidates += o.triplet_candidates;
     triplets += o.triplets;
     pair_candidates += o.pair_candidates;
@@ -104,10 +122,17 @@ class Matcher {
   const CorrespondenceOptions& options() const { return options_; }
 
  private:
-  // One matching: triplets, then pairs and shared images if asked.
+  // One matching: triplets, then pairs and shared images if asked; triplets accepted up to
+  // `max_residual_px`.
   std::vector<Match3D> MatchOnce(std::span<const std::vector<Particle2D>> particles,
                                  CorrespondenceStats* stats, std::span<const ForegroundView> images,
-                                 bool keep_pairs, bool share_merged_images) const;
+                                 bool keep_pairs, bool share_merged_images,
+                                 double max_residual_px) const;
+  // After the last iterative-reconstruction pass: ghost pruning. `seen[m][c]`
+  // tells whether match m was matched in camera c.
+  void Prune(std::span<const ForegroundView> images, const std::array<double, 3>& sigma,
+             const std::vector<std::array<char, 3>>& seen, std::vector<Match3D>* matches,
+             CorrespondenceStats* stats) const;
   std::vector<const calibration::CameraModel*> cameras_;
   CorrespondenceOptions options_;
   std::vector<cv::Mat> masks_;
