@@ -7,6 +7,8 @@
 
 #include <cmath>
 
+#include "plain_render_options.h"
+
 namespace chutelab::synth {
 namespace {
 
@@ -14,17 +16,6 @@ namespace {
 // looking straight down, image x downstream.
 PinholeCamera PivCamera(cv::Size size = {192, 96}) {
   return PinholeCamera::LookAt({0, 1.0, 0}, {0, 0.01, 0}, {1, 0, 0}, 2200, size);
-}
-
-SceneRenderOptions Plain() {
-  SceneRenderOptions options;
-  options.wall.enabled = false;
-  options.specular = 0;
-  options.ambient = 1.0;
-  options.diffuse = 0;
-  options.bead_albedo = 1.0f;
-  options.supersample = 4;
-  return options;
 }
 
 // Intensity-weighted centroid of an 8-bit image.
@@ -62,7 +53,7 @@ TEST(ImageToChute, ExactForAStraightDownCamera) {
 // truth displacement is the DEM velocity * dt through the camera.
 TEST(RenderPivPair, BeadImagesSitAtTheirProjectedCentresAndMoveByVelocityTimesDt) {
   const PinholeCamera camera = PivCamera();
-  const SceneRenderer renderer(camera, Plain());
+  const SceneRenderer renderer(camera, PlainRenderOptions());
   Sphere bead;
   bead.centre = {0.004, 0.012, -0.003};
   bead.velocity = {0.05, -0.02, 1.1};  // m/s; y motion changes the scale only slightly
@@ -93,7 +84,7 @@ TEST(RenderPivPair, BeadImagesSitAtTheirProjectedCentresAndMoveByVelocityTimesDt
 // A bead hidden behind another in both frames is not in the visible truth.
 TEST(RenderPivPair, HiddenBeadsAreNotInTheTruth) {
   const PinholeCamera camera = PivCamera();
-  const SceneRenderer renderer(camera, Plain());
+  const SceneRenderer renderer(camera, PlainRenderOptions());
   std::vector<Sphere> beads(2);
   beads[0].centre = {0, 0.015, 0};
   beads[0].id = 1;

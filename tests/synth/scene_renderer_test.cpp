@@ -5,23 +5,14 @@
 
 #include "chutelab/core/error.h"
 
+#include "plain_render_options.h"
+
 namespace chutelab::synth {
 namespace {
 
 // A camera 0.3 m above the chute looking straight down (-y), image x along the chute's x.
 PinholeCamera TopCamera(cv::Size size = {160, 120}) {
   return PinholeCamera::LookAt({0, 0.3, 0.2}, {0, 0, 0.2}, {0, 0, 1}, 800, size);
-}
-
-SceneRenderOptions Plain() {
-  SceneRenderOptions options;
-  options.wall.enabled = false;
-  options.specular = 0;
-  options.ambient = 1.0;
-  options.diffuse = 0;
-  options.bead_albedo = 1.0f;
-  options.supersample = 4;
-  return options;
 }
 
 // Centroid and area (px) of the non-zero part of an 8-bit image, intensity-weighted.
@@ -47,7 +38,7 @@ Blob Measure(const cv::Mat& image) {
 
 TEST(SceneRenderer, SphereAppearsAtItsProjectionWithItsSize) {
   const PinholeCamera camera = TopCamera();
-  const SceneRenderer renderer(camera, Plain());
+  const SceneRenderer renderer(camera, PlainRenderOptions());
   Sphere sphere;
   sphere.centre = {0.00123, 0.02, 0.2071};
   sphere.radius = 1.5e-3;
@@ -68,7 +59,7 @@ TEST(SceneRenderer, SphereAppearsAtItsProjectionWithItsSize) {
 
 TEST(SceneRenderer, NearestSurfaceWins) {
   const PinholeCamera camera = TopCamera();
-  SceneRenderOptions options = Plain();
+  SceneRenderOptions options = PlainRenderOptions();
   options.supersample = 1;
   const SceneRenderer renderer(camera, options);
   std::vector<Sphere> spheres(2);
@@ -129,7 +120,7 @@ TEST(SceneRenderer, ResultDoesNotDependOnThreadCount) {
 
 TEST(SceneRenderer, MotionBlurIsCentredOnTheMidExposurePosition) {
   const PinholeCamera camera = TopCamera();
-  SceneRenderOptions options = Plain();
+  SceneRenderOptions options = PlainRenderOptions();
   options.exposure_s = 2e-3;
   options.blur_samples = 16;
   const SceneRenderer renderer(camera, options);
@@ -144,7 +135,7 @@ TEST(SceneRenderer, MotionBlurIsCentredOnTheMidExposurePosition) {
 
 TEST(SceneRenderer, BitDepthsAndSaturation) {
   const PinholeCamera camera = TopCamera();
-  SceneRenderOptions options = Plain();
+  SceneRenderOptions options = PlainRenderOptions();
   options.full_scale = 0.5;  // the bead's radiance 1.0 saturates
   options.bit_depth = 12;
   Sphere sphere;
