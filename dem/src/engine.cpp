@@ -109,7 +109,7 @@ struct Engine::Impl {
   std::vector<std::vector<int>> contact_lists;  // per thread: pairs in contact this step
   std::vector<double> shear, pair_f, pair_c, pair_diss;
   std::vector<std::uint8_t> touching;
-  std::vector<std::vector<int>> nbr_local;  // per thread: its share of the list at a rebuild
+  std::vector<std::vector<int>> nbr_local;  // per thread: its share of a list being made
 
   // Wall candidates: particles that can touch a wall before the next rebuild (ascending), and
   // their wall forces of this step (force, torque, dissipated energy).
@@ -122,13 +122,14 @@ struct Engine::Impl {
   // Per particle: 1 if its force or torque may be non-zero. The kicks skip reading the force
   // arrays of the others (most particles touch nothing in a dilute flow).
   std::vector<std::uint8_t> has_force;
-  // Per listed pair: the gap |d| - (r_i + r_j) at the rebuild (float, rounded down by a margin),
-  // and the largest displacement of any particle since the rebuild. A pair cannot touch while
-  // gap0 > 2 max_disp, so the force loop skips it without loading the partner's position.
-  std::vector<float> gap0;
-  double max_disp = 0;
-  std::vector<int> active;  // pairs that may touch (gap0 <= active_level), in pair order
-  float active_level = -1;
+  // A second, short list inside the Verlet list: the pairs whose gap was below 2 active_reach
+  // when it was made (and those in contact then), in pair order. No particle has moved farther
+  // than moved_since_active since then (the sum of dt max|v| over the steps), so no other pair
+  // can touch while that stays below active_reach; the list is made again when it passes.
+  std::vector<int> active;
+  double active_reach = 0;
+  double moved_since_active = 0;
+  bool active_valid = false;
   std::vector<double> scratch;  // re-sorting buffer
 
   // Linked cells.
@@ -155,6 +156,7 @@ struct Engine::Impl {
   std::vector<HistoryEntry> CollectHistory() const;
   void SetupCells();
   void FindWallCandidates();
+  void ListActive();
   void ComputeForces();
   template <bool kPeriodic, bool kTrack>
   void PairForces(std::int64_t& contacts, double& max_overlap);
@@ -326,9 +328,15 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
   nbr_start.assign(count + 1, 0);
   const double skin = opt.skin;
   const bool periodic = opt.periodic_z;
-  auto visit = [&](int i, auto&& emit) {
+  // Particles are sorted by cell with x fastest, so the cells cx-1..cx+1 of one (y, z) row are
+  // one index range: nine ranges per particle. Only j > i is listed (a half list); the
+  // candidates are written unconditionally and kept by the test (no branch to mispredict).
+  const double half_z = 0.5 * len_z;
+  auto visit = [&](int i, std::vector<int>& out) {
     const int c = cell_of[i];
     const int cx = c % ncx, cy = (c / ncx) % ncy, cz = c / (ncx * ncy);
+    const int x_lo = std::max(cx - 1, 0), x_hi = std::min(cx + 1, ncx - 1);
+    const double xi = x[i], yi = y[i], zi = z[i], reach = rad[i] + skin;
     for (int dz = -1; dz <= 1; ++dz) {
       int zz = cz + dz;
       if (periodic) {
@@ -339,22 +347,22 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
       for (int dy = -1; dy <= 1; ++dy) {
         const int yy = cy + dy;
         if (yy < 0 || yy >= ncy) continue;
-        for (int dx = -1; dx <= 1; ++dx) {
-          const int xx = cx + dx;
-          if (xx < 0 || xx >= ncx) continue;
-          const int cc = (zz * ncy + yy) * ncx + xx;
-          // Particles are sorted by cell: only j > i is listed (a half list).
-          for (int j = std::max(cell_start[cc], i + 1); j < cell_start[cc + 1]; ++j) {
-            const double ddx = x[i] - x[j], ddy = y[i] - y[j];
-            double ddz = z[i] - z[j];
-            if (periodic) {
-              if (ddz > 0.5 * len_z) ddz -= len_z;
-              if (ddz < -0.5 * len_z) ddz += len_z;
-            }
-            const double cut = rad[i] + rad[j] + skin;
-            if (ddx * ddx + ddy * ddy + ddz * ddz < cut * cut) emit(j);
-          }
+        const int row = (zz * ncy + yy) * ncx;
+        const int begin = std::max(cell_start[row + x_lo], i + 1);
+        const int end = cell_start[row + x_hi + 1];
+        if (begin >= end) continue;
+        std::size_t at = out.size();
+        out.resize(at + static_cast<std::size_t>(end - begin));
+        int* o = out.data();
+        for (int j = begin; j < end; ++j) {
+          const double ddx = xi - x[j], ddy = yi - y[j];
+          double ddz = zi - z[j];
+          if (periodic) ddz += (ddz > half_z ? -len_z : 0.0) + (ddz < -half_z ? len_z : 0.0);
+          const double cut = reach + rad[j];
+          o[at] = j;
+          at += ddx * ddx + ddy * ddy + ddz * ddz < cut * cut;
         }
+        out.resize(at);
       }
     }
   };
@@ -370,7 +378,7 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
 #pragma omp for schedule(static)
     for (int i = 0; i < count; ++i) {
       const std::size_t before = mine.size();
-      visit(i, [&](int j) { mine.push_back(j); });
+      visit(i, mine);
       nbr_start[i + 1] = static_cast<int>(mine.size() - before);
     }
   }
@@ -395,33 +403,7 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
   pair_f.resize(3 * static_cast<std::size_t>(pairs));
   pair_c.resize(3 * static_cast<std::size_t>(pairs));
   if (opt.track_energy) pair_diss.assign(pairs, 0.0);
-  gap0.resize(pairs);
-#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
-  for (int i = 0; i < count; ++i) {
-    for (int p = nbr_start[i]; p < nbr_start[i + 1]; ++p) {
-      const int j = nbr[p];
-      const double ddx = x[i] - x[j], ddy = y[i] - y[j];
-      double ddz = z[i] - z[j];
-      if (periodic) ddz -= len_z * std::nearbyint(ddz / len_z);
-      gap0[p] = static_cast<float>(std::sqrt(ddx * ddx + ddy * ddy + ddz * ddz) -
-                                   (rad[i] + rad[j]) - kGapMargin);
-    }
-    // Each particle's partners by ascending gap (ties by index): the force loop stops at the
-    // first one that cannot touch yet.
-    for (int p = nbr_start[i] + 1; p < nbr_start[i + 1]; ++p) {
-      const float g = gap0[p];
-      const int j = nbr[p];
-      int q = p;
-      for (; q > nbr_start[i] && (gap0[q - 1] > g || (gap0[q - 1] == g && nbr[q - 1] > j)); --q) {
-        gap0[q] = gap0[q - 1];
-        nbr[q] = nbr[q - 1];
-      }
-      gap0[q] = g;
-      nbr[q] = j;
-    }
-  }
-  max_disp = 0;
-  active_level = -std::numeric_limits<float>::infinity();
+  active_valid = false;
   // Carry the tangential springs over, keyed by particle ids.
   if (!history.empty()) {
     const bool track = opt.track_energy;
@@ -429,9 +411,6 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
 #pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles && !track)
     for (int i = 0; i < count; ++i) {
       for (int p = nbr_start[i]; p < nbr_start[i + 1]; ++p) {
-        // Rows are sorted by gap: from a clear gap on, no pair touches (gap0 > 0 means apart
-        // by more than the margin).
-        if (!track && gap0[p] > 0) break;
         const int j = nbr[p];
         const double ddx = x[i] - x[j], ddy = y[i] - y[j];
         double ddz = z[i] - z[j];
@@ -577,6 +556,63 @@ void Engine::Impl::FindWallCandidates() {
   wall_buf.resize(7 * wall_cand.size());
 }
 
+void Engine::Impl::ListActive() {
+  // The reach trades the cost of this pass over the whole Verlet list against the length of the
+  // list that every step then walks: a sixteenth of the skin was the fastest on the chute
+  // benchmark (bench/RESULTS.md).
+  active_reach = opt.skin / 16;
+  moved_since_active = 0;
+  active_valid = true;
+  const int count = static_cast<int>(n());
+  const bool periodic = opt.periodic_z;
+  const double len_z = opt.box_hi.z() - opt.box_lo.z(), half_z = 0.5 * len_z;
+  const double reach = 2 * active_reach + kGapMargin;
+  const double* X = x.data();
+  const double* Y = y.data();
+  const double* Z = z.data();
+  const double* R = rad.data();
+  const int* NS = nbr_start.data();
+  const int* NB = nbr.data();
+  const std::uint8_t* TOUCH = touching.data();
+  // Each thread lists its (contiguous, ascending) share of the rows; concatenated in thread
+  // order, the list is in pair order whatever the thread count.
+  const int nthreads = count > opt.parallel_min_particles ? omp_get_max_threads() : 1;
+  nbr_local.resize(nthreads);
+#pragma omp parallel num_threads(nthreads)
+  {
+    std::vector<int>& mine = nbr_local[omp_get_thread_num()];
+    mine.clear();
+#pragma omp for schedule(static)
+    for (int i = 0; i < count; ++i) {
+      const int begin = NS[i], end = NS[i + 1];
+      if (begin == end) continue;
+      const double xi = X[i], yi = Y[i], zi = Z[i], ri = R[i] + reach;
+      std::size_t at = mine.size();
+      mine.resize(at + static_cast<std::size_t>(end - begin));
+      int* out = mine.data();
+      for (int p = begin; p < end; ++p) {
+        const int j = NB[p];
+        const double dx = xi - X[j], dy = yi - Y[j];
+        double dz = zi - Z[j];
+        if (periodic) dz += (dz > half_z ? -len_z : 0.0) + (dz < -half_z ? len_z : 0.0);
+        const double cut = ri + R[j];
+        out[at] = p;
+        // A pair in contact stays listed, so that its history is cleared when it separates.
+        at += (dx * dx + dy * dy + dz * dz < cut * cut) | (TOUCH[p] != 0);
+      }
+      mine.resize(at);
+    }
+  }
+  std::size_t total = 0;
+  for (const auto& part : nbr_local) total += part.size();
+  active.resize(total);
+  std::size_t at = 0;
+  for (const auto& part : nbr_local) {
+    std::copy(part.begin(), part.end(), active.begin() + static_cast<std::ptrdiff_t>(at));
+    at += part.size();
+  }
+}
+
 template <bool kPeriodic, bool kTrack>
 void Engine::Impl::PairForces(std::int64_t& contacts_out, double& max_overlap_out) {
   const int count = static_cast<int>(n());
@@ -595,13 +631,7 @@ void Engine::Impl::PairForces(std::int64_t& contacts_out, double& max_overlap_ou
   const double* __restrict WZ = wz.data();
   const double* __restrict R = rad.data();
   const double* __restrict M = mass.data();
-  const int* __restrict NS = nbr_start.data();
   const int* __restrict NB = nbr.data();
-  const float* __restrict G0 = gap0.data();
-  // Pairs with gap0 > 2 max_disp cannot touch (each partner moved at most max_disp); a pair in
-  // contact last step is never skipped, so its history is cleared below when it separates.
-  // Partners are sorted by gap0 at the rebuild, so the first such pair ends the row.
-  const float skip_above = static_cast<float>(2 * max_disp + kGapMargin);
   double* __restrict S = shear.data();
   double* __restrict PF = pair_f.data();
   double* __restrict PC = pair_c.data();
@@ -620,16 +650,7 @@ void Engine::Impl::PairForces(std::int64_t& contacts_out, double& max_overlap_ou
   std::int64_t contacts = 0;
   double max_overlap = 0;
 
-  // The active pairs: those with gap0 up to a level a little above the skip bound, in pair
-  // order, listed again only when the bound passes the level (a few times between rebuilds).
-  // The loop then streams through them instead of visiting every particle's row.
-  if (!(skip_above <= active_level)) {
-    active_level = skip_above + static_cast<float>(0.125 * opt.skin);
-    active.clear();
-    for (int i = 0; i < count; ++i) {
-      for (int p = NS[i]; p < NS[i + 1] && G0[p] <= active_level; ++p) active.push_back(p);
-    }
-  }
+  if (!active_valid || moved_since_active > active_reach) ListActive();
   const int nactive = static_cast<int>(active.size());
   const int* __restrict ACT = active.data();
   const int* __restrict PI = pair_i.data();
@@ -642,14 +663,13 @@ void Engine::Impl::PairForces(std::int64_t& contacts_out, double& max_overlap_ou
     // firstprivate: the constants become locals of the outlined region, so the stores to the
     // double arrays cannot alias them (they would be reloaded after every store otherwise).
 #pragma omp parallel num_threads(nthreads) reduction(+ : contacts) reduction(max : max_overlap) \
-    firstprivate(dt, len_z, half_z, ox, oy, oz, c_pp, skip_above)
+    firstprivate(dt, len_z, half_z, ox, oy, oz, c_pp)
   {
     std::vector<int>& mine = contact_lists[omp_get_thread_num()];
 #pragma omp for schedule(static)
     for (int k = 0; k < nactive; ++k) {
       {
         const int p = ACT[k];
-        if (G0[p] > skip_above) continue;
         const int i = PI[p], j = NB[p];
         const double xi = X[i], yi = Y[i], zi = Z[i], ri = R[i];
         const double dx = xi - X[j], dy = yi - Y[j];
@@ -1078,7 +1098,7 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
   const Sink* SK = sinks.data();
   const bool rotating = kicker.rotating;
   const std::uint8_t* HF = has_force.data();
-  double max_d2 = 0;
+  double max_d2 = 0, max_v2 = 0;  // displacement since the rebuild; speed of the drift
   int bad = 0, leaving = 0;
   if (!rotating && nsink == 0) {
     // The common case, as a loop the compiler vectorises: the particles with a force (few, in
@@ -1096,7 +1116,7 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
     const bool check_z = !periodic;
     double finite_sum = 0;
 #pragma omp parallel for simd schedule(static) if (count > opt.parallel_min_particles) \
-    reduction(max : max_d2) reduction(+ : leaving, finite_sum)
+    reduction(max : max_d2, max_v2) reduction(+ : leaving, finite_sum)
     for (int i = 0; i < count; ++i) {
       double ux = UX[i], uy = UY[i], uz = UZ[i];
       double gx = ux + hgx, gy = uy + hgy, gz = uz + hgz;
@@ -1120,6 +1140,8 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
       const double dx = px - X0[i], dy = py - Y0[i], dz = pz - Z0[i];
       const double d2 = dx * dx + dy * dy + dz * dz;
       max_d2 = d2 > max_d2 ? d2 : max_d2;
+      const double v2 = ux * ux + uy * uy + uz * uz;
+      max_v2 = v2 > max_v2 ? v2 : max_v2;
       const bool out_xy = (px < lox) | (px >= hix) | (py < loy) | (py >= hiy);
       const bool out_z = check_z & ((pz < loz) | (pz >= hiz));
       leaving += out_xy | out_z;
@@ -1129,7 +1151,8 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
     if (!std::isfinite(finite_sum)) bad = 1;
   } else {
 #pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles) \
-    reduction(max : max_d2) reduction(+ : bad, leaving) firstprivate(kicker, dt, lo, hi, kicks)
+    reduction(max : max_d2, max_v2) reduction(+ : bad, leaving) \
+    firstprivate(kicker, dt, lo, hi, kicks)
     for (int i = 0; i < count; ++i) {
       const bool with_force = HF[i] != 0;
       for (int kick = 0; kick < kicks; ++kick) {
@@ -1147,6 +1170,8 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
       const double dx = X[i] - X0[i], dy = Y[i] - Y0[i], dz = Z[i] - Z0[i];
       const double d2 = dx * dx + dy * dy + dz * dz;
       if (d2 > max_d2) max_d2 = d2;
+      const double v2 = VX[i] * VX[i] + VY[i] * VY[i] + VZ[i] * VZ[i];
+      if (v2 > max_v2) max_v2 = v2;
       bool out = X[i] < lo.x() || X[i] >= hi.x() || Y[i] < lo.y() || Y[i] >= hi.y();
       if (!periodic) out = out || Z[i] < lo.z() || Z[i] >= hi.z();
       for (int s = 0; s < nsink && !out; ++s) {
@@ -1181,7 +1206,7 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
     need_rebuild = true;
   }
   const double half_skin = 0.5 * opt.skin;
-  max_disp = std::max(max_disp, std::sqrt(max_d2));
+  moved_since_active += dt * std::sqrt(max_v2);
   if (max_d2 > half_skin * half_skin) need_rebuild = true;
   if (need_rebuild) Rebuild();
 }
