@@ -89,6 +89,7 @@ int main(int argc, char** argv) {
       clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
       return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
     };
+    const EngineStats::PhaseSeconds before = engine.stats().seconds;
     const double cpu_start = cpu_now();
     const auto start = std::chrono::steady_clock::now();
     engine.Step(timed);
@@ -118,16 +119,25 @@ int main(int argc, char** argv) {
     }
     std::printf(
         "threads %d  particles %zu  steps %d+%d  KE %.6f J  mean_vz %.6f m/s  loop %.3f s  "
-        "particle-steps/s %.4g  cpu %.3f s  cpu_psteps %.4g  rebuilds %lld  pairs %lld  contacts "
+        "particle-steps/s %.4g  cpu %.3f s  cpu_psteps %.4g  rebuilds %lld  pairs %lld  active "
+        "%lld "
+        "(lists %lld)  contacts "
         "%lld  wall_contacts %lld  "
-        "max_overlap %.3g d\n",
+        "max_overlap %.3g d  seconds: pairs %.3f walls %.3f scatter %.3f integrate %.3f "
+        "rebuild %.3f\n",
         t, engine.size(), warm, timed, ke, vz, seconds,
         static_cast<double>(engine.size()) * timed / seconds, cpu_seconds,
         static_cast<double>(engine.size()) * timed / cpu_seconds,
         static_cast<long long>(engine.stats().rebuilds),
         static_cast<long long>(engine.stats().pairs),
+        static_cast<long long>(engine.stats().active_pairs),
+        static_cast<long long>(engine.stats().active_lists),
         static_cast<long long>(engine.stats().contacts),
-        static_cast<long long>(engine.stats().wall_contacts), engine.stats().max_overlap / 3e-3);
+        static_cast<long long>(engine.stats().wall_contacts), engine.stats().max_overlap / 3e-3,
+        engine.stats().seconds.pairs - before.pairs, engine.stats().seconds.walls - before.walls,
+        engine.stats().seconds.scatter - before.scatter,
+        engine.stats().seconds.integrate - before.integrate,
+        engine.stats().seconds.rebuild - before.rebuild);
     std::fflush(stdout);
   }
   return 0;

@@ -122,14 +122,25 @@ struct Engine::Impl {
   // Per particle: 1 if its force or torque may be non-zero. The kicks skip reading the force
   // arrays of the others (most particles touch nothing in a dilute flow).
   std::vector<std::uint8_t> has_force;
+  // Displacements are measured from a common drift: the reference positions x0 move with
+  // drift_velocity (the midrange of the velocities at the rebuild). A pair's gap changes by at
+  // most |d_i - d_j|, d a displacement relative to any drift common to all particles, so the
+  // lists only need the spread of the motion, not the motion: a granular bed moves as a body
+  // (on the chute benchmark max |v - drift| is a quarter of max |v|).
+  Eigen::Vector3d drift_velocity = Eigen::Vector3d::Zero();
+  std::int64_t rebuild_step = 0;
   // A second, short list inside the Verlet list: the pairs whose gap was below 2 active_reach
   // when it was made (and those in contact then), in pair order. No particle has moved farther
-  // than moved_since_active since then (the sum of dt max|v| over the steps), so no other pair
-  // can touch while that stays below active_reach; the list is made again when it passes.
+  // from the drift than moved_since_active since then (the sum of dt max|v - drift| over the
+  // steps), so no other pair can touch while that stays below active_reach.
   std::vector<int> active;
   double active_reach = 0;
   double moved_since_active = 0;
   bool active_valid = false;
+  // Absolute motion (the sum of dt max|v|) since the wall candidates were listed (walls do not
+  // drift) and since the rebuild (it bounds how far z runs past a periodic box before the wrap).
+  double moved_since_walls = 0;
+  double moved_since_rebuild = 0;
   std::vector<double> scratch;  // re-sorting buffer
 
   // Linked cells.
@@ -276,6 +287,7 @@ std::vector<HistoryEntry> Engine::Impl::CollectHistory() const {
 }
 
 void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
+  const double start = omp_get_wtime();
   const std::vector<HistoryEntry> history = given_history ? *given_history : CollectHistory();
   const int count = static_cast<int>(n());
   SetupCells();
@@ -437,6 +449,18 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
   x0 = x;
   y0 = y;
   z0 = z;
+  if (count > 0) {
+    Eigen::Vector3d v_lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+    Eigen::Vector3d v_hi = -v_lo;
+    for (int i = 0; i < count; ++i) {
+      v_lo = v_lo.cwiseMin(Eigen::Vector3d(vx[i], vy[i], vz[i]));
+      v_hi = v_hi.cwiseMax(Eigen::Vector3d(vx[i], vy[i], vz[i]));
+    }
+    drift_velocity = 0.5 * (v_lo + v_hi);
+    if (!drift_velocity.allFinite()) drift_velocity.setZero();
+  }
+  rebuild_step = step;
+  moved_since_rebuild = 0;
   FindWallCandidates();
   // Forces may have been restored (Load): every particle counts as having one until the next
   // force evaluation clears them all.
@@ -446,6 +470,7 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
   std::iota(dirty.begin(), dirty.end(), 0);
   stats.pairs = pairs;
   ++stats.rebuilds;
+  stats.seconds.rebuild += omp_get_wtime() - start;
   need_rebuild = false;
 }
 
@@ -488,8 +513,10 @@ bool WallContact(const Wall& wall, double px, double py, double pz, double reach
 // the contact plane keeping its length, advanced by the slip v_t dt, and, while sliding,
 // shortened so that k_t |s| + eta_t v_t matches the Coulomb cap mu f_n. Returns the tangential
 // force; `s` is updated in place and `old2` receives |s|^2 before the step (energy tally).
-void TangentialSpring(const Coef& c, double eta_t, double fn, const double n[3], const double vt[3],
-                      double dt, double s[3], double f[3], double* old2) {
+[[gnu::always_inline]] inline void TangentialSpring(const Coef& c, double eta_t, double fn,
+                                                    const double n[3], const double vt[3],
+                                                    double dt, double s[3], double f[3],
+                                                    double* old2) {
   double sx = s[0], sy = s[1], sz = s[2];
   *old2 = sx * sx + sy * sy + sz * sz;
   if (*old2 > 0) {
@@ -554,13 +581,14 @@ void Engine::Impl::FindWallCandidates() {
     if (near[i]) wall_cand.push_back(i);
   }
   wall_buf.resize(7 * wall_cand.size());
+  moved_since_walls = 0;
 }
 
 void Engine::Impl::ListActive() {
   // The reach trades the cost of this pass over the whole Verlet list against the length of the
-  // list that every step then walks: a sixteenth of the skin was the fastest on the chute
+  // list that every step then walks: a 32nd of the skin was the fastest on the chute
   // benchmark (bench/RESULTS.md).
-  active_reach = opt.skin / 16;
+  active_reach = opt.skin / 32;
   moved_since_active = 0;
   active_valid = true;
   const int count = static_cast<int>(n());
@@ -611,6 +639,8 @@ void Engine::Impl::ListActive() {
     std::copy(part.begin(), part.end(), active.begin() + static_cast<std::ptrdiff_t>(at));
     at += part.size();
   }
+  stats.active_pairs = static_cast<std::int64_t>(total);
+  ++stats.active_lists;
 }
 
 template <bool kPeriodic, bool kTrack>
@@ -866,6 +896,13 @@ void Engine::Impl::ComputeForces() {
   const bool track = opt.track_energy;
   std::int64_t contacts = 0, wall_contacts = 0;
   double max_overlap = 0;
+  auto& seconds = stats.seconds;
+  double start = omp_get_wtime();
+  auto lap = [&](double& phase) {
+    const double now = omp_get_wtime();
+    phase += now - start;
+    start = now;
+  };
   // 1. Particle pairs, each into its own slot.
   if (opt.periodic_z) {
     track ? PairForces<true, true>(contacts, max_overlap)
@@ -874,8 +911,11 @@ void Engine::Impl::ComputeForces() {
     track ? PairForces<false, true>(contacts, max_overlap)
           : PairForces<false, false>(contacts, max_overlap);
   }
-  // 2. The wall candidates.
+  lap(seconds.pairs);
+  // 2. The wall candidates (listed again when a particle may have moved half the skin).
+  if (moved_since_walls > 0.5 * opt.skin) FindWallCandidates();
   WallForces(wall_contacts, max_overlap);
+  lap(seconds.walls);
 
   // 3. Clear the previous forces: only the particles that had any (a rebuild clears all).
   double* FX = fx.data();
@@ -948,6 +988,7 @@ void Engine::Impl::ComputeForces() {
     for (int i = 0; i < count; ++i) sum += diss[i];
     dissipated += sum;
   }
+  lap(seconds.scatter);
   stats.contacts = contacts;
   stats.wall_contacts = wall_contacts;
   stats.max_overlap = max_overlap;
@@ -973,16 +1014,19 @@ struct Kicker {
   // Without force and torque (has_force 0) the kick is gravity only, the same bits as with
   // zero forces: v + h g + h 0 = v + h g, w + h 0 = w.
   void Plain(int i, bool with_force) const {
-    VX[i] += h * gx;
-    VY[i] += h * gy;
-    VZ[i] += h * gz;
-    if (!with_force) return;
-    VX[i] += h * FX[i] * IM[i];
-    VY[i] += h * FY[i] * IM[i];
-    VZ[i] += h * FZ[i] * IM[i];
-    WX[i] += h * TX[i] * II[i];
-    WY[i] += h * TY[i] * II[i];
-    WZ[i] += h * TZ[i] * II[i];
+    double vx = VX[i] + h * gx, vy = VY[i] + h * gy, vz = VZ[i] + h * gz;
+    if (with_force) {
+      const double im = IM[i], ii = II[i];
+      vx += h * FX[i] * im;
+      vy += h * FY[i] * im;
+      vz += h * FZ[i] * im;
+      WX[i] += h * TX[i] * ii;
+      WY[i] += h * TY[i] * ii;
+      WZ[i] += h * TZ[i] * ii;
+    }
+    VX[i] = vx;
+    VY[i] = vy;
+    VZ[i] = vz;
   }
   void Rotating(int i, bool with_force) const {
     // Coriolis: v' + b x v' = v - b x v + h a; spin: w' + b x w' = w - b x w + h T / I.
@@ -1075,7 +1119,96 @@ void Engine::Impl::ThrowNonFinite() {
   CHUTELAB_CHECK(false, "non-finite state reported but not found");
 }
 
+namespace {
+
+// The gravity-only kick and the drift of the particles without force (has_force 0; the others
+// were kicked already), over [begin, end): the common case of the integration, as a loop that
+// the compiler vectorises (a clone for AVX2 machines).
+struct GravityDrift {
+  double *X, *Y, *Z, *UX, *UY, *UZ;
+  const double *X0, *Y0, *Z0;
+  const std::uint8_t* HF;
+  double dt;
+  double hg[3], hg2[3], shift[3], drift[3], lo[3], hi[3];
+  bool check_z;
+};
+
+struct DriftMaxima {
+  double d2 = 0, v2 = 0, u2 = 0;  // displacement from the drift, speed, speed from the drift
+  double finite_sum = 0;          // non-finite if any position or velocity is
+  double leaving = 0;             // particles out of the box
+  void Merge(const DriftMaxima& o) {
+    d2 = std::max(d2, o.d2);
+    v2 = std::max(v2, o.v2);
+    u2 = std::max(u2, o.u2);
+    finite_sum += o.finite_sum;
+    leaving += o.leaving;
+  }
+};
+
+__attribute__((target_clones("arch=x86-64-v3", "default"))) DriftMaxima GravityKickAndDrift(
+    const GravityDrift& g, int begin, int end) {
+  double* __restrict X = g.X;
+  double* __restrict Y = g.Y;
+  double* __restrict Z = g.Z;
+  double* __restrict UX = g.UX;
+  double* __restrict UY = g.UY;
+  double* __restrict UZ = g.UZ;
+  const double* __restrict X0 = g.X0;
+  const double* __restrict Y0 = g.Y0;
+  const double* __restrict Z0 = g.Z0;
+  const std::uint8_t* __restrict HF = g.HF;
+  const double dt = g.dt;
+  const double hgx = g.hg[0], hgy = g.hg[1], hgz = g.hg[2];
+  const double hgx2 = g.hg2[0], hgy2 = g.hg2[1], hgz2 = g.hg2[2];
+  const double shift_x = g.shift[0], shift_y = g.shift[1], shift_z = g.shift[2];
+  const double drift_x = g.drift[0], drift_y = g.drift[1], drift_z = g.drift[2];
+  const double lox = g.lo[0], loy = g.lo[1], loz = g.lo[2];
+  const double hix = g.hi[0], hiy = g.hi[1], hiz = g.hi[2];
+  const double check_z = g.check_z ? 1.0 : 0.0;
+  double max_d2 = 0, max_v2 = 0, max_u2 = 0, finite_sum = 0, leaving = 0;
+#pragma omp simd reduction(max : max_d2, max_v2, max_u2) reduction(+ : finite_sum, leaving)
+  for (int i = begin; i < end; ++i) {
+    double ux = UX[i], uy = UY[i], uz = UZ[i];
+    double gx = ux + hgx, gy = uy + hgy, gz = uz + hgz;
+    gx += hgx2;
+    gy += hgy2;
+    gz += hgz2;
+    const bool done = HF[i] != 0;
+    ux = done ? ux : gx;
+    uy = done ? uy : gy;
+    uz = done ? uz : gz;
+    UX[i] = ux;
+    UY[i] = uy;
+    UZ[i] = uz;
+    const double px = X[i] + dt * ux, py = Y[i] + dt * uy, pz = Z[i] + dt * uz;
+    X[i] = px;
+    Y[i] = py;
+    Z[i] = pz;
+    finite_sum += px + py + pz + ux + uy + uz;
+    const double dx = px - (X0[i] + shift_x), dy = py - (Y0[i] + shift_y),
+                 dz = pz - (Z0[i] + shift_z);
+    max_d2 = std::max(max_d2, dx * dx + dy * dy + dz * dz);
+    max_v2 = std::max(max_v2, ux * ux + uy * uy + uz * uz);
+    const double rx = ux - drift_x, ry = uy - drift_y, rz = uz - drift_z;
+    max_u2 = std::max(max_u2, rx * rx + ry * ry + rz * rz);
+    const double out_xy = (px < lox) | (px >= hix) | (py < loy) | (py >= hiy) ? 1.0 : 0.0;
+    const double out_z = (pz < loz) | (pz >= hiz) ? check_z : 0.0;
+    leaving += std::max(out_xy, out_z);
+  }
+  DriftMaxima m;
+  m.d2 = max_d2;
+  m.v2 = max_v2;
+  m.u2 = max_u2;
+  m.finite_sum = finite_sum;
+  m.leaving = leaving;
+  return m;
+}
+
+}  // namespace
+
 void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
+  const double start = omp_get_wtime();
   const int count = static_cast<int>(n());
   const double dt = opt.dt;
   const Kicker kicker = MakeKicker(opt, h, vx, vy, vz, wx, wy, wz, fx, fy, fz, tx, ty, tz, inv_mass,
@@ -1098,7 +1231,12 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
   const Sink* SK = sinks.data();
   const bool rotating = kicker.rotating;
   const std::uint8_t* HF = has_force.data();
-  double max_d2 = 0, max_v2 = 0;  // displacement since the rebuild; speed of the drift
+  // Displacement from the drifting reference; speed, and speed relative to the drift.
+  double max_d2 = 0, max_v2 = 0, max_u2 = 0;
+  const double tau = static_cast<double>(step + 1 - rebuild_step) * dt;
+  const double drift_x = drift_velocity.x(), drift_y = drift_velocity.y(),
+               drift_z = drift_velocity.z();
+  const double shift_x = drift_x * tau, shift_y = drift_y * tau, shift_z = drift_z * tau;
   int bad = 0, leaving = 0;
   if (!rotating && nsink == 0) {
     // The common case, as a loop the compiler vectorises: the particles with a force (few, in
@@ -1107,51 +1245,54 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
     for (const int i : dirty) {
       for (int kick = 0; kick < kicks; ++kick) kicker.Plain(i, true);
     }
-    double* UX = kicker.VX;
-    double* UY = kicker.VY;
-    double* UZ = kicker.VZ;
-    const double hgx = kicker.h * kicker.gx, hgy = kicker.h * kicker.gy, hgz = kicker.h * kicker.gz;
-    const int twice = kicks == 2;
-    const double lox = lo.x(), loy = lo.y(), loz = lo.z(), hix = hi.x(), hiy = hi.y(), hiz = hi.z();
-    const bool check_z = !periodic;
-    double finite_sum = 0;
-#pragma omp parallel for simd schedule(static) if (count > opt.parallel_min_particles) \
-    reduction(max : max_d2, max_v2) reduction(+ : leaving, finite_sum)
-    for (int i = 0; i < count; ++i) {
-      double ux = UX[i], uy = UY[i], uz = UZ[i];
-      double gx = ux + hgx, gy = uy + hgy, gz = uz + hgz;
-      if (twice) {
-        gx += hgx;
-        gy += hgy;
-        gz += hgz;
-      }
-      const bool done = HF[i] != 0;
-      ux = done ? ux : gx;
-      uy = done ? uy : gy;
-      uz = done ? uz : gz;
-      UX[i] = ux;
-      UY[i] = uy;
-      UZ[i] = uz;
-      const double px = X[i] + dt * ux, py = Y[i] + dt * uy, pz = Z[i] + dt * uz;
-      X[i] = px;
-      Y[i] = py;
-      Z[i] = pz;
-      finite_sum += px + py + pz + ux + uy + uz;
-      const double dx = px - X0[i], dy = py - Y0[i], dz = pz - Z0[i];
-      const double d2 = dx * dx + dy * dy + dz * dz;
-      max_d2 = d2 > max_d2 ? d2 : max_d2;
-      const double v2 = ux * ux + uy * uy + uz * uz;
-      max_v2 = v2 > max_v2 ? v2 : max_v2;
-      const bool out_xy = (px < lox) | (px >= hix) | (py < loy) | (py >= hiy);
-      const bool out_z = check_z & ((pz < loz) | (pz >= hiz));
-      leaving += out_xy | out_z;
+    GravityDrift g;
+    g.X = X;
+    g.Y = Y;
+    g.Z = Z;
+    g.UX = kicker.VX;
+    g.UY = kicker.VY;
+    g.UZ = kicker.VZ;
+    g.X0 = X0;
+    g.Y0 = Y0;
+    g.Z0 = Z0;
+    g.HF = HF;
+    g.dt = dt;
+    for (int k = 0; k < 3; ++k) {
+      const double hg = kicker.h * Eigen::Vector3d(kicker.gx, kicker.gy, kicker.gz)[k];
+      g.hg[k] = hg;
+      // The second kick adds h g again, or an exact zero (the same bits, and no branch).
+      g.hg2[k] = kicks == 2 ? hg : 0.0;
+      g.drift[k] = drift_velocity[k];
+      g.lo[k] = lo[k];
+      g.hi[k] = hi[k];
     }
+    g.shift[0] = shift_x;
+    g.shift[1] = shift_y;
+    g.shift[2] = shift_z;
+    g.check_z = !periodic;
+    DriftMaxima m;
+    const int nthreads = count > opt.parallel_min_particles ? omp_get_max_threads() : 1;
+#pragma omp parallel num_threads(nthreads)
+    {
+      // Contiguous shares, as a static schedule.
+      const int t = omp_get_thread_num(), nt = omp_get_num_threads();
+      const int begin = static_cast<int>(static_cast<std::int64_t>(count) * t / nt);
+      const int end = static_cast<int>(static_cast<std::int64_t>(count) * (t + 1) / nt);
+      const DriftMaxima mine = GravityKickAndDrift(g, begin, end);
+#pragma omp critical
+      m.Merge(mine);
+    }
+    max_d2 = m.d2;
+    max_v2 = m.v2;
+    max_u2 = m.u2;
+    leaving = m.leaving > 0;
+    double finite_sum = m.finite_sum;
     // Spins change only with a torque here.
     for (const int i : dirty) finite_sum += WX[i] + WY[i] + WZ[i];
     if (!std::isfinite(finite_sum)) bad = 1;
   } else {
 #pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles) \
-    reduction(max : max_d2, max_v2) reduction(+ : bad, leaving) \
+    reduction(max : max_d2, max_v2, max_u2) reduction(+ : bad, leaving) \
     firstprivate(kicker, dt, lo, hi, kicks)
     for (int i = 0; i < count; ++i) {
       const bool with_force = HF[i] != 0;
@@ -1167,11 +1308,15 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
         ++bad;
         continue;
       }
-      const double dx = X[i] - X0[i], dy = Y[i] - Y0[i], dz = Z[i] - Z0[i];
+      const double dx = X[i] - (X0[i] + shift_x), dy = Y[i] - (Y0[i] + shift_y),
+                   dz = Z[i] - (Z0[i] + shift_z);
       const double d2 = dx * dx + dy * dy + dz * dz;
       if (d2 > max_d2) max_d2 = d2;
       const double v2 = VX[i] * VX[i] + VY[i] * VY[i] + VZ[i] * VZ[i];
       if (v2 > max_v2) max_v2 = v2;
+      const double rx = VX[i] - drift_x, ry = VY[i] - drift_y, rz = VZ[i] - drift_z;
+      const double u2 = rx * rx + ry * ry + rz * rz;
+      if (u2 > max_u2) max_u2 = u2;
       bool out = X[i] < lo.x() || X[i] >= hi.x() || Y[i] < lo.y() || Y[i] >= hi.y();
       if (!periodic) out = out || Z[i] < lo.z() || Z[i] >= hi.z();
       for (int s = 0; s < nsink && !out; ++s) {
@@ -1185,6 +1330,7 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
   }
   time += dt;
   ++step;
+  stats.seconds.integrate += omp_get_wtime() - start;
   if (bad) ThrowNonFinite();
   if (leaving) {
     std::vector<std::uint8_t> flag(count, 0);
@@ -1206,8 +1352,12 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
     need_rebuild = true;
   }
   const double half_skin = 0.5 * opt.skin;
-  moved_since_active += dt * std::sqrt(max_v2);
+  moved_since_active += dt * std::sqrt(max_u2);
+  moved_since_walls += dt * std::sqrt(max_v2);
+  moved_since_rebuild += dt * std::sqrt(max_v2);
   if (max_d2 > half_skin * half_skin) need_rebuild = true;
+  // Positions are wrapped into a periodic box at rebuilds: one at least every ten skins.
+  if (opt.periodic_z && moved_since_rebuild > 10 * opt.skin) need_rebuild = true;
   if (need_rebuild) Rebuild();
 }
 

@@ -579,5 +579,49 @@ TEST(DemEngine, ResultsDoNotDependOnThreadCount) {
   }
 }
 
+// The Verlet list, the active list and the wall candidates are only shortcuts: in a gas that
+// moves fast as a whole (the lists follow a common drift) and spreads, every overlapping pair
+// found by brute force must be a contact of the engine, at every step.
+TEST(DemEngine, ListsMissNoContactUnderAFastCommonDrift) {
+  EngineOptions o = Quiet();
+  o.integrator = Integrator::kVelocityVerlet;  // contacts counted at the positions after a step
+  o.dt = 2.5e-6;
+  o.box_lo = Eigen::Vector3d(-0.012, -0.012, -0.012);
+  o.box_hi = Eigen::Vector3d(0.012, 0.012, 0.012);
+  o.periodic_z = true;
+  o.parallel_min_particles = 0;
+  std::vector<Wall> walls = Box(0.012);
+  walls.resize(4);  // the x and y walls; z is periodic
+  Engine engine(o, walls);
+  std::vector<ParticleState> gas = Gas(7, 0.0032, 0.5, 11);
+  const Eigen::Vector3d drift(0.4, -0.3, 3.0);  // m/s, six times the spread
+  for (ParticleState& p : gas) p.velocity += drift;
+  engine.AddParticles(gas);
+  const double len_z = o.box_hi.z() - o.box_lo.z();
+  std::int64_t contacts = 0, wall_contacts = 0;
+  for (int step = 0; step < 4000; ++step) {
+    engine.Step(1);
+    const auto &x = engine.x(), &y = engine.y(), &z = engine.z(), &r = engine.radius();
+    std::int64_t expected = 0, expected_wall = 0;
+    for (std::size_t i = 0; i < engine.size(); ++i) {
+      for (std::size_t j = i + 1; j < engine.size(); ++j) {
+        const double dx = x[i] - x[j], dy = y[i] - y[j];
+        double dz = z[i] - z[j];
+        dz -= len_z * std::nearbyint(dz / len_z);
+        expected += dx * dx + dy * dy + dz * dz < (r[i] + r[j]) * (r[i] + r[j]);
+      }
+      expected_wall += (std::abs(x[i]) > 0.012 - r[i]) + (std::abs(y[i]) > 0.012 - r[i]);
+    }
+    ASSERT_EQ(engine.stats().contacts, expected) << "step " << step;
+    ASSERT_EQ(engine.stats().wall_contacts, expected_wall) << "step " << step;
+    contacts += expected;
+    wall_contacts += expected_wall;
+  }
+  EXPECT_GT(contacts, 1000);
+  EXPECT_GT(wall_contacts, 100);
+  EXPECT_GT(engine.stats().rebuilds, 3);
+  EXPECT_GT(engine.stats().active_lists, engine.stats().rebuilds);
+}
+
 }  // namespace
 }  // namespace chutelab::dem

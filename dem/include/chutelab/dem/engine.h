@@ -122,6 +122,8 @@ struct EngineStats {
   std::int64_t steps = 0;
   std::int64_t rebuilds = 0;
   std::int64_t pairs = 0;          // in the current Verlet list
+  std::int64_t active_pairs = 0;   // in the current active list (the pairs that may touch soon)
+  std::int64_t active_lists = 0;   // active lists made since the start
   std::int64_t contacts = 0;       // particle-particle, last step
   std::int64_t wall_contacts = 0;  // last step
   std::int64_t escaped = 0;        // left the domain other than through a sink
@@ -129,6 +131,14 @@ struct EngineStats {
   double contact_time_particle = 0;
   double contact_time_wall = 0;
   std::vector<std::string> warnings;
+  // Wall-clock seconds spent in each phase since the start (for benchmarks and progress).
+  struct PhaseSeconds {
+    double pairs = 0;      // particle-particle forces, with the active-list passes
+    double walls = 0;      // particle-wall forces
+    double scatter = 0;    // forces summed onto the particles
+    double integrate = 0;  // kicks, drift and the removal checks
+    double rebuild = 0;    // re-sorting and the Verlet list
+  } seconds;
 };
 
 class Engine {
