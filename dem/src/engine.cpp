@@ -105,19 +105,31 @@ struct Engine::Impl {
 
   // Half Verlet list in CSR form, j > i, with its contact history and per-pair results.
   std::vector<int> nbr_start, nbr;
-  std::vector<int> pair_i;                      // first member of each pair
-  std::vector<std::vector<int>> contact_lists;  // per thread: pairs in contact this step
+  std::vector<int> pair_i;  // first member of each pair
   std::vector<double> shear, pair_f, pair_c, pair_diss;
   std::vector<std::uint8_t> touching;
-  std::vector<std::vector<int>> nbr_local;  // per thread: its share of a list being made
+  std::vector<std::vector<int>> nbr_local;  // per thread: its share of the list at a rebuild
 
   // Wall candidates: particles that can touch a wall before the next rebuild (ascending), and
   // their wall forces of this step (force, torque, dissipated energy).
   std::vector<int> wall_cand;
   std::vector<double> wall_buf;
-  // Particles whose force or torque may be non-zero, each once (all others hold exact zeros);
-  // after a rebuild (which permutes the arrays) every force is cleared once.
-  std::vector<int> dirty;
+  // Work parts: part k owns the particles [part_begin[k], part_begin[k + 1]) (contiguous in
+  // cell order, so slabs along z), the pairs of their rows and their wall candidates, in every
+  // phase of a step. One thread works on one part, so a thread keeps to its own memory but at
+  // the slab faces (on two cores a cache line that moves between them costs far more than the
+  // arithmetic). The parts never change a result: see Scatter.
+  struct alignas(64) Part {
+    std::vector<int> active;           // active pairs of its rows (see below), in pair order
+    std::vector<int> contacts;         // its pairs in contact this step, in pair order
+    std::vector<int> cross;            // those of them whose second particle a later part owns
+    std::vector<int> dirty;            // its particles whose force or torque may be non-zero
+    int cand_begin = 0, cand_end = 0;  // its wall candidates
+  };
+  std::vector<Part> parts;
+  std::vector<int> part_begin;
+  // After a rebuild (which permutes the arrays) every particle may hold a force (the dirty
+  // lists are void) until the next force evaluation clears them all.
   bool zero_all = true;
   // Per particle: 1 if its force or torque may be non-zero. The kicks skip reading the force
   // arrays of the others (most particles touch nothing in a dilute flow).
@@ -129,11 +141,10 @@ struct Engine::Impl {
   // (on the chute benchmark max |v - drift| is a quarter of max |v|).
   Eigen::Vector3d drift_velocity = Eigen::Vector3d::Zero();
   std::int64_t rebuild_step = 0;
-  // A second, short list inside the Verlet list: the pairs whose gap was below 2 active_reach
-  // when it was made (and those in contact then), in pair order. No particle has moved farther
+  // A second, short list inside the Verlet list (kept per part): the pairs whose gap was below
+  // 2 active_reach when it was made (and those in contact then). No particle has moved farther
   // from the drift than moved_since_active since then (the sum of dt max|v - drift| over the
   // steps), so no other pair can touch while that stays below active_reach.
-  std::vector<int> active;
   double active_reach = 0;
   double moved_since_active = 0;
   bool active_valid = false;
@@ -167,11 +178,16 @@ struct Engine::Impl {
   std::vector<HistoryEntry> CollectHistory() const;
   void SetupCells();
   void FindWallCandidates();
-  void ListActive();
-  void ComputeForces();
+  // Splits the particles into one part per thread (or one part), keeping the dirty lists.
+  void Partition();
+  // The per-part phases of a force evaluation, called by the thread that works on part k.
+  void ListActive(int k);
   template <bool kPeriodic, bool kTrack>
-  void PairForces(std::int64_t& contacts, double& max_overlap);
-  void WallForces(std::int64_t& wall_contacts, double& max_overlap);
+  void PairForces(int k, std::int64_t& contacts, double& max_overlap);
+  void WallForces(int k, std::int64_t& wall_contacts, double& max_overlap);
+  void ClearForces(int k);
+  void Scatter(int k);
+  void ComputeForces();
   void Kick(double h);
   // `kicks` kicks of h each (0, 1 or 2: the end of one velocity-Verlet step and the start of the
   // next use the same forces), then the drift, in one pass; then the removal and rebuild checks.
@@ -466,8 +482,8 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
   // force evaluation clears them all.
   zero_all = true;
   has_force.assign(count, 1);
-  dirty.resize(count);
-  std::iota(dirty.begin(), dirty.end(), 0);
+  part_begin.clear();  // partitioned again at the next step
+  for (Part& part : parts) part.dirty.clear();
   stats.pairs = pairs;
   ++stats.rebuilds;
   stats.seconds.rebuild += omp_get_wtime() - start;
@@ -584,14 +600,30 @@ void Engine::Impl::FindWallCandidates() {
   moved_since_walls = 0;
 }
 
-void Engine::Impl::ListActive() {
-  // The reach trades the cost of this pass over the whole Verlet list against the length of the
-  // list that every step then walks: a 32nd of the skin was the fastest on the chute
-  // benchmark (bench/RESULTS.md).
-  active_reach = opt.skin / 32;
-  moved_since_active = 0;
-  active_valid = true;
+void Engine::Impl::Partition() {
   const int count = static_cast<int>(n());
+  const int np =
+      !opt.track_energy && count > opt.parallel_min_particles ? omp_get_max_threads() : 1;
+  if (static_cast<int>(part_begin.size()) == np + 1 && part_begin[np] == count) return;
+  // The dirty lists go to the new owners (order within a list does not matter); after a
+  // rebuild they are empty (zero_all).
+  std::vector<int> dirty;
+  for (Part& part : parts) dirty.insert(dirty.end(), part.dirty.begin(), part.dirty.end());
+  parts.assign(np, Part{});
+  part_begin.resize(np + 1);
+  for (int k = 0; k <= np; ++k) {
+    part_begin[k] = static_cast<int>(static_cast<std::int64_t>(count) * k / np);
+  }
+  for (const int i : dirty) {
+    const int k = static_cast<int>(std::upper_bound(part_begin.begin(), part_begin.end(), i) -
+                                   part_begin.begin()) -
+                  1;
+    parts[k].dirty.push_back(i);
+  }
+  active_valid = false;
+}
+
+void Engine::Impl::ListActive(int k) {
   const bool periodic = opt.periodic_z;
   const double len_z = opt.box_hi.z() - opt.box_lo.z(), half_z = 0.5 * len_z;
   const double reach = 2 * active_reach + kGapMargin;
@@ -602,50 +634,31 @@ void Engine::Impl::ListActive() {
   const int* NS = nbr_start.data();
   const int* NB = nbr.data();
   const std::uint8_t* TOUCH = touching.data();
-  // Each thread lists its (contiguous, ascending) share of the rows; concatenated in thread
-  // order, the list is in pair order whatever the thread count.
-  const int nthreads = count > opt.parallel_min_particles ? omp_get_max_threads() : 1;
-  nbr_local.resize(nthreads);
-#pragma omp parallel num_threads(nthreads)
-  {
-    std::vector<int>& mine = nbr_local[omp_get_thread_num()];
-    mine.clear();
-#pragma omp for schedule(static)
-    for (int i = 0; i < count; ++i) {
-      const int begin = NS[i], end = NS[i + 1];
-      if (begin == end) continue;
-      const double xi = X[i], yi = Y[i], zi = Z[i], ri = R[i] + reach;
-      std::size_t at = mine.size();
-      mine.resize(at + static_cast<std::size_t>(end - begin));
-      int* out = mine.data();
-      for (int p = begin; p < end; ++p) {
-        const int j = NB[p];
-        const double dx = xi - X[j], dy = yi - Y[j];
-        double dz = zi - Z[j];
-        if (periodic) dz += (dz > half_z ? -len_z : 0.0) + (dz < -half_z ? len_z : 0.0);
-        const double cut = ri + R[j];
-        out[at] = p;
-        // A pair in contact stays listed, so that its history is cleared when it separates.
-        at += (dx * dx + dy * dy + dz * dz < cut * cut) | (TOUCH[p] != 0);
-      }
-      mine.resize(at);
+  std::vector<int>& mine = parts[k].active;
+  mine.clear();
+  for (int i = part_begin[k]; i < part_begin[k + 1]; ++i) {
+    const int begin = NS[i], end = NS[i + 1];
+    if (begin == end) continue;
+    const double xi = X[i], yi = Y[i], zi = Z[i], ri = R[i] + reach;
+    std::size_t at = mine.size();
+    mine.resize(at + static_cast<std::size_t>(end - begin));
+    int* out = mine.data();
+    for (int p = begin; p < end; ++p) {
+      const int j = NB[p];
+      const double dx = xi - X[j], dy = yi - Y[j];
+      double dz = zi - Z[j];
+      if (periodic) dz += (dz > half_z ? -len_z : 0.0) + (dz < -half_z ? len_z : 0.0);
+      const double cut = ri + R[j];
+      out[at] = p;
+      // A pair in contact stays listed, so that its history is cleared when it separates.
+      at += (dx * dx + dy * dy + dz * dz < cut * cut) | (TOUCH[p] != 0);
     }
+    mine.resize(at);
   }
-  std::size_t total = 0;
-  for (const auto& part : nbr_local) total += part.size();
-  active.resize(total);
-  std::size_t at = 0;
-  for (const auto& part : nbr_local) {
-    std::copy(part.begin(), part.end(), active.begin() + static_cast<std::ptrdiff_t>(at));
-    at += part.size();
-  }
-  stats.active_pairs = static_cast<std::int64_t>(total);
-  ++stats.active_lists;
 }
 
 template <bool kPeriodic, bool kTrack>
-void Engine::Impl::PairForces(std::int64_t& contacts_out, double& max_overlap_out) {
-  const int count = static_cast<int>(n());
+void Engine::Impl::PairForces(int k, std::int64_t& contacts_out, double& max_overlap_out) {
   const double dt = opt.dt;
   const double len_z = opt.box_hi.z() - opt.box_lo.z(), half_z = 0.5 * len_z;
   const double ox = opt.frame_omega.x(), oy = opt.frame_omega.y(), oz = opt.frame_omega.z();
@@ -667,7 +680,6 @@ void Engine::Impl::PairForces(std::int64_t& contacts_out, double& max_overlap_ou
   double* __restrict PC = pair_c.data();
   double* PD = kTrack ? pair_diss.data() : nullptr;
   std::uint8_t* __restrict TOUCH = touching.data();
-  if (kTrack) ended.assign(count, 0.0);
   double* ENDED = kTrack ? ended.data() : nullptr;
   const double* FXP = fx.data();  // still the previous step's forces here
   const double* FYP = fy.data();
@@ -680,26 +692,19 @@ void Engine::Impl::PairForces(std::int64_t& contacts_out, double& max_overlap_ou
   std::int64_t contacts = 0;
   double max_overlap = 0;
 
-  if (!active_valid || moved_since_active > active_reach) ListActive();
-  const int nactive = static_cast<int>(active.size());
-  const int* __restrict ACT = active.data();
+  // Each pair into its own slot; the part lists its pairs in contact in pair order, and apart
+  // those whose second particle a later part owns (j > i, so never an earlier one).
+  Part& part = parts[k];
+  part.contacts.clear();
+  part.cross.clear();
+  const int own_end = part_begin[k + 1];
+  const int nactive = static_cast<int>(part.active.size());
+  const int* __restrict ACT = part.active.data();
   const int* __restrict PI = pair_i.data();
-  // Each pair into its own slot; every thread lists the pairs in contact in its (contiguous,
-  // ascending) share of the active pairs, so the concatenated list is in pair order whatever the
-  // thread count. The energy tally sums per particle (ENDED): one thread then.
-  const int nthreads = !kTrack && count > opt.parallel_min_particles ? omp_get_max_threads() : 1;
-  contact_lists.resize(nthreads);
-  for (auto& list : contact_lists) list.clear();
-    // firstprivate: the constants become locals of the outlined region, so the stores to the
-    // double arrays cannot alias them (they would be reloaded after every store otherwise).
-#pragma omp parallel num_threads(nthreads) reduction(+ : contacts) reduction(max : max_overlap) \
-    firstprivate(dt, len_z, half_z, ox, oy, oz, c_pp)
   {
-    std::vector<int>& mine = contact_lists[omp_get_thread_num()];
-#pragma omp for schedule(static)
-    for (int k = 0; k < nactive; ++k) {
-      {
-        const int p = ACT[k];
+    {
+      for (int a = 0; a < nactive; ++a) {
+        const int p = ACT[a];
         const int i = PI[p], j = NB[p];
         const double xi = X[i], yi = Y[i], zi = Z[i], ri = R[i];
         const double dx = xi - X[j], dy = yi - Y[j];
@@ -790,20 +795,20 @@ void Engine::Impl::PairForces(std::int64_t& contacts_out, double& max_overlap_ou
         PC[3 * p + 2] = cz;
         if constexpr (kTrack) PD[p] = diss_p;
         TOUCH[p] = 1;
-        mine.push_back(p);
+        part.contacts.push_back(p);
+        if (j >= own_end) part.cross.push_back(p);
         ++contacts;
         if (delta > max_overlap) max_overlap = delta;
       }
     }
   }
-  contacts_out = contacts;
+  contacts_out += contacts;
   max_overlap_out = std::max(max_overlap_out, max_overlap);
 }
 
-void Engine::Impl::WallForces(std::int64_t& wall_contacts_out, double& max_overlap_out) {
-  // Only the candidates found at the rebuild; the results go to wall_buf (force, torque,
-  // dissipated energy per candidate) because the energy tally still reads the previous forces.
-  const int ncand = static_cast<int>(wall_cand.size());
+void Engine::Impl::WallForces(int k, std::int64_t& wall_contacts_out, double& max_overlap_out) {
+  // Only the part's candidates; the results go to wall_buf (force, torque, dissipated energy
+  // per candidate) because the energy tally still reads the previous forces.
   const int nwall = static_cast<int>(walls.size());
   const double dt = opt.dt;
   const double ox = opt.frame_omega.x(), oy = opt.frame_omega.y(), oz = opt.frame_omega.z();
@@ -811,9 +816,7 @@ void Engine::Impl::WallForces(std::int64_t& wall_contacts_out, double& max_overl
   const Coef c_pw = pw;
   std::int64_t wall_contacts = 0;
   double max_overlap = 0;
-#pragma omp parallel for schedule(static) if (ncand > opt.parallel_min_particles / 4) \
-    reduction(+ : wall_contacts) reduction(max : max_overlap)
-  for (int c = 0; c < ncand; ++c) {
+  for (int c = parts[k].cand_begin; c < parts[k].cand_end; ++c) {
     const int i = wall_cand[c];
     double f0 = 0, f1 = 0, f2 = 0, t0 = 0, t1 = 0, t2 = 0, d = 0;
     const double ri = rad[i];
@@ -887,37 +890,13 @@ void Engine::Impl::WallForces(std::int64_t& wall_contacts_out, double& max_overl
     b[5] = t2;
     b[6] = d;
   }
-  wall_contacts_out = wall_contacts;
+  wall_contacts_out += wall_contacts;
   max_overlap_out = std::max(max_overlap_out, max_overlap);
 }
 
-void Engine::Impl::ComputeForces() {
-  const int count = static_cast<int>(n());
-  const bool track = opt.track_energy;
-  std::int64_t contacts = 0, wall_contacts = 0;
-  double max_overlap = 0;
-  auto& seconds = stats.seconds;
-  double start = omp_get_wtime();
-  auto lap = [&](double& phase) {
-    const double now = omp_get_wtime();
-    phase += now - start;
-    start = now;
-  };
-  // 1. Particle pairs, each into its own slot.
-  if (opt.periodic_z) {
-    track ? PairForces<true, true>(contacts, max_overlap)
-          : PairForces<true, false>(contacts, max_overlap);
-  } else {
-    track ? PairForces<false, true>(contacts, max_overlap)
-          : PairForces<false, false>(contacts, max_overlap);
-  }
-  lap(seconds.pairs);
-  // 2. The wall candidates (listed again when a particle may have moved half the skin).
-  if (moved_since_walls > 0.5 * opt.skin) FindWallCandidates();
-  WallForces(wall_contacts, max_overlap);
-  lap(seconds.walls);
-
-  // 3. Clear the previous forces: only the particles that had any (a rebuild clears all).
+void Engine::Impl::ClearForces(int k) {
+  // Only the particles that had a force (a rebuild clears all); no other part reads them now.
+  Part& part = parts[k];
   double* FX = fx.data();
   double* FY = fy.data();
   double* FZ = fz.data();
@@ -926,69 +905,154 @@ void Engine::Impl::ComputeForces() {
   double* TZ = tz.data();
   std::uint8_t* HF = has_force.data();
   if (zero_all) {
-    for (auto* v : {&fx, &fy, &fz, &tx, &ty, &tz}) std::fill(v->begin(), v->end(), 0.0);
-    std::fill(has_force.begin(), has_force.end(), 0);
-    zero_all = false;
+    const int begin = part_begin[k], end = part_begin[k + 1];
+    for (double* v : {FX, FY, FZ, TX, TY, TZ}) std::fill(v + begin, v + end, 0.0);
+    std::fill(HF + begin, HF + end, 0);
   } else {
-    for (const int i : dirty) {
+    for (const int i : part.dirty) {
       FX[i] = FY[i] = FZ[i] = TX[i] = TY[i] = TZ[i] = 0;
       HF[i] = 0;
     }
   }
-  dirty.clear();
+  part.dirty.clear();
+}
 
-  // 4. Walls, then the pair forces in pair order (serial: contacts are few, and the order of
-  // every particle's sum is then fixed whatever the thread count).
+void Engine::Impl::Scatter(int k) {
+  // Part k sums the forces on its own particles, in the order a single thread would: the wall,
+  // then every pair in pair order. A particle's pairs with an earlier part's particle come
+  // first (their rows come first, and j > i), from those parts' cross lists; then its own
+  // part's contacts. So the bits do not depend on the number of parts.
+  Part& part = parts[k];
+  const int own_begin = part_begin[k], own_end = part_begin[k + 1];
+  const bool track = opt.track_energy;
+  double* FX = fx.data();
+  double* FY = fy.data();
+  double* FZ = fz.data();
+  double* TX = tx.data();
+  double* TY = ty.data();
+  double* TZ = tz.data();
   double* DI = diss.data();
-  if (track) std::copy(ended.begin(), ended.end(), diss.begin());
-  for (std::size_t c = 0; c < wall_cand.size(); ++c) {
+  std::uint8_t* HF = has_force.data();
+  auto mark = [&](int i) {
+    if (!HF[i]) part.dirty.push_back(i);
+    HF[i] = 1;
+  };
+  for (int c = part.cand_begin; c < part.cand_end; ++c) {
     const int i = wall_cand[c];
-    const double* b = &wall_buf[7 * c];
-    if (b[0] == 0 && b[1] == 0 && b[2] == 0 && b[3] == 0 && b[4] == 0 && b[5] == 0) {
-      if (track) DI[i] += b[6];
-      continue;
-    }
+    const double* b = &wall_buf[7 * static_cast<std::size_t>(c)];
+    if (track) DI[i] += b[6];
+    if (b[0] == 0 && b[1] == 0 && b[2] == 0 && b[3] == 0 && b[4] == 0 && b[5] == 0) continue;
     FX[i] = b[0];
     FY[i] = b[1];
     FZ[i] = b[2];
     TX[i] = b[3];
     TY[i] = b[4];
     TZ[i] = b[5];
-    if (track) DI[i] += b[6];
-    if (!HF[i]) dirty.push_back(i);
-    HF[i] = 1;
+    mark(i);
   }
   const int* NB = nbr.data();
+  const int* PI = pair_i.data();
   const double* R = rad.data();
   const double* PF = pair_f.data();
   const double* PC = pair_c.data();
-  for (const std::vector<int>& list : contact_lists) {
-    for (const int p : list) {
-      const int i = pair_i[p], j = NB[p];
-      FX[i] += PF[3 * p];
-      FY[i] += PF[3 * p + 1];
-      FZ[i] += PF[3 * p + 2];
-      FX[j] -= PF[3 * p];
-      FY[j] -= PF[3 * p + 1];
-      FZ[j] -= PF[3 * p + 2];
-      TX[i] -= R[i] * PC[3 * p];
-      TY[i] -= R[i] * PC[3 * p + 1];
-      TZ[i] -= R[i] * PC[3 * p + 2];
-      TX[j] -= R[j] * PC[3 * p];
-      TY[j] -= R[j] * PC[3 * p + 1];
-      TZ[j] -= R[j] * PC[3 * p + 2];
-      if (track) DI[i] += pair_diss[p];
-      if (!HF[i]) dirty.push_back(i);
-      if (!HF[j]) dirty.push_back(j);
-      HF[i] = HF[j] = 1;
+  auto add_to_j = [&](int p, int j) {
+    FX[j] -= PF[3 * p];
+    FY[j] -= PF[3 * p + 1];
+    FZ[j] -= PF[3 * p + 2];
+    TX[j] -= R[j] * PC[3 * p];
+    TY[j] -= R[j] * PC[3 * p + 1];
+    TZ[j] -= R[j] * PC[3 * p + 2];
+    mark(j);
+  };
+  for (int q = 0; q < k; ++q) {
+    for (const int p : parts[q].cross) {
+      const int j = NB[p];
+      if (j >= own_begin && j < own_end) add_to_j(p, j);
     }
   }
+  for (const int p : part.contacts) {
+    const int i = PI[p], j = NB[p];
+    FX[i] += PF[3 * p];
+    FY[i] += PF[3 * p + 1];
+    FZ[i] += PF[3 * p + 2];
+    TX[i] -= R[i] * PC[3 * p];
+    TY[i] -= R[i] * PC[3 * p + 1];
+    TZ[i] -= R[i] * PC[3 * p + 2];
+    if (track) DI[i] += pair_diss[p];
+    mark(i);
+    if (j < own_end) add_to_j(p, j);
+  }
+}
+
+void Engine::Impl::ComputeForces() {
+  const int count = static_cast<int>(n());
+  const bool track = opt.track_energy;
+  Partition();
+  const int np = static_cast<int>(parts.size());
+  auto& seconds = stats.seconds;
+  double start = omp_get_wtime();
+  // The active lists are made again when a particle may have left the reach (all parts at
+  // once); the wall candidates when a particle may have moved half the skin.
+  const bool relist = !active_valid || moved_since_active > active_reach;
+  if (relist) {
+    // The reach trades the cost of the pass over the whole Verlet list against the length of
+    // the list that every step walks: a 32nd of the skin was the fastest on the chute
+    // benchmark (bench/RESULTS.md).
+    active_reach = opt.skin / 32;
+    moved_since_active = 0;
+    active_valid = true;
+    ++stats.active_lists;
+  }
+  if (moved_since_walls > 0.5 * opt.skin) FindWallCandidates();
+  for (int k = 0; k < np; ++k) {
+    auto cand = [&](int i) {
+      return static_cast<int>(std::lower_bound(wall_cand.begin(), wall_cand.end(), i) -
+                              wall_cand.begin());
+    };
+    parts[k].cand_begin = cand(part_begin[k]);
+    parts[k].cand_end = cand(part_begin[k + 1]);
+  }
+  if (track) ended.assign(count, 0.0);
+  std::int64_t contacts = 0, wall_contacts = 0;
+  double max_overlap = 0;
+  double t_pairs = 0, t_walls = 0;
+  const bool periodic = opt.periodic_z;
+#pragma omp parallel num_threads(np) reduction(+ : contacts, wall_contacts) \
+    reduction(max : max_overlap)
+  {
+    const int t = omp_get_thread_num(), nt = omp_get_num_threads();
+    for (int k = t; k < np; k += nt) {
+      if (relist) ListActive(k);
+      if (periodic) {
+        track ? PairForces<true, true>(k, contacts, max_overlap)
+              : PairForces<true, false>(k, contacts, max_overlap);
+      } else {
+        track ? PairForces<false, true>(k, contacts, max_overlap)
+              : PairForces<false, false>(k, contacts, max_overlap);
+      }
+      if (t == 0) t_pairs = omp_get_wtime();
+      WallForces(k, wall_contacts, max_overlap);
+      ClearForces(k);
+      if (t == 0) t_walls = omp_get_wtime();
+    }
+#pragma omp barrier
+    // The tally starts from the contacts that ended (one part when tracking).
+    if (track) std::copy(ended.begin(), ended.end(), diss.begin());
+    for (int k = t; k < np; k += nt) Scatter(k);
+  }
+  zero_all = false;
   if (track) {
     double sum = 0;
     for (int i = 0; i < count; ++i) sum += diss[i];
     dissipated += sum;
   }
-  lap(seconds.scatter);
+  const double now = omp_get_wtime();
+  seconds.pairs += t_pairs - start;
+  seconds.walls += t_walls - t_pairs;
+  seconds.scatter += now - t_walls;
+  std::int64_t active_pairs = 0;
+  for (const Part& part : parts) active_pairs += static_cast<std::int64_t>(part.active.size());
+  stats.active_pairs = active_pairs;
   stats.contacts = contacts;
   stats.wall_contacts = wall_contacts;
   stats.max_overlap = max_overlap;
@@ -1238,13 +1302,12 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
                drift_z = drift_velocity.z();
   const double shift_x = drift_x * tau, shift_y = drift_y * tau, shift_z = drift_z * tau;
   int bad = 0, leaving = 0;
+  Partition();
+  const int np = static_cast<int>(parts.size());
   if (!rotating && nsink == 0) {
     // The common case, as a loop the compiler vectorises: the particles with a force (few, in
-    // `dirty`) get their kicks first; all others get gravity only, which is the same bits
-    // (Kicker::Plain). A non-finite value anywhere makes the sum non-finite.
-    for (const int i : dirty) {
-      for (int kick = 0; kick < kicks; ++kick) kicker.Plain(i, true);
-    }
+    // the dirty lists) get their kicks first; all others get gravity only, which is the same
+    // bits (Kicker::Plain). A non-finite value anywhere makes the sum non-finite.
     GravityDrift g;
     g.X = X;
     g.Y = Y;
@@ -1271,14 +1334,26 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
     g.shift[2] = shift_z;
     g.check_z = !periodic;
     DriftMaxima m;
-    const int nthreads = count > opt.parallel_min_particles ? omp_get_max_threads() : 1;
-#pragma omp parallel num_threads(nthreads)
+#pragma omp parallel num_threads(np)
     {
-      // Contiguous shares, as a static schedule.
       const int t = omp_get_thread_num(), nt = omp_get_num_threads();
-      const int begin = static_cast<int>(static_cast<std::int64_t>(count) * t / nt);
-      const int end = static_cast<int>(static_cast<std::int64_t>(count) * (t + 1) / nt);
-      const DriftMaxima mine = GravityKickAndDrift(g, begin, end);
+      DriftMaxima mine;
+      for (int k = t; k < np; k += nt) {
+        const int begin = part_begin[k], end = part_begin[k + 1];
+        // Spins change only with a torque here.
+        double spins = 0;
+        auto kick = [&](int i) {
+          for (int m_kick = 0; m_kick < kicks; ++m_kick) kicker.Plain(i, true);
+          spins += WX[i] + WY[i] + WZ[i];
+        };
+        if (zero_all) {
+          for (int i = begin; i < end; ++i) kick(i);  // every particle may hold a force
+        } else {
+          for (const int i : parts[k].dirty) kick(i);
+        }
+        mine.Merge(GravityKickAndDrift(g, begin, end));
+        mine.finite_sum += spins;
+      }
 #pragma omp critical
       m.Merge(mine);
     }
@@ -1286,47 +1361,44 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
     max_v2 = m.v2;
     max_u2 = m.u2;
     leaving = m.leaving > 0;
-    double finite_sum = m.finite_sum;
-    // Spins change only with a torque here.
-    for (const int i : dirty) finite_sum += WX[i] + WY[i] + WZ[i];
-    if (!std::isfinite(finite_sum)) bad = 1;
+    if (!std::isfinite(m.finite_sum)) bad = 1;
   } else {
-#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles) \
-    reduction(max : max_d2, max_v2, max_u2) reduction(+ : bad, leaving) \
-    firstprivate(kicker, dt, lo, hi, kicks)
-    for (int i = 0; i < count; ++i) {
-      const bool with_force = HF[i] != 0;
-      for (int kick = 0; kick < kicks; ++kick) {
-        rotating ? kicker.Rotating(i, with_force) : kicker.Plain(i, with_force);
+#pragma omp parallel num_threads(np) reduction(max : max_d2, max_v2, max_u2) \
+    reduction(+ : bad, leaving) firstprivate(kicker, dt, lo, hi, kicks)
+    for (int k = omp_get_thread_num(); k < np; k += omp_get_num_threads())
+      for (int i = part_begin[k]; i < part_begin[k + 1]; ++i) {
+        const bool with_force = HF[i] != 0;
+        for (int kick = 0; kick < kicks; ++kick) {
+          rotating ? kicker.Rotating(i, with_force) : kicker.Plain(i, with_force);
+        }
+        X[i] += dt * VX[i];
+        Y[i] += dt * VY[i];
+        Z[i] += dt * VZ[i];
+        // Without rotation or torque the spin did not change (and was finite).
+        const double spin = rotating || with_force ? WX[i] + WY[i] + WZ[i] : 0.0;
+        if (!std::isfinite(X[i] + Y[i] + Z[i] + VX[i] + VY[i] + VZ[i] + spin)) {
+          ++bad;
+          continue;
+        }
+        const double dx = X[i] - (X0[i] + shift_x), dy = Y[i] - (Y0[i] + shift_y),
+                     dz = Z[i] - (Z0[i] + shift_z);
+        const double d2 = dx * dx + dy * dy + dz * dz;
+        if (d2 > max_d2) max_d2 = d2;
+        const double v2 = VX[i] * VX[i] + VY[i] * VY[i] + VZ[i] * VZ[i];
+        if (v2 > max_v2) max_v2 = v2;
+        const double rx = VX[i] - drift_x, ry = VY[i] - drift_y, rz = VZ[i] - drift_z;
+        const double u2 = rx * rx + ry * ry + rz * rz;
+        if (u2 > max_u2) max_u2 = u2;
+        bool out = X[i] < lo.x() || X[i] >= hi.x() || Y[i] < lo.y() || Y[i] >= hi.y();
+        if (!periodic) out = out || Z[i] < lo.z() || Z[i] >= hi.z();
+        for (int s = 0; s < nsink && !out; ++s) {
+          out = (X[i] - SK[s].point.x()) * SK[s].normal.x() +
+                    (Y[i] - SK[s].point.y()) * SK[s].normal.y() +
+                    (Z[i] - SK[s].point.z()) * SK[s].normal.z() >
+                0;
+        }
+        if (out) ++leaving;
       }
-      X[i] += dt * VX[i];
-      Y[i] += dt * VY[i];
-      Z[i] += dt * VZ[i];
-      // Without rotation or torque the spin did not change (and was finite).
-      const double spin = rotating || with_force ? WX[i] + WY[i] + WZ[i] : 0.0;
-      if (!std::isfinite(X[i] + Y[i] + Z[i] + VX[i] + VY[i] + VZ[i] + spin)) {
-        ++bad;
-        continue;
-      }
-      const double dx = X[i] - (X0[i] + shift_x), dy = Y[i] - (Y0[i] + shift_y),
-                   dz = Z[i] - (Z0[i] + shift_z);
-      const double d2 = dx * dx + dy * dy + dz * dz;
-      if (d2 > max_d2) max_d2 = d2;
-      const double v2 = VX[i] * VX[i] + VY[i] * VY[i] + VZ[i] * VZ[i];
-      if (v2 > max_v2) max_v2 = v2;
-      const double rx = VX[i] - drift_x, ry = VY[i] - drift_y, rz = VZ[i] - drift_z;
-      const double u2 = rx * rx + ry * ry + rz * rz;
-      if (u2 > max_u2) max_u2 = u2;
-      bool out = X[i] < lo.x() || X[i] >= hi.x() || Y[i] < lo.y() || Y[i] >= hi.y();
-      if (!periodic) out = out || Z[i] < lo.z() || Z[i] >= hi.z();
-      for (int s = 0; s < nsink && !out; ++s) {
-        out = (X[i] - SK[s].point.x()) * SK[s].normal.x() +
-                  (Y[i] - SK[s].point.y()) * SK[s].normal.y() +
-                  (Z[i] - SK[s].point.z()) * SK[s].normal.z() >
-              0;
-      }
-      if (out) ++leaving;
-    }
   }
   time += dt;
   ++step;

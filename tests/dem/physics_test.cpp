@@ -579,6 +579,49 @@ TEST(DemEngine, ResultsDoNotDependOnThreadCount) {
   }
 }
 
+// The same with rotation and a removal sink (the general integration path), and with the thread
+// count changed between Step calls (the work parts are made again, the forces kept).
+TEST(DemEngine, ResultsDoNotDependOnThreadsWhenRotatingRemovingOrSwitching) {
+  const int saved = omp_get_max_threads();
+  auto make = [] {
+    EngineOptions o = Quiet();
+    o.gravity = Eigen::Vector3d(0, -9.81, 0);
+    o.frame_omega = Eigen::Vector3d(0, 40, 0);  // rad/s, far beyond the lab's 1.7
+    o.integrator = Integrator::kVelocityVerlet;
+    o.dt = 2.5e-6;
+    o.parallel_min_particles = 0;
+    std::vector<Wall> walls = Box(0.012);
+    walls.erase(walls.begin() + 1);  // open at x = +0.012: particles leave into the sink
+    Sink outlet;
+    outlet.point = Eigen::Vector3d(0.0125, 0, 0);
+    outlet.normal = Eigen::Vector3d::UnitX();
+    Engine engine(o, walls, {outlet});
+    engine.AddParticles(Gas(6, 0.0031, 1.0, 5));
+    return engine;
+  };
+  std::vector<ParticleState> result[2];
+  std::int64_t removed[2] = {0, 0};
+  for (int run : {0, 1}) {
+    Engine engine = make();
+    for (int k = 0; k < 30; ++k) {
+      omp_set_num_threads(run == 0 ? 1 : 1 + k % 2);
+      engine.Step(100);
+    }
+    result[run] = engine.Particles();
+    removed[run] = engine.sink_counts()[0].particles;
+  }
+  omp_set_num_threads(saved);
+  EXPECT_GT(removed[0], 0);
+  EXPECT_EQ(removed[0], removed[1]);
+  ASSERT_EQ(result[0].size(), result[1].size());
+  for (std::size_t i = 0; i < result[0].size(); ++i) {
+    EXPECT_EQ(result[0][i].id, result[1][i].id);
+    EXPECT_EQ(result[0][i].position, result[1][i].position) << "particle " << i;
+    EXPECT_EQ(result[0][i].velocity, result[1][i].velocity) << "particle " << i;
+    EXPECT_EQ(result[0][i].omega, result[1][i].omega) << "particle " << i;
+  }
+}
+
 // The Verlet list, the active list and the wall candidates are only shortcuts: in a gas that
 // moves fast as a whole (the lists follow a common drift) and spreads, every overlapping pair
 // found by brute force must be a contact of the engine, at every step.
