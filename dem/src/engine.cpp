@@ -402,13 +402,17 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
   for (auto& buffer : nbr_local) buffer.clear();
 #pragma omp parallel num_threads(nthreads)
   {
-    std::vector<int>& mine = nbr_local[omp_get_thread_num()];
-#pragma omp for schedule(static)
+    // A local vector while listing: the buffers' headers share cache lines, and a header that
+    // two cores write in turn costs more than the search.
+    std::vector<int> mine;
+    mine.swap(nbr_local[omp_get_thread_num()]);
+#pragma omp for schedule(static) nowait
     for (int i = 0; i < count; ++i) {
       const std::size_t before = mine.size();
       visit(i, mine);
       nbr_start[i + 1] = static_cast<int>(mine.size() - before);
     }
+    mine.swap(nbr_local[omp_get_thread_num()]);
   }
   for (int i = 0; i < count; ++i) nbr_start[i + 1] += nbr_start[i];
   const int pairs = nbr_start[count];
@@ -426,11 +430,17 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
   for (int i = 0; i < count; ++i) {
     for (int p = nbr_start[i]; p < nbr_start[i + 1]; ++p) pair_i[p] = i;
   }
-  shear.assign(3 * static_cast<std::size_t>(pairs), 0.0);
-  touching.assign(pairs, 0);
+  // assign() would reallocate to the exact size whenever the list grows a little (fresh pages:
+  // page faults cost more than the list); reserve with headroom.
+  auto fill = [](auto& v, std::size_t size, auto value) {
+    if (v.capacity() < size) v.reserve(size + size / 4);
+    v.assign(size, value);
+  };
+  fill(shear, 3 * static_cast<std::size_t>(pairs), 0.0);
+  fill(touching, static_cast<std::size_t>(pairs), std::uint8_t{0});
   pair_f.resize(3 * static_cast<std::size_t>(pairs));
   pair_c.resize(3 * static_cast<std::size_t>(pairs));
-  if (opt.track_energy) pair_diss.assign(pairs, 0.0);
+  if (opt.track_energy) fill(pair_diss, static_cast<std::size_t>(pairs), 0.0);
   active_valid = false;
   // Carry the tangential springs over, keyed by particle ids.
   if (!history.empty()) {
