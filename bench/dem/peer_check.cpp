@@ -4,6 +4,9 @@
 // Prints kinetic energy, mean v_z and particle-steps/s per thread count.
 //   dem_peer_check DATA_FILE [threads...] [--steps W N] [--skin S]   (DATA_FILE unpacked from
 //                                              the .gz; S the Verlet skin in m, default 3e-4)
+//   dem_peer_check DATA_FILE [threads...] --rpm R  the same in the frame co-rotating at R rpm
+//                                              about the lab vertical (our rotating path: no
+//                                              LAMMPS counterpart, for its cost only)
 //   dem_peer_check DATA_FILE --soft KN NDT T   softer spring: k_n = KN, dt = t_c / NDT, T seconds
 //                                              (the soft_summary.md table)
 #include <omp.h>
@@ -28,13 +31,15 @@ int main(int argc, char** argv) {
   }
   std::vector<int> threads;
   int warm = 2000, timed = 5000;
-  double soft_kn = 0, soft_ndt = 0, soft_time = 0, skin = 3e-4;
+  double soft_kn = 0, soft_ndt = 0, soft_time = 0, skin = 3e-4, rpm = 0;
   for (int k = 2; k < argc; ++k) {
     if (std::string(argv[k]) == "--soft" && k + 3 < argc) {
       soft_kn = std::atof(argv[k + 1]);
       soft_ndt = std::atof(argv[k + 2]);
       soft_time = std::atof(argv[k + 3]);
       k += 3;
+    } else if (std::string(argv[k]) == "--rpm" && k + 1 < argc) {
+      rpm = std::atof(argv[++k]);
     } else if (std::string(argv[k]) == "--skin" && k + 1 < argc) {
       skin = std::atof(argv[++k]);
     } else if (std::string(argv[k]) == "--steps" && k + 2 < argc) {
@@ -57,6 +62,7 @@ int main(int argc, char** argv) {
   o.skin = skin;
   const double th = 25 * std::numbers::pi / 180;
   o.gravity = 9.81 * Eigen::Vector3d(0, -std::cos(th), std::sin(th));
+  o.frame_omega = rpm * 2 * std::numbers::pi / 60 * Eigen::Vector3d(0, std::cos(th), -std::sin(th));
   o.box_lo = {-0.04, -0.005, 0};
   o.box_hi = {0.04, 0.075, L};
   o.periodic_z = true;

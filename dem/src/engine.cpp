@@ -1071,20 +1071,119 @@ void Engine::Impl::ComputeForces() {
 
 namespace {
 
+// One kick of h in the rotating frame, on scalars (the kernels inline it): with b = h Omega and
+// b_s = h Omega / 2, the implicit midpoint rule gives v' + b x v' = v - b x v + h a (Coriolis)
+// and w' + b_s x w' = w - b_s x w + h T / I (Coriolis torque), each solved by the Cayley form
+// x' = (c + (b . c) b - b x c) / (1 + b^2). a = g + |Omega|^2 r - (Omega . r) Omega + F / m, the
+// last two the centrifugal term about the axis.
+struct FrameKick {
+  double h = 0;
+  double gx = 0, gy = 0, gz = 0, ox = 0, oy = 0, oz = 0, o2 = 0;
+  double bx = 0, by = 0, bz = 0, inv_b = 1, sx = 0, sy = 0, sz = 0, inv_s = 1;
+  double ax = 0, ay = 0, az = 0;  // a point of the axis
+  // Without force the kick is linear: v' = M v + K r + k (r the position), w' = S w.
+  double M[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1}, K[9] = {}, k[3] = {};
+  double S[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+
+  FrameKick() = default;
+  FrameKick(const EngineOptions& opt, double step) : h(step) {
+    gx = opt.gravity.x();
+    gy = opt.gravity.y();
+    gz = opt.gravity.z();
+    ox = opt.frame_omega.x();
+    oy = opt.frame_omega.y();
+    oz = opt.frame_omega.z();
+    o2 = ox * ox + oy * oy + oz * oz;
+    bx = h * ox;
+    by = h * oy;
+    bz = h * oz;
+    inv_b = 1 / (1 + bx * bx + by * by + bz * bz);
+    sx = 0.5 * bx;
+    sy = 0.5 * by;
+    sz = 0.5 * bz;
+    inv_s = 1 / (1 + sx * sx + sy * sy + sz * sz);
+    ax = opt.axis_point.x();
+    ay = opt.axis_point.y();
+    az = opt.axis_point.z();
+    // The Cayley solve as a matrix: C c = (c + (b . c) b - b x c) / (1 + b^2).
+    auto cayley = [](const Eigen::Vector3d& bb) {
+      Eigen::Matrix3d skew;
+      skew << 0, -bb.z(), bb.y(), bb.z(), 0, -bb.x(), -bb.y(), bb.x(), 0;
+      const Eigen::Matrix3d c =
+          (Eigen::Matrix3d::Identity() + bb * bb.transpose() - skew) / (1 + bb.squaredNorm());
+      return std::pair<Eigen::Matrix3d, Eigen::Matrix3d>(c, Eigen::Matrix3d::Identity() - skew);
+    };
+    const Eigen::Vector3d omega = opt.frame_omega;
+    const auto [c, minus_b] = cayley(h * omega);
+    const Eigen::Matrix3d a =
+        omega.squaredNorm() * Eigen::Matrix3d::Identity() - omega * omega.transpose();
+    const Eigen::Matrix3d m = c * minus_b;
+    const Eigen::Matrix3d kr = h * c * a;
+    const Eigen::Vector3d k0 = h * c * (opt.gravity - a * opt.axis_point);
+    const auto [cs, minus_s] = cayley(0.5 * h * omega);
+    const Eigen::Matrix3d spin = cs * minus_s;
+    for (int row = 0; row < 3; ++row) {
+      for (int col = 0; col < 3; ++col) {
+        M[3 * row + col] = m(row, col);
+        K[3 * row + col] = kr(row, col);
+        S[3 * row + col] = spin(row, col);
+      }
+      k[row] = k0[row];
+    }
+  }
+  // The kick of a particle without force (the same map as Apply with zero force, rounded
+  // differently; the kernels use this one for every such particle).
+  [[gnu::always_inline]] void ApplyFree(double x, double y, double z, double& vx, double& vy,
+                                        double& vz, double& wx, double& wy, double& wz) const {
+    const double ux = M[0] * vx + M[1] * vy + M[2] * vz + (K[0] * x + K[1] * y + K[2] * z) + k[0];
+    const double uy = M[3] * vx + M[4] * vy + M[5] * vz + (K[3] * x + K[4] * y + K[5] * z) + k[1];
+    const double uz = M[6] * vx + M[7] * vy + M[8] * vz + (K[6] * x + K[7] * y + K[8] * z) + k[2];
+    vx = ux;
+    vy = uy;
+    vz = uz;
+    const double qx = S[0] * wx + S[1] * wy + S[2] * wz;
+    const double qy = S[3] * wx + S[4] * wy + S[5] * wz;
+    const double qz = S[6] * wx + S[7] * wy + S[8] * wz;
+    wx = qx;
+    wy = qy;
+    wz = qz;
+  }
+  // f = F / m and t = h T / I (zeros without force: adding them changes no bit).
+  [[gnu::always_inline]] void Apply(double x, double y, double z, double& vx, double& vy,
+                                    double& vz, double& wx, double& wy, double& wz, double fx,
+                                    double fy, double fz, double tx, double ty, double tz) const {
+    const double rx = x - ax, ry = y - ay, rz = z - az;
+    const double od = ox * rx + oy * ry + oz * rz;
+    const double accx = gx + (o2 * rx - od * ox) + fx;
+    const double accy = gy + (o2 * ry - od * oy) + fy;
+    const double accz = gz + (o2 * rz - od * oz) + fz;
+    const double cx = vx - (by * vz - bz * vy) + h * accx;
+    const double cy = vy - (bz * vx - bx * vz) + h * accy;
+    const double cz = vz - (bx * vy - by * vx) + h * accz;
+    const double bc = bx * cx + by * cy + bz * cz;
+    vx = (cx + bc * bx - (by * cz - bz * cy)) * inv_b;
+    vy = (cy + bc * by - (bz * cx - bx * cz)) * inv_b;
+    vz = (cz + bc * bz - (bx * cy - by * cx)) * inv_b;
+    const double dx = wx - (sy * wz - sz * wy) + tx;
+    const double dy = wy - (sz * wx - sx * wz) + ty;
+    const double dz = wz - (sx * wy - sy * wx) + tz;
+    const double sd = sx * dx + sy * dy + sz * dz;
+    wx = (dx + sd * sx - (sy * dz - sz * dy)) * inv_s;
+    wy = (dy + sd * sy - (sz * dx - sx * dz)) * inv_s;
+    wz = (dz + sd * sz - (sx * dy - sy * dx)) * inv_s;
+  }
+};
+
 // One kick of h for particle i: v += h (F/m + g + frame terms), w += h T/I (with the Coriolis
 // terms by the implicit midpoint rule). Shared by the separate kick and the fused kick-drift pass
 // so that both give the same bits.
 struct Kicker {
   double h = 0, gx = 0, gy = 0, gz = 0;
   bool rotating = false;
-  Eigen::Vector3d omega, b, b_spin, axis;
-  double b2 = 0, bs2 = 0;
+  FrameKick frame;
   double *VX, *VY, *VZ, *WX, *WY, *WZ;
   const double *FX, *FY, *FZ, *TX, *TY, *TZ, *IM, *II, *X, *Y, *Z;
 
-  static Eigen::Vector3d Cayley(const Eigen::Vector3d& bb, double bb2, const Eigen::Vector3d& c) {
-    return Eigen::Vector3d((c + bb.dot(c) * bb - bb.cross(c)) / (1 + bb2));
-  }
   // Without force and torque (has_force 0) the kick is gravity only, the same bits as with
   // zero forces: v + h g + h 0 = v + h g, w + h 0 = w.
   void Plain(int i, bool with_force) const {
@@ -1102,24 +1201,11 @@ struct Kicker {
     VY[i] = vy;
     VZ[i] = vz;
   }
-  void Rotating(int i, bool with_force) const {
-    // Coriolis: v' + b x v' = v - b x v + h a; spin: w' + b x w' = w - b x w + h T / I.
-    const Eigen::Vector3d r(X[i] - axis.x(), Y[i] - axis.y(), Z[i] - axis.z());
-    const Eigen::Vector3d centrifugal = -omega.cross(omega.cross(r));
-    Eigen::Vector3d a(gx + centrifugal.x(), gy + centrifugal.y(), gz + centrifugal.z());
-    if (with_force) a += Eigen::Vector3d(FX[i] * IM[i], FY[i] * IM[i], FZ[i] * IM[i]);
-    const Eigen::Vector3d v(VX[i], VY[i], VZ[i]);
-    const Eigen::Vector3d v_new = Cayley(b, b2, v - b.cross(v) + h * a);
-    VX[i] = v_new.x();
-    VY[i] = v_new.y();
-    VZ[i] = v_new.z();
-    const Eigen::Vector3d w(WX[i], WY[i], WZ[i]);
-    Eigen::Vector3d c = w - b_spin.cross(w);
-    if (with_force) c += h * II[i] * Eigen::Vector3d(TX[i], TY[i], TZ[i]);
-    const Eigen::Vector3d w_new = Cayley(b_spin, bs2, c);
-    WX[i] = w_new.x();
-    WY[i] = w_new.y();
-    WZ[i] = w_new.z();
+  // The kick of a particle with a force (those without take the frame kernels).
+  void Rotating(int i) const {
+    const double im = IM[i], hi = h * II[i];
+    frame.Apply(X[i], Y[i], Z[i], VX[i], VY[i], VZ[i], WX[i], WY[i], WZ[i], FX[i] * im, FY[i] * im,
+                FZ[i] * im, hi * TX[i], hi * TY[i], hi * TZ[i]);
   }
 };
 
@@ -1139,13 +1225,8 @@ Kicker MakeKicker(const EngineOptions& opt, double h, std::vector<double>& vx,
   k.gx = opt.gravity.x();
   k.gy = opt.gravity.y();
   k.gz = opt.gravity.z();
-  k.omega = opt.frame_omega;
-  k.rotating = k.omega.squaredNorm() > 0;
-  k.b = h * k.omega;
-  k.b_spin = 0.5 * h * k.omega;
-  k.b2 = k.b.squaredNorm();
-  k.bs2 = k.b_spin.squaredNorm();
-  k.axis = opt.axis_point;
+  k.rotating = opt.frame_omega.squaredNorm() > 0;
+  k.frame = FrameKick(opt, h);
   k.VX = vx.data();
   k.VY = vy.data();
   k.VZ = vz.data();
@@ -1167,20 +1248,6 @@ Kicker MakeKicker(const EngineOptions& opt, double h, std::vector<double>& vx,
 }
 }  // namespace
 
-void Engine::Impl::Kick(double h) {
-  const int count = static_cast<int>(n());
-  const Kicker k = MakeKicker(opt, h, vx, vy, vz, wx, wy, wz, fx, fy, fz, tx, ty, tz, inv_mass,
-                              inv_inertia, x, y, z);
-  const std::uint8_t* HF = has_force.data();
-  if (!k.rotating) {
-#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles) firstprivate(k)
-    for (int i = 0; i < count; ++i) k.Plain(i, HF[i] != 0);
-  } else {
-#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles) firstprivate(k)
-    for (int i = 0; i < count; ++i) k.Rotating(i, HF[i] != 0);
-  }
-}
-
 void Engine::Impl::ThrowNonFinite() {
   for (std::size_t i = 0; i < n(); ++i) {
     if (!std::isfinite(x[i] + y[i] + z[i] + vx[i] + vy[i] + vz[i] + wx[i] + wy[i] + wz[i])) {
@@ -1199,12 +1266,13 @@ namespace {
 // were kicked already), over [begin, end): the common case of the integration, as a loop that
 // the compiler vectorises (a clone for AVX2 machines).
 struct GravityDrift {
-  double *X, *Y, *Z, *UX, *UY, *UZ;
+  double *X, *Y, *Z, *UX, *UY, *UZ, *WX, *WY, *WZ;
   const double *X0, *Y0, *Z0;
   const std::uint8_t* HF;
   double dt;
   double hg[3], hg2[3], shift[3], drift[3], lo[3], hi[3];
   bool check_z;
+  FrameKick frame;  // for the frame kernels
 };
 
 struct DriftMaxima {
@@ -1279,7 +1347,154 @@ __attribute__((target_clones("arch=x86-64-v3", "default"))) DriftMaxima GravityK
   return m;
 }
 
+// The frame kernel: kKicks kicks in the rotating frame (FrameKick without force) of the
+// particles without force, then, with kDrift, the drift of all and the checks of the gravity
+// kernel but the sinks. Kick (the closing half kick of velocity Verlet) uses it too, so that a
+// particle's kicks are the same bits however the steps are split into Step calls.
+template <int kKicks, bool kDrift>
+[[gnu::always_inline]] inline DriftMaxima FrameKicks(const GravityDrift& g, int begin, int end) {
+  double* __restrict X = g.X;
+  double* __restrict Y = g.Y;
+  double* __restrict Z = g.Z;
+  double* __restrict UX = g.UX;
+  double* __restrict UY = g.UY;
+  double* __restrict UZ = g.UZ;
+  double* __restrict WX = g.WX;
+  double* __restrict WY = g.WY;
+  double* __restrict WZ = g.WZ;
+  const double* __restrict X0 = g.X0;
+  const double* __restrict Y0 = g.Y0;
+  const double* __restrict Z0 = g.Z0;
+  const std::uint8_t* __restrict HF = g.HF;
+  const FrameKick kick = g.frame;
+  const double dt = g.dt;
+  const double shift_x = g.shift[0], shift_y = g.shift[1], shift_z = g.shift[2];
+  const double drift_x = g.drift[0], drift_y = g.drift[1], drift_z = g.drift[2];
+  const double lox = g.lo[0], loy = g.lo[1], loz = g.lo[2];
+  const double hix = g.hi[0], hiy = g.hi[1], hiz = g.hi[2];
+  const double check_z = g.check_z ? 1.0 : 0.0;
+  double max_d2 = 0, max_v2 = 0, max_u2 = 0, finite_sum = 0, leaving = 0;
+#pragma omp simd reduction(max : max_d2, max_v2, max_u2) reduction(+ : finite_sum, leaving)
+  for (int i = begin; i < end; ++i) {
+    const double x = X[i], y = Y[i], z = Z[i];
+    double vx = UX[i], vy = UY[i], vz = UZ[i], wx = WX[i], wy = WY[i], wz = WZ[i];
+    double kvx = vx, kvy = vy, kvz = vz, kwx = wx, kwy = wy, kwz = wz;
+    for (int n = 0; n < kKicks; ++n) kick.ApplyFree(x, y, z, kvx, kvy, kvz, kwx, kwy, kwz);
+    const bool done = HF[i] != 0;
+    vx = done ? vx : kvx;
+    vy = done ? vy : kvy;
+    vz = done ? vz : kvz;
+    wx = done ? wx : kwx;
+    wy = done ? wy : kwy;
+    wz = done ? wz : kwz;
+    UX[i] = vx;
+    UY[i] = vy;
+    UZ[i] = vz;
+    WX[i] = wx;
+    WY[i] = wy;
+    WZ[i] = wz;
+    if constexpr (kDrift) {
+      const double px = x + dt * vx, py = y + dt * vy, pz = z + dt * vz;
+      X[i] = px;
+      Y[i] = py;
+      Z[i] = pz;
+      finite_sum += px + py + pz + vx + vy + vz + wx + wy + wz;
+      const double dx = px - (X0[i] + shift_x), dy = py - (Y0[i] + shift_y),
+                   dz = pz - (Z0[i] + shift_z);
+      max_d2 = std::max(max_d2, dx * dx + dy * dy + dz * dz);
+      max_v2 = std::max(max_v2, vx * vx + vy * vy + vz * vz);
+      const double rx = vx - drift_x, ry = vy - drift_y, rz = vz - drift_z;
+      max_u2 = std::max(max_u2, rx * rx + ry * ry + rz * rz);
+      const double out_xy = (px < lox) | (px >= hix) | (py < loy) | (py >= hiy) ? 1.0 : 0.0;
+      const double out_z = (pz < loz) | (pz >= hiz) ? check_z : 0.0;
+      leaving += std::max(out_xy, out_z);
+    } else {
+      finite_sum += vx + vy + vz + wx + wy + wz;
+    }
+  }
+  DriftMaxima m;
+  m.d2 = max_d2;
+  m.v2 = max_v2;
+  m.u2 = max_u2;
+  m.finite_sum = finite_sum;
+  m.leaving = leaving;
+  return m;
+}
+
+__attribute__((target_clones("arch=x86-64-v3", "default"))) DriftMaxima FrameKicksAndDrift1(
+    const GravityDrift& g, int begin, int end) {
+  return FrameKicks<1, true>(g, begin, end);
+}
+__attribute__((target_clones("arch=x86-64-v3", "default"))) DriftMaxima FrameKicksAndDrift2(
+    const GravityDrift& g, int begin, int end) {
+  return FrameKicks<2, true>(g, begin, end);
+}
+__attribute__((target_clones("arch=x86-64-v3", "default"))) DriftMaxima FrameKickOnly(
+    const GravityDrift& g, int begin, int end) {
+  return FrameKicks<1, false>(g, begin, end);
+}
+
+// The kernels' arrays and constants for `kicks` kicks of h and the drift of this step.
+GravityDrift MakeDrift(Engine::Impl& d, const Kicker& kicker, int kicks, double h) {
+  GravityDrift g;
+  g.X = d.x.data();
+  g.Y = d.y.data();
+  g.Z = d.z.data();
+  g.UX = d.vx.data();
+  g.UY = d.vy.data();
+  g.UZ = d.vz.data();
+  g.WX = d.wx.data();
+  g.WY = d.wy.data();
+  g.WZ = d.wz.data();
+  g.X0 = d.x0.data();
+  g.Y0 = d.y0.data();
+  g.Z0 = d.z0.data();
+  g.HF = d.has_force.data();
+  g.dt = d.opt.dt;
+  // The reference positions drift with drift_velocity from the rebuild (the drift of this step
+  // included).
+  const double tau = static_cast<double>(d.step + 1 - d.rebuild_step) * d.opt.dt;
+  for (int k = 0; k < 3; ++k) {
+    const double hg = kicker.h * Eigen::Vector3d(kicker.gx, kicker.gy, kicker.gz)[k];
+    g.hg[k] = hg;
+    // The second kick adds h g again, or an exact zero (the same bits, and no branch).
+    g.hg2[k] = kicks == 2 ? hg : 0.0;
+    g.drift[k] = d.drift_velocity[k];
+    g.shift[k] = d.drift_velocity[k] * tau;
+    g.lo[k] = d.opt.box_lo[k];
+    g.hi[k] = d.opt.box_hi[k];
+  }
+  g.check_z = !d.opt.periodic_z;
+  g.frame = FrameKick(d.opt, h);
+  return g;
+}
+
 }  // namespace
+
+void Engine::Impl::Kick(double h) {
+  // The same kicks as KickDriftAndCheck gives each particle (see FrameKicks).
+  const Kicker k = MakeKicker(opt, h, vx, vy, vz, wx, wy, wz, fx, fy, fz, tx, ty, tz, inv_mass,
+                              inv_inertia, x, y, z);
+  const std::uint8_t* HF = has_force.data();
+  Partition();
+  const int np = static_cast<int>(parts.size());
+  const bool gravity_only = !k.rotating && sinks.empty();
+  const GravityDrift g = MakeDrift(*this, k, 1, h);
+#pragma omp parallel num_threads(np)
+  for (int p = omp_get_thread_num(); p < np; p += omp_get_num_threads()) {
+    const int begin = part_begin[p], end = part_begin[p + 1];
+    if (gravity_only) {
+      for (int i = begin; i < end; ++i) k.Plain(i, HF[i] != 0);
+      continue;
+    }
+    if (zero_all) {
+      for (int i = begin; i < end; ++i) k.rotating ? k.Rotating(i) : k.Plain(i, true);
+    } else {
+      for (const int i : parts[p].dirty) k.rotating ? k.Rotating(i) : k.Plain(i, true);
+    }
+    FrameKickOnly(g, begin, end);
+  }
+}
 
 void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
   const double start = omp_get_wtime();
@@ -1287,129 +1502,72 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
   const double dt = opt.dt;
   const Kicker kicker = MakeKicker(opt, h, vx, vy, vz, wx, wy, wz, fx, fy, fz, tx, ty, tz, inv_mass,
                                    inv_inertia, x, y, z);
-  double* X = x.data();
-  double* Y = y.data();
-  double* Z = z.data();
-  const double* VX = kicker.VX;  // based on the kicker's pointers
-  const double* VY = kicker.VY;
-  const double* VZ = kicker.VZ;
+  const double* X = x.data();
+  const double* Y = y.data();
+  const double* Z = z.data();
   const double* WX = wx.data();
   const double* WY = wy.data();
   const double* WZ = wz.data();
-  const double* X0 = x0.data();
-  const double* Y0 = y0.data();
-  const double* Z0 = z0.data();
   const Eigen::Vector3d lo = opt.box_lo, hi = opt.box_hi;
   const bool periodic = opt.periodic_z;
   const int nsink = static_cast<int>(sinks.size());
   const Sink* SK = sinks.data();
   const bool rotating = kicker.rotating;
-  const std::uint8_t* HF = has_force.data();
   // Displacement from the drifting reference; speed, and speed relative to the drift.
   double max_d2 = 0, max_v2 = 0, max_u2 = 0;
-  const double tau = static_cast<double>(step + 1 - rebuild_step) * dt;
-  const double drift_x = drift_velocity.x(), drift_y = drift_velocity.y(),
-               drift_z = drift_velocity.z();
-  const double shift_x = drift_x * tau, shift_y = drift_y * tau, shift_z = drift_z * tau;
   int bad = 0, leaving = 0;
   Partition();
   const int np = static_cast<int>(parts.size());
-  if (!rotating && nsink == 0) {
-    // The common case, as a loop the compiler vectorises: the particles with a force (few, in
-    // the dirty lists) get their kicks first; all others get gravity only, which is the same
-    // bits (Kicker::Plain). A non-finite value anywhere makes the sum non-finite.
-    GravityDrift g;
-    g.X = X;
-    g.Y = Y;
-    g.Z = Z;
-    g.UX = kicker.VX;
-    g.UY = kicker.VY;
-    g.UZ = kicker.VZ;
-    g.X0 = X0;
-    g.Y0 = Y0;
-    g.Z0 = Z0;
-    g.HF = HF;
-    g.dt = dt;
-    for (int k = 0; k < 3; ++k) {
-      const double hg = kicker.h * Eigen::Vector3d(kicker.gx, kicker.gy, kicker.gz)[k];
-      g.hg[k] = hg;
-      // The second kick adds h g again, or an exact zero (the same bits, and no branch).
-      g.hg2[k] = kicks == 2 ? hg : 0.0;
-      g.drift[k] = drift_velocity[k];
-      g.lo[k] = lo[k];
-      g.hi[k] = hi[k];
-    }
-    g.shift[0] = shift_x;
-    g.shift[1] = shift_y;
-    g.shift[2] = shift_z;
-    g.check_z = !periodic;
-    DriftMaxima m;
+  const GravityDrift g = MakeDrift(*this, kicker, kicks, h);
+  // Without rotation or sinks: the gravity-only kernel. Otherwise the frame kernel, and the sinks
+  // checked after it. Either way the particles with a force (few, in the dirty lists) get their
+  // kicks first, and the kernel leaves them as they are. A non-finite value anywhere makes the
+  // sum non-finite.
+  const bool gravity_only = !rotating && nsink == 0;
+  DriftMaxima m;
 #pragma omp parallel num_threads(np)
-    {
-      const int t = omp_get_thread_num(), nt = omp_get_num_threads();
-      DriftMaxima mine;
-      for (int k = t; k < np; k += nt) {
-        const int begin = part_begin[k], end = part_begin[k + 1];
-        // Spins change only with a torque here.
-        double spins = 0;
-        auto kick = [&](int i) {
-          for (int m_kick = 0; m_kick < kicks; ++m_kick) kicker.Plain(i, true);
-          spins += WX[i] + WY[i] + WZ[i];
-        };
-        if (zero_all) {
-          for (int i = begin; i < end; ++i) kick(i);  // every particle may hold a force
-        } else {
-          for (const int i : parts[k].dirty) kick(i);
+  {
+    const int t = omp_get_thread_num(), nt = omp_get_num_threads();
+    DriftMaxima mine;
+    for (int k = t; k < np; k += nt) {
+      const int begin = part_begin[k], end = part_begin[k + 1];
+      double spins = 0;  // without rotation, spins change only with a torque
+      auto kick = [&](int i) {
+        for (int m_kick = 0; m_kick < kicks; ++m_kick) {
+          rotating ? kicker.Rotating(i) : kicker.Plain(i, true);
         }
+        spins += WX[i] + WY[i] + WZ[i];
+      };
+      if (zero_all) {
+        for (int i = begin; i < end; ++i) kick(i);  // every particle may hold a force
+      } else {
+        for (const int i : parts[k].dirty) kick(i);
+      }
+      if (gravity_only) {
         mine.Merge(GravityKickAndDrift(g, begin, end));
-        mine.finite_sum += spins;
+      } else {
+        mine.Merge(kicks == 2 ? FrameKicksAndDrift2(g, begin, end)
+                              : FrameKicksAndDrift1(g, begin, end));
+        for (int s = 0; s < nsink; ++s) {
+          const double px = SK[s].point.x(), py = SK[s].point.y(), pz = SK[s].point.z();
+          const double nx = SK[s].normal.x(), ny = SK[s].normal.y(), nz = SK[s].normal.z();
+          double beyond = 0;
+          for (int i = begin; i < end; ++i) {
+            beyond += (X[i] - px) * nx + (Y[i] - py) * ny + (Z[i] - pz) * nz > 0 ? 1.0 : 0.0;
+          }
+          mine.leaving += beyond;
+        }
       }
-#pragma omp critical
-      m.Merge(mine);
+      mine.finite_sum += spins;
     }
-    max_d2 = m.d2;
-    max_v2 = m.v2;
-    max_u2 = m.u2;
-    leaving = m.leaving > 0;
-    if (!std::isfinite(m.finite_sum)) bad = 1;
-  } else {
-#pragma omp parallel num_threads(np) reduction(max : max_d2, max_v2, max_u2) \
-    reduction(+ : bad, leaving) firstprivate(kicker, dt, lo, hi, kicks)
-    for (int k = omp_get_thread_num(); k < np; k += omp_get_num_threads())
-      for (int i = part_begin[k]; i < part_begin[k + 1]; ++i) {
-        const bool with_force = HF[i] != 0;
-        for (int kick = 0; kick < kicks; ++kick) {
-          rotating ? kicker.Rotating(i, with_force) : kicker.Plain(i, with_force);
-        }
-        X[i] += dt * VX[i];
-        Y[i] += dt * VY[i];
-        Z[i] += dt * VZ[i];
-        // Without rotation or torque the spin did not change (and was finite).
-        const double spin = rotating || with_force ? WX[i] + WY[i] + WZ[i] : 0.0;
-        if (!std::isfinite(X[i] + Y[i] + Z[i] + VX[i] + VY[i] + VZ[i] + spin)) {
-          ++bad;
-          continue;
-        }
-        const double dx = X[i] - (X0[i] + shift_x), dy = Y[i] - (Y0[i] + shift_y),
-                     dz = Z[i] - (Z0[i] + shift_z);
-        const double d2 = dx * dx + dy * dy + dz * dz;
-        if (d2 > max_d2) max_d2 = d2;
-        const double v2 = VX[i] * VX[i] + VY[i] * VY[i] + VZ[i] * VZ[i];
-        if (v2 > max_v2) max_v2 = v2;
-        const double rx = VX[i] - drift_x, ry = VY[i] - drift_y, rz = VZ[i] - drift_z;
-        const double u2 = rx * rx + ry * ry + rz * rz;
-        if (u2 > max_u2) max_u2 = u2;
-        bool out = X[i] < lo.x() || X[i] >= hi.x() || Y[i] < lo.y() || Y[i] >= hi.y();
-        if (!periodic) out = out || Z[i] < lo.z() || Z[i] >= hi.z();
-        for (int s = 0; s < nsink && !out; ++s) {
-          out = (X[i] - SK[s].point.x()) * SK[s].normal.x() +
-                    (Y[i] - SK[s].point.y()) * SK[s].normal.y() +
-                    (Z[i] - SK[s].point.z()) * SK[s].normal.z() >
-                0;
-        }
-        if (out) ++leaving;
-      }
+#pragma omp critical
+    m.Merge(mine);
   }
+  max_d2 = m.d2;
+  max_v2 = m.v2;
+  max_u2 = m.u2;
+  leaving = m.leaving > 0;
+  if (!std::isfinite(m.finite_sum)) bad = 1;
   time += dt;
   ++step;
   stats.seconds.integrate += omp_get_wtime() - start;
