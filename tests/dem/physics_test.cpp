@@ -622,6 +622,40 @@ TEST(DemEngine, ResultsDoNotDependOnThreadsWhenRotatingRemovingOrSwitching) {
   }
 }
 
+// Velocity Verlet fuses the closing half kick of a step with the opening one of the next; a
+// Step call ends with the closing one alone. The state must not depend on how the steps are
+// split into calls, also in the rotating frame and with a sink (the frame kernels).
+TEST(DemEngine, StateDoesNotDependOnHowStepsAreSplit) {
+  EngineOptions o = Quiet();
+  o.gravity = Eigen::Vector3d(0, -9.81, 0);
+  o.frame_omega = Eigen::Vector3d(0.5, 20, 0);
+  o.integrator = Integrator::kVelocityVerlet;
+  o.dt = 2.5e-6;
+  std::vector<Wall> walls = Box(0.012);
+  walls.erase(walls.begin() + 1);
+  Sink outlet;
+  outlet.point = Eigen::Vector3d(0.0125, 0, 0);
+  outlet.normal = Eigen::Vector3d::UnitX();
+  std::vector<ParticleState> result[2];
+  for (int run : {0, 1}) {
+    Engine engine(o, walls, {outlet});
+    engine.AddParticles(Gas(5, 0.0031, 1.0, 9));
+    if (run == 0) {
+      engine.Step(1500);
+    } else {
+      for (int k = 0; k < 1500; k += 1 + k % 7) engine.Step(std::min(1 + k % 7, 1500 - k));
+    }
+    EXPECT_EQ(engine.step(), 1500);
+    result[run] = engine.Particles();
+  }
+  ASSERT_EQ(result[0].size(), result[1].size());
+  for (std::size_t i = 0; i < result[0].size(); ++i) {
+    EXPECT_EQ(result[0][i].position, result[1][i].position) << "particle " << i;
+    EXPECT_EQ(result[0][i].velocity, result[1][i].velocity) << "particle " << i;
+    EXPECT_EQ(result[0][i].omega, result[1][i].omega) << "particle " << i;
+  }
+}
+
 // The Verlet list, the active list and the wall candidates are only shortcuts: in a gas that
 // moves fast as a whole (the lists follow a common drift) and spreads, every overlapping pair
 // found by brute force must be a contact of the engine, at every step.
