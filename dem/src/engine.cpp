@@ -125,9 +125,11 @@ struct Engine::Impl {
     std::vector<int> cross;            // those of them whose second particle a later part owns
     std::vector<int> dirty;            // its particles whose force or torque may be non-zero
     int cand_begin = 0, cand_end = 0;  // its wall candidates
+    double busy = 0;  // seconds of work on it since the parts were made (not waiting)
   };
   std::vector<Part> parts;
   std::vector<int> part_begin;
+  bool split_again = true;
   // After a rebuild (which permutes the arrays) every particle may hold a force (the dirty
   // lists are void) until the next force evaluation clears them all.
   bool zero_all = true;
@@ -152,6 +154,10 @@ struct Engine::Impl {
   // drift) and since the rebuild (it bounds how far z runs past a periodic box before the wrap).
   double moved_since_walls = 0;
   double moved_since_rebuild = 0;
+  // A bound on the largest displacement from the drifting reference since the rebuild: the sum
+  // of dt max|v - drift|, set to the exact value whenever it passes half the skin (the exact
+  // value needs a pass over the reference positions, which most steps are spared).
+  double deviation_bound = 0;
   std::vector<double> scratch;  // re-sorting buffer
 
   // Linked cells.
@@ -192,6 +198,8 @@ struct Engine::Impl {
   // `kicks` kicks of h each (0, 1 or 2: the end of one velocity-Verlet step and the start of the
   // next use the same forces), then the drift, in one pass; then the removal and rebuild checks.
   void KickDriftAndCheck(int kicks, double h);
+  // The largest displacement of a particle from its drifting reference since the rebuild.
+  double MaxDeviation() const;
   void RemoveFlagged(const std::vector<std::uint8_t>& flag);
   void ThrowNonFinite();
   template <class F>
@@ -487,12 +495,13 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
   }
   rebuild_step = step;
   moved_since_rebuild = 0;
+  deviation_bound = 0;
   FindWallCandidates();
   // Forces may have been restored (Load): every particle counts as having one until the next
   // force evaluation clears them all.
   zero_all = true;
   has_force.assign(count, 1);
-  part_begin.clear();  // partitioned again at the next step
+  split_again = true;  // the parts are made again at the next step
   for (Part& part : parts) part.dirty.clear();
   stats.pairs = pairs;
   ++stats.rebuilds;
@@ -614,16 +623,52 @@ void Engine::Impl::Partition() {
   const int count = static_cast<int>(n());
   const int np =
       !opt.track_energy && count > opt.parallel_min_particles ? omp_get_max_threads() : 1;
-  if (static_cast<int>(part_begin.size()) == np + 1 && part_begin[np] == count) return;
+  if (!split_again && static_cast<int>(part_begin.size()) == np + 1 && part_begin[np] == count) {
+    return;
+  }
+  split_again = false;
+  // Part sizes follow the speed each part was worked at since the last split (a slab with more
+  // contacts, or a core that a neighbour slows, gets fewer particles), halfway from the old
+  // sizes, and never below a quarter of an even share. The split changes no result.
+  std::vector<double> share(np, 1.0 / np);
+  if (static_cast<int>(parts.size()) == np && static_cast<int>(part_begin.size()) == np + 1) {
+    double total_rate = 0;
+    std::vector<double> rate(np, 0.0);
+    bool timed = true;
+    for (int k = 0; k < np; ++k) {
+      const double size = part_begin[k + 1] - part_begin[k];
+      timed = timed && parts[k].busy > 0 && size > 0;
+      rate[k] = timed ? size / parts[k].busy : 0;
+      total_rate += rate[k];
+    }
+    if (timed && part_begin[np] > 0) {
+      double sum = 0;
+      for (int k = 0; k < np; ++k) {
+        const double old = static_cast<double>(part_begin[k + 1] - part_begin[k]) / part_begin[np];
+        share[k] = std::max(0.25 / np, 0.5 * (old + rate[k] / total_rate));
+        sum += share[k];
+      }
+      for (double& f : share) f /= sum;
+    }
+  }
   // The dirty lists go to the new owners (order within a list does not matter); after a
   // rebuild they are empty (zero_all).
   std::vector<int> dirty;
   for (Part& part : parts) dirty.insert(dirty.end(), part.dirty.begin(), part.dirty.end());
-  parts.assign(np, Part{});
-  part_begin.resize(np + 1);
-  for (int k = 0; k <= np; ++k) {
-    part_begin[k] = static_cast<int>(static_cast<std::int64_t>(count) * k / np);
+  parts.resize(np);
+  for (Part& part : parts) {
+    part.active.clear();
+    part.dirty.clear();
+    part.busy = 0;
   }
+  part_begin.resize(np + 1);
+  double at = 0;
+  part_begin[0] = 0;
+  for (int k = 1; k < np; ++k) {
+    at += share[k - 1];
+    part_begin[k] = std::clamp(static_cast<int>(std::lround(at * count)), part_begin[k - 1], count);
+  }
+  part_begin[np] = count;
   for (const int i : dirty) {
     const int k = static_cast<int>(std::upper_bound(part_begin.begin(), part_begin.end(), i) -
                                    part_begin.begin()) -
@@ -1032,6 +1077,7 @@ void Engine::Impl::ComputeForces() {
   {
     const int t = omp_get_thread_num(), nt = omp_get_num_threads();
     for (int k = t; k < np; k += nt) {
+      const double part_start = omp_get_wtime();
       if (relist) ListActive(k);
       if (periodic) {
         track ? PairForces<true, true>(k, contacts, max_overlap)
@@ -1043,12 +1089,18 @@ void Engine::Impl::ComputeForces() {
       if (t == 0) t_pairs = omp_get_wtime();
       WallForces(k, wall_contacts, max_overlap);
       ClearForces(k);
-      if (t == 0) t_walls = omp_get_wtime();
+      const double part_end = omp_get_wtime();
+      parts[k].busy += part_end - part_start;
+      if (t == 0) t_walls = part_end;
     }
 #pragma omp barrier
     // The tally starts from the contacts that ended (one part when tracking).
     if (track) std::copy(ended.begin(), ended.end(), diss.begin());
-    for (int k = t; k < np; k += nt) Scatter(k);
+    for (int k = t; k < np; k += nt) {
+      const double part_start = omp_get_wtime();
+      Scatter(k);
+      parts[k].busy += omp_get_wtime() - part_start;
+    }
   }
   zero_all = false;
   if (track) {
@@ -1267,20 +1319,18 @@ namespace {
 // the compiler vectorises (a clone for AVX2 machines).
 struct GravityDrift {
   double *X, *Y, *Z, *UX, *UY, *UZ, *WX, *WY, *WZ;
-  const double *X0, *Y0, *Z0;
   const std::uint8_t* HF;
   double dt;
-  double hg[3], hg2[3], shift[3], drift[3], lo[3], hi[3];
+  double hg[3], hg2[3], drift[3], lo[3], hi[3];
   bool check_z;
   FrameKick frame;  // for the frame kernels
 };
 
 struct DriftMaxima {
-  double d2 = 0, v2 = 0, u2 = 0;  // displacement from the drift, speed, speed from the drift
-  double finite_sum = 0;          // non-finite if any position or velocity is
-  double leaving = 0;             // particles out of the box
+  double v2 = 0, u2 = 0;  // speed, and speed relative to the drift
+  double finite_sum = 0;  // non-finite if any position or velocity is
+  double leaving = 0;     // particles out of the box
   void Merge(const DriftMaxima& o) {
-    d2 = std::max(d2, o.d2);
     v2 = std::max(v2, o.v2);
     u2 = std::max(u2, o.u2);
     finite_sum += o.finite_sum;
@@ -1296,20 +1346,16 @@ __attribute__((target_clones("arch=x86-64-v3", "default"))) DriftMaxima GravityK
   double* __restrict UX = g.UX;
   double* __restrict UY = g.UY;
   double* __restrict UZ = g.UZ;
-  const double* __restrict X0 = g.X0;
-  const double* __restrict Y0 = g.Y0;
-  const double* __restrict Z0 = g.Z0;
   const std::uint8_t* __restrict HF = g.HF;
   const double dt = g.dt;
   const double hgx = g.hg[0], hgy = g.hg[1], hgz = g.hg[2];
   const double hgx2 = g.hg2[0], hgy2 = g.hg2[1], hgz2 = g.hg2[2];
-  const double shift_x = g.shift[0], shift_y = g.shift[1], shift_z = g.shift[2];
   const double drift_x = g.drift[0], drift_y = g.drift[1], drift_z = g.drift[2];
   const double lox = g.lo[0], loy = g.lo[1], loz = g.lo[2];
   const double hix = g.hi[0], hiy = g.hi[1], hiz = g.hi[2];
   const double check_z = g.check_z ? 1.0 : 0.0;
-  double max_d2 = 0, max_v2 = 0, max_u2 = 0, finite_sum = 0, leaving = 0;
-#pragma omp simd reduction(max : max_d2, max_v2, max_u2) reduction(+ : finite_sum, leaving)
+  double max_v2 = 0, max_u2 = 0, finite_sum = 0, leaving = 0;
+#pragma omp simd reduction(max : max_v2, max_u2) reduction(+ : finite_sum, leaving)
   for (int i = begin; i < end; ++i) {
     double ux = UX[i], uy = UY[i], uz = UZ[i];
     double gx = ux + hgx, gy = uy + hgy, gz = uz + hgz;
@@ -1328,9 +1374,6 @@ __attribute__((target_clones("arch=x86-64-v3", "default"))) DriftMaxima GravityK
     Y[i] = py;
     Z[i] = pz;
     finite_sum += px + py + pz + ux + uy + uz;
-    const double dx = px - (X0[i] + shift_x), dy = py - (Y0[i] + shift_y),
-                 dz = pz - (Z0[i] + shift_z);
-    max_d2 = std::max(max_d2, dx * dx + dy * dy + dz * dz);
     max_v2 = std::max(max_v2, ux * ux + uy * uy + uz * uz);
     const double rx = ux - drift_x, ry = uy - drift_y, rz = uz - drift_z;
     max_u2 = std::max(max_u2, rx * rx + ry * ry + rz * rz);
@@ -1339,7 +1382,6 @@ __attribute__((target_clones("arch=x86-64-v3", "default"))) DriftMaxima GravityK
     leaving += std::max(out_xy, out_z);
   }
   DriftMaxima m;
-  m.d2 = max_d2;
   m.v2 = max_v2;
   m.u2 = max_u2;
   m.finite_sum = finite_sum;
@@ -1362,19 +1404,15 @@ template <int kKicks, bool kDrift>
   double* __restrict WX = g.WX;
   double* __restrict WY = g.WY;
   double* __restrict WZ = g.WZ;
-  const double* __restrict X0 = g.X0;
-  const double* __restrict Y0 = g.Y0;
-  const double* __restrict Z0 = g.Z0;
   const std::uint8_t* __restrict HF = g.HF;
   const FrameKick kick = g.frame;
   const double dt = g.dt;
-  const double shift_x = g.shift[0], shift_y = g.shift[1], shift_z = g.shift[2];
   const double drift_x = g.drift[0], drift_y = g.drift[1], drift_z = g.drift[2];
   const double lox = g.lo[0], loy = g.lo[1], loz = g.lo[2];
   const double hix = g.hi[0], hiy = g.hi[1], hiz = g.hi[2];
   const double check_z = g.check_z ? 1.0 : 0.0;
-  double max_d2 = 0, max_v2 = 0, max_u2 = 0, finite_sum = 0, leaving = 0;
-#pragma omp simd reduction(max : max_d2, max_v2, max_u2) reduction(+ : finite_sum, leaving)
+  double max_v2 = 0, max_u2 = 0, finite_sum = 0, leaving = 0;
+#pragma omp simd reduction(max : max_v2, max_u2) reduction(+ : finite_sum, leaving)
   for (int i = begin; i < end; ++i) {
     const double x = X[i], y = Y[i], z = Z[i];
     double vx = UX[i], vy = UY[i], vz = UZ[i], wx = WX[i], wy = WY[i], wz = WZ[i];
@@ -1399,9 +1437,6 @@ template <int kKicks, bool kDrift>
       Y[i] = py;
       Z[i] = pz;
       finite_sum += px + py + pz + vx + vy + vz + wx + wy + wz;
-      const double dx = px - (X0[i] + shift_x), dy = py - (Y0[i] + shift_y),
-                   dz = pz - (Z0[i] + shift_z);
-      max_d2 = std::max(max_d2, dx * dx + dy * dy + dz * dz);
       max_v2 = std::max(max_v2, vx * vx + vy * vy + vz * vz);
       const double rx = vx - drift_x, ry = vy - drift_y, rz = vz - drift_z;
       max_u2 = std::max(max_u2, rx * rx + ry * ry + rz * rz);
@@ -1413,7 +1448,6 @@ template <int kKicks, bool kDrift>
     }
   }
   DriftMaxima m;
-  m.d2 = max_d2;
   m.v2 = max_v2;
   m.u2 = max_u2;
   m.finite_sum = finite_sum;
@@ -1446,21 +1480,14 @@ GravityDrift MakeDrift(Engine::Impl& d, const Kicker& kicker, int kicks, double 
   g.WX = d.wx.data();
   g.WY = d.wy.data();
   g.WZ = d.wz.data();
-  g.X0 = d.x0.data();
-  g.Y0 = d.y0.data();
-  g.Z0 = d.z0.data();
   g.HF = d.has_force.data();
   g.dt = d.opt.dt;
-  // The reference positions drift with drift_velocity from the rebuild (the drift of this step
-  // included).
-  const double tau = static_cast<double>(d.step + 1 - d.rebuild_step) * d.opt.dt;
   for (int k = 0; k < 3; ++k) {
     const double hg = kicker.h * Eigen::Vector3d(kicker.gx, kicker.gy, kicker.gz)[k];
     g.hg[k] = hg;
     // The second kick adds h g again, or an exact zero (the same bits, and no branch).
     g.hg2[k] = kicks == 2 ? hg : 0.0;
     g.drift[k] = d.drift_velocity[k];
-    g.shift[k] = d.drift_velocity[k] * tau;
     g.lo[k] = d.opt.box_lo[k];
     g.hi[k] = d.opt.box_hi[k];
   }
@@ -1514,7 +1541,7 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
   const Sink* SK = sinks.data();
   const bool rotating = kicker.rotating;
   // Displacement from the drifting reference; speed, and speed relative to the drift.
-  double max_d2 = 0, max_v2 = 0, max_u2 = 0;
+  double max_v2 = 0, max_u2 = 0;
   int bad = 0, leaving = 0;
   Partition();
   const int np = static_cast<int>(parts.size());
@@ -1530,6 +1557,7 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
     const int t = omp_get_thread_num(), nt = omp_get_num_threads();
     DriftMaxima mine;
     for (int k = t; k < np; k += nt) {
+      const double part_start = omp_get_wtime();
       const int begin = part_begin[k], end = part_begin[k + 1];
       double spins = 0;  // without rotation, spins change only with a torque
       auto kick = [&](int i) {
@@ -1559,11 +1587,11 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
         }
       }
       mine.finite_sum += spins;
+      parts[k].busy += omp_get_wtime() - part_start;
     }
 #pragma omp critical
     m.Merge(mine);
   }
-  max_d2 = m.d2;
   max_v2 = m.v2;
   max_u2 = m.u2;
   leaving = m.leaving > 0;
@@ -1595,10 +1623,37 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
   moved_since_active += dt * std::sqrt(max_u2);
   moved_since_walls += dt * std::sqrt(max_v2);
   moved_since_rebuild += dt * std::sqrt(max_v2);
-  if (max_d2 > half_skin * half_skin) need_rebuild = true;
+  deviation_bound += dt * std::sqrt(max_u2);
+  if (deviation_bound > half_skin) {
+    deviation_bound = MaxDeviation();
+    if (deviation_bound > half_skin) need_rebuild = true;
+  }
   // Positions are wrapped into a periodic box at rebuilds: one at least every ten skins.
   if (opt.periodic_z && moved_since_rebuild > 10 * opt.skin) need_rebuild = true;
   if (need_rebuild) Rebuild();
+}
+
+double Engine::Impl::MaxDeviation() const {
+  // The reference positions drift with drift_velocity from the rebuild.
+  const double tau = static_cast<double>(step - rebuild_step) * opt.dt;
+  const double sx = drift_velocity.x() * tau, sy = drift_velocity.y() * tau,
+               sz = drift_velocity.z() * tau;
+  const int count = static_cast<int>(n());
+  const double* X = x.data();
+  const double* Y = y.data();
+  const double* Z = z.data();
+  const double* X0 = x0.data();
+  const double* Y0 = y0.data();
+  const double* Z0 = z0.data();
+  double max_d2 = 0;
+#pragma omp parallel for simd schedule(static) if (count > opt.parallel_min_particles) \
+    reduction(max                                                                      \
+              : max_d2)
+  for (int i = 0; i < count; ++i) {
+    const double dx = X[i] - (X0[i] + sx), dy = Y[i] - (Y0[i] + sy), dz = Z[i] - (Z0[i] + sz);
+    max_d2 = std::max(max_d2, dx * dx + dy * dy + dz * dz);
+  }
+  return std::sqrt(max_d2);
 }
 
 void Engine::Impl::RemoveFlagged(const std::vector<std::uint8_t>& flag) {
