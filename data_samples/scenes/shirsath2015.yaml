@@ -29,7 +29,7 @@ dem:
     y_min: 0.002
     y_max: 0.034
     z: -0.095
-    velocity: [0, 0, 1.0]
+    velocity: [0, 0, 1.2]  # not in the paper; 2.9 kg/s through this rectangle needs >= 1.16 m/s
     tracer_fraction: 0.005
   run:
     end_time: 6.0

@@ -69,6 +69,14 @@ TEST(DemScene, PaperSceneHoldsTable1) {
   const double w = 16 * 2 * std::numbers::pi / 60;
   EXPECT_NEAR(s.engine.frame_omega.y(), w * std::cos(25 * std::numbers::pi / 180), 1e-12);
   EXPECT_NEAR(s.engine.gravity.z(), 9.81 * std::sin(25 * std::numbers::pi / 180), 1e-12);
+  // And it runs (the feed checks happen when the run starts): the first slabs of a short run.
+  for (const char* key : {"dem.run.end_time=0.01", "dem.run.average_time=0.005",
+                          "dem.run.snapshot_interval=0", "dem.run.checkpoint_interval=0"}) {
+    config.ApplyOverride(key);
+  }
+  const RunSummary summary =
+      RunScene(SceneOptions::FromConfig(config.Root().Child("dem")), TempPath("paper_start.h5"));
+  EXPECT_GT(summary.inserted, 500);  // 245 per slab, one slab every 3 ms
 }
 
 TEST(DemScene, UnknownKeysAndBadValuesAreNamed) {
