@@ -98,6 +98,10 @@ struct Engine::Impl {
   std::vector<double> x0, y0, z0;  // positions at the last rebuild
   std::vector<std::int64_t> id;
   std::vector<std::uint8_t> tracer;
+  // 1 once a particle has left (counted then); it stays until the next rebuild removes it, so
+  // that the particles leaving the chute, one every few steps, do not each cost a rebuild.
+  std::vector<std::uint8_t> gone;
+  std::int64_t pending_gone = 0;
   std::vector<double> wall_shear;  // [particle][wall][3]
   std::vector<std::uint8_t> wall_touch;
   std::vector<double> diss;   // per particle, this step (track_energy)
@@ -200,7 +204,10 @@ struct Engine::Impl {
   void KickDriftAndCheck(int kicks, double h);
   // The largest displacement of a particle from its drifting reference since the rebuild.
   double MaxDeviation() const;
-  void RemoveFlagged(const std::vector<std::uint8_t>& flag);
+  // Marks and counts the particles that left (through a sink, or out of the domain).
+  void MarkLeaving();
+  // Removes the marked particles from the arrays (the lists are void until the rebuild).
+  void RemoveGone();
   void ThrowNonFinite();
   template <class F>
   void ForEachPerParticleArray(F&& f);
@@ -215,6 +222,7 @@ void Engine::Impl::ForEachPerParticleArray(F&& f) {
   }
   f(id, 1);
   f(tracer, 1);
+  f(gone, 1);
   f(wall_shear, 3 * walls.size());
   f(wall_touch, walls.size());
 }
@@ -313,6 +321,7 @@ std::vector<HistoryEntry> Engine::Impl::CollectHistory() const {
 void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
   const double start = omp_get_wtime();
   const std::vector<HistoryEntry> history = given_history ? *given_history : CollectHistory();
+  if (pending_gone > 0) RemoveGone();
   const int count = static_cast<int>(n());
   SetupCells();
   const double lo_z = opt.box_lo.z(), len_z = opt.box_hi.z() - opt.box_lo.z();
@@ -1324,6 +1333,8 @@ struct GravityDrift {
   double hg[3], hg2[3], drift[3], lo[3], hi[3];
   bool check_z;
   FrameKick frame;  // for the frame kernels
+  // Up to four removal half-spaces (the others never hold a particle): (r - point) . normal > 0.
+  double sink_point[4][3] = {}, sink_normal[4][3] = {};
 };
 
 struct DriftMaxima {
@@ -1442,7 +1453,14 @@ template <int kKicks, bool kDrift>
       max_u2 = std::max(max_u2, rx * rx + ry * ry + rz * rz);
       const double out_xy = (px < lox) | (px >= hix) | (py < loy) | (py >= hiy) ? 1.0 : 0.0;
       const double out_z = (pz < loz) | (pz >= hiz) ? check_z : 0.0;
-      leaving += std::max(out_xy, out_z);
+      double out = std::max(out_xy, out_z);
+      for (int s = 0; s < 4; ++s) {
+        const double* q = g.sink_point[s];
+        const double* n = g.sink_normal[s];
+        const double beyond = (px - q[0]) * n[0] + (py - q[1]) * n[1] + (pz - q[2]) * n[2];
+        out = std::max(out, beyond > 0 ? 1.0 : 0.0);
+      }
+      leaving += out;  // each particle outside once
     } else {
       finite_sum += vx + vy + vz + wx + wy + wz;
     }
@@ -1493,6 +1511,12 @@ GravityDrift MakeDrift(Engine::Impl& d, const Kicker& kicker, int kicks, double 
   }
   g.check_z = !d.opt.periodic_z;
   g.frame = FrameKick(d.opt, h);
+  for (std::size_t s = 0; s < std::min<std::size_t>(4, d.sinks.size()); ++s) {
+    for (int k = 0; k < 3; ++k) {
+      g.sink_point[s][k] = d.sinks[s].point[k];
+      g.sink_normal[s][k] = d.sinks[s].normal[k];
+    }
+  }
   return g;
 }
 
@@ -1535,14 +1559,14 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
   const double* WX = wx.data();
   const double* WY = wy.data();
   const double* WZ = wz.data();
-  const Eigen::Vector3d lo = opt.box_lo, hi = opt.box_hi;
-  const bool periodic = opt.periodic_z;
   const int nsink = static_cast<int>(sinks.size());
   const Sink* SK = sinks.data();
+  const Eigen::Vector3d lo = opt.box_lo, hi = opt.box_hi;
   const bool rotating = kicker.rotating;
   // Displacement from the drifting reference; speed, and speed relative to the drift.
   double max_v2 = 0, max_u2 = 0;
-  int bad = 0, leaving = 0;
+  int bad = 0;
+  std::int64_t leaving = 0;
   Partition();
   const int np = static_cast<int>(parts.size());
   const GravityDrift g = MakeDrift(*this, kicker, kicks, h);
@@ -1574,17 +1598,22 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
       if (gravity_only) {
         mine.Merge(GravityKickAndDrift(g, begin, end));
       } else {
-        mine.Merge(kicks == 2 ? FrameKicksAndDrift2(g, begin, end)
-                              : FrameKicksAndDrift1(g, begin, end));
-        for (int s = 0; s < nsink; ++s) {
-          const double px = SK[s].point.x(), py = SK[s].point.y(), pz = SK[s].point.z();
-          const double nx = SK[s].normal.x(), ny = SK[s].normal.y(), nz = SK[s].normal.z();
-          double beyond = 0;
+        DriftMaxima part =
+            kicks == 2 ? FrameKicksAndDrift2(g, begin, end) : FrameKicksAndDrift1(g, begin, end);
+        if (nsink > 4) {
+          // The kernel checks four sinks: count again with all of them (each particle once).
+          part.leaving = 0;
           for (int i = begin; i < end; ++i) {
-            beyond += (X[i] - px) * nx + (Y[i] - py) * ny + (Z[i] - pz) * nz > 0 ? 1.0 : 0.0;
+            const Eigen::Vector3d r(X[i], Y[i], Z[i]);
+            bool out = r.x() < lo.x() || r.x() >= hi.x() || r.y() < lo.y() || r.y() >= hi.y() ||
+                       (!opt.periodic_z && (r.z() < lo.z() || r.z() >= hi.z()));
+            for (int s = 0; s < nsink && !out; ++s) {
+              out = (r - SK[s].point).dot(SK[s].normal) > 0;
+            }
+            part.leaving += out ? 1.0 : 0.0;
           }
-          mine.leaving += beyond;
         }
+        mine.Merge(part);
       }
       mine.finite_sum += spins;
       parts[k].busy += omp_get_wtime() - part_start;
@@ -1594,30 +1623,17 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
   }
   max_v2 = m.v2;
   max_u2 = m.u2;
-  leaving = m.leaving > 0;
+  leaving = std::llround(m.leaving);
   if (!std::isfinite(m.finite_sum)) bad = 1;
   time += dt;
   ++step;
   stats.seconds.integrate += omp_get_wtime() - start;
   if (bad) ThrowNonFinite();
-  if (leaving) {
-    std::vector<std::uint8_t> flag(count, 0);
-    for (int i = 0; i < count; ++i) {
-      for (int k = 0; k < nsink; ++k) {
-        if ((X[i] - SK[k].point.x()) * SK[k].normal.x() +
-                (Y[i] - SK[k].point.y()) * SK[k].normal.y() +
-                (Z[i] - SK[k].point.z()) * SK[k].normal.z() >
-            0) {
-          flag[i] = static_cast<std::uint8_t>(2 + k);
-          break;
-        }
-      }
-      bool out = X[i] < lo.x() || X[i] >= hi.x() || Y[i] < lo.y() || Y[i] >= hi.y();
-      if (!periodic) out = out || Z[i] < lo.z() || Z[i] >= hi.z();
-      if (!flag[i] && out) flag[i] = 1;
-    }
-    RemoveFlagged(flag);
-    need_rebuild = true;
+  // Those counted already stay outside (they move on); more outside means new ones left. A
+  // crowd of leavers is removed at once, the others at the next rebuild or at the end of Step.
+  if (leaving > pending_gone) {
+    MarkLeaving();
+    if (pending_gone > std::max<std::int64_t>(64, count / 32)) need_rebuild = true;
   }
   const double half_skin = 0.5 * opt.skin;
   moved_since_active += dt * std::sqrt(max_u2);
@@ -1656,29 +1672,45 @@ double Engine::Impl::MaxDeviation() const {
   return std::sqrt(max_d2);
 }
 
-void Engine::Impl::RemoveFlagged(const std::vector<std::uint8_t>& flag) {
+void Engine::Impl::MarkLeaving() {
   const std::size_t count = n();
+  const Eigen::Vector3d lo = opt.box_lo, hi = opt.box_hi;
   for (std::size_t i = 0; i < count; ++i) {
-    if (flag[i] == 1) {
-      ++stats.escaped;
-    } else if (flag[i] >= 2) {
-      auto& sink = sink_counts[flag[i] - 2];
-      ++sink.particles;
-      sink.mass += mass[i];
+    if (gone[i]) continue;
+    const Eigen::Vector3d r(x[i], y[i], z[i]);
+    int sink = -1;
+    for (std::size_t k = 0; k < sinks.size() && sink < 0; ++k) {
+      if ((r - sinks[k].point).dot(sinks[k].normal) > 0) sink = static_cast<int>(k);
     }
+    bool out = r.x() < lo.x() || r.x() >= hi.x() || r.y() < lo.y() || r.y() >= hi.y();
+    if (!opt.periodic_z) out = out || r.z() < lo.z() || r.z() >= hi.z();
+    if (sink >= 0) {
+      ++sink_counts[sink].particles;
+      sink_counts[sink].mass += mass[i];
+    } else if (out) {
+      ++stats.escaped;
+    } else {
+      continue;
+    }
+    gone[i] = 1;
+    ++pending_gone;
   }
-  // History of the surviving pairs is kept through the id-keyed transfer at the rebuild.
-  const std::vector<HistoryEntry> history = CollectHistory();
+}
+
+void Engine::Impl::RemoveGone() {
+  // History of the surviving pairs is carried by ids through the rebuild that follows.
+  const std::size_t count = n();
+  const std::vector<std::uint8_t> drop = gone;  // gone is compacted with the others
   ForEachPerParticleArray([&](auto& v, std::size_t stride) {
     std::size_t k = 0;
     for (std::size_t i = 0; i < count; ++i) {
-      if (flag[i]) continue;
+      if (drop[i]) continue;
       if (k != i) std::copy_n(v.begin() + i * stride, stride, v.begin() + k * stride);
       ++k;
     }
     v.resize(k * stride);
   });
-  Rebuild(&history);
+  pending_gone = 0;
 }
 
 // ----------------------------------------------------------------------------------------------
@@ -1807,6 +1839,7 @@ void Engine::AddParticles(const std::vector<ParticleState>& particles, bool chec
     d.density.push_back(p.density);
     d.id.push_back(p.id);
     d.tracer.push_back(p.tracer ? 1 : 0);
+    d.gone.push_back(0);
     for (std::size_t w = 0; w < nw; ++w) {
       for (int k = 0; k < 3; ++k) d.wall_shear.push_back(0);
       d.wall_touch.push_back(0);
@@ -1830,6 +1863,7 @@ void Engine::Step(std::int64_t steps) {
       d.KickDriftAndCheck(1, dt);
       ++d.stats.steps;
     }
+    if (d.pending_gone > 0) d.Rebuild();  // between calls, no particle that left remains
     return;
   }
   // Velocity Verlet: the closing half kick of a step and the opening one of the next use the
@@ -1844,6 +1878,7 @@ void Engine::Step(std::int64_t steps) {
     ++d.stats.steps;
   }
   d.Kick(0.5 * dt);
+  if (d.pending_gone > 0) d.Rebuild();  // between calls, no particle that left remains
 }
 
 void Engine::Rebuild() { impl_->Rebuild(); }

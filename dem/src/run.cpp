@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <numbers>
 
 #include "chutelab/core/error.h"
@@ -306,11 +307,16 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   std::int64_t particle_steps = 0;
   if (snapshot_steps > 0) write_snapshot();
   summary.stop_reason = "end time";
+  const double slab_mass = m_particle * static_cast<double>(slab.size());
+  const double owed_per_step = scene.feed.mass_rate * dt;
+  // The steps from `step` to the next multiple of `every` (0: never).
+  auto to_next = [](std::int64_t step, std::int64_t every) {
+    return every > 0 ? every - step % every : std::numeric_limits<std::int64_t>::max();
+  };
   while (engine.step() < end_step) {
     // Feed.
     if (scene.feed.mass_rate > 0) {
-      owed_mass += scene.feed.mass_rate * dt;
-      const double slab_mass = m_particle * static_cast<double>(slab.size());
+      owed_mass += owed_per_step;
       if (owed_mass >= slab_mass) {
         std::vector<ParticleState> batch;
         for (const Eigen::Vector3d& p : slab) {
@@ -329,8 +335,24 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
         engine.AddParticles(batch, /*check_overlap=*/false);
       }
     }
-    engine.Step(1);
-    particle_steps += static_cast<std::int64_t>(engine.size());
+    // Up to the next event (an output, a slab to feed, the end) in one Step call: particles
+    // that leave are removed at the end of a call, not one rebuild each.
+    const std::int64_t now = engine.step();
+    std::int64_t stretch = std::min({end_step - now, to_next(now, sample_steps),
+                                     to_next(now, tracer_steps), to_next(now, snapshot_steps),
+                                     to_next(now, checkpoint_steps), to_next(now, progress_steps)});
+    if (scene.feed.mass_rate > 0) {
+      // The feed owes mass step by step; stop before the step whose feed inserts a slab.
+      std::int64_t steps = 1;
+      while (steps < stretch && owed_mass + owed_per_step < slab_mass) {
+        owed_mass += owed_per_step;
+        ++steps;
+      }
+      stretch = steps;
+    }
+    const std::int64_t in_engine = static_cast<std::int64_t>(engine.size());
+    engine.Step(stretch);
+    particle_steps += in_engine * stretch;
     const std::int64_t step = engine.step();
     const double t = engine.time();
     if (tracer_steps != sample_steps && step % tracer_steps == 0) sample_tracers(step, t);
