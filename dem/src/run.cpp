@@ -201,6 +201,9 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   }
   double owed_mass = 0;
   std::int64_t next_id = 1, inserted = 0;
+  // A slab that could not be placed whole (the bed backs up to the feed) is tried again one
+  // slab period later, not every step; the owed mass is kept, so the mean rate holds.
+  std::int64_t next_feed_step = 0;
   const std::int64_t tracer_every =
       scene.feed.tracer_fraction > 0
           ? std::max<std::int64_t>(1, std::llround(1 / scene.feed.tracer_fraction))
@@ -212,6 +215,9 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
     owed_mass = checkpoint.GetDoubleAttribute("state", "owed_mass");
     next_id = checkpoint.GetIntAttribute("state", "next_id");
     inserted = checkpoint.GetIntAttribute("state", "inserted");
+    if (checkpoint.HasAttribute("state", "next_feed_step")) {
+      next_feed_step = checkpoint.GetIntAttribute("state", "next_feed_step");
+    }
   }
 
   H5File out = H5File::Create(out_path);
@@ -317,7 +323,7 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
     // Feed.
     if (scene.feed.mass_rate > 0) {
       owed_mass += owed_per_step;
-      if (owed_mass >= slab_mass) {
+      if (owed_mass >= slab_mass && engine.step() >= next_feed_step) {
         std::vector<ParticleState> batch;
         for (const Eigen::Vector3d& p : slab) {
           if (!engine.IsFree(p, d / 2)) continue;
@@ -332,6 +338,10 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
         }
         owed_mass -= m_particle * static_cast<double>(batch.size());
         inserted += static_cast<std::int64_t>(batch.size());
+        if (batch.size() < slab.size()) {
+          next_feed_step =
+              engine.step() + std::max<std::int64_t>(1, std::llround(slab_mass / owed_per_step));
+        }
         engine.AddParticles(batch, /*check_overlap=*/false);
       }
     }
@@ -344,7 +354,8 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
     if (scene.feed.mass_rate > 0) {
       // The feed owes mass step by step; stop before the step whose feed inserts a slab.
       std::int64_t steps = 1;
-      while (steps < stretch && owed_mass + owed_per_step < slab_mass) {
+      while (steps < stretch &&
+             (owed_mass + owed_per_step < slab_mass || now + steps < next_feed_step)) {
         owed_mass += owed_per_step;
         ++steps;
       }
@@ -408,6 +419,7 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
       checkpoint.SetAttribute("state", "owed_mass", owed_mass);
       checkpoint.SetAttribute("state", "next_id", next_id);
       checkpoint.SetAttribute("state", "inserted", inserted);
+      checkpoint.SetAttribute("state", "next_feed_step", next_feed_step);
     }
     if (step % progress_steps == 0) {
       const double wall =
