@@ -1323,9 +1323,7 @@ void Engine::Impl::ThrowNonFinite() {
 
 namespace {
 
-// The gravity-only kick and the drift of the particles without force (has_force 0; the others
-// were kicked already), over [begin, end): the common case of the integration, as a loop that
-// the compiler vectorises (a clone for AVX2 machines).
+// The arrays and constants of the kick-and-drift kernels (Kicks, below).
 struct GravityDrift {
   double *X, *Y, *Z, *UX, *UY, *UZ, *WX, *WY, *WZ;
   const std::uint8_t* HF;
@@ -1349,63 +1347,14 @@ struct DriftMaxima {
   }
 };
 
-__attribute__((target_clones("arch=x86-64-v3", "default"))) DriftMaxima GravityKickAndDrift(
-    const GravityDrift& g, int begin, int end) {
-  double* __restrict X = g.X;
-  double* __restrict Y = g.Y;
-  double* __restrict Z = g.Z;
-  double* __restrict UX = g.UX;
-  double* __restrict UY = g.UY;
-  double* __restrict UZ = g.UZ;
-  const std::uint8_t* __restrict HF = g.HF;
-  const double dt = g.dt;
-  const double hgx = g.hg[0], hgy = g.hg[1], hgz = g.hg[2];
-  const double hgx2 = g.hg2[0], hgy2 = g.hg2[1], hgz2 = g.hg2[2];
-  const double drift_x = g.drift[0], drift_y = g.drift[1], drift_z = g.drift[2];
-  const double lox = g.lo[0], loy = g.lo[1], loz = g.lo[2];
-  const double hix = g.hi[0], hiy = g.hi[1], hiz = g.hi[2];
-  const double check_z = g.check_z ? 1.0 : 0.0;
-  double max_v2 = 0, max_u2 = 0, finite_sum = 0, leaving = 0;
-#pragma omp simd reduction(max : max_v2, max_u2) reduction(+ : finite_sum, leaving)
-  for (int i = begin; i < end; ++i) {
-    double ux = UX[i], uy = UY[i], uz = UZ[i];
-    double gx = ux + hgx, gy = uy + hgy, gz = uz + hgz;
-    gx += hgx2;
-    gy += hgy2;
-    gz += hgz2;
-    const bool done = HF[i] != 0;
-    ux = done ? ux : gx;
-    uy = done ? uy : gy;
-    uz = done ? uz : gz;
-    UX[i] = ux;
-    UY[i] = uy;
-    UZ[i] = uz;
-    const double px = X[i] + dt * ux, py = Y[i] + dt * uy, pz = Z[i] + dt * uz;
-    X[i] = px;
-    Y[i] = py;
-    Z[i] = pz;
-    finite_sum += px + py + pz + ux + uy + uz;
-    max_v2 = std::max(max_v2, ux * ux + uy * uy + uz * uz);
-    const double rx = ux - drift_x, ry = uy - drift_y, rz = uz - drift_z;
-    max_u2 = std::max(max_u2, rx * rx + ry * ry + rz * rz);
-    const double out_xy = (px < lox) | (px >= hix) | (py < loy) | (py >= hiy) ? 1.0 : 0.0;
-    const double out_z = (pz < loz) | (pz >= hiz) ? check_z : 0.0;
-    leaving += std::max(out_xy, out_z);
-  }
-  DriftMaxima m;
-  m.v2 = max_v2;
-  m.u2 = max_u2;
-  m.finite_sum = finite_sum;
-  m.leaving = leaving;
-  return m;
-}
-
-// The frame kernel: kKicks kicks in the rotating frame (FrameKick without force) of the
-// particles without force, then, with kDrift, the drift of all and the checks of the gravity
-// kernel but the sinks. Kick (the closing half kick of velocity Verlet) uses it too, so that a
-// particle's kicks are the same bits however the steps are split into Step calls.
-template <int kKicks, bool kDrift>
-[[gnu::always_inline]] inline DriftMaxima FrameKicks(const GravityDrift& g, int begin, int end) {
+// The kicks of the particles without force (has_force 0; the others were kicked already) over
+// [begin, end): gravity only (kFrame false: v + h g, kKicks = 1 and the second kick in hg2), or
+// kKicks kicks in the rotating frame (FrameKick::ApplyFree); then, with kDrift, the drift of
+// all and the checks: speeds, finiteness, and the particles outside the box or, in the frame
+// kernel, beyond up to four sinks. Kick (the closing half kick of velocity Verlet) uses the same
+// kernels, so a particle's kicks are the same bits however the steps are split into Step calls.
+template <bool kFrame, int kKicks, bool kDrift>
+[[gnu::always_inline]] inline DriftMaxima Kicks(const GravityDrift& g, int begin, int end) {
   double* __restrict X = g.X;
   double* __restrict Y = g.Y;
   double* __restrict Z = g.Z;
@@ -1418,6 +1367,8 @@ template <int kKicks, bool kDrift>
   const std::uint8_t* __restrict HF = g.HF;
   const FrameKick kick = g.frame;
   const double dt = g.dt;
+  const double hgx = g.hg[0], hgy = g.hg[1], hgz = g.hg[2];
+  const double hgx2 = g.hg2[0], hgy2 = g.hg2[1], hgz2 = g.hg2[2];
   const double drift_x = g.drift[0], drift_y = g.drift[1], drift_z = g.drift[2];
   const double lox = g.lo[0], loy = g.lo[1], loz = g.lo[2];
   const double hix = g.hi[0], hiy = g.hi[1], hiz = g.hi[2];
@@ -1426,43 +1377,58 @@ template <int kKicks, bool kDrift>
 #pragma omp simd reduction(max : max_v2, max_u2) reduction(+ : finite_sum, leaving)
   for (int i = begin; i < end; ++i) {
     const double x = X[i], y = Y[i], z = Z[i];
-    double vx = UX[i], vy = UY[i], vz = UZ[i], wx = WX[i], wy = WY[i], wz = WZ[i];
-    double kvx = vx, kvy = vy, kvz = vz, kwx = wx, kwy = wy, kwz = wz;
-    for (int n = 0; n < kKicks; ++n) kick.ApplyFree(x, y, z, kvx, kvy, kvz, kwx, kwy, kwz);
+    double vx = UX[i], vy = UY[i], vz = UZ[i];
     const bool done = HF[i] != 0;
-    vx = done ? vx : kvx;
-    vy = done ? vy : kvy;
-    vz = done ? vz : kvz;
-    wx = done ? wx : kwx;
-    wy = done ? wy : kwy;
-    wz = done ? wz : kwz;
+    double spin = 0;
+    if constexpr (kFrame) {
+      double wx = WX[i], wy = WY[i], wz = WZ[i];
+      double kvx = vx, kvy = vy, kvz = vz, kwx = wx, kwy = wy, kwz = wz;
+      for (int n = 0; n < kKicks; ++n) kick.ApplyFree(x, y, z, kvx, kvy, kvz, kwx, kwy, kwz);
+      vx = done ? vx : kvx;
+      vy = done ? vy : kvy;
+      vz = done ? vz : kvz;
+      wx = done ? wx : kwx;
+      wy = done ? wy : kwy;
+      wz = done ? wz : kwz;
+      WX[i] = wx;
+      WY[i] = wy;
+      WZ[i] = wz;
+      spin = wx + wy + wz;
+    } else {
+      double gx = vx + hgx, gy = vy + hgy, gz = vz + hgz;
+      gx += hgx2;
+      gy += hgy2;
+      gz += hgz2;
+      vx = done ? vx : gx;
+      vy = done ? vy : gy;
+      vz = done ? vz : gz;
+    }
     UX[i] = vx;
     UY[i] = vy;
     UZ[i] = vz;
-    WX[i] = wx;
-    WY[i] = wy;
-    WZ[i] = wz;
     if constexpr (kDrift) {
       const double px = x + dt * vx, py = y + dt * vy, pz = z + dt * vz;
       X[i] = px;
       Y[i] = py;
       Z[i] = pz;
-      finite_sum += px + py + pz + vx + vy + vz + wx + wy + wz;
+      finite_sum += px + py + pz + vx + vy + vz + spin;
       max_v2 = std::max(max_v2, vx * vx + vy * vy + vz * vz);
       const double rx = vx - drift_x, ry = vy - drift_y, rz = vz - drift_z;
       max_u2 = std::max(max_u2, rx * rx + ry * ry + rz * rz);
       const double out_xy = (px < lox) | (px >= hix) | (py < loy) | (py >= hiy) ? 1.0 : 0.0;
       const double out_z = (pz < loz) | (pz >= hiz) ? check_z : 0.0;
       double out = std::max(out_xy, out_z);
-      for (int s = 0; s < 4; ++s) {
-        const double* q = g.sink_point[s];
-        const double* n = g.sink_normal[s];
-        const double beyond = (px - q[0]) * n[0] + (py - q[1]) * n[1] + (pz - q[2]) * n[2];
-        out = std::max(out, beyond > 0 ? 1.0 : 0.0);
+      if constexpr (kFrame) {
+        for (int s = 0; s < 4; ++s) {
+          const double* q = g.sink_point[s];
+          const double* n = g.sink_normal[s];
+          const double beyond = (px - q[0]) * n[0] + (py - q[1]) * n[1] + (pz - q[2]) * n[2];
+          out = std::max(out, beyond > 0 ? 1.0 : 0.0);
+        }
       }
       leaving += out;  // each particle outside once
     } else {
-      finite_sum += vx + vy + vz + wx + wy + wz;
+      finite_sum += vx + vy + vz + spin;
     }
   }
   DriftMaxima m;
@@ -1473,18 +1439,17 @@ template <int kKicks, bool kDrift>
   return m;
 }
 
-__attribute__((target_clones("arch=x86-64-v3", "default"))) DriftMaxima FrameKicksAndDrift1(
-    const GravityDrift& g, int begin, int end) {
-  return FrameKicks<1, true>(g, begin, end);
-}
-__attribute__((target_clones("arch=x86-64-v3", "default"))) DriftMaxima FrameKicksAndDrift2(
-    const GravityDrift& g, int begin, int end) {
-  return FrameKicks<2, true>(g, begin, end);
-}
-__attribute__((target_clones("arch=x86-64-v3", "default"))) DriftMaxima FrameKickOnly(
-    const GravityDrift& g, int begin, int end) {
-  return FrameKicks<1, false>(g, begin, end);
-}
+// The instances, each with a clone for AVX2 machines chosen at run time.
+#define CHUTELAB_DEM_KERNEL(name, frame, kicks, drift)                          \
+  __attribute__((target_clones("arch=x86-64-v3", "default"))) DriftMaxima name( \
+      const GravityDrift& g, int begin, int end) {                              \
+    return Kicks<frame, kicks, drift>(g, begin, end);                           \
+  }
+CHUTELAB_DEM_KERNEL(GravityKickAndDrift, false, 1, true)
+CHUTELAB_DEM_KERNEL(FrameKicksAndDrift1, true, 1, true)
+CHUTELAB_DEM_KERNEL(FrameKicksAndDrift2, true, 2, true)
+CHUTELAB_DEM_KERNEL(FrameKickOnly, true, 1, false)
+#undef CHUTELAB_DEM_KERNEL
 
 // The kernels' arrays and constants for `kicks` kicks of h and the drift of this step.
 GravityDrift MakeDrift(Engine::Impl& d, const Kicker& kicker, int kicks, double h) {
