@@ -603,6 +603,23 @@ bool WallContact(const Wall& wall, double px, double py, double pz, double reach
   f[2] = ftz;
 }
 
+// The energy one contact's tangential force dissipates over the step (energy tally): its work on
+// the slip at the mid-step velocities (vt advanced by e, the relative velocity change over half
+// a step, and ew, that of r w), less the change of the spring energy (s now, old2 = |s|^2 before).
+[[gnu::always_inline]] inline double TangentialDissipation(double k_t, const double n[3],
+                                                           const double vt[3], const double e[3],
+                                                           const double ew[3], const double ft[3],
+                                                           const double s[3], double old2,
+                                                           double dt) {
+  const double nx = n[0], ny = n[1], nz = n[2];
+  const double dn = e[0] * nx + e[1] * ny + e[2] * nz;
+  const double ux = vt[0] + e[0] - dn * nx - (ew[1] * nz - ew[2] * ny);
+  const double uy = vt[1] + e[1] - dn * ny - (ew[2] * nx - ew[0] * nz);
+  const double uz = vt[2] + e[2] - dn * nz - (ew[0] * ny - ew[1] * nx);
+  return -(ft[0] * ux + ft[1] * uy + ft[2] * uz) * dt -
+         0.5 * k_t * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2] - old2);
+}
+
 }  // namespace
 
 void Engine::Impl::FindWallCandidates() {
@@ -837,12 +854,8 @@ void Engine::Impl::PairForces(int k, std::int64_t& contacts_out, double& max_ove
           double* s = &S[3 * p];
           TangentialSpring(c_pp, c_pp.c_t * sqrt_m, fn, n3, vt, dt, s, ft, &old2);
           if constexpr (kTrack) {
-            const double dn = ex * nx + ey * ny + ez * nz;
-            const double ux = vt[0] + ex - dn * nx - (ewy * nz - ewz * ny);
-            const double uy = vt[1] + ey - dn * ny - (ewz * nx - ewx * nz);
-            const double uz = vt[2] + ez - dn * nz - (ewx * ny - ewy * nx);
-            diss_p += -(ft[0] * ux + ft[1] * uy + ft[2] * uz) * dt -
-                      0.5 * c_pp.k_t * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2] - old2);
+            const double e[3] = {ex, ey, ez}, ew[3] = {ewx, ewy, ewz};
+            diss_p += TangentialDissipation(c_pp.k_t, n3, vt, e, ew, ft, s, old2, dt);
           }
           fxp += ft[0];
           fyp += ft[1];
@@ -930,12 +943,8 @@ void Engine::Impl::WallForces(int k, std::int64_t& wall_contacts_out, double& ma
       double ft[3], old2;
       TangentialSpring(c_pw, c_pw.c_t * sqrt_m, fn, n3, vt, dt, s, ft, &old2);
       if (track) {
-        const double dn = ex * nx + ey * ny + ez * nz;
-        const double ux = vt[0] + ex - dn * nx - (ewy * nz - ewz * ny);
-        const double uy = vt[1] + ey - dn * ny - (ewz * nx - ewx * nz);
-        const double uz = vt[2] + ez - dn * nz - (ewx * ny - ewy * nx);
-        d += -(ft[0] * ux + ft[1] * uy + ft[2] * uz) * dt -
-             0.5 * c_pw.k_t * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2] - old2);
+        const double e[3] = {ex, ey, ez}, ew[3] = {ewx, ewy, ewz};
+        d += TangentialDissipation(c_pw.k_t, n3, vt, e, ew, ft, s, old2, dt);
       }
       f0 += ft[0];
       f1 += ft[1];
