@@ -135,7 +135,7 @@ struct EngineStats {
   struct PhaseSeconds {
     double pairs = 0;      // particle-particle forces, with the active-list passes
     double walls = 0;      // particle-wall forces
-    double scatter = 0;    // forces summed onto the particles
+    double scatter = 0;    // forces summed onto the particles (with the wait for the slowest part)
     double integrate = 0;  // kicks, drift and the removal checks
     double rebuild = 0;    // re-sorting and the Verlet list
   } seconds;
