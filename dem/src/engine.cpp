@@ -110,7 +110,7 @@ struct Engine::Impl {
   // Half Verlet list in CSR form, j > i, with its contact history and per-pair results.
   std::vector<int> nbr_start, nbr;
   std::vector<int> pair_i;  // first member of each pair
-  std::vector<double> shear, pair_f, pair_c, pair_diss;
+  std::vector<double> shear;
   std::vector<std::uint8_t> touching;
   std::vector<std::vector<int>> nbr_local;  // per thread: its share of the list at a rebuild
 
@@ -123,12 +123,18 @@ struct Engine::Impl {
   // phase of a step. One thread works on one part, so a thread keeps to its own memory but at
   // the slab faces (on two cores a cache line that moves between them costs far more than the
   // arithmetic). The parts never change a result: see Scatter.
+  // One pair in contact this step: its particles and what they receive (force f on i, -f on j;
+  // torque -r c on each, c = n x F_t; the dissipated energy when tracked), one cache line.
+  struct alignas(64) ContactForce {
+    int i, j;
+    double f[3], c[3], diss;
+  };
   struct alignas(64) Part {
-    std::vector<int> active;           // active pairs of its rows (see below), in pair order
-    std::vector<int> contacts;         // its pairs in contact this step, in pair order
-    std::vector<int> cross;            // those of them whose second particle a later part owns
-    std::vector<int> dirty;            // its particles whose force or torque may be non-zero
-    int cand_begin = 0, cand_end = 0;  // its wall candidates
+    std::vector<int> active;             // active pairs of its rows (see below), in pair order
+    std::vector<ContactForce> contacts;  // its pairs in contact this step, in pair order
+    std::vector<int> cross;              // indices of those whose second particle a later part owns
+    std::vector<int> dirty;              // its particles whose force or torque may be non-zero
+    int cand_begin = 0, cand_end = 0;    // its wall candidates
     double busy = 0;  // seconds of work on it since the parts were made (not waiting)
   };
   std::vector<Part> parts;
@@ -455,9 +461,6 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
   };
   fill(shear, 3 * static_cast<std::size_t>(pairs), 0.0);
   fill(touching, static_cast<std::size_t>(pairs), std::uint8_t{0});
-  pair_f.resize(3 * static_cast<std::size_t>(pairs));
-  pair_c.resize(3 * static_cast<std::size_t>(pairs));
-  if (opt.track_energy) fill(pair_diss, static_cast<std::size_t>(pairs), 0.0);
   active_valid = false;
   // Carry the tangential springs over, keyed by particle ids.
   if (!history.empty()) {
@@ -757,9 +760,6 @@ void Engine::Impl::PairForces(int k, std::int64_t& contacts_out, double& max_ove
   const double* __restrict M = mass.data();
   const int* __restrict NB = nbr.data();
   double* __restrict S = shear.data();
-  double* __restrict PF = pair_f.data();
-  double* __restrict PC = pair_c.data();
-  double* PD = kTrack ? pair_diss.data() : nullptr;
   std::uint8_t* __restrict TOUCH = touching.data();
   double* ENDED = kTrack ? ended.data() : nullptr;
   const double* FXP = fx.data();  // still the previous step's forces here
@@ -864,16 +864,9 @@ void Engine::Impl::PairForces(int k, std::int64_t& contacts_out, double& max_ove
           cy = nz * ft[0] - nx * ft[2];
           cz = nx * ft[1] - ny * ft[0];
         }
-        PF[3 * p] = fxp;
-        PF[3 * p + 1] = fyp;
-        PF[3 * p + 2] = fzp;
-        PC[3 * p] = cx;
-        PC[3 * p + 1] = cy;
-        PC[3 * p + 2] = cz;
-        if constexpr (kTrack) PD[p] = diss_p;
         TOUCH[p] = 1;
-        part.contacts.push_back(p);
-        if (j >= own_end) part.cross.push_back(p);
+        if (j >= own_end) part.cross.push_back(static_cast<int>(part.contacts.size()));
+        part.contacts.push_back({i, j, {fxp, fyp, fzp}, {cx, cy, cz}, diss_p});
         ++contacts;
         if (delta > max_overlap) max_overlap = delta;
       }
@@ -1023,37 +1016,34 @@ void Engine::Impl::Scatter(int k) {
     TZ[i] = b[5];
     mark(i);
   }
-  const int* NB = nbr.data();
-  const int* PI = pair_i.data();
   const double* R = rad.data();
-  const double* PF = pair_f.data();
-  const double* PC = pair_c.data();
-  auto add_to_j = [&](int p, int j) {
-    FX[j] -= PF[3 * p];
-    FY[j] -= PF[3 * p + 1];
-    FZ[j] -= PF[3 * p + 2];
-    TX[j] -= R[j] * PC[3 * p];
-    TY[j] -= R[j] * PC[3 * p + 1];
-    TZ[j] -= R[j] * PC[3 * p + 2];
+  auto add_to_j = [&](const ContactForce& cf) {
+    const int j = cf.j;
+    FX[j] -= cf.f[0];
+    FY[j] -= cf.f[1];
+    FZ[j] -= cf.f[2];
+    TX[j] -= R[j] * cf.c[0];
+    TY[j] -= R[j] * cf.c[1];
+    TZ[j] -= R[j] * cf.c[2];
     mark(j);
   };
   for (int q = 0; q < k; ++q) {
-    for (const int p : parts[q].cross) {
-      const int j = NB[p];
-      if (j >= own_begin && j < own_end) add_to_j(p, j);
+    for (const int index : parts[q].cross) {
+      const ContactForce& cf = parts[q].contacts[index];
+      if (cf.j >= own_begin && cf.j < own_end) add_to_j(cf);
     }
   }
-  for (const int p : part.contacts) {
-    const int i = PI[p], j = NB[p];
-    FX[i] += PF[3 * p];
-    FY[i] += PF[3 * p + 1];
-    FZ[i] += PF[3 * p + 2];
-    TX[i] -= R[i] * PC[3 * p];
-    TY[i] -= R[i] * PC[3 * p + 1];
-    TZ[i] -= R[i] * PC[3 * p + 2];
-    if (track) DI[i] += pair_diss[p];
+  for (const ContactForce& cf : part.contacts) {
+    const int i = cf.i;
+    FX[i] += cf.f[0];
+    FY[i] += cf.f[1];
+    FZ[i] += cf.f[2];
+    TX[i] -= R[i] * cf.c[0];
+    TY[i] -= R[i] * cf.c[1];
+    TZ[i] -= R[i] * cf.c[2];
+    if (track) DI[i] += cf.diss;
     mark(i);
-    if (j < own_end) add_to_j(p, j);
+    if (cf.j < own_end) add_to_j(cf);
   }
 }
 
