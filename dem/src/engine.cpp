@@ -95,7 +95,7 @@ struct Engine::Impl {
   std::vector<double> x, y, z, vx, vy, vz, wx, wy, wz;
   std::vector<double> fx, fy, fz, tx, ty, tz;
   std::vector<double> rad, mass, inv_mass, inv_inertia, density;
-  std::vector<double> x0, y0, z0;  // positions at the last rebuild
+  std::vector<double> x0, y0, z0;  // positions at the last rebuild (they drift: drift_velocity)
   std::vector<std::int64_t> id;
   std::vector<std::uint8_t> tracer;
   // 1 once a particle has left (counted then); it stays until the next rebuild removes it, so
@@ -107,28 +107,28 @@ struct Engine::Impl {
   std::vector<double> diss;   // per particle, this step (track_energy)
   std::vector<double> ended;  // per particle: spring energy of its pair contacts that ended
 
-  // Half Verlet list in CSR form, j > i, with its contact history and per-pair results.
+  // Half Verlet list in CSR form, j > i, with its contact history.
   std::vector<int> nbr_start, nbr;
   std::vector<int> pair_i;  // first member of each pair
   std::vector<double> shear;
   std::vector<std::uint8_t> touching;
   std::vector<std::vector<int>> nbr_local;  // per thread: its share of the list at a rebuild
 
-  // Wall candidates: particles that can touch a wall before the next rebuild (ascending), and
-  // their wall forces of this step (force, torque, dissipated energy).
+  // Wall candidates: particles that can touch a wall before they are listed again (ascending),
+  // and their wall forces of this step (force, torque, dissipated energy).
   std::vector<int> wall_cand;
   std::vector<double> wall_buf;
-  // Work parts: part k owns the particles [part_begin[k], part_begin[k + 1]) (contiguous in
-  // cell order, so slabs along z), the pairs of their rows and their wall candidates, in every
-  // phase of a step. One thread works on one part, so a thread keeps to its own memory but at
-  // the slab faces (on two cores a cache line that moves between them costs far more than the
-  // arithmetic). The parts never change a result: see Scatter.
   // One pair in contact this step: its particles and what they receive (force f on i, -f on j;
   // torque -r c on each, c = n x F_t; the dissipated energy when tracked), one cache line.
   struct alignas(64) ContactForce {
     int i, j;
     double f[3], c[3], diss;
   };
+  // Work parts: part k owns the particles [part_begin[k], part_begin[k + 1]) (contiguous in
+  // cell order, so slabs along z), the pairs of their rows and their wall candidates, in every
+  // phase of a step. One thread works on one part, so a thread keeps to its own memory but at
+  // the slab faces (on two cores a cache line that moves between them costs far more than the
+  // arithmetic). The parts never change a result: see Scatter.
   struct alignas(64) Part {
     std::vector<int> active;             // active pairs of its rows (see below), in pair order
     std::vector<ContactForce> contacts;  // its pairs in contact this step, in pair order
@@ -139,7 +139,7 @@ struct Engine::Impl {
   };
   std::vector<Part> parts;
   std::vector<int> part_begin;
-  bool split_again = true;
+  bool split_again = true;  // set by a rebuild: the sizes follow the parts' measured speed
   // After a rebuild (which permutes the arrays) every particle may hold a force (the dirty
   // lists are void) until the next force evaluation clears them all.
   bool zero_all = true;
@@ -773,8 +773,8 @@ void Engine::Impl::PairForces(int k, std::int64_t& contacts_out, double& max_ove
   std::int64_t contacts = 0;
   double max_overlap = 0;
 
-  // Each pair into its own slot; the part lists its pairs in contact in pair order, and apart
-  // those whose second particle a later part owns (j > i, so never an earlier one).
+  // The part lists its pairs in contact, with their forces, in pair order, and apart those
+  // whose second particle a later part owns (j > i, so never an earlier one).
   Part& part = parts[k];
   part.contacts.clear();
   part.cross.clear();

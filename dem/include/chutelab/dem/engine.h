@@ -12,8 +12,8 @@
 // The Coriolis terms are integrated by an implicit midpoint (Cayley) update, so a free
 // particle's speed and a free sphere's spin magnitude are kept exactly.
 //
-// Results do not depend on the thread count: every pair force is computed once into its own
-// slot, and the contacts are added to the particles in pair order.
+// Results do not depend on the thread count: every pair force is computed once, and each
+// particle sums its contacts in pair order (docs/physics.md, "Parallel parts and determinism").
 //
 // Scale-out: the engine owns a contiguous block of particles and a box; the neighbour search
 // only needs the particles inside the box plus a halo of width cutoff. A later MPI layer can give
