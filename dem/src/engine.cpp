@@ -41,6 +41,11 @@ std::string Fmt(double v) {
 // and of the positions.
 constexpr double kGapMargin = 1e-9;
 
+// The nearest image of a z separation over a periodic length (|dz| < 1.5 len), branch-free.
+[[gnu::always_inline]] inline double NearestImage(double dz, double len, double half) {
+  return dz + ((dz > half ? -len : 0.0) + (dz < -half ? len : 0.0));
+}
+
 struct HistoryEntry {
   std::int64_t a, b;  // ids, a < b
   double s[3];        // oriented as seen by particle a
@@ -408,7 +413,7 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
         for (int j = begin; j < end; ++j) {
           const double ddx = xi - x[j], ddy = yi - y[j];
           double ddz = zi - z[j];
-          if (periodic) ddz += (ddz > half_z ? -len_z : 0.0) + (ddz < -half_z ? len_z : 0.0);
+          if (periodic) ddz = NearestImage(ddz, len_z, half_z);
           const double cut = reach + rad[j];
           o[at] = j;
           at += ddx * ddx + ddy * ddy + ddz * ddz < cut * cut;
@@ -731,7 +736,7 @@ void Engine::Impl::ListActive(int k) {
       const int j = NB[p];
       const double dx = xi - X[j], dy = yi - Y[j];
       double dz = zi - Z[j];
-      if (periodic) dz += (dz > half_z ? -len_z : 0.0) + (dz < -half_z ? len_z : 0.0);
+      if (periodic) dz = NearestImage(dz, len_z, half_z);
       const double cut = ri + R[j];
       out[at] = p;
       // A pair in contact stays listed, so that its history is cleared when it separates.
@@ -791,7 +796,7 @@ void Engine::Impl::PairForces(int k, std::int64_t& contacts_out, double& max_ove
         const double dx = xi - X[j], dy = yi - Y[j];
         double dz = zi - Z[j];
         if constexpr (kPeriodic) {
-          dz += (dz > half_z ? -len_z : 0.0) + (dz < -half_z ? len_z : 0.0);
+          dz = NearestImage(dz, len_z, half_z);
         }
         const double r2 = dx * dx + dy * dy + dz * dz;
         const double rs = ri + R[j];
