@@ -9,6 +9,7 @@
 #include "chutelab/core/error.h"
 #include "chutelab/core/hdf5.h"
 #include "chutelab/core/image.h"
+#include "chutelab/core/runtime.h"
 #include "chutelab/piv/average.h"
 #include "chutelab/piv/io.h"
 #include "chutelab/piv/options.h"
@@ -131,20 +132,29 @@ void Run(PivArgs& args) {
     }
     product.pairs.push_back(std::move(field));
   } else {
+    // Pairs are decoded and correlated by workers, a pair per thread; fields come back in pair
+    // order and are averaged here while the workers go on.
     piv::FieldAccumulator accumulator(include_replaced);
-    for (std::size_t k = 0; k < pairs.size(); ++k) {
-      const cv::Mat a = ReadImage(pairs[k].first);
-      const cv::Mat b = ReadImage(pairs[k].second);
-      piv::CheckPairInput(a, pairs[k].first, b, pairs[k].second, mask, mask_path);
-      if (k > 0) CheckSameGeometry(ReadImage(pairs[0].first), pairs[0].first, a, pairs[k].first);
-      image_height = a.rows;
-      summary = {};
-      piv::PivField field = piv::ProcessPair(a, b, options, mask, &summary);
-      ReportProgress(progress, {"piv pairs", static_cast<std::int64_t>(k + 1),
-                                static_cast<std::int64_t>(pairs.size()), ""});
+    std::vector<cv::Mat> first_images(pairs.size());  // image A of each pair, until checked
+    const piv::PairLoader load = [&](std::size_t k, cv::Mat* a, cv::Mat* b) {
+      *a = ReadImage(pairs[k].first);
+      *b = ReadImage(pairs[k].second);
+      piv::CheckPairInput(*a, pairs[k].first, *b, pairs[k].second, mask, mask_path);
+      first_images[k] = *a;
+    };
+    product.pairs.reserve(pairs.size());
+    const piv::FieldSink sink = [&](std::size_t k, piv::PivField&& field,
+                                    const piv::PivSummary& pair_summary) {
+      if (k > 0) {
+        CheckSameGeometry(first_images[0], pairs[0].first, first_images[k], pairs[k].first);
+        first_images[k].release();
+      }
+      image_height = first_images[0].rows;
+      summary = pair_summary;
       accumulator.Add(field);
       product.pairs.push_back(std::move(field));
-    }
+    };
+    piv::ProcessPairs(pairs.size(), load, options, mask, ThreadCount(), sink, progress);
     product.average = accumulator.Result();
   }
   printer.Finish();

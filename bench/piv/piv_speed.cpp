@@ -20,8 +20,9 @@ namespace {
 using namespace chutelab;
 
 piv::PivOptions Preset(int preset) {
-  piv::PivOptions options;  // 0: default: bspline5, 32/50 % x1 then 16/0 % x<=3
+  piv::PivOptions options;  // 0: default: bspline7, 32/50 % x1 then 16/0 % x<=3
   if (preset == 1) {        // 1: bspline5, 16/0 % x2
+    options.interpolation = piv::Interpolation::kBspline5;
     options.passes = {{32, 0.5, 1}, {16, 0.0, 2}};
   } else if (preset == 2) {  // 2: fast: bspline3, 16/0 % x2
     options.interpolation = piv::Interpolation::kBspline3;
@@ -33,7 +34,7 @@ piv::PivOptions Preset(int preset) {
   return options;
 }
 
-const char* kPresetNames[] = {"default_bspline5_1+3", "bspline5_1+2", "fast_bspline3_1+2",
+const char* kPresetNames[] = {"default_bspline7_1+3", "bspline5_1+2", "fast_bspline3_1+2",
                               "fastest_bspline3_1+1"};
 
 double CpuSeconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }

@@ -154,6 +154,26 @@ inline void Bspline5Weights(T t, T* weight) {
   weight[4] = t0 - t1;
 }
 
+// Septic B-spline weights for samples i-3 .. i+4, t = x - i in [0, 1): polynomials in t (rows:
+// powers of t) expanded from beta7(x) = 1/7! sum_j (-1)^j C(8, j) (x + 4 - j)_+^7.
+constexpr float kBspline7Polynomial[8][8] = {
+    {1.f / 5040, 1.f / 42, 397.f / 1680, 151.f / 315, 397.f / 1680, 1.f / 42, 1.f / 5040, 0},
+    {-1.f / 720, -7.f / 90, -49.f / 144, 0, 49.f / 144, 7.f / 90, 1.f / 720, 0},
+    {1.f / 240, 1.f / 10, 1.f / 16, -1.f / 3, 1.f / 16, 1.f / 10, 1.f / 240, 0},
+    {-1.f / 144, -1.f / 18, 19.f / 144, 0, -19.f / 144, 1.f / 18, 1.f / 144, 0},
+    {1.f / 144, 0, -1.f / 16, 1.f / 9, -1.f / 16, 0, 1.f / 144, 0},
+    {-1.f / 240, 1.f / 60, -1.f / 48, 0, 1.f / 48, -1.f / 60, 1.f / 240, 0},
+    {1.f / 720, -1.f / 120, 1.f / 48, -1.f / 36, 1.f / 48, -1.f / 120, 1.f / 720, 0},
+    {-1.f / 5040, 1.f / 720, -1.f / 240, 1.f / 144, -1.f / 144, 1.f / 240, -1.f / 720, 1.f / 5040}};
+
+inline void Bspline7Weights(float t, float* weight) {
+  for (int k = 0; k < 8; ++k) {
+    float w = kBspline7Polynomial[7][k];
+    for (int p = 6; p >= 0; --p) w = w * t + kBspline7Polynomial[p][k];
+    weight[k] = w;
+  }
+}
+
 // Weights for kTaps samples starting at floor(x) - (kTaps - 1) / 2, t = x - floor(x).
 template <int kTaps>
 inline void Weights(float t, float* w) {
@@ -166,8 +186,11 @@ inline void Weights(float t, float* w) {
     w[1] = 2.0f / 3.0f - t2 + 0.5f * t3;
     w[2] = 1.0f / 6.0f + 0.5f * (t + t2 - t3);
     w[3] = t3 * (1.0f / 6.0f);
-  } else {
+  } else if constexpr (kTaps == 6) {
     Bspline5Weights<float>(t, w);
+  } else {
+    static_assert(kTaps == 8);
+    Bspline7Weights(t, w);
   }
 }
 
@@ -217,6 +240,8 @@ InterpolatedImage::InterpolatedImage(const cv::Mat& image, Interpolation method,
   if (!reusable) storage = cv::Mat();
   static constexpr double kCubicPoles[] = {-0.267949192431122706};  // sqrt(3) - 2
   static constexpr double kQuinticPoles[] = {-0.430575347099973791, -0.0430962882032647};
+  static constexpr double kSepticPoles[] = {-0.535280430796438165, -0.122554615192326691,
+                                            -0.00914869480960827693};
   switch (method) {
     case Interpolation::kBilinear:
       image.copyTo(storage);
@@ -227,6 +252,9 @@ InterpolatedImage::InterpolatedImage(const cv::Mat& image, Interpolation method,
       break;
     case Interpolation::kBspline5:
       coefficients_ = Prefilter(image, kQuinticPoles, 2, storage);
+      break;
+    case Interpolation::kBspline7:
+      coefficients_ = Prefilter(image, kSepticPoles, 3, storage);
       break;
   }
 }
@@ -239,6 +267,8 @@ float InterpolatedImage::At(double x, double y) const {
       return Evaluate<4>(coefficients_, x, y);
     case Interpolation::kBspline5:
       return Evaluate<6>(coefficients_, x, y);
+    case Interpolation::kBspline7:
+      return Evaluate<8>(coefficients_, x, y);
   }
   return 0.0f;
 }
@@ -431,6 +461,12 @@ struct WeightPolynomial<6> {
       {-1.f / 120, 1.f / 24, -1.f / 12, 1.f / 12, -1.f / 24, 1.f / 120, 0, 0}};
 };
 
+template <>
+struct WeightPolynomial<8> {
+  static constexpr int kDegree = 7;
+  static constexpr const float (&kC)[8][8] = kBspline7Polynomial;
+};
+
 // The coefficient image at pixel (c, r) shifted by the small offset (ox, oy): the fraction is
 // taken from the offset alone, so no precision is lost to the pixel index. Inside the image
 // each of the kTaps rows is one 8-lane load (lanes beyond kTaps weigh 0); near the border the
@@ -533,6 +569,9 @@ void DeformPair(const InterpolatedImage& a, const InterpolatedImage& b, const cv
       break;
     case Interpolation::kBspline5:
       DeformRowsBspline<6>(a.coefficients(), b.coefficients(), du, dv, row0, row1, a_out, b_out);
+      break;
+    case Interpolation::kBspline7:
+      DeformRowsBspline<8>(a.coefficients(), b.coefficients(), du, dv, row0, row1, a_out, b_out);
       break;
   }
 }

@@ -55,9 +55,10 @@ Grid MakeGrid(int width, int height, const PassOptions& pass, std::size_t index)
   return grid;
 }
 
-// Float image buffers kept between pairs (at most kMaxBuffers, any sizes). Freed multi-megabyte
-// buffers go back to the system, and touching a fresh one costs a page fault per 4 KiB page:
-// about a tenth of the time of a megapixel pair.
+// Float image buffers kept between pairs (at most kMaxBuffers, any sizes: a pair holds 8 of its
+// size and 2 of half its size for the initial search, and ProcessPairs runs a pair per thread).
+// Freed multi-megabyte buffers go back to the system, and touching a fresh one costs a page fault
+// per 4 KiB page: about a tenth of the time of a megapixel pair.
 class BufferPool {
  public:
   static BufferPool& Instance() {
@@ -90,7 +91,7 @@ class BufferPool {
   }
 
  private:
-  static constexpr std::size_t kMaxBuffers = 16;
+  static constexpr std::size_t kMaxBuffers = 32;
   std::mutex mutex_;
   std::vector<cv::Mat> free_;
 };

@@ -1,6 +1,13 @@
 #include "chutelab/piv/sequence.h"
 
 #include <fmt/format.h>
+#include <omp.h>
+
+#include <algorithm>
+#include <condition_variable>
+#include <exception>
+#include <mutex>
+#include <thread>
 
 #include "chutelab/core/error.h"
 
@@ -21,6 +28,122 @@ std::vector<std::pair<std::size_t, std::size_t>> MakePairs(std::size_t frames, P
     pairs.emplace_back(static_cast<std::size_t>(f), static_cast<std::size_t>(f + 1));
   }
   return pairs;
+}
+
+namespace {
+
+struct Result {
+  bool done = false;
+  PivField field;
+  PivSummary summary;
+  std::exception_ptr error;
+};
+
+// Workers take the next pair while fewer than `window` results wait for the sink.
+class PairWorkers {
+ public:
+  PairWorkers(std::size_t pair_count, const PairLoader& load, const PivOptions& options,
+              const cv::Mat& mask, int workers, int inner_threads)
+      : load_(load), options_(options), mask_(mask), results_(pair_count) {
+    window_ = 2 * static_cast<std::size_t>(workers);
+    for (int w = 0; w < workers; ++w) {
+      threads_.emplace_back([this, inner_threads] { Work(inner_threads); });
+    }
+  }
+  ~PairWorkers() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_ = true;
+    }
+    space_.notify_all();
+    for (std::thread& t : threads_) t.join();
+  }
+  PairWorkers(const PairWorkers&) = delete;
+  PairWorkers& operator=(const PairWorkers&) = delete;
+
+  // Waits for pair k (taken in order, once) and hands its result over.
+  Result Take(std::size_t k) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    done_.wait(lock, [&] { return results_[k].done; });
+    Result result = std::move(results_[k]);
+    results_[k] = Result();
+    consumed_ = k + 1;
+    if (result.error) stop_ = true;
+    lock.unlock();
+    space_.notify_all();
+    return result;
+  }
+
+ private:
+  void Work(int inner_threads) {
+    omp_set_num_threads(inner_threads);  // this thread's OpenMP teams
+    for (;;) {
+      std::size_t k = 0;
+      {
+        std::unique_lock<std::mutex> lock(mutex_);
+        space_.wait(
+            lock, [&] { return stop_ || next_ >= results_.size() || next_ < consumed_ + window_; });
+        if (stop_ || next_ >= results_.size()) return;
+        k = next_++;
+      }
+      Result result;
+      try {
+        cv::Mat a, b;
+        load_(k, &a, &b);
+        result.field = ProcessPair(a, b, options_, mask_, &result.summary);
+      } catch (...) {
+        result.error = std::current_exception();
+      }
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        result.done = true;
+        // Pairs after a failure are not started (every pair before it already was).
+        if (result.error) stop_ = true;
+        results_[k] = std::move(result);
+      }
+      done_.notify_all();
+    }
+  }
+
+  const PairLoader& load_;
+  const PivOptions& options_;
+  const cv::Mat& mask_;
+  std::vector<Result> results_;
+  std::size_t window_ = 2, next_ = 0, consumed_ = 0;
+  bool stop_ = false;
+  std::mutex mutex_;
+  std::condition_variable space_, done_;
+  std::vector<std::thread> threads_;
+};
+
+}  // namespace
+
+void ProcessPairs(std::size_t pair_count, const PairLoader& load, const PivOptions& options,
+                  const cv::Mat& mask, int threads, const FieldSink& sink,
+                  const ProgressCallback& progress) {
+  std::string why;
+  if (!options.IsValid(&why)) throw InputError("piv." + why);
+  CHUTELAB_CHECK(threads >= 1, "ProcessPairs needs at least one thread");
+  const auto total = static_cast<std::int64_t>(pair_count);
+  const int workers = static_cast<int>(std::min<std::size_t>(threads, pair_count));
+  if (workers <= 1) {  // one pair at a time, all threads inside it
+    for (std::size_t k = 0; k < pair_count; ++k) {
+      cv::Mat a, b;
+      load(k, &a, &b);
+      PivSummary summary;
+      PivField field = ProcessPair(a, b, options, mask, &summary);
+      sink(k, std::move(field), summary);
+      ReportProgress(progress, {"piv pairs", static_cast<std::int64_t>(k + 1), total, ""});
+    }
+    return;
+  }
+  PairWorkers pool(pair_count, load, options, mask, workers, std::max(1, threads / workers));
+  for (std::size_t k = 0; k < pair_count; ++k) {
+    Result result = pool.Take(k);
+    if (result.error) std::rethrow_exception(result.error);
+    sink(k, std::move(result.field), result.summary);
+    ReportProgress(progress, {"piv pairs", static_cast<std::int64_t>(k + 1), total, ""});
+  }
 }
 
 }  // namespace chutelab::piv

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdint>
+#include <iterator>
 
 #include "chutelab/piv/piv.h"
 #include "chutelab/synth/particle_images.h"
@@ -46,6 +48,70 @@ TEST(AccuracyTest, IdealTracerSweepRmsAndBiasBelowHundredthPixel) {
   RecordProperty("max_bias_px", std::to_string(max_bias));
   EXPECT_LE(rms, 0.01);
   EXPECT_LE(max_bias, 0.01);
+}
+
+// Issue 13: a Gaussian light sheet, as real recordings have it. Each particle's peak is
+// exp(-2 z^2) of the brightest (80 % of full scale) for z uniform in [-1, 1]: peaks spread over
+// 0.13-1, 40 % of the particles below half the brightest; d = 2.5 px, 0.05 ppp, 8-bit.
+synth::ParticleImageOptions GaussianSheet(std::uint64_t seed) {
+  synth::ParticleImageOptions image;
+  image.sheet = synth::SheetProfile::kGaussian;
+  image.peak_intensity = 0.8;
+  image.seed = seed;
+  return image;
+}
+
+// Shifts 0-2 px in 0.25 px steps, u = s, v = -0.6 s. Measured (septic B-spline deformation):
+// RMS 0.0074 px, max |bias| 0.0023 px over 2 seeds (quintic: 0.0087 and 0.0053 px).
+TEST(AccuracyTest, GaussianSheetSweepRmsAndEveryBias) {
+  double sum2 = 0.0, max_bias = 0.0;
+  int count = 0;
+  for (int k = 0; k <= 8; ++k) {
+    const double s = 0.25 * k;
+    const FieldError e =
+        Measure(GaussianSheet(2000 + k), synth::AnalyticFlow::Uniform(s, -0.6 * s));
+    sum2 += e.rms * e.rms * e.nodes;
+    count += e.nodes;
+    const double bias = std::max(std::abs(e.bias_u), std::abs(e.bias_v));
+    max_bias = std::max(max_bias, bias);
+    EXPECT_LE(bias, 0.005) << "shift (" << s << ", " << -0.6 * s << "): bias (" << e.bias_u << ", "
+                           << e.bias_v << ") px";
+  }
+  const double rms = std::sqrt(sum2 / count);
+  RecordProperty("rms_px", std::to_string(rms));
+  RecordProperty("max_bias_px", std::to_string(max_bias));
+  EXPECT_LE(rms, 0.012) << "measured " << rms << " px";
+}
+
+// Shifts below 0.25 px, where peak locking would show. Measured RMS 0.0037 px over 2 seeds.
+TEST(AccuracyTest, GaussianSheetShiftsBelowQuarterPixel) {
+  double sum2 = 0.0;
+  int count = 0;
+  const double shifts[][2] = {{0.0, 0.0}, {0.0, 0.05}, {0.0, 0.11}, {0.1, 0.2}, {0.15, -0.09}};
+  for (std::size_t k = 0; k < std::size(shifts); ++k) {
+    const FieldError e =
+        Measure(GaussianSheet(2100 + k), synth::AnalyticFlow::Uniform(shifts[k][0], shifts[k][1]));
+    sum2 += e.rms * e.rms * e.nodes;
+    count += e.nodes;
+  }
+  const double rms = std::sqrt(sum2 / count);
+  RecordProperty("rms_px", std::to_string(rms));
+  EXPECT_LE(rms, 0.006) << "measured " << rms << " px";
+}
+
+// A large shift, (7.6, -3.2) px: a quarter of the first window. Measured RMS 0.0092 px.
+TEST(AccuracyTest, GaussianSheetLargeShiftWithoutOutliers) {
+  double sum2 = 0.0;
+  int count = 0;
+  for (std::uint64_t seed = 2200; seed < 2202; ++seed) {
+    const FieldError e = Measure(GaussianSheet(seed), synth::AnalyticFlow::Uniform(7.6, -3.2));
+    sum2 += e.rms * e.rms * e.nodes;
+    count += e.nodes;
+    EXPECT_EQ(e.outlier_fraction, 0.0) << "seed " << seed << ": max error " << e.max_error;
+  }
+  const double rms = std::sqrt(sum2 / count);
+  RecordProperty("rms_px", std::to_string(rms));
+  EXPECT_LE(rms, 0.015) << "measured " << rms << " px";
 }
 
 TEST(AccuracyTest, LambOseenVortex) {

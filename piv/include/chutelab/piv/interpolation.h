@@ -9,11 +9,12 @@
 
 namespace chutelab::piv {
 
-enum class Interpolation { kBilinear, kBspline3, kBspline5 };
-inline constexpr EnumNames<Interpolation, 3> kInterpolationNames{
+enum class Interpolation { kBilinear, kBspline3, kBspline5, kBspline7 };
+inline constexpr EnumNames<Interpolation, 4> kInterpolationNames{
     {{"bilinear", Interpolation::kBilinear},
      {"bspline3", Interpolation::kBspline3},
-     {"bspline5", Interpolation::kBspline5}}};
+     {"bspline5", Interpolation::kBspline5},
+     {"bspline7", Interpolation::kBspline7}}};
 
 // An image prepared for interpolation at arbitrary points: for B-splines the interpolating
 // coefficients (Unser, Aldroubi & Eden 1993, recursive prefilter with mirror boundaries), for

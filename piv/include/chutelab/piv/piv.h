@@ -41,7 +41,7 @@ struct PivOptions {
   std::vector<PassOptions> passes = PaperPasses();
   double tolerance_px = 0.002;  // last pass stops when the RMS change of valid vectors is below
   Subpixel subpixel = Subpixel::kGaussian;
-  Interpolation interpolation = Interpolation::kBspline5;
+  Interpolation interpolation = Interpolation::kBspline7;
   bool normalised = false;
   // Low-pass filtering of the predictor between iterations (keeps iterations stable; the result
   // at each node is still the smoothed predictor plus the measured residual).

@@ -1,11 +1,14 @@
-// Which frames of a recorded sequence form the PIV pairs.
+// Which frames of a recorded sequence form the PIV pairs, and processing many pairs at once.
 #pragma once
 
 #include <cstddef>
+#include <functional>
 #include <utility>
 #include <vector>
 
 #include "chutelab/core/config.h"
+#include "chutelab/core/progress.h"
+#include "chutelab/piv/piv.h"
 
 namespace chutelab::piv {
 
@@ -19,5 +22,22 @@ inline constexpr EnumNames<Pairing, 2> kPairingNames{
 // frames.
 std::vector<std::pair<std::size_t, std::size_t>> MakePairs(std::size_t frames, Pairing pairing,
                                                            long first = 0, long last = -1);
+
+// Receives pair `index`'s field (as ProcessPair gives it) and its summary.
+using FieldSink =
+    std::function<void(std::size_t index, PivField&& field, const PivSummary& summary)>;
+
+// Every pair's field, bit for bit what ProcessPair gives for it alone, with `threads` threads
+// (>= 1) shared out over pairs: min(threads, pair_count) workers each load (`load`, called from
+// the workers, for different pairs at once, so it must be thread-safe) and process whole pairs
+// with threads / workers OpenMP threads. So decoding one pair overlaps the correlation of
+// others, each worker keeps its buffers from pair to pair, and no OpenMP team waits between the
+// parallel regions of a pair (with one thread per pair there is none). `sink` runs on the
+// calling thread in pair order while the workers go on; at most 2 * workers fields wait for it.
+// The first failing pair's exception (InputError naming the pair, or Cancelled from `progress`)
+// is rethrown once the pairs before it are delivered.
+void ProcessPairs(std::size_t pair_count, const PairLoader& load, const PivOptions& options,
+                  const cv::Mat& mask, int threads, const FieldSink& sink,
+                  const ProgressCallback& progress = {});
 
 }  // namespace chutelab::piv
