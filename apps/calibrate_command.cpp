@@ -1,5 +1,6 @@
 // chutelab calibrate: one camera model from calibration points, dot-plate images or a 3-D
 // target image (docs/cli.md).
+#include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include <filesystem>
@@ -17,6 +18,7 @@ using namespace chutelab::calibration;
 struct CalibrateArgs {
   std::string points, plate, target, start, out, model, name;
   std::vector<std::string> images;
+  std::vector<int> image_size;
 };
 
 std::string StemOf(const std::string& out) {
@@ -27,6 +29,10 @@ std::string StemOf(const std::string& out) {
 void Run(const app::CommonOptions& common, const CalibrateArgs& args) {
   Config config = app::LoadConfig(common);
   if (!args.model.empty()) config.ApplyOverride("calibration.model=" + args.model);
+  if (!args.image_size.empty()) {
+    config.ApplyOverride(
+        fmt::format("calibration.image_size=[{}, {}]", args.image_size[0], args.image_size[1]));
+  }
   const ConfigNode node = config.Root().Child("calibration");
   PipelineOptions options;
   ReadPipelineOptions(node, &options);
@@ -86,7 +92,8 @@ void Run(const app::CommonOptions& common, const CalibrateArgs& args) {
   Provenance provenance{"camera_model", config.EffectiveYaml(), inputs};
   SaveCameraModel(*result.calibration.model, args.out, provenance);
   app::WriteEffectiveConfig(config, args.out);
-  const auto report = WriteCalibrationReport(result.calibration, result.points, StemOf(args.out));
+  const auto report = WriteCalibrationReport(result.calibration, result.points, StemOf(args.out),
+                                             result.target_rejected);
   for (const auto& line : result.log) spdlog::info("{}", line);
   spdlog::info("{}", result.calibration.summary.BriefReport());
   spdlog::info("{}", result.calibration.selection_reason);
@@ -107,6 +114,11 @@ void Setup(CLI::App* command) {
                       "target image with --target");
   command->add_option("--start", args.start, "hand-picked 'x y X Y Z' rows (>= 4) to start from")
       ->check(CLI::ExistingFile);
+  command
+      ->add_option("--image-size", args.image_size,
+                   "W H: the camera's image size in px (= calibration.image_size; for --points, "
+                   "without it the camera file claims no size)")
+      ->expected(2);
   command->add_option("--model", args.model, "auto (cross-validated), soloff or pinhole");
   command->add_option("--name", args.name, "camera name (default: the --out file stem)");
   command->add_option("--out", args.out, "camera file to write (YAML)")->required();

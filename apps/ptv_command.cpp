@@ -38,6 +38,10 @@ void Run(const chutelab::app::CommonOptions& common, const PtvArgs& args) {
     cameras[c].file = args.cameras[c];
     cameras[c].model = models.back().get();
     cameras[c].frames = ImageSequence::FromPattern(args.frames[c]);
+    // A camera fitted from points alone claims no image size: it is the frames'.
+    if (models.back()->image_size().area() == 0 && cameras[c].frames.size() > 0) {
+      models.back()->set_image_size(cameras[c].frames.Read(0).size());
+    }
     if (!args.masks.empty()) {
       cameras[c].mask = ReadImage(args.masks[c]);
       if (cameras[c].mask.type() != CV_8UC1) {

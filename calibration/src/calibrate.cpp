@@ -55,6 +55,8 @@ bool CalibrateOptions::IsValid(std::string* why) const {
   if (!soloff_orders.IsValid(why)) return false;
   if (!robust.IsValid(why)) return false;
   if (!(noise_factor >= 0)) return fail("calibration.noise_factor: must be >= 0");
+  if (!(max_held_out_ratio > 1)) return fail("calibration.max_held_out_ratio: must be > 1");
+  if (!(held_out_floor_px >= 0)) return fail("calibration.held_out_floor_px: must be >= 0");
   if (model == ModelChoice::kAuto && candidates.empty()) {
     return fail("calibration.candidates: must name at least one model for model: auto");
   }
@@ -171,6 +173,39 @@ CrossValidation Combine(std::span<const FoldFit> folds) {
   return result;
 }
 
+// A model that predicts left-out dots many times worse than the dots it was fitted to, or one
+// plate many times worse than the others, rests on plates that disagree: refuse it.
+void CheckHeldOut(const CalibrationResult& result, int chosen, std::span<const FoldFit> folds,
+                  const std::vector<double>& levels, bool by_plane,
+                  const CalibrateOptions& options) {
+  const SelectionRow& row = result.selection[chosen];
+  const double ratio = options.max_held_out_ratio, floor = options.held_out_floor_px;
+  if (row.held_out_rms_px > floor && row.held_out_rms_px > ratio * row.fit_rms_px) {
+    throw InputError(fmt::format(
+        "calibration: {} predicts left-out dots with RMS {:.3f} px, {:.1f} times its in-sample "
+        "{:.3f} px ({}): the plates disagree (plates from different cameras, a wrong Z, or a "
+        "camera moved between plates); limit calibration.max_held_out_ratio = {:g}",
+        row.model, row.held_out_rms_px, row.held_out_rms_px / std::max(1e-12, row.fit_rms_px),
+        row.fit_rms_px, result.validation_scheme, ratio));
+  }
+  if (!by_plane || folds.size() < 3) return;
+  std::vector<double> rms;
+  for (const FoldFit& f : folds) rms.push_back(f.count ? std::sqrt(f.sum_sq / f.count) : 0);
+  std::vector<double> sorted = rms;
+  std::sort(sorted.begin(), sorted.end());
+  const double median = sorted[sorted.size() / 2];
+  for (std::size_t i = 0; i < rms.size(); ++i) {
+    if (rms[i] > floor && rms[i] > ratio * median) {
+      throw InputError(fmt::format(
+          "calibration: left out, the plate at Z = {:.6g} m is predicted with RMS {:.3f} px, "
+          "{:.1f} times the median plate's {:.3f} px: it disagrees with the others (another "
+          "camera's image, a wrong Z, or a camera moved); limit calibration.max_held_out_ratio "
+          "= {:g}",
+          levels[i], rms[i], rms[i] / std::max(1e-12, median), median, ratio));
+    }
+  }
+}
+
 }  // namespace
 
 CalibrationResult Calibrate(std::span<const CalibrationPoint> points, cv::Size image_size,
@@ -178,6 +213,7 @@ CalibrationResult Calibrate(std::span<const CalibrationPoint> points, cv::Size i
   std::string why;
   if (!options.IsValid(&why)) throw InputError(why);
   CalibrationResult result;
+  result.robust = options.robust;
   if (options.model != ModelChoice::kAuto) {
     ModelCandidate candidate;
     candidate.kind = options.model;
@@ -358,6 +394,9 @@ CalibrationResult Calibrate(std::span<const CalibrationPoint> points, cv::Size i
         result.validation_scheme,
         full[best].summary.parameter_count - full[chosen].summary.parameter_count);
   }
+  if (best >= 0)
+    CheckHeldOut(result, chosen, std::span(folds).subspan(chosen * fold_count, fold_count), levels,
+                 fold_count == static_cast<int>(levels.size()), options);
   result.model = std::move(full[chosen].model);
   result.summary = std::move(full[chosen].summary);
   ReportProgress(progress, {"calibration", total, total, chosen_name});
@@ -381,6 +420,8 @@ void ReadCalibrateOptions(const ConfigNode& node, CalibrateOptions* options) {
   }
   node.Get("candidates", &options->candidates);
   node.Get("noise_factor", &options->noise_factor);
+  node.Get("max_held_out_ratio", &options->max_held_out_ratio);
+  node.Get("held_out_floor_px", &options->held_out_floor_px);
   const ConfigNode robust = node.Child("robust");
   robust.GetEnum("loss", &options->robust.loss, kRobustLossNames);
   robust.Get("loss_scale_sigma", &options->robust.loss_scale_sigma);
@@ -393,7 +434,8 @@ void ReadCalibrateOptions(const ConfigNode& node, CalibrateOptions* options) {
 
 std::vector<std::string> WriteCalibrationReport(const CalibrationResult& result,
                                                 std::span<const CalibrationPoint> points,
-                                                const std::string& stem) {
+                                                const std::string& stem,
+                                                std::span<const TargetDotRejection> not_found) {
   const CameraModel& model = *result.model;
   const std::string md_path = stem + "_report.md";
   const std::string png_path = stem + "_residuals.png";
@@ -425,10 +467,16 @@ std::vector<std::string> WriteCalibrationReport(const CalibrationResult& result,
     const cv::Scalar colour = kept ? cv::Scalar(160, 60, 0) : cv::Scalar(0, 0, 220);
     cv::circle(canvas, a, 2, cv::Scalar(120, 120, 120), cv::FILLED, cv::LINE_AA);
     cv::line(canvas, a, b, colour, 1, cv::LINE_AA);
+    if (!kept) cv::circle(canvas, a, 7, colour, 1, cv::LINE_AA);
+  }
+  for (const auto& r : not_found) {
+    const cv::Point2d a(r.predicted.x(), r.predicted.y());
+    cv::drawMarker(canvas, a, cv::Scalar(0, 140, 255), cv::MARKER_TILTED_CROSS, 9, 1, cv::LINE_AA);
   }
   cv::putText(canvas,
-              fmt::format("{} residuals x {:.0f} (max {:.3f} px); red: rejected", model.Kind(),
-                          gain, max_residual),
+              fmt::format("{} residuals x {:.0f} (max {:.3f} px); red circle: rejected by the fit; "
+                          "orange cross: target dot not found",
+                          model.Kind(), gain, max_residual),
               {10, 25}, cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
   if (!cv::imwrite(png_path, canvas)) throw IoError(png_path + ": cannot write");
 
@@ -444,6 +492,31 @@ std::vector<std::string> WriteCalibrationReport(const CalibrationResult& result,
   out << fmt::format("| all | {} | {:.4f} | {:.4f} |\n\n", s.point_count, s.rms_px, s.max_px);
   out << "Rejected dots: " << s.outlier_count
       << ". Condition number: " << fmt::format("{:.3g}", s.condition_number) << ".\n\n";
+  if (s.outlier_count > 0) {
+    out << fmt::format(
+        "## Dots rejected by the fit\n\nRule: residual > max({:g} x sigma, {:g} px) = {:.3f} px "
+        "(sigma = {:.3f} px, the robust residual scale of the kept dots).\n\n| x (px) | y (px) | "
+        "X (m) | Y (m) | Z (m) | residual (px) |\n|---|---|---|---|---|---|\n",
+        result.robust.outlier_sigma, result.robust.min_outlier_px,
+        result.summary.outlier_threshold_px, result.summary.outlier_sigma_px);
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      if (inlier.empty() || inlier[i]) continue;
+      out << fmt::format("| {:.2f} | {:.2f} | {:.6g} | {:.6g} | {:.6g} | {:.3f} |\n",
+                         points[i].pixel.x(), points[i].pixel.y(), points[i].world.x(),
+                         points[i].world.y(), points[i].world.z(), residuals[i].norm());
+    }
+    out << "\n";
+  }
+  if (!not_found.empty()) {
+    out << "## Target dots not found\n\n| target row | X (m) | Y (m) | Z (m) | predicted x | "
+           "predicted y | best SNR | rule |\n|---|---|---|---|---|---|---|---|\n";
+    for (const auto& r : not_found) {
+      out << fmt::format("| {} | {:.6g} | {:.6g} | {:.6g} | {:.1f} | {:.1f} | {:.1f} | {} |\n",
+                         r.target_index + 1, r.world.x(), r.world.y(), r.world.z(), r.predicted.x(),
+                         r.predicted.y(), r.snr, r.rule);
+    }
+    out << "\n";
+  }
   out << "## Model selection\n\nValidation: " << result.validation_scheme << "\n\n";
   out << "| model | parameters | fit RMS (px) | held-out RMS (px) | note "
          "|\n|---|---|---|---|---|\n";

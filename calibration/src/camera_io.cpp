@@ -162,7 +162,11 @@ std::unique_ptr<CameraModel> LoadCameraModel(const std::string& yaml_path) {
   root.Get("world_unit", &world_unit);
   if (world_unit != "m") root.Fail("world_unit", "must be m (camera files are in metres)");
   const auto size = GetVector(root, "image_size", 2);
-  if (size[0] < 1 || size[1] < 1) root.Fail("image_size", "must be positive");
+  // [0, 0]: the camera claims no size (fitted from points alone); users take the frames' size.
+  const bool unclaimed = size[0] == 0 && size[1] == 0;
+  if (!unclaimed && (size[0] < 1 || size[1] < 1)) {
+    root.Fail("image_size", "must be positive, or [0, 0] for a camera that claims no size");
+  }
 
   std::unique_ptr<CameraModel> model;
   if (kind == "soloff") {

@@ -10,6 +10,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "chutelab/core/error.h"
+#include "dots_internal.h"
 
 namespace chutelab::calibration {
 
@@ -100,9 +101,9 @@ cv::Mat NormalisedContrast(const cv::Mat& image, const DotDetectionOptions& opti
   return contrast;
 }
 
-struct Window {
-  int x0, y0, x1, y1;  // inclusive-exclusive
-};
+}  // namespace
+
+namespace internal {
 
 Window Clamp(const Window& w, const cv::Mat& image) {
   return {std::max(0, w.x0), std::max(0, w.y0), std::min(image.cols, w.x1),
@@ -232,7 +233,32 @@ Eigen::Vector2d GaussianCentre(const cv::Mat& contrast, const Eigen::Vector2d& s
   return centre;
 }
 
-}  // namespace
+}  // namespace internal
+
+DotPolarity DetectPolarity(const cv::Mat& image) {
+  if (image.empty() || image.channels() != 1 ||
+      (image.depth() != CV_8U && image.depth() != CV_16U)) {
+    throw InputError("dot detection: the image must be 8- or 16-bit single channel");
+  }
+  cv::Mat plate, local;
+  image.convertTo(plate, CV_32F);
+  cv::blur(plate, plate, {3, 3});
+  cv::blur(plate, local, {31, 31});
+  plate -= local;
+  std::vector<float> values(plate.begin<float>(), plate.end<float>());
+  const std::size_t n = values.size();
+  auto at = [&](double q) {
+    auto it = values.begin() + static_cast<std::ptrdiff_t>(q * (n - 1));
+    std::nth_element(values.begin(), it, values.end());
+    return static_cast<double>(*it);
+  };
+  const double median = at(0.5), high = at(0.999), low = at(0.001);
+  return high - median >= median - low ? DotPolarity::kBright : DotPolarity::kDark;
+}
+
+using internal::Centroid;
+using internal::GaussianCentre;
+using internal::LocalBackground;
 
 std::vector<Dot> DetectDots(const cv::Mat& image, const DotDetectionOptions& options,
                             DotDetectionSummary* summary) {
@@ -242,7 +268,9 @@ std::vector<Dot> DetectDots(const cv::Mat& image, const DotDetectionOptions& opt
   }
   std::string why;
   if (!options.IsValid(&why)) throw InputError(why);
-  const cv::Mat contrast = NormalisedContrast(image, options);
+  DotDetectionOptions resolved = options;
+  if (resolved.polarity == DotPolarity::kAuto) resolved.polarity = DetectPolarity(image);
+  const cv::Mat contrast = NormalisedContrast(image, resolved);
 
   double threshold = options.threshold;
   if (threshold <= 0) {

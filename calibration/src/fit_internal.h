@@ -3,6 +3,7 @@
 
 #include <Eigen/Dense>
 
+#include <memory>
 #include <span>
 #include <string>
 #include <vector>
@@ -20,5 +21,8 @@ int LevelIndex(const std::vector<double>& levels, double z, double tolerance);
 double RobustSigma(std::vector<double> values);
 // Throws InputError for non-finite points or points all on one line.
 void CheckPoints(std::span<const CalibrationPoint> points, const std::string& what);
+// Affine camera pixel = A [X Y Z 1] (A [X Y 1] if the points are coplanar), least squares: the
+// start of target matching from a few hand-picked points.
+std::unique_ptr<CameraModel> FitAffine(std::span<const CalibrationPoint> points);
 
 }  // namespace chutelab::calibration::internal

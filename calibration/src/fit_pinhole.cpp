@@ -284,6 +284,8 @@ std::unique_ptr<PinholeModel> FitPinhole(std::span<const CalibrationPoint> point
     loss_scale = std::max(options.robust.loss_scale_sigma * sigma, 1e-9);
     const double threshold =
         std::max(options.robust.outlier_sigma * sigma, options.robust.min_outlier_px);
+    local.outlier_threshold_px = threshold;
+    local.outlier_sigma_px = sigma;
     bool changed = false;
     for (int i = 0; i < n; ++i) {
       const bool keep = norms[i] <= threshold;

@@ -204,6 +204,8 @@ std::unique_ptr<SoloffModel> FitSoloff(std::span<const CalibrationPoint> points,
     const double sigma = internal::RobustSigma(refined);
     const double threshold =
         std::max(options.robust.outlier_sigma * sigma, options.robust.min_outlier_px);
+    local.outlier_threshold_px = threshold;
+    local.outlier_sigma_px = sigma;
     bool changed = false;
     for (int i = 0; i < n; ++i) {
       const bool keep = norms[i] <= threshold;

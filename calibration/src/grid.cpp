@@ -13,6 +13,7 @@
 #include "chutelab/calibration/pinhole_fit.h"
 #include "chutelab/core/config.h"
 #include "chutelab/core/error.h"
+#include "fit_internal.h"
 
 namespace chutelab::calibration {
 
@@ -335,7 +336,11 @@ class AffineCamera : public CameraModel {
   Eigen::Matrix<double, 2, 4> a_;
 };
 
-std::unique_ptr<CameraModel> FitAffine(const std::vector<CalibrationPoint>& points) {
+}  // namespace
+
+namespace internal {
+
+std::unique_ptr<CameraModel> FitAffine(std::span<const CalibrationPoint> points) {
   const int n = static_cast<int>(points.size());
   Eigen::MatrixXd a(n, 4), b(n, 2);
   for (int i = 0; i < n; ++i) {
@@ -357,7 +362,9 @@ std::unique_ptr<CameraModel> FitAffine(const std::vector<CalibrationPoint>& poin
   return std::make_unique<AffineCamera>(m);
 }
 
-}  // namespace
+}  // namespace internal
+
+using internal::FitAffine;
 
 std::vector<CalibrationPoint> MatchTarget(const std::vector<Dot>& dots,
                                           const std::vector<Eigen::Vector3d>& target,

@@ -14,11 +14,11 @@ namespace chutelab::calibration {
 
 bool PipelineOptions::IsValid(std::string* why) const {
   if (!calibrate.IsValid(why) || !detection.IsValid(why) || !grid.IsValid(why) ||
-      !target.IsValid(why)) {
+      !target.IsValid(why) || !target_image.IsValid(why)) {
     return false;
   }
   if (image_size.size() != 2 || image_size[0] < 0 || image_size[1] < 0) {
-    if (why) *why = "calibration.image_size: must be [width, height] (0 = from the dots)";
+    if (why) *why = "calibration.image_size: must be [width, height] (0 = unknown)";
     return false;
   }
   return true;
@@ -35,6 +35,7 @@ void ReadPipelineOptions(const ConfigNode& node, PipelineOptions* options) {
   const ConfigNode target = node.Child("target");
   target.Get("match_tolerance_px", &options->target.match_tolerance_px);
   target.Get("iterations", &options->target.iterations);
+  ReadTargetImageOptions(target, &options->target_image);
   std::string why;
   if (!options->IsValid(&why)) throw InputError(node.source() + ": " + why);
 }
@@ -55,18 +56,36 @@ std::vector<CalibrationPoint> ReadCalibrationPoints(const std::string& path, Wor
   return points;
 }
 
-namespace {
-
-cv::Size SizeFromDots(const std::vector<CalibrationPoint>& points) {
-  double w = 1, h = 1;
-  for (const auto& p : points) {
-    w = std::max(w, p.pixel.x());
-    h = std::max(h, p.pixel.y());
+double MedianDotSpacing(std::span<const Eigen::Vector3d> world) {
+  std::vector<double> nearest;
+  for (std::size_t i = 0; i < world.size(); ++i) {
+    double d = 1e300;
+    for (std::size_t j = 0; j < world.size(); ++j) {
+      const double e = (world[i] - world[j]).norm();
+      if (e > 0) d = std::min(d, e);
+    }
+    if (d < 1e300) nearest.push_back(d);
   }
-  return {static_cast<int>(std::ceil(w)) + 1, static_cast<int>(std::ceil(h)) + 1};
+  if (nearest.empty()) return 0;
+  auto middle = nearest.begin() + nearest.size() / 2;
+  std::nth_element(nearest.begin(), middle, nearest.end());
+  return *middle;
 }
 
-}  // namespace
+void CheckWorldUnit(double spacing_m, WorldUnit unit, const std::string& what) {
+  if (unit == WorldUnit::kMetre && spacing_m > 0.1) {
+    throw InputError(fmt::format(
+        "{}: neighbouring dots are {:g} m apart with calibration.world_unit = m; if the file is "
+        "in millimetres, set calibration.world_unit=mm (--set calibration.world_unit=mm)",
+        what, spacing_m));
+  }
+  if (unit == WorldUnit::kMillimetre && spacing_m > 0 && spacing_m < 2e-5) {
+    throw InputError(fmt::format(
+        "{}: neighbouring dots are {:g} mm apart with calibration.world_unit = mm; if the file is "
+        "in metres, set calibration.world_unit=m",
+        what, spacing_m * 1e3));
+  }
+}
 
 PipelineResult RunCalibration(const PipelineInput& input, const PipelineOptions& options,
                               const ProgressCallback& progress) {
@@ -76,9 +95,17 @@ PipelineResult RunCalibration(const PipelineInput& input, const PipelineOptions&
   cv::Size image_size(options.image_size[0], options.image_size[1]);
   if (!input.points_path.empty()) {
     result.points = ReadCalibrationPoints(input.points_path, options.world_unit);
+    std::vector<Eigen::Vector3d> world;
+    for (const auto& p : result.points) world.push_back(p.world);
+    CheckWorldUnit(MedianDotSpacing(world), options.world_unit, input.points_path);
     result.log.push_back(
         fmt::format("{}: {} calibration points", input.points_path, result.points.size()));
-    if (image_size.width == 0 || image_size.height == 0) image_size = SizeFromDots(result.points);
+    if (image_size.width == 0 || image_size.height == 0) {
+      image_size = {0, 0};  // unknown: the camera file claims no size
+      result.log.push_back(
+          "no calibration.image_size given: the camera file claims no image size (chutelab ptv "
+          "takes it from the frames)");
+    }
   } else if (!input.plate_path.empty()) {
     const PlateDescription plate = LoadPlateDescription(input.plate_path);
     DotDetectionOptions detection = options.detection;
@@ -149,25 +176,24 @@ PipelineResult RunCalibration(const PipelineInput& input, const PipelineOptions&
     for (const auto& row : table.rows) {
       target.push_back(MetresPer(options.world_unit) * Eigen::Vector3d(row[0], row[1], row[2]));
     }
+    if (target.size() < 4) throw InputError(input.target_path + ": fewer than 4 target dots");
+    CheckWorldUnit(MedianDotSpacing(target), options.world_unit, input.target_path);
     const std::vector<CalibrationPoint> start =
         ReadCalibrationPoints(input.start_path, options.world_unit);
     const cv::Mat image = ReadImage(input.target_image);
     if (image_size.width == 0 || image_size.height == 0) image_size = image.size();
     ReportProgress(progress, {"calibration dots", 0, 1, input.target_image});
-    DotDetectionSummary dot_summary;
-    const std::vector<Dot> dots = DetectDots(image, options.detection, &dot_summary);
-    TargetMatchSummary match_summary;
+    TargetImageOptions detection = options.target_image;
+    detection.polarity = options.detection.polarity;
+    TargetImageSummary summary;
     try {
-      result.points = MatchTarget(dots, target, start, image_size, options.target, &match_summary);
+      result.points = DetectTargetDots(image, target, start, detection, &summary);
     } catch (const InputError& e) {
       throw InputError(input.target_image + ": " + e.what());
     }
-    result.log.push_back(fmt::format(
-        "{}: {} dots detected ({} blobs; dropped {} at the border, {} by size, {} by shape); {} "
-        "of {} target dots matched from {} start points (matching model RMS {:.3f} px)",
-        input.target_image, dots.size(), dot_summary.blobs, dot_summary.dropped_border,
-        dot_summary.dropped_size, dot_summary.dropped_shape, match_summary.matched,
-        match_summary.target_dots, match_summary.start_points, match_summary.rms_px));
+    result.target_rejected = summary.rejected;
+    result.log.push_back(input.target_image + ": " + summary.BriefReport());
+    ReportProgress(progress, {"calibration dots", 1, 1, input.target_image});
   } else {
     throw InputError("calibration: no input (points, plate images or target)");
   }

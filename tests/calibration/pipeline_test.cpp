@@ -1,5 +1,5 @@
 // The whole calibration: synthetic plate images at four heights -> camera model, model
-// selection, the report; the MyPTV chain from its target image; ill-conditioned inputs.
+// selection, the report; ill-conditioned inputs (the MyPTV chain: target_test.cpp).
 #include "chutelab/calibration/pipeline.h"
 
 #include <gtest/gtest.h>
@@ -76,27 +76,6 @@ TEST(Pipeline, PlateImagesAtFourHeightsSelectAModelAndWriteTheReport) {
   for (const auto& f : files) EXPECT_GT(fs::file_size(f), 100u) << f;
   const cv::Mat png = cv::imread(files[1]);
   EXPECT_EQ(png.cols, camera.image_size.width);
-}
-
-TEST(Pipeline, MyptvWholeChainFromTheTargetImage) {
-  const std::string d = std::string(CHUTELAB_SHARED_DIR) + "/ptv_ref/myptv_example";
-  if (!fs::exists(d)) GTEST_SKIP() << "no " << d;
-  for (int cam = 1; cam <= 3; ++cam) {
-    PipelineInput input;
-    input.target_path = d + "/target_file";
-    input.target_image = d + "/cal" + std::to_string(cam) + ".tif";
-    input.start_path = d + "/cam" + std::to_string(cam) + "_manualPoints";
-    PipelineOptions options;
-    options.world_unit = WorldUnit::kMillimetre;
-    options.detection.polarity = DotPolarity::kBright;
-    options.calibrate.model = ModelChoice::kSoloff;
-    const PipelineResult result = RunCalibration(input, options);
-    std::printf("cam%d: %s\n  %s\n", cam, result.log.back().c_str(),
-                result.calibration.summary.BriefReport().c_str());
-    // Measured: 233, 238, 250 of 437 matched (MyPTV's own files hold 421, 432, 411).
-    EXPECT_GE(result.points.size(), 200u) << "cam" << cam;
-    EXPECT_LE(result.calibration.summary.statistics.rms_px, 0.5) << "cam" << cam;
-  }
 }
 
 // --- ill-conditioned inputs: an accurate fit or a clear refusal ---------------------------

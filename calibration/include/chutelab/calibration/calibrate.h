@@ -15,6 +15,7 @@
 #include "chutelab/calibration/camera_model.h"
 #include "chutelab/calibration/fit.h"
 #include "chutelab/calibration/pinhole_fit.h"
+#include "chutelab/calibration/target.h"
 #include "chutelab/core/config.h"
 #include "chutelab/core/progress.h"
 
@@ -47,6 +48,12 @@ struct CalibrateOptions {
   // A candidate is "within noise" of the best if its held-out RMS exceeds the best's by less
   // than `noise_factor` standard errors of the best's held-out RMS (plus 1e-4 px).
   double noise_factor = 2.0;
+  // The selected model's held-out RMS must stay below max_held_out_ratio times its in-sample
+  // RMS, and every left-out plate's below max_held_out_ratio times the median plate's; an
+  // error at or below held_out_floor_px passes. Otherwise the plates disagree (different
+  // cameras, a wrong Z, a moved camera) and Calibrate throws InputError.
+  double max_held_out_ratio = 4.0;
+  double held_out_floor_px = 0.5;
   bool IsValid(std::string* why) const;
 };
 
@@ -64,6 +71,7 @@ struct CalibrationResult {
   std::vector<SelectionRow> selection;
   std::string validation_scheme;  // "leave-one-plane-out (4 planes)" or "5-fold over dots"
   std::string selection_reason;   // one sentence: what was chosen and why
+  RobustOptions robust;           // the outlier rule the fit applied
 };
 
 // Fits the chosen model (or selects one). Throws InputError if no candidate can be fitted.
@@ -80,10 +88,13 @@ std::unique_ptr<CameraModel> FitCandidate(const ModelCandidate& candidate,
 // docs/cli.md).
 void ReadCalibrateOptions(const ConfigNode& node, CalibrateOptions* options);
 
-// `<stem>_report.md` (per-plane RMS/max, selection table and reason) and `<stem>_residuals.png`
-// (residual vectors over the image, magnified). Returns the two paths.
+// `<stem>_report.md` (per-plane RMS/max, selection table and reason, every dot the fit rejected
+// with its residual and the rule, every target dot not found with the rule that refused it) and
+// `<stem>_residuals.png` (residual vectors over the image, magnified; rejected dots circled in
+// red, target dots not found marked by a cross). Returns the two paths.
 std::vector<std::string> WriteCalibrationReport(const CalibrationResult& result,
                                                 std::span<const CalibrationPoint> points,
-                                                const std::string& stem);
+                                                const std::string& stem,
+                                                std::span<const TargetDotRejection> not_found = {});
 
 }  // namespace chutelab::calibration

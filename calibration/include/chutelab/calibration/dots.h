@@ -13,9 +13,11 @@
 
 namespace chutelab::calibration {
 
-enum class DotPolarity { kDark, kBright };  // dark dots on a bright plate, or the reverse
-inline constexpr EnumNames<DotPolarity, 2> kDotPolarityNames{
-    {{"dark", DotPolarity::kDark}, {"bright", DotPolarity::kBright}}};
+// Dark dots on a bright plate, or the reverse; kAuto: found from the image (DetectPolarity), or
+// from the start points of a 3-D target.
+enum class DotPolarity { kDark, kBright, kAuto };
+inline constexpr EnumNames<DotPolarity, 3> kDotPolarityNames{
+    {{"dark", DotPolarity::kDark}, {"bright", DotPolarity::kBright}, {"auto", DotPolarity::kAuto}}};
 
 // Sub-pixel centre estimators. kCentroid: intensity-weighted centroid of the normalised
 // contrast over the dilated blob. kGaussian: least-squares fit of an elliptical Gaussian plus
@@ -59,7 +61,11 @@ struct DotDetectionSummary {
   double threshold = 0;
 };
 
-// `image`: CV_8UC1 or CV_16UC1 (InputError otherwise).
+// Which way the dots go, from the image alone: the sign of the heavier tail of the local
+// contrast (sparse dots make one tail long). `image`: CV_8UC1 or CV_16UC1.
+DotPolarity DetectPolarity(const cv::Mat& image);
+
+// `image`: CV_8UC1 or CV_16UC1 (InputError otherwise). polarity kAuto: DetectPolarity.
 std::vector<Dot> DetectDots(const cv::Mat& image, const DotDetectionOptions& options,
                             DotDetectionSummary* summary = nullptr);
 

@@ -63,6 +63,10 @@ struct CalibrationSummary {
   std::string termination;   // why the last Ceres solve stopped
   FitStatistics statistics;  // over the inliers (outlier_count says how many were dropped)
   std::vector<bool> inlier;  // one per input point
+  // The rejection rule of the last round: residual > outlier_threshold_px = max(outlier_sigma *
+  // outlier_sigma_px, min_outlier_px), sigma the robust (1.4826 MAD) residual scale.
+  double outlier_threshold_px = 0;
+  double outlier_sigma_px = 0;
   std::string BriefReport() const;
 };
 

@@ -1,0 +1,234 @@
+// Issue 15: calibration from real target photographs. The MyPTV example rig (three cameras, a
+// three-level target of 437 dots, ../shared/ptv_ref/myptv_example) from its images with only
+// the unit given, checked against MyPTV's own dot lists; units and polarity checked; plates that
+// disagree refused; a camera fitted from points alone claims no image size.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+
+#include "chutelab/calibration/pipeline.h"
+#include "chutelab/calibration/target.h"
+#include "chutelab/core/error.h"
+#include "chutelab/core/image.h"
+#include "chutelab/core/text_table.h"
+#include "test_util.h"
+
+namespace chutelab::calibration {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string MyptvDir() { return std::string(CHUTELAB_SHARED_DIR) + "/ptv_ref/myptv_example"; }
+
+// Under CI a missing reference folder is a failure, elsewhere a skip.
+#define REQUIRE_MYPTV()                                                            \
+  do {                                                                             \
+    if (!fs::exists(MyptvDir())) {                                                 \
+      if (std::getenv("CI")) FAIL() << "reference folder missing: " << MyptvDir(); \
+      GTEST_SKIP() << "no " << MyptvDir();                                         \
+    }                                                                              \
+  } while (0)
+
+PipelineInput TargetInput(int cam) {
+  PipelineInput input;
+  input.target_path = MyptvDir() + "/target_file";
+  input.target_image = MyptvDir() + "/cal" + std::to_string(cam) + ".tif";
+  input.start_path = MyptvDir() + "/cam" + std::to_string(cam) + "_manualPoints";
+  return input;
+}
+
+std::string RefusalOf(const PipelineInput& input, const PipelineOptions& options) {
+  try {
+    RunCalibration(input, options);
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+// The whole chain from calN.tif, target_file and the manual points with only the unit given:
+// >= 98 % of MyPTV's dots (camN_cal_points) found and matched to the same target dot (within
+// 1 px of MyPTV's centre), on all three cameras.
+TEST(MyptvTarget, WholeChainFindsMyptvsDots) {
+  REQUIRE_MYPTV();
+  for (int cam = 1; cam <= 3; ++cam) {
+    PipelineOptions options;
+    options.world_unit = WorldUnit::kMillimetre;
+    options.calibrate.model = ModelChoice::kSoloff;  // the selection is not under test here
+    const PipelineResult result = RunCalibration(TargetInput(cam), options);
+    const auto reference = ReadCalibrationPoints(
+        MyptvDir() + "/cam" + std::to_string(cam) + "_cal_points", WorldUnit::kMillimetre);
+    int same = 0, elsewhere = 0;
+    double sum_sq = 0;
+    for (const auto& r : reference) {
+      for (const auto& p : result.points) {
+        if ((p.world - r.world).norm() > 1e-9) continue;
+        const double d = (p.pixel - r.pixel).norm();
+        if (d <= 1.0) {
+          ++same;
+          sum_sq += d * d;
+        } else {
+          if (++elsewhere <= 40) {
+            std::printf("  elsewhere: MyPTV %.2f %.2f ours %.2f %.2f (%.2f px), world %g %g %g\n",
+                        r.pixel.x(), r.pixel.y(), p.pixel.x(), p.pixel.y(), d, r.world.x(),
+                        r.world.y(), r.world.z());
+          }
+        }
+      }
+    }
+    const double fraction = double(same) / reference.size();
+    std::printf(
+        "cam%d: %s\n  %d of %zu MyPTV dots matched to the same target dot (%.1f %%, RMS "
+        "distance %.3f px), %d elsewhere; %zu points fitted; %s\n",
+        cam, result.log.back().c_str(), same, reference.size(), 100 * fraction,
+        std::sqrt(sum_sq / std::max(1, same)), elsewhere, result.points.size(),
+        result.calibration.summary.BriefReport().c_str());
+    EXPECT_GE(fraction, 0.98) << "cam" << cam << ": measured " << same << " of "
+                              << reference.size();
+    EXPECT_EQ(elsewhere, 0) << "cam" << cam;
+    EXPECT_LE(result.calibration.summary.statistics.rms_px, 0.5) << "cam" << cam;
+  }
+}
+
+// Polarity found from the start points (the MyPTV dots are bright); a wrong setting stops with
+// the setting to change.
+TEST(MyptvTarget, PolarityFoundOrChecked) {
+  REQUIRE_MYPTV();
+  const cv::Mat image = ReadImage(MyptvDir() + "/cal1.tif");
+  EXPECT_EQ(DetectPolarity(image), DotPolarity::kBright);
+  PipelineOptions options;
+  options.world_unit = WorldUnit::kMillimetre;
+  options.detection.polarity = DotPolarity::kDark;
+  const std::string refusal = RefusalOf(TargetInput(1), options);
+  EXPECT_NE(refusal.find("calibration.detection.polarity=bright"), std::string::npos) << refusal;
+}
+
+// The target file in mm read as metres: dots 3 m apart. Stop, naming the setting.
+TEST(MyptvTarget, UnitCheckedAgainstTheTarget) {
+  REQUIRE_MYPTV();
+  const std::string refusal = RefusalOf(TargetInput(2), PipelineOptions{});
+  EXPECT_NE(refusal.find("calibration.world_unit=mm"), std::string::npos) << refusal;
+  EXPECT_NE(refusal.find("target_file"), std::string::npos) << refusal;
+  PipelineInput points;
+  points.points_path = MyptvDir() + "/cam2_cal_points";
+  const std::string points_refusal = RefusalOf(points, PipelineOptions{});
+  EXPECT_NE(points_refusal.find("calibration.world_unit=mm"), std::string::npos) << points_refusal;
+}
+
+// Every target dot not found keeps a rule, and the report lists them with the fit's rejections.
+TEST(MyptvTarget, RejectedDotsKeepTheirRuleInTheReport) {
+  REQUIRE_MYPTV();
+  PipelineOptions options;
+  options.world_unit = WorldUnit::kMillimetre;
+  options.calibrate.model = ModelChoice::kSoloff;
+  const PipelineResult result = RunCalibration(TargetInput(3), options);
+  EXPECT_EQ(result.points.size() + result.target_rejected.size(), 437u);
+  for (const auto& r : result.target_rejected) EXPECT_FALSE(r.rule.empty());
+  const fs::path dir = fs::temp_directory_path() / "chutelab_cal15_report";
+  fs::create_directories(dir);
+  const auto paths = WriteCalibrationReport(result.calibration, result.points,
+                                            (dir / "cam3").string(), result.target_rejected);
+  std::ifstream in(paths[0]);
+  const std::string text((std::istreambuf_iterator<char>(in)), {});
+  if (!result.target_rejected.empty()) {
+    EXPECT_NE(text.find("## Target dots not found"), std::string::npos);
+  }
+  if (result.calibration.summary.statistics.outlier_count > 0) {
+    EXPECT_NE(text.find("## Dots rejected by the fit"), std::string::npos);
+    EXPECT_NE(text.find("Rule: residual >"), std::string::npos);
+  }
+}
+
+// Plates photographed by three different cameras, given as one camera's: refused (exit 2),
+// not a camera file with a 30 px held-out error.
+TEST(HeldOutCheck, PlatesFromDifferentCamerasAreRefused) {
+  const auto rig = testing::DistortedRig();
+  std::vector<CalibrationPoint> mixed;
+  for (int level = 0; level < 4; ++level) {
+    const auto points = testing::PlatePoints(rig[level % 3], 4, 0.05, 5 + level);
+    const double z = -testing::VolumeHalf().z() + 2 * testing::VolumeHalf().z() * level / 3;
+    for (const auto& p : points) {
+      if (std::abs(p.world.z() - z) < 1e-9) mixed.push_back(p);
+    }
+  }
+  std::string refusal;
+  try {
+    Calibrate(mixed, {1024, 1024}, CalibrateOptions{});
+  } catch (const InputError& e) {
+    refusal = e.what();
+  }
+  EXPECT_NE(refusal.find("disagree"), std::string::npos) << refusal;
+  // The same plates from one camera pass.
+  EXPECT_NO_THROW(Calibrate(testing::PlatePoints(rig[0], 4, 0.05), {1024, 1024}, {}));
+}
+
+// Issue 15 bound: 0.05 px centre noise on four plates of a distorted pinhole rig; the selected
+// model within 0.01 px of the truth inside the volume, triangulation within 1/20 px footprint.
+TEST(NoisyPlates, HeldOutModelErrorAndTriangulation) {
+  const auto rig = testing::DistortedRig();
+  std::vector<std::unique_ptr<CameraModel>> models;
+  std::vector<const CameraModel*> pointers;
+  const auto held_out = testing::HeldOutPoints(rig, 400);
+  for (std::size_t c = 0; c < rig.size(); ++c) {
+    CalibrationResult result =
+        Calibrate(testing::PlatePoints(rig[c], 4, 0.05, 21 + c), {1024, 1024}, {});
+    double sum_sq = 0;
+    for (const auto& w : held_out) {
+      sum_sq += (result.model->Project(w) - rig[c].Project(w)).squaredNorm();
+    }
+    const double rms = std::sqrt(sum_sq / held_out.size());
+    std::printf("%s: %s; model error %.5f px\n", rig[c].name.c_str(),
+                result.selection_reason.c_str(), rms);
+    EXPECT_LE(rms, 0.01) << rig[c].name << ": measured " << rms;
+    models.push_back(std::move(result.model));
+    pointers.push_back(models.back().get());
+  }
+  double sum_sq_ratio = 0;
+  for (const auto& w : held_out) {
+    std::vector<Eigen::Vector2d> pixels;
+    double footprint_m = 0;
+    for (const auto& camera : rig) {
+      pixels.push_back(camera.Project(w));
+      footprint_m += camera.Depth(w) / camera.fx / rig.size();
+    }
+    const TriangulatedPoint p = Triangulate(pointers, pixels);
+    ASSERT_TRUE(p.converged);
+    const double ratio = (p.world - w).norm() / footprint_m;
+    sum_sq_ratio += ratio * ratio;
+  }
+  const double rms_ratio = std::sqrt(sum_sq_ratio / held_out.size());
+  std::printf("triangulation RMS error %.4f px footprints\n", rms_ratio);
+  EXPECT_LE(rms_ratio, 1.0 / 20) << "measured " << rms_ratio;
+}
+
+// A camera fitted from points alone claims no image size; its file loads.
+TEST(PointsCamera, NoImageSizeIsClaimed) {
+  const auto rig = testing::DistortedRig();
+  const fs::path dir = fs::temp_directory_path() / "chutelab_cal15_points";
+  fs::create_directories(dir);
+  const std::string path = (dir / "points.txt").string();
+  {
+    std::ofstream out(path);
+    for (const auto& p : testing::PlatePoints(rig[0], 4)) {
+      out << p.pixel.x() << " " << p.pixel.y() << " " << p.world.x() << " " << p.world.y() << " "
+          << p.world.z() << "\n";
+    }
+  }
+  PipelineInput input;
+  input.points_path = path;
+  PipelineOptions options;
+  options.calibrate.model = ModelChoice::kSoloff;
+  const PipelineResult result = RunCalibration(input, options);
+  EXPECT_EQ(result.calibration.model->image_size(), cv::Size(0, 0));
+  SaveCameraModel(*result.calibration.model, (dir / "cam.yaml").string());
+  const auto loaded = LoadCameraModel((dir / "cam.yaml").string());
+  EXPECT_EQ(loaded->image_size(), cv::Size(0, 0));
+  options.image_size = {1024, 1024};
+  EXPECT_EQ(RunCalibration(input, options).calibration.model->image_size(), cv::Size(1024, 1024));
+}
+
+}  // namespace
+}  // namespace chutelab::calibration
