@@ -57,6 +57,7 @@ bool CalibrateOptions::IsValid(std::string* why) const {
   if (!(noise_factor >= 0)) return fail("calibration.noise_factor: must be >= 0");
   if (!(max_held_out_ratio > 1)) return fail("calibration.max_held_out_ratio: must be > 1");
   if (!(held_out_floor_px >= 0)) return fail("calibration.held_out_floor_px: must be >= 0");
+  if (!(max_fit_rms_px > 0)) return fail("calibration.max_fit_rms_px: must be > 0");
   if (model == ModelChoice::kAuto && candidates.empty()) {
     return fail("calibration.candidates: must name at least one model for model: auto");
   }
@@ -173,12 +174,22 @@ CrossValidation Combine(std::span<const FoldFit> folds) {
   return result;
 }
 
+void CheckFitRms(const std::string& model, double rms_px, const CalibrateOptions& options) {
+  if (rms_px > options.max_fit_rms_px) {
+    throw InputError(fmt::format(
+        "calibration: {} fits the dots with RMS {:.3f} px > calibration.max_fit_rms_px = {:g}: "
+        "the plates disagree (plates from different cameras, a wrong Z) or dots are mismatched",
+        model, rms_px, options.max_fit_rms_px));
+  }
+}
+
 // A model that predicts left-out dots many times worse than the dots it was fitted to, or one
 // plate many times worse than the others, rests on plates that disagree: refuse it.
 void CheckHeldOut(const CalibrationResult& result, int chosen, std::span<const FoldFit> folds,
                   const std::vector<double>& levels, bool by_plane,
                   const CalibrateOptions& options) {
   const SelectionRow& row = result.selection[chosen];
+  CheckFitRms(row.model, row.fit_rms_px, options);
   const double ratio = options.max_held_out_ratio, floor = options.held_out_floor_px;
   if (row.held_out_rms_px > floor && row.held_out_rms_px > ratio * row.fit_rms_px) {
     throw InputError(fmt::format(
@@ -223,6 +234,7 @@ CalibrationResult Calibrate(std::span<const CalibrationPoint> points, cv::Size i
     result.selection_reason = candidate.ToString() + " (forced by calibration.model)";
     result.selection.push_back({candidate.ToString(), result.summary.parameter_count,
                                 result.summary.statistics.rms_px, -1, "forced"});
+    CheckFitRms(candidate.ToString(), result.summary.statistics.rms_px, options);
     return result;
   }
 
@@ -422,6 +434,7 @@ void ReadCalibrateOptions(const ConfigNode& node, CalibrateOptions* options) {
   node.Get("noise_factor", &options->noise_factor);
   node.Get("max_held_out_ratio", &options->max_held_out_ratio);
   node.Get("held_out_floor_px", &options->held_out_floor_px);
+  node.Get("max_fit_rms_px", &options->max_fit_rms_px);
   const ConfigNode robust = node.Child("robust");
   robust.GetEnum("loss", &options->robust.loss, kRobustLossNames);
   robust.Get("loss_scale_sigma", &options->robust.loss_scale_sigma);

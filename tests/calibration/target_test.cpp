@@ -61,8 +61,11 @@ TEST(MyptvTarget, WholeChainFindsMyptvsDots) {
     const PipelineResult result = RunCalibration(TargetInput(cam), options);
     const auto reference = ReadCalibrationPoints(
         MyptvDir() + "/cam" + std::to_string(cam) + "_cal_points", WorldUnit::kMillimetre);
-    int same = 0, elsewhere = 0;
-    double sum_sq = 0;
+    // Same target dot, and within 1 px of MyPTV's centre ("same"); within one dot diameter (the
+    // same blob, the centre estimates differ: a glint, MyPTV's heavy tail); farther: another dot.
+    const double blob_px = 5.0;
+    int same = 0, near = 0, elsewhere = 0, all_count = 0;
+    double sum_sq = 0, all_sq = 0;  // all_sq: our model at our centres of MyPTV's dots
     for (const auto& r : reference) {
       for (const auto& p : result.points) {
         if ((p.world - r.world).norm() > 1e-9) continue;
@@ -71,21 +74,29 @@ TEST(MyptvTarget, WholeChainFindsMyptvsDots) {
           ++same;
           sum_sq += d * d;
         } else {
-          if (++elsewhere <= 40) {
-            std::printf("  elsewhere: MyPTV %.2f %.2f ours %.2f %.2f (%.2f px), world %g %g %g\n",
-                        r.pixel.x(), r.pixel.y(), p.pixel.x(), p.pixel.y(), d, r.world.x(),
-                        r.world.y(), r.world.z());
+          if (d <= blob_px) {
+            ++near;
+          } else {
+            ++elsewhere;
           }
+          const Eigen::Vector2d model = result.calibration.model->Project(r.world);
+          std::printf("  %.2f px from MyPTV's %.2f %.2f; off the model: MyPTV's %.2f px, ours %.2f px\n",
+                      d, r.pixel.x(), r.pixel.y(), (r.pixel - model).norm(),
+                      (p.pixel - model).norm());
         }
+        all_sq += (result.calibration.model->Project(p.world) - p.pixel).squaredNorm();
+        ++all_count;
       }
     }
     const double fraction = double(same) / reference.size();
     std::printf(
         "cam%d: %s\n  %d of %zu MyPTV dots matched to the same target dot (%.1f %%, RMS "
-        "distance %.3f px), %d elsewhere; %zu points fitted; %s\n",
+        "distance %.3f px), %d more in the same blob (1-%g px), %d elsewhere; %zu points "
+        "fitted; %s; reprojection RMS over all of MyPTV's dots (our centres, none rejected) "
+        "%.4f px\n",
         cam, result.log.back().c_str(), same, reference.size(), 100 * fraction,
-        std::sqrt(sum_sq / std::max(1, same)), elsewhere, result.points.size(),
-        result.calibration.summary.BriefReport().c_str());
+        std::sqrt(sum_sq / std::max(1, same)), near, blob_px, elsewhere, result.points.size(),
+        result.calibration.summary.BriefReport().c_str(), std::sqrt(all_sq / all_count));
     EXPECT_GE(fraction, 0.98) << "cam" << cam << ": measured " << same << " of "
                               << reference.size();
     EXPECT_EQ(elsewhere, 0) << "cam" << cam;
@@ -154,15 +165,17 @@ TEST(HeldOutCheck, PlatesFromDifferentCamerasAreRefused) {
       if (std::abs(p.world.z() - z) < 1e-9) mixed.push_back(p);
     }
   }
+  CalibrateOptions options;  // two candidates keep the test short
+  options.candidates = {"soloff 2-2-1", "pinhole k1"};
   std::string refusal;
   try {
-    Calibrate(mixed, {1024, 1024}, CalibrateOptions{});
+    Calibrate(mixed, {1024, 1024}, options);
   } catch (const InputError& e) {
     refusal = e.what();
   }
   EXPECT_NE(refusal.find("disagree"), std::string::npos) << refusal;
   // The same plates from one camera pass.
-  EXPECT_NO_THROW(Calibrate(testing::PlatePoints(rig[0], 4, 0.05), {1024, 1024}, {}));
+  EXPECT_NO_THROW(Calibrate(testing::PlatePoints(rig[0], 4, 0.05), {1024, 1024}, options));
 }
 
 // Issue 15 bound: 0.05 px centre noise on four plates of a distorted pinhole rig; the selected

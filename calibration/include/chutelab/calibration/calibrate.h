@@ -54,6 +54,9 @@ struct CalibrateOptions {
   // cameras, a wrong Z, a moved camera) and Calibrate throws InputError.
   double max_held_out_ratio = 4.0;
   double held_out_floor_px = 0.5;
+  // A model whose in-sample RMS exceeds this cannot explain the dots at all (plates from
+  // different cameras, mismatched dots): InputError rather than a camera file.
+  double max_fit_rms_px = 3.0;
   bool IsValid(std::string* why) const;
 };
 
