@@ -2,6 +2,7 @@
 #include <spdlog/spdlog.h>
 
 #include "chutelab/core/error.h"
+#include "chutelab/core/output.h"
 #include "chutelab/ptv/bed_height.h"
 #include "chutelab/ptv/tracks_io.h"
 #include "command.h"
@@ -18,6 +19,7 @@ void Run(const chutelab::app::CommonOptions& common, const BedArgs& args) {
   ptv::BedHeightOptions options;
   ptv::ReadBedHeightOptions(config.Root().Child("bedheight"), &options);
   config.CheckUnknownKeys();
+  const OutputClaim claim({args.out, args.csv}, {common.config_path, args.tracks});
   const ptv::TrackSet tracks = ptv::ReadTracks(args.tracks);
   ptv::TrackDensity density(options);
   std::vector<Eigen::Vector3d> positions;

@@ -7,6 +7,7 @@
 #include "chutelab/calibration/calibrate.h"
 #include "chutelab/calibration/pipeline.h"
 #include "chutelab/core/error.h"
+#include "chutelab/core/output.h"
 #include "command.h"
 
 namespace {
@@ -80,6 +81,10 @@ void Run(const app::CommonOptions& common, const CalibrateArgs& args) {
     inputs = {args.target, args.images[0], args.start};
   }
 
+  std::vector<std::string> claimed = inputs;
+  claimed.push_back(common.config_path);
+  const OutputClaim claim(
+      {args.out, StemOf(args.out) + "_report.md", StemOf(args.out) + "_residuals.png"}, claimed);
   PipelineResult result = RunCalibration(input, options, printer.Callback());
   printer.Finish();
   result.calibration.model->set_name(name);

@@ -2,11 +2,12 @@
 #include <spdlog/spdlog.h>
 
 #include <cstdio>
-#include <fstream>
+#include <sstream>
 
 #include "chutelab/calibration/camera_model.h"
 #include "chutelab/calibration/pipeline.h"
 #include "chutelab/core/error.h"
+#include "chutelab/core/output.h"
 #include "chutelab/core/text_table.h"
 #include "command.h"
 
@@ -29,8 +30,7 @@ WorldUnit ReadWorldUnit(Config& config) {
 
 void WriteRows(const std::string& path, const std::string& header,
                const std::vector<std::vector<double>>& rows) {
-  std::ofstream out(path);
-  if (!out) throw IoError(path + ": cannot write");
+  std::ostringstream out;
   out << "# " << header << "\n";
   char buffer[64];
   for (const auto& row : rows) {
@@ -40,12 +40,15 @@ void WriteRows(const std::string& path, const std::string& header,
     }
     out << "\n";
   }
-  if (!out) throw IoError(path + ": write failed");
+  WriteFileAtomically(path, out.str());
 }
 
 void Project(const app::CommonOptions& common, const CameraArgs& args) {
   Config config = app::LoadConfig(common);
   const WorldUnit unit = ReadWorldUnit(config);
+  std::vector<std::string> inputs = args.cameras;
+  inputs.insert(inputs.end(), {args.points, common.config_path});
+  const OutputClaim claim({args.out}, inputs);
   if (args.cameras.size() != 1) throw InputError("camera project: give exactly one --camera");
   const auto camera = LoadCameraModel(args.cameras[0]);
   const NumericTable table = ReadNumericTable(args.points, 3);
@@ -68,6 +71,9 @@ void Project(const app::CommonOptions& common, const CameraArgs& args) {
 void Triangulate(const app::CommonOptions& common, const CameraArgs& args) {
   Config config = app::LoadConfig(common);
   const WorldUnit unit = ReadWorldUnit(config);
+  std::vector<std::string> inputs = args.cameras;
+  inputs.insert(inputs.end(), {args.points, common.config_path});
+  const OutputClaim claim({args.out}, inputs);
   if (args.cameras.size() < 2) throw InputError("camera triangulate: give at least two --camera");
   std::vector<std::unique_ptr<CameraModel>> models;
   std::vector<const CameraModel*> cameras;

@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include "chutelab/core/error.h"
+#include "chutelab/core/output.h"
 #include "chutelab/dem/scene.h"
 #include "command.h"
 
@@ -21,11 +22,12 @@ void Setup(CLI::App* command) {
     chutelab::Config config = chutelab::app::LoadConfig(common);
     const auto scene = chutelab::dem::SceneOptions::FromConfig(config.Root().Child("dem"));
     config.CheckUnknownKeys();
-    chutelab::app::WriteEffectiveConfig(config, out_path);
+    const chutelab::OutputClaim claim({out_path}, {common.config_path, restart_path});
     chutelab::ProgressPrinter printer(isatty(fileno(stderr)) != 0);
     const auto summary = chutelab::dem::RunScene(scene, out_path, printer.Callback(),
                                                  config.EffectiveYaml(), restart_path);
     printer.Finish();
+    chutelab::app::WriteEffectiveConfig(config, out_path);
     spdlog::info("{}", summary.BriefReport());
   });
 }

@@ -3,12 +3,13 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <csignal>
 #include <cstdio>
 #include <deque>
 #include <filesystem>
-#include <fstream>
 
 #include "chutelab/core/error.h"
+#include "chutelab/core/output.h"
 #include "chutelab/core/runtime.h"
 #include "chutelab/core/version.h"
 #include "command.h"
@@ -43,11 +44,9 @@ Config LoadConfig(const CommonOptions& options) {
 }
 
 void WriteEffectiveConfig(const Config& config, const std::string& output_path) {
-  const std::string path = output_path + ".config.yaml";
-  std::ofstream out(path);
-  if (!out) throw IoError(path + ": cannot write");
-  out << "# effective configuration written by chutelab " << Version() << "\n"
-      << config.EffectiveYaml();
+  WriteFileAtomically(output_path + ".config.yaml",
+                      std::string("# effective configuration written by chutelab ") + Version() +
+                          "\n" + config.EffectiveYaml());
 }
 
 }  // namespace chutelab::app
@@ -77,6 +76,7 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
+  InstallStopHandlers();
   app.parse_complete_callback([&] {
     InitLogging(quiet ? LogLevel::kQuiet : verbose ? LogLevel::kVerbose : LogLevel::kNormal);
   });
@@ -98,6 +98,11 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "chutelab: check failed: %s\n", e.what());
     return 3;
   } catch (const Cancelled&) {
+    if (StopSignal() != 0) {  // outputs were not put in place; the shell's 128 + signal
+      std::fprintf(stderr, "chutelab: stopped by %s; no product written\n",
+                   StopSignal() == SIGINT ? "SIGINT" : "SIGTERM");
+      return 128 + StopSignal();
+    }
     std::fprintf(stderr, "chutelab: cancelled\n");
     return 1;
   } catch (const std::exception& e) {

@@ -9,6 +9,7 @@
 #include "chutelab/core/error.h"
 #include "chutelab/core/hdf5.h"
 #include "chutelab/core/image.h"
+#include "chutelab/core/output.h"
 #include "chutelab/piv/average.h"
 #include "chutelab/piv/io.h"
 #include "chutelab/piv/options.h"
@@ -92,6 +93,15 @@ void Run(PivArgs& args) {
       pairs.emplace_back(args.images[k], args.images[k + 1]);
     }
   }
+  std::vector<std::string> inputs;
+  for (const auto& [a, b] : pairs) {
+    inputs.push_back(a);
+    inputs.push_back(b);
+  }
+  if (!mask_path.empty()) inputs.push_back(mask_path);
+  std::vector<std::string> claimed = inputs;
+  claimed.push_back(common.config_path);
+  const OutputClaim claim({args.out, args.csv, args.openpiv}, claimed);
   const cv::Mat mask = mask_path.empty() ? cv::Mat() : ReadImage(mask_path);
 
   ProgressPrinter printer;
@@ -99,13 +109,7 @@ void Run(PivArgs& args) {
   piv::PivProduct product;
   product.units = units;
   product.ensemble = ensemble;
-  std::vector<std::string> inputs;
-  for (const auto& [a, b] : pairs) {
-    product.pair_names.push_back(a + " " + b);
-    inputs.push_back(a);
-    inputs.push_back(b);
-  }
-  if (!mask_path.empty()) inputs.push_back(mask_path);
+  for (const auto& [a, b] : pairs) product.pair_names.push_back(a + " " + b);
   int image_height = 0;
   piv::PivSummary summary;
   if (ensemble) {

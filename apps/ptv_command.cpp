@@ -6,6 +6,7 @@
 #include "chutelab/calibration/camera_model.h"
 #include "chutelab/core/error.h"
 #include "chutelab/core/image.h"
+#include "chutelab/core/output.h"
 #include "chutelab/core/progress.h"
 #include "chutelab/ptv/pipeline.h"
 #include "command.h"
@@ -48,6 +49,12 @@ void Run(const chutelab::app::CommonOptions& common, const PtvArgs& args) {
     provenance.inputs.push_back(args.frames[c]);
     if (!args.masks.empty()) provenance.inputs.push_back(args.masks[c]);
   }
+  std::vector<std::string> inputs = provenance.inputs;
+  inputs.push_back(common.config_path);
+  for (const auto& camera : cameras) {
+    for (std::size_t k = 0; k < camera.frames.size(); ++k) inputs.push_back(camera.frames.path(k));
+  }
+  const OutputClaim claim({args.out, args.csv}, inputs);
   ptv::TrackWriter writer(args.out, args.csv);
   ProgressPrinter printer;
   const ptv::PtvSummary summary = ptv::RunPtv(cameras, options, &writer, printer.Callback());

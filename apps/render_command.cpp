@@ -9,12 +9,13 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <fstream>
 #include <map>
+#include <sstream>
 
 #include "chutelab/core/error.h"
 #include "chutelab/core/hdf5.h"
 #include "chutelab/core/image.h"
+#include "chutelab/core/output.h"
 #include "chutelab/core/text_table.h"
 #include "chutelab/synth/dem_render.h"
 #include "chutelab/synth/dot_plate.h"
@@ -30,6 +31,7 @@ namespace {
 namespace fs = std::filesystem;
 
 void MakeFolder(const std::string& path) {
+  CheckOutputFolder(path, {});
   std::error_code error;
   fs::create_directories(path, error);
   if (error) throw IoError(fmt::format("{}: cannot create folder: {}", path, error.message()));
@@ -257,7 +259,7 @@ void RenderPlates(const RenderPlatesArgs& args) {
   WriteCsv(args.out + "/truth_dots.csv",
            {"camera", "plate", "row", "col", "X", "Y", "Z", "x", "y", "visible"}, truth, 12);
   // The plate as `chutelab calibrate --plate` reads it (docs/formats.md).
-  std::ofstream yaml(args.out + "/plate.yaml");
+  std::ostringstream yaml;
   yaml << "# dot plate rendered by chutelab render plates\n"
        << fmt::format("rows: {}\ncols: {}\npitch_m: {}\ndot_diameter_m: {}\npolarity: dark\n",
                       plate.rows, plate.cols, plate.pitch_m, plate.dot_diameter_m)
@@ -267,10 +269,12 @@ void RenderPlates(const RenderPlatesArgs& args) {
     yaml << fmt::format("  - {{row: {}, col: {}, diameter_m: {}}}\n", marker.row, marker.col,
                         marker.diameter_m);
   }
-  std::ofstream list(args.out + "/heights.txt");
+  WriteFileAtomically(args.out + "/plate.yaml", yaml.str());
+  std::string list;
   for (std::size_t h = 0; h < heights.size(); ++h) {
-    list << fmt::format("{:.9g} plate_{}.png\n", heights[h], h);
+    list += fmt::format("{:.9g} plate_{}.png\n", heights[h], h);
   }
+  WriteFileAtomically(args.out + "/heights.txt", list);
   synth::SaveRig(rig, args.out + "/rig.yaml");
   WriteEffectiveConfig(config, args.out + "/render_plates");
   spdlog::info("wrote {} plate images for {} cameras to {}", heights.size() * rig.size(),
@@ -387,7 +391,7 @@ void RenderDemPiv(const H5File& file, const synth::DemRun& run, const PivSetting
   WriteCsv(out + "/truth.csv",
            {"x", "y", "u", "v", "z_m", "x_m", "v_z", "v_x", "v_y", "weight", "beads"}, rows);
   WriteBedTruth(bed, out + "/truth_bed_height.csv");
-  std::ofstream yaml(out + "/geometry.yaml");
+  std::ostringstream yaml;
   yaml << "# PIV geometry of these frames (chutelab render dem). Image coordinates: origin at the\n"
           "# centre of the top-left pixel, x right, y down. Chute (z, x) in metres on the plane\n"
           "# y = surface_y_m:  z = a x_px + b y_px + c,  x = d x_px + e y_px + f.\n"
@@ -443,6 +447,7 @@ void RenderDemPiv(const H5File& file, const synth::DemRun& run, const PivSetting
           std::sqrt(sum2 / n), worst);
     }
   }
+  WriteFileAtomically(out + "/geometry.yaml", yaml.str());
 }
 
 struct PtvSettings {
@@ -524,7 +529,7 @@ void RenderDemPtv(const synth::DemRun& run, const PtvSettings& ptv,
     WriteCsv(folder + "_truth_pixels.csv", {"frame", "id", "x", "y", "visible"}, pixel_rows);
   }
   synth::SaveRig(rig, out + "/rig.yaml");
-  std::ofstream info(out + "/sequence.yaml");
+  std::ostringstream info;
   const double frame_dt =
       frames.size() > 1 ? frame_time.at(frames[1]) - frame_time.at(frames[0]) : 0.0;
   info << "# PTV sequence rendered from a DEM run (chutelab render dem): frame f of every camera\n"
@@ -534,6 +539,7 @@ void RenderDemPtv(const synth::DemRun& run, const PtvSettings& ptv,
                            : "# chute.\nworld: chute\n")
        << fmt::format("frames: {}\nfirst_dem_frame: {}\nfirst_time_s: {:.9g}\nframe_dt_s: {:.9g}\n",
                       frames.size(), first, frame_time.at(first), frame_dt);
+  WriteFileAtomically(out + "/sequence.yaml", info.str());
   spdlog::info("render dem: {} PTV frames for {} cameras ({} tracer positions) to {}",
                frames.size(), rig.size(), truth_rows.size(), out);
 }

@@ -1,5 +1,5 @@
 chutelab_module(NAME core
-  SOURCES src/error.cpp src/config.cpp src/image.cpp src/hdf5.cpp src/progress.cpp src/runtime.cpp
+  SOURCES src/error.cpp src/config.cpp src/image.cpp src/hdf5.cpp src/output.cpp src/progress.cpp src/runtime.cpp
           src/text_table.cpp
   DEPS opencv_core opencv_imgproc opencv_imgcodecs yaml-cpp fmt::fmt spdlog::spdlog
        OpenMP::OpenMP_CXX Eigen3::Eigen

@@ -6,12 +6,12 @@
 #include <algorithm>
 #include <cmath>
 #include <exception>
-#include <fstream>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
 #include "chutelab/core/error.h"
+#include "chutelab/core/output.h"
 #include "fit_internal.h"
 
 namespace chutelab::calibration {
@@ -430,10 +430,11 @@ std::vector<std::string> WriteCalibrationReport(const CalibrationResult& result,
               fmt::format("{} residuals x {:.0f} (max {:.3f} px); red: rejected", model.Kind(),
                           gain, max_residual),
               {10, 25}, cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
-  if (!cv::imwrite(png_path, canvas)) throw IoError(png_path + ": cannot write");
+  AtomicFile png(png_path);
+  if (!cv::imwrite(png.temp_path(), canvas)) throw IoError(png_path + ": cannot write");
+  png.Commit();
 
-  std::ofstream out(md_path);
-  if (!out) throw IoError(md_path + ": cannot write");
+  std::ostringstream out;
   out << "# Calibration report: " << model.name() << "\n\n";
   out << "Model: " << result.summary.model << "\n\n" << result.summary.BriefReport() << "\n\n";
   out << "## Reprojection per plane\n\n| Z (m) | dots | RMS (px) | max (px) |\n|---|---|---|---|\n";
@@ -456,7 +457,7 @@ std::vector<std::string> WriteCalibrationReport(const CalibrationResult& result,
   out << "\n" << result.selection_reason << "\n\n";
   out << "Residual vectors: `" << png_path << "` (magnified " << fmt::format("{:.0f}", gain)
       << " times).\n";
-  if (!out) throw IoError(md_path + ": write failed");
+  WriteFileAtomically(md_path, out.str());
   return {md_path, png_path};
 }
 

@@ -3,13 +3,13 @@
 
 #include <chrono>
 #include <ctime>
-#include <fstream>
 
 #include "chutelab/calibration/camera_model.h"
 #include "chutelab/calibration/pinhole.h"
 #include "chutelab/calibration/soloff.h"
 #include "chutelab/core/config.h"
 #include "chutelab/core/error.h"
+#include "chutelab/core/output.h"
 #include "chutelab/core/version.h"
 
 namespace chutelab::calibration {
@@ -137,10 +137,7 @@ std::string CameraModelToYaml(const CameraModel& model, const Provenance* proven
 
 namespace {
 void WriteText(const std::string& text, const std::string& yaml_path) {
-  std::ofstream out(yaml_path);
-  if (!out) throw IoError(yaml_path + ": cannot write");
-  out << "# chutelab camera model (docs/formats.md)\n" << text;
-  if (!out) throw IoError(yaml_path + ": write failed");
+  WriteFileAtomically(yaml_path, "# chutelab camera model (docs/formats.md)\n" + text);
 }
 }  // namespace
 

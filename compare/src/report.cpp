@@ -15,6 +15,7 @@
 #include <sstream>
 
 #include "chutelab/core/error.h"
+#include "chutelab/core/output.h"
 #include "chutelab/core/version.h"
 
 namespace chutelab::compare {
@@ -239,10 +240,7 @@ json SummaryJson(const CompareResult& r) {
 }
 
 void WriteSummaryJson(const CompareResult& result, const std::string& path) {
-  std::ofstream out(path);
-  if (!out) throw IoError(path + ": cannot write");
-  out << SummaryJson(result).dump(1) << "\n";
-  if (!out) throw IoError(path + ": write failed");
+  WriteFileAtomically(path, SummaryJson(result).dump(1) + "\n");
 }
 
 std::string FindReportScript(const std::string& executable_path) {
@@ -379,10 +377,7 @@ ReportFiles WriteReport(const CompareResult& r, const std::string& out_dir,
   }
   h += "</table>\n<h3>Configuration</h3>\n<pre>" + Html(o.config_yaml) + "</pre>\n</body></html>\n";
   files.html = (fs::path(out_dir) / "report.html").string();
-  std::ofstream out(files.html);
-  if (!out) throw IoError(files.html + ": cannot write");
-  out << h;
-  if (!out) throw IoError(files.html + ": write failed");
+  WriteFileAtomically(files.html, h);
   return files;
 }
 

@@ -155,6 +155,15 @@ H5File H5File::OpenReadWrite(const std::string& path) {
 
 const std::string& H5File::path() const { return impl_->path; }
 
+void H5File::Close() {
+  try {
+    impl_->file.flush(H5F_SCOPE_GLOBAL);
+    impl_->file.close();
+  } catch (const H5::Exception&) {
+    throw IoError(impl_->path + ": write failed (disk full?)");
+  }
+}
+
 bool H5File::Exists(const std::string& name) const {
   // Walk the path so that a missing parent is "absent", not an error.
   const std::string absolute = Absolute(name);

@@ -9,6 +9,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "chutelab/core/error.h"
+#include "chutelab/core/output.h"
 
 namespace chutelab {
 namespace {
@@ -109,25 +110,29 @@ void CheckWritable(const std::string& path, const cv::Mat& image) {
 
 void WriteImage(const std::string& path, const cv::Mat& image) {
   CheckWritable(path, image);
+  AtomicFile target(path);
   bool ok = false;
   try {
-    ok = cv::imwrite(path, image);
+    ok = cv::imwrite(target.temp_path(), image);
   } catch (const cv::Exception& e) {
     throw IoError(fmt::format("{}: cannot write image: {}", path, e.msg));
   }
   if (!ok) throw IoError(path + ": cannot write image (unknown extension or unwritable folder)");
+  target.Commit();
 }
 
 void WriteMultipageTiff(const std::string& path, const std::vector<cv::Mat>& pages) {
   if (pages.empty()) throw InputError(path + ": no pages to write");
   for (const auto& page : pages) CheckWritable(path, page);
+  AtomicFile target(path);
   bool ok = false;
   try {
-    ok = cv::imwritemulti(path, pages);
+    ok = cv::imwritemulti(target.temp_path(), pages);
   } catch (const cv::Exception& e) {
     throw IoError(fmt::format("{}: cannot write image: {}", path, e.msg));
   }
   if (!ok) throw IoError(path + ": cannot write multipage TIFF");
+  target.Commit();
 }
 
 void CheckSameGeometry(const cv::Mat& a, const std::string& a_name, const cv::Mat& b,

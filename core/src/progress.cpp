@@ -7,11 +7,12 @@
 #include <cstdio>
 
 #include "chutelab/core/error.h"
+#include "chutelab/core/output.h"
 
 namespace chutelab {
 
 void ReportProgress(const ProgressCallback& callback, const ProgressEvent& event) {
-  if (callback && !callback(event)) throw Cancelled();
+  if (StopRequested() || (callback && !callback(event))) throw Cancelled();
 }
 
 ProgressPrinter::ProgressPrinter(bool terminal, std::chrono::seconds log_interval)

@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "chutelab/core/error.h"
+#include "chutelab/core/output.h"
 
 namespace chutelab {
 
@@ -63,7 +64,8 @@ NumericTable ReadNumericTable(const std::string& path, std::size_t min_columns) 
 
 void WriteCsv(const std::string& path, const std::vector<std::string>& header,
               const std::vector<std::vector<double>>& rows, int precision) {
-  std::ofstream out(path);
+  AtomicFile target(path);
+  std::ofstream out(target.temp_path());
   if (!out) throw IoError(path + ": cannot write");
   for (std::size_t i = 0; i < header.size(); ++i) out << (i ? "," : "") << header[i];
   out << "\n";
@@ -73,7 +75,9 @@ void WriteCsv(const std::string& path, const std::vector<std::string>& header,
     }
     out << "\n";
   }
+  out.close();
   if (!out) throw IoError(path + ": write failed");
+  target.Commit();
 }
 
 }  // namespace chutelab

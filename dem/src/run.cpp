@@ -4,12 +4,15 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <limits>
 #include <numbers>
+#include <sstream>
+
+#include <yaml-cpp/yaml.h>
 
 #include "chutelab/core/error.h"
 #include "chutelab/core/hdf5.h"
+#include "chutelab/core/output.h"
 #include "chutelab/dem/scene.h"
 
 namespace chutelab::dem {
@@ -116,8 +119,7 @@ void Sample(const Engine& engine, Accumulators& acc, double d) {
 
 void WriteXdmf(const std::string& h5_path, const std::vector<std::pair<std::string, double>>& snaps,
                const std::vector<std::size_t>& counts) {
-  std::ofstream out(h5_path + ".xdmf");
-  if (!out) throw IoError(h5_path + ".xdmf: cannot write");
+  std::ostringstream out;
   const std::string file = std::filesystem::path(h5_path).filename().string();
   out << "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\">\n<Domain>\n"
       << "<Grid Name=\"particles\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
@@ -142,6 +144,70 @@ void WriteXdmf(const std::string& h5_path, const std::vector<std::pair<std::stri
         << ":/" << g << "/id</DataItem></Attribute>\n</Grid>\n";
   }
   out << "</Grid>\n</Domain>\n</Xdmf>\n";
+  WriteFileAtomically(h5_path + ".xdmf", out.str());
+}
+
+// The first key at which two effective `dem` configurations differ, "" if none (numbers are
+// compared as numbers, so 16 and 16.0 agree).
+std::string FirstDifference(const YAML::Node& a, const YAML::Node& b, const std::string& path,
+                            std::string* value_a, std::string* value_b) {
+  auto text = [](const YAML::Node& n) {
+    if (!n) return std::string("(absent)");
+    YAML::Emitter e;
+    e << YAML::Flow << n;
+    return std::string(e.c_str());
+  };
+  if (a && b && a.IsMap() && b.IsMap()) {
+    for (const auto* node : {&a, &b}) {
+      for (const auto& item : *node) {
+        const std::string key = item.first.as<std::string>();
+        const std::string diff =
+            FirstDifference(a[key], b[key], path + "." + key, value_a, value_b);
+        if (!diff.empty()) return diff;
+      }
+    }
+    return "";
+  }
+  if (a && b && a.IsScalar() && b.IsScalar()) {
+    if (a.Scalar() == b.Scalar()) return "";
+    try {
+      if (a.as<double>() == b.as<double>()) return "";
+    } catch (const YAML::Exception&) {
+    }
+  } else if (text(a) == text(b)) {
+    return "";
+  }
+  *value_a = text(a);
+  *value_b = text(b);
+  return path;
+}
+
+// A restart continues the same physics: every `dem` setting but the run's length and outputs
+// (dem.run, dem.fields) must equal the checkpoint's.
+void CheckRestartScene(const std::string& checkpoint_yaml, const std::string& config_yaml,
+                       const std::string& restart_path) {
+  if (checkpoint_yaml.empty() || config_yaml.empty()) return;  // library use without a config
+  YAML::Node then, now;
+  try {
+    then = YAML::Load(checkpoint_yaml)["dem"];
+    now = YAML::Load(config_yaml)["dem"];
+  } catch (const YAML::Exception&) {
+    throw InputError(restart_path + ": the checkpoint's configuration cannot be read");
+  }
+  if (!then || !now || !then.IsMap() || !now.IsMap()) {
+    throw InputError(restart_path + ": the checkpoint holds no dem configuration to check");
+  }
+  for (const char* free : {"run", "fields"}) {
+    then.remove(free);
+    now.remove(free);
+  }
+  std::string value_then, value_now;
+  const std::string key = FirstDifference(now, then, "dem", &value_now, &value_then);
+  if (!key.empty()) {
+    throw InputError(restart_path + ": " + key + " = " + value_now + " differs from the " +
+                     "checkpoint's " + value_then +
+                     "; a restart may change only dem.run and dem.fields");
+  }
 }
 
 }  // namespace
@@ -211,6 +277,10 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
 
   if (!restart_path.empty()) {
     const H5File checkpoint = H5File::OpenReadOnly(restart_path);
+    CheckRestartScene(checkpoint.HasAttribute("/", "config")
+                          ? checkpoint.GetStringAttribute("/", "config")
+                          : std::string(),
+                      config_yaml, restart_path);
     engine.Load(checkpoint, "state");
     owed_mass = checkpoint.GetDoubleAttribute("state", "owed_mass");
     next_id = checkpoint.GetIntAttribute("state", "next_id");
@@ -220,7 +290,8 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
     }
   }
 
-  H5File out = H5File::Create(out_path);
+  AtomicFile out_target(out_path);
+  H5File out = H5File::Create(out_target.temp_path());
   WriteProvenance(out, Provenance{"dem_run", config_yaml,
                                   restart_path.empty() ? std::vector<std::string>{}
                                                        : std::vector<std::string>{restart_path}});
@@ -303,6 +374,10 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   const std::int64_t window_samples =
       std::max<std::int64_t>(2, std::llround(run.steady_window / run.sample_interval));
   const std::int64_t end_step = steps_of(run.end_time);
+  if (!restart_path.empty() && end_step < engine.step()) {
+    throw InputError(restart_path + ": dem.run.end_time = " + Num(run.end_time) +
+                     " s is before the checkpoint's time " + Num(engine.time()) + " s");
+  }
   RunSummary summary;
   double average_from = run.stop_when_steady ? 1e300 : run.end_time - run.average_time;
   double average_to = run.end_time;
@@ -411,23 +486,31 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
       }
     }
     if (snapshot_steps > 0 && step % snapshot_steps == 0) write_snapshot();
-    if (checkpoint_steps > 0 && step % checkpoint_steps == 0) {
+    // On SIGINT/SIGTERM: a checkpoint of this step, then stop (the product is not written).
+    const bool stop = StopRequested();
+    if (stop || (checkpoint_steps > 0 && step % checkpoint_steps == 0)) {
       engine.Rebuild();  // so that a restart continues bit for bit
-      H5File checkpoint = H5File::Create(out_path + ".checkpoint.h5");
+      // The previous checkpoint stays in place until this one is complete.
+      AtomicFile target(out_path + ".checkpoint.h5");
+      H5File checkpoint = H5File::Create(target.temp_path());
       WriteProvenance(checkpoint, Provenance{"dem_checkpoint", config_yaml, {}});
       engine.Save(checkpoint, "state");
       checkpoint.SetAttribute("state", "owed_mass", owed_mass);
       checkpoint.SetAttribute("state", "next_id", next_id);
       checkpoint.SetAttribute("state", "inserted", inserted);
       checkpoint.SetAttribute("state", "next_feed_step", next_feed_step);
+      checkpoint.Close();
+      target.Commit();
     }
+    if (stop) throw Cancelled();
     if (step % progress_steps == 0) {
       const double wall =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
       const std::string detail =
           "t = " + Num(t) + " s, " + std::to_string(engine.size()) + " particles, " +
           Num(particle_steps / std::max(wall, 1e-9), "%.3g") + " particle-steps/s";
-      ReportProgress(progress, {"dem", step, end_step, detail});
+      // Not ReportProgress: a stop signal is handled above, with a checkpoint.
+      if (progress && !progress({"dem", step, end_step, detail})) throw Cancelled();
     }
   }
   if (summary.average_to == 0) summary.average_to = engine.time();
@@ -554,7 +637,9 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   out.SetAttribute("/", "k_n_wall", scene.engine.k_n_wall);
   out.SetAttribute("/", "simulated_time", summary.simulated_time);
   out.SetAttribute("/", "summary", summary.BriefReport());
-  WriteXdmf(out_path, snaps, snap_counts);
+  out.Close();
+  out_target.Commit();
+  WriteXdmf(out_path, snaps, snap_counts);  // the sidecar once the product is in place
   return summary;
 }
 

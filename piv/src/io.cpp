@@ -6,6 +6,7 @@
 #include <memory>
 
 #include "chutelab/core/error.h"
+#include "chutelab/core/output.h"
 #include "chutelab/core/text_table.h"
 
 namespace chutelab::piv {
@@ -16,7 +17,8 @@ void WritePivH5(const std::string& path, const PivProduct& product, const Proven
   const std::uint64_t np = product.pairs.size();
   const std::uint64_t ny = first.ny, nx = first.nx;
   const std::size_t n = first.size();
-  H5File file = H5File::Create(path);
+  AtomicFile target(path);
+  H5File file = H5File::Create(target.temp_path());
   file.Write("x", first.x);
   file.Write("y", first.y);
   std::vector<std::int32_t> pair_index(np);
@@ -87,6 +89,8 @@ void WritePivH5(const std::string& path, const PivProduct& product, const Proven
   for (const auto& name : product.pair_names) names += name + "\n";
   file.SetAttribute("pair", "images", names);
   WriteProvenance(file, provenance);
+  file.Close();
+  target.Commit();
 }
 
 void WriteFieldCsv(const std::string& path, const PivField& field, const Units& units) {
@@ -119,7 +123,9 @@ void WriteAverageCsv(const std::string& path, const PivField& grid, const FieldA
 
 void WriteOpenPivText(const std::string& path, const PivField& field, int image_height,
                       OpenPivCoordinates coordinates, const Units& units) {
-  std::unique_ptr<std::FILE, int (*)(std::FILE*)> out(std::fopen(path.c_str(), "w"), &std::fclose);
+  AtomicFile target(path);
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> out(std::fopen(target.temp_path().c_str(), "w"),
+                                                      &std::fclose);
   if (!out) throw IoError(path + ": cannot write");
   const double s = units.VelocityScale();
   std::fputs("# x\ty\tu\tv\tflags\tmask\n", out.get());
@@ -137,7 +143,10 @@ void WriteOpenPivText(const std::string& path, const PivField& field, int image_
                    v, static_cast<double>(flags), static_cast<double>(mask));
     }
   }
-  if (std::ferror(out.get())) throw IoError(path + ": write failed");
+  if (std::ferror(out.get()) || std::fclose(out.release()) != 0) {
+    throw IoError(path + ": write failed");
+  }
+  target.Commit();
 }
 
 }  // namespace chutelab::piv

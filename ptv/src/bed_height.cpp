@@ -8,6 +8,7 @@
 #include <numbers>
 
 #include "chutelab/core/error.h"
+#include "chutelab/core/output.h"
 #include "chutelab/core/text_table.h"
 
 namespace chutelab::ptv {
@@ -287,7 +288,8 @@ void ReadBedHeightOptions(const ConfigNode& node, BedHeightOptions* o) {
 
 void WriteBedHeight(const BedHeightMap& map, const std::string& h5_path,
                     const std::string& csv_path, const Provenance& provenance) {
-  H5File file = H5File::Create(h5_path);
+  AtomicFile target(h5_path);
+  H5File file = H5File::Create(target.temp_path());
   WriteProvenance(file, provenance);
   const std::uint64_t nz = map.z.size(), nx = map.x.size(), ny = map.y.size();
   file.Write("z", map.z);
@@ -314,7 +316,9 @@ void WriteBedHeight(const BedHeightMap& map, const std::string& h5_path,
   file.SetAttribute("/", "estimator",
                     std::string(EnumToString(kHeightEstimatorNames, map.options.estimator)));
   file.SetAttribute("/", "track_count", map.tracks);
-  if (!csv_path.empty()) {
+  file.Close();
+  target.Commit();
+  if (!csv_path.empty()) {  // after the product is complete
     std::vector<std::vector<double>> rows;
     for (std::size_t i = 0; i < map.z.size(); ++i) {
       if (map.profile_valid[i]) rows.push_back({map.z[i], map.profile[i]});

@@ -4,8 +4,10 @@
 
 #include <filesystem>
 #include <fstream>
+#include <memory>
 
 #include "chutelab/core/error.h"
+#include "chutelab/core/output.h"
 
 namespace chutelab::ptv {
 
@@ -23,12 +25,6 @@ struct ParticleRecord {
   float residual_px;
   std::int32_t cameras;
 };
-
-std::FILE* OpenSpool(const std::string& path) {
-  std::FILE* f = std::fopen(path.c_str(), "w+b");
-  if (!f) throw IoError(path + ": cannot create a temporary file");
-  return f;
-}
 
 template <class Record, class Get, class T>
 std::vector<T> Column(std::FILE* f, std::int64_t count, Get get, T /*tag*/,
@@ -48,18 +44,18 @@ std::vector<T> Column(std::FILE* f, std::int64_t count, Get get, T /*tag*/,
 
 TrackWriter::TrackWriter(std::string h5_path, std::string csv_path)
     : h5_path_(std::move(h5_path)), csv_path_(std::move(csv_path)) {
-  track_spool_ = h5_path_ + ".tracks.tmp";
-  particle_spool_ = h5_path_ + ".particles.tmp";
-  track_file_ = OpenSpool(track_spool_);
-  particle_file_ = OpenSpool(particle_spool_);
+  // Spools beside the product (space scales with it) that no name points to: unique per
+  // process and freed on any exit.
+  const std::string folder = std::filesystem::path(h5_path_).parent_path().string();
+  track_spool_ = h5_path_ + " (track spool)";
+  particle_spool_ = h5_path_ + " (particle spool)";
+  track_file_ = OpenScratchFile(folder);
+  particle_file_ = OpenScratchFile(folder);
 }
 
 TrackWriter::~TrackWriter() {
   if (track_file_) std::fclose(track_file_);
   if (particle_file_) std::fclose(particle_file_);
-  std::error_code ec;
-  std::filesystem::remove(track_spool_, ec);
-  std::filesystem::remove(particle_spool_, ec);
 }
 
 void TrackWriter::AddTrack(const Track& track) {
@@ -91,7 +87,8 @@ void TrackWriter::AddParticles(const std::vector<FrameParticle>& particles) {
 void TrackWriter::Finish(const Provenance& provenance, double dt_s) {
   std::fflush(track_file_);
   std::fflush(particle_file_);
-  H5File file = H5File::Create(h5_path_);
+  AtomicFile target(h5_path_);
+  H5File file = H5File::Create(target.temp_path());
   WriteProvenance(file, provenance);
   file.CreateGroup("tracks");
   file.CreateGroup("particles");
@@ -147,10 +144,14 @@ void TrackWriter::Finish(const Provenance& provenance, double dt_s) {
       Column<ParticleRecord>(
           g, particles_, [](const ParticleRecord& r) { return r.cameras; }, std::int32_t{}, pp),
       {m});
+  file.Close();
 
+  // The CSV goes in place after the product is complete.
+  std::unique_ptr<AtomicFile> csv_target;
   if (!csv_path_.empty()) {
     // Streamed, not through WriteCsv, so the whole table never sits in memory.
-    std::ofstream out(csv_path_);
+    csv_target = std::make_unique<AtomicFile>(csv_path_);
+    std::ofstream out(csv_target->temp_path());
     if (!out) throw IoError(csv_path_ + ": cannot write");
     out << "id,frame,X,Y,Z\n";
     std::rewind(f);
@@ -159,8 +160,11 @@ void TrackWriter::Finish(const Provenance& provenance, double dt_s) {
       if (std::fread(&r, sizeof(r), 1, f) != 1) throw IoError(sp + ": temporary file read failed");
       out << fmt::format("{},{},{:.9g},{:.9g},{:.9g}\n", r.id, r.frame, r.p[0], r.p[1], r.p[2]);
     }
+    out.close();
     if (!out) throw IoError(csv_path_ + ": write failed");
   }
+  target.Commit();
+  if (csv_target) csv_target->Commit();
 }
 
 TrackSet ReadTracks(const std::string& h5_path) {

@@ -5,9 +5,8 @@
 
 #include <Eigen/Geometry>
 
-#include <fstream>
-
 #include "chutelab/core/error.h"
+#include "chutelab/core/output.h"
 
 namespace chutelab::synth {
 std::vector<RigCamera> ReadRig(const ConfigNode& node) {
@@ -78,9 +77,9 @@ void SaveRig(const std::vector<RigCamera>& rig, const std::string& path) {
     out << YAML::EndMap;
   }
   out << YAML::EndSeq << YAML::EndMap;
-  std::ofstream file(path);
-  if (!file) throw IoError(path + ": cannot write");
-  file << "# camera rig (chute frame, metres) written by chutelab\n" << out.c_str() << "\n";
+  WriteFileAtomically(
+      path,
+      std::string("# camera rig (chute frame, metres) written by chutelab\n") + out.c_str() + "\n");
 }
 
 }  // namespace chutelab::synth

@@ -24,3 +24,11 @@ if(SYSTEM_PYTHON3 AND TARGET chutelab_piv AND TARGET chutelab_ptv AND TARGET chu
     set_tests_properties(e2e_sample_chain PROPERTIES TIMEOUT 180)
   endif()
 endif()
+# Outputs under faults (issue 16): one writer per output, refused runs touch nothing, restarts
+# check the scene, SIGTERM and SIGKILL at random moments. Runs the `chutelab` command.
+if(TARGET chutelab AND TARGET write_ptv_sample AND TARGET chutelab_dem AND TARGET chutelab_piv)
+  chutelab_test(NAME e2e_outputs_tests SOURCES outputs_test.cpp DEPS chutelab_core)
+  target_compile_definitions(e2e_outputs_tests PRIVATE CHUTELAB_EXE="$<TARGET_FILE:chutelab>"
+                             PTV_SAMPLE_WRITER="$<TARGET_FILE:write_ptv_sample>")
+  add_dependencies(e2e_outputs_tests chutelab write_ptv_sample)
+endif()

@@ -33,6 +33,9 @@ class H5File {
   ~H5File();
 
   const std::string& path() const;
+  // Flushes and closes the file (before an AtomicFile commit); IoError if the data did not
+  // reach the disk. Only the destructor may follow.
+  void Close();
 
   // Parent groups are created as needed ("snapshots/000010/position").
   template <class T>

@@ -28,7 +28,7 @@ struct FrameParticle {
 class TrackWriter {
  public:
   TrackWriter(std::string h5_path, std::string csv_path);
-  ~TrackWriter();  // removes the spool files
+  ~TrackWriter();  // closes the spools (unnamed files: nothing is left on any exit)
   TrackWriter(const TrackWriter&) = delete;
   TrackWriter& operator=(const TrackWriter&) = delete;
 

@@ -1,0 +1,86 @@
+// Safe outputs: a product appears at its final name complete or not at all, one run writes an
+// output at a time, and SIGINT/SIGTERM stop long work at a safe point.
+//
+//   OutputClaim claim({args.out, args.csv}, inputs);  // before any work: checks, then locks
+//   AtomicFile target(args.out);
+//   H5File file = H5File::Create(target.temp_path());
+//   ... file.Close();
+//   target.Commit();  // fsync, rename over args.out; without it the temporary is removed
+#pragma once
+
+#include <cstdio>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace chutelab {
+
+// A file written under a temporary name in its final folder (`.tmp.<pid>.<n>.<name>`, so
+// the extension that image writers go by is kept), renamed over the final name on Commit().
+// A kill at any moment leaves the old file or the new one at the final name, never a part.
+class AtomicFile {
+ public:
+  explicit AtomicFile(std::string path);
+  ~AtomicFile();  // removes the temporary if it was not committed
+  AtomicFile(const AtomicFile&) = delete;
+  AtomicFile& operator=(const AtomicFile&) = delete;
+
+  const std::string& path() const { return path_; }
+  const std::string& temp_path() const { return temp_path_; }
+  // Flushes the temporary to disk, renames it over path() and flushes the folder entry.
+  // Throws IoError naming path() if the temporary is missing or the rename fails.
+  void Commit();
+
+ private:
+  std::string path_, temp_path_;
+  bool committed_ = false;
+};
+
+// Writes `text` to `path` through an AtomicFile.
+void WriteFileAtomically(const std::string& path, const std::string& text);
+
+// A scratch file in `folder` that no name points to (created and unlinked at once): the
+// system frees it on any exit, SIGKILL included. Throws IoError naming the folder.
+std::FILE* OpenScratchFile(const std::string& folder);
+
+// An advisory lock (fcntl) on `<folder>/.<name>.lock` for one output path. A second run on the
+// same output throws InputError naming the path and the other run's process id. The lock file
+// is removed when the lock is released; the kernel releases the lock itself if the run dies.
+class OutputLock {
+ public:
+  explicit OutputLock(const std::string& path);
+  ~OutputLock();
+  OutputLock(const OutputLock&) = delete;
+  OutputLock& operator=(const OutputLock&) = delete;
+
+ private:
+  std::string lock_path_;
+  int fd_ = -1;
+};
+
+// What a run checks and claims before any work. Outputs that are empty strings are skipped.
+// Each output must lie in an existing, writable folder, must not be a folder itself, must not
+// name an input or another output (InputError naming the path). Then every output is locked
+// and temporaries left by killed runs on it are removed.
+class OutputClaim {
+ public:
+  OutputClaim(const std::vector<std::string>& outputs, const std::vector<std::string>& inputs);
+  ~OutputClaim();
+
+ private:
+  std::vector<std::unique_ptr<OutputLock>> locks_;
+};
+
+// The same checks for an output folder (render, compare): it may exist (a folder, writable) or
+// be creatable in a writable parent; it must not be an input.
+void CheckOutputFolder(const std::string& folder, const std::vector<std::string>& inputs);
+
+// SIGINT and SIGTERM set a stop flag (a second signal ends the process at once). Long loops
+// poll StopRequested() or go through ReportProgress, which throws Cancelled once it is set.
+void InstallStopHandlers();
+bool StopRequested();
+int StopSignal();  // the signal that set the flag, 0 if none
+// For tests: sets or clears the flag as a signal would.
+void RequestStopForTesting(int signal);
+
+}  // namespace chutelab

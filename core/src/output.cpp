@@ -1,0 +1,265 @@
+#include "chutelab/core/output.h"
+
+#include <fcntl.h>
+#include <fmt/format.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <chrono>
+#include <csignal>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include "chutelab/core/error.h"
+
+namespace chutelab {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string FolderOf(const std::string& path) {
+  const fs::path parent = fs::path(path).parent_path();
+  return parent.empty() ? std::string(".") : parent.string();
+}
+
+std::string NameOf(const std::string& path) { return fs::path(path).filename().string(); }
+
+// Test-only hook (docs/cli.md): CHUTELAB_TEST_COMMIT_DELAY_MS=N announces each commit on stderr
+// and pauses N ms before its rename, so kill tests can hit a complete product not yet in place.
+int CommitDelayMs() {
+  static const int ms = [] {
+    const char* text = std::getenv("CHUTELAB_TEST_COMMIT_DELAY_MS");
+    return text ? std::atoi(text) : 0;
+  }();
+  return ms;
+}
+
+void SyncPath(const std::string& path, bool folder) {
+  const int fd = ::open(path.c_str(), (folder ? O_DIRECTORY : 0) | O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return;  // a folder that cannot be opened read-only: the rename still stands
+  ::fsync(fd);
+  ::close(fd);
+}
+
+bool ProcessAlive(long pid) {
+  return pid > 0 && (::kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM);
+}
+
+// Temporaries ".tmp.<pid>.<n>.<name...>" for `name` or its sidecars left by runs that died.
+void RemoveStaleTemporaries(const std::string& path) {
+  const std::string folder = FolderOf(path), name = NameOf(path);
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(folder, ec)) {
+    const std::string file = entry.path().filename().string();
+    if (file.rfind(".tmp.", 0) != 0) continue;
+    char* end = nullptr;
+    const long pid = std::strtol(file.c_str() + 5, &end, 10);
+    if (*end != '.') continue;
+    const std::size_t dot = file.find('.', static_cast<std::size_t>(end - file.c_str()) + 1);
+    if (dot == std::string::npos || file.compare(dot + 1, name.size(), name) != 0) continue;
+    if (ProcessAlive(pid)) continue;
+    fs::remove(entry.path(), ec);
+  }
+}
+
+volatile std::sig_atomic_t g_stop_signal = 0;
+
+void OnStopSignal(int signal) {
+  if (g_stop_signal != 0) {  // a second signal: stop now
+    std::signal(signal, SIG_DFL);
+    std::raise(signal);
+    return;
+  }
+  g_stop_signal = signal;
+}
+
+bool SamePath(const fs::path& a, const fs::path& b) {
+  std::error_code ec;
+  if (fs::exists(a, ec) && fs::exists(b, ec)) return fs::equivalent(a, b, ec);
+  return fs::weakly_canonical(a, ec) == fs::weakly_canonical(b, ec);
+}
+
+void CheckNotInput(const std::string& output, const std::vector<std::string>& inputs) {
+  for (const std::string& input : inputs) {
+    if (!input.empty() && SamePath(output, input)) {
+      throw InputError(output + ": this output is also an input; give another output name");
+    }
+  }
+}
+
+}  // namespace
+
+AtomicFile::AtomicFile(std::string path) : path_(std::move(path)) {
+  static std::atomic<int> counter{0};
+  const fs::path p(path_);
+  temp_path_ =
+      (p.parent_path() / fmt::format(".tmp.{}.{}.{}", ::getpid(), counter++, NameOf(path_)))
+          .string();
+}
+
+AtomicFile::~AtomicFile() {
+  if (!committed_) ::unlink(temp_path_.c_str());
+}
+
+void AtomicFile::Commit() {
+  CHUTELAB_CHECK(!committed_, "an AtomicFile is committed once");
+  SyncPath(temp_path_, false);
+  if (CommitDelayMs() > 0) {
+    std::fprintf(stderr, "chutelab test hook: committing %s\n", path_.c_str());
+    std::this_thread::sleep_for(std::chrono::milliseconds(CommitDelayMs()));
+  }
+  if (std::rename(temp_path_.c_str(), path_.c_str()) != 0) {
+    throw IoError(fmt::format("{}: cannot write ({})", path_, std::strerror(errno)));
+  }
+  committed_ = true;
+  SyncPath(FolderOf(path_), true);
+}
+
+void WriteFileAtomically(const std::string& path, const std::string& text) {
+  AtomicFile target(path);
+  {
+    std::ofstream out(target.temp_path(), std::ios::binary);
+    if (!out) throw IoError(path + ": cannot write");
+    out << text;
+    out.close();
+    if (!out) throw IoError(path + ": write failed (disk full?)");
+  }
+  target.Commit();
+}
+
+std::FILE* OpenScratchFile(const std::string& folder) {
+  std::string pattern = (fs::path(folder.empty() ? "." : folder) / ".tmp.scratch.XXXXXX").string();
+  const int fd = ::mkstemp(pattern.data());
+  if (fd < 0) {
+    throw IoError(
+        fmt::format("{}: cannot create a scratch file ({})", folder, std::strerror(errno)));
+  }
+  ::unlink(pattern.c_str());
+  std::FILE* file = ::fdopen(fd, "w+b");
+  if (!file) {
+    ::close(fd);
+    throw IoError(folder + ": cannot open a scratch file");
+  }
+  return file;
+}
+
+OutputLock::OutputLock(const std::string& path)
+    : lock_path_((fs::path(FolderOf(path)) / ("." + NameOf(path) + ".lock")).string()) {
+  for (int attempt = 0; attempt < 10; ++attempt) {
+    fd_ = ::open(lock_path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (fd_ < 0) {
+      throw InputError(fmt::format("{}: cannot create files in folder '{}' ({})", path,
+                                   FolderOf(path), std::strerror(errno)));
+    }
+    struct flock lock {};
+    lock.l_type = F_WRLCK;
+    lock.l_whence = SEEK_SET;
+    if (::fcntl(fd_, F_SETLK, &lock) != 0) {
+      struct flock holder {};
+      holder.l_type = F_WRLCK;
+      holder.l_whence = SEEK_SET;
+      const bool known = ::fcntl(fd_, F_GETLK, &holder) == 0 && holder.l_type != F_UNLCK;
+      ::close(fd_);
+      fd_ = -1;
+      throw InputError(fmt::format("{}: another chutelab run (pid {}) is writing this output", path,
+                                   known ? std::to_string(holder.l_pid) : "unknown"));
+    }
+    // The previous holder may have removed the file between our open and our lock: then the
+    // lock is on a name nobody else sees, so take it again on the current file.
+    struct stat held {
+    }, named{};
+    if (::fstat(fd_, &held) == 0 && ::stat(lock_path_.c_str(), &named) == 0 &&
+        held.st_ino == named.st_ino && held.st_dev == named.st_dev) {
+      const std::string pid = std::to_string(::getpid()) + "\n";
+      if (::ftruncate(fd_, 0) == 0) {
+        [[maybe_unused]] const ssize_t n = ::pwrite(fd_, pid.data(), pid.size(), 0);
+      }
+      return;
+    }
+    ::close(fd_);
+    fd_ = -1;
+  }
+  throw IoError(lock_path_ + ": the lock file keeps changing");
+}
+
+OutputLock::~OutputLock() {
+  if (fd_ < 0) return;
+  ::unlink(lock_path_.c_str());  // while still locked, so no other run holds a removed name
+  ::close(fd_);
+}
+
+OutputClaim::OutputClaim(const std::vector<std::string>& outputs,
+                         const std::vector<std::string>& inputs) {
+  for (std::size_t i = 0; i < outputs.size(); ++i) {
+    const std::string& out = outputs[i];
+    if (out.empty()) continue;
+    std::error_code ec;
+    if (fs::is_directory(out, ec)) {
+      throw InputError(out + ": is a folder; give the name of the file to write");
+    }
+    const std::string folder = FolderOf(out);
+    if (!fs::exists(folder, ec)) throw InputError(out + ": folder '" + folder + "' does not exist");
+    if (!fs::is_directory(folder, ec)) {
+      throw InputError(out + ": '" + folder + "' is a file, not a folder");
+    }
+    if (::access(folder.c_str(), W_OK | X_OK) != 0) {
+      throw InputError(out + ": folder '" + folder + "' is not writable");
+    }
+    CheckNotInput(out, inputs);
+    for (std::size_t j = 0; j < i; ++j) {
+      if (!outputs[j].empty() && SamePath(out, outputs[j])) {
+        throw InputError(out + ": given as two outputs of one run");
+      }
+    }
+  }
+  for (const std::string& out : outputs) {
+    if (out.empty()) continue;
+    locks_.push_back(std::make_unique<OutputLock>(out));
+    RemoveStaleTemporaries(out);
+  }
+}
+
+OutputClaim::~OutputClaim() = default;
+
+void CheckOutputFolder(const std::string& folder, const std::vector<std::string>& inputs) {
+  std::error_code ec;
+  if (fs::exists(folder, ec)) {
+    if (!fs::is_directory(folder, ec)) {
+      throw InputError(folder + ": is a file; this output is a folder");
+    }
+    if (::access(folder.c_str(), W_OK | X_OK) != 0) {
+      throw InputError(folder + ": folder is not writable");
+    }
+  } else {
+    // The nearest existing ancestor must be a writable folder (the rest is created).
+    fs::path parent = fs::absolute(folder, ec).parent_path();
+    while (!parent.empty() && !fs::exists(parent, ec)) parent = parent.parent_path();
+    if (!fs::is_directory(parent, ec)) {
+      throw InputError(folder + ": '" + parent.string() + "' is a file, not a folder");
+    }
+    if (::access(parent.c_str(), W_OK | X_OK) != 0) {
+      throw InputError(folder + ": folder '" + parent.string() + "' is not writable");
+    }
+  }
+  CheckNotInput(folder, inputs);
+}
+
+void InstallStopHandlers() {
+  struct sigaction action {};
+  action.sa_handler = OnStopSignal;
+  sigemptyset(&action.sa_mask);
+  ::sigaction(SIGINT, &action, nullptr);
+  ::sigaction(SIGTERM, &action, nullptr);
+}
+
+bool StopRequested() { return g_stop_signal != 0; }
+int StopSignal() { return g_stop_signal; }
+void RequestStopForTesting(int signal) { g_stop_signal = signal; }
+
+}  // namespace chutelab
