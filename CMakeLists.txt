@@ -14,6 +14,11 @@ option(CHUTELAB_BUILD_TESTS "Build the test suite" ON)
 option(CHUTELAB_BUILD_BENCH "Build the benchmarks" ON)
 option(CHUTELAB_WERROR "Treat warnings as errors in chutelab code" ON)
 
+option(CHUTELAB_FUZZ "Build the fuzz targets for libFuzzer (clang; see bench/fuzz/run)" OFF)
+
+if(CHUTELAB_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
 if(CHUTELAB_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)

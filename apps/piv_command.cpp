@@ -51,10 +51,11 @@ void Run(PivArgs& args) {
   piv::PivOptions options;
   piv::ReadPivOptions(node, &options);
   piv::Units units;
+  // 0 = not given; else in a range whose velocities (px / (px_per_m dt)) stay finite.
   node.Get("px_per_m", &units.px_per_m);
   node.Get("dt_s", &units.dt_s);
-  if (units.px_per_m < 0) node.Fail("px_per_m", "must be >= 0 (0 = not given)");
-  if (units.dt_s < 0) node.Fail("dt_s", "must be >= 0 (0 = not given)");
+  if (units.px_per_m != 0) node.GetInRange("px_per_m", &units.px_per_m, 1e-3, 1e9);
+  if (units.dt_s != 0) node.GetInRange("dt_s", &units.dt_s, 1e-9, 1e3);
   std::string mask_path;
   node.Get("mask", &mask_path);
   bool ensemble = false;
@@ -180,7 +181,7 @@ void Setup(CLI::App* command) {
   command->add_option("--csv", args.csv, "also write x,y,u,v,flag (one pair, or the mean)");
   command->add_option("--openpiv", args.openpiv, "also write OpenPIV's text format");
   command->add_option("--sequence", args.sequence,
-                      "frames as a printf pattern or glob (piv.sequence.pattern)");
+                      "frames as a frame-number pattern (%05d) or glob (piv.sequence.pattern)");
   command->add_option("--pairing", args.pairing, "ab or sliding (piv.sequence.pairing)");
   command->add_option("--first", args.first, "first frame, 0-based (piv.sequence.first)");
   command->add_option("--last", args.last, "last frame, 0-based inclusive (piv.sequence.last)");

@@ -68,7 +68,7 @@ void Setup(CLI::App* command) {
   command
       ->add_option(
           "--frames", args.frames,
-          "frames of one camera: printf pattern ('cam1/%05d.tif') or glob, once per camera")
+          "frames of one camera: frame-number pattern ('cam1/%05d.tif') or glob, once per camera")
       ->required();
   command->add_option("--mask", args.masks, "ROI mask per camera (8-bit, non-zero = use)")
       ->check(CLI::ExistingFile);

@@ -388,7 +388,7 @@ void ReadCalibrateOptions(const ConfigNode& node, CalibrateOptions* options) {
   robust.Get("min_outlier_px", &options->robust.min_outlier_px);
   robust.Get("max_rejection_rounds", &options->robust.max_rejection_rounds);
   robust.Get("max_condition_number", &options->robust.max_condition_number);
-  if (!options->IsValid(&why)) throw InputError(node.source() + ": " + why);
+  if (!options->IsValid(&why)) throw InputError(node.SourceFor(why) + ": " + why);
 }
 
 std::vector<std::string> WriteCalibrationReport(const CalibrationResult& result,

@@ -2,6 +2,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <chrono>
+#include <cmath>
 #include <ctime>
 #include <fstream>
 
@@ -10,6 +11,7 @@
 #include "chutelab/calibration/soloff.h"
 #include "chutelab/core/config.h"
 #include "chutelab/core/error.h"
+#include "chutelab/core/limits.h"
 #include "chutelab/core/version.h"
 
 namespace chutelab::calibration {
@@ -162,12 +164,21 @@ std::unique_ptr<CameraModel> LoadCameraModel(const std::string& yaml_path) {
   root.Get("world_unit", &world_unit);
   if (world_unit != "m") root.Fail("world_unit", "must be m (camera files are in metres)");
   const auto size = GetVector(root, "image_size", 2);
-  if (size[0] < 1 || size[1] < 1) root.Fail("image_size", "must be positive");
+  for (const double side : size) {
+    if (!IsFiniteInRange(side, 1, 1e6) || side != std::floor(side)) {
+      root.Fail("image_size", "must be two whole numbers of pixels in [1, 1e6]");
+    }
+  }
 
   std::unique_ptr<CameraModel> model;
   if (kind == "soloff") {
     const ConfigNode node = root.Child("soloff");
     const auto orders_list = GetVector(node, "orders", 3);
+    for (const double order : orders_list) {
+      if (!IsFiniteInRange(order, 0, 5) || order != std::floor(order)) {
+        node.Fail("orders", "must be three whole numbers in [0, 5]");
+      }
+    }
     SoloffOrders orders{static_cast<int>(orders_list[0]), static_cast<int>(orders_list[1]),
                         static_cast<int>(orders_list[2])};
     std::string why;
@@ -184,8 +195,14 @@ std::unique_ptr<CameraModel> LoadCameraModel(const std::string& yaml_path) {
   } else if (kind == "pinhole") {
     const ConfigNode node = root.Child("pinhole");
     PinholeParameters p;
+    // Focal lengths in pixels: a zero or negative one projects nothing (0 tracks, exit 0).
     node.Require("fx", &p.fx);
     node.Require("fy", &p.fy);
+    for (const auto& [key, focal] : {std::pair<const char*, double>{"fx", p.fx}, {"fy", p.fy}}) {
+      if (const std::string problem = RangeProblem(focal, 1e-3, 1e9); !problem.empty()) {
+        node.Fail(key, problem);
+      }
+    }
     node.Require("cx", &p.cx);
     node.Require("cy", &p.cy);
     node.Get("k1", &p.k1);

@@ -46,7 +46,7 @@ void ReadDotDetectionOptions(const ConfigNode& node, DotDetectionOptions* option
   node.Get("border_margin_px", &options->border_margin_px);
   node.Get("threshold", &options->threshold);
   std::string why;
-  if (!options->IsValid(&why)) throw InputError(node.source() + ": " + why);
+  if (!options->IsValid(&why)) throw InputError(node.SourceFor(why) + ": " + why);
 }
 
 namespace {

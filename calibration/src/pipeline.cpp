@@ -36,7 +36,7 @@ void ReadPipelineOptions(const ConfigNode& node, PipelineOptions* options) {
   target.Get("match_tolerance_px", &options->target.match_tolerance_px);
   target.Get("iterations", &options->target.iterations);
   std::string why;
-  if (!options->IsValid(&why)) throw InputError(node.source() + ": " + why);
+  if (!options->IsValid(&why)) throw InputError(node.SourceFor(why) + ": " + why);
 }
 
 std::vector<CalibrationPoint> ReadCalibrationPoints(const std::string& path, WorldUnit unit) {

@@ -175,7 +175,7 @@ CompareOptions CompareOptions::FromConfig(const ConfigNode& node,
   o.config_source = node.source();
 
   std::string why;
-  if (!o.IsValid(&why)) throw InputError(node.source() + ": compare." + why);
+  if (!o.IsValid(&why)) throw InputError(node.SourceFor(why) + ": compare." + why);
   return o;
 }
 

@@ -88,6 +88,30 @@ std::vector<double> ReadDoubles(const H5File& file, const std::string& name) {
   }
 }
 
+// The verdict is computed from these numbers: a NaN or infinity where the product says the value
+// is valid is a broken product (exit 2), never a pass or a fail.
+void CheckFinite(const std::vector<double>& values, const std::vector<std::uint8_t>* valid,
+                 const std::string& path, const std::string& name) {
+  for (std::size_t k = 0; k < values.size(); ++k) {
+    if ((valid == nullptr || (*valid)[k]) && !std::isfinite(values[k])) {
+      throw InputError(fmt::format("{}: dataset {} holds {} at element {}{}", path, name,
+                                   values[k], k, valid ? " (a valid node)" : ""));
+    }
+  }
+}
+
+// A number from a YAML text (a geometry file, a product's config attribute), finite.
+double FiniteNumber(const YAML::Node& node, const std::string& source, const std::string& key) {
+  double value = 0;
+  try {
+    value = node.as<double>();
+  } catch (const YAML::Exception&) {
+    throw InputError(source + ": " + key + " must be a number");
+  }
+  if (!std::isfinite(value)) throw InputError(source + ": " + key + " must be a finite number");
+  return value;
+}
+
 void CheckShape(const H5File& file, const std::string& name, std::size_t rows, std::size_t cols) {
   const auto shape = file.Shape(name);
   if (shape.size() != 2 || shape[0] != rows || shape[1] != cols) {
@@ -238,6 +262,8 @@ PivProduct ReadPiv(const RunInputs& run, const std::string& yaml_source, std::si
   }
   const std::vector<double> x = ReadDoubles(file, "x"), y = ReadDoubles(file, "y");
   if (x.empty() || y.empty()) throw InputError(p.path + ": empty PIV product (no nodes)");
+  CheckFinite(x, nullptr, p.path, "x");
+  CheckFinite(y, nullptr, p.path, "y");
   CheckIncreasing(x, p.path, "x");
   CheckIncreasing(y, p.path, "y");
   for (const char* name : {"mean/u", "mean/v", "std/u", "std/v", "count"}) {
@@ -253,6 +279,12 @@ PivProduct ReadPiv(const RunInputs& run, const std::string& yaml_source, std::si
   }
   if (n_valid == 0) throw InputError(p.path + ": empty PIV product (no node with count > 0)");
   const std::vector<double> su = ReadDoubles(file, "std/u"), sv = ReadDoubles(file, "std/v");
+  const std::vector<double> mean_u = ReadDoubles(file, "mean/u"),
+                            mean_v = ReadDoubles(file, "mean/v");
+  CheckFinite(mean_u, &valid, p.path, "mean/u");
+  CheckFinite(mean_v, &valid, p.path, "mean/v");
+  CheckFinite(su, &valid, p.path, "std/u");
+  CheckFinite(sv, &valid, p.path, "std/v");
   std::vector<double> se_u(su.size(), 0), se_v(sv.size(), 0);
   for (std::size_t k = 0; k < su.size(); ++k) {
     if (count.data[k] > 1) {
@@ -266,8 +298,8 @@ PivProduct ReadPiv(const RunInputs& run, const std::string& yaml_source, std::si
   if (!ensemble && n_single > 0) {
     p.uncertainty += fmt::format(" (0 at {} nodes with a single sample)", n_single);
   }
-  p.u = {y, x, ReadDoubles(file, "mean/u"), valid};
-  p.v = {y, x, ReadDoubles(file, "mean/v"), valid};
+  p.u = {y, x, mean_u, valid};
+  p.v = {y, x, mean_v, valid};
   p.se_u = {y, x, se_u, valid};
   p.se_v = {y, x, se_v, valid};
   const double file_dt = file.HasAttribute("/", "dt") ? file.GetDoubleAttribute("/", "dt") : 0;
@@ -299,11 +331,16 @@ PivProduct ReadPiv(const RunInputs& run, const std::string& yaml_source, std::si
       const auto cz = map["z"].as<std::vector<double>>();
       const auto cx = map["x"].as<std::vector<double>>();
       if (cz.size() != 3 || cx.size() != 3) throw YAML::Exception(YAML::Mark(), "size");
+      for (const double c : {cz[0], cz[1], cz[2], cx[0], cx[1], cx[2]}) {
+        if (!std::isfinite(c)) {
+          throw InputError(run.piv_geometry + ": image_to_chute must hold finite numbers");
+        }
+      }
       std::copy(cz.begin(), cz.end(), al.z_from_px.begin());
       std::copy(cx.begin(), cx.end(), al.x_from_px.begin());
-      al.px_per_m = g["px_per_m"] ? g["px_per_m"].as<double>() : 0;
-      al.dt_s = g["dt_s"] ? g["dt_s"].as<double>() : 0;
-      al.rpm = g["rpm"] ? g["rpm"].as<double>() : -1;
+      al.px_per_m = g["px_per_m"] ? FiniteNumber(g["px_per_m"], run.piv_geometry, "px_per_m") : 0;
+      al.dt_s = g["dt_s"] ? FiniteNumber(g["dt_s"], run.piv_geometry, "dt_s") : 0;
+      al.rpm = g["rpm"] ? FiniteNumber(g["rpm"], run.piv_geometry, "rpm") : -1;
     } catch (const YAML::Exception&) {
       throw InputError(run.piv_geometry +
                        ": image_to_chute.z and .x must be three numbers each; px_per_m, dt_s, "
@@ -420,6 +457,14 @@ SnapshotColumns ColumnsOf(const H5File& file, const std::string& group,
   const auto vel = file.Read<double>(group + "/velocity").data;
   const auto rad = file.Read<double>(group + "/radius").data;
   const std::size_t nx = xs.size(), ny = ys.size(), nz = zs.size(), n = rad.size();
+  if (pos.size() != 3 * n || vel.size() != 3 * n) {
+    throw InputError(fmt::format("{}: {}: position, velocity and radius hold different particle "
+                                 "counts ({}, {}, {} values)",
+                                 file.path(), group, pos.size(), vel.size(), n));
+  }
+  CheckFinite(pos, nullptr, file.path(), group + "/position");
+  CheckFinite(vel, nullptr, file.path(), group + "/velocity");
+  CheckFinite(rad, nullptr, file.path(), group + "/radius");
   const double dx = nx > 1 ? xs[1] - xs[0] : 1, dy = ny > 1 ? ys[1] - ys[0] : 1,
                dz = nz > 1 ? zs[1] - zs[0] : 1;
   const double x0 = xs[0] - dx / 2, y0 = ys[0] - dy / 2, z0 = zs[0] - dz / 2;
@@ -489,15 +534,19 @@ DemProduct ReadDem(const RunInputs& run, const std::string& yaml_source, std::si
   YAML::Node config;
   try {
     config = YAML::Load(file.GetStringAttribute("/", "config"))["dem"];
+    if (!config || !config.IsMap() || !config["rpm"] || !config["chute"] ||
+        !config["chute"].IsMap() || !config["chute"]["z_axis"]) {
+      throw InputError(p.path + ": the config attribute lacks dem.rpm or dem.chute.z_axis");
+    }
   } catch (const YAML::Exception& e) {
     throw InputError(p.path + ": the config attribute is not YAML (" + e.what() + ")");
   }
-  if (!config || !config["rpm"] || !config["chute"] || !config["chute"]["z_axis"]) {
-    throw InputError(p.path + ": the config attribute lacks dem.rpm or dem.chute.z_axis");
-  }
-  p.rpm = config["rpm"].as<double>();
-  p.z_axis_m = config["chute"]["z_axis"].as<double>();
-  p.radius_m = config["chute"]["radius"] ? config["chute"]["radius"].as<double>() : 0.035;
+  const std::string config_source = p.path + " (config attribute)";
+  p.rpm = FiniteNumber(config["rpm"], config_source, "dem.rpm");
+  p.z_axis_m = FiniteNumber(config["chute"]["z_axis"], config_source, "dem.chute.z_axis");
+  p.radius_m = config["chute"]["radius"]
+                   ? FiniteNumber(config["chute"]["radius"], config_source, "dem.chute.radius")
+                   : 0.035;
   CheckRpm(p.rpm, run.rpm, "dem.rpm in its config", p.path, yaml_source, run_index);
 
   for (const char* name : {"fields/x", "fields/y", "fields/z", "fields/surface_velocity_z",
@@ -509,6 +558,10 @@ DemProduct ReadDem(const RunInputs& run, const std::string& yaml_source, std::si
   p.z = ReadDoubles(file, "fields/z");
   const std::vector<double> ys = ReadDoubles(file, "fields/y");
   if (p.x.empty() || p.z.empty() || ys.empty()) throw InputError(p.path + ": empty field grid");
+  CheckFinite(p.x, nullptr, p.path, "fields/x");
+  CheckFinite(ys, nullptr, p.path, "fields/y");
+  CheckFinite(p.z, nullptr, p.path, "fields/z");
+  CheckIncreasing(ys, p.path, "fields/y");
   CheckIncreasing(p.x, p.path, "fields/x");
   CheckIncreasing(p.z, p.path, "fields/z");
   for (const char* name :
@@ -525,6 +578,8 @@ DemProduct ReadDem(const RunInputs& run, const std::string& yaml_source, std::si
   }
   p.bed = ReadDoubles(file, "fields/bed_height");
   p.bed_valid = file.Read<std::uint8_t>("fields/bed_height_valid").data;
+  CheckFinite(samples, nullptr, p.path, "fields/surface_samples");
+  CheckFinite(p.bed, &p.bed_valid, p.path, "fields/bed_height");
   const std::size_t ncol = p.z.size() * p.x.size();
   std::vector<double> se_vz(ncol, 0), se_vx(ncol, 0);
   p.bed_se.assign(ncol, 0);
@@ -552,6 +607,11 @@ DemProduct ReadDem(const RunInputs& run, const std::string& yaml_source, std::si
       file.Exists("fields/surface_velocity_x_std")) {
     const auto sz = ReadDoubles(file, "fields/surface_velocity_z_std");
     const auto sx = ReadDoubles(file, "fields/surface_velocity_x_std");
+    if (sz.size() != ncol || sx.size() != ncol) {
+      throw InputError(p.path + ": fields/surface_velocity_*_std do not match the field grid");
+    }
+    CheckFinite(sz, &valid, p.path, "fields/surface_velocity_z_std");
+    CheckFinite(sx, &valid, p.path, "fields/surface_velocity_x_std");
     for (std::size_t k = 0; k < ncol; ++k) {
       if (samples[k] > 1) {
         se_vz[k] = sz[k] / std::sqrt(samples[k]);
@@ -562,7 +622,11 @@ DemProduct ReadDem(const RunInputs& run, const std::string& yaml_source, std::si
         "DEM temporal standard error std/sqrt(samples) of fields/surface_velocity_*_std";
     if (file.Exists("fields/bed_height_std")) {
       const auto sb = ReadDoubles(file, "fields/bed_height_std");
-      const double n = file.GetIntAttribute("fields", "samples");
+      if (sb.size() != ncol) {
+        throw InputError(p.path + ": fields/bed_height_std does not match the field grid");
+      }
+      CheckFinite(sb, &p.bed_valid, p.path, "fields/bed_height_std");
+      const double n = static_cast<double>(file.GetIntAttribute("fields", "samples"));
       for (std::size_t k = 0; k < ncol; ++k) p.bed_se[k] = n > 1 ? sb[k] / std::sqrt(n) : 0;
     }
   } else if (window.size() >= 3) {
@@ -600,8 +664,12 @@ DemProduct ReadDem(const RunInputs& run, const std::string& yaml_source, std::si
         "0",
         window.size(), from, to);
   }
-  p.vz = {p.z, p.x, ReadDoubles(file, "fields/surface_velocity_z"), valid};
-  p.vx = {p.z, p.x, ReadDoubles(file, "fields/surface_velocity_x"), valid};
+  const std::vector<double> vz = ReadDoubles(file, "fields/surface_velocity_z"),
+                            vx = ReadDoubles(file, "fields/surface_velocity_x");
+  CheckFinite(vz, &valid, p.path, "fields/surface_velocity_z");
+  CheckFinite(vx, &valid, p.path, "fields/surface_velocity_x");
+  p.vz = {p.z, p.x, vz, valid};
+  p.vx = {p.z, p.x, vx, valid};
   p.se_vz = {p.z, p.x, se_vz, valid};
   p.se_vx = {p.z, p.x, se_vx, valid};
   return p;

@@ -5,8 +5,11 @@
 #include <algorithm>
 #include <filesystem>
 
+#include "chutelab/core/limits.h"
+
 namespace chutelab {
 
+using internal::ConfigOverrides;
 using internal::ConfigState;
 
 int EditDistance(std::string_view a, std::string_view b) {
@@ -41,13 +44,54 @@ std::string NearestName(std::string_view word, const std::vector<std::string>& c
 
 namespace {
 
-std::shared_ptr<ConfigState> MakeState(YAML::Node node, std::string path, std::string source) {
+std::string Join(const std::string& path, std::string_view key) {
+  return path.empty() ? std::string(key) : path + "." + std::string(key);
+}
+
+std::shared_ptr<ConfigState> MakeState(YAML::Node node, std::string path, std::string source,
+                                       std::shared_ptr<ConfigOverrides> overrides) {
   auto state = std::make_shared<ConfigState>();
   state->node.reset(node);
   state->effective.reset(YAML::Node(YAML::NodeType::Map));
   state->path = std::move(path);
   state->source = std::move(source);
+  state->overrides = std::move(overrides);
   return state;
+}
+
+// The --set assignment that gave `path` (or a map or list above it), else the file.
+std::string SourceOf(const ConfigState& state, const std::string& path) {
+  const auto& assignments = state.overrides->assignments;
+  for (auto it = assignments.rbegin(); it != assignments.rend(); ++it) {
+    const std::string& given = it->first;
+    if (path.compare(0, given.size(), given) == 0 &&
+        (path.size() == given.size() || path[given.size()] == '.' || path[given.size()] == '[')) {
+      return "--set '" + it->second + "'";
+    }
+  }
+  return state.source;
+}
+
+// yaml-cpp keeps both entries of a repeated key and reads the first: refuse the file instead.
+void CheckDuplicateKeys(const YAML::Node& node, const std::string& source,
+                        const std::string& path) {
+  if (node.IsMap()) {
+    std::map<std::string, int> first_line;
+    for (const auto& entry : node) {
+      const std::string key = entry.first.IsScalar() ? entry.first.Scalar() : std::string("?");
+      const int line = entry.first.Mark().line + 1;
+      const auto [found, inserted] = first_line.emplace(key, line);
+      if (!inserted) {
+        throw InputError(fmt::format("{}:{}: duplicate key '{}' (first given on line {})", source,
+                                     line, Join(path, key), found->second));
+      }
+      CheckDuplicateKeys(entry.second, source, Join(path, key));
+    }
+  } else if (node.IsSequence()) {
+    for (std::size_t i = 0; i < node.size(); ++i) {
+      CheckDuplicateKeys(node[i], source, fmt::format("{}[{}]", path, i));
+    }
+  }
 }
 
 void MarkUsed(ConfigState& state, std::string_view key) {
@@ -56,20 +100,16 @@ void MarkUsed(ConfigState& state, std::string_view key) {
   }
 }
 
-std::string Join(const std::string& path, std::string_view key) {
-  return path.empty() ? std::string(key) : path + "." + std::string(key);
-}
-
 void CheckState(const ConfigState& state) {
   if (state.node.IsMap()) {
     for (const auto& entry : state.node) {
       const std::string key = entry.first.as<std::string>();
       if (std::find(state.used.begin(), state.used.end(), key) != state.used.end()) continue;
       const std::string near = NearestName(key, state.used);
-      throw InputError(
-          fmt::format("{}: unknown key '{}'{}", state.source, Join(state.path, key),
-                      near.empty() ? std::string{}
-                                   : fmt::format(" (did you mean '{}'?)", Join(state.path, near))));
+      throw InputError(fmt::format(
+          "{}: unknown key '{}'{}", SourceOf(state, Join(state.path, key)), Join(state.path, key),
+          near.empty() ? std::string{}
+                       : fmt::format(" (did you mean '{}'?)", Join(state.path, near))));
     }
   }
   for (const auto& [key, child] : state.children) CheckState(*child);
@@ -135,8 +175,24 @@ std::string ConfigNode::PathOf(std::string_view key) const { return Join(state_-
 
 const std::string& ConfigNode::source() const { return state_->source; }
 
+void ConfigNode::GetInRange(std::string_view key, double* value, double min, double max) const {
+  Get(key, value);
+  if (const std::string problem = RangeProblem(*value, min, max); !problem.empty()) {
+    Fail(key, problem);
+  }
+}
+
 void ConfigNode::Fail(std::string_view key, std::string_view problem) const {
-  throw InputError(fmt::format("{}: {} {}", state_->source, PathOf(key), problem));
+  throw InputError(fmt::format("{}: {} {}", SourceOf(*state_, PathOf(key)), PathOf(key), problem));
+}
+
+std::string ConfigNode::SourceFor(std::string_view why) const {
+  const std::string key(why.substr(0, why.find_first_of(" :=")));
+  for (const std::string& path : {key, PathOf(key)}) {
+    const std::string source = SourceOf(*state_, path);
+    if (source != state_->source) return source;
+  }
+  return state_->source;
 }
 
 ConfigNode ConfigNode::Child(std::string_view key) const {
@@ -145,8 +201,8 @@ ConfigNode ConfigNode::Child(std::string_view key) const {
   if (found != state_->children.end()) return ConfigNode(found->second);
   YAML::Node raw = Raw(key);
   if (raw.IsDefined() && !raw.IsNull() && !raw.IsMap()) Fail(key, "must be a map of settings");
-  auto child =
-      MakeState(raw.IsMap() ? raw : YAML::Node(YAML::NodeType::Map), PathOf(key), state_->source);
+  auto child = MakeState(raw.IsMap() ? raw : YAML::Node(YAML::NodeType::Map), PathOf(key),
+                         state_->source, state_->overrides);
   state_->effective[name] = YAML::Node(YAML::NodeType::Map);
   child->effective.reset(state_->effective[name]);
   state_->children[name] = child;
@@ -159,14 +215,19 @@ std::vector<ConfigNode> ConfigNode::ChildList(std::string_view key,
   YAML::Node raw = Raw(key);
   if (raw.IsDefined() && !raw.IsNull() && !raw.IsSequence()) Fail(key, "must be a list");
   const bool given = raw.IsSequence();
-  const std::size_t count = given ? raw.size() : count_if_absent;
+  // A list that only --set made ("--set piv.passes[0].window=64") changes the elements it
+  // names; the others keep their defaults.
+  const bool padded = given && state_->overrides->padded_lists.count(PathOf(key)) > 0;
+  const std::size_t count =
+      given ? (padded ? std::max(raw.size(), count_if_absent) : raw.size()) : count_if_absent;
   std::vector<std::shared_ptr<ConfigState>> states;
   YAML::Node sequence(YAML::NodeType::Sequence);
   for (std::size_t i = 0; i < count; ++i) {
-    YAML::Node element = given ? raw[i] : YAML::Node(YAML::NodeType::Map);
+    YAML::Node element = given && i < raw.size() ? raw[i] : YAML::Node(YAML::NodeType::Map);
     if (!element.IsMap()) Fail(fmt::format("{}[{}]", key, i), "must be a map of settings");
     sequence.push_back(YAML::Node(YAML::NodeType::Map));
-    states.push_back(MakeState(element, fmt::format("{}[{}]", PathOf(key), i), state_->source));
+    states.push_back(MakeState(element, fmt::format("{}[{}]", PathOf(key), i), state_->source,
+                               state_->overrides));
   }
   state_->effective[name] = sequence;
   std::vector<ConfigNode> nodes;
@@ -180,7 +241,9 @@ std::vector<ConfigNode> ConfigNode::ChildList(std::string_view key,
 
 // ---------------------------------------------------------------------------- Config
 
-Config::Config() : root_(MakeState(YAML::Node(YAML::NodeType::Map), "", "--set")) {}
+Config::Config()
+    : root_(MakeState(YAML::Node(YAML::NodeType::Map), "", "--set",
+                      std::make_shared<ConfigOverrides>())) {}
 
 Config Config::Load(const std::string& path) {
   if (!std::filesystem::exists(path)) throw InputError(path + ": config file not found");
@@ -206,8 +269,9 @@ Config Config::FromString(const std::string& yaml_text, const std::string& sourc
   }
   if (node.IsNull() || !node.IsDefined()) node = YAML::Node(YAML::NodeType::Map);
   if (!node.IsMap()) throw InputError(source + ": a config file must be a map of sections");
+  CheckDuplicateKeys(node, source, "");
   Config config;
-  config.root_ = MakeState(node, "", source);
+  config.root_ = MakeState(node, "", source, std::make_shared<ConfigOverrides>());
   return config;
 }
 
@@ -223,6 +287,12 @@ void Config::ApplyOverride(std::string_view assignment) {
   } catch (const YAML::Exception& e) {
     throw InputError(fmt::format("--set '{}': cannot parse the value: {}", assignment, e.msg));
   }
+  CheckDuplicateKeys(value, fmt::format("--set '{}'", assignment), "");
+  if (parts.empty() || parts.front().front() == '[') {
+    throw InputError(fmt::format("--set '{}': expected section.key=value", assignment));
+  }
+  ConfigOverrides& overrides = *root_->overrides;
+  std::string path;  // "piv.passes[0].window", as ConfigNode::PathOf spells it
   YAML::Node current;
   current.reset(root_->node);
   for (std::size_t i = 0; i < parts.size(); ++i) {
@@ -240,9 +310,14 @@ void Config::ApplyOverride(std::string_view assignment) {
         throw InputError(
             fmt::format("--set '{}': {} is not a list in the config", assignment, parts[i - 1]));
       }
+      if (index > 1000) {
+        throw InputError(fmt::format("--set '{}': list index {} is above 1000", assignment, index));
+      }
       while (current.size() <= index) current.push_back(YAML::Node(YAML::NodeType::Map));
+      path += fmt::format("[{}]", index);
       if (last) {
         current[index] = value;
+        overrides.assignments.emplace_back(path, std::string(assignment));
         return;
       }
       next.reset(current[index]);
@@ -251,13 +326,16 @@ void Config::ApplyOverride(std::string_view assignment) {
       if (!current.IsMap()) {
         throw InputError(fmt::format("--set '{}': {} is not a section", assignment, part));
       }
+      path = Join(path, part);
       if (last) {
         current[part] = value;
+        overrides.assignments.emplace_back(path, std::string(assignment));
         return;
       }
       const bool next_is_index = parts[i + 1].front() == '[';
       if (!current[part].IsDefined() || current[part].IsNull()) {
         current[part] = YAML::Node(next_is_index ? YAML::NodeType::Sequence : YAML::NodeType::Map);
+        if (next_is_index) overrides.padded_lists.insert(path);
       }
       next.reset(current[part]);
     }

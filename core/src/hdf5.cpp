@@ -6,11 +6,13 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <ctime>
 #include <filesystem>
 #include <sstream>
 
 #include "chutelab/core/error.h"
+#include "chutelab/core/limits.h"
 #include "chutelab/core/version.h"
 
 namespace chutelab {
@@ -227,6 +229,12 @@ NdArray<T> H5File::Read(const std::string& name) const {
     const int rank = space.getSimpleExtentNdims();
     std::vector<hsize_t> dims(static_cast<std::size_t>(std::max(rank, 0)));
     if (rank > 0) space.getSimpleExtentDims(dims.data());
+    double elements = 1;
+    for (auto d : dims) elements *= static_cast<double>(d);
+    if (const std::string problem = SizeProblem(elements, sizeof(T)); !problem.empty()) {
+      throw InputError(fmt::format("{}: dataset '{}' is too large to read ({})", impl_->path, name,
+                                   problem));
+    }
     std::size_t count = 1;
     for (auto d : dims) count *= d;
     array.shape.assign(dims.begin(), dims.end());
@@ -300,7 +308,20 @@ hid_t OpenAttribute(hid_t object, const std::string& path, const std::string& ob
   if (H5Aexists(object, name.c_str()) <= 0) {
     throw InputError(fmt::format("{}: '{}' has no attribute '{}'", path, object_name, name));
   }
-  return H5Aopen(object, name.c_str(), H5P_DEFAULT);
+  const hid_t attribute = H5Aopen(object, name.c_str(), H5P_DEFAULT);
+  if (attribute < 0) {
+    throw InputError(fmt::format("{}: cannot open attribute '{}' of '{}'", path, name, object_name));
+  }
+  // The getters read one value: an array attribute would overrun it.
+  const hid_t space = H5Aget_space(attribute);
+  const hssize_t points = space < 0 ? -1 : H5Sget_simple_extent_npoints(space);
+  if (space >= 0) H5Sclose(space);
+  if (points != 1) {
+    H5Aclose(attribute);
+    throw InputError(fmt::format("{}: attribute {} of '{}' holds {} values, expected one", path,
+                                 name, object_name, points));
+  }
+  return attribute;
 }
 }  // namespace
 
@@ -312,6 +333,11 @@ double H5File::GetDoubleAttribute(const std::string& object, const std::string& 
   H5Aclose(attribute);
   if (status < 0)
     throw InputError(fmt::format("{}: attribute {} is not a number", impl_->path, name));
+  // A product's numbers are checked where they enter: NaN never reaches a result.
+  if (!std::isfinite(value)) {
+    throw InputError(fmt::format("{}: attribute {} = {} is not a finite number", impl_->path, name,
+                                 value));
+  }
   return value;
 }
 

@@ -2,11 +2,17 @@
 
 #include <fmt/format.h>
 #include <glob.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cctype>
+#include <cstring>
 #include <filesystem>
+#include <limits>
+#include <mutex>
+#include <opencv2/core/utils/logger.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <sstream>
 
 #include "chutelab/core/error.h"
 
@@ -60,30 +66,134 @@ void CheckReadable(const std::string& path) {
   if (std::filesystem::is_directory(path)) throw InputError(path + ": is a folder, not an image");
 }
 
+// libpng and libjpeg print their errors and warnings straight to stderr ("libpng error: Read
+// Error") before OpenCV returns an empty image, and OpenCV logs its own warnings there too. A
+// bad image must give one line naming the file, so decoding runs with fd 2 sent to a temporary
+// file (one decode at a time: fd 2 is process-wide). What the libraries said is returned; any
+// other line written meanwhile (another thread's log) is passed on to stderr.
+std::mutex decode_mutex;
+
+template <class Decode>
+std::string DecodeCapturingStderr(Decode&& decode) {
+  static std::once_flag quiet_opencv;
+  std::call_once(quiet_opencv,
+                 [] { cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_ERROR); });
+  const std::lock_guard<std::mutex> lock(decode_mutex);
+  std::fflush(stderr);
+  std::FILE* capture = std::tmpfile();
+  const int saved = capture ? dup(STDERR_FILENO) : -1;
+  if (saved < 0 || dup2(fileno(capture), STDERR_FILENO) < 0) {  // cannot capture: decode anyway
+    if (saved >= 0) close(saved);
+    if (capture) std::fclose(capture);
+    decode();
+    return {};
+  }
+  struct Restore {
+    int saved;
+    ~Restore() {
+      std::fflush(stderr);
+      dup2(saved, STDERR_FILENO);
+      close(saved);
+    }
+  };
+  std::string text;
+  {
+    const Restore restore{saved};
+    decode();
+  }
+  std::rewind(capture);
+  char buffer[4096];
+  std::size_t n;
+  while ((n = std::fread(buffer, 1, sizeof buffer, capture)) > 0 && text.size() < (1 << 16)) {
+    text.append(buffer, n);
+  }
+  std::fclose(capture);
+  std::istringstream lines(text);
+  std::string line, library;
+  while (std::getline(lines, line)) {
+    const bool from_library = line.rfind("libpng", 0) == 0 || line.rfind("[ WARN", 0) == 0 ||
+                              line.rfind("[ERROR", 0) == 0 || line.rfind("Corrupt JPEG", 0) == 0 ||
+                              line.rfind("Premature end of JPEG", 0) == 0 ||
+                              line.rfind("OpenCV", 0) == 0 || line.rfind("TIFF", 0) == 0;
+    if (from_library) {
+      if (library.empty()) library = line;
+    } else if (!line.empty()) {
+      std::fprintf(stderr, "%s\n", line.c_str());
+    }
+  }
+  return library;
+}
+
+// "x.png: cannot decode image (libpng error: Read Error)".
+std::string DecodeFailure(const std::string& path, const std::string& library_message,
+                          const char* what) {
+  return fmt::format("{}: {}{}", path, what,
+                     library_message.empty() ? "" : " (" + library_message + ")");
+}
+
+// OpenCV allocates the pixels a PNG header claims (up to 2^30) before it reads them, so a
+// 100-byte file can ask for 2 GB. Deflate packs at most ~1032 bytes into one, so a header that
+// claims more than 2000 pixels per byte of file is refused before decoding.
+void CheckPngHeader(const std::string& path) {
+  std::FILE* file = std::fopen(path.c_str(), "rb");
+  if (file == nullptr) throw InputError(path + ": cannot open image file");
+  unsigned char header[24] = {};
+  const std::size_t n = std::fread(header, 1, sizeof header, file);
+  std::fclose(file);
+  static const unsigned char kSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  if (n < sizeof header || std::memcmp(header, kSignature, 8) != 0) return;  // not a PNG
+  auto be32 = [&](int at) {
+    return (std::uint32_t{header[at]} << 24) | (std::uint32_t{header[at + 1]} << 16) |
+           (std::uint32_t{header[at + 2]} << 8) | std::uint32_t{header[at + 3]};
+  };
+  const double pixels = static_cast<double>(be32(16)) * be32(20);
+  const double bytes = static_cast<double>(std::filesystem::file_size(path));
+  if (pixels > 2000 * bytes) {
+    throw InputError(
+        fmt::format("{}: the PNG header claims {}x{} px, more than the file's {} "
+                    "bytes can hold (corrupt)",
+                    path, be32(16), be32(20), bytes));
+  }
+}
+
 }  // namespace
 
 cv::Mat ReadImage(const std::string& path) {
   CheckReadable(path);
+  CheckPngHeader(path);
   cv::Mat raw;
-  try {
-    raw = cv::imread(path, cv::IMREAD_UNCHANGED | cv::IMREAD_ANYDEPTH);
-  } catch (const cv::Exception& e) {
-    throw InputError(fmt::format("{}: cannot decode image: {}", path, e.msg));
+  std::string error;
+  const std::string library = DecodeCapturingStderr([&] {
+    try {
+      raw = cv::imread(path, cv::IMREAD_UNCHANGED | cv::IMREAD_ANYDEPTH);
+    } catch (const cv::Exception& e) {
+      error = e.msg;
+    }
+  });
+  if (!error.empty()) throw InputError(fmt::format("{}: cannot decode image: {}", path, error));
+  if (raw.empty()) {
+    throw InputError(
+        DecodeFailure(path, library, "cannot decode image (corrupt or unknown format)"));
   }
-  if (raw.empty()) throw InputError(path + ": cannot decode image (corrupt or unknown format)");
   return ToSingleChannel(raw, path);
 }
 
 std::vector<cv::Mat> ReadImagePages(const std::string& path) {
   CheckReadable(path);
+  CheckPngHeader(path);
   std::vector<cv::Mat> raw;
   bool ok = false;
-  try {
-    ok = cv::imreadmulti(path, raw, cv::IMREAD_UNCHANGED | cv::IMREAD_ANYDEPTH);
-  } catch (const cv::Exception& e) {
-    throw InputError(fmt::format("{}: cannot decode image: {}", path, e.msg));
-  }
-  if (!ok || raw.empty()) throw InputError(path + ": cannot decode image pages");
+  std::string error;
+  const std::string library = DecodeCapturingStderr([&] {
+    try {
+      ok = cv::imreadmulti(path, raw, cv::IMREAD_UNCHANGED | cv::IMREAD_ANYDEPTH);
+    } catch (const cv::Exception& e) {
+      error = e.msg;
+    }
+  });
+  if (!error.empty()) throw InputError(fmt::format("{}: cannot decode image: {}", path, error));
+  if (!ok || raw.empty())
+    throw InputError(DecodeFailure(path, library, "cannot decode image pages"));
   std::vector<cv::Mat> pages;
   for (std::size_t i = 0; i < raw.size(); ++i) {
     pages.push_back(ToSingleChannel(raw[i], fmt::format("{} (page {})", path, i)));
@@ -169,24 +279,86 @@ bool NaturalLess(const std::string& a, const std::string& b) {
   return a.size() - i < b.size() - j;
 }
 
+namespace {
+
+// A frame-number pattern: text, one integer field (%d, %5d, %05d) and text; "%%" is a literal
+// '%'. The user's string is never a printf format (a "%s" or "%n" in a folder name must not
+// crash). Returns false when there is no integer field (the pattern is then a glob or a name).
+struct FramePattern {
+  std::string before, after;
+  int width = 0;
+  bool zero_pad = false;
+
+  std::string Name(int index) const {
+    std::string digits = std::to_string(index);
+    if (static_cast<int>(digits.size()) < width) {
+      digits.insert(0, static_cast<std::size_t>(width) - digits.size(), zero_pad ? '0' : ' ');
+    }
+    return before + digits + after;
+  }
+};
+
+bool ParseFramePattern(const std::string& pattern, FramePattern* out) {
+  FramePattern parsed;
+  std::string* text = &parsed.before;
+  bool found = false;
+  for (std::size_t i = 0; i < pattern.size(); ++i) {
+    if (pattern[i] != '%') {
+      *text += pattern[i];
+      continue;
+    }
+    if (i + 1 < pattern.size() && pattern[i + 1] == '%') {
+      *text += '%';
+      ++i;
+      continue;
+    }
+    // %[0][width]d
+    std::size_t j = i + 1;
+    const bool zero = j < pattern.size() && pattern[j] == '0';
+    if (zero) ++j;
+    int width = 0;
+    while (j < pattern.size() && std::isdigit(static_cast<unsigned char>(pattern[j])) &&
+           width < 100) {
+      width = 10 * width + (pattern[j] - '0');
+      ++j;
+    }
+    if (j < pattern.size() && pattern[j] == 'd' && width <= 32) {
+      if (found) {
+        throw InputError(pattern + ": more than one frame-number field (%d) in the pattern");
+      }
+      found = true;
+      parsed.zero_pad = zero;
+      parsed.width = width;
+      text = &parsed.after;
+      i = j;
+    } else {
+      *text += '%';  // any other '%' is part of a name
+    }
+  }
+  if (found) *out = std::move(parsed);
+  return found;
+}
+
+}  // namespace
+
 ImageSequence ImageSequence::FromPattern(const std::string& pattern) {
   ImageSequence sequence;
   sequence.pattern_ = pattern;
-  if (pattern.find('%') != std::string::npos) {
-    // printf pattern: start at 0 or 1 (whichever exists; else the lowest of the first 10000)
-    // and stop at the first gap.
-    auto name = [&](int index) {
-      char buffer[4096];
-      std::snprintf(buffer, sizeof buffer, pattern.c_str(), index);
-      return std::string(buffer);
+  FramePattern frame_pattern;
+  if (ParseFramePattern(pattern, &frame_pattern)) {
+    // Start at 0 or 1 (whichever exists; else the lowest of the first 10000) and stop at the
+    // first gap.
+    auto exists = [&](int index) {
+      std::error_code error;
+      return std::filesystem::exists(frame_pattern.Name(index), error);
     };
     int first = -1;
     for (int index = 0; index < 10000 && first < 0; ++index) {
-      if (std::filesystem::exists(name(index))) first = index;
+      if (exists(index)) first = index;
     }
     if (first < 0) throw InputError(pattern + ": no file matches this pattern");
-    for (int index = first; std::filesystem::exists(name(index)); ++index) {
-      sequence.files_.push_back(name(index));
+    for (int index = first; index < std::numeric_limits<int>::max() && exists(index); ++index) {
+      sequence.files_.push_back(frame_pattern.Name(index));
     }
     return sequence;
   }

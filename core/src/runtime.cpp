@@ -4,6 +4,9 @@
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
+#include <fmt/format.h>
+
+#include "chutelab/core/error.h"
 #include "chutelab/core/version.h"
 
 namespace chutelab {
@@ -25,7 +28,15 @@ void InitLogging(LogLevel level) {
   spdlog::set_default_logger(logger);
 }
 
+int MaxThreadCount() { return 4 * omp_get_num_procs(); }
+
 void SetThreadCount(int threads) {
+  if (threads < 0 || threads > MaxThreadCount()) {
+    throw InputError(
+        fmt::format("--threads {}: must be in [0, {}] (0 = all cores; at most 4 x the "
+                    "{} cores of this machine)",
+                    threads, MaxThreadCount(), omp_get_num_procs()));
+  }
   omp_set_num_threads(threads > 0 ? threads : omp_get_num_procs());
 }
 

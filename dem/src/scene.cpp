@@ -4,12 +4,18 @@
 #include <numbers>
 #include <sstream>
 
+#include <fmt/format.h>
+
 #include "chutelab/core/error.h"
+#include "chutelab/core/limits.h"
 #include "chutelab/dem/scene.h"
 
 namespace chutelab::dem {
 
 namespace {
+// 10^6 s of simulated time (11.6 days): far beyond any run, far below a step-count overflow.
+constexpr double kMaxSimulatedTime = 1e6;
+
 std::string Num(double v) {
   std::ostringstream s;
   s << v;
@@ -54,6 +60,17 @@ bool FeedOptions::IsValid(std::string* why) const {
 bool RunOptions::IsValid(std::string* why) const {
   if (!(end_time > 0))
     return Fail(why, "dem.run.end_time = " + Num(end_time) + ": must be positive");
+  // Step counts are 64-bit: 1e30 s overflowed them (one step, then "stopped: end time").
+  for (const auto& [key, value] :
+       {std::pair<const char*, double>{"end_time", end_time}, {"sample_interval", sample_interval},
+        {"tracer_interval", tracer_interval}, {"average_time", average_time},
+        {"steady_window", steady_window}, {"snapshot_interval", snapshot_interval},
+        {"checkpoint_interval", checkpoint_interval}, {"progress_interval", progress_interval}}) {
+    if (const std::string problem = RangeProblem(value, -kMaxSimulatedTime, kMaxSimulatedTime);
+        !problem.empty()) {
+      return Fail(why, std::string("dem.run.") + key + " " + problem + " (s)");
+    }
+  }
   if (!(sample_interval > 0)) return Fail(why, "dem.run.sample_interval must be positive");
   if (!(tracer_interval >= 0)) return Fail(why, "dem.run.tracer_interval must be >= 0");
   if (!(average_time >= 0)) return Fail(why, "dem.run.average_time must be >= 0");
@@ -68,6 +85,11 @@ bool RunOptions::IsValid(std::string* why) const {
 
 bool FieldOptions::IsValid(std::string* why) const {
   if (nx < 1 || ny < 1 || nz < 1) return Fail(why, "dem.fields: nx, ny, nz must be >= 1");
+  // Checked before allocation: each cell holds a few accumulated doubles.
+  const double cells = static_cast<double>(nx) * ny * nz;
+  if (const std::string problem = SizeProblem(cells, 8 * sizeof(double)); !problem.empty()) {
+    return Fail(why, fmt::format("dem.fields: {} x {} x {} cells: {}", nx, ny, nz, problem));
+  }
   return true;
 }
 
@@ -127,9 +149,9 @@ SceneOptions SceneOptions::FromConfig(const ConfigNode& dem) {
   fields.Get("ny", &s.fields.ny);
   fields.Get("nz", &s.fields.nz);
   std::string why;
-  if (!s.IsValid(&why)) throw InputError(dem.source() + ": " + why);
+  if (!s.IsValid(&why)) throw InputError(dem.SourceFor(why) + ": " + why);
   s.Derive();
-  if (!s.engine.IsValid(&why)) throw InputError(dem.source() + ": " + why);
+  if (!s.engine.IsValid(&why)) throw InputError(dem.SourceFor(why) + ": " + why);
   return s;
 }
 

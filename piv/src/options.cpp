@@ -39,7 +39,7 @@ void ReadPivOptions(const ConfigNode& node, PivOptions* options) {
     // `why` starts with the key's path inside this section ("passes[1].window = 4: ...").
     std::string prefix = node.PathOf("_");
     prefix.pop_back();
-    throw InputError(node.source() + ": " + prefix + why);
+    throw InputError(node.SourceFor(why) + ": " + prefix + why);
   }
 }
 

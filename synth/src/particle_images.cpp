@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "chutelab/core/error.h"
+#include "chutelab/core/limits.h"
 
 namespace chutelab::synth {
 namespace {
@@ -87,6 +88,25 @@ double Margin(const AnalyticFlow& flow, int width, int height, double particle) 
     }
   }
   return largest + 2.0 * particle + 2.0;
+}
+
+// Sizes are checked before allocation: the two images (double levels) and the area seeded
+// around them, which the flow's largest displacement widens (a flow of 1e30 px per pair asks for
+// 10^62 px). `what` starts the message.
+void CheckRenderSize(const std::string& what, int width, int height, double margin) {
+  const double area = static_cast<double>(width) * height;
+  std::string problem = SizeProblem(area, 2 * sizeof(double));
+  if (!problem.empty()) {
+    throw InputError(fmt::format("{}: a {}x{} px image: {}", what, width, height, problem));
+  }
+  const double seeded = (width + 2 * margin) * (height + 2 * margin);
+  problem = SizeProblem(seeded, sizeof(double));
+  if (!problem.empty()) {
+    throw InputError(fmt::format(
+        "{}: the flow moves particles up to {:.3g} px, so {:.3g} px around the image would be "
+        "seeded ({}); reduce the displacement or the image size",
+        what, margin, seeded, problem));
+  }
 }
 
 }  // namespace
@@ -183,6 +203,7 @@ ImagePair RenderParticlePair(const ParticleImageOptions& options, const Analytic
   if (!options.IsValid(&why)) throw InputError("particle images: " + why);
   const int w = options.width, h = options.height;
   const double margin = Margin(flow, w, h, options.diameter_px);
+  CheckRenderSize("particle images", w, h, margin);
   const double ext_w = w + 2 * margin, ext_h = h + 2 * margin;
   std::mt19937_64 rng(options.seed);
   std::uniform_real_distribution<double> unit(0.0, 1.0);
@@ -359,6 +380,7 @@ ImagePair RenderGranularSurfacePair(const GranularSurfaceOptions& options,
   std::string why;
   if (!options.IsValid(&why)) throw InputError("granular surface: " + why);
   const double margin = Margin(flow, options.width, options.height, options.diameter_max_px);
+  CheckRenderSize("granular surface", options.width, options.height, margin);
   std::mt19937_64 rng(options.seed);
   const std::vector<Bead> beads = PackBeads(options, -margin, -margin, options.width + 2 * margin,
                                             options.height + 2 * margin, rng);

@@ -16,9 +16,12 @@
 #include <Eigen/Core>
 
 #include <array>
+#include <cmath>
+#include <limits>
 #include <map>
 #include <memory>
 #include <optional>
+#include <set>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -68,6 +71,8 @@ class ConfigNode {
   void Get(std::string_view key, T* value) const;
   // A point or direction written as a list of three numbers: [x, y, z].
   void Get(std::string_view key, Eigen::Vector3d* value) const;
+  // Like Get, then the value must lie in [min, max] (RangeProblem in core/limits.h).
+  void GetInRange(std::string_view key, double* value, double min, double max) const;
   // Like Get, but the key must be present.
   template <class T>
   void Require(std::string_view key, T* value) const;
@@ -86,8 +91,13 @@ class ConfigNode {
   std::string PathOf(std::string_view key) const;
   const std::string& source() const;
 
-  // Throws InputError naming the path, the source and what went wrong.
+  // Throws InputError naming the path, the source and what went wrong. The source is the
+  // `--set` assignment that gave the key, if one did, else the file.
   [[noreturn]] void Fail(std::string_view key, std::string_view problem) const;
+  // Where an IsValid message came from: `why` starts with a key path, relative to this node
+  // or absolute ("passes[1].window = 4: ...", "dem.rpm = ..."); the --set assignment that gave
+  // that key, or else the file.
+  std::string SourceFor(std::string_view why) const;
 
  private:
   friend class Config;
@@ -121,11 +131,19 @@ class Config {
 // ----------------------------------------------------------------------------------------------
 namespace internal {
 
+// What --set gave, shared by every node of one Config: "piv.passes[0].window" -> the assignment,
+// and the lists --set created (elements it does not name keep their defaults).
+struct ConfigOverrides {
+  std::vector<std::pair<std::string, std::string>> assignments;
+  std::set<std::string> padded_lists;
+};
+
 struct ConfigState {
   YAML::Node node;       // the user's map at this level (may be undefined/null)
   YAML::Node effective;  // what is in use at this level
   std::string path;      // "piv.passes[1]"
   std::string source;    // file name
+  std::shared_ptr<ConfigOverrides> overrides;
   std::vector<std::string> used;
   std::map<std::string, std::shared_ptr<ConfigState>> children;
   std::map<std::string, std::vector<std::shared_ptr<ConfigState>>> lists;
@@ -146,14 +164,37 @@ void ConfigNode::Get(std::string_view key, T* value) const {
       if constexpr (std::is_same_v<T, bool>) {
         *value = raw.as<bool>();
       } else if constexpr (std::is_integral_v<T>) {
-        // yaml-cpp accepts 2.5 for an int on some versions; be strict.
+        // yaml-cpp accepts 2.5 for an int on some versions; be strict. The range is checked
+        // in double first: casting 1e30 to an integer is undefined.
         const double d = raw.as<double>();
-        if (d != static_cast<double>(static_cast<long long>(d))) {
-          Fail(key, "must be a whole number, got '" + raw.Scalar() + "'");
+        constexpr double kLowest = static_cast<double>(std::numeric_limits<T>::lowest());
+        constexpr double kMax = static_cast<double>(std::numeric_limits<T>::max());
+        if (!(d >= kLowest && d <= kMax)) {
+          Fail(key, "must be a whole number in [" +
+                        std::to_string(std::numeric_limits<T>::lowest()) + ", " +
+                        std::to_string(std::numeric_limits<T>::max()) + "], got '" + raw.Scalar() +
+                        "'");
         }
-        *value = raw.as<T>();
+        if (d != std::trunc(d)) Fail(key, "must be a whole number, got '" + raw.Scalar() + "'");
+        // Below 2^53 the double is exact ("1e3" is a whole number too); above, parse as T.
+        *value = std::abs(d) < 9007199254740992.0 ? static_cast<T>(d) : raw.as<T>();
       } else {
         *value = raw.as<T>();
+      }
+      // Every number that enters through a config must be finite (.nan, .inf are refused).
+      if constexpr (std::is_floating_point_v<T>) {
+        if (!std::isfinite(*value)) {
+          Fail(key, "must be a finite number, got '" + raw.Scalar() + "'");
+        }
+      } else if constexpr (internal::IsVector<T>::value) {
+        if constexpr (std::is_floating_point_v<typename T::value_type>) {
+          for (std::size_t i = 0; i < value->size(); ++i) {
+            if (!std::isfinite((*value)[i])) {
+              Fail(key, "must be a list of finite numbers, got '" + raw[i].Scalar() + "' at [" +
+                            std::to_string(i) + "]");
+            }
+          }
+        }
       }
     } catch (const YAML::Exception&) {
       std::string got = raw.IsScalar() ? "'" + raw.Scalar() + "'" : "a non-scalar value";

@@ -1,5 +1,5 @@
 // Single-channel image I/O that keeps the bit depth (8- or 16-bit PNG, TIFF, BMP), multipage
-// TIFF, and image sequences from a printf pattern or a glob, sorted naturally.
+// TIFF, and image sequences from a frame-number pattern or a glob, sorted naturally.
 #pragma once
 
 #include <opencv2/core.hpp>
@@ -26,8 +26,9 @@ void CheckSameGeometry(const cv::Mat& a, const std::string& a_name, const cv::Ma
 // "img10.png" sorts after "img9.png".
 bool NaturalLess(const std::string& a, const std::string& b);
 
-// An ordered list of frames named by a printf pattern ("cam1/%05d.tif", numbered from the first
-// existing index, 0 or 1, until the first gap) or a glob ("cam1/*.tif").
+// An ordered list of frames named by a frame-number pattern ("cam1/%05d.tif", numbered from the
+// first existing index, 0 or 1, until the first gap) or a glob ("cam1/*.tif"). The pattern is
+// never a printf format: one %d, %5d or %05d field, "%%" a literal %, any other % is a name's.
 class ImageSequence {
  public:
   static ImageSequence FromPattern(const std::string& pattern);

@@ -1,0 +1,65 @@
+// A main for the fuzz targets in the normal (g++) build: runs LLVMFuzzerTestOneInput on every
+// file of the folders and files given, and on simple mutations of each (cut at several lengths,
+// bytes overwritten from a fixed seed), so the suite's smoke test exercises the targets in
+// seconds. `--mutations N` per seed (default 16). clang's -fsanitize=fuzzer brings its own main.
+#include <algorithm>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <random>
+#include <string>
+#include <vector>
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size);
+
+int main(int argc, char** argv) {
+  namespace fs = std::filesystem;
+  int mutations = 16;
+  std::vector<fs::path> files;
+  for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--mutations") == 0 && i + 1 < argc) {
+      mutations = std::atoi(argv[++i]);
+    } else if (fs::is_directory(argv[i])) {
+      for (const auto& entry : fs::recursive_directory_iterator(argv[i])) {
+        if (entry.is_regular_file()) files.push_back(entry.path());
+      }
+    } else if (fs::is_regular_file(argv[i])) {
+      files.emplace_back(argv[i]);
+    } else {
+      std::fprintf(stderr, "fuzz driver: %s: no such file or folder\n", argv[i]);
+      return 2;
+    }
+  }
+  if (files.empty()) {
+    std::fprintf(stderr, "fuzz driver: no seed inputs\n");
+    return 2;
+  }
+  std::sort(files.begin(), files.end());
+  std::mt19937 rng(16);
+  std::size_t runs = 0;
+  for (const auto& file : files) {
+    std::ifstream in(file, std::ios::binary);
+    const std::vector<std::uint8_t> seed((std::istreambuf_iterator<char>(in)),
+                                         std::istreambuf_iterator<char>());
+    LLVMFuzzerTestOneInput(seed.data(), seed.size());
+    ++runs;
+    for (int m = 0; m < mutations; ++m) {
+      std::vector<std::uint8_t> input = seed;
+      if (m % 4 == 0 && !input.empty()) {
+        input.resize(input.size() * static_cast<std::size_t>(m % 16 + 1) / 17);  // truncated
+      } else {
+        const int edits = 1 + m % 8;
+        for (int e = 0; e < edits && !input.empty(); ++e) {
+          input[rng() % input.size()] = static_cast<std::uint8_t>(rng());
+        }
+      }
+      LLVMFuzzerTestOneInput(input.data(), input.size());
+      ++runs;
+    }
+  }
+  std::printf("fuzz driver: %zu inputs from %zu seeds, no finding\n", runs, files.size());
+  return 0;
+}
