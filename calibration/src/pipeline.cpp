@@ -37,7 +37,7 @@ void ReadPipelineOptions(const ConfigNode& node, PipelineOptions* options) {
   target.Get("iterations", &options->target.iterations);
   ReadTargetImageOptions(target, &options->target_image);
   std::string why;
-  if (!options->IsValid(&why)) throw InputError(node.source() + ": " + why);
+  if (!options->IsValid(&why)) throw InputError(node.SourceFor(why) + ": " + why);
 }
 
 std::vector<CalibrationPoint> ReadCalibrationPoints(const std::string& path, WorldUnit unit) {
