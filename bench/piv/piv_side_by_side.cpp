@@ -7,8 +7,9 @@
 //   piv_side_by_side OUTDIR PEER_DIR [threads] # PEER_DIR: ../shared/peers/openpiv-python
 //
 // The peer's output has y up from the bottom row, v negated and node labels at w/2 from the
-// window start; its vectors are compared with the truth at the centre of the window they were
-// measured in (label - 0.5 px in pixel-centre coordinates), the most favourable reading for it.
+// window start (the window's centre is 0.5 px before, in pixel-centre coordinates); its vectors
+// are compared with the truth at its own labels and at the window centres, and the smaller error
+// of the two readings is reported for each case (its labels give the smaller one in gradients).
 // Errors: every node at least one final window (16 px) inside the image, replaced vectors
 // included, for both codes. Times: wall seconds per pair; chutelab's in process on `threads`
 // threads (default 1), openpiv-python's as its driver prints it (without the interpreter start).
@@ -70,9 +71,9 @@ std::vector<Node> OursNodes(const piv::PivField& field) {
   return nodes;
 }
 
-// openpiv-python's text output (`# x y u v flags mask`, y up, v negated) in image coordinates at
-// the centres of its windows.
-std::vector<Node> PeerNodes(const std::string& path) {
+// openpiv-python's text output (`# x y u v flags mask`, y up, v negated) in image coordinates,
+// node labels moved by -centre_offset.
+std::vector<Node> PeerNodes(const std::string& path, double centre_offset) {
   std::ifstream in(path);
   if (!in) throw std::runtime_error(path + ": no openpiv-python output");
   std::vector<Node> nodes;
@@ -88,8 +89,8 @@ std::vector<Node> PeerNodes(const std::string& path) {
     nodes.push_back(node);
   }
   for (Node& node : nodes) {
-    node.y = y_min + y_max - node.y - 0.5;  // the top row first, as in the image
-    node.x -= 0.5;
+    node.y = y_min + y_max - node.y - centre_offset;  // the top row first, as in the image
+    node.x -= centre_offset;
     node.v = -node.v;
   }
   return nodes;
@@ -208,12 +209,12 @@ int main(int argc, char** argv) {
   int index = 0;
   bool all_better = true;
   for (const Case& c : Cases()) {
-    Sums ours, theirs;
-    double ours_bias = 0, theirs_bias = 0, ours_s = 0, theirs_s = 0;
+    Sums ours, theirs[2];  // the peer at its labels, at its window centres
+    double ours_bias = 0, theirs_bias[2] = {0, 0}, ours_s = 0, theirs_s = 0;
     for (const Pair& p : c.pairs) {
       const synth::ImagePair pair = synth::RenderParticlePair(p.image, p.flow);
-      const std::string a = fmt::format("case{:03d}_a.tif", index);
-      const std::string b = fmt::format("case{:03d}_b.tif", index);
+      const std::string a = fmt::format("case{:03d}_a.png", index);
+      const std::string b = fmt::format("case{:03d}_b.png", index);
       WriteImage((out / a).string(), pair.a);
       WriteImage((out / b).string(), pair.b);
       // Both codes read the same files.
@@ -242,21 +243,24 @@ int main(int argc, char** argv) {
         if (word == "WALL_s") in >> wall;
       }
       theirs_s += wall;
-      Sums peer_one;
       const std::string field_path =
           (out / ("OpenPIV_results_16_" + suffix) / "field_A0000.txt").string();
-      AddErrors(PeerNodes(field_path), p.flow, &theirs, &peer_one);
-      theirs_bias = std::max(theirs_bias, peer_one.MaxBias());
+      for (int reading = 0; reading < 2; ++reading) {
+        Sums peer_one;
+        AddErrors(PeerNodes(field_path, 0.5 * reading), p.flow, &theirs[reading], &peer_one);
+        theirs_bias[reading] = std::max(theirs_bias[reading], peer_one.MaxBias());
+      }
       ++index;
     }
     const double n = static_cast<double>(c.pairs.size());
-    const bool better = ours.Rms() < theirs.Rms();
+    const int best = theirs[1].Rms() < theirs[0].Rms() ? 1 : 0;
+    const bool better = ours.Rms() < theirs[best].Rms();
     all_better = all_better && better;
     std::printf("| %s | %zu | %s%.4f%s | %.4f | %s | %s | %d | %d | %.3f | %.3f |\n",
                 c.name.c_str(), c.pairs.size(), better ? "**" : "", ours.Rms(), better ? "**" : "",
-                theirs.Rms(), c.bias ? fmt::format("{:.4f}", ours_bias).c_str() : "",
-                c.bias ? fmt::format("{:.4f}", theirs_bias).c_str() : "", ours.outliers,
-                theirs.outliers, ours_s / n, theirs_s / n);
+                theirs[best].Rms(), c.bias ? fmt::format("{:.4f}", ours_bias).c_str() : "",
+                c.bias ? fmt::format("{:.4f}", theirs_bias[best]).c_str() : "", ours.outliers,
+                theirs[best].outliers, ours_s / n, theirs_s / n);
     std::fflush(stdout);
   }
   std::printf("\nchutelab more accurate on every row: %s\n", all_better ? "yes" : "NO");
