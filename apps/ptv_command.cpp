@@ -52,6 +52,16 @@ void Run(const chutelab::app::CommonOptions& common, const PtvArgs& args) {
   ProgressPrinter printer;
   const ptv::PtvSummary summary = ptv::RunPtv(cameras, options, &writer, printer.Callback());
   printer.Finish();
+  if (options.auto_settings) {
+    spdlog::info("ptv: measured {}", summary.measured.BriefReport());
+    for (const ptv::ChosenSetting& s : summary.chosen) {
+      spdlog::info("ptv: chose {} = {} ({})", s.key, s.value, s.why);
+    }
+    // The effective configuration holds the values used, chosen ones included.
+    ptv::PtvOptions used = summary.used;
+    ptv::ReadPtvOptions(config.Root().Child("ptv"), &used);
+    provenance.config_yaml = config.EffectiveYaml();
+  }
   writer.Finish(provenance, options.tracking.dt_s);
   app::WriteEffectiveConfig(config, args.out);
   spdlog::info("ptv: {}", summary.BriefReport());

@@ -15,6 +15,7 @@
 
 #include "chutelab/ptv/correspondence.h"
 #include "chutelab/ptv/detection.h"
+#include "chutelab/ptv/settings.h"
 #include "chutelab/ptv/tracking.h"
 #include "ptv_test_util.h"
 
@@ -32,7 +33,8 @@ struct Scene {
   std::vector<std::array<cv::Mat, 3>> frames;
 };
 
-Scene MakeScene(cv::Size size, int tracers, int frames, double focal, double sigma_px) {
+Scene MakeScene(cv::Size size, int tracers, int frames, double focal, double sigma_px,
+                double peak = 160) {
   const Eigen::Vector3d lo(-0.018, -0.018, -0.008), hi(0.018, 0.018, 0.008);
   Scene s;
   s.rig = ptv::testing::MakeRig(lo, hi, size, 0.3, focal);
@@ -46,6 +48,7 @@ Scene MakeScene(cv::Size size, int tracers, int frames, double focal, double sig
   s.truth = synth::GenerateVortexTracers(flow, set);
   synth::TracerImageOptions look;
   look.sigma_px = sigma_px;
+  look.peak = peak;
   s.frames.resize(frames);
 #pragma omp parallel for schedule(dynamic)
   for (int f = 0; f < frames; ++f) {
@@ -65,9 +68,8 @@ struct Timing {
 
 // The RunPtv chunk loop on in-memory frames: detection over (frame, camera) tasks and matching
 // over frames in parallel, tracking sequential.
-Timing RunOnce(const Scene& s, const ptv::CorrespondenceOptions& co, int chunk) {
-  ptv::DetectionOptions det;
-  det.background_level = 10;
+Timing RunOnce(const Scene& s, const ptv::CorrespondenceOptions& co, int chunk,
+               const ptv::DetectionOptions& det) {
   const ptv::Matcher matcher(s.rig.pointers(), co);
   ptv::TrackingOptions to;
   to.max_speed_m_s = 2.0;
@@ -184,13 +186,42 @@ int main(int argc, char** argv) {
   const cv::Size mp(1024, 1024);
   std::printf("# ptv_bench: %d frames, 3 cameras %dx%d, 500 tracers/frame, %d threads\n", frames,
               mp.width, mp.height, omp_get_max_threads());
-  const Scene s = MakeScene(mp, 500, frames, 6800, 0.55);
-  // Triplets only; with pairs; with pairs and 3 iterative-reconstruction passes.
-  for (const int mode : {0, 1, 2}) {
+  // PTV_PEAK=320: every true peak at about 2x full scale (clipped; the flank-fit estimator).
+  const double peak = std::getenv("PTV_PEAK") ? std::atof(std::getenv("PTV_PEAK")) : 160;
+  const Scene s = MakeScene(mp, 500, frames, 6800, 0.55, peak);
+  ptv::DetectionOptions fixed_det;
+  fixed_det.background_level = 10;
+  // Settings chosen from the data (what `chutelab ptv` does without --set), on 3 frames.
+  ptv::DetectionOptions chosen_det;
+  ptv::CorrespondenceOptions chosen_co;
+  {
+    ptv::SceneMeasurement m;
+    std::vector<cv::Mat> all;
+    std::vector<std::array<std::vector<ptv::Particle2D>, 3>> sample(3);
+    for (int k = 0; k < 3; ++k) all.insert(all.end(), s.frames[k].begin(), s.frames[k].end());
+    ptv::MeasureLevels(all, ptv::Polarity::kBright, &m);
+    std::vector<ptv::ChosenSetting> log;
+    for (int round = 0; round < 2; ++round) {
+      log = ptv::ChooseDetection(m, {}, false, &chosen_det);
+      for (int k = 0; k < 3; ++k) {
+        for (int c = 0; c < 3; ++c) sample[k][c] = ptv::DetectParticles(s.frames[k][c], chosen_det);
+      }
+      ptv::MeasureDetections(sample, mp, &m);
+    }
+    ptv::MeasureMatching(s.rig.pointers(), sample, &m);
+    ptv::ChooseMatching(m, {}, &chosen_co, &log);
+    std::printf("measured: %s\n", m.BriefReport().c_str());
+    for (const auto& c : log)
+      std::printf("  chose %s = %s (%s)\n", c.key.c_str(), c.value.c_str(), c.why.c_str());
+  }
+  // Triplets only; with pairs; with pairs and 3 iterative-reconstruction passes; chosen.
+  for (const int mode : {0, 1, 2, 3}) {
     const bool pairs = mode >= 1;
     ptv::CorrespondenceOptions co;
     co.keep_pairs = pairs;
     co.ipr_passes = mode == 2 ? 3 : 0;
+    if (mode == 3) co = chosen_co;
+    const ptv::DetectionOptions& detection = mode == 3 ? chosen_det : fixed_det;
     if (const char* passes = std::getenv("PTV_IPR_PASSES"); passes && mode == 2) {
       co.ipr_passes = std::atoi(passes);
     }
@@ -206,18 +237,20 @@ int main(int argc, char** argv) {
     std::vector<double> total, det, match, track;
     Timing last;
     for (int r = 0; r < repeats; ++r) {
-      last = RunOnce(s, co, 16);
+      last = RunOnce(s, co, 16, detection);
       total.push_back(last.total);
       det.push_back(last.detect);
       match.push_back(last.match);
       track.push_back(last.track);
     }
     std::printf(
-        "\nkeep_pairs=%s ipr_passes=%d: median of %d: %.1f frames/s (total %.3f s: detect "
+        "\n%skeep_pairs=%s tolerance_px=%.2f ipr_passes=%d: median of %d: %.1f frames/s (total "
+        "%.3f s: detect "
         "%.3f, match+triangulate %.3f, track %.3f); %lld 3-D particles (%.1f/frame), %lld "
         "tracks\n",
-        pairs ? "true" : "false", co.ipr_passes, repeats, frames / Median(total), Median(total),
-        Median(det), Median(match), Median(track), static_cast<long long>(last.particles3d),
+        mode == 3 ? "chosen from the data: " : "", co.keep_pairs ? "true" : "false",
+        co.tolerance_px, co.ipr_passes, repeats, frames / Median(total), Median(total), Median(det),
+        Median(match), Median(track), static_cast<long long>(last.particles3d),
         static_cast<double>(last.particles3d) / frames, static_cast<long long>(last.tracks));
   }
   if (std::getenv("PTV_NO_SWEEP")) return 0;

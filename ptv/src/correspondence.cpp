@@ -299,6 +299,8 @@ std::vector<Match3D> Matcher::MatchOnce(std::span<const std::vector<Particle2D>>
   for (std::size_t i = 0; i < pts[0].size(); ++i) {
     if (!make_curve(0, pts[0][i], 1, &curve)) continue;
     CurveHits(curve, image_grids[1], pts[1], tol, nullptr, &hits);
+    ++local.band_curves;
+    local.band_hits += static_cast<std::int64_t>(hits.size());
     for (const auto& [j, world] : hits) {
       const Eigen::Vector2d q = cameras_[2]->Project(world);
       if (!q.allFinite()) continue;
@@ -326,12 +328,15 @@ std::vector<Match3D> Matcher::MatchOnce(std::span<const std::vector<Particle2D>>
   if (keep_pairs) {
     candidates.clear();
     const std::array<std::array<int, 3>, 3> combos{{{0, 1, 2}, {0, 2, 1}, {1, 2, 0}}};
+    EpipolarCurve back;
+    std::vector<std::pair<int, Eigen::Vector3d>> back_hits;
     for (const auto& [a, b, third] : combos) {
       const std::array<const CameraModel*, 2> two{cameras_[a], cameras_[b]};
       for (std::size_t i = 0; i < pts[a].size(); ++i) {
         if (used[a][i]) continue;
         if (!make_curve(a, pts[a][i], b, &curve)) continue;
         CurveHits(curve, image_grids[b], pts[b], tol, &used[b], &hits);
+        if (options_.pairs_unique_in_band && hits.size() != 1) continue;
         for (const auto& [j, world_guess] : hits) {
           const std::array<Eigen::Vector2d, 2> px{pts[a][i], pts[b][j]};
           const calibration::TriangulatedPoint tp = calibration::Triangulate(two, px);
@@ -361,6 +366,12 @@ std::vector<Match3D> Matcher::MatchOnce(std::span<const std::vector<Particle2D>>
             }
           }
           if (!explained) continue;
+          if (options_.pairs_unique_in_band) {
+            // And the other way: i must be the only free candidate in the band of j.
+            if (!make_curve(b, pts[b][j], a, &back)) continue;
+            CurveHits(back, image_grids[a], pts[a], tol, &used[a], &back_hits);
+            if (back_hits.size() != 1 || back_hits[0].first != static_cast<int>(i)) continue;
+          }
           std::array<int, 3> p{-1, -1, -1};
           p[a] = static_cast<int>(i);
           p[b] = j;

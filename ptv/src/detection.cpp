@@ -7,6 +7,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
 
 #include "chutelab/core/error.h"
 
@@ -23,6 +27,10 @@ bool DetectionOptions::IsValid(std::string* why) const {
     return fail(fmt::format("max_area_px = {}: must be in [min_area_px, 25]", max_area_px));
   }
   if (!std::isfinite(background_level)) return fail("background_level: must be finite");
+  if (!(saturation_level >= 0 && saturation_level <= 65535)) {
+    return fail(fmt::format("saturation_level = {}: must be in [0, 65535] (0 = full scale)",
+                            saturation_level));
+  }
   return true;
 }
 
@@ -60,6 +68,123 @@ inline float GaussianOffset(float a, float b, float c) {
   return sum > 0.f ? (c - a) / sum : 0.f;
 }
 
+// Centre of a clipped blob around the peak pixel (r, c), written to (*x, *y). `signal(r, c)` is
+// the signal, `clipped(r, c)` tells a saturated pixel. The 5x5 window is first centred on the
+// signal-weighted centroid (the peak pixel is the raster-first pixel of the flat top, not its
+// middle). Returns false if no estimate (fit failed and centroid undefined).
+template <class Signal, class Clipped>
+bool ClippedCentre(const Signal& signal, const Clipped& clipped, int r, int c, ClippedSubpixel kind,
+                   float rise_margin, float* x, float* y) {
+  constexpr int kReach = 2, kSide = 2 * kReach + 1;
+  auto centroid = [&](int rc, int cc, double* cx, double* cy, double* sum) {
+    double sx = 0, sy = 0;
+    *sum = 0;
+    for (int dr = -kReach; dr <= kReach; ++dr) {
+      for (int dc = -kReach; dc <= kReach; ++dc) {
+        const double w = signal(rc + dr, cc + dc);
+        *sum += w;
+        sx += w * dc;
+        sy += w * dr;
+      }
+    }
+    if (!(*sum > 0)) return false;
+    *cx = cc + sx / *sum;
+    *cy = rc + sy / *sum;
+    return true;
+  };
+  double cx = 0, cy = 0, sum = 0;
+  if (!centroid(r, c, &cx, &cy, &sum)) return false;
+  // Re-centre once on the nearest pixel, then measure there.
+  const int rc = static_cast<int>(std::lround(cy)), cc = static_cast<int>(std::lround(cx));
+  if (!centroid(rc, cc, &cx, &cy, &sum)) return false;
+  if (kind == ClippedSubpixel::kBlobCentroid) {
+    *x = static_cast<float>(cx);
+    *y = static_cast<float>(cy);
+    return true;
+  }
+  // Gauss-Newton (Levenberg-damped) fit of s = A Ex(x) Ey(y), E the pixel-integrated unit
+  // Gaussian of centre x0 and radius sx (likewise in y), to the unclipped pixels of the window:
+  // parameters (A, x0, y0, sx, sy). The clipped pixels carry no information on the centre.
+  float v[kSide][kSide];
+  bool use[kSide][kSide];
+  int n_use = 0;
+  for (int i = 0; i < kSide; ++i) {
+    for (int j = 0; j < kSide; ++j) {
+      v[i][j] = signal(rc - kReach + i, cc - kReach + j);
+      use[i][j] = !clipped(rc - kReach + i, cc - kReach + j);
+    }
+  }
+  // A pixel brighter than its neighbour towards the centre (by more than the margin) belongs
+  // to a neighbouring image: left out, so touching images do not pull the centre.
+  for (int i = 0; i < kSide; ++i) {
+    for (int j = 0; j < kSide; ++j) {
+      const int di = i - kReach, dj = j - kReach;
+      if (di == 0 && dj == 0) continue;
+      const int ii = i - (di > 0) + (di < 0), jj = j - (dj > 0) + (dj < 0);
+      if (v[i][j] > v[ii][jj] + rise_margin) use[i][j] = false;
+      n_use += use[i][j];
+    }
+  }
+  double p[5] = {2.0 * sum, cx - cc, cy - rc, 0.8, 0.8};  // offsets relative to (cc, rc)
+  auto profile = [](double x0, double sigma, double* e, double* de_dx0, double* de_ds) {
+    constexpr double kInvSqrt2 = 0.70710678118654752, kInvSqrtPi = 0.56418958354775628;
+    const double k = kInvSqrt2 / sigma;
+    for (int i = 0; i < kSide; ++i) {
+      const double up = (i - kReach - x0 + 0.5) * k, um = (i - kReach - x0 - 0.5) * k;
+      const double gp = std::exp(-up * up), gm = std::exp(-um * um);
+      e[i] = 0.5 * (std::erf(up) - std::erf(um));
+      de_dx0[i] = -kInvSqrtPi * k * (gp - gm);
+      de_ds[i] = -kInvSqrtPi / sigma * (up * gp - um * gm);
+    }
+  };
+  if (n_use < 8) return false;
+  double lambda = 1e-3, cost = -1;
+  for (int iter = 0; iter < 12; ++iter) {
+    double ex[kSide], dex[kSide], dsx[kSide], ey[kSide], dey[kSide], dsy[kSide];
+    profile(p[1], p[3], ex, dex, dsx);
+    profile(p[2], p[4], ey, dey, dsy);
+    Eigen::Matrix<double, 5, 5> jtj = Eigen::Matrix<double, 5, 5>::Zero();
+    Eigen::Matrix<double, 5, 1> jtr = Eigen::Matrix<double, 5, 1>::Zero();
+    double now = 0;
+    for (int i = 0; i < kSide; ++i) {
+      for (int j = 0; j < kSide; ++j) {
+        if (!use[i][j]) continue;
+        const double model = p[0] * ex[j] * ey[i];
+        const double res = v[i][j] - model;
+        Eigen::Matrix<double, 5, 1> g;
+        g << ex[j] * ey[i], p[0] * dex[j] * ey[i], p[0] * ex[j] * dey[i], p[0] * dsx[j] * ey[i],
+            p[0] * ex[j] * dsy[i];
+        jtj.selfadjointView<Eigen::Lower>().rankUpdate(g);
+        jtr += g * res;
+        now += res * res;
+      }
+    }
+    if (cost >= 0 && now > cost) {
+      // The last step went uphill: undo half of it and damp harder.
+      lambda *= 10;
+    } else {
+      lambda = std::max(1e-6, lambda * 0.3);
+    }
+    cost = now;
+    Eigen::Matrix<double, 5, 5> a = jtj.selfadjointView<Eigen::Lower>();
+    a.diagonal() *= 1 + lambda;
+    const Eigen::Matrix<double, 5, 1> step = a.ldlt().solve(jtr);
+    if (!step.allFinite()) break;
+    for (int k = 0; k < 5; ++k) p[k] += step[k];
+    p[3] = std::clamp(p[3], 0.3, 3.0);
+    p[4] = std::clamp(p[4], 0.3, 3.0);
+    if (std::abs(step[1]) < 1e-4 && std::abs(step[2]) < 1e-4) break;
+  }
+  if (!(std::abs(p[1]) <= 1.5 && std::abs(p[2]) <= 1.5 && p[0] > 0)) {
+    *x = static_cast<float>(cx);  // the fit ran away: the centroid is still unbiased
+    *y = static_cast<float>(cy);
+    return true;
+  }
+  *x = static_cast<float>(cc + p[1]);
+  *y = static_cast<float>(rc + p[2]);
+  return true;
+}
+
 template <class T, bool kDark, bool kHasBackground>
 void DetectImpl(const cv::Mat& image, const cv::Mat& background, const cv::Mat& mask,
                 const DetectionOptions& options, std::vector<Particle2D>* found) {
@@ -78,6 +203,17 @@ void DetectImpl(const cv::Mat& image, const cv::Mat& background, const cv::Mat& 
   const int thr_int = std::clamp(static_cast<int>(std::floor(threshold)), 0, 255);
   [[maybe_unused]] const __m128i level16 = _mm_set1_epi8(static_cast<char>(level_int));
   [[maybe_unused]] const __m128i threshold16 = _mm_set1_epi8(static_cast<char>(thr_int));
+  // Bright particles clip at the saturation level, dark ones at 0.
+  const float full_scale = static_cast<float>(std::numeric_limits<T>::max());
+  const float saturation = options.saturation_level > 0
+                               ? std::min(full_scale, static_cast<float>(options.saturation_level))
+                               : full_scale;
+  auto is_clipped = [&](int r, int c) {
+    if (r < 0 || c < 0 || r >= rows || c >= cols) return false;
+    const float v = static_cast<float>(image.ptr<T>(r)[c]);
+    return kDark ? v <= 0.f : v >= saturation;
+  };
+  const bool clipped_fit = options.clipped_subpixel != ClippedSubpixel::kSame;
   for (int r = border; r < rows - border; ++r) {
     const T* row = image.ptr<T>(r);
     const T* brow = kHasBackground ? background.ptr<T>(r) : nullptr;
@@ -123,6 +259,25 @@ void DetectImpl(const cv::Mat& image, const cv::Mat& background, const cv::Mat& 
       p.peak = centre;
       p.intensity = centre + n00 + n01 + n02 + n10 + n12 + n20 + n21 + n22;
       p.area_px = area;
+      p.clipped = kDark ? v <= 0.f : v >= saturation;
+      if (p.clipped && clipped_fit) {
+        float x = 0, y = 0;
+        // Rise margin: half the threshold (about 3 noise sigmas with the chosen threshold).
+        if (ClippedCentre(s, is_clipped, r, c, options.clipped_subpixel, 0.5f * threshold, &x,
+                          &y)) {
+          // A flat top can have more than one raster-first pixel (a V-shaped plateau): one
+          // particle per clipped blob.
+          bool twin = false;
+          for (auto q = found->rbegin(); q != found->rend() && q->y > y - 3.f && !twin; ++q) {
+            twin = q->clipped && std::abs(q->x - x) < 1.5f && std::abs(q->y - y) < 1.5f;
+          }
+          if (twin) continue;
+          p.x = x;
+          p.y = y;
+          found->push_back(p);
+          continue;
+        }
+      }
       float dx = 0.f, dy = 0.f;
       switch (options.subpixel) {
         case Subpixel::kGaussian3:

@@ -29,6 +29,10 @@ bool PtvOptions::IsValid(std::string* why) const {
   if (!background.IsValid(&inner)) return fail("background");
   if (!correspondence.IsValid(&inner)) return fail("correspondence");
   if (!tracking.IsValid(&inner)) return fail("tracking");
+  if (auto_sample_frames < 1 || auto_sample_frames > 100) {
+    if (why) *why = fmt::format("auto_sample_frames = {}: must be in [1, 100]", auto_sample_frames);
+    return false;
+  }
   if (chunk_frames < 1 || chunk_frames > 4096) {
     if (why) *why = fmt::format("chunk_frames = {}: must be in [1, 4096]", chunk_frames);
     return false;
@@ -37,12 +41,26 @@ bool PtvOptions::IsValid(std::string* why) const {
 }
 
 void ReadPtvOptions(const ConfigNode& node, PtvOptions* o) {
+  // The keys the user wrote, so the settings chosen from the data leave them alone.
+  auto note = [o](const ConfigNode& section, const char* name, const char* key) {
+    if (section.Has(key)) o->given.insert(std::string(name) + "." + key);
+  };
+  for (const char* key : {"threshold", "background_level"})
+    note(node.Child("detection"), "detection", key);
+  for (const char* key : {"tolerance_px", "max_residual_px", "keep_pairs", "ipr_passes"}) {
+    note(node.Child("correspondence"), "correspondence", key);
+  }
+  o->auto_settings = true;
+  node.Get("auto_settings", &o->auto_settings);
+  node.Get("auto_sample_frames", &o->auto_sample_frames);
   const ConfigNode d = node.Child("detection");
   d.GetEnum("polarity", &o->detection.polarity, kPolarityNames);
   d.Get("threshold", &o->detection.threshold);
   d.Get("min_area_px", &o->detection.min_area_px);
   d.Get("max_area_px", &o->detection.max_area_px);
   d.GetEnum("subpixel", &o->detection.subpixel, kSubpixelNames);
+  d.GetEnum("clipped_subpixel", &o->detection.clipped_subpixel, kClippedSubpixelNames);
+  d.Get("saturation_level", &o->detection.saturation_level);
   d.Get("reject_border_peaks", &o->detection.reject_border_peaks);
   d.Get("background_level", &o->detection.background_level);
   const ConfigNode b = node.Child("background");
@@ -53,6 +71,7 @@ void ReadPtvOptions(const ConfigNode& node, PtvOptions* o) {
   c.Get("max_residual_px", &o->correspondence.max_residual_px);
   c.Get("line_samples", &o->correspondence.line_samples);
   c.Get("keep_pairs", &o->correspondence.keep_pairs);
+  c.Get("pairs_unique_in_band", &o->correspondence.pairs_unique_in_band);
   c.Get("hidden_radius_px", &o->correspondence.hidden_radius_px);
   c.Get("min_pair_angle_deg", &o->correspondence.min_pair_angle_deg);
   c.Get("volume_margin_m", &o->correspondence.volume_margin_m);
@@ -126,13 +145,52 @@ cv::Mat ReadFrame(const PtvCamera& cam, int camera_index, std::size_t frame) {
   return image;
 }
 
+// Settings chosen from a few frames spread over the sequence (settings.h).
+void ChooseFromSample(std::span<const PtvCamera> cameras,
+                      const std::vector<const calibration::CameraModel*>& models,
+                      const std::array<cv::Mat, 3>& background, PtvOptions* options,
+                      PtvSummary* summary) {
+  const std::size_t total = cameras[0].frames.size();
+  const std::size_t count = std::min<std::size_t>(options->auto_sample_frames, total);
+  std::vector<std::array<cv::Mat, 3>> frames(count);
+  ParallelFor(static_cast<int>(3 * count), [&](int task) {
+    const int c = task % 3;
+    const std::size_t k = static_cast<std::size_t>(task / 3);
+    frames[k][c] = ReadFrame(cameras[c], c, (2 * k + 1) * total / (2 * count));
+  });
+  SceneMeasurement m;
+  std::vector<cv::Mat> all;
+  for (const auto& f : frames) all.insert(all.end(), f.begin(), f.end());
+  const bool background_images = !background[0].empty();
+  if (!background_images) MeasureLevels(all, options->detection.polarity, &m);
+  std::vector<std::array<std::vector<Particle2D>, 3>> detected(count);
+  auto detect = [&] {
+    ParallelFor(static_cast<int>(3 * count), [&](int task) {
+      const int c = task % 3;
+      const std::size_t k = static_cast<std::size_t>(task / 3);
+      DetectParticles(frames[k][c], options->detection, background[c], cameras[c].mask,
+                      &detected[k][c]);
+    });
+    MeasureDetections(detected, frames[0][0].size(), &m);
+  };
+  // The threshold depends on the typical peak, which needs a first detection.
+  ChooseDetection(m, options->given, background_images, &options->detection);
+  detect();
+  summary->chosen = ChooseDetection(m, options->given, background_images, &options->detection);
+  detect();
+  MeasureMatching(models, detected, &m);
+  ChooseMatching(m, options->given, &options->correspondence, &summary->chosen);
+  summary->measured = m;
+}
+
 }  // namespace
 
-PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options,
+PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_in,
                   TrackWriter* writer, const ProgressCallback& progress) {
   const auto t_start = Clock::now();
   std::string why;
-  if (!options.IsValid(&why)) throw InputError("ptv." + why);
+  if (!options_in.IsValid(&why)) throw InputError("ptv." + why);
+  PtvOptions options = options_in;
   if (cameras.size() != 3) {
     throw InputError(fmt::format("ptv: three cameras are needed, got {}", cameras.size()));
   }
@@ -168,8 +226,6 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options,
   std::vector<std::string> names;
   for (const PtvCamera& cam : cameras) names.push_back(cam.file);
   CheckRig(models, names);
-  const Matcher matcher(models, options.correspondence, any_mask ? masks : std::vector<cv::Mat>{});
-
   const std::size_t total = cameras[0].frames.size();
   // Backgrounds from frames sampled evenly over the sequence.
   std::array<cv::Mat, 3> background;
@@ -186,6 +242,12 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options,
   }
 
   PtvSummary summary;
+  if (options.auto_settings) {
+    ChooseFromSample(cameras, models, background, &options, &summary);
+    if (!options.IsValid(&why)) throw InputError("ptv (settings chosen from the data): " + why);
+  }
+  summary.used = options;
+  const Matcher matcher(models, options.correspondence, any_mask ? masks : std::vector<cv::Mat>{});
   Tracker tracker(options.tracking);
   const std::size_t chunk = static_cast<std::size_t>(options.chunk_frames);
   std::vector<std::array<std::vector<Particle2D>, 3>> detected(chunk);

@@ -2,8 +2,11 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <numbers>
 #include <random>
+#include <span>
 
 #include "chutelab/core/error.h"
 #include "chutelab/synth/tracers.h"
@@ -248,6 +251,238 @@ TEST(Detection, BorderEmptyFramesAndBadInput) {
     FAIL();
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("ptv.detection.threshold"), std::string::npos);
+  }
+}
+
+// ---- Centres against the noise-propagated bound (issue 14) ----
+//
+// One particle per small image, made with synth (pixel-integrated Gaussians): bright, clipped
+// (true peak 2x full scale), faint, elongated (motion blur: the image averaged along a streak)
+// and touching (a second particle 3-4 px away). The measured centre error on noisy 8-bit images
+// is compared with the first-order error propagated from the pixel noise through the estimator
+// itself: sigma_x^2 = (noise^2 + 1/12) sum_i (dx/ds_i)^2, the derivatives taken by central
+// differences on a noise-free 16-bit copy (x100 counts, so quantisation does not matter).
+struct Look {
+  double peak = 210;          // counts at the centre of a pixel-centred image
+  double sigma = 0.75;        // px (e^-2 diameter 3 px)
+  double streak_px = 0;       // motion-blur length
+  double neighbour_px = 0;    // second particle at this distance (0 = none)
+  double neighbour_peak = 0;  // its peak counts
+};
+
+constexpr int kPatch = 24;
+constexpr double kScale = 100;  // counts per 8-bit count in the noise-free 16-bit copy
+
+// Signal (no background) of the particle(s) at `at`, in float counts.
+cv::Mat RenderSignal(const Eigen::Vector2d& at, double angle, const Look& look) {
+  cv::Mat sum(kPatch, kPatch, CV_32F, cv::Scalar(0));
+  synth::TracerImageOptions o;
+  o.sigma_px = look.sigma;
+  o.sigma_spread = 0;
+  o.peak_spread = 0;
+  o.background = 0;
+  o.noise_std = 0;
+  o.occlusion_radius_px = 0;
+  o.bit_depth = 16;
+  const Eigen::Vector2d along(std::cos(angle), std::sin(angle));
+  const int steps = look.streak_px > 0 ? 15 : 1;
+  std::vector<Eigen::Vector3d> world;
+  std::vector<std::int64_t> ids;
+  for (int k = 0; k < steps; ++k) {
+    const double t = steps > 1 ? look.streak_px * (k / (steps - 1.0) - 0.5) : 0.0;
+    const Eigen::Vector2d q = at + t * along;
+    world.push_back(AtPixel(q.x(), q.y()));
+    ids.push_back(0);
+  }
+  // Heavy (1e4 x) amplitude in 16 bits, scaled back: no clipping or rounding in the signal.
+  o.peak = 6e4 / steps;
+  for (std::size_t k = 0; k < world.size(); ++k) {
+    cv::Mat one;
+    synth::RenderTracerFrame(PlaneCamera(kPatch), std::span(&world[k], 1), std::span(&ids[k], 1), o)
+        .image.convertTo(one, CV_32F, look.peak / 6e4);
+    sum += one;
+  }
+  if (look.neighbour_px > 0) {
+    const Eigen::Vector2d q = at + look.neighbour_px * Eigen::Vector2d(-along.y(), along.x());
+    const Eigen::Vector3d w = AtPixel(q.x(), q.y());
+    const std::int64_t id = 1;
+    o.peak = 6e4;
+    cv::Mat one;
+    synth::RenderTracerFrame(PlaneCamera(kPatch), std::span(&w, 1), std::span(&id, 1), o)
+        .image.convertTo(one, CV_32F, look.neighbour_peak / 6e4);
+    sum += one;
+  }
+  return sum;
+}
+
+// The detection nearest to `truth` (within 1.5 px), or false.
+bool Nearest(const std::vector<Particle2D>& found, const Eigen::Vector2d& truth,
+             Eigen::Vector2d* out) {
+  double best = 1.5;
+  bool any = false;
+  for (const Particle2D& p : found) {
+    const double d = (Eigen::Vector2d(p.x, p.y) - truth).norm();
+    if (d < best) {
+      best = d;
+      *out = {p.x, p.y};
+      any = true;
+    }
+  }
+  return any;
+}
+
+struct CentreFigures {
+  double rms_px = 0, bound_px = 0;
+  int found = 0, total = 0, clipped = 0;
+  double ratio() const { return rms_px / bound_px; }
+};
+
+CentreFigures MeasureCentres(const Look& look, const DetectionOptions& base, int count,
+                             std::uint64_t seed) {
+  constexpr double kBackground = 10, kNoise = 2;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(-0.5, 0.5), angle(0, std::numbers::pi);
+  std::normal_distribution<double> noise(0, kNoise);
+  DetectionOptions eight = base;
+  eight.background_level = kBackground;
+  DetectionOptions wide = eight;  // the noise-free 16-bit copy
+  wide.background_level = kBackground * kScale;
+  wide.threshold = eight.threshold * kScale;
+  wide.saturation_level = 255 * kScale;
+  CentreFigures fig;
+  double err_sq = 0, bound_sq = 0;
+  for (int n = 0; n < count; ++n) {
+    const Eigen::Vector2d at(kPatch / 2 + u(rng), kPatch / 2 + u(rng));
+    const cv::Mat signal = RenderSignal(at, angle(rng), look);
+    cv::Mat noisy(kPatch, kPatch, CV_8U), clean(kPatch, kPatch, CV_16U);
+    for (int r = 0; r < kPatch; ++r) {
+      for (int c = 0; c < kPatch; ++c) {
+        const double v = signal.at<float>(r, c) + kBackground;
+        noisy.at<std::uint8_t>(r, c) =
+            static_cast<std::uint8_t>(std::clamp(std::round(v + noise(rng)), 0.0, 255.0));
+        clean.at<std::uint16_t>(r, c) =
+            static_cast<std::uint16_t>(std::min(std::round(v * kScale), 255 * kScale));
+      }
+    }
+    ++fig.total;
+    Eigen::Vector2d got, ref;
+    const auto found = DetectParticles(noisy, eight);
+    const auto found_clean = DetectParticles(clean, wide);
+    if (!Nearest(found, at, &got) || !Nearest(found_clean, at, &ref)) continue;
+    ++fig.found;
+    for (const Particle2D& p : found)
+      fig.clipped += p.clipped && (Eigen::Vector2d(p.x, p.y) - got).norm() < 1e-6;
+    err_sq += (got - at).squaredNorm();
+    // Propagation: perturb each unclipped pixel of the 7x7 around the truth by +-0.5 count.
+    double var = 0;
+    const int cx = static_cast<int>(std::lround(at.x())),
+              cy = static_cast<int>(std::lround(at.y()));
+    for (int r = cy - 3; r <= cy + 3; ++r) {
+      for (int c = cx - 3; c <= cx + 3; ++c) {
+        const std::uint16_t v0 = clean.at<std::uint16_t>(r, c);
+        if (v0 >= 255 * kScale) continue;  // clipped: the noise never reaches it
+        Eigen::Vector2d plus, minus;
+        cv::Mat m = clean.clone();
+        m.at<std::uint16_t>(r, c) = static_cast<std::uint16_t>(v0 + kScale / 2);
+        const bool ok_plus = Nearest(DetectParticles(m, wide), at, &plus);
+        m.at<std::uint16_t>(r, c) = static_cast<std::uint16_t>(std::max(0.0, v0 - kScale / 2));
+        const bool ok_minus = Nearest(DetectParticles(m, wide), at, &minus);
+        if (ok_plus && ok_minus) var += (plus - minus).squaredNorm();  // (dx/ds)^2, 1 count
+      }
+    }
+    bound_sq += (kNoise * kNoise + 1.0 / 12) * var;
+  }
+  fig.rms_px = std::sqrt(err_sq / std::max(fig.found, 1));
+  fig.bound_px = std::sqrt(bound_sq / std::max(fig.found, 1));
+  return fig;
+}
+
+TEST(DetectionCentres, ClippedFaintElongatedAndTouchingWithinTheNoiseBound) {
+  struct Case {
+    const char* name;
+    Look look;
+    ClippedSubpixel clipped;
+    double max_ratio;  // bound on measured / propagated
+    double threshold = 25;
+  };
+  const Case cases[] = {
+      {"bright, 210 counts", {210, 0.75}, ClippedSubpixel::kFlankFit, 1.5},
+      {"clipped, true peak 2x full scale, flank fit", {510, 0.75}, ClippedSubpixel::kFlankFit, 1.5},
+      {"clipped, blob centroid", {510, 0.75}, ClippedSubpixel::kBlobCentroid, 1e9},
+      {"clipped, 3-point fit on the flat top (before)", {510, 0.75}, ClippedSubpixel::kSame, 1e9},
+      {"clipped, true peak 4x, flank fit", {1020, 0.75}, ClippedSubpixel::kFlankFit, 1.5},
+      // Threshold 12 = 6 x noise, what the settings chosen from the data pick for faint images.
+      {"faint, 40 counts", {40, 0.75}, ClippedSubpixel::kFlankFit, 1.5, 12},
+      {"elongated, 3 px streak", {210, 0.75, 3.0}, ClippedSubpixel::kFlankFit, 1.5},
+      {"touching, neighbour 3.5 px, same peak",
+       {210, 0.75, 0, 3.5, 210},
+       ClippedSubpixel::kFlankFit,
+       1.5},
+  };
+  for (const Case& k : cases) {
+    DetectionOptions o;
+    o.clipped_subpixel = k.clipped;
+    o.threshold = k.threshold;
+    const CentreFigures f = MeasureCentres(k.look, o, 150, 21);
+    std::printf("%-50s found %d/%d (clipped %d): rms %.4f px, propagated %.4f px, ratio %.2f\n",
+                k.name, f.found, f.total, f.clipped, f.rms_px, f.bound_px, f.ratio());
+    EXPECT_GE(f.found, f.total - 1) << k.name;
+    EXPECT_LE(f.ratio(), k.max_ratio)
+        << k.name << ": measured " << f.rms_px << " px, bound " << f.bound_px << " px";
+  }
+}
+
+// Overlapping images (issue 14): pairs of equal images (e^-2 diameter 3 px) at 1-4 px
+// separation, random orientation and sub-pixel position. Measured: the share of pairs split
+// into two particles and the centre error of the split ones, against the isolated-image error.
+TEST(DetectionCentres, OverlappingPairsAtOneToFourPixels) {
+  std::mt19937_64 rng(8);
+  std::uniform_real_distribution<double> u(-0.5, 0.5), angle(0, std::numbers::pi);
+  std::normal_distribution<double> noise(0, 2.0);
+  DetectionOptions o;
+  o.background_level = 10;
+  for (const double separation : {1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0}) {
+    int split = 0, pairs = 0;
+    double sq = 0;
+    int n = 0;
+    for (int k = 0; k < 200; ++k) {
+      Look look;
+      look.neighbour_px = separation;
+      look.neighbour_peak = look.peak;
+      const Eigen::Vector2d at(kPatch / 2 + u(rng), kPatch / 2 + u(rng));
+      const double a = angle(rng);
+      const cv::Mat signal = RenderSignal(at, a, look);
+      const Eigen::Vector2d other = at + separation * Eigen::Vector2d(-std::sin(a), std::cos(a));
+      cv::Mat image(kPatch, kPatch, CV_8U);
+      for (int r = 0; r < kPatch; ++r) {
+        for (int c = 0; c < kPatch; ++c) {
+          image.at<std::uint8_t>(r, c) = static_cast<std::uint8_t>(
+              std::clamp(std::round(signal.at<float>(r, c) + 10 + noise(rng)), 0.0, 255.0));
+        }
+      }
+      const auto found = DetectParticles(image, o);
+      ++pairs;
+      Eigen::Vector2d p, q;
+      // Split: two detections, each nearest its own truth.
+      if (found.size() == 2) {
+        const Eigen::Vector2d f0(found[0].x, found[0].y), f1(found[1].x, found[1].y);
+        const bool straight =
+            (f0 - at).norm() + (f1 - other).norm() < (f1 - at).norm() + (f0 - other).norm();
+        p = straight ? f0 : f1;
+        q = straight ? f1 : f0;
+        if ((p - at).norm() < 1.0 && (q - other).norm() < 1.0) {
+          ++split;
+          sq += (p - at).squaredNorm() + (q - other).squaredNorm();
+          n += 2;
+        }
+      }
+    }
+    std::printf("separation %.1f px: split %d/%d, centre rms of split %.4f px\n", separation, split,
+                pairs, n ? std::sqrt(sq / n) : 0.0);
+    if (separation >= 3.0) {
+      EXPECT_EQ(split, pairs) << "separation " << separation;
+      EXPECT_LE(std::sqrt(sq / std::max(n, 1)), 0.1) << "separation " << separation;
+    }
   }
 }
 

@@ -21,6 +21,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <memory>
 #include <span>
@@ -31,6 +32,7 @@
 #include "chutelab/calibration/pinhole_fit.h"
 #include "chutelab/core/text_table.h"
 #include "chutelab/ptv/correspondence.h"
+#include "chutelab/ptv/settings.h"
 
 namespace chutelab::ptv {
 namespace {
@@ -309,6 +311,47 @@ TEST(MyptvFrame, SoloffAgreesInsideCalibratedDepth) {
   const Comparison d = Compare(cameras, CorrespondenceOptions{});
   d.Print("soloff 3-3-2, default options");
   EXPECT_GE(d.same_triplet, 0.35 * d.reference);  // measured 113 (40.2 %)
+}
+
+// Issue 14: the settings `chutelab ptv` chooses from the data (settings.h), measured here on
+// MyPTV's blobs (density, band ambiguity and triplet residuals of a probe matching, calibration
+// RMS), reproduce >= 95 % of MyPTV's committed particles; the fixed 0.5 px band did 69 %.
+TEST(MyptvFrame, SettingsChosenFromTheDataReproduceCommittedParticles) {
+  if (!HaveData()) {
+    if (std::getenv("CI")) FAIL() << "CI: no " << MyptvDir();
+    GTEST_SKIP() << "no " << MyptvDir();
+  }
+  const auto cameras = FitCameras(Model::kPinhole);
+  std::vector<const CameraModel*> pointers;
+  for (const auto& c : cameras) pointers.push_back(c.get());
+  const Blobs blobs = ReadBlobs(true);
+  std::vector<std::array<std::vector<Particle2D>, 3>> sample(kFrames);
+  for (int f = 0; f < kFrames; ++f) {
+    for (int c = 0; c < 3; ++c) {
+      for (const Eigen::Vector2d& b : blobs[c][f]) {
+        Particle2D p;
+        p.x = static_cast<float>(b.x());
+        p.y = static_cast<float>(b.y());
+        sample[f][c].push_back(p);
+      }
+    }
+  }
+  SceneMeasurement m;
+  MeasureDetections(sample, {1280, 1024}, &m);
+  MeasureMatching(pointers, sample, &m);
+  CorrespondenceOptions options;
+  std::vector<ChosenSetting> log;
+  ChooseMatching(m, {}, &options, &log);
+  std::printf("measured: %s\n", m.BriefReport().c_str());
+  for (const ChosenSetting& s : log) {
+    std::printf("  chose %s = %s (%s)\n", s.key.c_str(), s.value.c_str(), s.why.c_str());
+  }
+  const Comparison r = Compare(cameras, options);
+  r.Print("pinhole k1k2p1p2, settings chosen from the data");
+  ASSERT_EQ(r.reference, 281);
+  EXPECT_GE(r.same_triplet, 0.95 * r.reference) << "measured " << r.same_triplet;
+  EXPECT_LE(r.added, 0.05 * r.reference) << "measured " << r.added;
+  EXPECT_LE(Quantile(r.distance_mm, 0.5), 0.25);
 }
 
 }  // namespace

@@ -29,6 +29,11 @@ struct CorrespondenceOptions {
   double max_residual_px = 0.4;  // triangulated RMS reprojection residual accepted
   int line_samples = 6;          // Newton points per line of sight
   bool keep_pairs = false;       // also reconstruct particles seen by two cameras only
+  // A pair is kept only if each of its two images is the other's only free candidate within the
+  // band (the pair is unambiguous), besides its absence from the third camera being explained.
+  // The settings chosen from the data turn it on for one-pass matching (sparse seeding); dense
+  // seeding relies on the iterative reconstruction's ghost control instead (bench/RESULTS.md).
+  bool pairs_unique_in_band = false;
   // Without images: a pair's third-camera projection within this of a detected particle counts as
   // hidden. With images: the projection must fall on a pixel above the detection threshold.
   double hidden_radius_px = 1.5;
@@ -94,7 +99,16 @@ struct CorrespondenceStats {
   std::int64_t shared = 0;    // triplets sharing a merged detection (share_merged_images)
   std::int64_t residual = 0;  // matches found in iterative-reconstruction residuals
   std::int64_t pruned = 0;    // iterative-reconstruction matches removed as ghosts at the end
+  // Ambiguity of the first matching: camera-2 particles found within the band of camera-1
+  // particles' epipolar curves, and the number of curves walked.
+  std::int64_t band_hits = 0;
+  std::int64_t band_curves = 0;
+  double MeanBandCandidates() const {
+    return band_curves > 0 ? static_cast<double>(band_hits) / band_curves : 0.0;
+  }
   void Add(const CorrespondenceStats& o) {
+    band_hits += o.band_hits;
+    band_curves += o.band_curves;
     residual += o.residual;
     pruned += o.pruned;
     triplet_candidates += o.triplet_candidates;

@@ -27,6 +27,17 @@ inline constexpr EnumNames<Subpixel, 3> kSubpixelNames{{{"gaussian", Subpixel::k
                                                         {"centroid3", Subpixel::kCentroid3},
                                                         {"centroid5", Subpixel::kCentroid5}}};
 
+// Centre estimator for a blob whose peak is clipped (saturated): a 3-point fit on a flat top puts
+// the centre on the brightest pixel. kFlankFit fits a pixel-integrated Gaussian (centre,
+// amplitude, radius per axis) to the unclipped pixels of the 5x5 window; kBlobCentroid takes the
+// signal-weighted centroid of the window; kSame keeps `subpixel`. tests/ptv/detection_test.cpp
+// measures them against the noise-propagated bound.
+enum class ClippedSubpixel { kFlankFit, kBlobCentroid, kSame };
+inline constexpr EnumNames<ClippedSubpixel, 3> kClippedSubpixelNames{
+    {{"flank_fit", ClippedSubpixel::kFlankFit},
+     {"centroid", ClippedSubpixel::kBlobCentroid},
+     {"same", ClippedSubpixel::kSame}}};
+
 enum class BackgroundMethod { kNone, kMinimum, kMedian };
 inline constexpr EnumNames<BackgroundMethod, 3> kBackgroundMethodNames{
     {{"none", BackgroundMethod::kNone},
@@ -41,6 +52,10 @@ struct DetectionOptions {
   int min_area_px = 2;
   int max_area_px = 25;
   Subpixel subpixel = Subpixel::kGaussian3;
+  ClippedSubpixel clipped_subpixel = ClippedSubpixel::kFlankFit;
+  // Raw counts at which the sensor clips (bright particles: a peak pixel at or above it is
+  // clipped; dark particles clip at 0). 0 = the full scale of the image type (255 or 65535).
+  double saturation_level = 0;
   // Peaks on the outermost pixel ring have a one-sided neighbourhood, so a biased centre: drop.
   bool reject_border_peaks = true;
   // Constant background (counts) subtracted when no background image is given.
@@ -50,11 +65,12 @@ struct DetectionOptions {
 };
 
 struct Particle2D {
-  float x = 0;          // px, image coordinates (origin at the centre of the top-left pixel)
-  float y = 0;          // px
-  float peak = 0;       // counts above background at the peak pixel
-  float intensity = 0;  // summed counts above background in the 3x3 neighbourhood
-  int area_px = 0;      // pixels above threshold in the 5x5 window
+  float x = 0;           // px, image coordinates (origin at the centre of the top-left pixel)
+  float y = 0;           // px
+  float peak = 0;        // counts above background at the peak pixel
+  float intensity = 0;   // summed counts above background in the 3x3 neighbourhood
+  int area_px = 0;       // pixels above threshold in the 5x5 window
+  bool clipped = false;  // the peak pixel is saturated; centre from `clipped_subpixel`
 };
 
 // Detects particles in a CV_8UC1 or CV_16UC1 image. `background` (same size and type) is

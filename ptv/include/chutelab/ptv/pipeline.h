@@ -6,6 +6,7 @@
 #include <opencv2/core.hpp>
 
 #include <cstdint>
+#include <set>
 #include <span>
 #include <string>
 #include <vector>
@@ -16,6 +17,7 @@
 #include "chutelab/core/progress.h"
 #include "chutelab/ptv/correspondence.h"
 #include "chutelab/ptv/detection.h"
+#include "chutelab/ptv/settings.h"
 #include "chutelab/ptv/tracking.h"
 #include "chutelab/ptv/tracks_io.h"
 
@@ -32,7 +34,15 @@ struct PtvOptions {
   BackgroundOptions background;
   CorrespondenceOptions correspondence;
   TrackingOptions tracking;
-  int chunk_frames = 32;                 // frames per camera held in memory at once
+  int chunk_frames = 32;  // frames per camera held in memory at once
+  // Settings chosen from the data (settings.h): RunPtv measures a few sample frames and picks
+  // the detection threshold and background level, the matching band, pairs and iterative
+  // reconstruction, leaving alone the keys in `given`. Off for options built in code (their
+  // fields are taken as set); ReadPtvOptions turns it on (config key `ptv.auto_settings`) and
+  // fills `given` with the keys the configuration or --set wrote.
+  bool auto_settings = false;
+  int auto_sample_frames = 3;  // frames per camera measured for the choice
+  std::set<std::string> given;
   bool IsValid(std::string* why) const;  // names the section: "tracking.dt_s = 0: ..."
 };
 
@@ -51,6 +61,10 @@ struct PtvSummary {
   std::array<std::int64_t, 3> particles_2d{0, 0, 0};
   std::int64_t particles_3d = 0;
   CorrespondenceStats correspondence;
+  // With auto_settings: what was measured and what was chosen, and why.
+  SceneMeasurement measured;
+  std::vector<ChosenSetting> chosen;
+  PtvOptions used;  // the options the run used, chosen settings applied
   TrackingSummary tracking;
   double read_detect_s = 0, match_s = 0, track_s = 0, total_s = 0;
   std::string BriefReport() const;
