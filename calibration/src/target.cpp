@@ -245,10 +245,14 @@ Found FindDot(const ContrastMap& map, const Eigen::Vector2d& predicted, double r
     found.rule = fmt::format("shape: aspect ratio {:.1f} > {:g}", aspect, options.max_aspect_ratio);
     return found;
   }
-  // The centre: an elliptical Gaussian fitted around the matched-filter peak (sub-pixel by a
-  // parabola), started as a round dot of the measured size, on the image clipped at the dot's
-  // plateau (the median over its half-amplitude blob): a glint on the dot (a saturated spot on
-  // one side, common on real targets) then weighs no more than the rest of the dot.
+  // The centre: the contrast-weighted centroid over a round window of the measured size plus
+  // 2 px, started at the matched-filter peak (sub-pixel by a parabola), on the image clipped at
+  // the dot's plateau (the median over its half-amplitude blob): a glint on the dot (a saturated
+  // spot on one side, common on real targets) then weighs no more than the rest of the dot.
+  // Measured on the MyPTV rig (reprojection RMS over MyPTV's dots, cams 1-3): this centroid
+  // 0.217, 0.254, 0.259 px; margins 1 / 2.5 px: 0.29-0.32 / 0.24-0.29 px; the elliptical
+  // Gaussian fit on the clipped image 0.235, 0.338, 0.267 px; on the raw image, glints pull
+  // the centres by up to 2 px.
   Eigen::Vector2d peak_at(px, py);
   if (px > 0 && py > 0 && px + 1 < snr.cols && py + 1 < snr.rows) {
     auto vertex = [](double l, double c, double r) {
@@ -270,8 +274,7 @@ Found FindDot(const ContrastMap& map, const Eigen::Vector2d& predicted, double r
   const Eigen::Vector2d origin(b.x0, b.y0);
   const double d = std::clamp(found.diameter, 0.7 * start_diameter, 1.5 * start_diameter);
   const Eigen::Matrix2d round = Eigen::Matrix2d::Identity() * (d * d / 16);
-  found.centre = origin + internal::GaussianCentre(patch, peak_at - origin, round,
-                                                   std::max(2.0, 0.25 * d), background, plateau);
+  found.centre = origin + internal::Centroid(patch, peak_at - origin, round, 2.0, background);
   (void)mean;
   if ((found.centre - predicted).norm() > radius) {
     found.rule = fmt::format("too far: {:.1f} px from the prediction > {:.1f} px",
