@@ -140,7 +140,14 @@ void Run(PivArgs& args) {
       if (k > 0) CheckSameGeometry(ReadImage(pairs[0].first), pairs[0].first, a, pairs[k].first);
       image_height = a.rows;
       summary = {};
-      piv::PivField field = piv::ProcessPair(a, b, options, mask, &summary);
+      // The engine's refusals (an image smaller than a window) name no file: add it.
+      piv::PivField field = [&] {
+        try {
+          return piv::ProcessPair(a, b, options, mask, &summary);
+        } catch (const InputError& e) {
+          throw InputError(pairs[k].first + ": " + e.what());
+        }
+      }();
       ReportProgress(progress, {"piv pairs", static_cast<std::int64_t>(k + 1),
                                 static_cast<std::int64_t>(pairs.size()), ""});
       accumulator.Add(field);

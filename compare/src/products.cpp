@@ -94,8 +94,8 @@ void CheckFinite(const std::vector<double>& values, const std::vector<std::uint8
                  const std::string& path, const std::string& name) {
   for (std::size_t k = 0; k < values.size(); ++k) {
     if ((valid == nullptr || (*valid)[k]) && !std::isfinite(values[k])) {
-      throw InputError(fmt::format("{}: dataset {} holds {} at element {}{}", path, name,
-                                   values[k], k, valid ? " (a valid node)" : ""));
+      throw InputError(fmt::format("{}: dataset {} holds {} at element {}{}", path, name, values[k],
+                                   k, valid ? " (a valid node)" : ""));
     }
   }
 }
@@ -458,9 +458,10 @@ SnapshotColumns ColumnsOf(const H5File& file, const std::string& group,
   const auto rad = file.Read<double>(group + "/radius").data;
   const std::size_t nx = xs.size(), ny = ys.size(), nz = zs.size(), n = rad.size();
   if (pos.size() != 3 * n || vel.size() != 3 * n) {
-    throw InputError(fmt::format("{}: {}: position, velocity and radius hold different particle "
-                                 "counts ({}, {}, {} values)",
-                                 file.path(), group, pos.size(), vel.size(), n));
+    throw InputError(
+        fmt::format("{}: {}: position, velocity and radius hold different particle "
+                    "counts ({}, {}, {} values)",
+                    file.path(), group, pos.size(), vel.size(), n));
   }
   CheckFinite(pos, nullptr, file.path(), group + "/position");
   CheckFinite(vel, nullptr, file.path(), group + "/velocity");

@@ -78,8 +78,12 @@ void CheckDuplicateKeys(const YAML::Node& node, const std::string& source,
   if (node.IsMap()) {
     std::map<std::string, int> first_line;
     for (const auto& entry : node) {
-      const std::string key = entry.first.IsScalar() ? entry.first.Scalar() : std::string("?");
       const int line = entry.first.Mark().line + 1;
+      if (!entry.first.IsScalar()) {
+        throw InputError(fmt::format("{}:{}: a key in {} is not a name", source, line,
+                                     path.empty() ? "the top level" : path));
+      }
+      const std::string key = entry.first.Scalar();
       const auto [found, inserted] = first_line.emplace(key, line);
       if (!inserted) {
         throw InputError(fmt::format("{}:{}: duplicate key '{}' (first given on line {})", source,
@@ -191,6 +195,19 @@ std::string ConfigNode::SourceFor(std::string_view why) const {
   for (const std::string& path : {key, PathOf(key)}) {
     const std::string source = SourceOf(*state_, path);
     if (source != state_->source) return source;
+  }
+  // A message about a whole section ("dem.fields: 1000 x 1000 x 1000 cells") that --set
+  // changed inside: name both.
+  const auto& assignments = state_->overrides->assignments;
+  for (auto it = assignments.rbegin(); it != assignments.rend(); ++it) {
+    for (const std::string& path : {key, PathOf(key)}) {
+      if (!path.empty() && it->first.compare(0, path.size(), path) == 0 &&
+          it->first.size() > path.size() &&
+          (it->first[path.size()] == '.' || it->first[path.size()] == '[')) {
+        const std::string set = "--set '" + it->second + "'";
+        return state_->source == "--set" ? set : state_->source + " with " + set;
+      }
+    }
   }
   return state_->source;
 }

@@ -232,8 +232,8 @@ NdArray<T> H5File::Read(const std::string& name) const {
     double elements = 1;
     for (auto d : dims) elements *= static_cast<double>(d);
     if (const std::string problem = SizeProblem(elements, sizeof(T)); !problem.empty()) {
-      throw InputError(fmt::format("{}: dataset '{}' is too large to read ({})", impl_->path, name,
-                                   problem));
+      throw InputError(
+          fmt::format("{}: dataset '{}' is too large to read ({})", impl_->path, name, problem));
     }
     std::size_t count = 1;
     for (auto d : dims) count *= d;
@@ -310,7 +310,8 @@ hid_t OpenAttribute(hid_t object, const std::string& path, const std::string& ob
   }
   const hid_t attribute = H5Aopen(object, name.c_str(), H5P_DEFAULT);
   if (attribute < 0) {
-    throw InputError(fmt::format("{}: cannot open attribute '{}' of '{}'", path, name, object_name));
+    throw InputError(
+        fmt::format("{}: cannot open attribute '{}' of '{}'", path, name, object_name));
   }
   // The getters read one value: an array attribute would overrun it.
   const hid_t space = H5Aget_space(attribute);
@@ -335,8 +336,8 @@ double H5File::GetDoubleAttribute(const std::string& object, const std::string& 
     throw InputError(fmt::format("{}: attribute {} is not a number", impl_->path, name));
   // A product's numbers are checked where they enter: NaN never reaches a result.
   if (!std::isfinite(value)) {
-    throw InputError(fmt::format("{}: attribute {} = {} is not a finite number", impl_->path, name,
-                                 value));
+    throw InputError(
+        fmt::format("{}: attribute {} = {} is not a finite number", impl_->path, name, value));
   }
   return value;
 }

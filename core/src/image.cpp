@@ -111,14 +111,16 @@ std::string DecodeCapturingStderr(Decode&& decode) {
   std::istringstream lines(text);
   std::string line, library;
   while (std::getline(lines, line)) {
-    const bool from_library = line.rfind("libpng", 0) == 0 || line.rfind("[ WARN", 0) == 0 ||
-                              line.rfind("[ERROR", 0) == 0 || line.rfind("Corrupt JPEG", 0) == 0 ||
-                              line.rfind("Premature end of JPEG", 0) == 0 ||
-                              line.rfind("OpenCV", 0) == 0 || line.rfind("TIFF", 0) == 0;
-    if (from_library) {
-      if (library.empty()) library = line;
-    } else if (!line.empty()) {
+    // Our own log lines (spdlog's "[info] ...") from another thread are passed on; the rest is
+    // what the decoders said (libpng, libjpeg, OpenCV's "imread_(...): can't read header").
+    bool ours = false;
+    for (const char* level : {"[info]", "[warning]", "[error]", "[debug]", "[critical]"}) {
+      ours = ours || line.find(level) < 12;  // after a colour code on a terminal
+    }
+    if (ours) {
       std::fprintf(stderr, "%s\n", line.c_str());
+    } else if (library.empty() && !line.empty()) {
+      library = line.substr(0, 200);
     }
   }
   return library;

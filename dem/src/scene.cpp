@@ -60,17 +60,6 @@ bool FeedOptions::IsValid(std::string* why) const {
 bool RunOptions::IsValid(std::string* why) const {
   if (!(end_time > 0))
     return Fail(why, "dem.run.end_time = " + Num(end_time) + ": must be positive");
-  // Step counts are 64-bit: 1e30 s overflowed them (one step, then "stopped: end time").
-  for (const auto& [key, value] :
-       {std::pair<const char*, double>{"end_time", end_time}, {"sample_interval", sample_interval},
-        {"tracer_interval", tracer_interval}, {"average_time", average_time},
-        {"steady_window", steady_window}, {"snapshot_interval", snapshot_interval},
-        {"checkpoint_interval", checkpoint_interval}, {"progress_interval", progress_interval}}) {
-    if (const std::string problem = RangeProblem(value, -kMaxSimulatedTime, kMaxSimulatedTime);
-        !problem.empty()) {
-      return Fail(why, std::string("dem.run.") + key + " " + problem + " (s)");
-    }
-  }
   if (!(sample_interval > 0)) return Fail(why, "dem.run.sample_interval must be positive");
   if (!(tracer_interval >= 0)) return Fail(why, "dem.run.tracer_interval must be >= 0");
   if (!(average_time >= 0)) return Fail(why, "dem.run.average_time must be >= 0");
@@ -79,6 +68,19 @@ bool RunOptions::IsValid(std::string* why) const {
   }
   if (snapshot_interval < 0 || checkpoint_interval < 0 || !(progress_interval > 0)) {
     return Fail(why, "dem.run: intervals must be >= 0 (progress_interval > 0)");
+  }
+  // Step counts are 64-bit: 1e30 s overflowed them (one step, then "stopped: end time").
+  for (const auto& [key, value] : {std::pair<const char*, double>{"end_time", end_time},
+                                   {"sample_interval", sample_interval},
+                                   {"tracer_interval", tracer_interval},
+                                   {"average_time", average_time},
+                                   {"steady_window", steady_window},
+                                   {"snapshot_interval", snapshot_interval},
+                                   {"checkpoint_interval", checkpoint_interval},
+                                   {"progress_interval", progress_interval}}) {
+    if (const std::string problem = RangeProblem(value, 0, kMaxSimulatedTime); !problem.empty()) {
+      return Fail(why, std::string("dem.run.") + key + " " + problem + " (s)");
+    }
   }
   return true;
 }

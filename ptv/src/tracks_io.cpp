@@ -182,7 +182,8 @@ TrackSet ReadTracks(const std::string& h5_path) {
     throw InputError(h5_path + ": tracks/{id, frame, X, Y, Z} differ in length");
   }
   if (file.HasAttribute("tracks", "dt_s")) set.dt_s = file.GetDoubleAttribute("tracks", "dt_s");
-  if (set.dt_s < 0) throw InputError(fmt::format("{}: tracks dt_s = {} is negative", h5_path, set.dt_s));
+  if (set.dt_s < 0)
+    throw InputError(fmt::format("{}: tracks dt_s = {} is negative", h5_path, set.dt_s));
   for (std::size_t i = 0; i < n; ++i) {
     if (!std::isfinite(set.x[i]) || !std::isfinite(set.y[i]) || !std::isfinite(set.z[i])) {
       throw InputError(fmt::format("{}: track {} frame {} (row {}) has a non-finite position",

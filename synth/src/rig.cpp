@@ -8,6 +8,7 @@
 #include <fstream>
 
 #include "chutelab/core/error.h"
+#include "chutelab/core/limits.h"
 
 namespace chutelab::synth {
 std::vector<RigCamera> ReadRig(const ConfigNode& node) {
@@ -22,6 +23,12 @@ std::vector<RigCamera> ReadRig(const ConfigNode& node) {
     entry.Get("image_size", &size);
     if (size.size() != 2 || size[0] <= 0 || size[1] <= 0) {
       entry.Fail("image_size", "must be [width, height] in pixels, both > 0");
+    }
+    // Checked before any image of this size is allocated (a few float planes per camera).
+    if (const std::string problem =
+            SizeProblem(static_cast<double>(size[0]) * size[1], 4 * sizeof(float));
+        !problem.empty()) {
+      entry.Fail("image_size", problem);
     }
     entry.Require("focal_px", &rc.focal_px);
     if (rc.focal_px <= 0) entry.Fail("focal_px", "must be > 0");

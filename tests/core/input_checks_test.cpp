@@ -113,6 +113,8 @@ TEST(ConfigOverrides, ErrorsAreBlamedOnTheSetThatGaveTheKey) {
   EXPECT_EQ(piv.SourceFor("dt_s = nan: must be positive"), "--set 'piv.dt_s=.nan'");
   EXPECT_EQ(piv.SourceFor("piv.dt_s = nan: must be positive"), "--set 'piv.dt_s=.nan'");
   EXPECT_EQ(piv.SourceFor("px_per_m = 5: too small"), "run.yaml");
+  EXPECT_EQ(config.Root().SourceFor("piv: the two settings disagree"),
+            "run.yaml with --set 'piv.dt_s=.nan'");
 
   Config unknown = Config::FromString("piv: {dt_s: 0.001}", "run.yaml");
   unknown.ApplyOverride("piv.dt=0.002");
@@ -145,6 +147,11 @@ TEST(ConfigDuplicates, DuplicateKeysAreAnErrorNamingTheLines) {
             std::string::npos);
   Config config;
   EXPECT_NE(InputErrorOf([&] { config.ApplyOverride("piv={dt_s: 1, dt_s: 2}"); }), "");
+  // A map key that is itself a list (YAML's "? [a, b]") made CheckUnknownKeys throw a YAML error.
+  EXPECT_NE(InputErrorOf([] {
+              Config::FromString("piv:\n  ? [a, b]\n  : 1\n", "k.yaml");
+            }).find("k.yaml:2: a key in piv is not a name"),
+            std::string::npos);
 }
 
 // Row 14: "--set piv.passes[0].window=64" (docs/cli.md) changes pass 0 and keeps pass 1.
@@ -247,8 +254,8 @@ TEST_F(InputFiles, TruncatedImagesGiveOneLineAndNoLibraryOutput) {
   }
 }
 
-// Fuzzing found it: a 100-byte PNG whose header claims 60000 x 60000 px made OpenCV allocate
-// 3.6 GB before reading a pixel.
+// A 100-byte PNG whose header claims 60000 x 60000 px makes OpenCV allocate 3.6 GB before it
+// reads a pixel (its own limit is 2^30 px): refused from the header.
 TEST_F(InputFiles, PngHeaderClaimingMorePixelsThanTheFileHoldsIsRefusedBeforeDecoding) {
   const std::string path = Path("huge.png");
   ASSERT_TRUE(cv::imwrite(path, cv::Mat(8, 8, CV_8UC1, cv::Scalar(3))));

@@ -1,8 +1,10 @@
 // A main for the fuzz targets in the normal (g++) build: runs LLVMFuzzerTestOneInput on every
-// file of the folders and files given, and on simple mutations of each (cut at several lengths,
-// bytes overwritten from a fixed seed), so the suite's smoke test exercises the targets in
-// seconds. `--mutations N` per seed (default 16). clang's -fsanitize=fuzzer brings its own main.
+// file of the folders and files given, and on simple mutations of each (cut at a random length,
+// bytes overwritten; a fixed seed, so a failure replays), so the suite's smoke test exercises the
+// targets in seconds. `--mutations N` per seed (default 16). clang's -fsanitize=fuzzer brings its
+// own main.
 #include <algorithm>
+#include <csignal>
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
@@ -14,6 +16,16 @@
 #include <vector>
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size);
+
+namespace {
+// Which input was running when a target aborted or crashed (seed file, mutation number).
+char current[4096] = "";
+void Report(int signal) {
+  std::fprintf(stderr, "fuzz driver: signal %d on %s\n", signal, current);
+  std::signal(signal, SIG_DFL);
+  std::raise(signal);
+}
+}  // namespace
 
 int main(int argc, char** argv) {
   namespace fs = std::filesystem;
@@ -38,24 +50,27 @@ int main(int argc, char** argv) {
     return 2;
   }
   std::sort(files.begin(), files.end());
+  for (int signal : {SIGABRT, SIGSEGV, SIGBUS, SIGFPE, SIGILL}) std::signal(signal, Report);
   std::mt19937 rng(16);
   std::size_t runs = 0;
   for (const auto& file : files) {
     std::ifstream in(file, std::ios::binary);
     const std::vector<std::uint8_t> seed((std::istreambuf_iterator<char>(in)),
                                          std::istreambuf_iterator<char>());
+    std::snprintf(current, sizeof current, "%s (as is)", file.c_str());
     LLVMFuzzerTestOneInput(seed.data(), seed.size());
     ++runs;
     for (int m = 0; m < mutations; ++m) {
       std::vector<std::uint8_t> input = seed;
       if (m % 4 == 0 && !input.empty()) {
-        input.resize(input.size() * static_cast<std::size_t>(m % 16 + 1) / 17);  // truncated
+        input.resize(rng() % input.size());  // truncated
       } else {
         const int edits = 1 + m % 8;
         for (int e = 0; e < edits && !input.empty(); ++e) {
           input[rng() % input.size()] = static_cast<std::uint8_t>(rng());
         }
       }
+      std::snprintf(current, sizeof current, "%s (mutation %d)", file.c_str(), m);
       LLVMFuzzerTestOneInput(input.data(), input.size());
       ++runs;
     }

@@ -52,7 +52,7 @@ std::string Q(const std::string& text) {
   return out + "'";
 }
 
-struct Run {
+struct CliRun {
   int status = -1;  // exit status; 128 + signal when killed by one
   std::string err;
   int ErrLines() const {
@@ -74,18 +74,18 @@ class InputCli : public ::testing::Test {
   void TearDown() override { fs::remove_all(dir_); }
   std::string Path(const std::string& name) const { return (dir_ / name).string(); }
 
-  Run Chutelab(const std::string& args) const {
+  CliRun Chutelab(const std::string& args) const {
     const std::string command = std::string(CHUTELAB_EXE) + " -q " + args + " > " +
                                 Q(Path("stdout.txt")) + " 2> " + Q(Path("stderr.txt"));
     const int raw = std::system(command.c_str());
-    Run run;
+    CliRun run;
     run.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : 128 + WTERMSIG(raw);
     run.err = Slurp(Path("stderr.txt"));
     return run;
   }
   // Exit 2 and one stderr line holding every `parts`.
   void ExpectRefused(const std::string& args, std::initializer_list<std::string> parts) const {
-    const Run run = Chutelab(args);
+    const CliRun run = Chutelab(args);
     EXPECT_EQ(run.status, 2) << args << "\n" << run.err;
     EXPECT_EQ(run.ErrLines(), 1) << args << "\n" << run.err;
     for (const auto& part : parts) {
@@ -122,7 +122,7 @@ TEST_F(InputCli, PercentSAndPercentNInPatternsAreNamesNotFormats) {
   fs::create_directories(dir_ / "s%sx");
   fs::copy_file(kSamples + "/piv/frame_00000.png", dir_ / "s%sx/frame_00000.png");
   fs::copy_file(kSamples + "/piv/frame_00001.png", dir_ / "s%sx/frame_00001.png");
-  const Run run = Chutelab("piv --sequence " + Q(Path("s%sx/frame_%05d.png")) + " --out " +
+  const CliRun run = Chutelab("piv --sequence " + Q(Path("s%sx/frame_%05d.png")) + " --out " +
                            Q(Path("folder.h5")));
   EXPECT_EQ(run.status, 0) << run.err;
   EXPECT_TRUE(fs::exists(Path("folder.h5")));
@@ -143,7 +143,7 @@ TEST_F(InputCli, NonFiniteCameraFilesAreRefusedNamingKeyAndFile) {
   };
   for (const Case& c : {Case{"fx", ".nan", "pinhole.fx must be a finite number"},
                         Case{"fx", ".inf", "pinhole.fx must be a finite number"},
-                        Case{"fx", "0", "pinhole.fx must be in [0.001, 1e+09]"},
+                        Case{"fx", "0", "pinhole.fx must be in [0.001, 1000000000], got 0"},
                         Case{"fx", "-1000", "pinhole.fx must be in"},
                         Case{"k1", ".nan", "pinhole.k1 must be a finite number"},
                         Case{"translation_camera_from_world", "[0, .inf, 0.5]",
@@ -240,7 +240,7 @@ TEST_F(InputCli, HugeSizesAreUserErrorsBeforeAllocation) {
 
 // Row 14: the documented --set piv.passes[0].window=64 keeps the second pass.
 TEST_F(InputCli, SettingTheFirstPassKeepsTheSecond) {
-  const Run run =
+  const CliRun run =
       Chutelab("piv " + Pair() + " --out " + Q(Path("f.h5")) + " --set piv.passes[0].window=64");
   ASSERT_EQ(run.status, 0) << run.err;
   const YAML::Node effective = YAML::LoadFile(Path("f.h5.config.yaml"));
@@ -257,7 +257,7 @@ TEST_F(InputCli, BadInputsGiveOneLineNamingTheCulprit) {
     if (std::string(name) == "cut.png") {
       fs::copy_file(kSamples + "/piv/frame_00000.png", whole);
     } else {
-      const Run render = Chutelab("render piv --out " + Q(Path("tiffs")) +
+      const CliRun render = Chutelab("render piv --out " + Q(Path("tiffs")) +
                                   " --set render_piv.pairs=1 --set render_piv.image.bit_depth=16");
       ASSERT_EQ(render.status, 0) << render.err;
       cv::Mat image = cv::imread(Path("tiffs/frame_00000.png"), cv::IMREAD_UNCHANGED);
@@ -274,7 +274,7 @@ TEST_F(InputCli, BadInputsGiveOneLineNamingTheCulprit) {
       "piv " + Q(Path("one.png")) + " " + Q(Path("one.png")) + " --out " + Q(Path("x.h5")),
       {Path("one.png")});
   std::ofstream(Path("cfg.yaml")) << "piv:\n  dt_s: 0.001\n";
-  const Run blamed = Chutelab("piv " + Pair() + " --out " + Q(Path("x.h5")) + " --config " +
+  const CliRun blamed = Chutelab("piv " + Pair() + " --out " + Q(Path("x.h5")) + " --config " +
                               Q(Path("cfg.yaml")) + " --set piv.px_per_m=abc");
   EXPECT_EQ(blamed.status, 2);
   EXPECT_NE(blamed.err.find("--set 'piv.px_per_m=abc': piv.px_per_m must be a number"),
