@@ -258,9 +258,9 @@ TEST(RefusedRun, BadDemSettingsLeaveTheGoodRunByteForByte) {
       RunCli(DemArgs(out, {"--set", "dem.stiffness.steps_per_contact=0", "--set", "dem.dt=1e-3"}),
              dir / "bad.log");
   EXPECT_EQ(bad.code, 2) << bad.log;
-  EXPECT_EQ(Slurp(out), product);
-  EXPECT_EQ(Slurp(dir / "r.h5.config.yaml"), config);
-  EXPECT_EQ(Slurp(dir / "r.h5.xdmf"), xdmf);
+  EXPECT_TRUE(Slurp(out) == product) << "out was changed";
+  EXPECT_TRUE(Slurp(dir / "r.h5.config.yaml") == config) << "r.h5.config.yaml was changed";
+  EXPECT_TRUE(Slurp(dir / "r.h5.xdmf") == xdmf) << "r.h5.xdmf was changed";
 }
 
 TEST(RefusedRun, OutputNamingAnInputIsRefusedAndTheInputKept) {
@@ -272,7 +272,7 @@ TEST(RefusedRun, OutputNamingAnInputIsRefusedAndTheInputKept) {
       RunCli({"bedheight", "--tracks", tracks.string(), "--out", tracks.string()}, dir / "bed.log");
   EXPECT_EQ(bed.code, 2) << bed.log;
   EXPECT_NE(bed.log.find("also an input"), std::string::npos) << bed.log;
-  EXPECT_EQ(Slurp(tracks), before);
+  EXPECT_TRUE(Slurp(tracks) == before) << "tracks was changed";
 
   const fs::path image = dir / "a.png";
   fs::copy_file(kSamples + "/piv/frame_00000.png", image);
@@ -282,7 +282,7 @@ TEST(RefusedRun, OutputNamingAnInputIsRefusedAndTheInputKept) {
              dir / "piv.log");
   EXPECT_EQ(piv.code, 2) << piv.log;
   EXPECT_EQ(Lines(piv.log), 1) << piv.log;
-  EXPECT_EQ(Slurp(image), pixels);
+  EXPECT_TRUE(Slurp(image) == pixels) << "image was changed";
 }
 
 TEST(RefusedRun, UnusableOutputPathsAreExit2BeforeAnyWork) {
@@ -335,7 +335,7 @@ TEST(Restart, AnotherSceneOrAnEarlierEndIsRefusedByKey) {
                             "dem.run.checkpoint_interval=0", "--restart", checkpoint}),
              dir / "longer.log");
   EXPECT_EQ(longer.code, 0) << longer.log;
-  EXPECT_EQ(Slurp(out), product);
+  EXPECT_TRUE(Slurp(out) == product) << "out was changed";
 }
 
 // ---- SIGTERM (row 15) --------------------------------------------------------------------------
@@ -356,7 +356,7 @@ TEST(Sigterm, PivStopsWithoutTouchingTheOldProduct) {
   } else {
     EXPECT_EQ(code, 128 + SIGTERM) << log;
     EXPECT_NE(log.find("stopped by SIGTERM"), std::string::npos) << log;
-    EXPECT_EQ(Slurp(out), old);
+    EXPECT_TRUE(Slurp(out) == old) << "out was changed";
   }
   EXPECT_FALSE(HasTemporary(dir, "field.h5")) << "a temporary left behind";
 }
@@ -374,7 +374,7 @@ TEST(Sigterm, DemWritesACheckpointAndLeavesTheOldProduct) {
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   ::kill(pid, SIGTERM);
   EXPECT_EQ(Wait(pid), 128 + SIGTERM) << Slurp(dir / "term.log");
-  EXPECT_EQ(Slurp(out), old);
+  EXPECT_TRUE(Slurp(out) == old) << "out was changed";
   EXPECT_FALSE(HasTemporary(dir, "run.h5"));
   ASSERT_TRUE(fs::exists(out.string() + ".checkpoint.h5"));
   EXPECT_EQ(Kind(out.string() + ".checkpoint.h5"), "dem_checkpoint");
