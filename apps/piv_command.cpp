@@ -37,6 +37,17 @@ std::string Quoted(const std::string& text) {
   return out + "'";
 }
 
+// The engine refuses an image smaller than its first window without knowing the file: say which.
+void CheckFirstWindowFits(const cv::Mat& image, const std::string& name,
+                          const piv::PivOptions& options) {
+  const int window = options.passes.empty() ? 0 : options.passes.front().window;
+  if (image.cols < window || image.rows < window) {
+    throw InputError(
+        name + ": image " + std::to_string(image.cols) + "x" + std::to_string(image.rows) +
+        " px is smaller than the window of piv.passes[0].window = " + std::to_string(window));
+  }
+}
+
 void Run(PivArgs& args) {
   // Command-line flags become overrides, so the effective configuration records them.
   app::CommonOptions common = *args.common;
@@ -119,6 +130,7 @@ void Run(PivArgs& args) {
       *a = ReadImage(pairs[k].first);
       *b = ReadImage(pairs[k].second);
       piv::CheckPairInput(*a, pairs[k].first, *b, pairs[k].second, mask, mask_path);
+      CheckFirstWindowFits(*a, pairs[k].first, options);
       image_height = a->rows;
     };
     piv::PivField field =
@@ -145,6 +157,7 @@ void Run(PivArgs& args) {
       *a = ReadImage(pairs[k].first);
       *b = ReadImage(pairs[k].second);
       piv::CheckPairInput(*a, pairs[k].first, *b, pairs[k].second, mask, mask_path);
+      CheckFirstWindowFits(*a, pairs[k].first, options);
       first_images[k] = *a;
     };
     product.pairs.reserve(pairs.size());

@@ -18,6 +18,8 @@ if(SYSTEM_PYTHON3 AND TARGET chutelab_piv AND TARGET chutelab_ptv AND TARGET chu
                    ${PROJECT_SOURCE_DIR}/data_samples ${CMAKE_CURRENT_BINARY_DIR}/chain --check)
   # Release: measured 29 s wall on an idle 2-core machine (two DEM runs of 7 s each); the issue
   # asks < 3 min. Sanitized builds run several times slower.
+  # Run alone: beside the threaded DEM tests on 2 cores it took over 180 s (35 s alone).
+  set_tests_properties(e2e_sample_chain PROPERTIES RUN_SERIAL TRUE)
   if(CHUTELAB_SANITIZE)
     set_tests_properties(e2e_sample_chain PROPERTIES TIMEOUT 1200)
   else()
