@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "chutelab/calibration/pinhole_fit.h"
+
 #include "chutelab/calibration/fit.h"
 #include "chutelab/core/error.h"
 
@@ -24,5 +26,9 @@ void CheckPoints(std::span<const CalibrationPoint> points, const std::string& wh
 // Affine camera pixel = A [X Y Z 1] (A [X Y 1] if the points are coplanar), least squares: the
 // start of target matching from a few hand-picked points.
 std::unique_ptr<CameraModel> FitAffine(std::span<const CalibrationPoint> points);
+// Pinhole options while matching dots to a target: distortion as flexible as `matched` dots
+// allow (none below radial_from, k1 from radial_from, k1 k2 p1 p2 from full_from).
+PinholeFitOptions MatchingPinholeOptions(std::size_t matched, std::size_t radial_from,
+                                         std::size_t full_from);
 
 }  // namespace chutelab::calibration::internal

@@ -360,4 +360,20 @@ std::unique_ptr<PinholeModel> FitPinhole(std::span<const CalibrationPoint> point
   return model;
 }
 
+namespace internal {
+PinholeFitOptions MatchingPinholeOptions(std::size_t matched, std::size_t radial_from,
+                                         std::size_t full_from) {
+  PinholeFitOptions fit;
+  fit.robust.max_rejection_rounds = 2;
+  if (matched >= full_from) {
+    fit.distortion = {true, true, false, true, true};
+  } else if (matched >= radial_from) {
+    fit.distortion = {true, false, false, false, false};
+  } else {
+    fit.distortion = {false, false, false, false, false};
+  }
+  return fit;
+}
+}  // namespace internal
+
 }  // namespace chutelab::calibration

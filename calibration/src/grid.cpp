@@ -413,15 +413,7 @@ std::vector<CalibrationPoint> MatchTarget(const std::vector<Dot>& dots,
     matched = std::move(next);
     if (stable) break;
     // Next model: as flexible as the matches allow.
-    PinholeFitOptions fit;
-    fit.robust.max_rejection_rounds = 2;
-    if (matched.size() >= 40) {
-      fit.distortion = {true, true, false, true, true};
-    } else if (matched.size() >= 15) {
-      fit.distortion = {true, false, false, false, false};
-    } else {
-      fit.distortion = {false, false, false, false, false};
-    }
+    const PinholeFitOptions fit = internal::MatchingPinholeOptions(matched.size(), 15, 40);
     try {
       CalibrationSummary s;
       auto next_model = FitPinhole(matched, image_size, fit, &s);

@@ -289,15 +289,7 @@ Found FindDot(const ContrastMap& map, const Eigen::Vector2d& predicted, double r
 std::unique_ptr<CameraModel> FitMatchingModel(const std::vector<CalibrationPoint>& points,
                                               cv::Size image_size, std::string* name) {
   if (points.size() >= 12) {
-    PinholeFitOptions fit;
-    fit.robust.max_rejection_rounds = 2;
-    if (points.size() >= 60) {
-      fit.distortion = {true, true, false, true, true};
-    } else if (points.size() >= 30) {
-      fit.distortion = {true, false, false, false, false};
-    } else {
-      fit.distortion = {false, false, false, false, false};
-    }
+    const PinholeFitOptions fit = internal::MatchingPinholeOptions(points.size(), 30, 60);
     try {
       auto model = FitPinhole(points, image_size, fit, nullptr);
       *name = "pinhole " + fit.distortion.ToString();
