@@ -33,7 +33,7 @@ void Run(const chutelab::app::CommonOptions& common, const CompareArgs& args) {
   config.CheckUnknownKeys();
   options.config_yaml = config.EffectiveYaml();
   if (!args.python.empty()) options.python = args.python;
-  CheckOutputFolder(args.out, {common.config_path});
+  const OutputFolderClaim claim(args.out, {common.config_path});
   ProgressPrinter printer(isatty(fileno(stderr)) != 0);
   const compare::CompareResult result = compare::Compare(options, printer.Callback());
   printer.Finish();

@@ -30,8 +30,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// A folder inside the output folder that the run has claimed.
 void MakeFolder(const std::string& path) {
-  CheckOutputFolder(path, {});
   std::error_code error;
   fs::create_directories(path, error);
   if (error) throw IoError(fmt::format("{}: cannot create folder: {}", path, error.message()));
@@ -100,7 +100,7 @@ void RenderPiv(const RenderPivArgs& args) {
   granular.diameter_min_px = bead_min;
   granular.diameter_max_px = bead_max;
 
-  MakeFolder(args.out);
+  const OutputFolderClaim claim(args.out, {args.common->config_path});
   for (int pair = 0; pair < pairs; ++pair) {
     particles.seed = granular.seed = static_cast<std::uint64_t>(seed + pair);
     const synth::ImagePair images = kind == "granular"
@@ -170,7 +170,7 @@ void RenderTracers(const RenderTracersArgs& args) {
       for (auto& p : track.positions) p = Eigen::Vector3d(p.x(), -p.z(), p.y());
     }
   }
-  MakeFolder(args.out);
+  const OutputFolderClaim claim(args.out, {args.common->config_path, args.rig});
   std::vector<std::vector<double>> truth_rows;
   for (const auto& track : tracks) {
     for (std::size_t k = 0; k < track.positions.size(); ++k) {
@@ -239,7 +239,7 @@ void RenderPlates(const RenderPlatesArgs& args) {
   r.Get("bit_depth", &render.bit_depth);
   config.CheckUnknownKeys();
 
-  MakeFolder(args.out);
+  const OutputFolderClaim claim(args.out, {args.common->config_path, args.rig});
   std::vector<std::vector<double>> truth;
   for (std::size_t c = 0; c < rig.size(); ++c) {
     const auto& camera = rig[c].camera;
@@ -602,7 +602,7 @@ void RenderDem(const RenderDemArgs& args) {
   const H5File file = H5File::OpenReadOnly(args.run);
   const synth::DemRun run = synth::ReadDemRun(file);
   const auto bed = DemBedHeight(file);
-  MakeFolder(args.out);
+  const OutputFolderClaim claim(args.out, {args.common->config_path, args.run, piv_rig, ptv.rig});
   if (piv.enabled) RenderDemPiv(file, run, piv, bed, args.out + "/piv");
   if (ptv.enabled) RenderDemPtv(run, ptv, bed, args.run, args.out + "/ptv");
   WriteEffectiveConfig(config, args.out + "/render_dem");

@@ -181,8 +181,11 @@ Eigen::Vector2d GaussianCentre(const cv::Mat& contrast, const Eigen::Vector2d& s
                           static_cast<int>(std::ceil(start.x() + reach)) + 1,
                           static_cast<int>(std::ceil(start.y() + reach)) + 1},
                          contrast);
-  auto evaluate = [&](const Eigen::Matrix<double, 7, 1>& q, Eigen::Matrix<double, 7, 7>* jtj,
-                      Eigen::Matrix<double, 7, 1>* jtr) {
+  using Vector7 = Eigen::Matrix<double, 7, 1>;
+  using Matrix7 = Eigen::Matrix<double, 7, 7>;
+  // One pass over the window gives the cost and, when asked, the normal equations (J^T J in its
+  // lower half, which is all the LDLT reads): one exp per pixel and trial.
+  auto evaluate = [&](const Vector7& q, Matrix7* jtj, Vector7* jtr) {
     double cost = 0;
     if (jtj) jtj->setZero();
     if (jtr) jtr->setZero();
@@ -195,11 +198,11 @@ Eigen::Vector2d GaussianCentre(const cv::Mat& contrast, const Eigen::Vector2d& s
         const double r = q[6] + q[5] * e - row[x];
         cost += r * r;
         if (jtj) {
-          Eigen::Matrix<double, 7, 1> j;
+          Vector7 j;
           const double ae = q[5] * e;
           j << ae * (q[2] * dx + q[3] * dy), ae * (q[3] * dx + q[4] * dy), -0.5 * ae * dx * dx,
               -ae * dx * dy, -0.5 * ae * dy * dy, e, 1;
-          jtj->noalias() += j * j.transpose();
+          jtj->selfadjointView<Eigen::Lower>().rankUpdate(j);
           *jtr += j * r;
         }
       }
@@ -207,19 +210,22 @@ Eigen::Vector2d GaussianCentre(const cv::Mat& contrast, const Eigen::Vector2d& s
     return cost;
   };
   double lambda = 1e-3;
-  Eigen::Matrix<double, 7, 7> jtj;
-  Eigen::Matrix<double, 7, 1> jtr;
+  Matrix7 jtj, trial_jtj;
+  Vector7 jtr, trial_jtr;
   double cost = evaluate(p, &jtj, &jtr);
   for (int iteration = 0; iteration < 50; ++iteration) {
-    Eigen::Matrix<double, 7, 7> damped = jtj;
+    Matrix7 damped = jtj;
     damped.diagonal() *= 1 + lambda;
-    const Eigen::Matrix<double, 7, 1> step = damped.ldlt().solve(-jtr);
+    const Vector7 step = damped.ldlt().solve(-jtr);
     if (!step.allFinite()) break;
-    const Eigen::Matrix<double, 7, 1> trial = p + step;
-    const double trial_cost = evaluate(trial, nullptr, nullptr);
+    const Vector7 trial = p + step;
+    // Most trials are accepted, so their normal equations are formed in the same pass.
+    const double trial_cost = evaluate(trial, &trial_jtj, &trial_jtr);
     if (trial_cost < cost) {
       p = trial;
-      cost = evaluate(p, &jtj, &jtr);
+      cost = trial_cost;
+      jtj = trial_jtj;
+      jtr = trial_jtr;
       lambda = std::max(1e-9, lambda * 0.3);
       if (step.head<2>().norm() < 1e-7) break;
     } else {

@@ -227,7 +227,8 @@ OutputClaim::OutputClaim(const std::vector<std::string>& outputs,
 
 OutputClaim::~OutputClaim() = default;
 
-void CheckOutputFolder(const std::string& folder, const std::vector<std::string>& inputs) {
+OutputFolderClaim::OutputFolderClaim(const std::string& folder,
+                                     const std::vector<std::string>& inputs) {
   std::error_code ec;
   if (fs::exists(folder, ec)) {
     if (!fs::is_directory(folder, ec)) {
@@ -248,7 +249,15 @@ void CheckOutputFolder(const std::string& folder, const std::vector<std::string>
     }
   }
   CheckNotInput(folder, inputs);
+  fs::create_directories(folder, ec);
+  if (ec) throw IoError(fmt::format("{}: cannot create folder: {}", folder, ec.message()));
+  // The lock sits beside the folder, named after it ("out/" and "out/." name "out").
+  fs::path name = fs::absolute(folder).lexically_normal();
+  if (name.filename().empty()) name = name.parent_path();
+  lock_ = std::make_unique<OutputLock>(name.string());
 }
+
+OutputFolderClaim::~OutputFolderClaim() = default;
 
 void InstallStopHandlers() {
   struct sigaction action {};

@@ -195,14 +195,20 @@ TEST(OutputClaim, RemovesTemporariesOfDeadRunsOnItsOutputOnly) {
   }
 }
 
-TEST(CheckOutputFolder, AFileOrAnInputIsRefused) {
+TEST(OutputFolderClaim, AFileOrAnInputIsRefusedAndANewFolderIsCreatedAndLocked) {
   const fs::path dir = Folder("folder");
   const std::string file = (dir / "run.h5").string();
   WriteFileAtomically(file, "x");
-  EXPECT_THROW(CheckOutputFolder(file, {}), InputError);
-  EXPECT_THROW(CheckOutputFolder((dir / "run.h5" / "sub").string(), {}), InputError);
-  EXPECT_NO_THROW(CheckOutputFolder((dir / "new" / "deeper").string(), {}));
-  EXPECT_THROW(CheckOutputFolder(dir.string(), {dir.string()}), InputError);
+  EXPECT_THROW(OutputFolderClaim(file, {}), InputError);
+  EXPECT_THROW(OutputFolderClaim((dir / "run.h5" / "sub").string(), {}), InputError);
+  EXPECT_THROW(OutputFolderClaim(dir.string(), {dir.string()}), InputError);
+  EXPECT_FALSE(fs::exists(dir / "new"));
+  {
+    const OutputFolderClaim claim((dir / "new" / "deeper").string() + "/", {});
+    EXPECT_TRUE(fs::is_directory(dir / "new" / "deeper"));
+    EXPECT_TRUE(fs::exists(dir / "new" / ".deeper.lock"));
+  }
+  EXPECT_FALSE(fs::exists(dir / "new" / ".deeper.lock"));
 }
 
 TEST(StopFlag, ReportProgressStopsOnceASignalWasCaught) {

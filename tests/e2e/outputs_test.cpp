@@ -245,6 +245,28 @@ TEST(OneWriter, SecondDemRunLeavesTheFirstRunsConfigAlone) {
   EXPECT_EQ(Kind(out), "dem_run");
 }
 
+TEST(OneWriter, SecondRenderIntoTheSameFolderExits2AndLeavesTheFirstRunsFiles) {
+  const fs::path dir = Folder("render_same");
+  const fs::path out = dir / "pairs";
+  auto args = [&](const std::string& seed) {
+    return std::vector<std::string>{"render", "piv",
+                                    "--out",  out.string() + "/",
+                                    "--set",  "render_piv.pairs=2",
+                                    "--set",  "render_piv.image.seed=" + seed};
+  };
+  const pid_t first = Start(args("1"), dir / "first.log", {"CHUTELAB_TEST_COMMIT_DELAY_MS=400"});
+  ASSERT_TRUE(WaitFor(first, [&] { return fs::exists(dir / ".pairs.lock"); }))
+      << "the first run took no lock: " << Slurp(dir / "first.log");
+  const Result second = RunCli(args("7"), dir / "second.log");
+  EXPECT_EQ(second.code, 2) << second.log;
+  EXPECT_NE(second.log.find("pid " + std::to_string(first)), std::string::npos) << second.log;
+  EXPECT_EQ(Lines(second.log), 1) << second.log;
+  ASSERT_EQ(Wait(first), 0) << Slurp(dir / "first.log");
+  EXPECT_NE(Slurp(out / "render_piv.config.yaml").find("seed: 1"), std::string::npos);
+  EXPECT_TRUE(fs::exists(out / "frame_00003.png"));
+  EXPECT_FALSE(fs::exists(dir / ".pairs.lock"));
+}
+
 // ---- a refused run touches nothing (row 4, row 13, row 12) --------------------------------------
 
 TEST(RefusedRun, BadDemSettingsLeaveTheGoodRunByteForByte) {

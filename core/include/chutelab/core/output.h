@@ -71,9 +71,17 @@ class OutputClaim {
   std::vector<std::unique_ptr<OutputLock>> locks_;
 };
 
-// The same checks for an output folder (render, compare): it may exist (a folder, writable) or
-// be creatable in a writable parent; it must not be an input.
-void CheckOutputFolder(const std::string& folder, const std::vector<std::string>& inputs);
+// The same for an output folder (render, compare): it may exist (a folder, writable) or be
+// creatable in a writable parent, and must not be an input (InputError naming the path). Then it
+// is created and locked as one output (`<parent>/.<name>.lock`), so two runs cannot mix files.
+class OutputFolderClaim {
+ public:
+  OutputFolderClaim(const std::string& folder, const std::vector<std::string>& inputs);
+  ~OutputFolderClaim();
+
+ private:
+  std::unique_ptr<OutputLock> lock_;
+};
 
 // SIGINT and SIGTERM set a stop flag (a second signal ends the process at once). Long loops
 // poll StopRequested() or go through ReportProgress, which throws Cancelled once it is set.
