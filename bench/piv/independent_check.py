@@ -2,6 +2,16 @@
 """chutelab piv on particle images made by a separate renderer (not chutelab's synth).
 
     bench/piv/independent_check.py build/apps/chutelab OUTDIR
+    bench/piv/independent_check.py build/apps/chutelab OUTDIR noise [PEER_DIR]
+
+The `noise` mode renders the two noise rows of the side-by-side (bench/piv/piv_side_by_side.cpp)
+the same independent way: 5 % Gaussian pixel noise (of full scale) and out-of-plane motion of
+half the sheet's half-width (z moves by 0.5; particles drawn over z in [-2, 2] so some enter and
+some leave the sheet), for a uniform (1.3, -0.7) px shift with d = 2.5 px and for the sine
+u = 2 sin(2 pi y / 160), v = 2 sin(2 pi x / 160) px with d = 2.8 px (the particles' midpoints are
+drawn and each image gets half the displacement there, so the truth is the flow at the node).
+With PEER_DIR (../shared/peers/openpiv-python, set up as in run_side_by_side.sh) openpiv-python's
+windef (32/16 px, then 16/0 px) runs on the same files.
 
 Written apart from synth/src/particle_images.cpp, with other choices where the issue leaves
 them open: a Poisson number of particles, each rendered by 8x8 sub-pixel samples of
@@ -58,6 +68,82 @@ def pair(u, v, seed):
     return to8(ia), to8(ib)
 
 
+def noisy_pair(flow, d, seed):
+    rng = np.random.default_rng(seed)
+    margin = 12.0
+    n = rng.poisson(2 * PPP * (SIZE + 2 * margin) ** 2)  # z over [-2, 2]: twice the sheet
+    mid = rng.uniform(-margin, SIZE + margin, size=(n, 2))
+    z = rng.uniform(-2, 2, size=n)
+    disp = flow(mid[:, 0], mid[:, 1])
+    global D
+    saved, D = D, d
+    try:
+        ia = render(mid - 0.5 * disp, np.exp(-2 * z**2), SIZE)
+        ib = render(mid + 0.5 * disp, np.exp(-2 * (z + 0.5) ** 2), SIZE)
+        brightest = render(np.array([[5.0, 5.0]]), np.array([1.0]), 11).max()
+    finally:
+        D = saved
+    scale = 0.8 * 255 / brightest
+    to8 = lambda image: np.clip(np.round(image * scale + rng.normal(0, 0.05 * 255, image.shape)),
+                                0, 255).astype(np.uint8)
+    return to8(ia), to8(ib)
+
+
+def field_errors(path, flow, peer=False):
+    errors = []
+    rows = np.loadtxt(path, comments="#", delimiter=None if peer else ",", skiprows=0 if peer else 1)
+    if peer:  # x y u v flags mask; y up from the bottom row, v negated, labels at w/2
+        x, y, u, v = rows[:, 0], rows[:, 1], rows[:, 2], -rows[:, 3]
+        y = y.min() + y.max() - y
+        best = None
+        for offset in (0.0, 0.5):
+            xs, ys = x - offset, y - offset
+            keep = (xs >= 16) & (xs <= SIZE - 17) & (ys >= 16) & (ys <= SIZE - 17)
+            t = flow(xs[keep], ys[keep])
+            e = np.stack([u[keep] - t[:, 0], v[keep] - t[:, 1]], axis=1)
+            if best is None or (e**2).sum(axis=1).mean() < (best**2).sum(axis=1).mean():
+                best = e
+        return best
+    x, y, u, v = rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3]
+    keep = (x >= 16) & (x <= SIZE - 17) & (y >= 16) & (y <= SIZE - 17)
+    t = flow(x[keep], y[keep])
+    return np.stack([u[keep] - t[:, 0], v[keep] - t[:, 1]], axis=1)
+
+
+def noise_main(chutelab, out, peer):
+    import os
+    k = 2 * np.pi / 160
+    cases = [("uniform (1.3, -0.7) px, d = 2.5 px",
+              lambda x, y: np.stack([np.full_like(x, 1.3), np.full_like(x, -0.7)], axis=-1), 2.5),
+             ("sine 2 px / 160 px, d = 2.8 px",
+              lambda x, y: np.stack([2 * np.sin(k * y), 2 * np.sin(k * x)], axis=-1), 2.8)]
+    print("| case (5 % noise, out-of-plane 1/2 half-width), 3 pairs | chutelab RMS px | "
+          "outliers > 0.5 px | openpiv-python RMS px | outliers |\n|---|---|---|---|---|")
+    for c, (name, flow, d) in enumerate(cases):
+        ours, theirs = [], []
+        for seed in range(3):
+            a, b = noisy_pair(flow, d, 60 + 10 * c + seed)
+            stem = f"noise{c}{seed}"
+            write_tiff(out / f"{stem}_a.tif", a)
+            write_tiff(out / f"{stem}_b.tif", b)
+            subprocess.run([chutelab, "-q", "piv", str(out / f"{stem}_a.tif"),
+                            str(out / f"{stem}_b.tif"), "--out", str(out / f"{stem}.h5"),
+                            "--csv", str(out / f"{stem}.csv"), "--threads", "1"], check=True)
+            ours.append(field_errors(out / f"{stem}.csv", flow))
+            if peer:
+                env = dict(os.environ, OPENPIV_SRC=peer, OMP_NUM_THREADS="1")
+                subprocess.run(["/usr/bin/python3", f"{peer}/run_windef.py", str(out),
+                                f"{stem}_a.tif", f"{stem}_b.tif", str(out), stem, "32,16",
+                                "16,0"], check=True, env=env, capture_output=True)
+                theirs.append(field_errors(out / f"OpenPIV_results_16_{stem}" /
+                                           "field_A0000.txt", flow, peer=True))
+        stat = lambda es: (np.sqrt((np.concatenate(es) ** 2).sum(axis=1).mean()),
+                           int((np.hypot(*np.concatenate(es).T) > 0.5).sum()))
+        o = stat(ours)
+        t = stat(theirs) if peer else (float("nan"), 0)
+        print(f"| {name} | {o[0]:.4f} | {o[1]} | {t[0]:.4f} | {t[1] if peer else ''} |")
+
+
 def write_tiff(path, image):
     # Uncompressed 8-bit grey TIFF, written by hand so nothing but numpy is needed.
     h, w = image.shape
@@ -77,6 +163,9 @@ def write_tiff(path, image):
 def main():
     chutelab, out = sys.argv[1], Path(sys.argv[2])
     out.mkdir(parents=True, exist_ok=True)
+    if len(sys.argv) > 3 and sys.argv[3] == "noise":
+        noise_main(chutelab, out, sys.argv[4] if len(sys.argv) > 4 else None)
+        return
     shifts = [(0.25 * k, -0.15 * k) for k in range(9)] + [(0.0, 0.11), (7.6, -3.2)]
     total2, total_n = 0.0, 0
     print("| shift (u, v) px | RMS px | bias u px | bias v px |\n|---|---|---|---|")

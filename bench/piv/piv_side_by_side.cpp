@@ -5,6 +5,7 @@
 //
 //   bench/piv/run_side_by_side.sh [OUTDIR]     # sets up openpiv-python's environment, runs this
 //   piv_side_by_side OUTDIR PEER_DIR [threads] # PEER_DIR: ../shared/peers/openpiv-python
+//   piv_side_by_side OUTDIR - [threads]        # chutelab only (the peer's columns empty)
 //
 // The peer's output has y up from the bottom row, v negated and node labels at w/2 from the
 // window start (the window's centre is 0.5 px before, in pixel-centre coordinates); its vectors
@@ -226,6 +227,10 @@ int main(int argc, char** argv) {
       AddErrors(OursNodes(field), p.flow, &ours, &one);
       ours_bias = std::max(ours_bias, one.MaxBias());
 
+      if (peer == "-") {
+        ++index;
+        continue;
+      }
       const std::string suffix = fmt::format("case{:03d}", index);
       const std::string log = (out / (suffix + ".log")).string();
       const std::string command = fmt::format(
@@ -253,6 +258,13 @@ int main(int argc, char** argv) {
       ++index;
     }
     const double n = static_cast<double>(c.pairs.size());
+    if (peer == "-") {
+      std::printf("| %s | %zu | %.4f | | %s | | %d | | %.3f | |\n", c.name.c_str(), c.pairs.size(),
+                  ours.Rms(), c.bias ? fmt::format("{:.4f}", ours_bias).c_str() : "", ours.outliers,
+                  ours_s / n);
+      std::fflush(stdout);
+      continue;
+    }
     const int best = theirs[1].Rms() < theirs[0].Rms() ? 1 : 0;
     const bool better = ours.Rms() < theirs[best].Rms();
     all_better = all_better && better;
@@ -263,6 +275,7 @@ int main(int argc, char** argv) {
                 theirs[best].outliers, ours_s / n, theirs_s / n);
     std::fflush(stdout);
   }
+  if (peer == "-") return 0;
   std::printf("\nchutelab more accurate on every row: %s\n", all_better ? "yes" : "NO");
   return all_better ? 0 : 3;
 }

@@ -21,6 +21,7 @@ void ReadPivOptions(const ConfigNode& node, PivOptions* options) {
   node.GetEnum("interpolation", &options->interpolation, kInterpolationNames);
   node.Get("normalised", &options->normalised);
   node.Get("smooth_predictor", &options->smooth_predictor);
+  node.Get("freeze_within_noise", &options->freeze_within_noise);
   node.Get("initial_search", &options->initial_search);
   node.Get("min_mask_fraction", &options->min_mask_fraction);
   const ConfigNode v = node.Child("validation");

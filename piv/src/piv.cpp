@@ -192,6 +192,96 @@ GridField PredictorFrom(const NodeField& nodes, const Grid& grid, bool smooth) {
   return field;
 }
 
+// The random error of a field: the robust spread (1.4826 x the median absolute value) of both
+// components of the field minus its smoothed self, over valid nodes. Smooth flow passes the
+// low-pass almost unchanged, so what is left is mostly the window-to-window noise.
+double NoiseLevel(const NodeField& nodes) {
+  std::vector<double> u = nodes.u, v = nodes.v;
+  SmoothNodes(nodes.nx, nodes.ny, &u, &v);
+  std::vector<double> high;
+  for (std::size_t k = 0; k < u.size(); ++k) {
+    if (nodes.flag[k] != kValid) continue;
+    high.push_back(std::abs(nodes.u[k] - u[k]));
+    high.push_back(std::abs(nodes.v[k] - v[k]));
+  }
+  if (high.empty()) return 0.0;
+  std::nth_element(high.begin(), high.begin() + high.size() / 2, high.end());
+  return 1.4826 * high[high.size() / 2];
+}
+
+// Vectors of a deformed iteration that validation rejected: the mean of their neighbours plus
+// the predictor's own difference between the node and the same mean of its neighbours. The
+// neighbours' mean alone misses the curvature (a fraction of the second difference: 0.3 px at
+// the crests of a 2 px sine of 160 px wavelength on a 16 px grid), which the smoothed previous
+// field carries (response 0.99 at 10 nodes per wavelength); the neighbours carry this
+// iteration's level. Windows without texture (`measured` kReplaced) keep the plain mean.
+void CorrectReplacedByPredictor(const GridField& predictor, const Grid& grid,
+                                const std::vector<std::uint8_t>& measured, NodeField* nodes) {
+  NodeField shape;
+  shape.nx = nodes->nx;
+  shape.ny = nodes->ny;
+  shape.u.resize(nodes->u.size());
+  shape.v.resize(nodes->u.size());
+  shape.peak_ratio.assign(nodes->u.size(), 1.0f);
+  shape.flag = nodes->flag;
+  bool any = false;
+  for (int j = 0; j < grid.ny; ++j) {
+    for (int i = 0; i < grid.nx; ++i) {
+      const std::size_t k = static_cast<std::size_t>(j) * grid.nx + i;
+      predictor.At(grid.x0 + i * grid.step, grid.y0 + j * grid.step, &shape.u[k], &shape.v[k]);
+      any = any || (nodes->flag[k] == kReplaced && measured[k] == kValid);
+    }
+  }
+  if (!any) return;
+  // The same fill of the same nodes from the same neighbours, applied to the predictor.
+  const std::vector<double> pu = shape.u, pv = shape.v;
+  ValidationOptions fill;
+  fill.median_test = false;
+  fill.min_peak_ratio = 0.0;
+  ValidateAndReplace(fill, &shape);
+  for (std::size_t k = 0; k < nodes->u.size(); ++k) {
+    if (nodes->flag[k] != kReplaced || measured[k] != kValid) continue;
+    nodes->u[k] += pu[k] - shape.u[k];
+    nodes->v[k] += pv[k] - shape.v[k];
+  }
+}
+
+// Per-vector convergence of the last pass (PivOptions::freeze_within_noise). `previous` is the
+// last pass's previous iteration, `frozen` the vectors already kept. At the second iteration
+// decides whether the pass is converging (its RMS update is at least the noise level of the
+// previous field) or only moving within the noise; in the latter case, from then on every vector
+// whose update is below the noise level keeps its previous value. Returns the vectors kept.
+int FreezeWithinNoise(const NodeField& previous, bool decide, bool* within_noise,
+                      std::vector<std::uint8_t>* frozen, NodeField* nodes, double* noise_px) {
+  const double noise = NoiseLevel(previous);
+  *noise_px = noise;
+  if (decide) {
+    double sum = 0.0;
+    int count = 0;
+    for (std::size_t k = 0; k < nodes->u.size(); ++k) {
+      if (previous.flag[k] != kValid || nodes->flag[k] != kValid) continue;
+      const double du = nodes->u[k] - previous.u[k], dv = nodes->v[k] - previous.v[k];
+      sum += du * du + dv * dv;
+      ++count;
+    }
+    *within_noise = count > 0 && std::sqrt(sum / count) < noise;
+  }
+  if (!*within_noise) return 0;
+  frozen->resize(nodes->u.size(), 0);
+  int kept = 0;
+  for (std::size_t k = 0; k < nodes->u.size(); ++k) {
+    const double du = nodes->u[k] - previous.u[k], dv = nodes->v[k] - previous.v[k];
+    if ((*frozen)[k] || (previous.flag[k] == kValid && std::hypot(du, dv) < noise)) {
+      (*frozen)[k] = 1;
+      nodes->u[k] = previous.u[k];
+      nodes->v[k] = previous.v[k];
+      nodes->flag[k] = previous.flag[k];
+      ++kept;
+    }
+  }
+  return kept;
+}
+
 // One pair's images in the forms the passes need.
 struct PreparedPair {
   cv::Mat a, b;                             // float
@@ -285,13 +375,23 @@ class Processor {
       report.step = grid.step;
       report.nx = grid.nx;
       report.ny = grid.ny;
+      NodeField previous;  // the last pass's previous iteration
+      std::vector<std::uint8_t> frozen;
+      bool within_noise = false;
       for (int iteration = 0; iteration < pass.iterations; ++iteration) {
         ReportProgress(progress_,
                        {fmt::format("piv pass {}", p + 1), iteration, pass.iterations, ""});
         const std::optional<GridField> used = predictor;
         nodes = Correlate(grid, masked, used ? &*used : nullptr, &report);
         const auto start = Clock::now();
+        const std::vector<std::uint8_t> measured = nodes.flag;  // kReplaced: no texture
         report.validation = ValidateAndReplace(options_.validation, &nodes);
+        if (used) CorrectReplacedByPredictor(*used, grid, measured, &nodes);
+        if (last_pass && options_.freeze_within_noise && iteration > 0) {
+          report.frozen = FreezeWithinNoise(previous, iteration == 1, &within_noise, &frozen,
+                                            &nodes, &report.noise_px);
+        }
+        if (last_pass && options_.freeze_within_noise) previous = nodes;
         // The change this iteration made (RMS over vectors that passed validation): the residual
         // the windows saw.
         double sum = 0.0;
@@ -675,9 +775,12 @@ std::string PivSummary::BriefReport() const {
     const PassReport& r = passes[p];
     text += fmt::format(
         "pass {}: {}x{} windows of {} px (step {}), {} iteration(s), last update {:.4f} px, "
-        "{} rejected, {} replaced, {} without texture\n",
+        "{} rejected, {} replaced, {} without texture{}\n",
         p + 1, r.nx, r.ny, r.window, r.step, r.iterations, r.last_update_px, r.validation.rejected,
-        r.validation.replaced, r.no_texture);
+        r.validation.replaced, r.no_texture,
+        r.frozen
+            ? fmt::format(", {} kept (update within the noise, {:.4f} px)", r.frozen, r.noise_px)
+            : "");
   }
   if (search_run) {
     text += fmt::format(

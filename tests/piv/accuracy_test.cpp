@@ -205,5 +205,58 @@ TEST(AccuracyTest, NoiseAndLossErrorRemainsWithAPerfectPredictor) {
   EXPECT_GT(rms, 0.05);
 }
 
+// The two noise rows of bench/piv/piv_side_by_side.cpp (the same seeds, so the same images):
+// chutelab must be more accurate than openpiv-python's windef (32/16 px then 16/0 px) measured on
+// these very images, 3 pairs each: 0.1199 px RMS on the first, 0.1798 px RMS with 5 vectors off
+// by more than 0.5 px on the second. Before the predictor replacement and freeze_within_noise
+// chutelab gave 0.1238 px and 0.2283 px (21 vectors off by more than 0.5 px).
+struct PooledError {
+  double rms = 0.0;
+  int outliers = 0;
+};
+PooledError Pooled(const synth::ParticleImageOptions& base, const synth::AnalyticFlow& flow,
+                   int first_seed) {
+  double sum2 = 0.0;
+  int nodes = 0, outliers = 0;
+  for (int seed = first_seed; seed < first_seed + 3; ++seed) {
+    synth::ParticleImageOptions image = base;
+    image.seed = seed;
+    const FieldError e = Measure(image, flow);
+    sum2 += e.rms * e.rms * e.nodes;
+    nodes += e.nodes;
+    outliers += static_cast<int>(std::lround(e.outlier_fraction * e.nodes));
+  }
+  return {std::sqrt(sum2 / nodes), outliers};
+}
+
+// Later iterations of the last pass fed the noise back through the deformation (one iteration
+// 0.1154 px, three 0.1240 px); now vectors whose update is within the noise keep their value.
+TEST(AccuracyTest, NoiseAndLossMoreAccurateThanOpenpivPythonOnTheSameImages) {
+  synth::ParticleImageOptions image;
+  image.noise_std = 0.05;
+  image.background = 0.1;
+  image.out_of_plane_loss = 0.2;
+  const PooledError e = Pooled(image, synth::AnalyticFlow::Uniform(1.3, -0.7), 1001);
+  RecordProperty("rms_px", std::to_string(e.rms));
+  EXPECT_LT(e.rms, 0.1199) << "measured " << e.rms << " px";
+  EXPECT_EQ(e.outliers, 0);
+}
+
+// The median test rejects correct vectors at the crests of a sine (the neighbours' median is a
+// second difference, 0.38 px, away); replaced by the mean of their neighbours they stayed about
+// 0.3 px off. Now they take the smoothed previous field's value at the node.
+TEST(AccuracyTest, NoisySineCrestsMoreAccurateThanOpenpivPythonOnTheSameImages) {
+  synth::ParticleImageOptions image;
+  image.sheet = synth::SheetProfile::kGaussian;
+  image.peak_intensity = 0.8;
+  image.diameter_px = 2.8;
+  image.noise_std = 0.05;
+  image.out_of_plane_loss = 0.25;
+  const PooledError e = Pooled(image, synth::AnalyticFlow::Sinusoid(2.0, 160.0), 1101);
+  RecordProperty("rms_px", std::to_string(e.rms));
+  EXPECT_LT(e.rms, 0.1798) << "measured " << e.rms << " px";
+  EXPECT_LE(e.outliers, 5);
+}
+
 }  // namespace
 }  // namespace chutelab::piv

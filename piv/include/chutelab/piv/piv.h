@@ -46,6 +46,15 @@ struct PivOptions {
   // Low-pass filtering of the predictor between iterations (keeps iterations stable; the result
   // at each node is still the smoothed predictor plus the measured residual).
   bool smooth_predictor = true;
+  // Per-vector convergence on noisy images. The noise level of a field is the robust spread of the
+  // field minus its smoothed self. At the last pass's second iteration, if the RMS update is below
+  // the noise level of the first iteration's field, the pass is only moving within the noise
+  // (each further iteration feeds the noise back through the deformation and adds error: 5 %
+  // noise and 20 % out-of-plane loss, 0.1154 px after one iteration, 0.1240 px after three);
+  // then every vector whose update is below the noise level keeps its previous value (for the
+  // rest of the pass). Converging passes (gradients, the sub-pixel bias on clean images: updates
+  // 1.2 to 3.5 times the noise level) are not affected.
+  bool freeze_within_noise = true;
   // Initial search: before the first pass, the first pass's window (no overlap) on images
   // downsampled 2x2, so it spans twice the pixels and sees half the displacement. When at least
   // 5 % of its valid vectors exceed a third of the first window, its field is the first pass's
@@ -91,6 +100,8 @@ struct PassReport {
   int no_texture = 0;           // windows without contrast (at the last iteration)
   int fallback = 0;             // peaks that needed the parabolic fallback
   ValidationCounts validation;  // at the last iteration
+  int frozen = 0;               // vectors that kept their previous value (freeze_within_noise)
+  double noise_px = 0.0;        // noise level of the previous field, when compared
 };
 
 struct PivSummary {
