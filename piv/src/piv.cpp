@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <future>
 #include <mutex>
 #include <optional>
 
@@ -351,6 +352,12 @@ class Processor {
   }
 
   ~Processor() {
+    if (ahead_.valid()) {
+      try {
+        ahead_.get();
+      } catch (...) {  // a read-ahead nobody asked for
+      }
+    }
     if (cached_) cached_->Recycle();
     scratch_.Recycle();
     BufferPool::Instance().Give(std::move(du_));
@@ -441,6 +448,33 @@ class Processor {
   }
 
  private:
+  // Pair k from the loader, or from the read-ahead if it holds pair k.
+  void Load(std::size_t k, cv::Mat* a, cv::Mat* b) {
+    if (ahead_.valid()) {
+      const std::size_t index = ahead_index_;
+      std::pair<cv::Mat, cv::Mat> pair = ahead_.get();  // rethrows the loader's error
+      if (index == k) {
+        *a = std::move(pair.first);
+        *b = std::move(pair.second);
+        return;
+      }
+    }
+    load_(k, a, b);
+  }
+
+  // Ensembles: reads and decodes pair k on another thread while this one is correlated (the
+  // loader is never called by two threads at once). The read-ahead of pair 0 after the last
+  // pair serves the next iteration; after the last iteration it is waited for and dropped.
+  void ReadAhead(std::size_t k) {
+    if (cached_ || ahead_.valid()) return;
+    ahead_index_ = k;
+    ahead_ = std::async(std::launch::async, [this, k] {
+      std::pair<cv::Mat, cv::Mat> pair;
+      load_(k, &pair.first, &pair.second);
+      return pair;
+    });
+  }
+
   // Float images of pair k (the cached pair, or loaded).
   void FloatPair(std::size_t k, cv::Mat* a, cv::Mat* b) {
     if (cached_) {
@@ -449,7 +483,7 @@ class Processor {
       return;
     }
     cv::Mat ra, rb;
-    load_(k, &ra, &rb);
+    Load(k, &ra, &rb);
     CheckPairInput(ra, fmt::format("pair {} image A", k), rb, fmt::format("pair {} image B", k));
     if (ra.cols != width_ || ra.rows != height_ || ra.depth() != depth_) {
       throw InputError(fmt::format("pair {}: size or bit depth differs from pair 0", k));
@@ -572,7 +606,7 @@ class Processor {
     } else {
       const auto start = Clock::now();
       cv::Mat ra, rb;
-      load_(k, &ra, &rb);
+      Load(k, &ra, &rb);
       CheckPairInput(ra, fmt::format("pair {} image A", k), rb, fmt::format("pair {} image B", k));
       if (ra.cols != width_ || ra.rows != height_ || ra.depth() != depth_) {
         throw InputError(fmt::format("pair {}: size or bit depth differs from pair 0", k));
@@ -630,6 +664,7 @@ class Processor {
       const cv::Mat* a = nullptr;
       const cv::Mat* b = nullptr;
       Images(k, predictor, du, dv, rows, &a, &b);
+      ReadAhead((k + 1) % pair_count_);
       const auto start = Clock::now();
 #pragma omp parallel
       {
@@ -730,7 +765,9 @@ class Processor {
   std::optional<PreparedPair> cached_;
   PreparedPair scratch_;
   StageSeconds seconds_;
-  cv::Mat du_, dv_;  // dense predictor, reused between iterations
+  cv::Mat du_, dv_;                                 // dense predictor, reused between iterations
+  std::future<std::pair<cv::Mat, cv::Mat>> ahead_;  // ReadAhead
+  std::size_t ahead_index_ = 0;
 };
 
 }  // namespace

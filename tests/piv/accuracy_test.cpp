@@ -230,7 +230,7 @@ PooledError Pooled(const synth::ParticleImageOptions& base, const synth::Analyti
 }
 
 // Later iterations of the last pass fed the noise back through the deformation (one iteration
-// 0.1154 px, three 0.1240 px); now vectors whose update is within the noise keep their value.
+// 0.1151 px, three 0.1238 px); now vectors whose update is within the noise keep their value.
 TEST(AccuracyTest, NoiseAndLossMoreAccurateThanOpenpivPythonOnTheSameImages) {
   synth::ParticleImageOptions image;
   image.noise_std = 0.05;
@@ -244,7 +244,7 @@ TEST(AccuracyTest, NoiseAndLossMoreAccurateThanOpenpivPythonOnTheSameImages) {
 
 // The median test rejects correct vectors at the crests of a sine (the neighbours' median is a
 // second difference, 0.38 px, away); replaced by the mean of their neighbours they stayed about
-// 0.3 px off. Now they take the smoothed previous field's value at the node.
+// 0.3 px off. Now the predictor's curvature is added to that mean.
 TEST(AccuracyTest, NoisySineCrestsMoreAccurateThanOpenpivPythonOnTheSameImages) {
   synth::ParticleImageOptions image;
   image.sheet = synth::SheetProfile::kGaussian;

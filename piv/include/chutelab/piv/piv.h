@@ -50,7 +50,7 @@ struct PivOptions {
   // field minus its smoothed self. At the last pass's second iteration, if the RMS update is below
   // the noise level of the first iteration's field, the pass is only moving within the noise
   // (each further iteration feeds the noise back through the deformation and adds error: 5 %
-  // noise and 20 % out-of-plane loss, 0.1154 px after one iteration, 0.1240 px after three);
+  // noise and 20 % out-of-plane loss, 0.1151 px after one iteration, 0.1238 px after three);
   // then every vector whose update is below the noise level keeps its previous value (for the
   // rest of the pass). Converging passes (gradients, the sub-pixel bias on clean images: updates
   // 1.2 to 3.5 times the noise level) are not affected.

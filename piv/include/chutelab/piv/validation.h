@@ -9,10 +9,10 @@ namespace chutelab::piv {
 
 // Per-node flag stored in products: DESIGN.md's PIV field contract.
 enum Flag : std::uint8_t {
-  kValid = 0,  // measured and passed validation
-  kReplaced =
-      1,  // rejected and replaced (neighbours' average; on deformed iterations the predictor)
-  kInvalid = 2,  // masked, or rejected with no valid neighbour to replace it (u = v = 0)
+  kValid = 0,     // measured and passed validation
+  kReplaced = 1,  // rejected and replaced by the average of its neighbours (on deformed
+                  // iterations plus the predictor's curvature there)
+  kInvalid = 2,   // masked, or rejected with no valid neighbour to replace it (u = v = 0)
 };
 
 struct ValidationOptions {
