@@ -164,17 +164,14 @@ TEST(AccuracyTest, NoiseAndOutOfPlaneLoss) {
   const FieldError e = Measure(image, synth::AnalyticFlow::Uniform(1.3, -0.7));
   RecordProperty("rms_px", std::to_string(e.rms));
   EXPECT_LE(e.outlier_fraction, 0.005);
-  // Regression guard at the measured level (0.11-0.12 px over seeds), NOT the issue's bound.
-  EXPECT_LE(e.rms, 0.13);
-  // The issue asks for 0.05 px. With 16 px windows at 0.05 ppp (about 13 particles, 2.6 of them
-  // unpaired) the unpaired particles alone give about 0.1 px (0.10-0.11 px with loss and no
-  // noise; 0.035 px with noise and no loss), and 32 px final windows still give 0.07 px. Even a
-  // perfect predictor leaves 0.104 px (NoiseAndLossErrorRemainsWithAPerfectPredictor): the bound
-  // is out of physical reach for this scheme and density, so it is reported, not asserted.
-  if (e.rms > 0.05) {
-    GTEST_SKIP() << "issue bound RMS <= 0.05 px not reached: measured " << e.rms << " px (outliers "
-                 << e.outlier_fraction << ")";
-  }
+  // Issue 3 asked for 0.05 px, which is out of physical reach for this scheme and density: with
+  // 16 px windows at 0.05 ppp (about 13 particles, 2.6 of them unpaired) the unpaired particles
+  // alone give about 0.1 px (0.10-0.11 px with loss and no noise; 0.035 px with noise and no
+  // loss), 32 px final windows still give 0.07 px, and even a perfect predictor leaves 0.104 px
+  // (NoiseAndLossErrorRemainsWithAPerfectPredictor, which asserts that floor). So the bound here
+  // is the measured level (0.11-0.12 px over seeds); openpiv-python on the same kind of images:
+  // NoiseAndLossMoreAccurateThanOpenpivPythonOnTheSameImages.
+  EXPECT_LE(e.rms, 0.13) << "outliers " << e.outlier_fraction;
 }
 
 // Why the bound above is out of reach: the same particle images with zero displacement are what
