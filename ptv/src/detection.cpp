@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <span>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
@@ -27,6 +28,9 @@ bool DetectionOptions::IsValid(std::string* why) const {
     return fail(fmt::format("max_area_px = {}: must be in [min_area_px, 25]", max_area_px));
   }
   if (!std::isfinite(background_level)) return fail("background_level: must be finite");
+  if (!(joint_fit_px >= 0 && joint_fit_px <= 8)) {
+    return fail(fmt::format("joint_fit_px = {}: must be in [0, 8] (0 = off)", joint_fit_px));
+  }
   if (!(saturation_level >= 0 && saturation_level <= 65535)) {
     return fail(fmt::format("saturation_level = {}: must be in [0, 65535] (0 = full scale)",
                             saturation_level));
@@ -185,6 +189,227 @@ bool ClippedCentre(const Signal& signal, const Clipped& clipped, int r, int c, C
   return true;
 }
 
+// Joint fit of k touching images (issue 14, item 2): s = sum_m A_m Ex(x; x_m, sx) Ey(y; y_m, sy),
+// E the pixel-integrated unit Gaussian, fitted to the unclipped pixels within 2 px (Chebyshev)
+// of any peak pixel of the group; parameters (A_m, x_m, y_m) per image and the radii (sx, sy)
+// shared (one optics). Levenberg-Marquardt from the single-image centres. The centres are
+// written back only when the fit is sound: every centre within 1 px of its start, amplitudes
+// positive, no two centres closer than 0.5 px (that is one image, not two).
+constexpr int kMaxJoint = 4;
+
+template <class Signal, class Clipped>
+void JointFit(const Signal& signal, const Clipped& clipped, int rows, int cols,
+              std::span<Particle2D* const> group) {
+  constexpr int kBox = 24, kMaxPar = 3 * kMaxJoint + 2;
+  const int k = static_cast<int>(group.size());
+  const int n_par = 3 * k + 2;
+  int r0 = rows, r1 = -1, c0 = cols, c1 = -1;
+  for (const Particle2D* p : group) {
+    const int pc = static_cast<int>(std::lround(p->x)), pr = static_cast<int>(std::lround(p->y));
+    r0 = std::min(r0, pr - 2);
+    r1 = std::max(r1, pr + 2);
+    c0 = std::min(c0, pc - 2);
+    c1 = std::max(c1, pc + 2);
+  }
+  r0 = std::max(r0, 0);
+  c0 = std::max(c0, 0);
+  r1 = std::min(r1, rows - 1);
+  c1 = std::min(c1, cols - 1);
+  const int h = r1 - r0 + 1, w = c1 - c0 + 1;
+  if (h <= 0 || w <= 0 || h > kBox || w > kBox) return;
+  struct Pixel {
+    int i, j;  // row and column in the box
+    float v;
+  };
+  std::array<Pixel, kBox * kBox> px;
+  int n_px = 0;
+  for (int i = 0; i < h; ++i) {
+    for (int j = 0; j < w; ++j) {
+      const int r = r0 + i, c = c0 + j;
+      bool near = false;
+      for (const Particle2D* p : group) {
+        near =
+            near || (std::abs(r - std::lround(p->y)) <= 2 && std::abs(c - std::lround(p->x)) <= 2);
+      }
+      if (!near || clipped(r, c)) continue;
+      px[n_px++] = {i, j, signal(r, c)};
+    }
+  }
+  if (n_px < 2 * n_par) return;
+  // Parameters: A_m, x_m, y_m (box coordinates) for m < k, then sx, sy.
+  double p[kMaxPar], start[kMaxPar];
+  for (int m = 0; m < k; ++m) {
+    p[3 * m] = 0;
+    p[3 * m + 1] = group[m]->x - c0;
+    p[3 * m + 2] = group[m]->y - r0;
+  }
+  p[3 * k] = p[3 * k + 1] = 0.8;
+  double ex[kMaxJoint][kBox], dex[kMaxJoint][kBox], dsx[kMaxJoint][kBox];
+  double ey[kMaxJoint][kBox], dey[kMaxJoint][kBox], dsy[kMaxJoint][kBox];
+  auto profile = [](int n, double x0, double sigma, double* e, double* de_dx0, double* de_ds) {
+    constexpr double kInvSqrt2 = 0.70710678118654752, kInvSqrtPi = 0.56418958354775628;
+    const double q = kInvSqrt2 / sigma;
+    for (int i = 0; i < n; ++i) {
+      const double up = (i - x0 + 0.5) * q, um = (i - x0 - 0.5) * q;
+      const double gp = std::exp(-up * up), gm = std::exp(-um * um);
+      e[i] = 0.5 * (std::erf(up) - std::erf(um));
+      de_dx0[i] = -kInvSqrtPi * q * (gp - gm);
+      de_ds[i] = -kInvSqrtPi / sigma * (up * gp - um * gm);
+    }
+  };
+  auto profiles = [&](const double* q) {
+    for (int m = 0; m < k; ++m) {
+      profile(w, q[3 * m + 1], q[3 * k], ex[m], dex[m], dsx[m]);
+      profile(h, q[3 * m + 2], q[3 * k + 1], ey[m], dey[m], dsy[m]);
+    }
+  };
+  auto cost_of = [&](const double* q) {
+    profiles(q);
+    double sum = 0;
+    for (int n = 0; n < n_px; ++n) {
+      double model = 0;
+      for (int m = 0; m < k; ++m) model += q[3 * m] * ex[m][px[n].j] * ey[m][px[n].i];
+      const double res = px[n].v - model;
+      sum += res * res;
+    }
+    return sum;
+  };
+  using Mat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxPar, kMaxPar>;
+  using Vec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxPar, 1>;
+  {
+    // Amplitudes: linear least squares at the starting centres and radii.
+    profiles(p);
+    Mat gtg = Mat::Zero(k, k);
+    Vec gtv = Vec::Zero(k);
+    for (int n = 0; n < n_px; ++n) {
+      double g[kMaxJoint];
+      for (int m = 0; m < k; ++m) g[m] = ex[m][px[n].j] * ey[m][px[n].i];
+      for (int a = 0; a < k; ++a) {
+        gtv[a] += g[a] * px[n].v;
+        for (int b = 0; b < k; ++b) gtg(a, b) += g[a] * g[b];
+      }
+    }
+    const Vec a = gtg.ldlt().solve(gtv);
+    for (int m = 0; m < k; ++m) {
+      if (!std::isfinite(a[m]) || !(a[m] > 0)) return;
+      p[3 * m] = a[m];
+    }
+  }
+  std::copy(p, p + n_par, start);
+  double cost = cost_of(p), lambda = 1e-3;
+  for (int iter = 0; iter < 20; ++iter) {
+    profiles(p);
+    Mat jtj = Mat::Zero(n_par, n_par);
+    Vec jtr = Vec::Zero(n_par);
+    for (int n = 0; n < n_px; ++n) {
+      double g[kMaxPar] = {};
+      double model = 0;
+      const int i = px[n].i, j = px[n].j;
+      for (int m = 0; m < k; ++m) {
+        const double a = p[3 * m];
+        model += a * ex[m][j] * ey[m][i];
+        g[3 * m] = ex[m][j] * ey[m][i];
+        g[3 * m + 1] = a * dex[m][j] * ey[m][i];
+        g[3 * m + 2] = a * ex[m][j] * dey[m][i];
+        g[3 * k] += a * dsx[m][j] * ey[m][i];
+        g[3 * k + 1] += a * ex[m][j] * dsy[m][i];
+      }
+      const double res = px[n].v - model;
+      for (int a = 0; a < n_par; ++a) {
+        jtr[a] += g[a] * res;
+        for (int b = 0; b <= a; ++b) jtj(a, b) += g[a] * g[b];
+      }
+    }
+    for (int a = 0; a < n_par; ++a) {
+      for (int b = 0; b < a; ++b) jtj(b, a) = jtj(a, b);
+    }
+    bool better = false;
+    double trial[kMaxPar];
+    for (int attempt = 0; attempt < 6 && !better; ++attempt) {
+      Mat a = jtj;
+      a.diagonal() *= 1 + lambda;
+      const Vec step = a.ldlt().solve(jtr);
+      if (!step.allFinite()) return;
+      for (int q = 0; q < n_par; ++q) trial[q] = p[q] + step[q];
+      trial[3 * k] = std::clamp(trial[3 * k], 0.3, 3.0);
+      trial[3 * k + 1] = std::clamp(trial[3 * k + 1], 0.3, 3.0);
+      const double now = cost_of(trial);
+      if (now < cost) {
+        better = true;
+        double moved = 0;
+        for (int m = 0; m < k; ++m) {
+          moved = std::max({moved, std::abs(trial[3 * m + 1] - p[3 * m + 1]),
+                            std::abs(trial[3 * m + 2] - p[3 * m + 2])});
+        }
+        std::copy(trial, trial + n_par, p);
+        cost = now;
+        lambda = std::max(1e-7, lambda * 0.3);
+        if (moved < 1e-4) iter = 1000;  // converged
+      } else {
+        lambda *= 10;
+      }
+    }
+    if (!better) break;
+  }
+  for (int m = 0; m < k; ++m) {
+    if (!(p[3 * m] > 0) || std::abs(p[3 * m + 1] - start[3 * m + 1]) > 1.0 ||
+        std::abs(p[3 * m + 2] - start[3 * m + 2]) > 1.0) {
+      return;
+    }
+    for (int q = 0; q < m; ++q) {
+      if (std::hypot(p[3 * m + 1] - p[3 * q + 1], p[3 * m + 2] - p[3 * q + 2]) < 0.5) return;
+    }
+  }
+  for (int m = 0; m < k; ++m) {
+    group[m]->x = static_cast<float>(c0 + p[3 * m + 1]);
+    group[m]->y = static_cast<float>(r0 + p[3 * m + 2]);
+  }
+}
+
+// Groups the particles whose centres lie within `reach` of each other (transitively) and fits
+// each group of 2..kMaxJoint jointly. `found` is in raster order of the peaks.
+template <class Signal, class Clipped>
+void FitTouching(const Signal& signal, const Clipped& clipped, int rows, int cols, float reach,
+                 std::vector<Particle2D>* found) {
+  const int n = static_cast<int>(found->size());
+  thread_local std::vector<int> parent;
+  parent.resize(n);
+  for (int i = 0; i < n; ++i) parent[i] = i;
+  auto root = [&](int i) {
+    while (parent[i] != i) i = parent[i] = parent[parent[i]];
+    return i;
+  };
+  bool any = false;
+  const float r2 = reach * reach;
+  for (int i = 0; i < n; ++i) {
+    const Particle2D& a = (*found)[i];
+    // Peak rows are sorted; a centre is within 2 px of its peak row (a clipped flat top's).
+    for (int j = i + 1; j < n && (*found)[j].y - a.y <= reach + 4.f; ++j) {
+      const Particle2D& b = (*found)[j];
+      const float dx = b.x - a.x, dy = b.y - a.y;
+      if (dx * dx + dy * dy >= r2) continue;
+      parent[root(j)] = root(i);
+      any = true;
+    }
+  }
+  if (!any) return;
+  thread_local std::vector<std::pair<int, int>> by_root;  // (root, index)
+  by_root.clear();
+  for (int i = 0; i < n; ++i) by_root.emplace_back(root(i), i);
+  std::sort(by_root.begin(), by_root.end());
+  for (std::size_t s = 0; s < by_root.size();) {
+    std::size_t e = s + 1;
+    while (e < by_root.size() && by_root[e].first == by_root[s].first) ++e;
+    const std::size_t size = e - s;
+    if (size >= 2 && size <= static_cast<std::size_t>(kMaxJoint)) {
+      std::array<Particle2D*, kMaxJoint> group;
+      for (std::size_t m = 0; m < size; ++m) group[m] = &(*found)[by_root[s + m].second];
+      JointFit(signal, clipped, rows, cols, std::span<Particle2D* const>(group.data(), size));
+    }
+    s = e;
+  }
+}
+
 template <class T, bool kDark, bool kHasBackground>
 void DetectImpl(const cv::Mat& image, const cv::Mat& background, const cv::Mat& mask,
                 const DetectionOptions& options, std::vector<Particle2D>* found) {
@@ -307,6 +532,9 @@ void DetectImpl(const cv::Mat& image, const cv::Mat& background, const cv::Mat& 
       p.y = static_cast<float>(r) + dy;
       found->push_back(p);
     }
+  }
+  if (options.joint_fit_px > 0 && found->size() > 1) {
+    FitTouching(s, is_clipped, rows, cols, static_cast<float>(options.joint_fit_px), found);
   }
 }
 

@@ -60,6 +60,11 @@ struct DetectionOptions {
   bool reject_border_peaks = true;
   // Constant background (counts) subtracted when no background image is given.
   double background_level = 0;
+  // Touching images: peaks closer than this (px) are fitted jointly, a sum of pixel-integrated
+  // Gaussians (one centre and amplitude each, one shared radius per axis) fitted to the
+  // unclipped pixels around all of them, so a neighbour's flank does not pull a centre
+  // (groups of up to 4; larger groups keep their single-image centres). 0 = off.
+  double joint_fit_px = 4.5;
 
   bool IsValid(std::string* why) const;
 };
