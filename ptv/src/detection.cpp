@@ -194,12 +194,12 @@ bool ClippedCentre(const Signal& signal, const Clipped& clipped, int r, int c, C
 // of any peak pixel of the group; parameters (A_m, x_m, y_m) per image and the radii (sx, sy)
 // shared (one optics). Levenberg-Marquardt from the single-image centres. The centres are
 // written back only when the fit is sound: every centre within 1 px of its start, amplitudes
-// positive, no two centres closer than 0.5 px (that is one image, not two).
+// positive, no two centres closer than 0.5 px (that is one image, not two); returns whether.
 constexpr int kMaxJoint = 4;
 
 template <class Signal, class Clipped>
-void JointFit(const Signal& signal, const Clipped& clipped, int rows, int cols,
-              std::span<Particle2D* const> group) {
+bool JointFit(const Signal& signal, const Clipped& clipped, int rows, int cols,
+              std::span<Particle2D* const> group, double* amplitudes = nullptr) {
   constexpr int kBox = 24, kMaxPar = 3 * kMaxJoint + 2;
   const int k = static_cast<int>(group.size());
   const int n_par = 3 * k + 2;
@@ -216,7 +216,7 @@ void JointFit(const Signal& signal, const Clipped& clipped, int rows, int cols,
   r1 = std::min(r1, rows - 1);
   c1 = std::min(c1, cols - 1);
   const int h = r1 - r0 + 1, w = c1 - c0 + 1;
-  if (h <= 0 || w <= 0 || h > kBox || w > kBox) return;
+  if (h <= 0 || w <= 0 || h > kBox || w > kBox) return false;
   struct Pixel {
     int i, j;  // row and column in the box
     float v;
@@ -235,7 +235,7 @@ void JointFit(const Signal& signal, const Clipped& clipped, int rows, int cols,
       px[n_px++] = {i, j, signal(r, c)};
     }
   }
-  if (n_px < 2 * n_par) return;
+  if (n_px < 2 * n_par) return false;
   // Parameters: A_m, x_m, y_m (box coordinates) for m < k, then sx, sy.
   double p[kMaxPar], start[kMaxPar];
   for (int m = 0; m < k; ++m) {
@@ -291,7 +291,7 @@ void JointFit(const Signal& signal, const Clipped& clipped, int rows, int cols,
     }
     const Vec a = gtg.ldlt().solve(gtv);
     for (int m = 0; m < k; ++m) {
-      if (!std::isfinite(a[m]) || !(a[m] > 0)) return;
+      if (!std::isfinite(a[m]) || !(a[m] > 0)) return false;
       p[3 * m] = a[m];
     }
   }
@@ -329,7 +329,7 @@ void JointFit(const Signal& signal, const Clipped& clipped, int rows, int cols,
       Mat a = jtj;
       a.diagonal() *= 1 + lambda;
       const Vec step = a.ldlt().solve(jtr);
-      if (!step.allFinite()) return;
+      if (!step.allFinite()) return false;
       for (int q = 0; q < n_par; ++q) trial[q] = p[q] + step[q];
       trial[3 * k] = std::clamp(trial[3 * k], 0.3, 3.0);
       trial[3 * k + 1] = std::clamp(trial[3 * k + 1], 0.3, 3.0);
@@ -354,16 +354,116 @@ void JointFit(const Signal& signal, const Clipped& clipped, int rows, int cols,
   for (int m = 0; m < k; ++m) {
     if (!(p[3 * m] > 0) || std::abs(p[3 * m + 1] - start[3 * m + 1]) > 1.0 ||
         std::abs(p[3 * m + 2] - start[3 * m + 2]) > 1.0) {
-      return;
+      return false;
     }
     for (int q = 0; q < m; ++q) {
-      if (std::hypot(p[3 * m + 1] - p[3 * q + 1], p[3 * m + 2] - p[3 * q + 2]) < 0.5) return;
+      if (std::hypot(p[3 * m + 1] - p[3 * q + 1], p[3 * m + 2] - p[3 * q + 2]) < 0.5) return false;
     }
   }
   for (int m = 0; m < k; ++m) {
     group[m]->x = static_cast<float>(c0 + p[3 * m + 1]);
     group[m]->y = static_cast<float>(r0 + p[3 * m + 2]);
+    if (amplitudes) amplitudes[m] = p[3 * m];
   }
+  return true;
+}
+
+// Merged images (issue 14, item 2): two particles closer than about 2 px make one blob with one
+// maximum. Such a blob is elongated (the difference of the principal second moments of its
+// 5x5 window, lambda1 - lambda2, is d^2 / 4 for two equal images d apart) and carries about
+// twice the light of one image. A motion-blur streak is elongated too (L^2 / 12 for a streak of
+// length L) but carries the light of one image, so it is not split. A blob that is both is
+// fitted as two images from centres +- sqrt(lambda1 - lambda2) along its major axis, and split
+// if that fit is sound and both images carry at least a fifth of the blob's light.
+// DetectionCentres.MergedPairsAndStreaks measures both sides.
+constexpr double kSplitElongationPx2 = 0.2;  // lambda1 - lambda2: d = 0.9 px for equal images
+constexpr double kSplitLight = 1.5;          // x the median 5x5 signal of the frame's blobs
+constexpr float kSplitNeighbourPx = 4.f;     // another maximum this near: not a merged blob
+
+template <class Signal, class Clipped>
+void SplitMerged(const Signal& signal, const Clipped& clipped, int rows, int cols,
+                 std::vector<Particle2D>* found) {
+  const std::size_t n = found->size();
+  if (n < 3) return;  // no median to judge the light by
+  struct Shape {
+    double sum, cx, cy, elongation, ux, uy;
+  };
+  thread_local std::vector<Shape> shape;
+  thread_local std::vector<double> sums;
+  shape.resize(n);
+  sums.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const Particle2D& p = (*found)[i];
+    const int r = static_cast<int>(std::lround(p.y)), c = static_cast<int>(std::lround(p.x));
+    double sum = 0, sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
+    for (int dr = -2; dr <= 2; ++dr) {
+      for (int dc = -2; dc <= 2; ++dc) {
+        const double w = signal(r + dr, c + dc);
+        sum += w;
+        sx += w * dc;
+        sy += w * dr;
+        sxx += w * dc * dc;
+        syy += w * dr * dr;
+        sxy += w * dc * dr;
+      }
+    }
+    Shape& sh = shape[i];
+    sh = {sum, 0, 0, 0, 1, 0};
+    sums[i] = sum;
+    if (!(sum > 0)) continue;
+    const double mx = sx / sum, my = sy / sum;
+    const double cxx = sxx / sum - mx * mx, cyy = syy / sum - my * my, cxy = sxy / sum - mx * my;
+    const double half = 0.5 * (cxx - cyy);
+    const double root = std::sqrt(half * half + cxy * cxy);
+    sh.cx = c + mx;
+    sh.cy = r + my;
+    sh.elongation = 2 * root;
+    const double angle = 0.5 * std::atan2(2 * cxy, cxx - cyy);
+    sh.ux = std::cos(angle);
+    sh.uy = std::sin(angle);
+  }
+  auto middle = sums.begin() + n / 2;
+  std::nth_element(sums.begin(), middle, sums.end());
+  const double typical = *middle;
+  thread_local std::vector<Particle2D> out;
+  out.clear();
+  bool any = false;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Shape& sh = shape[i];
+    out.push_back((*found)[i]);
+    if (!(sh.elongation > kSplitElongationPx2 && sh.sum > kSplitLight * typical)) continue;
+    // A blob with a second maximum nearby is two images already (fitted jointly later).
+    const Particle2D& me = (*found)[i];
+    bool neighbour = false;
+    for (std::size_t j = i; j-- > 0 && me.y - (*found)[j].y < kSplitNeighbourPx + 2.f;) {
+      neighbour =
+          neighbour || std::hypot(me.x - (*found)[j].x, me.y - (*found)[j].y) < kSplitNeighbourPx;
+    }
+    for (std::size_t j = i + 1; j < n && (*found)[j].y - me.y < kSplitNeighbourPx + 2.f; ++j) {
+      neighbour =
+          neighbour || std::hypot(me.x - (*found)[j].x, me.y - (*found)[j].y) < kSplitNeighbourPx;
+    }
+    if (neighbour) continue;
+    const double h = std::sqrt(sh.elongation);
+    std::array<Particle2D, 2> two{(*found)[i], (*found)[i]};
+    two[0].x = static_cast<float>(sh.cx + h * sh.ux);
+    two[0].y = static_cast<float>(sh.cy + h * sh.uy);
+    two[1].x = static_cast<float>(sh.cx - h * sh.ux);
+    two[1].y = static_cast<float>(sh.cy - h * sh.uy);
+    std::array<Particle2D*, 2> group{&two[0], &two[1]};
+    double amplitude[2];
+    if (!JointFit(signal, clipped, rows, cols, group, amplitude)) continue;
+    if (std::min(amplitude[0], amplitude[1]) < 0.2 * (amplitude[0] + amplitude[1])) continue;
+    for (Particle2D& q : two) {
+      q.split = true;
+      q.peak = static_cast<float>(
+          signal(static_cast<int>(std::lround(q.y)), static_cast<int>(std::lround(q.x))));
+    }
+    out.back() = two[0];
+    out.push_back(two[1]);
+    any = true;
+  }
+  if (any) found->swap(out);
 }
 
 // Groups the particles whose centres lie within `reach` of each other (transitively) and fits
@@ -533,6 +633,7 @@ void DetectImpl(const cv::Mat& image, const cv::Mat& background, const cv::Mat& 
       found->push_back(p);
     }
   }
+  if (options.split_merged) SplitMerged(s, is_clipped, rows, cols, found);
   if (options.joint_fit_px > 0 && found->size() > 1) {
     FitTouching(s, is_clipped, rows, cols, static_cast<float>(options.joint_fit_px), found);
   }

@@ -432,57 +432,158 @@ TEST(DetectionCentres, ClippedFaintElongatedAndTouchingWithinTheNoiseBound) {
   }
 }
 
-// Overlapping images (issue 14): pairs of equal images (e^-2 diameter 3 px) at 1-4 px
-// separation, random orientation and sub-pixel position. Measured: the share of pairs split
-// into two particles and the centre error of the split ones, against the isolated-image error.
-TEST(DetectionCentres, OverlappingPairsAtOneToFourPixels) {
-  std::mt19937_64 rng(8);
+// Overlapping images (issue 14, item 2) in frames like a recording's: on a 12 px lattice, one
+// site in three holds a pair of equal images (e^-2 diameter 3 px) at 1-4 px separation (or a
+// motion-blur streak), the others one image; random orientation and sub-pixel position, noise
+// 2 counts, 8-bit. Measured: pairs split into two particles, each within 1 px of its own truth,
+// the centre RMS of those, and single images or streaks wrongly split.
+struct SiteFrame {
+  cv::Mat image;
+  std::vector<Eigen::Vector2d> site;                // centre of each site's first image
+  std::vector<std::vector<Eigen::Vector2d>> truth;  // images per site (pairs: two)
+  std::vector<int> kind;                            // 0 single, 1 pair, 2 streak
+};
+
+SiteFrame RenderSites(double separation, double streak_px, std::uint64_t seed) {
+  constexpr int kSize = 300, kStep = 12;
+  std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> u(-0.5, 0.5), angle(0, std::numbers::pi);
   std::normal_distribution<double> noise(0, 2.0);
+  SiteFrame f;
+  constexpr int kSub = 15;
+  std::vector<Eigen::Vector3d> points[kSub + 1];  // [0]: whole images; [1..]: streak parts
+  int index = 0;
+  for (int y = 10; y < kSize - 10; y += kStep) {
+    for (int x = 10; x < kSize - 10; x += kStep, ++index) {
+      const Eigen::Vector2d at(x + u(rng), y + u(rng));
+      const double a = angle(rng);
+      const Eigen::Vector2d along(std::cos(a), std::sin(a));
+      const int kind = index % 3 == 1 ? (streak_px > 0 ? 2 : 1) : 0;
+      f.site.push_back(at);
+      f.kind.push_back(kind);
+      f.truth.push_back({at});
+      if (kind == 0) points[0].push_back(AtPixel(at.x(), at.y()));
+      if (kind == 1) {
+        const Eigen::Vector2d other = at + separation * along;
+        f.truth.back().push_back(other);
+        points[0].push_back(AtPixel(at.x(), at.y()));
+        points[0].push_back(AtPixel(other.x(), other.y()));
+      }
+      if (kind == 2) {
+        for (int k = 0; k < kSub; ++k) {
+          const Eigen::Vector2d q = at + streak_px * (k / (kSub - 1.0) - 0.5) * along;
+          points[k + 1].push_back(AtPixel(q.x(), q.y()));
+        }
+      }
+    }
+  }
+  synth::TracerImageOptions o;
+  o.sigma_px = 0.75;
+  o.sigma_spread = 0;
+  o.peak_spread = 0;
+  o.background = 0;
+  o.noise_std = 0;
+  o.occlusion_radius_px = 0;
+  o.bit_depth = 16;
+  cv::Mat sum(kSize, kSize, CV_32F, cv::Scalar(0));
+  for (int k = 0; k <= kSub; ++k) {
+    if (points[k].empty()) continue;
+    std::vector<std::int64_t> ids(points[k].size());
+    for (std::size_t i = 0; i < ids.size(); ++i) ids[i] = static_cast<std::int64_t>(i);
+    const double peak = k == 0 ? 210 : 210.0 / kSub;
+    o.peak = 6e4;
+    cv::Mat one;
+    synth::RenderTracerFrame(PlaneCamera(kSize), points[k], ids, o)
+        .image.convertTo(one, CV_32F, peak / 6e4);
+    sum += one;
+  }
+  f.image.create(kSize, kSize, CV_8U);
+  for (int r = 0; r < kSize; ++r) {
+    for (int c = 0; c < kSize; ++c) {
+      f.image.at<std::uint8_t>(r, c) = static_cast<std::uint8_t>(
+          std::clamp(std::round(sum.at<float>(r, c) + 10 + noise(rng)), 0.0, 255.0));
+    }
+  }
+  return f;
+}
+
+struct SiteFigures {
+  int pairs = 0, split = 0, singles = 0, singles_split = 0, streaks = 0, streaks_split = 0;
+  double split_rms_px = 0;
+};
+
+SiteFigures MeasureSites(const SiteFrame& f, const DetectionOptions& o) {
+  const auto found = DetectParticles(f.image, o);
+  SiteFigures fig;
+  double sq = 0;
+  int n = 0;
+  for (std::size_t s = 0; s < f.site.size(); ++s) {
+    std::vector<Eigen::Vector2d> near;
+    for (const Particle2D& p : found) {
+      const Eigen::Vector2d q(p.x, p.y);
+      if ((q - f.site[s]).norm() < 5.0) near.push_back(q);
+    }
+    if (f.kind[s] == 0) {
+      ++fig.singles;
+      fig.singles_split += near.size() >= 2;
+      continue;
+    }
+    if (f.kind[s] == 2) {
+      ++fig.streaks;
+      fig.streaks_split += near.size() >= 2;
+      continue;
+    }
+    ++fig.pairs;
+    if (near.size() != 2) continue;
+    const Eigen::Vector2d& at = f.truth[s][0];
+    const Eigen::Vector2d& other = f.truth[s][1];
+    const bool straight = (near[0] - at).norm() + (near[1] - other).norm() <
+                          (near[1] - at).norm() + (near[0] - other).norm();
+    const Eigen::Vector2d p = straight ? near[0] : near[1], q = straight ? near[1] : near[0];
+    if ((p - at).norm() < 1.0 && (q - other).norm() < 1.0) {
+      ++fig.split;
+      sq += (p - at).squaredNorm() + (q - other).squaredNorm();
+      n += 2;
+    }
+  }
+  fig.split_rms_px = n ? std::sqrt(sq / n) : 0.0;
+  return fig;
+}
+
+TEST(DetectionCentres, OverlappingPairsAtOneToFourPixels) {
   DetectionOptions o;
   o.background_level = 10;
-  for (const double separation : {1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0}) {
-    int split = 0, pairs = 0;
-    double sq = 0;
-    int n = 0;
-    for (int k = 0; k < 200; ++k) {
-      Look look;
-      look.neighbour_px = separation;
-      look.neighbour_peak = look.peak;
-      const Eigen::Vector2d at(kPatch / 2 + u(rng), kPatch / 2 + u(rng));
-      const double a = angle(rng);
-      const cv::Mat signal = RenderSignal(at, a, look);
-      const Eigen::Vector2d other = at + separation * Eigen::Vector2d(-std::sin(a), std::cos(a));
-      cv::Mat image(kPatch, kPatch, CV_8U);
-      for (int r = 0; r < kPatch; ++r) {
-        for (int c = 0; c < kPatch; ++c) {
-          image.at<std::uint8_t>(r, c) = static_cast<std::uint8_t>(
-              std::clamp(std::round(signal.at<float>(r, c) + 10 + noise(rng)), 0.0, 255.0));
-        }
-      }
-      const auto found = DetectParticles(image, o);
-      ++pairs;
-      Eigen::Vector2d p, q;
-      // Split: two detections, each nearest its own truth.
-      if (found.size() == 2) {
-        const Eigen::Vector2d f0(found[0].x, found[0].y), f1(found[1].x, found[1].y);
-        const bool straight =
-            (f0 - at).norm() + (f1 - other).norm() < (f1 - at).norm() + (f0 - other).norm();
-        p = straight ? f0 : f1;
-        q = straight ? f1 : f0;
-        if ((p - at).norm() < 1.0 && (q - other).norm() < 1.0) {
-          ++split;
-          sq += (p - at).squaredNorm() + (q - other).squaredNorm();
-          n += 2;
-        }
-      }
-    }
-    std::printf("separation %.1f px: split %d/%d, centre rms of split %.4f px\n", separation, split,
-                pairs, n ? std::sqrt(sq / n) : 0.0);
-    if (separation >= 3.0) {
-      EXPECT_EQ(split, pairs) << "separation " << separation;
-      EXPECT_LE(std::sqrt(sq / std::max(n, 1)), 0.1) << "separation " << separation;
-    }
+  DetectionOptions before = o;  // single-image centres, no splitting (main before issue 14 item 2)
+  before.joint_fit_px = 0;
+  before.split_merged = false;
+  struct Row {
+    double separation;
+    int min_split_per_mille;  // bound on the split share
+    double max_rms_px;        // bound on the centre RMS of the split pairs
+  };
+  // Bounds from the measured table (RESULTS.md), with margin. At 1 px the pair is barely wider
+  // than one image (lambda1 - lambda2 = 0.25 px^2), so some stay whole and the centres are noisy.
+  const Row rows[] = {{1.0, 700, 0.35}, {1.5, 500, 0.25}, {2.0, 900, 0.1}, {2.5, 950, 0.05},
+                      {3.0, 990, 0.03}, {3.5, 990, 0.03}, {4.0, 990, 0.03}};
+  for (const Row& row : rows) {
+    const SiteFrame f = RenderSites(row.separation, 0, 8 + static_cast<int>(10 * row.separation));
+    const SiteFigures now = MeasureSites(f, o), old = MeasureSites(f, before);
+    std::printf(
+        "separation %.1f px: split %d/%d (before %d), centre rms of split %.4f px (before "
+        "%.4f); single images split %d/%d\n",
+        row.separation, now.split, now.pairs, old.split, now.split_rms_px, old.split_rms_px,
+        now.singles_split, now.singles);
+    EXPECT_GE(1000 * now.split, row.min_split_per_mille * now.pairs) << row.separation;
+    EXPECT_LE(now.split_rms_px, row.max_rms_px) << row.separation;
+    EXPECT_LE(now.singles_split, now.singles / 100) << row.separation;
+  }
+  // Motion-blur streaks (one image's light spread along 2-4 px) stay whole.
+  for (const double streak : {2.0, 3.0, 4.0}) {
+    const SiteFigures now = MeasureSites(RenderSites(0, streak, 77), o);
+    std::printf("streak %.1f px: split %d/%d; single images split %d/%d\n", streak,
+                now.streaks_split, now.streaks, now.singles_split, now.singles);
+    EXPECT_LE(now.streaks_split, now.streaks / 50) << streak;
+    EXPECT_LE(now.singles_split, now.singles / 100) << streak;
   }
 }
 

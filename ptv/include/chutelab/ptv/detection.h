@@ -65,6 +65,10 @@ struct DetectionOptions {
   // unclipped pixels around all of them, so a neighbour's flank does not pull a centre
   // (groups of up to 4; larger groups keep their single-image centres). 0 = off.
   double joint_fit_px = 4.5;
+  // Merged images: a blob with one maximum that is elongated and carries about twice the light
+  // of the frame's typical blob is fitted as two images and split (motion-blur streaks carry the
+  // light of one image and stay whole). detection.cpp gives the criteria.
+  bool split_merged = true;
 
   bool IsValid(std::string* why) const;
 };
@@ -76,11 +80,13 @@ struct Particle2D {
   float intensity = 0;   // summed counts above background in the 3x3 neighbourhood
   int area_px = 0;       // pixels above threshold in the 5x5 window
   bool clipped = false;  // the peak pixel is saturated; centre from `clipped_subpixel`
+  bool split = false;    // one of two images split from a merged blob (`split_merged`)
 };
 
 // Detects particles in a CV_8UC1 or CV_16UC1 image. `background` (same size and type) is
 // subtracted if not empty; `mask` (CV_8UC1, same size) keeps peaks where it is non-zero.
-// Throws InputError for a wrong type or size. Results are in raster order of their peaks.
+// Throws InputError for a wrong type or size. Results are in raster order of their peaks (the
+// second image split from a merged blob follows the first).
 std::vector<Particle2D> DetectParticles(const cv::Mat& image, const DetectionOptions& options,
                                         const cv::Mat& background = {}, const cv::Mat& mask = {});
 // As above, reusing `found` (cleared first).
