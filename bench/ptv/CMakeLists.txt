@@ -4,3 +4,9 @@ target_include_directories(ptv_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests/ptv)
 target_link_libraries(ptv_bench PRIVATE chutelab_ptv chutelab_synth chutelab_calibration
                                         OpenMP::OpenMP_CXX)
 chutelab_target_defaults(ptv_bench)
+
+# Issue 14's full 30-frame defaults measurement (the suite runs a 12-frame cut).
+add_executable(ptv_issue_bench ptv_issue_bench.cpp)
+target_include_directories(ptv_issue_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests/ptv)
+target_link_libraries(ptv_issue_bench PRIVATE chutelab_ptv chutelab_synth chutelab_calibration)
+chutelab_target_defaults(ptv_issue_bench)

@@ -20,6 +20,10 @@ constexpr double kDensePpp = 0.01;
 // (MyPTV's real frames need 1 px).
 constexpr double kSparseFalsePerBand = 0.25;
 
+// Triplet residual accepted: this many times the probe's median residual, at least kMinResidualPx
+// (Defaults.IssueSequence measures the position tail with and without).
+constexpr double kResidualPerMedian = 10, kMinResidualPx = 0.1;
+
 std::string Round(double v) { return fmt::format("{:.3g}", v); }
 
 }  // namespace
@@ -174,9 +178,17 @@ void ChooseMatching(const SceneMeasurement& m, const std::set<std::string>& give
     o->tolerance_px = std::round(band * 20) / 20;
     log->push_back({"correspondence.tolerance_px", Round(o->tolerance_px), why});
     if (!given.count("correspondence.max_residual_px")) {
-      o->max_residual_px = 0.8 * o->tolerance_px;
-      log->push_back(
-          {"correspondence.max_residual_px", Round(o->max_residual_px), "0.8 x the band"});
+      // A correct triplet's residual is set by the centre noise (chi with 3 degrees of freedom:
+      // its 1e-4 quantile is about 3 x its median); one built on a merged or wrong image is off
+      // by a fraction of a pixel. 10 x the median (at least 0.1 px and 3 x the calibration RMS)
+      // keeps the first and cuts the second: they come back as pairs of their clean images.
+      const double by_data = std::max(
+          {kMinResidualPx, kResidualPerMedian * m.residual_median_px, 3 * m.calibration_rms_px});
+      o->max_residual_px = std::min(0.8 * o->tolerance_px, by_data);
+      log->push_back({"correspondence.max_residual_px", Round(o->max_residual_px),
+                      fmt::format("min(0.8 x the band, max(0.1, 10 x triplet residual median "
+                                  "{:.3f}, 3 x calibration RMS {:.3f})) px",
+                                  m.residual_median_px, m.calibration_rms_px)});
     }
   }
   if (!given.count("correspondence.ipr_passes")) {

@@ -1,208 +1,34 @@
 // Issue 14: `chutelab ptv` with its defaults (settings chosen from the data, no --set) on a
 // recording it did not make (issue_scene.h), unclipped and with every true peak at 2x full
-// scale, scored against the exact truth.
+// scale, scored against the exact truth (issue_score.h). A 12-frame cut of the issue's 30-frame
+// sequence (same cameras, density and flow) keeps the suite short; the full sequence is
+// measured by bench/ptv/ptv_issue_bench (bench/RESULTS.md).
 #include <gtest/gtest.h>
 
-#include <algorithm>
-#include <cmath>
-#include <cstdio>
-#include <map>
-
-#include "chutelab/calibration/camera_model.h"
-#include "chutelab/core/hdf5.h"
-#include "chutelab/ptv/pipeline.h"
-#include "chutelab/ptv/tracks_io.h"
-#include "issue_scene.h"
+#include "issue_score.h"
 
 namespace chutelab::ptv {
 namespace {
-
-namespace fs = std::filesystem;
-
-constexpr double kMatchM = 1.5e-4;  // the issue's association radius (about 1.3 px)
-
-struct Figures {
-  double yield = 0, ghosts = 0, rms_m = 0, expected_m = 0, complete = 0;
-  double centre_noise_px = 0;
-  std::int64_t pairs = 0, particles = 0;
-  PtvSummary summary;
-};
-
-Figures RunDefaults(const testing::IssueSceneOptions& scene_options, const std::string& name) {
-  const std::string dir = (fs::temp_directory_path() / ("chutelab_ptv14_" + name)).string();
-  const testing::IssueScene scene = testing::WriteIssueScene(dir, scene_options);
-  std::vector<PtvCamera> cameras(3);
-  for (int c = 0; c < 3; ++c) {
-    cameras[c].file = dir + "/cam" + std::to_string(c + 1) + ".yaml";
-    cameras[c].model = scene.models[c].get();
-    cameras[c].frames =
-        ImageSequence::FromPattern(dir + "/cam" + std::to_string(c + 1) + "/%05d.tif");
-  }
-  PtvOptions options;
-  options.auto_settings = true;  // what the command does when nothing is --set
-  Figures fig;
-  {
-    TrackWriter writer(dir + "/tracks.h5", "");
-    fig.summary = RunPtv(cameras, options, &writer);
-    writer.Finish(Provenance{"ptv_tracks", "", {}}, options.tracking.dt_s);
-  }
-  std::printf("%s: %s\n", name.c_str(), fig.summary.measured.BriefReport().c_str());
-  for (const ChosenSetting& s : fig.summary.chosen) {
-    std::printf("  chose %s = %s (%s)\n", s.key.c_str(), s.value.c_str(), s.why.c_str());
-  }
-  std::printf("  %s\n", fig.summary.BriefReport().c_str());
-  fig.pairs = fig.summary.correspondence.pairs;
-  // Raw 3-D particles per frame against the truth: nearest pairs first, each used once.
-  H5File file = H5File::OpenReadOnly(dir + "/tracks.h5");
-  const auto frame = file.Read<std::int64_t>("particles/frame").data;
-  const auto x = file.Read<double>("particles/X").data, y = file.Read<double>("particles/Y").data,
-             z = file.Read<double>("particles/Z").data;
-  const auto seen_by = file.Read<std::int32_t>("particles/cameras").data;
-  std::map<std::int64_t, std::vector<Eigen::Vector3d>> measured;
-  std::map<std::int64_t, std::vector<int>> cameras_of;
-  for (std::size_t i = 0; i < frame.size(); ++i) {
-    measured[frame[i]].emplace_back(x[i], y[i], z[i]);
-    cameras_of[frame[i]].push_back(seen_by[i]);
-  }
-  std::array<double, 4> sq_by{}, n_by{};
-  std::vector<double> errors;
-  std::vector<const calibration::CameraModel*> models;
-  for (const auto& m : scene.models) models.push_back(m.get());
-  std::int64_t truth_n = 0, good = 0, all = 0;
-  double sq = 0, cov_trace = 0;
-  for (int f = 0; f < scene_options.frames; ++f) {
-    const synth::FrameTruth now = synth::TruthAtFrame(scene.tracks, f);
-    const auto& ours = measured[f];
-    std::vector<std::tuple<double, int, int>> near;
-    for (std::size_t i = 0; i < ours.size(); ++i) {
-      for (std::size_t k = 0; k < now.positions.size(); ++k) {
-        const double d = (ours[i] - now.positions[k]).norm();
-        if (d < kMatchM) near.emplace_back(d, static_cast<int>(i), static_cast<int>(k));
-      }
-    }
-    std::sort(near.begin(), near.end());
-    std::vector<char> used_ours(ours.size(), 0), used_truth(now.positions.size(), 0);
-    for (const auto& [d, i, k] : near) {
-      if (used_ours[i] || used_truth[k]) continue;
-      used_ours[i] = used_truth[k] = 1;
-      ++good;
-      sq += d * d;
-      errors.push_back(d);
-      const int seen = cameras_of[f][i];
-      sq_by[seen] += d * d;
-      ++n_by[seen];
-      std::array<Eigen::Vector2d, 3> px;
-      for (int c = 0; c < 3; ++c) px[c] = scene.truth[c].Project(now.positions[k]);
-      if (seen == 3) {
-        cov_trace += calibration::Triangulate(models, px).covariance.trace();
-      } else {
-        // A pair: which two cameras is not stored; the mean over the three pairs.
-        for (int leave = 0; leave < 3; ++leave) {
-          std::vector<const calibration::CameraModel*> two;
-          std::vector<Eigen::Vector2d> two_px;
-          for (int c = 0; c < 3; ++c) {
-            if (c == leave) continue;
-            two.push_back(models[c]);
-            two_px.push_back(px[c]);
-          }
-          cov_trace += calibration::Triangulate(two, two_px).covariance.trace() / 3;
-        }
-      }
-    }
-    truth_n += static_cast<std::int64_t>(now.positions.size());
-    all += static_cast<std::int64_t>(ours.size());
-  }
-  fig.particles = all;
-  fig.yield = static_cast<double>(good) / truth_n;
-  fig.ghosts = all > 0 ? 1.0 - static_cast<double>(good) / all : 0;
-  fig.rms_m = std::sqrt(sq / std::max<std::int64_t>(good, 1));
-  std::sort(errors.begin(), errors.end());
-  if (!errors.empty()) {
-    std::printf(
-        "  position error: triplets rms %.1f um (%g), pairs rms %.1f um (%g); p50 %.1f, "
-        "p95 %.1f, p99 %.1f, max %.1f um\n",
-        1e6 * std::sqrt(sq_by[3] / std::max(n_by[3], 1.0)), n_by[3],
-        1e6 * std::sqrt(sq_by[2] / std::max(n_by[2], 1.0)), n_by[2],
-        1e6 * errors[errors.size() / 2], 1e6 * errors[errors.size() * 95 / 100],
-        1e6 * errors[errors.size() * 99 / 100], 1e6 * errors.back());
-  }
-  // Centroid noise: RMS per axis of the 2-D centres (every detection within 0.5 px of a true
-  // image, as in correspondence_test) against the exact projections, with the detection
-  // options the run used.
-  double c_sq = 0;
-  int c_n = 0;
-  for (int f = 0; f < scene_options.frames; f += 10) {
-    const synth::FrameTruth now = synth::TruthAtFrame(scene.tracks, f);
-    for (int c = 0; c < 3; ++c) {
-      const cv::Mat image = cameras[c].frames.Read(f);
-      const auto found = DetectParticles(image, fig.summary.used.detection);
-      std::vector<Eigen::Vector2d> px;
-      for (const auto& p : now.positions) px.push_back(scene.truth[c].Project(p));
-      for (std::size_t k = 0; k < px.size(); ++k) {
-        for (const Particle2D& p : found) {
-          const double d2 = (Eigen::Vector2d(p.x, p.y) - px[k]).squaredNorm();
-          if (d2 < 0.25) {
-            c_sq += d2 / 2;
-            ++c_n;
-          }
-        }
-      }
-    }
-  }
-  fig.centre_noise_px = std::sqrt(c_sq / std::max(c_n, 1));
-  fig.expected_m = fig.centre_noise_px * std::sqrt(cov_trace / std::max<std::int64_t>(good, 1));
-  // Tracks: the share of true tracks longer than 10 frames recovered over >= 90 % of their
-  // length by one measured track (points associated to the truth within kMatchM).
-  const TrackSet set = ReadTracks(dir + "/tracks.h5");
-  std::map<std::int64_t, int> best_cover;
-  for (const auto& [begin, end] : set.ranges) {
-    std::map<std::int64_t, int> count;
-    for (std::size_t i = begin; i < end; ++i) {
-      const synth::FrameTruth now = synth::TruthAtFrame(scene.tracks, set.frame[i]);
-      std::int64_t id = -1;
-      double best = kMatchM;
-      for (std::size_t k = 0; k < now.ids.size(); ++k) {
-        const double d = (now.positions[k] - Eigen::Vector3d(set.x[i], set.y[i], set.z[i])).norm();
-        if (d < best) {
-          best = d;
-          id = now.ids[k];
-        }
-      }
-      if (id >= 0) ++count[id];
-    }
-    for (const auto& [id, n] : count) best_cover[id] = std::max(best_cover[id], n);
-  }
-  int long_truth = 0, recovered = 0;
-  for (const auto& t : scene.tracks) {
-    if (t.positions.size() <= 10) continue;
-    ++long_truth;
-    recovered += best_cover[t.id] >= 0.9 * static_cast<double>(t.positions.size());
-  }
-  fig.complete = static_cast<double>(recovered) / std::max(long_truth, 1);
-  std::printf(
-      "  %s: yield %.4f, ghosts %.4f, position RMS %.1f um (propagated centroid noise %.1f um: "
-      "2-D %.4f px; ratio %.2f), %lld pairs, true tracks >= 90 %% complete %.3f of %d\n",
-      name.c_str(), fig.yield, fig.ghosts, 1e6 * fig.rms_m, 1e6 * fig.expected_m,
-      fig.centre_noise_px, fig.rms_m / fig.expected_m, static_cast<long long>(fig.pairs),
-      fig.complete, long_truth);
-  fs::remove_all(dir);
-  return fig;
-}
 
 // The issue's bounds: yield >= 0.97, ghosts <= 0.5 %, position RMS <= 1.5x the propagated
 // centroid noise, >= 90 % of true tracks >= 90 % complete; clipped: yield within 0.01 of the
 // unclipped run and RMS <= 1.5x the unclipped run's.
 TEST(Defaults, IssueSequenceUnclippedAndClipped) {
   testing::IssueSceneOptions o;
-  const Figures plain = RunDefaults(o, "unclipped");
+  o.frames = 12;  // 9600 true positions per run; tracks longer than 10 frames still counted
+  const testing::Figures plain = testing::RunDefaults(o, "unclipped");
   EXPECT_GE(plain.yield, 0.97) << "measured " << plain.yield;
   EXPECT_LE(plain.ghosts, 0.005) << "measured " << plain.ghosts;
+  EXPECT_LE(plain.rms_m / plain.expected_m, 1.5)
+      << "measured " << plain.rms_m << " m, propagated " << plain.expected_m << " m";
   EXPECT_GE(plain.complete, 0.90) << "measured " << plain.complete;
   o.peak = 510;
-  const Figures clipped = RunDefaults(o, "clipped");
+  const testing::Figures clipped = testing::RunDefaults(o, "clipped");
   EXPECT_GE(clipped.summary.measured.clipped_share, 0.9);
   EXPECT_GE(clipped.yield, plain.yield - 0.01) << "measured " << clipped.yield;
   EXPECT_LE(clipped.ghosts, 0.005) << "measured " << clipped.ghosts;
+  EXPECT_LE(clipped.rms_m / plain.rms_m, 1.5)
+      << "measured " << clipped.rms_m << " m, unclipped " << plain.rms_m << " m";
   EXPECT_GE(clipped.complete, 0.90) << "measured " << clipped.complete;
 }
 

@@ -1,0 +1,39 @@
+// Issue 14's measurement on its full sequence: `chutelab ptv` with its defaults (settings chosen
+// from the data) on the synth recording of issue_scene.h (three distorted cameras 1024 x 768,
+// 800 tracers, 30 frames), unclipped and with every true peak at 2x full scale, scored against
+// the exact truth (issue_score.h). Prints the table of bench/RESULTS.md; the suite runs a
+// 12-frame cut with the bounds (tests/ptv/defaults_test.cpp).
+//
+//   ptv_issue_bench [frames=30] [tracers=800]
+#include <cstdio>
+#include <cstdlib>
+
+#include "issue_score.h"
+
+int main(int argc, char** argv) {
+  using namespace chutelab::ptv::testing;
+  IssueSceneOptions o;
+  if (argc > 1) o.frames = std::atoi(argv[1]);
+  if (argc > 2) o.tracers = std::atoi(argv[2]);
+  const Figures plain = RunDefaults(o, "unclipped");
+  o.peak = 510;
+  const Figures clipped = RunDefaults(o, "clipped");
+  std::printf(
+      "\n| peaks | yield | ghosts | position RMS | propagated centroid noise | ratio | true tracks "
+      ">= 90 %% complete |\n|---|---|---|---|---|---|---|\n");
+  for (const Figures* f : {&plain, &clipped}) {
+    std::printf("| %s | %.4f | %.4f | %.2f um | %.2f um | %.2f | %.3f |\n",
+                f == &plain ? "~210 counts, unclipped" : "true peak 2x full scale", f->yield,
+                f->ghosts, 1e6 * f->rms_m, 1e6 * f->expected_m, f->rms_m / f->expected_m,
+                f->complete);
+  }
+  std::printf(
+      "\nbounds: yield >= 0.97 (%s), ghosts <= 0.005 (%s), RMS <= 1.5 x propagated (%s), tracks "
+      ">= 0.90 (%s); clipped: yield >= unclipped - 0.01 (%s), RMS <= 1.5 x unclipped (%.2f: %s)\n",
+      plain.yield >= 0.97 ? "met" : "MISS", plain.ghosts <= 0.005 ? "met" : "MISS",
+      plain.rms_m <= 1.5 * plain.expected_m ? "met" : "MISS",
+      plain.complete >= 0.9 && clipped.complete >= 0.9 ? "met" : "MISS",
+      clipped.yield >= plain.yield - 0.01 ? "met" : "MISS", clipped.rms_m / plain.rms_m,
+      clipped.rms_m <= 1.5 * plain.rms_m ? "met" : "MISS");
+  return 0;
+}
