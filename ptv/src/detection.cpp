@@ -243,18 +243,34 @@ bool JointFit(const Signal& signal, const Clipped& clipped, int rows, int cols,
     p[3 * m + 1] = group[m]->x - c0;
     p[3 * m + 2] = group[m]->y - r0;
   }
-  p[3 * k] = p[3 * k + 1] = 0.8;
+  // Starting radius from the log-curvature across the first group member's peak (a sampled
+  // Gaussian's ln has second difference -1 / sigma^2), else 0.8 px.
+  double sigma0 = 0.8;
+  {
+    const int pc = static_cast<int>(std::lround(group[0]->x));
+    const int pr = static_cast<int>(std::lround(group[0]->y));
+    const double a = signal(pr, pc - 1), b = signal(pr, pc), c = signal(pr, pc + 1);
+    if (a > 0 && b > 0 && c > 0 && !clipped(pr, pc)) {
+      const double den = std::log(a) - 2 * std::log(b) + std::log(c);
+      if (den < 0) sigma0 = std::clamp(std::sqrt(-1 / den), 0.4, 2.0);
+    }
+  }
+  p[3 * k] = p[3 * k + 1] = sigma0;
   double ex[kMaxJoint][kBox], dex[kMaxJoint][kBox], dsx[kMaxJoint][kBox];
   double ey[kMaxJoint][kBox], dey[kMaxJoint][kBox], dsy[kMaxJoint][kBox];
   auto profile = [](int n, double x0, double sigma, double* e, double* de_dx0, double* de_ds) {
     constexpr double kInvSqrt2 = 0.70710678118654752, kInvSqrtPi = 0.56418958354775628;
     const double q = kInvSqrt2 / sigma;
+    // Pixel i spans the edges i -+ 0.5: each edge's erf and exp serve two pixels.
+    double um = (-x0 - 0.5) * q, gm = std::exp(-um * um), fm = std::erf(um);
     for (int i = 0; i < n; ++i) {
-      const double up = (i - x0 + 0.5) * q, um = (i - x0 - 0.5) * q;
-      const double gp = std::exp(-up * up), gm = std::exp(-um * um);
-      e[i] = 0.5 * (std::erf(up) - std::erf(um));
+      const double up = um + q, gp = std::exp(-up * up), fp = std::erf(up);
+      e[i] = 0.5 * (fp - fm);
       de_dx0[i] = -kInvSqrtPi * q * (gp - gm);
       de_ds[i] = -kInvSqrtPi / sigma * (up * gp - um * gm);
+      um = up;
+      gm = gp;
+      fm = fp;
     }
   };
   auto profiles = [&](const double* q) {
@@ -297,8 +313,9 @@ bool JointFit(const Signal& signal, const Clipped& clipped, int rows, int cols,
   }
   std::copy(p, p + n_par, start);
   double cost = cost_of(p), lambda = 1e-3;
+  bool fresh = true;  // ex..dsy hold the profiles at p (cost_of(p) was the last evaluation)
   for (int iter = 0; iter < 20; ++iter) {
-    profiles(p);
+    if (!fresh) profiles(p);
     Mat jtj = Mat::Zero(n_par, n_par);
     Vec jtr = Vec::Zero(n_par);
     for (int n = 0; n < n_px; ++n) {
@@ -334,6 +351,7 @@ bool JointFit(const Signal& signal, const Clipped& clipped, int rows, int cols,
       trial[3 * k] = std::clamp(trial[3 * k], 0.3, 3.0);
       trial[3 * k + 1] = std::clamp(trial[3 * k + 1], 0.3, 3.0);
       const double now = cost_of(trial);
+      fresh = now < cost;
       if (now < cost) {
         better = true;
         double moved = 0;
@@ -344,7 +362,7 @@ bool JointFit(const Signal& signal, const Clipped& clipped, int rows, int cols,
         std::copy(trial, trial + n_par, p);
         cost = now;
         lambda = std::max(1e-7, lambda * 0.3);
-        if (moved < 1e-4) iter = 1000;  // converged
+        if (moved < 1e-3) iter = 1000;  // converged (1e-3 px: far below the noise)
       } else {
         lambda *= 10;
       }
@@ -385,15 +403,11 @@ void SplitMerged(const Signal& signal, const Clipped& clipped, int rows, int col
                  std::vector<Particle2D>* found) {
   const std::size_t n = found->size();
   if (n < 3) return;  // no median to judge the light by
+  // The window's light, centroid and principal moments.
   struct Shape {
-    double sum, cx, cy, elongation, ux, uy;
+    double sum = 0, cx = 0, cy = 0, elongation = 0, ux = 1, uy = 0;
   };
-  thread_local std::vector<Shape> shape;
-  thread_local std::vector<double> sums;
-  shape.resize(n);
-  sums.resize(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    const Particle2D& p = (*found)[i];
+  auto shape_of = [&](const Particle2D& p) {
     const int r = static_cast<int>(std::lround(p.y)), c = static_cast<int>(std::lround(p.x));
     double sum = 0, sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
     for (int dr = -2; dr <= 2; ++dr) {
@@ -407,30 +421,43 @@ void SplitMerged(const Signal& signal, const Clipped& clipped, int rows, int col
         sxy += w * dc * dr;
       }
     }
-    Shape& sh = shape[i];
-    sh = {sum, 0, 0, 0, 1, 0};
-    sums[i] = sum;
-    if (!(sum > 0)) continue;
+    Shape sh;
+    sh.sum = sum;
+    if (!(sum > 0)) return sh;
     const double mx = sx / sum, my = sy / sum;
     const double cxx = sxx / sum - mx * mx, cyy = syy / sum - my * my, cxy = sxy / sum - mx * my;
     const double half = 0.5 * (cxx - cyy);
-    const double root = std::sqrt(half * half + cxy * cxy);
     sh.cx = c + mx;
     sh.cy = r + my;
-    sh.elongation = 2 * root;
+    sh.elongation = 2 * std::sqrt(half * half + cxy * cxy);
     const double angle = 0.5 * std::atan2(2 * cxy, cxx - cyy);
     sh.ux = std::cos(angle);
     sh.uy = std::sin(angle);
+    return sh;
+  };
+  // Typical light: the median 5x5 signal of a sample of at most about 64 blobs. Only blobs whose
+  // 3x3 light exceeds the median 3x3 light by a fifth are looked at further (a merged pair at
+  // 1-2 px has 1.6-2 x), which keeps the pass cheap.
+  thread_local std::vector<double> sums;
+  thread_local std::vector<float> light;
+  sums.clear();
+  light.resize(n);
+  const std::size_t stride = std::max<std::size_t>(1, n / 64);
+  for (std::size_t i = 0; i < n; ++i) {
+    light[i] = (*found)[i].intensity;
+    if (i % stride == 0) sums.push_back(shape_of((*found)[i]).sum);
   }
-  auto middle = sums.begin() + n / 2;
-  std::nth_element(sums.begin(), middle, sums.end());
-  const double typical = *middle;
+  std::nth_element(sums.begin(), sums.begin() + sums.size() / 2, sums.end());
+  const double typical = sums[sums.size() / 2];
+  std::nth_element(light.begin(), light.begin() + n / 2, light.end());
+  const float light_floor = 1.2f * light[n / 2];
   thread_local std::vector<Particle2D> out;
   out.clear();
   bool any = false;
   for (std::size_t i = 0; i < n; ++i) {
-    const Shape& sh = shape[i];
     out.push_back((*found)[i]);
+    if (!((*found)[i].intensity > light_floor)) continue;
+    const Shape sh = shape_of((*found)[i]);
     if (!(sh.elongation > kSplitElongationPx2 && sh.sum > kSplitLight * typical)) continue;
     // A blob with a second maximum nearby is two images already (fitted jointly later).
     const Particle2D& me = (*found)[i];
