@@ -456,7 +456,8 @@ void SplitMerged(const Signal& signal, const Clipped& clipped, int rows, int col
   bool any = false;
   for (std::size_t i = 0; i < n; ++i) {
     out.push_back((*found)[i]);
-    if (!((*found)[i].intensity > light_floor)) continue;
+    // (Clipped blobs: the flat top caps the 3x3 light of a merged pair; the 5x5 test decides.)
+    if (!((*found)[i].intensity > light_floor) && !(*found)[i].clipped) continue;
     const Shape sh = shape_of((*found)[i]);
     if (!(sh.elongation > kSplitElongationPx2 && sh.sum > kSplitLight * typical)) continue;
     // A blob with a second maximum nearby is two images already (fitted jointly later).

@@ -18,6 +18,7 @@
 #include "chutelab/core/image.h"
 #include "chutelab/synth/camera.h"
 #include "chutelab/synth/tracers.h"
+#include "ptv_test_util.h"
 
 namespace chutelab::ptv::testing {
 
@@ -59,27 +60,15 @@ inline IssueScene WriteIssueScene(const std::string& dir, const IssueSceneOption
     s.truth[c].p1 = p1[c];
     s.truth[c].p2 = p2[c];
     // Exact calibration: projected points of a 3-D grid over the box grown by 2 mm.
-    std::vector<calibration::CalibrationPoint> points;
     const Eigen::Vector3d a = s.lo - Eigen::Vector3d::Constant(0.002);
     const Eigen::Vector3d b = s.hi + Eigen::Vector3d::Constant(0.002);
-    for (int i = 0; i < 9; ++i) {
-      for (int j = 0; j < 9; ++j) {
-        for (int k = 0; k < 5; ++k) {
-          const Eigen::Vector3d w(a.x() + (b.x() - a.x()) * i / 8.0,
-                                  a.y() + (b.y() - a.y()) * j / 8.0,
-                                  a.z() + (b.z() - a.z()) * k / 4.0);
-          points.push_back({s.truth[c].Project(w), w});
-        }
-      }
-    }
+    const std::vector<calibration::CalibrationPoint> points = GridPoints(s.truth[c], a, b);
     calibration::PinholeFitOptions fit;
     fit.robust.loss = calibration::RobustLoss::kNone;
     auto model = calibration::FitPinhole(points, o.size, fit);
     model->set_name(s.truth[c].name);
     model->set_volume({a, b});
     s.models.push_back(std::move(model));
-    SaveCameraModel(*s.models.back(), dir + "/cam" + std::to_string(c + 1) + ".yaml");
-    fs::create_directories(dir + "/cam" + std::to_string(c + 1));
   }
   synth::TracerSetOptions set;
   set.box_min = s.lo;
@@ -100,15 +89,7 @@ inline IssueScene WriteIssueScene(const std::string& dir, const IssueSceneOption
   look.peak = o.peak;
   look.background = 10;
   look.noise_std = 2;
-  for (int f = 0; f < o.frames; ++f) {
-    const synth::FrameTruth now = synth::TruthAtFrame(s.tracks, f);
-    for (int c = 0; c < 3; ++c) {
-      const auto r = synth::RenderTracerFrame(s.truth[c], now.positions, now.ids, look, f);
-      char name[64];
-      std::snprintf(name, sizeof(name), "/cam%d/%05d.tif", c + 1, f);
-      WriteImage(dir + name, r.image);
-    }
-  }
+  WriteRecording(dir, s.truth, s.models, s.tracks, look, o.frames);
   return s;
 }
 

@@ -52,20 +52,7 @@ inline Sample WriteSample(const std::string& dir, int frames, int tracers,
   }
   synth::TracerImageOptions look;
   look.sigma_px = 0.55;
-  for (int c = 0; c < 3; ++c) {
-    SaveCameraModel(*s.rig.models[c], dir + "/cam" + std::to_string(c + 1) + ".yaml");
-    fs::create_directories(dir + "/cam" + std::to_string(c + 1));
-  }
-  for (int f = 0; f < frames; ++f) {
-    synth::FrameTruth now = synth::TruthAtFrame(s.truth, f);
-    if (f >= blank_frames.first && f <= blank_frames.second) now = {};
-    for (int c = 0; c < 3; ++c) {
-      const auto r = synth::RenderTracerFrame(s.rig.truth[c], now.positions, now.ids, look, f);
-      char name[64];
-      std::snprintf(name, sizeof(name), "/cam%d/%05d.tif", c + 1, f);
-      WriteImage(dir + name, r.image);
-    }
-  }
+  WriteRecording(dir, s.rig.truth, s.rig.models, s.truth, look, frames, blank_frames);
   return s;
 }
 
