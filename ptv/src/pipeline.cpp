@@ -63,6 +63,8 @@ void ReadPtvOptions(const ConfigNode& node, PtvOptions* o) {
   d.Get("saturation_level", &o->detection.saturation_level);
   d.Get("reject_border_peaks", &o->detection.reject_border_peaks);
   d.Get("background_level", &o->detection.background_level);
+  d.Get("joint_fit_px", &o->detection.joint_fit_px);
+  d.Get("split_merged", &o->detection.split_merged);
   const ConfigNode b = node.Child("background");
   b.GetEnum("method", &o->background.method, kBackgroundMethodNames);
   b.Get("frames", &o->background.frames);

@@ -196,6 +196,7 @@ TEST(Pipeline, ConfigReadsEveryOptionAndRejectsBadValues) {
   Config config = Config::FromString(
       "ptv:\n  correspondence: {tolerance_px: 0.7, keep_pairs: true, ipr_passes: 2,\n"
       "    particle_sigma_px: 0.6, share_merged_images: true}\n"
+      "  detection: {joint_fit_px: 3.5, split_merged: false}\n"
       "  tracking: {criterion: nearest_neighbour, dt_s: 0.001}\n  chunk_frames: 4\n");
   PtvOptions o;
   ReadPtvOptions(config.Root().Child("ptv"), &o);
@@ -207,6 +208,8 @@ TEST(Pipeline, ConfigReadsEveryOptionAndRejectsBadValues) {
   EXPECT_TRUE(o.correspondence.share_merged_images);
   EXPECT_EQ(o.tracking.criterion, LinkCriterion::kNearestNeighbour);
   EXPECT_EQ(o.chunk_frames, 4);
+  EXPECT_DOUBLE_EQ(o.detection.joint_fit_px, 3.5);
+  EXPECT_FALSE(o.detection.split_merged);
   EXPECT_NE(config.EffectiveYaml().find("max_speed_m_s"), std::string::npos);
   Config typo = Config::FromString("ptv:\n  tracking: {max_sped_m_s: 3}\n", "run.yaml");
   PtvOptions o2;
@@ -219,6 +222,14 @@ TEST(Pipeline, ConfigReadsEveryOptionAndRejectsBadValues) {
     FAIL();
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("max_gap_frames"), std::string::npos) << e.what();
+  }
+  Config far = Config::FromString("ptv:\n  detection: {joint_fit_px: 9}\n", "run.yaml");
+  PtvOptions o4;
+  try {
+    ReadPtvOptions(far.Root().Child("ptv"), &o4);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("joint_fit_px"), std::string::npos) << e.what();
   }
 }
 
