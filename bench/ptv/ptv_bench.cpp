@@ -214,6 +214,11 @@ int main(int argc, char** argv) {
     for (const auto& c : log)
       std::printf("  chose %s = %s (%s)\n", c.key.c_str(), c.value.c_str(), c.why.c_str());
   }
+  // Touching / merged-image handling, for measuring its cost (PTV_JOINT=0 PTV_SPLIT=0: off).
+  for (ptv::DetectionOptions* d : {&fixed_det, &chosen_det}) {
+    if (const char* v = std::getenv("PTV_JOINT")) d->joint_fit_px = std::atof(v);
+    if (const char* v = std::getenv("PTV_SPLIT")) d->split_merged = std::atoi(v) != 0;
+  }
   // Triplets only; with pairs; with pairs and 3 iterative-reconstruction passes; chosen.
   for (const int mode : {0, 1, 2, 3}) {
     const bool pairs = mode >= 1;
