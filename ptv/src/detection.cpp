@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <span>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
@@ -27,6 +28,9 @@ bool DetectionOptions::IsValid(std::string* why) const {
     return fail(fmt::format("max_area_px = {}: must be in [min_area_px, 25]", max_area_px));
   }
   if (!std::isfinite(background_level)) return fail("background_level: must be finite");
+  if (!(joint_fit_px >= 0 && joint_fit_px <= 8)) {
+    return fail(fmt::format("joint_fit_px = {}: must be in [0, 8] (0 = off)", joint_fit_px));
+  }
   if (!(saturation_level >= 0 && saturation_level <= 65535)) {
     return fail(fmt::format("saturation_level = {}: must be in [0, 65535] (0 = full scale)",
                             saturation_level));
@@ -185,6 +189,355 @@ bool ClippedCentre(const Signal& signal, const Clipped& clipped, int r, int c, C
   return true;
 }
 
+// Joint fit of k touching images (issue 14, item 2): s = sum_m A_m Ex(x; x_m, sx) Ey(y; y_m, sy),
+// E the pixel-integrated unit Gaussian, fitted to the unclipped pixels within 2 px (Chebyshev)
+// of any peak pixel of the group; parameters (A_m, x_m, y_m) per image and the radii (sx, sy)
+// shared (one optics). Levenberg-Marquardt from the single-image centres. The centres are
+// written back only when the fit is sound: every centre within 1 px of its start, amplitudes
+// positive, no two centres closer than 0.5 px (that is one image, not two); returns whether.
+constexpr int kMaxJoint = 4;
+
+template <class Signal, class Clipped>
+bool JointFit(const Signal& signal, const Clipped& clipped, int rows, int cols,
+              std::span<Particle2D* const> group, double* amplitudes = nullptr) {
+  constexpr int kBox = 24, kMaxPar = 3 * kMaxJoint + 2;
+  const int k = static_cast<int>(group.size());
+  const int n_par = 3 * k + 2;
+  int r0 = rows, r1 = -1, c0 = cols, c1 = -1;
+  for (const Particle2D* p : group) {
+    const int pc = static_cast<int>(std::lround(p->x)), pr = static_cast<int>(std::lround(p->y));
+    r0 = std::min(r0, pr - 2);
+    r1 = std::max(r1, pr + 2);
+    c0 = std::min(c0, pc - 2);
+    c1 = std::max(c1, pc + 2);
+  }
+  r0 = std::max(r0, 0);
+  c0 = std::max(c0, 0);
+  r1 = std::min(r1, rows - 1);
+  c1 = std::min(c1, cols - 1);
+  const int h = r1 - r0 + 1, w = c1 - c0 + 1;
+  if (h <= 0 || w <= 0 || h > kBox || w > kBox) return false;
+  struct Pixel {
+    int i, j;  // row and column in the box
+    float v;
+  };
+  std::array<Pixel, kBox * kBox> px;
+  int n_px = 0;
+  for (int i = 0; i < h; ++i) {
+    for (int j = 0; j < w; ++j) {
+      const int r = r0 + i, c = c0 + j;
+      bool near = false;
+      for (const Particle2D* p : group) {
+        near =
+            near || (std::abs(r - std::lround(p->y)) <= 2 && std::abs(c - std::lround(p->x)) <= 2);
+      }
+      if (!near || clipped(r, c)) continue;
+      px[n_px++] = {i, j, signal(r, c)};
+    }
+  }
+  if (n_px < 2 * n_par) return false;
+  // Parameters: A_m, x_m, y_m (box coordinates) for m < k, then sx, sy.
+  double p[kMaxPar], start[kMaxPar];
+  for (int m = 0; m < k; ++m) {
+    p[3 * m] = 0;
+    p[3 * m + 1] = group[m]->x - c0;
+    p[3 * m + 2] = group[m]->y - r0;
+  }
+  // Starting radius from the log-curvature across the first group member's peak (a sampled
+  // Gaussian's ln has second difference -1 / sigma^2), else 0.8 px.
+  double sigma0 = 0.8;
+  {
+    const int pc = static_cast<int>(std::lround(group[0]->x));
+    const int pr = static_cast<int>(std::lround(group[0]->y));
+    const double a = signal(pr, pc - 1), b = signal(pr, pc), c = signal(pr, pc + 1);
+    if (a > 0 && b > 0 && c > 0 && !clipped(pr, pc)) {
+      const double den = std::log(a) - 2 * std::log(b) + std::log(c);
+      if (den < 0) sigma0 = std::clamp(std::sqrt(-1 / den), 0.4, 2.0);
+    }
+  }
+  p[3 * k] = p[3 * k + 1] = sigma0;
+  double ex[kMaxJoint][kBox], dex[kMaxJoint][kBox], dsx[kMaxJoint][kBox];
+  double ey[kMaxJoint][kBox], dey[kMaxJoint][kBox], dsy[kMaxJoint][kBox];
+  auto profile = [](int n, double x0, double sigma, double* e, double* de_dx0, double* de_ds) {
+    constexpr double kInvSqrt2 = 0.70710678118654752, kInvSqrtPi = 0.56418958354775628;
+    const double q = kInvSqrt2 / sigma;
+    // Pixel i spans the edges i -+ 0.5: each edge's erf and exp serve two pixels.
+    double um = (-x0 - 0.5) * q, gm = std::exp(-um * um), fm = std::erf(um);
+    for (int i = 0; i < n; ++i) {
+      const double up = um + q, gp = std::exp(-up * up), fp = std::erf(up);
+      e[i] = 0.5 * (fp - fm);
+      de_dx0[i] = -kInvSqrtPi * q * (gp - gm);
+      de_ds[i] = -kInvSqrtPi / sigma * (up * gp - um * gm);
+      um = up;
+      gm = gp;
+      fm = fp;
+    }
+  };
+  auto profiles = [&](const double* q) {
+    for (int m = 0; m < k; ++m) {
+      profile(w, q[3 * m + 1], q[3 * k], ex[m], dex[m], dsx[m]);
+      profile(h, q[3 * m + 2], q[3 * k + 1], ey[m], dey[m], dsy[m]);
+    }
+  };
+  auto cost_of = [&](const double* q) {
+    profiles(q);
+    double sum = 0;
+    for (int n = 0; n < n_px; ++n) {
+      double model = 0;
+      for (int m = 0; m < k; ++m) model += q[3 * m] * ex[m][px[n].j] * ey[m][px[n].i];
+      const double res = px[n].v - model;
+      sum += res * res;
+    }
+    return sum;
+  };
+  using Mat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxPar, kMaxPar>;
+  using Vec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxPar, 1>;
+  {
+    // Amplitudes: linear least squares at the starting centres and radii.
+    profiles(p);
+    Mat gtg = Mat::Zero(k, k);
+    Vec gtv = Vec::Zero(k);
+    for (int n = 0; n < n_px; ++n) {
+      double g[kMaxJoint];
+      for (int m = 0; m < k; ++m) g[m] = ex[m][px[n].j] * ey[m][px[n].i];
+      for (int a = 0; a < k; ++a) {
+        gtv[a] += g[a] * px[n].v;
+        for (int b = 0; b < k; ++b) gtg(a, b) += g[a] * g[b];
+      }
+    }
+    const Vec a = gtg.ldlt().solve(gtv);
+    for (int m = 0; m < k; ++m) {
+      if (!std::isfinite(a[m]) || !(a[m] > 0)) return false;
+      p[3 * m] = a[m];
+    }
+  }
+  std::copy(p, p + n_par, start);
+  double cost = cost_of(p), lambda = 1e-3;
+  bool fresh = true;  // ex..dsy hold the profiles at p (cost_of(p) was the last evaluation)
+  for (int iter = 0; iter < 20; ++iter) {
+    if (!fresh) profiles(p);
+    Mat jtj = Mat::Zero(n_par, n_par);
+    Vec jtr = Vec::Zero(n_par);
+    for (int n = 0; n < n_px; ++n) {
+      double g[kMaxPar] = {};
+      double model = 0;
+      const int i = px[n].i, j = px[n].j;
+      for (int m = 0; m < k; ++m) {
+        const double a = p[3 * m];
+        model += a * ex[m][j] * ey[m][i];
+        g[3 * m] = ex[m][j] * ey[m][i];
+        g[3 * m + 1] = a * dex[m][j] * ey[m][i];
+        g[3 * m + 2] = a * ex[m][j] * dey[m][i];
+        g[3 * k] += a * dsx[m][j] * ey[m][i];
+        g[3 * k + 1] += a * ex[m][j] * dsy[m][i];
+      }
+      const double res = px[n].v - model;
+      for (int a = 0; a < n_par; ++a) {
+        jtr[a] += g[a] * res;
+        for (int b = 0; b <= a; ++b) jtj(a, b) += g[a] * g[b];
+      }
+    }
+    for (int a = 0; a < n_par; ++a) {
+      for (int b = 0; b < a; ++b) jtj(b, a) = jtj(a, b);
+    }
+    bool better = false;
+    double trial[kMaxPar];
+    for (int attempt = 0; attempt < 6 && !better; ++attempt) {
+      Mat a = jtj;
+      a.diagonal() *= 1 + lambda;
+      const Vec step = a.ldlt().solve(jtr);
+      if (!step.allFinite()) return false;
+      for (int q = 0; q < n_par; ++q) trial[q] = p[q] + step[q];
+      trial[3 * k] = std::clamp(trial[3 * k], 0.3, 3.0);
+      trial[3 * k + 1] = std::clamp(trial[3 * k + 1], 0.3, 3.0);
+      const double now = cost_of(trial);
+      fresh = now < cost;
+      if (now < cost) {
+        better = true;
+        double moved = 0;
+        for (int m = 0; m < k; ++m) {
+          moved = std::max({moved, std::abs(trial[3 * m + 1] - p[3 * m + 1]),
+                            std::abs(trial[3 * m + 2] - p[3 * m + 2])});
+        }
+        std::copy(trial, trial + n_par, p);
+        cost = now;
+        lambda = std::max(1e-7, lambda * 0.3);
+        if (moved < 1e-3) iter = 1000;  // converged (1e-3 px: far below the noise)
+      } else {
+        lambda *= 10;
+      }
+    }
+    if (!better) break;
+  }
+  for (int m = 0; m < k; ++m) {
+    if (!(p[3 * m] > 0) || std::abs(p[3 * m + 1] - start[3 * m + 1]) > 1.0 ||
+        std::abs(p[3 * m + 2] - start[3 * m + 2]) > 1.0) {
+      return false;
+    }
+    for (int q = 0; q < m; ++q) {
+      if (std::hypot(p[3 * m + 1] - p[3 * q + 1], p[3 * m + 2] - p[3 * q + 2]) < 0.5) return false;
+    }
+  }
+  for (int m = 0; m < k; ++m) {
+    group[m]->x = static_cast<float>(c0 + p[3 * m + 1]);
+    group[m]->y = static_cast<float>(r0 + p[3 * m + 2]);
+    if (amplitudes) amplitudes[m] = p[3 * m];
+  }
+  return true;
+}
+
+// Merged images (issue 14, item 2): two particles closer than about 2 px make one blob with one
+// maximum. Such a blob is elongated (the difference of the principal second moments of its
+// 5x5 window, lambda1 - lambda2, is d^2 / 4 for two equal images d apart) and carries about
+// twice the light of one image. A motion-blur streak is elongated too (L^2 / 12 for a streak of
+// length L) but carries the light of one image, so it is not split. A blob that is both is
+// fitted as two images from centres +- sqrt(lambda1 - lambda2) along its major axis, and split
+// if that fit is sound and both images carry at least a fifth of the blob's light.
+// DetectionCentres.MergedPairsAndStreaks measures both sides.
+constexpr double kSplitElongationPx2 = 0.2;  // lambda1 - lambda2: d = 0.9 px for equal images
+constexpr double kSplitLight = 1.5;          // x the median 5x5 signal of the frame's blobs
+constexpr float kSplitNeighbourPx = 4.f;     // another maximum this near: not a merged blob
+
+template <class Signal, class Clipped>
+void SplitMerged(const Signal& signal, const Clipped& clipped, int rows, int cols,
+                 std::vector<Particle2D>* found) {
+  const std::size_t n = found->size();
+  if (n < 3) return;  // no median to judge the light by
+  // The window's light, centroid and principal moments.
+  struct Shape {
+    double sum = 0, cx = 0, cy = 0, elongation = 0, ux = 1, uy = 0;
+  };
+  auto shape_of = [&](const Particle2D& p) {
+    const int r = static_cast<int>(std::lround(p.y)), c = static_cast<int>(std::lround(p.x));
+    double sum = 0, sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
+    for (int dr = -2; dr <= 2; ++dr) {
+      for (int dc = -2; dc <= 2; ++dc) {
+        const double w = signal(r + dr, c + dc);
+        sum += w;
+        sx += w * dc;
+        sy += w * dr;
+        sxx += w * dc * dc;
+        syy += w * dr * dr;
+        sxy += w * dc * dr;
+      }
+    }
+    Shape sh;
+    sh.sum = sum;
+    if (!(sum > 0)) return sh;
+    const double mx = sx / sum, my = sy / sum;
+    const double cxx = sxx / sum - mx * mx, cyy = syy / sum - my * my, cxy = sxy / sum - mx * my;
+    const double half = 0.5 * (cxx - cyy);
+    sh.cx = c + mx;
+    sh.cy = r + my;
+    sh.elongation = 2 * std::sqrt(half * half + cxy * cxy);
+    const double angle = 0.5 * std::atan2(2 * cxy, cxx - cyy);
+    sh.ux = std::cos(angle);
+    sh.uy = std::sin(angle);
+    return sh;
+  };
+  // Typical light: the median 5x5 signal of a sample of at most about 64 blobs. Only blobs whose
+  // 3x3 light exceeds the median 3x3 light by a fifth are looked at further (a merged pair at
+  // 1-2 px has 1.6-2 x), which keeps the pass cheap.
+  thread_local std::vector<double> sums;
+  thread_local std::vector<float> light;
+  sums.clear();
+  light.resize(n);
+  const std::size_t stride = std::max<std::size_t>(1, n / 64);
+  for (std::size_t i = 0; i < n; ++i) {
+    light[i] = (*found)[i].intensity;
+    if (i % stride == 0) sums.push_back(shape_of((*found)[i]).sum);
+  }
+  std::nth_element(sums.begin(), sums.begin() + sums.size() / 2, sums.end());
+  const double typical = sums[sums.size() / 2];
+  std::nth_element(light.begin(), light.begin() + n / 2, light.end());
+  const float light_floor = 1.2f * light[n / 2];
+  thread_local std::vector<Particle2D> out;
+  out.clear();
+  bool any = false;
+  for (std::size_t i = 0; i < n; ++i) {
+    out.push_back((*found)[i]);
+    // (Clipped blobs: the flat top caps the 3x3 light of a merged pair; the 5x5 test decides.)
+    if (!((*found)[i].intensity > light_floor) && !(*found)[i].clipped) continue;
+    const Shape sh = shape_of((*found)[i]);
+    if (!(sh.elongation > kSplitElongationPx2 && sh.sum > kSplitLight * typical)) continue;
+    // A blob with a second maximum nearby is two images already (fitted jointly later).
+    const Particle2D& me = (*found)[i];
+    bool neighbour = false;
+    for (std::size_t j = i; j-- > 0 && me.y - (*found)[j].y < kSplitNeighbourPx + 2.f;) {
+      neighbour =
+          neighbour || std::hypot(me.x - (*found)[j].x, me.y - (*found)[j].y) < kSplitNeighbourPx;
+    }
+    for (std::size_t j = i + 1; j < n && (*found)[j].y - me.y < kSplitNeighbourPx + 2.f; ++j) {
+      neighbour =
+          neighbour || std::hypot(me.x - (*found)[j].x, me.y - (*found)[j].y) < kSplitNeighbourPx;
+    }
+    if (neighbour) continue;
+    const double h = std::sqrt(sh.elongation);
+    std::array<Particle2D, 2> two{(*found)[i], (*found)[i]};
+    two[0].x = static_cast<float>(sh.cx + h * sh.ux);
+    two[0].y = static_cast<float>(sh.cy + h * sh.uy);
+    two[1].x = static_cast<float>(sh.cx - h * sh.ux);
+    two[1].y = static_cast<float>(sh.cy - h * sh.uy);
+    std::array<Particle2D*, 2> group{&two[0], &two[1]};
+    double amplitude[2];
+    if (!JointFit(signal, clipped, rows, cols, group, amplitude)) continue;
+    if (std::min(amplitude[0], amplitude[1]) < 0.2 * (amplitude[0] + amplitude[1])) continue;
+    for (Particle2D& q : two) {
+      q.split = true;
+      q.peak = static_cast<float>(
+          signal(static_cast<int>(std::lround(q.y)), static_cast<int>(std::lround(q.x))));
+    }
+    out.back() = two[0];
+    out.push_back(two[1]);
+    any = true;
+  }
+  if (any) found->swap(out);
+}
+
+// Groups the particles whose centres lie within `reach` of each other (transitively) and fits
+// each group of 2..kMaxJoint jointly. `found` is in raster order of the peaks.
+template <class Signal, class Clipped>
+void FitTouching(const Signal& signal, const Clipped& clipped, int rows, int cols, float reach,
+                 std::vector<Particle2D>* found) {
+  const int n = static_cast<int>(found->size());
+  thread_local std::vector<int> parent;
+  parent.resize(n);
+  for (int i = 0; i < n; ++i) parent[i] = i;
+  auto root = [&](int i) {
+    while (parent[i] != i) i = parent[i] = parent[parent[i]];
+    return i;
+  };
+  bool any = false;
+  const float r2 = reach * reach;
+  for (int i = 0; i < n; ++i) {
+    const Particle2D& a = (*found)[i];
+    // Peak rows are sorted; a centre is within 2 px of its peak row (a clipped flat top's).
+    for (int j = i + 1; j < n && (*found)[j].y - a.y <= reach + 4.f; ++j) {
+      const Particle2D& b = (*found)[j];
+      const float dx = b.x - a.x, dy = b.y - a.y;
+      if (dx * dx + dy * dy >= r2) continue;
+      parent[root(j)] = root(i);
+      any = true;
+    }
+  }
+  if (!any) return;
+  thread_local std::vector<std::pair<int, int>> by_root;  // (root, index)
+  by_root.clear();
+  for (int i = 0; i < n; ++i) by_root.emplace_back(root(i), i);
+  std::sort(by_root.begin(), by_root.end());
+  for (std::size_t s = 0; s < by_root.size();) {
+    std::size_t e = s + 1;
+    while (e < by_root.size() && by_root[e].first == by_root[s].first) ++e;
+    const std::size_t size = e - s;
+    if (size >= 2 && size <= static_cast<std::size_t>(kMaxJoint)) {
+      std::array<Particle2D*, kMaxJoint> group;
+      for (std::size_t m = 0; m < size; ++m) group[m] = &(*found)[by_root[s + m].second];
+      JointFit(signal, clipped, rows, cols, std::span<Particle2D* const>(group.data(), size));
+    }
+    s = e;
+  }
+}
+
 template <class T, bool kDark, bool kHasBackground>
 void DetectImpl(const cv::Mat& image, const cv::Mat& background, const cv::Mat& mask,
                 const DetectionOptions& options, std::vector<Particle2D>* found) {
@@ -307,6 +660,10 @@ void DetectImpl(const cv::Mat& image, const cv::Mat& background, const cv::Mat& 
       p.y = static_cast<float>(r) + dy;
       found->push_back(p);
     }
+  }
+  if (options.split_merged) SplitMerged(s, is_clipped, rows, cols, found);
+  if (options.joint_fit_px > 0 && found->size() > 1) {
+    FitTouching(s, is_clipped, rows, cols, static_cast<float>(options.joint_fit_px), found);
   }
 }
 
