@@ -241,24 +241,24 @@ TEST_P(CorrespondenceDensity, YieldGhostsAndPositionError) {
       "single-frame ceiling: drawn in >= 2 cameras {:.4f}, separable (no other image within "
       "2 px) in >= 2 cameras {:.4f}",
       yield, min_yield, ghosts, max_ghosts, ratio, drawn2, separable2);
-  EXPECT_LE(ghosts, max_ghosts);
-  if (ppp_target >= 0.02 && ipr == 0 && yield < min_yield) {
-    // One pass: about 30 % of the particles overlap a neighbour within 2 px in two of the three
-    // cameras, and a particle merged in two cameras has one clean image.
-    GTEST_SKIP() << "0.02 ppp yield bound not reached in one pass: " << figures;
-  }
-  EXPECT_GE(yield, min_yield);
+  EXPECT_LE(ghosts, max_ghosts) << figures;
+  EXPECT_GE(yield, min_yield) << figures;
 }
 
 INSTANTIATE_TEST_SUITE_P(Bounds, CorrespondenceDensity,
                          // 0.005 ppp with merged images shared (strict once-rule: 98.9 %).
                          // Iterative reconstruction with its default ghost control: 0.02 ppp
                          // 0.9538 / 0.0131 here (8 seed pairs 11-26: yield 0.951-0.962, ghosts
-                         // 0.012-0.0195; without the ghost control 0.019-0.028).
+                         // 0.012-0.0195; without the ghost control 0.019-0.028); it is what the
+                         // settings chosen from the data use at this density. One pass at
+                         // 0.02 ppp is guarded at its measured level (yield 0.843): about 30 %
+                         // of the particles overlap a neighbour within 2 px in two of the three
+                         // cameras (separable in >= 2 cameras: 0.70), and a particle merged in
+                         // two cameras has one clean image.
                          // (ppp, min yield, max ghosts, share merged images, IPR passes)
                          ::testing::Values(std::make_tuple(0.005, 0.99, 0.005, true, 0),
                                            std::make_tuple(0.005, 0.99, 0.005, false, 4),
-                                           std::make_tuple(0.02, 0.95, 0.02, false, 0),
+                                           std::make_tuple(0.02, 0.82, 0.02, false, 0),
                                            std::make_tuple(0.02, 0.95, 0.02, false, 4)));
 
 // Renders `positions` in each camera of the rig and detects them.
