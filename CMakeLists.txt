@@ -19,7 +19,8 @@ option(CHUTELAB_FUZZ "Build the fuzz targets for libFuzzer (clang; see bench/fuz
 if(CHUTELAB_FUZZ)
   add_compile_options(-fsanitize=fuzzer-no-link)
   # clang 14 cannot multiversion function templates (piv, dem): the fuzz build goes without.
-  add_compile_definitions("target_clones(...)=unused")
+  # (A function-like -D is dropped from COMPILE_DEFINITIONS, so it goes in as an option.)
+  add_compile_options("-Dtarget_clones(...)=unused")
 endif()
 if(CHUTELAB_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)

@@ -202,7 +202,9 @@ Eigen::Vector2d GaussianCentre(const cv::Mat& contrast, const Eigen::Vector2d& s
           const double ae = q[5] * e;
           j << ae * (q[2] * dx + q[3] * dy), ae * (q[3] * dx + q[4] * dy), -0.5 * ae * dx * dx,
               -ae * dx * dy, -0.5 * ae * dy * dy, e, 1;
-          jtj->selfadjointView<Eigen::Lower>().rankUpdate(j);
+          for (int a = 0; a < 7; ++a) {
+            for (int b = 0; b <= a; ++b) (*jtj)(a, b) += j[a] * j[b];
+          }
           *jtr += j * r;
         }
       }
@@ -227,7 +229,9 @@ Eigen::Vector2d GaussianCentre(const cv::Mat& contrast, const Eigen::Vector2d& s
       jtj = trial_jtj;
       jtr = trial_jtr;
       lambda = std::max(1e-9, lambda * 0.3);
-      if (step.head<2>().norm() < 1e-7) break;
+      // 1e-4 px is 80 times below the best centre error measured (0.008 px); converging to
+      // 1e-7 px cost 40 % of a plate's detection and changed no figure in the fourth digit.
+      if (step.head<2>().norm() < 1e-4) break;
     } else {
       lambda *= 10;
       if (lambda > 1e8) break;
