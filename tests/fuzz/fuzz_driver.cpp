@@ -1,9 +1,10 @@
 // A main for the fuzz targets in the normal (g++) build: runs LLVMFuzzerTestOneInput on every
 // file of the folders and files given, and on simple mutations of each (cut at a random length,
 // bytes overwritten; a fixed seed, so a failure replays), so the suite's smoke test exercises the
-// targets in seconds. `--mutations N` per seed (default 16). clang's -fsanitize=fuzzer brings its
-// own main.
+// targets in seconds. `--mutations N` per seed (default 16). Each input is timed: one slower than
+// 10 s is a hang, as under libFuzzer's -timeout=10. clang's -fsanitize=fuzzer brings its own main.
 #include <algorithm>
+#include <chrono>
 #include <csignal>
 #include <cstdint>
 #include <cstdio>
@@ -53,13 +54,26 @@ int main(int argc, char** argv) {
   for (int signal : {SIGABRT, SIGSEGV, SIGBUS, SIGFPE, SIGILL}) std::signal(signal, Report);
   std::mt19937 rng(16);
   std::size_t runs = 0;
+  // libFuzzer's -timeout=10: an input slower than that is a hang (a finding).
+  double slowest_s = 0;
+  std::string slowest;
+  auto run = [&](const std::vector<std::uint8_t>& input) {
+    const auto start = std::chrono::steady_clock::now();
+    LLVMFuzzerTestOneInput(input.data(), input.size());
+    const double s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (s > slowest_s) {
+      slowest_s = s;
+      slowest = current;
+    }
+    ++runs;
+  };
   for (const auto& file : files) {
     std::ifstream in(file, std::ios::binary);
     const std::vector<std::uint8_t> seed((std::istreambuf_iterator<char>(in)),
                                          std::istreambuf_iterator<char>());
     std::snprintf(current, sizeof current, "%s (as is)", file.c_str());
-    LLVMFuzzerTestOneInput(seed.data(), seed.size());
-    ++runs;
+    run(seed);
     for (int m = 0; m < mutations; ++m) {
       std::vector<std::uint8_t> input = seed;
       if (m % 4 == 0 && !input.empty()) {
@@ -71,10 +85,15 @@ int main(int argc, char** argv) {
         }
       }
       std::snprintf(current, sizeof current, "%s (mutation %d)", file.c_str(), m);
-      LLVMFuzzerTestOneInput(input.data(), input.size());
-      ++runs;
+      run(input);
     }
   }
-  std::printf("fuzz driver: %zu inputs from %zu seeds, no finding\n", runs, files.size());
+  if (slowest_s > 10) {
+    std::fprintf(stderr, "fuzz driver: hang: %s took %.1f s (limit 10 s)\n", slowest.c_str(),
+                 slowest_s);
+    return 1;
+  }
+  std::printf("fuzz driver: %zu inputs from %zu seeds, no finding; slowest %.3f s (%s)\n", runs,
+              files.size(), slowest_s, slowest.c_str());
   return 0;
 }
