@@ -12,6 +12,7 @@
 #include "chutelab/calibration/calibrate.h"
 #include "chutelab/calibration/fit.h"
 #include "chutelab/core/text_table.h"
+#include "require.h"
 
 namespace chutelab::calibration {
 namespace {
@@ -27,10 +28,7 @@ std::vector<CalibrationPoint> ReadPointsMm(const std::string& path) {
 }
 
 TEST(MyptvCalPoints, SoloffReprojectionRms) {
-  if (!std::filesystem::exists(MyptvDir())) {
-    if (std::getenv("CI")) FAIL() << "reference folder missing: " << MyptvDir();
-    GTEST_SKIP() << "no " << MyptvDir();
-  }
+  CHUTELAB_REQUIRE(std::filesystem::exists(MyptvDir()), MyptvDir());
   const double bounds[3] = {0.25, 0.50, 0.50};
   for (int cam = 1; cam <= 3; ++cam) {
     const auto points = ReadPointsMm(MyptvDir() + "/cam" + std::to_string(cam) + "_cal_points");
@@ -60,10 +58,7 @@ namespace {
 // off every candidate, glint-pulled, where our centres of the same dots are 0.2-0.9 px off).
 // The bounds below hold the measured figures.
 TEST(MyptvCalPoints, AutoModelRmsOverAllDots) {
-  if (!std::filesystem::exists(MyptvDir())) {
-    if (std::getenv("CI")) FAIL() << "reference folder missing: " << MyptvDir();
-    GTEST_SKIP() << "no " << MyptvDir();
-  }
+  CHUTELAB_REQUIRE(std::filesystem::exists(MyptvDir()), MyptvDir());
   const double bounds[3] = {0.22, 0.52, 0.52};
   for (int cam = 1; cam <= 3; ++cam) {
     const auto points = ReadPointsMm(MyptvDir() + "/cam" + std::to_string(cam) + "_cal_points");

@@ -14,6 +14,7 @@
 #include "chutelab/core/error.h"
 #include "chutelab/core/image.h"
 #include "chutelab/core/text_table.h"
+#include "require.h"
 #include "test_util.h"
 
 namespace chutelab::calibration {
@@ -23,14 +24,7 @@ namespace fs = std::filesystem;
 
 std::string MyptvDir() { return std::string(CHUTELAB_SHARED_DIR) + "/ptv_ref/myptv_example"; }
 
-// Under CI a missing reference folder is a failure, elsewhere a skip.
-#define REQUIRE_MYPTV()                                                            \
-  do {                                                                             \
-    if (!fs::exists(MyptvDir())) {                                                 \
-      if (std::getenv("CI")) FAIL() << "reference folder missing: " << MyptvDir(); \
-      GTEST_SKIP() << "no " << MyptvDir();                                         \
-    }                                                                              \
-  } while (0)
+#define REQUIRE_MYPTV() CHUTELAB_REQUIRE(fs::exists(MyptvDir()), MyptvDir())
 
 PipelineInput TargetInput(int cam) {
   PipelineInput input;
@@ -181,8 +175,22 @@ TEST(HeldOutCheck, PlatesFromDifferentCamerasAreRefused) {
     refusal = e.what();
   }
   EXPECT_NE(refusal.find("disagree"), std::string::npos) << refusal;
+  // A forced model is held to the same check.
+  CalibrateOptions forced;
+  forced.model = ModelChoice::kPinhole;
+  refusal.clear();
+  try {
+    Calibrate(mixed, {1024, 1024}, forced);
+  } catch (const InputError& e) {
+    refusal = e.what();
+  }
+  EXPECT_NE(refusal.find("disagree"), std::string::npos) << refusal;
   // The same plates from one camera pass.
   EXPECT_NO_THROW(Calibrate(testing::PlatePoints(rig[0], 4, 0.05), {1024, 1024}, options));
+  const CalibrationResult one =
+      Calibrate(testing::PlatePoints(rig[0], 4, 0.05), {1024, 1024}, forced);
+  EXPECT_GE(one.selection[0].held_out_rms_px, 0) << one.selection_reason;
+  EXPECT_NE(one.selection_reason.find("forced"), std::string::npos) << one.selection_reason;
 }
 
 // Issue 15 bound: 0.05 px centre noise on four plates of a distorted pinhole rig; the selected

@@ -8,6 +8,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "require.h"
 #include "test_products.h"
 
 namespace chutelab::compare {
@@ -33,7 +34,7 @@ std::string Slurp(const fs::path& path) {
 
 TEST(CompareCli, WritesTheReportFolderAndRejectsMissingInputs) {
 #ifndef CHUTELAB_EXE
-  GTEST_SKIP() << "the chutelab executable is not part of this build";
+  CHUTELAB_REQUIRE(false, "the chutelab executable (not part of this build)");
 #else
   const fs::path dir = fs::temp_directory_path() / "chutelab_compare_cli";
   fs::remove_all(dir);

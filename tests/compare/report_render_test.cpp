@@ -11,6 +11,7 @@
 
 #include "chutelab/compare/compare.h"
 #include "chutelab/compare/report.h"
+#include "require.h"
 #include "test_products.h"
 
 namespace chutelab::compare {
@@ -68,7 +69,7 @@ TEST(Report, SummaryJsonHoldsEveryNumber) {
 // a copy records, after the load event, how many images there are and how many decoded to a
 // non-empty picture.
 TEST(Report, FiguresAreEmbeddedAndRenderInHeadlessChromium) {
-  if (!HaveMatplotlib()) GTEST_SKIP() << "python3-matplotlib or python3-h5py missing";
+  CHUTELAB_REQUIRE(HaveMatplotlib(), "python3-matplotlib or python3-h5py");
   const ReportFiles files = MakeReport("chromium", Script());
   EXPECT_EQ(files.figures.size(), 5u);
   std::string html = Slurp(files.html);
@@ -81,10 +82,7 @@ TEST(Report, FiguresAreEmbeddedAndRenderInHeadlessChromium) {
   EXPECT_EQ(html.find("src=\"fig"), std::string::npos);  // nothing outside the file
 
   const char* chromium = "/usr/bin/chromium";
-  if (!fs::exists(chromium)) {
-    GTEST_SKIP() << "/usr/bin/chromium missing (Debian package chromium, in scripts/install-deps): "
-                    "the render check did not run";
-  }
+  CHUTELAB_REQUIRE(fs::exists(chromium), "/usr/bin/chromium (Debian package chromium)");
   const std::string probe =
       "<script>window.addEventListener('load', () => { const all = [...document.images]; "
       "const ok = all.filter(i => i.complete && i.naturalWidth > 0 && i.naturalHeight > 0); "

@@ -11,6 +11,7 @@
 #include "chutelab/core/error.h"
 #include "chutelab/core/hdf5.h"
 #include "chutelab/dem/scene.h"
+#include "require.h"
 
 namespace chutelab::dem {
 namespace {
@@ -191,10 +192,10 @@ TEST(DemRun, RestartFromCheckpointContinuesBitForBit) {
 
 TEST(DemLammps, ImportedBenchStateMatchesLammpsAfter1000Steps) {
   const std::string gz = std::string(CHUTELAB_SHARED_DIR) + "/dem_bench/chute_init.data.gz";
-  if (!std::filesystem::exists(gz)) GTEST_SKIP() << gz << " not found";
+  CHUTELAB_REQUIRE(std::filesystem::exists(gz), gz);
   const std::string data = TempPath("chute_init.data");
   if (std::system(("gzip -dc '" + gz + "' > '" + data + "'").c_str()) != 0) {
-    GTEST_SKIP() << "gzip could not unpack " << gz;
+    FAIL() << "gzip could not unpack " << gz;
   }
   const auto lammps = ReadLammpsData(data);
   ASSERT_EQ(lammps.size(), 14060u);

@@ -123,7 +123,7 @@ TEST_F(InputCli, PercentSAndPercentNInPatternsAreNamesNotFormats) {
   fs::copy_file(kSamples + "/piv/frame_00000.png", dir_ / "s%sx/frame_00000.png");
   fs::copy_file(kSamples + "/piv/frame_00001.png", dir_ / "s%sx/frame_00001.png");
   const CliRun run = Chutelab("piv --sequence " + Q(Path("s%sx/frame_%05d.png")) + " --out " +
-                           Q(Path("folder.h5")));
+                              Q(Path("folder.h5")));
   EXPECT_EQ(run.status, 0) << run.err;
   EXPECT_TRUE(fs::exists(Path("folder.h5")));
 }
@@ -257,8 +257,9 @@ TEST_F(InputCli, BadInputsGiveOneLineNamingTheCulprit) {
     if (std::string(name) == "cut.png") {
       fs::copy_file(kSamples + "/piv/frame_00000.png", whole);
     } else {
-      const CliRun render = Chutelab("render piv --out " + Q(Path("tiffs")) +
-                                  " --set render_piv.pairs=1 --set render_piv.image.bit_depth=16");
+      const CliRun render =
+          Chutelab("render piv --out " + Q(Path("tiffs")) +
+                   " --set render_piv.pairs=1 --set render_piv.image.bit_depth=16");
       ASSERT_EQ(render.status, 0) << render.err;
       cv::Mat image = cv::imread(Path("tiffs/frame_00000.png"), cv::IMREAD_UNCHANGED);
       ASSERT_TRUE(cv::imwrite(whole, image));
@@ -275,7 +276,7 @@ TEST_F(InputCli, BadInputsGiveOneLineNamingTheCulprit) {
       {Path("one.png")});
   std::ofstream(Path("cfg.yaml")) << "piv:\n  dt_s: 0.001\n";
   const CliRun blamed = Chutelab("piv " + Pair() + " --out " + Q(Path("x.h5")) + " --config " +
-                              Q(Path("cfg.yaml")) + " --set piv.px_per_m=abc");
+                                 Q(Path("cfg.yaml")) + " --set piv.px_per_m=abc");
   EXPECT_EQ(blamed.status, 2);
   EXPECT_NE(blamed.err.find("--set 'piv.px_per_m=abc': piv.px_per_m must be a number"),
             std::string::npos)

@@ -11,4 +11,6 @@ if(TARGET chutelab)
                    -DPYTHON=${PIV_SYSTEM_PYTHON3} -DCHECK=${CMAKE_CURRENT_SOURCE_DIR}/check_piv_h5.py
                    -DSHARED=${PROJECT_SOURCE_DIR}/../shared -DOUT=${CMAKE_CURRENT_BINARY_DIR}/cli
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/run_cli_contract.cmake)
+  # The script prints this line and returns when the reference pair is missing outside CI.
+  set_tests_properties(piv_cli_contract PROPERTIES SKIP_REGULAR_EXPRESSION "skipped: no ")
 endif()

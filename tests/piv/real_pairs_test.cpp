@@ -12,6 +12,7 @@
 #include "chutelab/core/image.h"
 #include "chutelab/core/text_table.h"
 #include "chutelab/piv/piv.h"
+#include "require.h"
 
 namespace chutelab::piv {
 namespace {
@@ -70,7 +71,7 @@ void Record(const Agreement& a) {
 }
 
 TEST(RealPairsTest, OpenPivTest1AgreesWithReference) {
-  if (!HaveReference()) GTEST_SKIP() << "no " << CHUTELAB_SHARED_DIR << "/piv_ref";
+  CHUTELAB_REQUIRE(HaveReference(), CHUTELAB_SHARED_DIR "/piv_ref");
   const Agreement a = Compare("openpiv_test1", "exp1_001_a.bmp", "exp1_001_b.bmp",
                               "openpiv_windef_test1_32-50_16-0_imagecoords.csv");
   Record(a);
@@ -80,7 +81,7 @@ TEST(RealPairsTest, OpenPivTest1AgreesWithReference) {
 }
 
 TEST(RealPairsTest, OpenPivTest2AgreesWithReference) {
-  if (!HaveReference()) GTEST_SKIP() << "no " << CHUTELAB_SHARED_DIR << "/piv_ref";
+  CHUTELAB_REQUIRE(HaveReference(), CHUTELAB_SHARED_DIR "/piv_ref");
   const Agreement a = Compare("openpiv_test2", "2image_00.tif", "2image_01.tif",
                               "openpiv_windef_test2_32-50_16-0_imagecoords.csv");
   Record(a);

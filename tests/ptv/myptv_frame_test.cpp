@@ -33,6 +33,7 @@
 #include "chutelab/core/text_table.h"
 #include "chutelab/ptv/correspondence.h"
 #include "chutelab/ptv/settings.h"
+#include "require.h"
 
 namespace chutelab::ptv {
 namespace {
@@ -240,7 +241,7 @@ bool HaveData() { return std::filesystem::exists(MyptvDir() + "/particles_commit
 // Which blob columns are x and y: MyPTV's points projected with our Soloff cameras, inside the
 // calibrated depth (no extrapolation), against the blob each names.
 TEST(MyptvFrame, BlobColumnsAreRowThenColumn) {
-  if (!HaveData()) GTEST_SKIP() << "no " << MyptvDir();
+  CHUTELAB_REQUIRE(HaveData(), MyptvDir());
   const auto cameras = FitCameras(Model::kSoloff);
   const std::vector<Reference> refs = ReadReference();
   std::array<std::vector<double>, 2> miss;  // [0]: (col 2, col 1) as (x, y); [1]: as written
@@ -266,7 +267,7 @@ TEST(MyptvFrame, BlobColumnsAreRowThenColumn) {
 // Pinhole models with distortion (extrapolate physically over the 90 mm depth), a 1 px epipolar
 // band and a 0.5 px residual: MyPTV's correspondences are reproduced.
 TEST(MyptvFrame, PinholeReproducesCommittedParticles) {
-  if (!HaveData()) GTEST_SKIP() << "no " << MyptvDir();
+  CHUTELAB_REQUIRE(HaveData(), MyptvDir());
   CorrespondenceOptions options;
   options.tolerance_px = 1.0;
   options.max_residual_px = 0.5;
@@ -295,7 +296,7 @@ TEST(MyptvFrame, PinholeReproducesCommittedParticles) {
 // Z^2 extrapolation departs from MyPTV's pinhole-type (Tsai) model by px, so fewer of the
 // deep particles pass the band.
 TEST(MyptvFrame, SoloffAgreesInsideCalibratedDepth) {
-  if (!HaveData()) GTEST_SKIP() << "no " << MyptvDir();
+  CHUTELAB_REQUIRE(HaveData(), MyptvDir());
   CorrespondenceOptions options;
   options.tolerance_px = 1.0;
   options.max_residual_px = 0.5;
@@ -317,10 +318,7 @@ TEST(MyptvFrame, SoloffAgreesInsideCalibratedDepth) {
 // MyPTV's blobs (density, band ambiguity and triplet residuals of a probe matching, calibration
 // RMS), reproduce >= 95 % of MyPTV's committed particles; the fixed 0.5 px band did 69 %.
 TEST(MyptvFrame, SettingsChosenFromTheDataReproduceCommittedParticles) {
-  if (!HaveData()) {
-    if (std::getenv("CI")) FAIL() << "CI: no " << MyptvDir();
-    GTEST_SKIP() << "no " << MyptvDir();
-  }
+  CHUTELAB_REQUIRE(HaveData(), MyptvDir());
   const auto cameras = FitCameras(Model::kPinhole);
   std::vector<const CameraModel*> pointers;
   for (const auto& c : cameras) pointers.push_back(c.get());
