@@ -225,22 +225,18 @@ CalibrationResult Calibrate(std::span<const CalibrationPoint> points, cv::Size i
   if (!options.IsValid(&why)) throw InputError(why);
   CalibrationResult result;
   result.robust = options.robust;
-  if (options.model != ModelChoice::kAuto) {
-    ModelCandidate candidate;
-    candidate.kind = options.model;
-    candidate.orders = options.soloff_orders;
-    candidate.distortion = options.pinhole_distortion;
-    result.model = FitCandidate(candidate, points, image_size, options.robust, &result.summary);
-    result.selection_reason = candidate.ToString() + " (forced by calibration.model)";
-    result.selection.push_back({candidate.ToString(), result.summary.parameter_count,
-                                result.summary.statistics.rms_px, -1, "forced"});
-    CheckFitRms(candidate.ToString(), result.summary.statistics.rms_px, options);
-    return result;
-  }
-
-  std::vector<ModelCandidate> candidates(options.candidates.size());
-  for (std::size_t i = 0; i < candidates.size(); ++i) {
-    ModelCandidate::FromString(options.candidates[i], &candidates[i]);
+  // A forced model is cross-validated like the candidates of `auto`: the held-out check
+  // (plates that disagree) holds for it too.
+  const bool forced = options.model != ModelChoice::kAuto;
+  std::vector<ModelCandidate> candidates(forced ? 1 : options.candidates.size());
+  if (forced) {
+    candidates[0].kind = options.model;
+    candidates[0].orders = options.soloff_orders;
+    candidates[0].distortion = options.pinhole_distortion;
+  } else {
+    for (std::size_t i = 0; i < candidates.size(); ++i) {
+      ModelCandidate::FromString(options.candidates[i], &candidates[i]);
+    }
   }
   // Full fits first: they tell which candidates the data can determine at all.
   struct Fitted {
@@ -298,6 +294,7 @@ CalibrationResult Calibrate(std::span<const CalibrationPoint> points, cv::Size i
     }
   }
   if (reference < 0) {
+    if (forced) throw InputError(full[0].failure);
     std::string reasons;
     for (const auto& f : full) reasons += (reasons.empty() ? "" : "; ") + f.failure;
     throw InputError("calibration: no candidate model can be fitted: " + reasons);
@@ -387,9 +384,15 @@ CalibrationResult Calibrate(std::span<const CalibrationPoint> points, cv::Size i
   } else {
     chosen = reference;  // nothing could be cross-validated: keep the most flexible fit
   }
-  result.selection[chosen].note = "selected";
+  result.selection[chosen].note = forced ? "forced" : "selected";
   const std::string chosen_name = candidates[chosen].ToString();
-  if (best < 0) {
+  if (forced) {
+    result.selection_reason =
+        best < 0 ? fmt::format("{} (forced by calibration.model), not cross-validated: {}",
+                               chosen_name, cv[chosen].failure)
+                 : fmt::format("{} (forced by calibration.model): held-out RMS {:.4f} px ({})",
+                               chosen_name, cv[chosen].rms_px, result.validation_scheme);
+  } else if (best < 0) {
     result.selection_reason = fmt::format(
         "{} chosen without cross-validation: no candidate could be fitted on the folds ({})",
         chosen_name, result.validation_scheme);
@@ -406,9 +409,12 @@ CalibrationResult Calibrate(std::span<const CalibrationPoint> points, cv::Size i
         result.validation_scheme,
         full[best].summary.parameter_count - full[chosen].summary.parameter_count);
   }
-  if (best >= 0)
+  if (best >= 0) {
     CheckHeldOut(result, chosen, std::span(folds).subspan(chosen * fold_count, fold_count), levels,
                  fold_count == static_cast<int>(levels.size()), options);
+  } else {
+    CheckFitRms(chosen_name, result.selection[chosen].fit_rms_px, options);
+  }
   result.model = std::move(full[chosen].model);
   result.summary = std::move(full[chosen].summary);
   ReportProgress(progress, {"calibration", total, total, chosen_name});
