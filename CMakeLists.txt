@@ -12,7 +12,8 @@ endif()
 option(CHUTELAB_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(CHUTELAB_BUILD_TESTS "Build the test suite" ON)
 option(CHUTELAB_BUILD_BENCH "Build the benchmarks" ON)
-option(CHUTELAB_WERROR "Treat warnings as errors in chutelab code" ON)
+# Off for users (a newer compiler's first new warning must not break their build); CI sets it.
+option(CHUTELAB_WERROR "Treat warnings as errors in chutelab code" OFF)
 
 option(CHUTELAB_FUZZ "Build the fuzz targets for libFuzzer (clang; see bench/fuzz/run)" OFF)
 
@@ -27,17 +28,39 @@ if(CHUTELAB_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
-include(cmake/Dependencies.cmake)
 include(cmake/ChutelabTarget.cmake)
 
 # Modules in data-flow order; each folder holds one library. CHUTELAB_MODULES selects a subset
-# (e.g. "core;piv") for a quicker build of one part.
+# (e.g. "core;piv") for a quicker build of one part; what the chosen modules link comes with them.
 set(CHUTELAB_MODULES "core;piv;calibration;ptv;dem;synth;compare" CACHE STRING "Modules to build")
-foreach(module core piv calibration ptv dem synth compare)
-  if(module IN_LIST CHUTELAB_MODULES AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
+set(chutelab_all_modules core piv calibration ptv dem synth compare)
+# Modules each one links besides core (keep in step with its CMakeLists).
+set(chutelab_needs_ptv calibration)
+# The tests and benchmarks make their cases with synth.
+set(chutelab_wanted core ${CHUTELAB_MODULES})
+if(CHUTELAB_BUILD_TESTS OR CHUTELAB_BUILD_BENCH)
+  list(APPEND chutelab_wanted synth)
+endif()
+set(chutelab_reverse ${chutelab_all_modules})
+list(REVERSE chutelab_reverse)
+foreach(module ${chutelab_reverse})  # users before what they use: one pass closes the set
+  if(module IN_LIST chutelab_wanted)
+    list(APPEND chutelab_wanted ${chutelab_needs_${module}})
+  endif()
+endforeach()
+foreach(module ${CHUTELAB_MODULES})
+  if(NOT module IN_LIST chutelab_all_modules)
+    message(FATAL_ERROR "CHUTELAB_MODULES: no module '${module}' (modules: ${chutelab_all_modules})")
+  endif()
+endforeach()
+set(CHUTELAB_BUILT_MODULES "")
+foreach(module ${chutelab_all_modules})
+  if(module IN_LIST chutelab_wanted)
+    list(APPEND CHUTELAB_BUILT_MODULES ${module})
     add_subdirectory(${module})
   endif()
 endforeach()
+message(STATUS "chutelab modules: ${CHUTELAB_BUILT_MODULES}")
 add_subdirectory(apps)
 
 if(CHUTELAB_BUILD_TESTS)

@@ -1,5 +1,6 @@
 # One source per subcommand, each registering itself (see command.h). A job is built when the
 # module it drives is (CHUTELAB_MODULES may select a subset).
+find_package(CLI11 REQUIRED)
 file(GLOB command_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_command.cpp)
 set(job_module_calibrate calibration)
 set(job_module_camera calibration)

@@ -27,6 +27,7 @@ function(chutelab_test)
   cmake_parse_arguments(ARG "" "NAME" "SOURCES;DEPS" ${ARGN})
   add_executable(${ARG_NAME} ${ARG_SOURCES})
   target_link_libraries(${ARG_NAME} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)
+  target_include_directories(${ARG_NAME} PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
   target_compile_definitions(${ARG_NAME} PRIVATE
     CHUTELAB_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     CHUTELAB_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")

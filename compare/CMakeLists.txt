@@ -1,6 +1,9 @@
 # Experiment-vs-simulation comparison: reading the products, alignment, sampling at stations,
 # metrics, and the self-contained HTML report (figures drawn by compare/scripts/report_figures.py
 # with Debian's matplotlib).
+find_package(nlohmann_json 3 REQUIRED)
+find_package(yaml-cpp REQUIRED)
+find_package(OpenSSL 3 REQUIRED COMPONENTS Crypto)
 chutelab_module(NAME compare
   SOURCES src/inputs.cpp src/products.cpp src/compare.cpp src/report.cpp src/digest.cpp
   DEPS chutelab_core nlohmann_json::nlohmann_json

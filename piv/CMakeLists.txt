@@ -1,3 +1,7 @@
+# Debian ships no usable CMake config for FFTW: single precision through pkg-config.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(FFTW3F REQUIRED IMPORTED_TARGET fftw3f)
+find_package(OpenMP REQUIRED COMPONENTS CXX)
 chutelab_module(NAME piv
   SOURCES src/correlation.cpp src/interpolation.cpp src/validation.cpp src/piv.cpp
           src/average.cpp src/io.cpp src/options.cpp src/sequence.cpp
