@@ -1,3 +1,9 @@
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(OpenMP REQUIRED COMPONENTS CXX)
 chutelab_module(NAME dem
   SOURCES src/contact.cpp src/engine.cpp src/scene.cpp src/run.cpp
   DEPS chutelab_core OpenMP::OpenMP_CXX Eigen3::Eigen)
+# No fused multiply-add contraction: the AVX2 clones of the kernels would otherwise fuse where
+# the optimiser happens to see a*b+c, which differs between Release and sanitizer builds; the
+# chaotic flow then diverges. With it off, every build gives the same bits.
+target_compile_options(chutelab_dem PRIVATE -ffp-contract=off)
