@@ -1,0 +1,309 @@
+// The contact kernels: the forces of the listed pairs in contact and of the wall contacts.
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+
+#include "engine_impl.h"
+
+namespace chutelab::dem {
+
+using internal::Coef;
+using internal::NearestImage;
+using internal::WallContact;
+
+namespace {
+
+// The tangential spring of one contact (particle-particle and particle-wall alike): turned with
+// the contact plane keeping its length, advanced by the slip v_t dt, and, while sliding,
+// shortened so that k_t |s| + eta_t v_t matches the Coulomb cap mu f_n. Returns the tangential
+// force; `s` is updated in place and `old2` receives |s|^2 before the step (energy tally).
+[[gnu::always_inline]] inline void TangentialSpring(const Coef& c, double eta_t, double fn,
+                                                    const double n[3], const double vt[3],
+                                                    double dt, double s[3], double f[3],
+                                                    double* old2) {
+  double sx = s[0], sy = s[1], sz = s[2];
+  *old2 = sx * sx + sy * sy + sz * sz;
+  if (*old2 > 0) {
+    const double sn = sx * n[0] + sy * n[1] + sz * n[2];
+    sx -= sn * n[0];
+    sy -= sn * n[1];
+    sz -= sn * n[2];
+    const double new2 = sx * sx + sy * sy + sz * sz;
+    if (new2 > 0) {
+      const double scale = std::sqrt(*old2 / new2);
+      sx *= scale;
+      sy *= scale;
+      sz *= scale;
+    }
+  }
+  sx += vt[0] * dt;
+  sy += vt[1] * dt;
+  sz += vt[2] * dt;
+  double ftx = -c.k_t * sx - eta_t * vt[0];
+  double fty = -c.k_t * sy - eta_t * vt[1];
+  double ftz = -c.k_t * sz - eta_t * vt[2];
+  const double ft2 = ftx * ftx + fty * fty + ftz * ftz;
+  const double cap = c.mu * fn;
+  if (ft2 > cap * cap) {
+    // Sliding: cap the force and shorten the spring to match it.
+    const double scale = cap / std::sqrt(ft2);
+    ftx *= scale;
+    fty *= scale;
+    ftz *= scale;
+    const double inv_k = 1.0 / c.k_t;
+    sx = -(ftx + eta_t * vt[0]) * inv_k;
+    sy = -(fty + eta_t * vt[1]) * inv_k;
+    sz = -(ftz + eta_t * vt[2]) * inv_k;
+  }
+  s[0] = sx;
+  s[1] = sy;
+  s[2] = sz;
+  f[0] = ftx;
+  f[1] = fty;
+  f[2] = ftz;
+}
+
+// The energy one contact's tangential force dissipates over the step (energy tally): its work on
+// the slip at the mid-step velocities (vt advanced by e, the relative velocity change over half
+// a step, and ew, that of r w), less the change of the spring energy (s now, old2 = |s|^2 before).
+[[gnu::always_inline]] inline double TangentialDissipation(double k_t, const double n[3],
+                                                           const double vt[3], const double e[3],
+                                                           const double ew[3], const double ft[3],
+                                                           const double s[3], double old2,
+                                                           double dt) {
+  const double nx = n[0], ny = n[1], nz = n[2];
+  const double dn = e[0] * nx + e[1] * ny + e[2] * nz;
+  const double ux = vt[0] + e[0] - dn * nx - (ew[1] * nz - ew[2] * ny);
+  const double uy = vt[1] + e[1] - dn * ny - (ew[2] * nx - ew[0] * nz);
+  const double uz = vt[2] + e[2] - dn * nz - (ew[0] * ny - ew[1] * nx);
+  return -(ft[0] * ux + ft[1] * uy + ft[2] * uz) * dt -
+         0.5 * k_t * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2] - old2);
+}
+
+}  // namespace
+
+template <bool kPeriodic, bool kTrack>
+void Engine::Impl::PairForces(int k, std::int64_t& contacts_out, double& max_overlap_out) {
+  const double dt = opt.dt;
+  const double len_z = opt.box_hi.z() - opt.box_lo.z(), half_z = 0.5 * len_z;
+  const double ox = opt.frame_omega.x(), oy = opt.frame_omega.y(), oz = opt.frame_omega.z();
+  const Coef c_pp = pp;
+  const double* __restrict X = x.data();
+  const double* __restrict Y = y.data();
+  const double* __restrict Z = z.data();
+  const double* __restrict VX = vx.data();
+  const double* __restrict VY = vy.data();
+  const double* __restrict VZ = vz.data();
+  const double* __restrict WX = wx.data();
+  const double* __restrict WY = wy.data();
+  const double* __restrict WZ = wz.data();
+  const double* __restrict R = rad.data();
+  const double* __restrict M = mass.data();
+  const int* __restrict NB = nbr.data();
+  double* __restrict S = shear.data();
+  std::uint8_t* __restrict TOUCH = touching.data();
+  double* ENDED = kTrack ? ended.data() : nullptr;
+  const double* FXP = fx.data();  // still the previous step's forces here
+  const double* FYP = fy.data();
+  const double* FZP = fz.data();
+  const double* TXP = tx.data();
+  const double* TYP = ty.data();
+  const double* TZP = tz.data();
+  const double* IMP = inv_mass.data();
+  const double* IIP = inv_inertia.data();
+  std::int64_t contacts = 0;
+  double max_overlap = 0;
+
+  // The part lists its pairs in contact, with their forces, in pair order, and apart those
+  // whose second particle a later part owns (j > i, so never an earlier one).
+  Part& part = parts[k];
+  part.contacts.clear();
+  part.cross.clear();
+  const int own_end = part_begin[k + 1];
+  const int nactive = static_cast<int>(part.active.size());
+  const int* __restrict ACT = part.active.data();
+  const int* __restrict PI = pair_i.data();
+  {
+    {
+      for (int a = 0; a < nactive; ++a) {
+        const int p = ACT[a];
+        const int i = PI[p], j = NB[p];
+        const double xi = X[i], yi = Y[i], zi = Z[i], ri = R[i];
+        const double dx = xi - X[j], dy = yi - Y[j];
+        double dz = zi - Z[j];
+        if constexpr (kPeriodic) {
+          dz = NearestImage(dz, len_z, half_z);
+        }
+        const double r2 = dx * dx + dy * dy + dz * dz;
+        const double rs = ri + R[j];
+        // Most listed pairs are not in contact: this test is all they cost.
+        if (r2 >= rs * rs) {
+          if (TOUCH[p]) {
+            TOUCH[p] = 0;
+            if constexpr (kTrack) {
+              ENDED[i] +=
+                  0.5 * c_pp.k_t *
+                  (S[3 * p] * S[3 * p] + S[3 * p + 1] * S[3 * p + 1] + S[3 * p + 2] * S[3 * p + 2]);
+            }
+            S[3 * p] = S[3 * p + 1] = S[3 * p + 2] = 0;
+          }
+          continue;
+        }
+        // n points from j to i; the force stored is the force on i.
+        const double r = std::sqrt(r2);
+        const double inv_r = 1.0 / r;
+        const double n3[3] = {dx * inv_r, dy * inv_r, dz * inv_r};
+        const double nx = n3[0], ny = n3[1], nz = n3[2];
+        const double delta = rs - r;
+        const double rvx = VX[i] - VX[j], rvy = VY[i] - VY[j], rvz = VZ[i] - VZ[j];
+        const double vn = rvx * nx + rvy * ny + rvz * nz;
+        const double mi = M[i], mj = M[j];
+        const double sqrt_m = std::sqrt(mi * mj / (mi + mj));
+        const double fn_spring = c_pp.k_n * delta;
+        double fn = fn_spring - c_pp.c_n * sqrt_m * vn;
+        if (fn < 0) fn = 0;  // never attractive
+        double fxp = fn * nx, fyp = fn * ny, fzp = fn * nz;
+        double cx = 0, cy = 0, cz = 0;
+        // The tally of dissipated energy uses the velocities half a step on (from the previous
+        // step's forces): the force acts over the step around that time, so the balance closes to
+        // second order in dt.
+        double ex = 0, ey = 0, ez = 0, ewx = 0, ewy = 0, ewz = 0;
+        if constexpr (kTrack) {
+          const double h = 0.5 * dt;
+          ex = h * (FXP[i] * IMP[i] - FXP[j] * IMP[j]);
+          ey = h * (FYP[i] * IMP[i] - FYP[j] * IMP[j]);
+          ez = h * (FZP[i] * IMP[i] - FZP[j] * IMP[j]);
+          ewx = h * (ri * TXP[i] * IIP[i] + R[j] * TXP[j] * IIP[j]);
+          ewy = h * (ri * TYP[i] * IIP[i] + R[j] * TYP[j] * IIP[j]);
+          ewz = h * (ri * TZP[i] * IIP[i] + R[j] * TZP[j] * IIP[j]);
+        }
+        double diss_p = 0;
+        if constexpr (kTrack) {
+          const double vn_e = vn + ex * nx + ey * ny + ez * nz;
+          diss_p = -(fn - fn_spring) * vn_e * dt;
+        }
+        if (c_pp.tangential) {
+          const double rj = R[j];
+          const double swx = ri * (WX[i] - ox) + rj * (WX[j] - ox);
+          const double swy = ri * (WY[i] - oy) + rj * (WY[j] - oy);
+          const double swz = ri * (WZ[i] - oz) + rj * (WZ[j] - oz);
+          // slip of the contact points: v_rel - v_n n - (r_i w_i + r_j w_j) x n
+          const double vt[3] = {rvx - vn * nx - (swy * nz - swz * ny),
+                                rvy - vn * ny - (swz * nx - swx * nz),
+                                rvz - vn * nz - (swx * ny - swy * nx)};
+          double ft[3], old2;
+          double* s = &S[3 * p];
+          TangentialSpring(c_pp, c_pp.c_t * sqrt_m, fn, n3, vt, dt, s, ft, &old2);
+          if constexpr (kTrack) {
+            const double e[3] = {ex, ey, ez}, ew[3] = {ewx, ewy, ewz};
+            diss_p += TangentialDissipation(c_pp.k_t, n3, vt, e, ew, ft, s, old2, dt);
+          }
+          fxp += ft[0];
+          fyp += ft[1];
+          fzp += ft[2];
+          cx = ny * ft[2] - nz * ft[1];
+          cy = nz * ft[0] - nx * ft[2];
+          cz = nx * ft[1] - ny * ft[0];
+        }
+        TOUCH[p] = 1;
+        if (j >= own_end) part.cross.push_back(static_cast<int>(part.contacts.size()));
+        part.contacts.push_back({i, j, {fxp, fyp, fzp}, {cx, cy, cz}, diss_p});
+        ++contacts;
+        if (delta > max_overlap) max_overlap = delta;
+      }
+    }
+  }
+  contacts_out += contacts;
+  max_overlap_out = std::max(max_overlap_out, max_overlap);
+}
+
+template void Engine::Impl::PairForces<false, false>(int, std::int64_t&, double&);
+template void Engine::Impl::PairForces<false, true>(int, std::int64_t&, double&);
+template void Engine::Impl::PairForces<true, false>(int, std::int64_t&, double&);
+template void Engine::Impl::PairForces<true, true>(int, std::int64_t&, double&);
+
+void Engine::Impl::WallForces(int k, std::int64_t& wall_contacts_out, double& max_overlap_out) {
+  // Only the part's candidates; the results go to wall_buf (force, torque, dissipated energy
+  // per candidate) because the energy tally still reads the previous forces.
+  const int nwall = static_cast<int>(walls.size());
+  const double dt = opt.dt;
+  const double ox = opt.frame_omega.x(), oy = opt.frame_omega.y(), oz = opt.frame_omega.z();
+  const bool track = opt.track_energy;
+  const Coef c_pw = pw;
+  std::int64_t wall_contacts = 0;
+  double max_overlap = 0;
+  for (int c = parts[k].cand_begin; c < parts[k].cand_end; ++c) {
+    const int i = wall_cand[c];
+    double f0 = 0, f1 = 0, f2 = 0, t0 = 0, t1 = 0, t2 = 0, d = 0;
+    const double ri = rad[i];
+    for (int w = 0; w < nwall; ++w) {
+      double n3[3], gap = 0;  // n from the wall to the centre
+      const bool hit = WallContact(walls[w], x[i], y[i], z[i], ri, n3, &gap);
+      const double nx = n3[0], ny = n3[1], nz = n3[2];
+      double* s = &wall_shear[(static_cast<std::size_t>(i) * nwall + w) * 3];
+      std::uint8_t& touch = wall_touch[static_cast<std::size_t>(i) * nwall + w];
+      if (!hit) {
+        if (touch) {
+          touch = 0;
+          if (track) d += 0.5 * c_pw.k_t * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]);
+          s[0] = s[1] = s[2] = 0;
+        }
+        continue;
+      }
+      touch = 1;
+      ++wall_contacts;
+      const double delta = ri - gap;
+      if (delta > max_overlap) max_overlap = delta;
+      const double vxi = vx[i], vyi = vy[i], vzi = vz[i];
+      const double vn = vxi * nx + vyi * ny + vzi * nz;
+      const double sqrt_m = std::sqrt(mass[i]);
+      const double fn_spring = c_pw.k_n * delta;
+      double fn = fn_spring - c_pw.c_n * sqrt_m * vn;
+      if (fn < 0) fn = 0;
+      f0 += fn * nx;
+      f1 += fn * ny;
+      f2 += fn * nz;
+      double ex = 0, ey = 0, ez = 0, ewx = 0, ewy = 0, ewz = 0;
+      if (track) {
+        const double h = 0.5 * dt;
+        ex = h * (fx[i] * inv_mass[i] + opt.gravity.x());
+        ey = h * (fy[i] * inv_mass[i] + opt.gravity.y());
+        ez = h * (fz[i] * inv_mass[i] + opt.gravity.z());
+        ewx = h * ri * tx[i] * inv_inertia[i];
+        ewy = h * ri * ty[i] * inv_inertia[i];
+        ewz = h * ri * tz[i] * inv_inertia[i];
+        d += -(fn - fn_spring) * (vn + ex * nx + ey * ny + ez * nz) * dt;
+      }
+      if (!c_pw.tangential) continue;
+      const double swx = ri * (wx[i] - ox), swy = ri * (wy[i] - oy), swz = ri * (wz[i] - oz);
+      const double vt[3] = {vxi - vn * nx - (swy * nz - swz * ny),
+                            vyi - vn * ny - (swz * nx - swx * nz),
+                            vzi - vn * nz - (swx * ny - swy * nx)};
+      double ft[3], old2;
+      TangentialSpring(c_pw, c_pw.c_t * sqrt_m, fn, n3, vt, dt, s, ft, &old2);
+      if (track) {
+        const double e[3] = {ex, ey, ez}, ew[3] = {ewx, ewy, ewz};
+        d += TangentialDissipation(c_pw.k_t, n3, vt, e, ew, ft, s, old2, dt);
+      }
+      f0 += ft[0];
+      f1 += ft[1];
+      f2 += ft[2];
+      // torque = (-r n) x F_t
+      t0 += -ri * (ny * ft[2] - nz * ft[1]);
+      t1 += -ri * (nz * ft[0] - nx * ft[2]);
+      t2 += -ri * (nx * ft[1] - ny * ft[0]);
+    }
+    double* b = &wall_buf[7 * static_cast<std::size_t>(c)];
+    b[0] = f0;
+    b[1] = f1;
+    b[2] = f2;
+    b[3] = t0;
+    b[4] = t1;
+    b[5] = t2;
+    b[6] = d;
+  }
+  wall_contacts_out += wall_contacts;
+  max_overlap_out = std::max(max_overlap_out, max_overlap);
+}
+
+}  // namespace chutelab::dem

@@ -1,0 +1,222 @@
+// Internal to the dem library: the engine's state (Engine::Impl) and the small helpers that its
+// parts share. The engine is split by concern: engine.cpp (set-up, particles, energies),
+// engine_neighbours.cpp (cells, Verlet and active lists, wall candidates), engine_contacts.cpp
+// (pair and wall contact kernels), engine_forces.cpp (work parts, force evaluation and scatter),
+// engine_integrate.cpp (kicks, drift, removal, Step), engine_checkpoint.cpp (Save, Load).
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "chutelab/dem/engine.h"
+
+namespace chutelab::dem {
+namespace internal {
+
+// Per material pair: what the kernel needs. Damping is stored per sqrt(kg) so that polydisperse
+// pairs get eta = c sqrt(m*) with their own effective mass.
+struct Coef {
+  double k_n = 0, k_t = 0, c_n = 0, c_t = 0, mu = 0;
+  bool tangential = false;
+};
+
+// "%.6g" of v, for messages.
+std::string Fmt(double v);
+
+// The nearest image of a z separation over a periodic length (|dz| < 1.5 len), branch-free.
+[[gnu::always_inline]] inline double NearestImage(double dz, double len, double half) {
+  return dz + ((dz > half ? -len : 0.0) + (dz < -half ? len : 0.0));
+}
+
+struct HistoryEntry {
+  std::int64_t a, b;  // ids, a < b
+  double s[3];        // oriented as seen by particle a
+};
+
+// Contact of a sphere (centre p, reach = radius, or radius plus a margin for candidates) with a
+// wall: the unit normal from the wall to the centre and the gap (centre to wall surface).
+inline bool WallContact(const Wall& wall, double px, double py, double pz, double reach, double* n,
+                        double* gap) {
+  if (wall.kind == Wall::Kind::kPlane) {
+    *gap = (px - wall.point.x()) * wall.normal.x() + (py - wall.point.y()) * wall.normal.y() +
+           (pz - wall.point.z()) * wall.normal.z();
+    n[0] = wall.normal.x();
+    n[1] = wall.normal.y();
+    n[2] = wall.normal.z();
+    return *gap<reach&& * gap> - reach;
+  }
+  const double ax = px - wall.point.x(), ay = py - wall.point.y();
+  if (wall.kind == Wall::Kind::kSemiCylinder && ay > 0) {
+    // Above the axis only the rim edges at (+-R, 0) remain.
+    const double ex = ax - (ax >= 0 ? wall.radius : -wall.radius);
+    const double e = std::sqrt(ex * ex + ay * ay);
+    if (!(e < reach && e > 0)) return false;
+    *gap = e;
+    n[0] = ex / e;
+    n[1] = ay / e;
+    n[2] = 0;
+    return true;
+  }
+  const double rho = std::sqrt(ax * ax + ay * ay);
+  *gap = wall.radius - rho;
+  if (!(*gap<reach&& * gap> - reach && rho > 0)) return false;
+  n[0] = -ax / rho;
+  n[1] = -ay / rho;
+  n[2] = 0;
+  return true;
+}
+
+}  // namespace internal
+
+struct Engine::Impl {
+  EngineOptions opt;
+  std::vector<Wall> walls;
+  std::vector<Sink> sinks;
+  internal::Coef pp, pw;
+
+  // Particle state, structure of arrays.
+  std::vector<double> x, y, z, vx, vy, vz, wx, wy, wz;
+  std::vector<double> fx, fy, fz, tx, ty, tz;
+  std::vector<double> rad, mass, inv_mass, inv_inertia, density;
+  std::vector<double> x0, y0, z0;  // positions at the last rebuild (they drift: drift_velocity)
+  std::vector<std::int64_t> id;
+  std::vector<std::uint8_t> tracer;
+  // 1 once a particle has left (counted then); it stays until the next rebuild removes it, so
+  // that the particles leaving the chute, one every few steps, do not each cost a rebuild.
+  std::vector<std::uint8_t> gone;
+  std::int64_t pending_gone = 0;
+  std::vector<double> wall_shear;  // [particle][wall][3]
+  std::vector<std::uint8_t> wall_touch;
+  std::vector<double> diss;   // per particle, this step (track_energy)
+  std::vector<double> ended;  // per particle: spring energy of its pair contacts that ended
+
+  // Half Verlet list in CSR form, j > i, with its contact history.
+  std::vector<int> nbr_start, nbr;
+  std::vector<int> pair_i;  // first member of each pair
+  std::vector<double> shear;
+  std::vector<std::uint8_t> touching;
+  std::vector<std::vector<int>> nbr_local;  // per thread: its share of the list at a rebuild
+
+  // Wall candidates: particles that can touch a wall before they are listed again (ascending),
+  // and their wall forces of this step (force, torque, dissipated energy).
+  std::vector<int> wall_cand;
+  std::vector<double> wall_buf;
+  // One pair in contact this step: its particles and what they receive (force f on i, -f on j;
+  // torque -r c on each, c = n x F_t; the dissipated energy when tracked), one cache line.
+  struct alignas(64) ContactForce {
+    int i, j;
+    double f[3], c[3], diss;
+  };
+  // Work parts: part k owns the particles [part_begin[k], part_begin[k + 1]) (contiguous in
+  // cell order, so slabs along z), the pairs of their rows and their wall candidates, in every
+  // phase of a step. One thread works on one part, so a thread keeps to its own memory but at
+  // the slab faces (on two cores a cache line that moves between them costs far more than the
+  // arithmetic). The parts never change a result: see Scatter.
+  struct alignas(64) Part {
+    std::vector<int> active;             // active pairs of its rows (see below), in pair order
+    std::vector<ContactForce> contacts;  // its pairs in contact this step, in pair order
+    std::vector<int> cross;              // indices of those whose second particle a later part owns
+    std::vector<int> dirty;              // its particles whose force or torque may be non-zero
+    int cand_begin = 0, cand_end = 0;    // its wall candidates
+    double busy = 0;  // seconds of work on it since the parts were made (not waiting)
+  };
+  std::vector<Part> parts;
+  std::vector<int> part_begin;
+  bool split_again = true;  // set by a rebuild: the sizes follow the parts' measured speed
+  // After a rebuild (which permutes the arrays) every particle may hold a force (the dirty
+  // lists are void) until the next force evaluation clears them all.
+  bool zero_all = true;
+  // Per particle: 1 if its force or torque may be non-zero. The kicks skip reading the force
+  // arrays of the others (most particles touch nothing in a dilute flow).
+  std::vector<std::uint8_t> has_force;
+  // Displacements are measured from a common drift: the reference positions x0 move with
+  // drift_velocity (the midrange of the velocities at the rebuild). A pair's gap changes by at
+  // most |d_i - d_j|, d a displacement relative to any drift common to all particles, so the
+  // lists only need the spread of the motion, not the motion: a granular bed moves as a body
+  // (on the chute benchmark max |v - drift| is a quarter of max |v|).
+  Eigen::Vector3d drift_velocity = Eigen::Vector3d::Zero();
+  std::int64_t rebuild_step = 0;
+  // A second, short list inside the Verlet list (kept per part): the pairs whose gap was below
+  // 2 active_reach when it was made (and those in contact then). No particle has moved farther
+  // from the drift than moved_since_active since then (the sum of dt max|v - drift| over the
+  // steps), so no other pair can touch while that stays below active_reach.
+  double active_reach = 0;
+  double moved_since_active = 0;
+  bool active_valid = false;
+  // Absolute motion (the sum of dt max|v|) since the wall candidates were listed (walls do not
+  // drift) and since the rebuild (it bounds how far z runs past a periodic box before the wrap).
+  double moved_since_walls = 0;
+  double moved_since_rebuild = 0;
+  // A bound on the largest displacement from the drifting reference since the rebuild: the sum
+  // of dt max|v - drift|, set to the exact value whenever it passes half the skin (the exact
+  // value needs a pass over the reference positions, which most steps are spared).
+  double deviation_bound = 0;
+  std::vector<double> scratch;  // re-sorting buffer
+
+  // Linked cells.
+  int ncx = 1, ncy = 1, ncz = 1;
+  double cell_x = 1, cell_y = 1, cell_z = 1;
+  Eigen::Vector3d grid_lo = Eigen::Vector3d::Zero();
+  std::vector<int> cell_start;
+  std::vector<int> cell_of;
+
+  double time = 0;
+  std::int64_t step = 0;
+  double dissipated = 0;
+  double max_radius = 0;
+  bool need_rebuild = true;
+  bool forces_valid = false;
+  EngineStats stats;
+  std::vector<SinkCount> sink_counts;
+
+  std::size_t n() const { return x.size(); }
+  internal::Coef CoefFor(bool wall) const { return wall ? pw : pp; }
+
+  void CheckTimeStep();
+  void Rebuild(const std::vector<internal::HistoryEntry>* history = nullptr);
+  std::vector<internal::HistoryEntry> CollectHistory() const;
+  void SetupCells();
+  void FindWallCandidates();
+  // Splits the particles into one part per thread (or one part), keeping the dirty lists.
+  void Partition();
+  // The per-part phases of a force evaluation, called by the thread that works on part k.
+  void ListActive(int k);
+  template <bool kPeriodic, bool kTrack>
+  void PairForces(int k, std::int64_t& contacts, double& max_overlap);
+  void WallForces(int k, std::int64_t& wall_contacts, double& max_overlap);
+  void ClearForces(int k);
+  void Scatter(int k);
+  void ComputeForces();
+  void Kick(double h);
+  // `kicks` kicks of h each (0, 1 or 2: the end of one velocity-Verlet step and the start of the
+  // next use the same forces), then the drift, in one pass; then the removal and rebuild checks.
+  void KickDriftAndCheck(int kicks, double h);
+  // The largest displacement of a particle from its drifting reference since the rebuild.
+  double MaxDeviation() const;
+  // Marks and counts the particles that left (through a sink, or out of the domain).
+  void MarkLeaving();
+  // Removes the marked particles from the arrays (the lists are void until the rebuild).
+  void RemoveGone();
+  void ThrowNonFinite();
+  template <class F>
+  void ForEachPerParticleArray(F&& f);
+};
+
+template <class F>
+void Engine::Impl::ForEachPerParticleArray(F&& f) {
+  for (auto* v :
+       {&x,  &y,  &z,  &vx,  &vy,   &vz,       &wx,          &wy,      &wz, &fx, &fy, &fz,
+        &tx, &ty, &tz, &rad, &mass, &inv_mass, &inv_inertia, &density, &x0, &y0, &z0, &diss}) {
+    f(*v, 1);
+  }
+  f(id, 1);
+  f(tracer, 1);
+  f(gone, 1);
+  f(wall_shear, 3 * walls.size());
+  f(wall_touch, walls.size());
+}
+
+}  // namespace chutelab::dem

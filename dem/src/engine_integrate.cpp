@@ -1,0 +1,597 @@
+// Integration: the kicks (plain and in the rotating frame), the fused kick-and-drift kernels,
+// the checks after the drift (finiteness, leaving particles, list validity) and Step.
+#include <omp.h>
+
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "chutelab/core/error.h"
+#include "engine_impl.h"
+
+namespace chutelab::dem {
+
+using internal::Fmt;
+
+namespace {
+
+// One kick of h in the rotating frame, on scalars (the kernels inline it): with b = h Omega and
+// b_s = h Omega / 2, the implicit midpoint rule gives v' + b x v' = v - b x v + h a (Coriolis)
+// and w' + b_s x w' = w - b_s x w + h T / I (Coriolis torque), each solved by the Cayley form
+// x' = (c + (b . c) b - b x c) / (1 + b^2). a = g + |Omega|^2 r - (Omega . r) Omega + F / m, the
+// last two the centrifugal term about the axis.
+struct FrameKick {
+  double h = 0;
+  double gx = 0, gy = 0, gz = 0, ox = 0, oy = 0, oz = 0, o2 = 0;
+  double bx = 0, by = 0, bz = 0, inv_b = 1, sx = 0, sy = 0, sz = 0, inv_s = 1;
+  double ax = 0, ay = 0, az = 0;  // a point of the axis
+  // Without force the kick is linear: v' = M v + K r + k (r the position), w' = S w.
+  double M[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1}, K[9] = {}, k[3] = {};
+  double S[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+
+  FrameKick() = default;
+  FrameKick(const EngineOptions& opt, double step) : h(step) {
+    gx = opt.gravity.x();
+    gy = opt.gravity.y();
+    gz = opt.gravity.z();
+    ox = opt.frame_omega.x();
+    oy = opt.frame_omega.y();
+    oz = opt.frame_omega.z();
+    o2 = ox * ox + oy * oy + oz * oz;
+    bx = h * ox;
+    by = h * oy;
+    bz = h * oz;
+    inv_b = 1 / (1 + bx * bx + by * by + bz * bz);
+    sx = 0.5 * bx;
+    sy = 0.5 * by;
+    sz = 0.5 * bz;
+    inv_s = 1 / (1 + sx * sx + sy * sy + sz * sz);
+    ax = opt.axis_point.x();
+    ay = opt.axis_point.y();
+    az = opt.axis_point.z();
+    // The Cayley solve as a matrix: C c = (c + (b . c) b - b x c) / (1 + b^2).
+    auto cayley = [](const Eigen::Vector3d& bb) {
+      Eigen::Matrix3d skew;
+      skew << 0, -bb.z(), bb.y(), bb.z(), 0, -bb.x(), -bb.y(), bb.x(), 0;
+      const Eigen::Matrix3d c =
+          (Eigen::Matrix3d::Identity() + bb * bb.transpose() - skew) / (1 + bb.squaredNorm());
+      return std::pair<Eigen::Matrix3d, Eigen::Matrix3d>(c, Eigen::Matrix3d::Identity() - skew);
+    };
+    const Eigen::Vector3d omega = opt.frame_omega;
+    const auto [c, minus_b] = cayley(h * omega);
+    const Eigen::Matrix3d a =
+        omega.squaredNorm() * Eigen::Matrix3d::Identity() - omega * omega.transpose();
+    const Eigen::Matrix3d m = c * minus_b;
+    const Eigen::Matrix3d kr = h * c * a;
+    const Eigen::Vector3d k0 = h * c * (opt.gravity - a * opt.axis_point);
+    const auto [cs, minus_s] = cayley(0.5 * h * omega);
+    const Eigen::Matrix3d spin = cs * minus_s;
+    for (int row = 0; row < 3; ++row) {
+      for (int col = 0; col < 3; ++col) {
+        M[3 * row + col] = m(row, col);
+        K[3 * row + col] = kr(row, col);
+        S[3 * row + col] = spin(row, col);
+      }
+      k[row] = k0[row];
+    }
+  }
+  // The kick of a particle without force (the same map as Apply with zero force, rounded
+  // differently; the kernels use this one for every such particle).
+  [[gnu::always_inline]] void ApplyFree(double x, double y, double z, double& vx, double& vy,
+                                        double& vz, double& wx, double& wy, double& wz) const {
+    const double ux = M[0] * vx + M[1] * vy + M[2] * vz + (K[0] * x + K[1] * y + K[2] * z) + k[0];
+    const double uy = M[3] * vx + M[4] * vy + M[5] * vz + (K[3] * x + K[4] * y + K[5] * z) + k[1];
+    const double uz = M[6] * vx + M[7] * vy + M[8] * vz + (K[6] * x + K[7] * y + K[8] * z) + k[2];
+    vx = ux;
+    vy = uy;
+    vz = uz;
+    const double qx = S[0] * wx + S[1] * wy + S[2] * wz;
+    const double qy = S[3] * wx + S[4] * wy + S[5] * wz;
+    const double qz = S[6] * wx + S[7] * wy + S[8] * wz;
+    wx = qx;
+    wy = qy;
+    wz = qz;
+  }
+  // f = F / m and t = h T / I (zeros without force: adding them changes no bit).
+  [[gnu::always_inline]] void Apply(double x, double y, double z, double& vx, double& vy,
+                                    double& vz, double& wx, double& wy, double& wz, double fx,
+                                    double fy, double fz, double tx, double ty, double tz) const {
+    const double rx = x - ax, ry = y - ay, rz = z - az;
+    const double od = ox * rx + oy * ry + oz * rz;
+    const double accx = gx + (o2 * rx - od * ox) + fx;
+    const double accy = gy + (o2 * ry - od * oy) + fy;
+    const double accz = gz + (o2 * rz - od * oz) + fz;
+    const double cx = vx - (by * vz - bz * vy) + h * accx;
+    const double cy = vy - (bz * vx - bx * vz) + h * accy;
+    const double cz = vz - (bx * vy - by * vx) + h * accz;
+    const double bc = bx * cx + by * cy + bz * cz;
+    vx = (cx + bc * bx - (by * cz - bz * cy)) * inv_b;
+    vy = (cy + bc * by - (bz * cx - bx * cz)) * inv_b;
+    vz = (cz + bc * bz - (bx * cy - by * cx)) * inv_b;
+    const double dx = wx - (sy * wz - sz * wy) + tx;
+    const double dy = wy - (sz * wx - sx * wz) + ty;
+    const double dz = wz - (sx * wy - sy * wx) + tz;
+    const double sd = sx * dx + sy * dy + sz * dz;
+    wx = (dx + sd * sx - (sy * dz - sz * dy)) * inv_s;
+    wy = (dy + sd * sy - (sz * dx - sx * dz)) * inv_s;
+    wz = (dz + sd * sz - (sx * dy - sy * dx)) * inv_s;
+  }
+};
+
+// One kick of h for particle i: v += h (F/m + g + frame terms), w += h T/I (with the Coriolis
+// terms by the implicit midpoint rule). Shared by the separate kick and the fused kick-drift pass
+// so that both give the same bits.
+struct Kicker {
+  double h = 0, gx = 0, gy = 0, gz = 0;
+  bool rotating = false;
+  FrameKick frame;
+  double *VX, *VY, *VZ, *WX, *WY, *WZ;
+  const double *FX, *FY, *FZ, *TX, *TY, *TZ, *IM, *II, *X, *Y, *Z;
+
+  // Without force and torque (has_force 0) the kick is gravity only, the same bits as with
+  // zero forces: v + h g + h 0 = v + h g, w + h 0 = w.
+  void Plain(int i, bool with_force) const {
+    double vx = VX[i] + h * gx, vy = VY[i] + h * gy, vz = VZ[i] + h * gz;
+    if (with_force) {
+      const double im = IM[i], ii = II[i];
+      vx += h * FX[i] * im;
+      vy += h * FY[i] * im;
+      vz += h * FZ[i] * im;
+      WX[i] += h * TX[i] * ii;
+      WY[i] += h * TY[i] * ii;
+      WZ[i] += h * TZ[i] * ii;
+    }
+    VX[i] = vx;
+    VY[i] = vy;
+    VZ[i] = vz;
+  }
+  // The kick of a particle with a force (those without take the frame kernels).
+  void Rotating(int i) const {
+    const double im = IM[i], hi = h * II[i];
+    frame.Apply(X[i], Y[i], Z[i], VX[i], VY[i], VZ[i], WX[i], WY[i], WZ[i], FX[i] * im, FY[i] * im,
+                FZ[i] * im, hi * TX[i], hi * TY[i], hi * TZ[i]);
+  }
+};
+
+}  // namespace
+
+namespace {
+Kicker MakeKicker(const EngineOptions& opt, double h, std::vector<double>& vx,
+                  std::vector<double>& vy, std::vector<double>& vz, std::vector<double>& wx,
+                  std::vector<double>& wy, std::vector<double>& wz, const std::vector<double>& fx,
+                  const std::vector<double>& fy, const std::vector<double>& fz,
+                  const std::vector<double>& tx, const std::vector<double>& ty,
+                  const std::vector<double>& tz, const std::vector<double>& inv_mass,
+                  const std::vector<double>& inv_inertia, const std::vector<double>& x,
+                  const std::vector<double>& y, const std::vector<double>& z) {
+  Kicker k;
+  k.h = h;
+  k.gx = opt.gravity.x();
+  k.gy = opt.gravity.y();
+  k.gz = opt.gravity.z();
+  k.rotating = opt.frame_omega.squaredNorm() > 0;
+  k.frame = FrameKick(opt, h);
+  k.VX = vx.data();
+  k.VY = vy.data();
+  k.VZ = vz.data();
+  k.WX = wx.data();
+  k.WY = wy.data();
+  k.WZ = wz.data();
+  k.FX = fx.data();
+  k.FY = fy.data();
+  k.FZ = fz.data();
+  k.TX = tx.data();
+  k.TY = ty.data();
+  k.TZ = tz.data();
+  k.IM = inv_mass.data();
+  k.II = inv_inertia.data();
+  k.X = x.data();
+  k.Y = y.data();
+  k.Z = z.data();
+  return k;
+}
+}  // namespace
+
+void Engine::Impl::ThrowNonFinite() {
+  for (std::size_t i = 0; i < n(); ++i) {
+    if (!std::isfinite(x[i] + y[i] + z[i] + vx[i] + vy[i] + vz[i] + wx[i] + wy[i] + wz[i])) {
+      throw InputError("dem: particle id " + std::to_string(id[i]) +
+                       " has a non-finite position, velocity or spin at step " +
+                       std::to_string(step) + " (t = " + Fmt(time) +
+                       " s); the time step is probably too large for the stiffness");
+    }
+  }
+  CHUTELAB_CHECK(false, "non-finite state reported but not found");
+}
+
+namespace {
+
+// The arrays and constants of the kick-and-drift kernels (Kicks, below).
+struct GravityDrift {
+  double *X, *Y, *Z, *UX, *UY, *UZ, *WX, *WY, *WZ;
+  const std::uint8_t* HF;
+  double dt;
+  double hg[3], hg2[3], drift[3], lo[3], hi[3];
+  bool check_z;
+  FrameKick frame;  // for the frame kernels
+  // Up to four removal half-spaces (the others never hold a particle): (r - point) . normal > 0.
+  double sink_point[4][3] = {}, sink_normal[4][3] = {};
+};
+
+struct DriftMaxima {
+  double v2 = 0, u2 = 0;  // speed, and speed relative to the drift
+  double finite_sum = 0;  // non-finite if any position or velocity is
+  double leaving = 0;     // particles out of the box
+  void Merge(const DriftMaxima& o) {
+    v2 = std::max(v2, o.v2);
+    u2 = std::max(u2, o.u2);
+    finite_sum += o.finite_sum;
+    leaving += o.leaving;
+  }
+};
+
+// The kicks of the particles without force (has_force 0; the others were kicked already) over
+// [begin, end): gravity only (kFrame false: v + h g, kKicks = 1 and the second kick in hg2), or
+// kKicks kicks in the rotating frame (FrameKick::ApplyFree); then, with kDrift, the drift of
+// all and the checks: speeds, finiteness, and the particles outside the box or, in the frame
+// kernel, beyond up to four sinks. Kick (the closing half kick of velocity Verlet) uses the same
+// kernels, so a particle's kicks are the same bits however the steps are split into Step calls.
+template <bool kFrame, int kKicks, bool kDrift>
+[[gnu::always_inline]] inline DriftMaxima Kicks(const GravityDrift& g, int begin, int end) {
+  double* __restrict X = g.X;
+  double* __restrict Y = g.Y;
+  double* __restrict Z = g.Z;
+  double* __restrict UX = g.UX;
+  double* __restrict UY = g.UY;
+  double* __restrict UZ = g.UZ;
+  double* __restrict WX = g.WX;
+  double* __restrict WY = g.WY;
+  double* __restrict WZ = g.WZ;
+  const std::uint8_t* __restrict HF = g.HF;
+  const FrameKick kick = g.frame;
+  const double dt = g.dt;
+  const double hgx = g.hg[0], hgy = g.hg[1], hgz = g.hg[2];
+  const double hgx2 = g.hg2[0], hgy2 = g.hg2[1], hgz2 = g.hg2[2];
+  const double drift_x = g.drift[0], drift_y = g.drift[1], drift_z = g.drift[2];
+  const double lox = g.lo[0], loy = g.lo[1], loz = g.lo[2];
+  const double hix = g.hi[0], hiy = g.hi[1], hiz = g.hi[2];
+  const double check_z = g.check_z ? 1.0 : 0.0;
+  double max_v2 = 0, max_u2 = 0, finite_sum = 0, leaving = 0;
+#pragma omp simd reduction(max : max_v2, max_u2) reduction(+ : finite_sum, leaving)
+  for (int i = begin; i < end; ++i) {
+    const double x = X[i], y = Y[i], z = Z[i];
+    double vx = UX[i], vy = UY[i], vz = UZ[i];
+    const bool done = HF[i] != 0;
+    double spin = 0;
+    if constexpr (kFrame) {
+      double wx = WX[i], wy = WY[i], wz = WZ[i];
+      double kvx = vx, kvy = vy, kvz = vz, kwx = wx, kwy = wy, kwz = wz;
+      for (int n = 0; n < kKicks; ++n) kick.ApplyFree(x, y, z, kvx, kvy, kvz, kwx, kwy, kwz);
+      vx = done ? vx : kvx;
+      vy = done ? vy : kvy;
+      vz = done ? vz : kvz;
+      wx = done ? wx : kwx;
+      wy = done ? wy : kwy;
+      wz = done ? wz : kwz;
+      WX[i] = wx;
+      WY[i] = wy;
+      WZ[i] = wz;
+      spin = wx + wy + wz;
+    } else {
+      double gx = vx + hgx, gy = vy + hgy, gz = vz + hgz;
+      gx += hgx2;
+      gy += hgy2;
+      gz += hgz2;
+      vx = done ? vx : gx;
+      vy = done ? vy : gy;
+      vz = done ? vz : gz;
+    }
+    UX[i] = vx;
+    UY[i] = vy;
+    UZ[i] = vz;
+    if constexpr (kDrift) {
+      const double px = x + dt * vx, py = y + dt * vy, pz = z + dt * vz;
+      X[i] = px;
+      Y[i] = py;
+      Z[i] = pz;
+      finite_sum += px + py + pz + vx + vy + vz + spin;
+      max_v2 = std::max(max_v2, vx * vx + vy * vy + vz * vz);
+      const double rx = vx - drift_x, ry = vy - drift_y, rz = vz - drift_z;
+      max_u2 = std::max(max_u2, rx * rx + ry * ry + rz * rz);
+      const double out_xy = (px < lox) | (px >= hix) | (py < loy) | (py >= hiy) ? 1.0 : 0.0;
+      const double out_z = (pz < loz) | (pz >= hiz) ? check_z : 0.0;
+      double out = std::max(out_xy, out_z);
+      if constexpr (kFrame) {
+        for (int s = 0; s < 4; ++s) {
+          const double* q = g.sink_point[s];
+          const double* n = g.sink_normal[s];
+          const double beyond = (px - q[0]) * n[0] + (py - q[1]) * n[1] + (pz - q[2]) * n[2];
+          out = std::max(out, beyond > 0 ? 1.0 : 0.0);
+        }
+      }
+      leaving += out;  // each particle outside once
+    } else {
+      finite_sum += vx + vy + vz + spin;
+    }
+  }
+  DriftMaxima m;
+  m.v2 = max_v2;
+  m.u2 = max_u2;
+  m.finite_sum = finite_sum;
+  m.leaving = leaving;
+  return m;
+}
+
+// The instances, each with a clone for AVX2 machines chosen at run time.
+#define CHUTELAB_DEM_KERNEL(name, frame, kicks, drift)                          \
+  __attribute__((target_clones("arch=x86-64-v3", "default"))) DriftMaxima name( \
+      const GravityDrift& g, int begin, int end) {                              \
+    return Kicks<frame, kicks, drift>(g, begin, end);                           \
+  }
+CHUTELAB_DEM_KERNEL(GravityKickAndDrift, false, 1, true)
+CHUTELAB_DEM_KERNEL(FrameKicksAndDrift1, true, 1, true)
+CHUTELAB_DEM_KERNEL(FrameKicksAndDrift2, true, 2, true)
+CHUTELAB_DEM_KERNEL(FrameKickOnly, true, 1, false)
+#undef CHUTELAB_DEM_KERNEL
+
+// The kernels' arrays and constants for `kicks` kicks of h and the drift of this step.
+GravityDrift MakeDrift(Engine::Impl& d, const Kicker& kicker, int kicks, double h) {
+  GravityDrift g;
+  g.X = d.x.data();
+  g.Y = d.y.data();
+  g.Z = d.z.data();
+  g.UX = d.vx.data();
+  g.UY = d.vy.data();
+  g.UZ = d.vz.data();
+  g.WX = d.wx.data();
+  g.WY = d.wy.data();
+  g.WZ = d.wz.data();
+  g.HF = d.has_force.data();
+  g.dt = d.opt.dt;
+  for (int k = 0; k < 3; ++k) {
+    const double hg = kicker.h * Eigen::Vector3d(kicker.gx, kicker.gy, kicker.gz)[k];
+    g.hg[k] = hg;
+    // The second kick adds h g again, or an exact zero (the same bits, and no branch).
+    g.hg2[k] = kicks == 2 ? hg : 0.0;
+    g.drift[k] = d.drift_velocity[k];
+    g.lo[k] = d.opt.box_lo[k];
+    g.hi[k] = d.opt.box_hi[k];
+  }
+  g.check_z = !d.opt.periodic_z;
+  g.frame = FrameKick(d.opt, h);
+  for (std::size_t s = 0; s < std::min<std::size_t>(4, d.sinks.size()); ++s) {
+    for (int k = 0; k < 3; ++k) {
+      g.sink_point[s][k] = d.sinks[s].point[k];
+      g.sink_normal[s][k] = d.sinks[s].normal[k];
+    }
+  }
+  return g;
+}
+
+}  // namespace
+
+void Engine::Impl::Kick(double h) {
+  // The same kicks as KickDriftAndCheck gives each particle (see FrameKicks).
+  const Kicker k = MakeKicker(opt, h, vx, vy, vz, wx, wy, wz, fx, fy, fz, tx, ty, tz, inv_mass,
+                              inv_inertia, x, y, z);
+  const std::uint8_t* HF = has_force.data();
+  Partition();
+  const int np = static_cast<int>(parts.size());
+  const bool gravity_only = !k.rotating && sinks.empty();
+  const GravityDrift g = MakeDrift(*this, k, 1, h);
+#pragma omp parallel num_threads(np)
+  for (int p = omp_get_thread_num(); p < np; p += omp_get_num_threads()) {
+    const int begin = part_begin[p], end = part_begin[p + 1];
+    if (gravity_only) {
+      for (int i = begin; i < end; ++i) k.Plain(i, HF[i] != 0);
+      continue;
+    }
+    if (zero_all) {
+      for (int i = begin; i < end; ++i) k.rotating ? k.Rotating(i) : k.Plain(i, true);
+    } else {
+      for (const int i : parts[p].dirty) k.rotating ? k.Rotating(i) : k.Plain(i, true);
+    }
+    FrameKickOnly(g, begin, end);
+  }
+}
+
+void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
+  const double start = omp_get_wtime();
+  const int count = static_cast<int>(n());
+  const double dt = opt.dt;
+  const Kicker kicker = MakeKicker(opt, h, vx, vy, vz, wx, wy, wz, fx, fy, fz, tx, ty, tz, inv_mass,
+                                   inv_inertia, x, y, z);
+  const double* X = x.data();
+  const double* Y = y.data();
+  const double* Z = z.data();
+  const double* WX = wx.data();
+  const double* WY = wy.data();
+  const double* WZ = wz.data();
+  const int nsink = static_cast<int>(sinks.size());
+  const Sink* SK = sinks.data();
+  const Eigen::Vector3d lo = opt.box_lo, hi = opt.box_hi;
+  const bool rotating = kicker.rotating;
+  // Displacement from the drifting reference; speed, and speed relative to the drift.
+  double max_v2 = 0, max_u2 = 0;
+  int bad = 0;
+  std::int64_t leaving = 0;
+  Partition();
+  const int np = static_cast<int>(parts.size());
+  const GravityDrift g = MakeDrift(*this, kicker, kicks, h);
+  // Without rotation or sinks: the gravity-only kernel. Otherwise the frame kernel, and the sinks
+  // checked after it. Either way the particles with a force (few, in the dirty lists) get their
+  // kicks first, and the kernel leaves them as they are. A non-finite value anywhere makes the
+  // sum non-finite.
+  const bool gravity_only = !rotating && nsink == 0;
+  DriftMaxima m;
+#pragma omp parallel num_threads(np)
+  {
+    const int t = omp_get_thread_num(), nt = omp_get_num_threads();
+    DriftMaxima mine;
+    for (int k = t; k < np; k += nt) {
+      const double part_start = omp_get_wtime();
+      const int begin = part_begin[k], end = part_begin[k + 1];
+      double spins = 0;  // without rotation, spins change only with a torque
+      auto kick = [&](int i) {
+        for (int m_kick = 0; m_kick < kicks; ++m_kick) {
+          rotating ? kicker.Rotating(i) : kicker.Plain(i, true);
+        }
+        spins += WX[i] + WY[i] + WZ[i];
+      };
+      if (zero_all) {
+        for (int i = begin; i < end; ++i) kick(i);  // every particle may hold a force
+      } else {
+        for (const int i : parts[k].dirty) kick(i);
+      }
+      if (gravity_only) {
+        mine.Merge(GravityKickAndDrift(g, begin, end));
+      } else {
+        DriftMaxima part =
+            kicks == 2 ? FrameKicksAndDrift2(g, begin, end) : FrameKicksAndDrift1(g, begin, end);
+        if (nsink > 4) {
+          // The kernel checks four sinks: count again with all of them (each particle once).
+          part.leaving = 0;
+          for (int i = begin; i < end; ++i) {
+            const Eigen::Vector3d r(X[i], Y[i], Z[i]);
+            bool out = r.x() < lo.x() || r.x() >= hi.x() || r.y() < lo.y() || r.y() >= hi.y() ||
+                       (!opt.periodic_z && (r.z() < lo.z() || r.z() >= hi.z()));
+            for (int s = 0; s < nsink && !out; ++s) {
+              out = (r - SK[s].point).dot(SK[s].normal) > 0;
+            }
+            part.leaving += out ? 1.0 : 0.0;
+          }
+        }
+        mine.Merge(part);
+      }
+      mine.finite_sum += spins;
+      parts[k].busy += omp_get_wtime() - part_start;
+    }
+#pragma omp critical
+    m.Merge(mine);
+  }
+  max_v2 = m.v2;
+  max_u2 = m.u2;
+  leaving = std::llround(m.leaving);
+  if (!std::isfinite(m.finite_sum)) bad = 1;
+  time += dt;
+  ++step;
+  stats.seconds.integrate += omp_get_wtime() - start;
+  if (bad) ThrowNonFinite();
+  // Those counted already stay outside (they move on); more outside means new ones left. A
+  // crowd of leavers is removed at once, the others at the next rebuild or at the end of Step.
+  if (leaving > pending_gone) {
+    MarkLeaving();
+    if (pending_gone > std::max<std::int64_t>(64, count / 32)) need_rebuild = true;
+  }
+  const double half_skin = 0.5 * opt.skin;
+  moved_since_active += dt * std::sqrt(max_u2);
+  moved_since_walls += dt * std::sqrt(max_v2);
+  moved_since_rebuild += dt * std::sqrt(max_v2);
+  deviation_bound += dt * std::sqrt(max_u2);
+  if (deviation_bound > half_skin) {
+    deviation_bound = MaxDeviation();
+    if (deviation_bound > half_skin) need_rebuild = true;
+  }
+  // Positions are wrapped into a periodic box at rebuilds: one at least every ten skins.
+  if (opt.periodic_z && moved_since_rebuild > 10 * opt.skin) need_rebuild = true;
+  if (need_rebuild) Rebuild();
+}
+
+double Engine::Impl::MaxDeviation() const {
+  // The reference positions drift with drift_velocity from the rebuild.
+  const double tau = static_cast<double>(step - rebuild_step) * opt.dt;
+  const double sx = drift_velocity.x() * tau, sy = drift_velocity.y() * tau,
+               sz = drift_velocity.z() * tau;
+  const int count = static_cast<int>(n());
+  const double* X = x.data();
+  const double* Y = y.data();
+  const double* Z = z.data();
+  const double* X0 = x0.data();
+  const double* Y0 = y0.data();
+  const double* Z0 = z0.data();
+  double max_d2 = 0;
+#pragma omp parallel for simd schedule(static) if (count > opt.parallel_min_particles) \
+    reduction(max                                                                      \
+              : max_d2)
+  for (int i = 0; i < count; ++i) {
+    const double dx = X[i] - (X0[i] + sx), dy = Y[i] - (Y0[i] + sy), dz = Z[i] - (Z0[i] + sz);
+    max_d2 = std::max(max_d2, dx * dx + dy * dy + dz * dz);
+  }
+  return std::sqrt(max_d2);
+}
+
+void Engine::Impl::MarkLeaving() {
+  const std::size_t count = n();
+  const Eigen::Vector3d lo = opt.box_lo, hi = opt.box_hi;
+  for (std::size_t i = 0; i < count; ++i) {
+    if (gone[i]) continue;
+    const Eigen::Vector3d r(x[i], y[i], z[i]);
+    int sink = -1;
+    for (std::size_t k = 0; k < sinks.size() && sink < 0; ++k) {
+      if ((r - sinks[k].point).dot(sinks[k].normal) > 0) sink = static_cast<int>(k);
+    }
+    bool out = r.x() < lo.x() || r.x() >= hi.x() || r.y() < lo.y() || r.y() >= hi.y();
+    if (!opt.periodic_z) out = out || r.z() < lo.z() || r.z() >= hi.z();
+    if (sink >= 0) {
+      ++sink_counts[sink].particles;
+      sink_counts[sink].mass += mass[i];
+    } else if (out) {
+      ++stats.escaped;
+    } else {
+      continue;
+    }
+    gone[i] = 1;
+    ++pending_gone;
+  }
+}
+
+void Engine::Impl::RemoveGone() {
+  // History of the surviving pairs is carried by ids through the rebuild that follows.
+  const std::size_t count = n();
+  const std::vector<std::uint8_t> drop = gone;  // gone is compacted with the others
+  ForEachPerParticleArray([&](auto& v, std::size_t stride) {
+    std::size_t k = 0;
+    for (std::size_t i = 0; i < count; ++i) {
+      if (drop[i]) continue;
+      if (k != i) std::copy_n(v.begin() + i * stride, stride, v.begin() + k * stride);
+      ++k;
+    }
+    v.resize(k * stride);
+  });
+  pending_gone = 0;
+}
+
+void Engine::Step(std::int64_t steps) {
+  auto& d = *impl_;
+  if (steps <= 0) return;
+  const double dt = d.opt.dt;
+  if (d.opt.integrator == Integrator::kSymplecticEuler) {
+    for (std::int64_t s = 0; s < steps; ++s) {
+      if (d.need_rebuild) d.Rebuild();
+      d.ComputeForces();
+      d.KickDriftAndCheck(1, dt);
+      ++d.stats.steps;
+    }
+    if (d.pending_gone > 0) d.Rebuild();  // between calls, no particle that left remains
+    return;
+  }
+  // Velocity Verlet: the closing half kick of a step and the opening one of the next use the
+  // same forces, so they run in one pass with the drift (the same operations as kick, kick,
+  // drift). A Step() call ends with its closing half kick, so the state between calls is the same
+  // whatever the split.
+  if (d.need_rebuild) d.Rebuild();
+  if (!d.forces_valid) d.ComputeForces();
+  for (std::int64_t s = 0; s < steps; ++s) {
+    d.KickDriftAndCheck(s == 0 ? 1 : 2, 0.5 * dt);
+    d.ComputeForces();
+    ++d.stats.steps;
+  }
+  d.Kick(0.5 * dt);
+  if (d.pending_gone > 0) d.Rebuild();  // between calls, no particle that left remains
+}
+
+}  // namespace chutelab::dem
