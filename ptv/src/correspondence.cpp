@@ -254,199 +254,257 @@ Matcher::Matcher(std::vector<const CameraModel*> cameras, CorrespondenceOptions 
   common_volume_ = CheckRig(cameras_, names);
 }
 
-std::vector<Match3D> Matcher::MatchOnce(std::span<const std::vector<Particle2D>> particles,
-                                        CorrespondenceStats* stats,
-                                        std::span<const ForegroundView> images, bool keep_pairs,
-                                        bool share_merged_images, double max_residual_px) const {
-  const double tol = options_.tolerance_px;
-  CorrespondenceStats local;
-  std::array<std::vector<Eigen::Vector2d>, 3> pts;
-  std::array<internal::PointGrid<2>, 3> grids;
-  std::array<ImageGrid, 3> image_grids;
-  for (int c = 0; c < 3; ++c) {
-    pts[c].resize(particles[c].size());
-    for (std::size_t i = 0; i < pts[c].size(); ++i) {
-      pts[c][i] = Eigen::Vector2d(particles[c][i].x, particles[c][i].y);
+namespace {
+
+// Greedy acceptance, lowest cost first: a candidate is taken when every detection it names is
+// still `available(camera, index)`, and `take(camera, index)` then claims them. All three
+// stages of a matching (triplets, pairs, shared images) accept this way; they differ only in
+// what a detection being free means.
+template <class Available, class Take>
+std::int64_t AcceptGreedy(std::vector<Candidate>* candidates, int camera_count,
+                          Available&& available, Take&& take, std::vector<Match3D>* matches) {
+  std::sort(candidates->begin(), candidates->end());
+  std::int64_t accepted = 0;
+  for (const Candidate& cand : *candidates) {
+    const auto& p = cand.particle;
+    bool free = true;
+    for (int c = 0; c < 3; ++c) free = free && (p[c] < 0 || available(c, p[c]));
+    if (!free) continue;
+    for (int c = 0; c < 3; ++c) {
+      if (p[c] >= 0) take(c, p[c]);
     }
-    grids[c].Build(pts[c], 4.0);
-    image_grids[c].Build(pts[c], cameras_[c]->image_size());
+    matches->push_back({cand.world, static_cast<float>(cand.cost), p, camera_count});
+    ++accepted;
   }
+  return accepted;
+}
 
-  auto make_curve = [&](int from, const Eigen::Vector2d& px, int to, EpipolarCurve* curve) {
-    const calibration::LineOfSight los =
-        calibration::ComputeLineOfSight(*cameras_[from], px, options_.line_samples);
-    curve->world.clear();
-    curve->image.clear();
-    if (!los.converged || los.samples.size() < 2) return false;
-    for (const Eigen::Vector3d& w : los.samples) {
-      const Eigen::Vector2d q = cameras_[to]->Project(w);
-      if (!q.allFinite()) continue;
-      curve->world.push_back(w);
-      curve->image.push_back(q);
+// One frame's detections as the matching stages search them, with the rig they are matched on.
+class FrameSearch {
+ public:
+  FrameSearch(const std::vector<const CameraModel*>& cameras, const CorrespondenceOptions& options,
+              const std::vector<cv::Mat>& masks, const CalibratedVolume& volume,
+              std::span<const std::vector<Particle2D>> particles, CorrespondenceStats* stats)
+      : cameras_(cameras),
+        all_{cameras[0], cameras[1], cameras[2]},
+        options_(options),
+        masks_(masks),
+        volume_(volume),
+        stats_(*stats) {
+    for (int c = 0; c < 3; ++c) {
+      pts_[c].resize(particles[c].size());
+      for (std::size_t i = 0; i < pts_[c].size(); ++i) {
+        pts_[c][i] = Eigen::Vector2d(particles[c][i].x, particles[c][i].y);
+      }
+      grids_[c].Build(pts_[c], 4.0);
+      image_grids_[c].Build(pts_[c], cameras_[c]->image_size());
     }
-    return curve->image.size() >= 2;
-  };
-  auto inside = [&](const calibration::TriangulatedPoint& tp) {
-    return tp.converged && tp.world.allFinite() &&
-           common_volume_.Contains(tp.world, options_.volume_margin_m);
-  };
+  }
+  std::size_t size(int camera) const { return pts_[camera].size(); }
 
-  // Triplets.
+  // Triplets within `max_residual_px`.
+  std::vector<Candidate> Triplets(double max_residual_px);
+  // Pairs of two cameras whose absence from the third is explained (see PairExplained), among
+  // the detections not `used`.
+  std::vector<Candidate> Pairs(const std::array<std::vector<char>, 3>& used,
+                               std::span<const ForegroundView> images);
+  // Triplets of a detection not `used` in one camera with detections of which at least one is
+  // used in the other two (merged images).
+  std::vector<Candidate> MergedTriplets(const std::array<std::vector<char>, 3>& used);
+
+ private:
+  // The line of sight of `px` in camera `from`, projected into camera `to`.
+  bool MakeCurve(int from, const Eigen::Vector2d& px, int to, EpipolarCurve* curve) const;
+  bool Inside(const calibration::TriangulatedPoint& tp) const {
+    return tp.converged && tp.world.allFinite() &&
+           volume_.Contains(tp.world, options_.volume_margin_m);
+  }
+  // Why is a pair missing from the third camera? Outside its image or mask, or hidden under
+  // another particle image; otherwise it is most likely a ghost.
+  bool PairExplained(int third, const Eigen::Vector3d& world,
+                     std::span<const ForegroundView> images) const;
+
+  const std::vector<const CameraModel*>& cameras_;
+  const std::array<const CameraModel*, 3> all_;
+  const CorrespondenceOptions& options_;
+  const std::vector<cv::Mat>& masks_;
+  const CalibratedVolume& volume_;
+  CorrespondenceStats& stats_;
+  std::array<std::vector<Eigen::Vector2d>, 3> pts_;
+  std::array<internal::PointGrid<2>, 3> grids_;
+  std::array<ImageGrid, 3> image_grids_;
+  EpipolarCurve curve_, back_;
+  std::vector<std::pair<int, Eigen::Vector3d>> hits_, back_hits_;
+};
+
+bool FrameSearch::MakeCurve(int from, const Eigen::Vector2d& px, int to,
+                            EpipolarCurve* curve) const {
+  const calibration::LineOfSight los =
+      calibration::ComputeLineOfSight(*cameras_[from], px, options_.line_samples);
+  curve->world.clear();
+  curve->image.clear();
+  if (!los.converged || los.samples.size() < 2) return false;
+  for (const Eigen::Vector3d& w : los.samples) {
+    const Eigen::Vector2d q = cameras_[to]->Project(w);
+    if (!q.allFinite()) continue;
+    curve->world.push_back(w);
+    curve->image.push_back(q);
+  }
+  return curve->image.size() >= 2;
+}
+
+std::vector<Candidate> FrameSearch::Triplets(double max_residual_px) {
+  const double tol = options_.tolerance_px;
   std::vector<Candidate> candidates;
-  EpipolarCurve curve;
-  std::vector<std::pair<int, Eigen::Vector3d>> hits;
-  const std::array<const CameraModel*, 3> all{cameras_[0], cameras_[1], cameras_[2]};
-  for (std::size_t i = 0; i < pts[0].size(); ++i) {
-    if (!make_curve(0, pts[0][i], 1, &curve)) continue;
-    CurveHits(curve, image_grids[1], pts[1], tol, nullptr, &hits);
-    ++local.band_curves;
-    local.band_hits += static_cast<std::int64_t>(hits.size());
-    for (const auto& [j, world] : hits) {
+  for (std::size_t i = 0; i < pts_[0].size(); ++i) {
+    if (!MakeCurve(0, pts_[0][i], 1, &curve_)) continue;
+    CurveHits(curve_, image_grids_[1], pts_[1], tol, nullptr, &hits_);
+    ++stats_.band_curves;
+    stats_.band_hits += static_cast<std::int64_t>(hits_.size());
+    for (const auto& [j, world] : hits_) {
       const Eigen::Vector2d q = cameras_[2]->Project(world);
       if (!q.allFinite()) continue;
-      grids[2].ForEachWithin(q, 2.0 * tol, [&](int k, double) {
-        const std::array<Eigen::Vector2d, 3> px{pts[0][i], pts[1][j], pts[2][k]};
-        const calibration::TriangulatedPoint tp = calibration::Triangulate(all, px);
-        ++local.triplet_candidates;
-        if (!inside(tp) || !(tp.rms_residual_px <= max_residual_px)) return;
+      grids_[2].ForEachWithin(q, 2.0 * tol, [&](int k, double) {
+        const std::array<Eigen::Vector2d, 3> px{pts_[0][i], pts_[1][j], pts_[2][k]};
+        const calibration::TriangulatedPoint tp = calibration::Triangulate(all_, px);
+        ++stats_.triplet_candidates;
+        if (!Inside(tp) || !(tp.rms_residual_px <= max_residual_px)) return;
         candidates.push_back({tp.rms_residual_px, {static_cast<int>(i), j, k}, tp.world});
       });
     }
   }
-  std::sort(candidates.begin(), candidates.end());
-  std::array<std::vector<char>, 3> used;
-  for (int c = 0; c < 3; ++c) used[c].assign(pts[c].size(), 0);
-  std::vector<Match3D> matches;
-  for (const Candidate& cand : candidates) {
-    const auto& p = cand.particle;
-    if (used[0][p[0]] || used[1][p[1]] || used[2][p[2]]) continue;
-    used[0][p[0]] = used[1][p[1]] = used[2][p[2]] = 1;
-    matches.push_back({cand.world, static_cast<float>(cand.cost), p, 3});
-  }
-  local.triplets = static_cast<std::int64_t>(matches.size());
+  return candidates;
+}
 
-  if (keep_pairs) {
-    candidates.clear();
-    const std::array<std::array<int, 3>, 3> combos{{{0, 1, 2}, {0, 2, 1}, {1, 2, 0}}};
-    EpipolarCurve back;
-    std::vector<std::pair<int, Eigen::Vector3d>> back_hits;
-    for (const auto& [a, b, third] : combos) {
-      const std::array<const CameraModel*, 2> two{cameras_[a], cameras_[b]};
-      for (std::size_t i = 0; i < pts[a].size(); ++i) {
-        if (used[a][i]) continue;
-        if (!make_curve(a, pts[a][i], b, &curve)) continue;
-        CurveHits(curve, image_grids[b], pts[b], tol, &used[b], &hits);
-        if (options_.pairs_unique_in_band && hits.size() != 1) continue;
-        for (const auto& [j, world_guess] : hits) {
-          const std::array<Eigen::Vector2d, 2> px{pts[a][i], pts[b][j]};
-          const calibration::TriangulatedPoint tp = calibration::Triangulate(two, px);
-          ++local.pair_candidates;
-          if (!inside(tp) || !(tp.rms_residual_px <= options_.max_residual_px)) continue;
-          if (AngleDeg(ViewDirection(*cameras_[a], tp.world),
-                       ViewDirection(*cameras_[b], tp.world)) < options_.min_pair_angle_deg) {
-            continue;
-          }
-          // Why is it missing from the third camera? Outside its image or mask, or hidden under
-          // another particle image; otherwise it is most likely a ghost.
-          const Eigen::Vector2d q = cameras_[third]->Project(tp.world);
-          bool explained = !q.allFinite() || !InsideImage(*cameras_[third], q, 1.0);
-          if (!explained && !masks_.empty() && !masks_[third].empty()) {
-            const int qx = static_cast<int>(std::lround(q.x()));
-            const int qy = static_cast<int>(std::lround(q.y()));
-            explained = masks_[third].at<std::uint8_t>(qy, qx) == 0;
-          }
-          if (!explained) {
-            if (!images.empty() && images[third].image) {
-              const ForegroundView& v = images[third];
-              const cv::Mat none;
-              explained = SignalAt(*v.image, v.background ? *v.background : none, *v.detection,
-                                   q.x(), q.y()) > v.detection->threshold;
-            } else {
-              explained = grids[third].Nearest(q, options_.hidden_radius_px) >= 0;
-            }
-          }
-          if (!explained) continue;
-          if (options_.pairs_unique_in_band) {
-            // And the other way: i must be the only free candidate in the band of j.
-            if (!make_curve(b, pts[b][j], a, &back)) continue;
-            CurveHits(back, image_grids[a], pts[a], tol, &used[a], &back_hits);
-            if (back_hits.size() != 1 || back_hits[0].first != static_cast<int>(i)) continue;
-          }
+bool FrameSearch::PairExplained(int third, const Eigen::Vector3d& world,
+                                std::span<const ForegroundView> images) const {
+  const Eigen::Vector2d q = cameras_[third]->Project(world);
+  if (!q.allFinite() || !InsideImage(*cameras_[third], q, 1.0)) return true;
+  if (!masks_.empty() && !masks_[third].empty()) {
+    const int qx = static_cast<int>(std::lround(q.x()));
+    const int qy = static_cast<int>(std::lround(q.y()));
+    if (masks_[third].at<std::uint8_t>(qy, qx) == 0) return true;
+  }
+  if (!images.empty() && images[third].image) {
+    const ForegroundView& v = images[third];
+    const cv::Mat none;
+    return SignalAt(*v.image, v.background ? *v.background : none, *v.detection, q.x(), q.y()) >
+           v.detection->threshold;
+  }
+  return grids_[third].Nearest(q, options_.hidden_radius_px) >= 0;
+}
+
+std::vector<Candidate> FrameSearch::Pairs(const std::array<std::vector<char>, 3>& used,
+                                          std::span<const ForegroundView> images) {
+  const double tol = options_.tolerance_px;
+  std::vector<Candidate> candidates;
+  const std::array<std::array<int, 3>, 3> combos{{{0, 1, 2}, {0, 2, 1}, {1, 2, 0}}};
+  for (const auto& [a, b, third] : combos) {
+    const std::array<const CameraModel*, 2> two{cameras_[a], cameras_[b]};
+    for (std::size_t i = 0; i < pts_[a].size(); ++i) {
+      if (used[a][i]) continue;
+      if (!MakeCurve(a, pts_[a][i], b, &curve_)) continue;
+      CurveHits(curve_, image_grids_[b], pts_[b], tol, &used[b], &hits_);
+      if (options_.pairs_unique_in_band && hits_.size() != 1) continue;
+      for (const auto& [j, world_guess] : hits_) {
+        const std::array<Eigen::Vector2d, 2> px{pts_[a][i], pts_[b][j]};
+        const calibration::TriangulatedPoint tp = calibration::Triangulate(two, px);
+        ++stats_.pair_candidates;
+        if (!Inside(tp) || !(tp.rms_residual_px <= options_.max_residual_px)) continue;
+        if (AngleDeg(ViewDirection(*cameras_[a], tp.world), ViewDirection(*cameras_[b], tp.world)) <
+            options_.min_pair_angle_deg) {
+          continue;
+        }
+        if (!PairExplained(third, tp.world, images)) continue;
+        if (options_.pairs_unique_in_band) {
+          // And the other way: i must be the only free candidate in the band of j.
+          if (!MakeCurve(b, pts_[b][j], a, &back_)) continue;
+          CurveHits(back_, image_grids_[a], pts_[a], tol, &used[a], &back_hits_);
+          if (back_hits_.size() != 1 || back_hits_[0].first != static_cast<int>(i)) continue;
+        }
+        std::array<int, 3> p{-1, -1, -1};
+        p[a] = static_cast<int>(i);
+        p[b] = j;
+        candidates.push_back({tp.rms_residual_px, p, tp.world});
+      }
+    }
+  }
+  return candidates;
+}
+
+std::vector<Candidate> FrameSearch::MergedTriplets(const std::array<std::vector<char>, 3>& used) {
+  const double tol = options_.tolerance_px;
+  std::vector<Candidate> candidates;
+  for (int a = 0; a < 3; ++a) {
+    const int b = (a + 1) % 3, c3 = (a + 2) % 3;
+    for (std::size_t i = 0; i < pts_[a].size(); ++i) {
+      if (used[a][i]) continue;
+      if (!MakeCurve(a, pts_[a][i], b, &curve_)) continue;
+      CurveHits(curve_, image_grids_[b], pts_[b], tol, nullptr, &hits_);
+      for (const auto& [j, world] : hits_) {
+        const Eigen::Vector2d q = cameras_[c3]->Project(world);
+        if (!q.allFinite()) continue;
+        grids_[c3].ForEachWithin(q, 2.0 * tol, [&](int k, double) {
+          if (!used[b][j] && !used[c3][k]) return;  // not a merged case
+          std::array<Eigen::Vector2d, 3> px;
+          px[a] = pts_[a][i];
+          px[b] = pts_[b][j];
+          px[c3] = pts_[c3][k];
+          const calibration::TriangulatedPoint tp = calibration::Triangulate(all_, px);
+          if (!Inside(tp) || !(tp.rms_residual_px <= options_.max_residual_px)) return;
           std::array<int, 3> p{-1, -1, -1};
           p[a] = static_cast<int>(i);
           p[b] = j;
+          p[c3] = k;
           candidates.push_back({tp.rms_residual_px, p, tp.world});
-        }
+        });
       }
     }
-    std::sort(candidates.begin(), candidates.end());
-    for (const Candidate& cand : candidates) {
-      const auto& p = cand.particle;
-      bool free = true;
-      for (int c = 0; c < 3; ++c) free = free && (p[c] < 0 || !used[c][p[c]]);
-      if (!free) continue;
-      for (int c = 0; c < 3; ++c) {
-        if (p[c] >= 0) used[c][p[c]] = 1;
-      }
-      matches.push_back({cand.world, static_cast<float>(cand.cost), p, 2});
-      ++local.pairs;
-    }
+  }
+  return candidates;
+}
+
+}  // namespace
+
+std::vector<Match3D> Matcher::MatchOnce(std::span<const std::vector<Particle2D>> particles,
+                                        CorrespondenceStats* stats,
+                                        std::span<const ForegroundView> images, bool keep_pairs,
+                                        bool share_merged_images, double max_residual_px) const {
+  CorrespondenceStats local;
+  FrameSearch search(cameras_, options_, masks_, common_volume_, particles, &local);
+  std::array<std::vector<char>, 3> used;
+  for (int c = 0; c < 3; ++c) used[c].assign(search.size(c), 0);
+  auto is_free = [&](int c, int i) { return !used[c][i]; };
+  auto take = [&](int c, int i) { used[c][i] = 1; };
+  std::vector<Match3D> matches;
+  std::vector<Candidate> candidates = search.Triplets(max_residual_px);
+  local.triplets = AcceptGreedy(&candidates, 3, is_free, take, &matches);
+  if (keep_pairs) {
+    candidates = search.Pairs(used, images);
+    local.pairs += AcceptGreedy(&candidates, 2, is_free, take, &matches);
   }
   if (share_merged_images) {
     // Particles seen cleanly in one camera whose images merged with a neighbour's in the other
     // two: those two detections are already used, and may be shared by a second particle.
-    std::array<std::vector<char>, 3> shared;
-    for (int c = 0; c < 3; ++c) shared[c].assign(pts[c].size(), 0);
-    candidates.clear();
-    EpipolarCurve curve_c;
-    for (int a = 0; a < 3; ++a) {
-      const int b = (a + 1) % 3, c3 = (a + 2) % 3;
-      for (std::size_t i = 0; i < pts[a].size(); ++i) {
-        if (used[a][i]) continue;
-        if (!make_curve(a, pts[a][i], b, &curve)) continue;
-        CurveHits(curve, image_grids[b], pts[b], tol, nullptr, &hits);
-        for (const auto& [j, world] : hits) {
-          const Eigen::Vector2d q = cameras_[c3]->Project(world);
-          if (!q.allFinite()) continue;
-          grids[c3].ForEachWithin(q, 2.0 * tol, [&](int k, double) {
-            if (!used[b][j] && !used[c3][k]) return;  // not a merged case
-            std::array<Eigen::Vector2d, 3> px;
-            px[a] = pts[a][i];
-            px[b] = pts[b][j];
-            px[c3] = pts[c3][k];
-            const calibration::TriangulatedPoint tp = calibration::Triangulate(all, px);
-            if (!inside(tp) || !(tp.rms_residual_px <= options_.max_residual_px)) return;
-            std::array<int, 3> p{-1, -1, -1};
-            p[a] = static_cast<int>(i);
-            p[b] = j;
-            p[c3] = k;
-            candidates.push_back({tp.rms_residual_px, p, tp.world});
-          });
-        }
-      }
+    std::array<std::vector<char>, 3> shared, fresh;
+    for (int c = 0; c < 3; ++c) {
+      shared[c].assign(search.size(c), 0);
+      fresh[c].assign(search.size(c), 0);
     }
-    std::sort(candidates.begin(), candidates.end());
-    std::array<std::vector<char>, 3> fresh;
-    for (int c = 0; c < 3; ++c) fresh[c].assign(pts[c].size(), 0);
-    for (const Candidate& cand : candidates) {
-      const auto& p = cand.particle;
-      bool ok = true;
-      for (int c = 0; c < 3; ++c) {
-        // A used detection may be shared once; a free one is taken.
-        ok = ok && (used[c][p[c]] ? !shared[c][p[c]] && !fresh[c][p[c]] : true);
+    candidates = search.MergedTriplets(used);
+    // A used detection may be shared once; a free one is taken.
+    auto shareable = [&](int c, int i) {
+      return used[c][i] ? !shared[c][i] && !fresh[c][i] : true;
+    };
+    auto share = [&](int c, int i) {
+      if (used[c][i]) {
+        shared[c][i] = 1;
+      } else {
+        used[c][i] = 1;
+        fresh[c][i] = 1;
       }
-      if (!ok) continue;
-      for (int c = 0; c < 3; ++c) {
-        if (used[c][p[c]]) {
-          shared[c][p[c]] = 1;
-        } else {
-          used[c][p[c]] = 1;
-          fresh[c][p[c]] = 1;
-        }
-      }
-      matches.push_back({cand.world, static_cast<float>(cand.cost), p, 3});
-      ++local.shared;
-    }
+    };
+    local.shared += AcceptGreedy(&candidates, 3, shareable, share, &matches);
   }
   if (stats) stats->Add(local);
   return matches;
