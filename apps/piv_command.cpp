@@ -37,17 +37,6 @@ std::string Quoted(const std::string& text) {
   return out + "'";
 }
 
-// The engine refuses an image smaller than its first window without knowing the file: say which.
-void CheckFirstWindowFits(const cv::Mat& image, const std::string& name,
-                          const piv::PivOptions& options) {
-  const int window = options.passes.empty() ? 0 : options.passes.front().window;
-  if (image.cols < window || image.rows < window) {
-    throw InputError(
-        name + ": image " + std::to_string(image.cols) + "x" + std::to_string(image.rows) +
-        " px is smaller than the window of piv.passes[0].window = " + std::to_string(window));
-  }
-}
-
 void Run(PivArgs& args) {
   // Command-line flags become overrides, so the effective configuration records them.
   app::CommonOptions common = *args.common;
@@ -87,25 +76,7 @@ void Run(PivArgs& args) {
   seq.Get("last", &last);
   config.CheckUnknownKeys();
 
-  // The pairs: a sequence, or images given as A1 B1 [A2 B2 ...].
-  std::vector<std::pair<std::string, std::string>> pairs;
-  if (!pattern.empty()) {
-    if (!args.images.empty()) {
-      throw InputError("piv: give either image files or --sequence, not both");
-    }
-    const ImageSequence sequence = ImageSequence::FromPattern(pattern);
-    for (const auto& [a, b] : piv::MakePairs(sequence.size(), pairing, first, last)) {
-      pairs.emplace_back(sequence.path(a), sequence.path(b));
-    }
-  } else {
-    if (args.images.size() < 2 || args.images.size() % 2 != 0) {
-      throw InputError(
-          "piv: give image pairs as A B [A2 B2 ...] (an even number of files), or --sequence");
-    }
-    for (std::size_t k = 0; k + 1 < args.images.size(); k += 2) {
-      pairs.emplace_back(args.images[k], args.images[k + 1]);
-    }
-  }
+  const auto pairs = piv::PairFiles(args.images, pattern, pairing, first, last);
   std::vector<std::string> inputs;
   for (const auto& [a, b] : pairs) {
     inputs.push_back(a);
@@ -116,6 +87,7 @@ void Run(PivArgs& args) {
   claimed.push_back(common.config_path);
   const OutputClaim claim({args.out, args.csv, args.openpiv}, claimed);
   const cv::Mat mask = mask_path.empty() ? cv::Mat() : ReadImage(mask_path);
+  const piv::PairLoader read = piv::ReadPairFiles(pairs, mask, mask_path, options);
 
   ProgressPrinter printer;
   const ProgressCallback progress = printer.Callback();
@@ -127,26 +99,12 @@ void Run(PivArgs& args) {
   piv::PivSummary summary;
   if (ensemble) {
     const piv::PairLoader load = [&](std::size_t k, cv::Mat* a, cv::Mat* b) {
-      *a = ReadImage(pairs[k].first);
-      *b = ReadImage(pairs[k].second);
-      piv::CheckPairInput(*a, pairs[k].first, *b, pairs[k].second, mask, mask_path);
-      CheckFirstWindowFits(*a, pairs[k].first, options);
+      read(k, a, b);
       image_height = a->rows;
     };
     piv::PivField field =
         piv::ProcessEnsemble(pairs.size(), load, options, mask, &summary, progress);
-    // The time average of an ensemble result is the field itself; count = pairs where valid.
-    product.average.nx = field.nx;
-    product.average.ny = field.ny;
-    product.average.mean_u = field.u;
-    product.average.mean_v = field.v;
-    product.average.std_u.assign(field.size(), 0.0f);
-    product.average.std_v.assign(field.size(), 0.0f);
-    product.average.count.resize(field.size());
-    for (std::size_t k = 0; k < field.size(); ++k) {
-      product.average.count[k] =
-          field.flag[k] == piv::kValid ? static_cast<std::int32_t>(pairs.size()) : 0;
-    }
+    product.average = piv::EnsembleAverage(field, pairs.size());
     product.pairs.push_back(std::move(field));
   } else {
     // Pairs are decoded and correlated by workers, a pair per thread; fields come back in pair
@@ -154,10 +112,7 @@ void Run(PivArgs& args) {
     piv::FieldAccumulator accumulator(include_replaced);
     std::vector<cv::Mat> first_images(pairs.size());  // image A of each pair, until checked
     const piv::PairLoader load = [&](std::size_t k, cv::Mat* a, cv::Mat* b) {
-      *a = ReadImage(pairs[k].first);
-      *b = ReadImage(pairs[k].second);
-      piv::CheckPairInput(*a, pairs[k].first, *b, pairs[k].second, mask, mask_path);
-      CheckFirstWindowFits(*a, pairs[k].first, options);
+      read(k, a, b);
       first_images[k] = *a;
     };
     product.pairs.reserve(pairs.size());
@@ -188,14 +143,9 @@ void Run(PivArgs& args) {
     }
   }
   if (!args.openpiv.empty()) {
-    piv::PivField shown = product.pairs.front();
-    if (product.pairs.size() > 1) {  // the mean, flagged where nothing was averaged
-      shown.u = product.average.mean_u;
-      shown.v = product.average.mean_v;
-      for (std::size_t k = 0; k < shown.size(); ++k) {
-        shown.flag[k] = product.average.count[k] > 0 ? piv::kValid : piv::kInvalid;
-      }
-    }
+    const piv::PivField shown = product.pairs.size() > 1
+                                    ? piv::MeanField(product.pairs.front(), product.average)
+                                    : product.pairs.front();
     piv::WriteOpenPivText(args.openpiv, shown, image_height, openpiv_coordinates, units);
   }
 }

@@ -56,4 +56,29 @@ FieldAverage FieldAccumulator::Result() const {
   return average;
 }
 
+FieldAverage EnsembleAverage(const PivField& field, std::size_t pairs) {
+  FieldAverage average;
+  average.nx = field.nx;
+  average.ny = field.ny;
+  average.mean_u = field.u;
+  average.mean_v = field.v;
+  average.std_u.assign(field.size(), 0.0f);
+  average.std_v.assign(field.size(), 0.0f);
+  average.count.resize(field.size());
+  for (std::size_t k = 0; k < field.size(); ++k) {
+    average.count[k] = field.flag[k] == kValid ? static_cast<std::int32_t>(pairs) : 0;
+  }
+  return average;
+}
+
+PivField MeanField(const PivField& grid, const FieldAverage& average) {
+  PivField mean = grid;
+  mean.u = average.mean_u;
+  mean.v = average.mean_v;
+  for (std::size_t k = 0; k < mean.size(); ++k) {
+    mean.flag[k] = average.count[k] > 0 ? kValid : kInvalid;
+  }
+  return mean;
+}
+
 }  // namespace chutelab::piv

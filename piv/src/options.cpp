@@ -1,8 +1,44 @@
 #include "chutelab/piv/options.h"
 
+#include <fmt/format.h>
+
 #include "chutelab/core/error.h"
 
 namespace chutelab::piv {
+
+std::vector<PassOptions> PaperPasses() {
+  std::vector<PassOptions> passes(2);
+  passes[0].window = 32;
+  passes[0].overlap = 0.5;
+  passes[0].iterations = 1;
+  passes[1].window = 16;
+  passes[1].overlap = 0.0;
+  passes[1].iterations = 3;
+  return passes;
+}
+
+bool PivOptions::IsValid(std::string* why) const {
+  auto fail = [&](const std::string& text) {
+    if (why) *why = text;
+    return false;
+  };
+  if (passes.empty()) return fail("passes: at least one pass is needed");
+  for (std::size_t p = 0; p < passes.size(); ++p) {
+    const PassOptions& pass = passes[p];
+    if (pass.window < 8 || pass.window > 1024)
+      return fail(fmt::format("passes[{}].window = {}: must be in [8, 1024]", p, pass.window));
+    if (!(pass.overlap >= 0.0 && pass.overlap < 1.0))
+      return fail(fmt::format("passes[{}].overlap = {}: must be in [0, 1)", p, pass.overlap));
+    if (pass.iterations < 1 || pass.iterations > 100)
+      return fail(
+          fmt::format("passes[{}].iterations = {}: must be in [1, 100]", p, pass.iterations));
+  }
+  if (!(tolerance_px >= 0))
+    return fail(fmt::format("tolerance_px = {}: must be >= 0", tolerance_px));
+  if (!(min_mask_fraction > 0 && min_mask_fraction <= 1))
+    return fail(fmt::format("min_mask_fraction = {}: must be in (0, 1]", min_mask_fraction));
+  return validation.IsValid(why);
+}
 
 void ReadPivOptions(const ConfigNode& node, PivOptions* options) {
   const std::vector<PassOptions> defaults = options->passes;

@@ -303,25 +303,115 @@ struct PreparedPair {
   }
 };
 
-class Processor {
+// The one source of a Processor's pairs, single pairs and ensembles alike (a sequence's pairs are
+// single pairs): pair 0, read first, fixes the geometry every other pair must share; a single
+// pair stays in memory as float images; an ensemble's pairs are read again at every iteration,
+// the next one on another thread while this one is correlated (the loader is never called by
+// two threads at once).
+class PairSource {
  public:
-  Processor(std::size_t pair_count, const PairLoader& load, const PivOptions& options,
-            const cv::Mat& mask, PivSummary* summary, const ProgressCallback& progress)
-      : pair_count_(pair_count),
-        load_(load),
-        options_(options),
-        summary_(summary),
-        progress_(progress) {
-    std::string why;
-    if (!options.IsValid(&why)) throw InputError("piv." + why);
-    if (pair_count == 0) throw InputError("piv: no image pairs to process");
-    // The first pair fixes the geometry every other pair must share.
+  PairSource(std::size_t count, const PairLoader& load) : count_(count), load_(load) {}
+  ~PairSource() { Recycle(); }
+  PairSource(const PairSource&) = delete;
+  PairSource& operator=(const PairSource&) = delete;
+
+  // Reads and checks pair 0 (with the mask, if any); `prepare_s` receives the seconds spent
+  // converting a single pair.
+  void Start(const cv::Mat& mask, double* prepare_s) {
     cv::Mat a, b;
     load_(0, &a, &b);
     CheckPairInput(a, "image A", b, "image B", mask);
     width_ = a.cols;
     height_ = a.rows;
     depth_ = a.depth();
+    if (count_ == 1) {
+      const auto start = Clock::now();
+      single_.emplace();
+      single_->a = ToFloat(a);
+      single_->b = ToFloat(b);
+      *prepare_s += SecondsSince(start);
+    }
+  }
+  std::size_t count() const { return count_; }
+  int width() const { return width_; }
+  int height() const { return height_; }
+  int depth() const { return depth_; }
+  // The single pair (count 1), kept for every pass; null for an ensemble.
+  PreparedPair* single() { return single_ ? &*single_ : nullptr; }
+
+  // Pair k of an ensemble as float images (reusing the buffers of *a and *b), checked against
+  // pair 0.
+  void ReadFloat(std::size_t k, cv::Mat* a, cv::Mat* b) {
+    cv::Mat ra, rb;
+    Load(k, &ra, &rb);
+    CheckPairInput(ra, fmt::format("pair {} image A", k), rb, fmt::format("pair {} image B", k));
+    if (ra.cols != width_ || ra.rows != height_ || ra.depth() != depth_) {
+      throw InputError(fmt::format("pair {}: size or bit depth differs from pair 0", k));
+    }
+    ra.convertTo(*a, CV_32FC1);
+    rb.convertTo(*b, CV_32FC1);
+  }
+
+  // Waits for a read-ahead nobody asked for and hands the single pair's buffers back.
+  void Recycle() {
+    if (ahead_.valid()) {
+      try {
+        ahead_.get();
+      } catch (...) {
+      }
+    }
+    if (single_) single_->Recycle();
+    single_.reset();
+  }
+
+  // Starts reading pair k on another thread (ensembles only, one at a time). The read-ahead of
+  // pair 0 after the last pair serves the next iteration; after the last iteration it is waited
+  // for and dropped.
+  void ReadAhead(std::size_t k) {
+    if (single_ || ahead_.valid()) return;
+    ahead_index_ = k;
+    ahead_ = std::async(std::launch::async, [this, k] {
+      std::pair<cv::Mat, cv::Mat> pair;
+      load_(k, &pair.first, &pair.second);
+      return pair;
+    });
+  }
+
+ private:
+  // Pair k from the loader, or from the read-ahead if it holds pair k.
+  void Load(std::size_t k, cv::Mat* a, cv::Mat* b) {
+    if (ahead_.valid()) {
+      const std::size_t index = ahead_index_;
+      std::pair<cv::Mat, cv::Mat> pair = ahead_.get();  // rethrows the loader's error
+      if (index == k) {
+        *a = std::move(pair.first);
+        *b = std::move(pair.second);
+        return;
+      }
+    }
+    load_(k, a, b);
+  }
+
+  std::size_t count_;
+  const PairLoader& load_;
+  int width_ = 0, height_ = 0, depth_ = 0;
+  std::optional<PreparedPair> single_;
+  std::future<std::pair<cv::Mat, cv::Mat>> ahead_;
+  std::size_t ahead_index_ = 0;
+};
+
+class Processor {
+ public:
+  Processor(std::size_t pair_count, const PairLoader& load, const PivOptions& options,
+            const cv::Mat& mask, PivSummary* summary, const ProgressCallback& progress)
+      : source_(pair_count, load), options_(options), summary_(summary), progress_(progress) {
+    std::string why;
+    if (!options.IsValid(&why)) throw InputError("piv." + why);
+    if (pair_count == 0) throw InputError("piv: no image pairs to process");
+    source_.Start(mask, &seconds_.prepare);
+    width_ = source_.width();
+    height_ = source_.height();
+    depth_ = source_.depth();
     if (!mask.empty()) {
       mask_ = cv::Mat(mask.size(), CV_32FC1);
       for (int r = 0; r < mask.rows; ++r) {
@@ -342,23 +432,10 @@ class Processor {
         }
       }
     }
-    if (pair_count_ == 1) {
-      const auto start = Clock::now();
-      cached_.emplace();
-      cached_->a = ToFloat(a);
-      cached_->b = ToFloat(b);
-      seconds_.prepare += SecondsSince(start);
-    }
   }
 
   ~Processor() {
-    if (ahead_.valid()) {
-      try {
-        ahead_.get();
-      } catch (...) {  // a read-ahead nobody asked for
-      }
-    }
-    if (cached_) cached_->Recycle();
+    source_.Recycle();
     scratch_.Recycle();
     BufferPool::Instance().Give(std::move(du_));
     BufferPool::Instance().Give(std::move(dv_));
@@ -448,48 +525,14 @@ class Processor {
   }
 
  private:
-  // Pair k from the loader, or from the read-ahead if it holds pair k.
-  void Load(std::size_t k, cv::Mat* a, cv::Mat* b) {
-    if (ahead_.valid()) {
-      const std::size_t index = ahead_index_;
-      std::pair<cv::Mat, cv::Mat> pair = ahead_.get();  // rethrows the loader's error
-      if (index == k) {
-        *a = std::move(pair.first);
-        *b = std::move(pair.second);
-        return;
-      }
-    }
-    load_(k, a, b);
-  }
-
-  // Ensembles: reads and decodes pair k on another thread while this one is correlated (the
-  // loader is never called by two threads at once). The read-ahead of pair 0 after the last
-  // pair serves the next iteration; after the last iteration it is waited for and dropped.
-  void ReadAhead(std::size_t k) {
-    if (cached_ || ahead_.valid()) return;
-    ahead_index_ = k;
-    ahead_ = std::async(std::launch::async, [this, k] {
-      std::pair<cv::Mat, cv::Mat> pair;
-      load_(k, &pair.first, &pair.second);
-      return pair;
-    });
-  }
-
-  // Float images of pair k (the cached pair, or loaded).
+  // Float images of pair k.
   void FloatPair(std::size_t k, cv::Mat* a, cv::Mat* b) {
-    if (cached_) {
-      *a = cached_->a;
-      *b = cached_->b;
+    if (const PreparedPair* single = source_.single()) {
+      *a = single->a;
+      *b = single->b;
       return;
     }
-    cv::Mat ra, rb;
-    Load(k, &ra, &rb);
-    CheckPairInput(ra, fmt::format("pair {} image A", k), rb, fmt::format("pair {} image B", k));
-    if (ra.cols != width_ || ra.rows != height_ || ra.depth() != depth_) {
-      throw InputError(fmt::format("pair {}: size or bit depth differs from pair 0", k));
-    }
-    ra.convertTo(*a, CV_32FC1);
-    rb.convertTo(*b, CV_32FC1);
+    source_.ReadFloat(k, a, b);
   }
 
   // 2x2 block sums of a float image made from 8-bit samples (exact in 16 bits), or block means
@@ -538,7 +581,7 @@ class Processor {
       *a = Downsample(fa);
       *b = Downsample(fb);
     };
-    const PivField field = Processor(pair_count_, load, coarse, small_mask, nullptr, {}).Run();
+    const PivField field = Processor(source_.count(), load, coarse, small_mask, nullptr, {}).Run();
     // Back to full-resolution pixels: a half-resolution window starting at s covers pixels
     // [2 s, 2 s + 2 w), centred at 2 s + w - 1/2; displacements double.
     Grid grid;
@@ -600,19 +643,10 @@ class Processor {
   // Loads (or reuses) pair k, deformed by the predictor if there is one.
   void Images(std::size_t k, const GridField* predictor, const cv::Mat& du, const cv::Mat& dv,
               int rows, const cv::Mat** a, const cv::Mat** b) {
-    PreparedPair* pair = nullptr;
-    if (cached_) {
-      pair = &*cached_;
-    } else {
+    PreparedPair* pair = source_.single();
+    if (!pair) {
       const auto start = Clock::now();
-      cv::Mat ra, rb;
-      Load(k, &ra, &rb);
-      CheckPairInput(ra, fmt::format("pair {} image A", k), rb, fmt::format("pair {} image B", k));
-      if (ra.cols != width_ || ra.rows != height_ || ra.depth() != depth_) {
-        throw InputError(fmt::format("pair {}: size or bit depth differs from pair 0", k));
-      }
-      ra.convertTo(scratch_.a, CV_32FC1);  // reuses the buffers of the previous pair
-      rb.convertTo(scratch_.b, CV_32FC1);
+      source_.ReadFloat(k, &scratch_.a, &scratch_.b);  // reuses the buffers of the previous pair
       if (scratch_.ia) BufferPool::Instance().Give(scratch_.ia->Release());
       if (scratch_.ib) BufferPool::Instance().Give(scratch_.ib->Release());
       scratch_.ia.reset();
@@ -656,15 +690,16 @@ class Processor {
       predictor->Densify(width_, height_, &du, &dv);
       seconds_.predictor += SecondsSince(start);
     }
-    const bool ensemble = pair_count_ > 1;
+    const std::size_t pair_count = source_.count();
+    const bool ensemble = pair_count > 1;
     std::vector<float> planes(ensemble ? windows * plane_size : 0, 0.0f);
     std::vector<int> contributions(windows, 0);
     std::vector<Peak> peaks(windows);
-    for (std::size_t k = 0; k < pair_count_; ++k) {
+    for (std::size_t k = 0; k < pair_count; ++k) {
       const cv::Mat* a = nullptr;
       const cv::Mat* b = nullptr;
       Images(k, predictor, du, dv, rows, &a, &b);
-      ReadAhead((k + 1) % pair_count_);
+      source_.ReadAhead((k + 1) % pair_count);
       const auto start = Clock::now();
 #pragma omp parallel
       {
@@ -755,56 +790,18 @@ class Processor {
     return nodes;
   }
 
-  std::size_t pair_count_;
-  const PairLoader& load_;
+  PairSource source_;
   const PivOptions& options_;
   PivSummary* summary_;
   const ProgressCallback& progress_;
   int width_ = 0, height_ = 0, depth_ = 0;
-  cv::Mat mask_;  // float 0/1, empty = everything is flow
-  std::optional<PreparedPair> cached_;
-  PreparedPair scratch_;
+  cv::Mat mask_;          // float 0/1, empty = everything is flow
+  PreparedPair scratch_;  // an ensemble's current pair
   StageSeconds seconds_;
-  cv::Mat du_, dv_;                                 // dense predictor, reused between iterations
-  std::future<std::pair<cv::Mat, cv::Mat>> ahead_;  // ReadAhead
-  std::size_t ahead_index_ = 0;
+  cv::Mat du_, dv_;  // dense predictor, reused between iterations
 };
 
 }  // namespace
-
-std::vector<PassOptions> PaperPasses() {
-  std::vector<PassOptions> passes(2);
-  passes[0].window = 32;
-  passes[0].overlap = 0.5;
-  passes[0].iterations = 1;
-  passes[1].window = 16;
-  passes[1].overlap = 0.0;
-  passes[1].iterations = 3;
-  return passes;
-}
-
-bool PivOptions::IsValid(std::string* why) const {
-  auto fail = [&](const std::string& text) {
-    if (why) *why = text;
-    return false;
-  };
-  if (passes.empty()) return fail("passes: at least one pass is needed");
-  for (std::size_t p = 0; p < passes.size(); ++p) {
-    const PassOptions& pass = passes[p];
-    if (pass.window < 8 || pass.window > 1024)
-      return fail(fmt::format("passes[{}].window = {}: must be in [8, 1024]", p, pass.window));
-    if (!(pass.overlap >= 0.0 && pass.overlap < 1.0))
-      return fail(fmt::format("passes[{}].overlap = {}: must be in [0, 1)", p, pass.overlap));
-    if (pass.iterations < 1 || pass.iterations > 100)
-      return fail(
-          fmt::format("passes[{}].iterations = {}: must be in [1, 100]", p, pass.iterations));
-  }
-  if (!(tolerance_px >= 0))
-    return fail(fmt::format("tolerance_px = {}: must be >= 0", tolerance_px));
-  if (!(min_mask_fraction > 0 && min_mask_fraction <= 1))
-    return fail(fmt::format("min_mask_fraction = {}: must be in (0, 1]", min_mask_fraction));
-  return validation.IsValid(why);
-}
 
 std::string PivSummary::BriefReport() const {
   std::string text;

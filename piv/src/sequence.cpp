@@ -10,6 +10,7 @@
 #include <thread>
 
 #include "chutelab/core/error.h"
+#include "chutelab/core/image.h"
 
 namespace chutelab::piv {
 
@@ -28,6 +29,45 @@ std::vector<std::pair<std::size_t, std::size_t>> MakePairs(std::size_t frames, P
     pairs.emplace_back(static_cast<std::size_t>(f), static_cast<std::size_t>(f + 1));
   }
   return pairs;
+}
+
+std::vector<std::pair<std::string, std::string>> PairFiles(const std::vector<std::string>& images,
+                                                           const std::string& pattern,
+                                                           Pairing pairing, long first, long last) {
+  std::vector<std::pair<std::string, std::string>> pairs;
+  if (!pattern.empty()) {
+    if (!images.empty()) throw InputError("piv: give either image files or --sequence, not both");
+    const ImageSequence sequence = ImageSequence::FromPattern(pattern);
+    for (const auto& [a, b] : MakePairs(sequence.size(), pairing, first, last)) {
+      pairs.emplace_back(sequence.path(a), sequence.path(b));
+    }
+    return pairs;
+  }
+  if (images.size() < 2 || images.size() % 2 != 0) {
+    throw InputError(
+        "piv: give image pairs as A B [A2 B2 ...] (an even number of files), or --sequence");
+  }
+  for (std::size_t k = 0; k + 1 < images.size(); k += 2)
+    pairs.emplace_back(images[k], images[k + 1]);
+  return pairs;
+}
+
+PairLoader ReadPairFiles(std::vector<std::pair<std::string, std::string>> files, cv::Mat mask,
+                         std::string mask_name, const PivOptions& options) {
+  const int window = options.passes.empty() ? 0 : options.passes.front().window;
+  return [files = std::move(files), mask = std::move(mask), mask_name = std::move(mask_name),
+          window](std::size_t k, cv::Mat* a, cv::Mat* b) {
+    const auto& [a_name, b_name] = files.at(k);
+    *a = ReadImage(a_name);
+    *b = ReadImage(b_name);
+    CheckPairInput(*a, a_name, *b, b_name, mask, mask_name);
+    // The engine refuses an image smaller than its first window without knowing the file.
+    if (a->cols < window || a->rows < window) {
+      throw InputError(
+          fmt::format("{}: image {}x{} px is smaller than the window of piv.passes[0].window = {}",
+                      a_name, a->cols, a->rows, window));
+    }
+  };
 }
 
 namespace {

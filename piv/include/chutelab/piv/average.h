@@ -2,6 +2,7 @@
 // samples per node.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
@@ -33,5 +34,12 @@ class FieldAccumulator {
   std::vector<double> mean_u_, mean_v_, m2_u_, m2_v_;
   std::vector<std::int32_t> count_;
 };
+
+// An ensemble's field as the time average of its `pairs`: the mean is the field itself, the
+// standard deviations 0, the count `pairs` where the field is valid.
+FieldAverage EnsembleAverage(const PivField& field, std::size_t pairs);
+
+// `average`'s mean as a field on `grid`'s nodes, kInvalid where nothing was averaged.
+PivField MeanField(const PivField& grid, const FieldAverage& average);
 
 }  // namespace chutelab::piv

@@ -3,6 +3,7 @@
 
 #include <cstddef>
 #include <functional>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -22,6 +23,20 @@ inline constexpr EnumNames<Pairing, 2> kPairingNames{
 // frames.
 std::vector<std::pair<std::size_t, std::size_t>> MakePairs(std::size_t frames, Pairing pairing,
                                                            long first = 0, long last = -1);
+
+// The image files of each pair: `images` as A1 B1 [A2 B2 ...], or, with a `pattern` (a
+// frame-number pattern or glob, ImageSequence::FromPattern), the pairs MakePairs forms from its
+// frames. Throws InputError when both or neither are given, or for an odd number of files.
+std::vector<std::pair<std::string, std::string>> PairFiles(const std::vector<std::string>& images,
+                                                           const std::string& pattern,
+                                                           Pairing pairing = Pairing::kAb,
+                                                           long first = 0, long last = -1);
+
+// A loader that reads pair k's files and checks them, naming the files: as CheckPairInput does
+// (with `mask`, named `mask_name`), and at least as large as `options`' first window. It may be
+// called from several threads at once.
+PairLoader ReadPairFiles(std::vector<std::pair<std::string, std::string>> files, cv::Mat mask,
+                         std::string mask_name, const PivOptions& options);
 
 // Receives pair `index`'s field (as ProcessPair gives it) and its summary.
 using FieldSink =
