@@ -1,11 +1,18 @@
 // ProcessPairs: many pairs spread over threads give each pair's ProcessPair field, bit for bit,
-// in pair order; a failing pair stops the run with its own error.
+// in pair order; a failing pair stops the run with its own error. The command's pair files and
+// their loader; ensemble averages.
 #include <gtest/gtest.h>
 
+#include <opencv2/imgcodecs.hpp>
+
 #include <atomic>
+#include <filesystem>
+#include <functional>
 #include <stdexcept>
+#include <string>
 
 #include "chutelab/core/error.h"
+#include "chutelab/piv/average.h"
 #include "chutelab/piv/sequence.h"
 #include "chutelab/synth/particle_images.h"
 
@@ -98,6 +105,63 @@ TEST(ProcessPairsTest, InvalidOptionsNameTheField) {
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("passes[0].window = 4"), std::string::npos) << e.what();
   }
+}
+
+std::string InputErrorOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
+TEST(PairFilesTest, FilesComeInPairsOrFromOneSequence) {
+  using Files = std::vector<std::pair<std::string, std::string>>;
+  EXPECT_EQ(PairFiles({"a1", "b1", "a2", "b2"}, ""), (Files{{"a1", "b1"}, {"a2", "b2"}}));
+  EXPECT_EQ(InputErrorOf([] {
+              PairFiles({"a1", "b1", "a2"}, "");
+            }),
+            "piv: give image pairs as A B [A2 B2 ...] (an even number of files), or --sequence");
+  EXPECT_EQ(InputErrorOf([] { PairFiles({}, ""); }),
+            "piv: give image pairs as A B [A2 B2 ...] (an even number of files), or --sequence");
+  EXPECT_EQ(InputErrorOf([] {
+              PairFiles({"a1", "b1"}, "frame_%05d.png");
+            }),
+            "piv: give either image files or --sequence, not both");
+}
+
+TEST(ReadPairFilesTest, NamesTheFileThatIsSmallerThanTheFirstWindow) {
+  const auto dir = std::filesystem::temp_directory_path() / "chutelab_piv_pair_files";
+  std::filesystem::create_directories(dir);
+  const std::string large = (dir / "large.png").string(), small = (dir / "small.png").string();
+  ASSERT_TRUE(cv::imwrite(large, Pair(1).a));
+  ASSERT_TRUE(cv::imwrite(small, cv::Mat(20, 24, CV_8UC1, cv::Scalar(7))));
+  const PairLoader load = ReadPairFiles({{large, large}, {small, small}}, {}, "mask", PivOptions{});
+  cv::Mat a, b;
+  load(0, &a, &b);
+  EXPECT_EQ(a.size(), cv::Size(128, 96));
+  EXPECT_EQ(InputErrorOf([&] { load(1, &a, &b); }),
+            small + ": image 24x20 px is smaller than the window of piv.passes[0].window = 32");
+  std::filesystem::remove_all(dir);
+}
+
+TEST(EnsembleAverageTest, MeanIsTheFieldCountedWhereValid) {
+  PivField field;
+  field.nx = 2;
+  field.ny = 1;
+  field.u = {1.5f, 0.0f};
+  field.v = {-0.5f, 0.0f};
+  field.peak_ratio = {3.0f, 0.0f};
+  field.flag = {kValid, kInvalid};
+  const FieldAverage average = EnsembleAverage(field, 4);
+  EXPECT_EQ(average.mean_u, field.u);
+  EXPECT_EQ(average.mean_v, field.v);
+  EXPECT_EQ(average.std_u, (std::vector<float>{0, 0}));
+  EXPECT_EQ(average.count, (std::vector<std::int32_t>{4, 0}));
+  const PivField mean = MeanField(field, average);
+  EXPECT_EQ(mean.u, field.u);
+  EXPECT_EQ(mean.flag, (std::vector<std::uint8_t>{kValid, kInvalid}));
 }
 
 }  // namespace
