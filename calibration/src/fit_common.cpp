@@ -143,4 +143,31 @@ FitStatistics ComputeStatistics(const CameraModel& model, std::span<const Calibr
   return s;
 }
 
+namespace internal {
+
+void FinishFit(CameraModel* model, std::span<const CalibrationPoint> points, cv::Size image_size,
+               const std::vector<bool>& inlier, double condition,
+               std::chrono::steady_clock::time_point start, CalibrationSummary* local,
+               CalibrationSummary* summary) {
+  model->set_image_size(image_size);
+  CalibratedVolume volume;
+  volume.min = Eigen::Vector3d::Constant(1e300);
+  volume.max = -volume.min;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (!inlier[i]) continue;
+    volume.min = volume.min.cwiseMin(points[i].world);
+    volume.max = volume.max.cwiseMax(points[i].world);
+  }
+  model->set_volume(volume);
+  FitStatistics statistics = ComputeStatistics(*model, points, &inlier);
+  statistics.condition_number = condition;
+  model->set_statistics(statistics);
+  local->statistics = statistics;
+  local->inlier = inlier;
+  local->time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (summary) *summary = std::move(*local);
+}
+
+}  // namespace internal
+
 }  // namespace chutelab::calibration

@@ -2,7 +2,9 @@
 #pragma once
 
 #include <Eigen/Dense>
+#include <opencv2/core.hpp>
 
+#include <chrono>
 #include <memory>
 #include <span>
 #include <string>
@@ -30,5 +32,12 @@ std::unique_ptr<CameraModel> FitAffine(std::span<const CalibrationPoint> points)
 // allow (none below radial_from, k1 from radial_from, k1 k2 p1 p2 from full_from).
 PinholeFitOptions MatchingPinholeOptions(std::size_t matched, std::size_t radial_from,
                                          std::size_t full_from);
+// The end of every fit: image size, calibrated volume (the inliers' bounding box), statistics
+// over the inliers into the model and `local`, the fit's wall time since `start`; `local` is
+// then moved to *summary when given.
+void FinishFit(CameraModel* model, std::span<const CalibrationPoint> points, cv::Size image_size,
+               const std::vector<bool>& inlier, double condition,
+               std::chrono::steady_clock::time_point start, CalibrationSummary* local,
+               CalibrationSummary* summary);
 
 }  // namespace chutelab::calibration::internal

@@ -339,24 +339,8 @@ std::unique_ptr<PinholeModel> FitPinhole(std::span<const CalibrationPoint> point
       Eigen::Vector3d(translation[0], translation[1], translation[2]) -
       p.rotation_camera_from_world * shift;
   auto model = std::make_unique<PinholeModel>(p);
-  model->set_image_size(image_size);
-  CalibratedVolume volume;
-  volume.min = Eigen::Vector3d::Constant(1e300);
-  volume.max = -volume.min;
-  for (int i = 0; i < n; ++i) {
-    if (!inlier[i]) continue;
-    volume.min = volume.min.cwiseMin(points[i].world);
-    volume.max = volume.max.cwiseMax(points[i].world);
-  }
-  model->set_volume(volume);
-  FitStatistics statistics = ComputeStatistics(*model, points, &inlier);
-  statistics.condition_number = condition;
-  model->set_statistics(statistics);
-  local.statistics = statistics;
-  local.inlier = inlier;
-  local.time_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
-  if (summary) *summary = std::move(local);
+  internal::FinishFit(model.get(), points, image_size, inlier, condition, start_time, &local,
+                      summary);
   return model;
 }
 

@@ -217,24 +217,8 @@ std::unique_ptr<SoloffModel> FitSoloff(std::span<const CalibrationPoint> points,
   }
 
   auto result = std::make_unique<SoloffModel>(orders, centre, scale, cx, cy);
-  result->set_image_size(image_size);
-  CalibratedVolume volume;
-  volume.min = Eigen::Vector3d::Constant(1e300);
-  volume.max = -volume.min;
-  for (int i = 0; i < n; ++i) {
-    if (!inlier[i]) continue;
-    volume.min = volume.min.cwiseMin(points[i].world);
-    volume.max = volume.max.cwiseMax(points[i].world);
-  }
-  result->set_volume(volume);
-  FitStatistics statistics = ComputeStatistics(*result, points, &inlier);
-  statistics.condition_number = condition;
-  result->set_statistics(statistics);
-  local.statistics = statistics;
-  local.inlier = inlier;
-  local.time_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
-  if (summary) *summary = std::move(local);
+  internal::FinishFit(result.get(), points, image_size, inlier, condition, start_time, &local,
+                      summary);
   return result;
 }
 

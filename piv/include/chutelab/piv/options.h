@@ -8,7 +8,8 @@ namespace chutelab::piv {
 
 // Reads every key of `node` into *options (absent keys keep the defaults already in *options),
 // then throws InputError naming the key if the result is invalid:
-//   passes: [{window: 32, overlap: 0.5, iterations: 2}, {window: 16, overlap: 0, iterations: 6}]
+//   passes: [{window: 32, overlap: 0.5, iterations: 1}, {window: 16, overlap: 0, iterations: 3}]
+//     (the defaults, PaperPasses)
 //   tolerance_px, subpixel, interpolation, normalised, smooth_predictor, freeze_within_noise,
 //   initial_search, min_mask_fraction,
 //   validation: {median_test, median_threshold, median_epsilon, min_peak_ratio,
