@@ -1,4 +1,8 @@
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc)
+# Images are read and written with libpng and libtiff directly, not OpenCV's imgcodecs: Debian's
+# imgcodecs links GDAL, whose ~100 libraries add over 100 ms to every command's start-up.
+find_package(PNG REQUIRED)
+find_package(TIFF 4.5 REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(HDF5 REQUIRED COMPONENTS C CXX HL)
 find_package(yaml-cpp REQUIRED)
@@ -16,7 +20,7 @@ target_compile_definitions(chutelab_hdf5 INTERFACE ${HDF5_DEFINITIONS})
 chutelab_module(NAME core
   SOURCES src/error.cpp src/config.cpp src/image.cpp src/hdf5.cpp src/limits.cpp src/output.cpp
           src/progress.cpp src/runtime.cpp src/text_table.cpp
-  DEPS opencv_core opencv_imgproc opencv_imgcodecs yaml-cpp fmt::fmt spdlog::spdlog
+  DEPS opencv_core opencv_imgproc yaml-cpp fmt::fmt spdlog::spdlog
        OpenMP::OpenMP_CXX Eigen3::Eigen
-  PRIVATE_DEPS chutelab_hdf5)
+  PRIVATE_DEPS chutelab_hdf5 PNG::PNG TIFF::TIFF)
 target_compile_definitions(chutelab_core PRIVATE CHUTELAB_VERSION="${PROJECT_VERSION}")

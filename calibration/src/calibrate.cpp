@@ -6,11 +6,11 @@
 #include <algorithm>
 #include <cmath>
 #include <exception>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
 #include "chutelab/core/error.h"
+#include "chutelab/core/image.h"
 #include "chutelab/core/output.h"
 #include "fit_internal.h"
 
@@ -497,9 +497,7 @@ std::vector<std::string> WriteCalibrationReport(const CalibrationResult& result,
                           "orange cross: target dot not found",
                           model.Kind(), gain, max_residual),
               {10, 25}, cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
-  AtomicFile png(png_path);
-  if (!cv::imwrite(png.temp_path(), canvas)) throw IoError(png_path + ": cannot write");
-  png.Commit();
+  WriteColourPng(png_path, canvas);
 
   std::ostringstream out;
   out << "# Calibration report: " << model.name() << "\n\n";

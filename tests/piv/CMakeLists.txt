@@ -1,7 +1,7 @@
 chutelab_test(NAME piv_tests
   SOURCES correlation_test.cpp accuracy_test.cpp hard_cases_test.cpp io_test.cpp
           real_pairs_test.cpp sequence_test.cpp synth_test.cpp
-  DEPS chutelab_piv chutelab_synth)
+  DEPS chutelab_piv chutelab_synth opencv_imgcodecs)  # tests write images with OpenCV
 
 # The command-line contract: chutelab piv A B --out field.h5 --csv field.csv on a real pair.
 find_program(PIV_SYSTEM_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)

@@ -18,6 +18,9 @@ std::vector<cv::Mat> ReadImagePages(const std::string& path);
 // Writes CV_8UC1 or CV_16UC1 (PNG, TIFF, BMP by extension; 16-bit BMP is refused).
 void WriteImage(const std::string& path, const cv::Mat& image);
 void WriteMultipageTiff(const std::string& path, const std::vector<cv::Mat>& pages);
+// Writes an 8-bit 3-channel image in OpenCV's BGR order as an RGB PNG: figures (a calibration
+// report's residual plot), not data, which ReadImage would refuse as colour.
+void WriteColourPng(const std::string& path, const cv::Mat& bgr);
 
 // Throws InputError unless a and b have the same size and depth.
 void CheckSameGeometry(const cv::Mat& a, const std::string& a_name, const cv::Mat& b,
