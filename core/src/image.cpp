@@ -600,12 +600,15 @@ void WriteTiff(const std::string& path, const std::string& temp_path,
       TIFFSetField(t, TIFFTAG_PAGENUMBER, static_cast<std::uint16_t>(i),
                    static_cast<std::uint16_t>(pages.size()));
     }
+    // libtiff's predictor differences the row in place: a copy, not the caller's pixels.
+    std::vector<std::uint8_t> row(page.cols * page.elemSize());
     for (int r = 0; r < page.rows; ++r) {
-      if (TIFFWriteScanline(t, const_cast<std::uint8_t*>(page.ptr<std::uint8_t>(r)),
-                            static_cast<std::uint32_t>(r), 0) != 1) {
+      std::memcpy(row.data(), page.ptr(r), row.size());
+      if (TIFFWriteScanline(t, row.data(), static_cast<std::uint32_t>(r), 0) != 1) {
         throw IoError(DecodeFailure(path, call.message, "cannot write image"));
       }
     }
+
     if (TIFFWriteDirectory(t) != 1) {
       throw IoError(DecodeFailure(path, call.message, "cannot write image"));
     }

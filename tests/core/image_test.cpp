@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <future>
 #include <opencv2/imgcodecs.hpp>
 
 #include "chutelab/core/error.h"
@@ -76,6 +77,100 @@ TEST_F(ImageTest, GreyStoredAsRgbIsAcceptedColourIsRefused) {
     EXPECT_NE(std::string(e.what()).find("colour image"), std::string::npos);
     EXPECT_NE(std::string(e.what()).find("colour.png"), std::string::npos);
   }
+}
+
+// Bytes of a little-endian, uncompressed, one-strip TIFF (8-bit, one sample).
+std::string MinimalTiff(std::uint32_t width, std::uint32_t height, std::uint16_t photometric,
+                        const std::string& pixels) {
+  std::string out("II*\0\x08\0\0\0", 8);
+  auto put16 = [&](std::uint16_t v) { out.append({char(v & 0xff), char(v >> 8)}); };
+  auto put32 = [&](std::uint32_t v) {
+    for (int i = 0; i < 4; ++i) out.push_back(char((v >> (8 * i)) & 0xff));
+  };
+  const std::uint32_t data_at = 8 + 2 + 8 * 12 + 4;
+  put16(8);
+  auto entry = [&](std::uint16_t tag, std::uint16_t type, std::uint32_t value) {
+    put16(tag);
+    put16(type);
+    put32(1);
+    put32(value);
+  };
+  entry(256, 4, width);
+  entry(257, 4, height);
+  entry(258, 3, 8);
+  entry(259, 3, 1);
+  entry(262, 3, photometric);
+  entry(273, 4, data_at);
+  entry(278, 4, height);
+  entry(279, 4, static_cast<std::uint32_t>(pixels.size()));
+  put32(0);
+  return out + pixels;
+}
+
+TEST_F(ImageTest, WritingATiffLeavesTheCallersPixelsAlone) {
+  const cv::Mat image = Ramp16(8, 9);
+  const cv::Mat copy = image.clone();
+  WriteImage(Path("p.tif"), image);  // libtiff's predictor works in place on what it is given
+  EXPECT_EQ(cv::countNonZero(image != copy), 0);
+}
+
+TEST_F(ImageTest, MinIsWhiteTiffIsInvertedAndAGreyBmpIsAccepted) {
+  std::ofstream(Path("w.tif"), std::ios::binary)
+      << MinimalTiff(2, 2, 0, std::string("\0\x10\xf0\xff", 4));
+  const cv::Mat white = ReadImage(Path("w.tif"));
+  ASSERT_EQ(white.type(), CV_8UC1);
+  EXPECT_EQ(white.at<std::uint8_t>(0, 0), 255);
+  EXPECT_EQ(white.at<std::uint8_t>(1, 1), 0);
+  // 24-bit BGR with equal channels, 2x1 px, rows padded to 4 bytes.
+  std::string bmp("BM", 2);
+  auto put32 = [&](std::uint32_t v) {
+    for (int i = 0; i < 4; ++i) bmp.push_back(char((v >> (8 * i)) & 0xff));
+  };
+  put32(14 + 40 + 8);
+  put32(0);
+  put32(14 + 40);
+  put32(40);
+  put32(2);
+  put32(1);
+  bmp.append(std::string("\x01\0\x18\0", 4));
+  bmp.append(std::string(24, '\0'));
+  bmp.append(std::string("\x07\x07\x07\xc8\xc8\xc8\0\0", 8));
+  std::ofstream(Path("g.bmp"), std::ios::binary) << bmp;
+  const cv::Mat grey = ReadImage(Path("g.bmp"));
+  ASSERT_EQ(grey.type(), CV_8UC1);
+  EXPECT_EQ(grey.at<std::uint8_t>(0, 0), 7);
+  EXPECT_EQ(grey.at<std::uint8_t>(0, 1), 200);
+}
+
+TEST_F(ImageTest, TiffHeaderClaimingTenToTheTwelvePixelsIsACleanError) {
+  const std::string path = Path("huge.tif");
+  std::ofstream(path, std::ios::binary) << MinimalTiff(1000000, 1000000, 1, "abcd");
+  ::testing::internal::CaptureStderr();
+  try {
+    ReadImage(path);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()).rfind(path + ": ", 0), 0u) << e.what();
+  }
+  EXPECT_EQ(::testing::internal::GetCapturedStderr(), "");
+}
+
+// Decoding holds no process-wide lock (it used to, around an fd-2 capture): threads decode at
+// once and get what one thread gets.
+TEST_F(ImageTest, ImagesDecodeInParallelThreads) {
+  WriteImage(Path("r.png"), Ramp16(64, 80));
+  WriteImage(Path("r.tif"), Ramp16(64, 80));
+  std::vector<std::future<int>> runs;
+  for (int t = 0; t < 4; ++t) {
+    runs.push_back(std::async(std::launch::async, [&] {
+      int differing = 0;
+      for (int i = 0; i < 20; ++i) {
+        differing += cv::countNonZero(ReadImage(Path(i % 2 ? "r.png" : "r.tif")) != Ramp16(64, 80));
+      }
+      return differing;
+    }));
+  }
+  for (auto& run : runs) EXPECT_EQ(run.get(), 0);
 }
 
 TEST_F(ImageTest, MissingCorruptAndFolderAreInputErrors) {
