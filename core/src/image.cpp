@@ -306,8 +306,10 @@ bool EncodePng(std::FILE* file, const cv::Mat& image, PngEncode* encode) {
   png_infop info = encode->state.info;
   if (setjmp(png_jmpbuf(png))) return false;
   png_init_io(png, file);
-  // OpenCV's defaults (level 1, run-length strategy): fast, and PIV frames compress little more
-  // at higher levels.
+  // OpenCV's defaults (sub filter, level 1, run-length strategy): fast, PIV frames compress
+  // little more at higher levels, and the files are byte for byte what imwrite wrote (the
+  // checksums in data_samples/MANIFEST.txt stay).
+  png_set_filter(png, PNG_FILTER_TYPE_BASE, PNG_FILTER_SUB);
   png_set_compression_level(png, 1);
   png_set_compression_strategy(png, 3 /* Z_RLE */);
   const bool colour = image.channels() == 3;
