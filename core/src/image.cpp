@@ -71,14 +71,14 @@ std::string DecodeFailure(const std::string& path, const std::string& library_me
 // (a 4th, alpha, is dropped as OpenCV's reader did); else a colour image, which PIV and PTV
 // must not silently average.
 template <class T>
-cv::Mat GreyFromInterleaved(const T* data, int rows, int cols, int channels,
+cv::Mat GreyFromInterleaved(const T* data, int rows, int cols, int channels, bool colour_channels,
                             const std::string& path) {
   cv::Mat grey(rows, cols, cv::DataType<T>::type);
   for (int r = 0; r < rows; ++r) {
     const T* in = data + static_cast<std::size_t>(r) * cols * channels;
     T* out = grey.ptr<T>(r);
     for (int c = 0; c < cols; ++c, in += channels) {
-      if (channels >= 3 && (in[0] != in[1] || in[0] != in[2])) {
+      if (colour_channels && (in[0] != in[1] || in[0] != in[2])) {
         throw InputError(ColourRefused(path));
       }
       out[c] = in[0];
@@ -273,10 +273,10 @@ cv::Mat ReadPng(const std::string& path, const std::string& name) {
   if (pixels.channels() == 1) return pixels;
   if (pixels.depth() == CV_16U) {
     return GreyFromInterleaved(pixels.ptr<std::uint16_t>(), pixels.rows, pixels.cols,
-                               pixels.channels(), name);
+                               pixels.channels(), true, name);
   }
   return GreyFromInterleaved(pixels.ptr<std::uint8_t>(), pixels.rows, pixels.cols,
-                             pixels.channels(), name);
+                             pixels.channels(), true, name);
 }
 
 struct PngWriteState {
@@ -532,17 +532,15 @@ cv::Mat ReadTiffDirectory(TIFF* tiff, const std::string& name, const std::string
       }
       return image;
     }
-    const int channels = rgb ? spp : 1;
-    if (spp > 1 && !rgb) {  // grey with extra samples (alpha): sample 0
-      image = bits == 16 ? GreyFromInterleaved(samples.ptr<std::uint16_t>(), rows, cols, spp, name)
-                         : GreyFromInterleaved(samples.ptr<std::uint8_t>(), rows, cols, spp, name);
-    } else if (channels == 1) {
+    if (spp == 1) {
       image = samples;
-    } else {
-      image = bits == 16 ? GreyFromInterleaved(samples.ptr<std::uint16_t>(), rows, cols, spp, name)
-                         : GreyFromInterleaved(samples.ptr<std::uint8_t>(), rows, cols, spp, name);
+    } else {  // RGB must be grey; a grey image's extra samples (alpha) are dropped
+      image = bits == 16
+                  ? GreyFromInterleaved(samples.ptr<std::uint16_t>(), rows, cols, spp, rgb, name)
+                  : GreyFromInterleaved(samples.ptr<std::uint8_t>(), rows, cols, spp, rgb, name);
     }
-    // Min-is-white stores 0 as white: inverted, as libtiff's RGBA reader (and so OpenCV) does.
+    // Min-is-white stores 0 as white: inverted, as libtiff's RGBA reader (and so OpenCV) did
+    // for 8 bits. OpenCV left 16-bit ones as stored, which read a negative.
     if (photometric == PHOTOMETRIC_MINISWHITE) cv::bitwise_not(image, image);
     return image;
   }
@@ -563,7 +561,7 @@ cv::Mat ReadTiffDirectory(TIFF* tiff, const std::string& name, const std::string
                                 ORIENTATION_TOPLEFT, 1) != 1) {
     throw failure();
   }
-  return GreyFromInterleaved(rgba.ptr<std::uint8_t>(), rows, cols, 4, name);
+  return GreyFromInterleaved(rgba.ptr<std::uint8_t>(), rows, cols, 4, true, name);
 }
 
 std::vector<cv::Mat> ReadTiff(const std::string& path, bool all_pages) {
