@@ -17,6 +17,7 @@
 #include "chutelab/core/image.h"
 #include "chutelab/core/output.h"
 #include "chutelab/core/text_table.h"
+#include "chutelab/dem/run_file.h"
 #include "chutelab/synth/dem_render.h"
 #include "chutelab/synth/dot_plate.h"
 #include "chutelab/synth/particle_images.h"
@@ -293,18 +294,14 @@ Eigen::Vector3d WorldFromChute(const Eigen::Vector3d& chute, bool plate) {
   return plate ? Eigen::Vector3d(chute.x(), -chute.z(), chute.y()) : chute;
 }
 
-// The DEM bed height (fields/bed_height [z, x], valid cells only) as z, x, height rows.
-std::vector<std::vector<double>> DemBedHeight(const H5File& file) {
+// The DEM bed height (fields/bed_height [z, x]) as z, x, height, valid rows.
+std::vector<std::vector<double>> DemBedHeight(const dem::RunFields& f) {
   std::vector<std::vector<double>> rows;
-  if (!file.Exists("fields/bed_height")) return rows;
-  const auto z = file.Read<double>("fields/z").data;
-  const auto x = file.Read<double>("fields/x").data;
-  const auto h = file.Read<double>("fields/bed_height").data;
-  const auto valid = file.Read<std::uint8_t>("fields/bed_height_valid").data;
-  for (std::size_t iz = 0; iz < z.size(); ++iz) {
-    for (std::size_t ix = 0; ix < x.size(); ++ix) {
-      const std::size_t k = iz * x.size() + ix;
-      rows.push_back({z[iz], x[ix], valid[k] ? h[k] : 0.0, static_cast<double>(valid[k])});
+  for (std::size_t iz = 0; iz < f.z.size(); ++iz) {
+    for (std::size_t ix = 0; ix < f.x.size(); ++ix) {
+      const std::size_t k = iz * f.x.size() + ix;
+      rows.push_back({f.z[iz], f.x[ix], f.bed_height_valid[k] ? f.bed_height[k] : 0.0,
+                      static_cast<double>(f.bed_height_valid[k])});
     }
   }
   return rows;
@@ -325,10 +322,11 @@ struct PivSettings {
   synth::RigCamera camera;
 };
 
-void RenderDemPiv(const H5File& file, const synth::DemRun& run, const PivSettings& piv,
-                  const std::vector<std::vector<double>>& bed, const std::string& out) {
+void RenderDemPiv(const H5File& file, const dem::RunInfo& run, const dem::RunTracers& tr,
+                  const PivSettings& piv, const std::vector<std::vector<double>>& bed,
+                  const std::string& out) {
   // Snapshots to use: `pairs` consecutive ones from first_time_s (or the last ones).
-  std::vector<synth::DemSnapshotInfo> chosen;
+  std::vector<dem::SnapshotInfo> chosen;
   for (const auto& snap : run.snapshots) {
     if (snap.particles == 0) continue;
     if (piv.first_time_s >= 0 && snap.time_s < piv.first_time_s - 1e-9) continue;
@@ -363,7 +361,8 @@ void RenderDemPiv(const H5File& file, const synth::DemRun& run, const PivSetting
   MakeFolder(out);
   std::vector<std::vector<double>> visible_rows;
   for (std::size_t k = 0; k < chosen.size(); ++k) {
-    const std::vector<synth::Sphere> beads = synth::ReadDemSnapshot(file, chosen[k].name);
+    const std::vector<synth::Sphere> beads =
+        synth::SpheresOf(dem::ReadSnapshot(file, chosen[k].name));
     const synth::PivPair pair =
         synth::RenderPivPair(renderer, beads, piv.dt_s, piv.render.seed + 2 * k);
     WriteImage(fmt::format("{}/frame_{:05d}.png", out, 2 * k), pair.a);
@@ -417,7 +416,6 @@ void RenderDemPiv(const H5File& file, const synth::DemRun& run, const PivSetting
 
   // The straight-line pair model vs the DEM path, measured on tracers sampled finer than dt:
   // |p(t) - (p(t - dt/2) + p(t + dt/2)) / 2| ~ |a| dt^2 / 8.
-  const auto& tr = run.tracers;
   if (tr.id.size() > 2) {
     const double frame_dt = tr.time_s.size() > 1 ? std::abs(tr.time_s[1] - tr.time_s[0]) : 0;
     const int half = frame_dt > 0 ? static_cast<int>(std::lround(0.5 * piv.dt_s / frame_dt)) : 0;
@@ -460,11 +458,10 @@ struct PtvSettings {
   synth::TracerImageOptions image;
 };
 
-void RenderDemPtv(const synth::DemRun& run, const PtvSettings& ptv,
+void RenderDemPtv(const dem::RunTracers& tr, const PtvSettings& ptv,
                   const std::vector<std::vector<double>>& bed, const std::string& run_path,
                   const std::string& out) {
   const auto rig = synth::LoadRig(ptv.rig);
-  const auto& tr = run.tracers;
   if (tr.id.empty()) {
     throw InputError(run_path + ": no tracers/ (set dem.feed.tracer_fraction > 0)");
   }
@@ -600,11 +597,13 @@ void RenderDem(const RenderDemArgs& args) {
   if (ptv.enabled && ptv.rig.empty()) t.Fail("rig", "the PTV camera rig YAML is required");
 
   const H5File file = H5File::OpenReadOnly(args.run);
-  const synth::DemRun run = synth::ReadDemRun(file);
-  const auto bed = DemBedHeight(file);
+  const dem::RunInfo run = dem::ReadRunInfo(file);
+  if (run.snapshots.empty()) throw InputError(args.run + ": not a DEM run (no snapshots)");
+  const dem::RunTracers tracers = dem::ReadRunTracers(file);
+  const auto bed = DemBedHeight(dem::ReadRunFields(file));
   const OutputFolderClaim claim(args.out, {args.common->config_path, args.run, piv_rig, ptv.rig});
-  if (piv.enabled) RenderDemPiv(file, run, piv, bed, args.out + "/piv");
-  if (ptv.enabled) RenderDemPtv(run, ptv, bed, args.run, args.out + "/ptv");
+  if (piv.enabled) RenderDemPiv(file, run, tracers, piv, bed, args.out + "/piv");
+  if (ptv.enabled) RenderDemPtv(tracers, ptv, bed, args.run, args.out + "/ptv");
   WriteEffectiveConfig(config, args.out + "/render_dem");
 }
 

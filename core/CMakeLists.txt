@@ -1,6 +1,7 @@
 chutelab_module(NAME core
-  SOURCES src/error.cpp src/config.cpp src/image.cpp src/hdf5.cpp src/limits.cpp src/output.cpp
-          src/progress.cpp src/runtime.cpp src/text_table.cpp
+  SOURCES src/error.cpp src/columns.cpp src/config.cpp src/image.cpp src/hdf5.cpp src/limits.cpp
+          src/output.cpp src/product_checks.cpp src/progress.cpp src/runtime.cpp
+          src/text_table.cpp
   DEPS opencv_core opencv_imgproc opencv_imgcodecs yaml-cpp fmt::fmt spdlog::spdlog
        OpenMP::OpenMP_CXX Eigen3::Eigen
   PRIVATE_DEPS chutelab_hdf5)

@@ -1,4 +1,4 @@
 chutelab_module(NAME piv
   SOURCES src/correlation.cpp src/interpolation.cpp src/validation.cpp src/piv.cpp
-          src/average.cpp src/io.cpp src/options.cpp src/sequence.cpp
+          src/average.cpp src/field_file.cpp src/io.cpp src/options.cpp src/sequence.cpp
   DEPS chutelab_core PkgConfig::FFTW3F OpenMP::OpenMP_CXX)

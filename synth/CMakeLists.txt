@@ -2,5 +2,6 @@
 # sequences, DEM renderings) live side by side; each is a .cpp in src/.
 file(GLOB synth_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 if(synth_sources)
-  chutelab_module(NAME synth SOURCES ${synth_sources} DEPS chutelab_core Eigen3::Eigen)
+  # synth renders DEM runs, so it reads them through dem's reader.
+  chutelab_module(NAME synth SOURCES ${synth_sources} DEPS chutelab_core chutelab_dem Eigen3::Eigen)
 endif()

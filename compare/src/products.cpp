@@ -1,5 +1,6 @@
-// Reading the PIV field, the bed-height map and the DEM run, with the checks that turn a wrong
-// or empty input into one clear line naming the file.
+// The three products read through their modules' readers (piv::ReadField, ptv::ReadBedHeight,
+// dem::ReadRun*) into grids the comparison samples, with the checks that tie them to the
+// comparison's configuration (rate, alignment).
 #include "products.h"
 
 #include <fmt/format.h>
@@ -11,8 +12,14 @@
 #include <limits>
 #include <numbers>
 
+#include "chutelab/core/columns.h"
+#include "chutelab/core/config.h"
 #include "chutelab/core/error.h"
 #include "chutelab/core/hdf5.h"
+#include "chutelab/core/product_checks.h"
+#include "chutelab/dem/run_file.h"
+#include "chutelab/piv/field_file.h"
+#include "chutelab/ptv/bed_height.h"
 
 namespace chutelab::compare::internal {
 
@@ -35,15 +42,6 @@ bool Locate(const std::vector<double>& a, double t, std::size_t* i, double* f) {
   *i = k - 1;
   *f = std::clamp((t - a[k - 1]) / (a[k] - a[k - 1]), 0.0, 1.0);
   return true;
-}
-
-void CheckIncreasing(const std::vector<double>& a, const std::string& path,
-                     const std::string& name) {
-  for (std::size_t k = 1; k < a.size(); ++k) {
-    if (!(a[k] > a[k - 1])) {
-      throw InputError(path + ": dataset " + name + " is not strictly increasing");
-    }
-  }
 }
 
 H5File OpenProduct(const std::string& path, const std::string& role, const std::string& kind,
@@ -73,53 +71,7 @@ H5File OpenProduct(const std::string& path, const std::string& role, const std::
   return file;
 }
 
-template <class T>
-std::vector<double> ReadAsDouble(const H5File& file, const std::string& name) {
-  const NdArray<T> a = file.Read<T>(name);
-  return std::vector<double>(a.data.begin(), a.data.end());
-}
-
-std::vector<double> ReadDoubles(const H5File& file, const std::string& name) {
-  // float32 fields (PIV) and float64 fields (bed height, DEM) alike.
-  try {
-    return ReadAsDouble<double>(file, name);
-  } catch (const InputError&) {
-    return ReadAsDouble<float>(file, name);
-  }
-}
-
-// The verdict is computed from these numbers: a NaN or infinity where the product says the value
-// is valid is a broken product (exit 2), never a pass or a fail.
-void CheckFinite(const std::vector<double>& values, const std::vector<std::uint8_t>* valid,
-                 const std::string& path, const std::string& name) {
-  for (std::size_t k = 0; k < values.size(); ++k) {
-    if ((valid == nullptr || (*valid)[k]) && !std::isfinite(values[k])) {
-      throw InputError(fmt::format("{}: dataset {} holds {} at element {}{}", path, name, values[k],
-                                   k, valid ? " (a valid node)" : ""));
-    }
-  }
-}
-
 // A number from a YAML text (a geometry file, a product's config attribute), finite.
-double FiniteNumber(const YAML::Node& node, const std::string& source, const std::string& key) {
-  double value = 0;
-  try {
-    value = node.as<double>();
-  } catch (const YAML::Exception&) {
-    throw InputError(source + ": " + key + " must be a number");
-  }
-  if (!std::isfinite(value)) throw InputError(source + ": " + key + " must be a finite number");
-  return value;
-}
-
-void CheckShape(const H5File& file, const std::string& name, std::size_t rows, std::size_t cols) {
-  const auto shape = file.Shape(name);
-  if (shape.size() != 2 || shape[0] != rows || shape[1] != cols) {
-    throw InputError(fmt::format("{}: dataset {} has shape {}, expected [{}, {}]", file.path(),
-                                 name, fmt::join(shape, " x "), rows, cols));
-  }
-}
-
 void CheckRpm(double stated, double wanted, const std::string& where, const std::string& path,
               const std::string& yaml_source, std::size_t run_index) {
   if (std::abs(stated - wanted) > 1e-6 * std::max(1.0, std::abs(wanted))) {
@@ -242,73 +194,30 @@ PivProduct ReadPiv(const RunInputs& run, const std::string& yaml_source, std::si
   PivProduct p;
   p.path = run.piv;
   const H5File file = OpenProduct(run.piv, "piv", "piv_field", yaml_source, run_index);
-  for (const char* name : {"x", "y", "mean/u", "mean/v", "std/u", "std/v", "count"}) {
-    if (!file.Exists(name)) {
-      throw InputError(p.path + ": dataset " + name + " missing (not a time-averaged PIV field)");
+  const piv::FieldFile field = piv::ReadField(file);
+  const std::vector<double>&x = field.x, &y = field.y;
+  std::vector<std::uint8_t> valid(field.count.size());
+  std::size_t n_single = 0;
+  std::vector<double> se_u(field.count.size(), 0), se_v(field.count.size(), 0);
+  for (std::size_t k = 0; k < field.count.size(); ++k) {
+    valid[k] = field.count[k] > 0;
+    n_single += field.count[k] == 1;
+    if (field.count[k] > 1) {
+      se_u[k] = field.std_u[k] / std::sqrt(static_cast<double>(field.count[k]));
+      se_v[k] = field.std_v[k] / std::sqrt(static_cast<double>(field.count[k]));
     }
   }
-  for (const char* name : {"x", "y"}) {
-    if (file.HasAttribute(name, "units") && file.GetStringAttribute(name, "units") != "px") {
-      throw InputError(p.path + ": unknown units '" + file.GetStringAttribute(name, "units") +
-                       "' of dataset " + name + " (expected px)");
-    }
-  }
-  for (const char* name : {"u", "v"}) {
-    if (file.Exists(name) && file.HasAttribute(name, "units") &&
-        file.GetStringAttribute(name, "units") != "px/pair") {
-      throw InputError(p.path + ": unknown units '" + file.GetStringAttribute(name, "units") +
-                       "' of dataset " + name + " (expected px/pair)");
-    }
-  }
-  const std::vector<double> x = ReadDoubles(file, "x"), y = ReadDoubles(file, "y");
-  if (x.empty() || y.empty()) throw InputError(p.path + ": empty PIV product (no nodes)");
-  CheckFinite(x, nullptr, p.path, "x");
-  CheckFinite(y, nullptr, p.path, "y");
-  CheckIncreasing(x, p.path, "x");
-  CheckIncreasing(y, p.path, "y");
-  for (const char* name : {"mean/u", "mean/v", "std/u", "std/v", "count"}) {
-    CheckShape(file, name, y.size(), x.size());
-  }
-  const NdArray<std::int32_t> count = file.Read<std::int32_t>("count");
-  std::vector<std::uint8_t> valid(count.size());
-  std::size_t n_valid = 0, n_single = 0;
-  for (std::size_t k = 0; k < count.size(); ++k) {
-    valid[k] = count.data[k] > 0;
-    n_valid += valid[k];
-    n_single += count.data[k] == 1;
-  }
-  if (n_valid == 0) throw InputError(p.path + ": empty PIV product (no node with count > 0)");
-  const std::vector<double> su = ReadDoubles(file, "std/u"), sv = ReadDoubles(file, "std/v");
-  const std::vector<double> mean_u = ReadDoubles(file, "mean/u"),
-                            mean_v = ReadDoubles(file, "mean/v");
-  CheckFinite(mean_u, &valid, p.path, "mean/u");
-  CheckFinite(mean_v, &valid, p.path, "mean/v");
-  CheckFinite(su, &valid, p.path, "std/u");
-  CheckFinite(sv, &valid, p.path, "std/v");
-  std::vector<double> se_u(su.size(), 0), se_v(sv.size(), 0);
-  for (std::size_t k = 0; k < su.size(); ++k) {
-    if (count.data[k] > 1) {
-      se_u[k] = su[k] / std::sqrt(static_cast<double>(count.data[k]));
-      se_v[k] = sv[k] / std::sqrt(static_cast<double>(count.data[k]));
-    }
-  }
-  const bool ensemble = file.HasAttribute("/", "ensemble") && file.GetIntAttribute("/", "ensemble");
-  p.uncertainty = ensemble ? "PIV ensemble correlation: no standard error (0)"
-                           : "PIV standard error std/sqrt(count)";
-  if (!ensemble && n_single > 0) {
+  p.uncertainty = field.ensemble ? "PIV ensemble correlation: no standard error (0)"
+                                 : "PIV standard error std/sqrt(count)";
+  if (!field.ensemble && n_single > 0) {
     p.uncertainty += fmt::format(" (0 at {} nodes with a single sample)", n_single);
   }
-  p.u = {y, x, mean_u, valid};
-  p.v = {y, x, mean_v, valid};
+  p.u = {y, x, field.mean_u, valid};
+  p.v = {y, x, field.mean_v, valid};
   p.se_u = {y, x, se_u, valid};
   p.se_v = {y, x, se_v, valid};
-  const double file_dt = file.HasAttribute("/", "dt") ? file.GetDoubleAttribute("/", "dt") : 0;
-  const double file_scale =
-      file.HasAttribute("/", "px_per_m") ? file.GetDoubleAttribute("/", "px_per_m") : 0;
-  if (file.HasAttribute("/", "rpm")) {
-    CheckRpm(file.GetDoubleAttribute("/", "rpm"), run.rpm, "attribute rpm", p.path, yaml_source,
-             run_index);
-  }
+  const double file_dt = field.dt_s, file_scale = field.px_per_m;
+  if (field.rpm) CheckRpm(*field.rpm, run.rpm, "attribute rpm", p.path, yaml_source, run_index);
 
   // The alignment: a geometry file, or scale + origin from the YAML.
   PivAlignment al = run.alignment;
@@ -338,9 +247,10 @@ PivProduct ReadPiv(const RunInputs& run, const std::string& yaml_source, std::si
       }
       std::copy(cz.begin(), cz.end(), al.z_from_px.begin());
       std::copy(cx.begin(), cx.end(), al.x_from_px.begin());
-      al.px_per_m = g["px_per_m"] ? FiniteNumber(g["px_per_m"], run.piv_geometry, "px_per_m") : 0;
-      al.dt_s = g["dt_s"] ? FiniteNumber(g["dt_s"], run.piv_geometry, "dt_s") : 0;
-      al.rpm = g["rpm"] ? FiniteNumber(g["rpm"], run.piv_geometry, "rpm") : -1;
+      al.px_per_m =
+          g["px_per_m"] ? FiniteYamlNumber(g["px_per_m"], run.piv_geometry, "px_per_m") : 0;
+      al.dt_s = g["dt_s"] ? FiniteYamlNumber(g["dt_s"], run.piv_geometry, "dt_s") : 0;
+      al.rpm = g["rpm"] ? FiniteYamlNumber(g["rpm"], run.piv_geometry, "rpm") : -1;
     } catch (const YAML::Exception&) {
       throw InputError(run.piv_geometry +
                        ": image_to_chute.z and .x must be three numbers each; px_per_m, dt_s, "
@@ -411,28 +321,12 @@ BedProduct ReadBed(const RunInputs& run, const std::string& yaml_source, std::si
   BedProduct b;
   b.path = run.bed;
   const H5File file = OpenProduct(run.bed, "bed", "bed_height", yaml_source, run_index);
-  for (const char* name : {"z", "x", "height", "valid"}) {
-    if (!file.Exists(name)) throw InputError(b.path + ": dataset " + name + " missing");
-  }
-  b.z = ReadDoubles(file, "z");
-  b.x = ReadDoubles(file, "x");
-  if (b.z.empty() || b.x.empty()) throw InputError(b.path + ": empty bed-height product");
-  CheckIncreasing(b.z, b.path, "z");
-  CheckIncreasing(b.x, b.path, "x");
-  CheckShape(file, "height", b.z.size(), b.x.size());
-  CheckShape(file, "valid", b.z.size(), b.x.size());
-  b.height = ReadDoubles(file, "height");
-  b.valid = file.Read<std::uint8_t>("valid").data;
-  std::size_t n = 0;
-  for (std::size_t k = 0; k < b.valid.size(); ++k) {
-    if (!std::isfinite(b.height[k])) b.valid[k] = 0;
-    n += b.valid[k];
-  }
-  if (n == 0) throw InputError(b.path + ": empty bed-height product (no valid column)");
-  if (file.Exists("y")) {
-    const std::vector<double> y = ReadDoubles(file, "y");
-    if (y.size() > 1) b.se_m = (y[1] - y[0]) / std::sqrt(12.0);
-  }
+  ptv::BedHeightMap map = ptv::ReadBedHeight(file);
+  b.z = std::move(map.z);
+  b.x = std::move(map.x);
+  b.height = std::move(map.height);
+  b.valid = std::move(map.valid);
+  if (map.y.size() > 1) b.se_m = (map.y[1] - map.y[0]) / std::sqrt(12.0);
   if (file.HasAttribute("/", "rpm")) {
     CheckRpm(file.GetDoubleAttribute("/", "rpm"), run.rpm, "attribute rpm", b.path, yaml_source,
              run_index);
@@ -442,85 +336,31 @@ BedProduct ReadBed(const RunInputs& run, const std::string& yaml_source, std::si
 
 namespace {
 
-// Per-snapshot surface velocity and bed height of each (z, x) column, the way the run file's
-// averages are made (dem/src/run.cpp): the mean over particles within one diameter of the
-// column's top, and the half-maximum of the solid-fraction profile scanned from the top.
+// Per-snapshot surface velocity and bed height of each (z, x) column, by the definitions the
+// run file's averages use (core/columns.h), the layer one (largest) diameter thick.
 struct SnapshotColumns {
-  std::vector<double> vz, vx, bed;
-  std::vector<std::uint8_t> valid;
+  SurfaceLayer surface;
+  ColumnHeights bed;
 };
 
-SnapshotColumns ColumnsOf(const H5File& file, const std::string& group,
-                          const std::vector<double>& xs, const std::vector<double>& ys,
-                          const std::vector<double>& zs) {
-  const auto pos = file.Read<double>(group + "/position").data;
-  const auto vel = file.Read<double>(group + "/velocity").data;
-  const auto rad = file.Read<double>(group + "/radius").data;
-  const std::size_t nx = xs.size(), ny = ys.size(), nz = zs.size(), n = rad.size();
-  if (pos.size() != 3 * n || vel.size() != 3 * n) {
-    throw InputError(
-        fmt::format("{}: {}: position, velocity and radius hold different particle "
-                    "counts ({}, {}, {} values)",
-                    file.path(), group, pos.size(), vel.size(), n));
-  }
-  CheckFinite(pos, nullptr, file.path(), group + "/position");
-  CheckFinite(vel, nullptr, file.path(), group + "/velocity");
-  CheckFinite(rad, nullptr, file.path(), group + "/radius");
-  const double dx = nx > 1 ? xs[1] - xs[0] : 1, dy = ny > 1 ? ys[1] - ys[0] : 1,
-               dz = nz > 1 ? zs[1] - zs[0] : 1;
-  const double x0 = xs[0] - dx / 2, y0 = ys[0] - dy / 2, z0 = zs[0] - dz / 2;
-  std::vector<double> top(nx * nz, -1e30), volume(nx * ny * nz, 0);
-  std::vector<long> col(n, -1);
+SnapshotColumns ColumnsOf(const dem::Snapshot& snap, const std::vector<double>& xs,
+                          const std::vector<double>& ys, const std::vector<double>& zs) {
+  const std::size_t n = snap.size();
+  std::vector<double> x(n), y(n), z(n), vx(n), vz(n);
   double d = 0;
   for (std::size_t i = 0; i < n; ++i) {
-    d = std::max(d, 2 * rad[i]);
-    const long ix = static_cast<long>(std::floor((pos[3 * i] - x0) / dx));
-    const long iz = static_cast<long>(std::floor((pos[3 * i + 2] - z0) / dz));
-    if (ix < 0 || ix >= static_cast<long>(nx) || iz < 0 || iz >= static_cast<long>(nz)) continue;
-    col[i] = iz * static_cast<long>(nx) + ix;
-    const double y = pos[3 * i + 1], r = rad[i];
-    top[col[i]] = std::max(top[col[i]], y);
-    auto below = [&](double t) {
-      t = std::clamp(t, -r, r);
-      return std::numbers::pi * (r + t) * (r + t) * (2 * r - t) / 3;
-    };
-    const long lo = std::max(0L, static_cast<long>(std::floor((y - r - y0) / dy)));
-    const long hi =
-        std::min(static_cast<long>(ny) - 1, static_cast<long>(std::floor((y + r - y0) / dy)));
-    for (long k = lo; k <= hi; ++k) {
-      const double ya = y0 + k * dy - y;
-      volume[(iz * ny + k) * nx + ix] += below(ya + dy) - below(ya);
-    }
+    x[i] = snap.position[3 * i];
+    y[i] = snap.position[3 * i + 1];
+    z[i] = snap.position[3 * i + 2];
+    vx[i] = snap.velocity[3 * i];
+    vz[i] = snap.velocity[3 * i + 2];
+    d = std::max(d, 2 * snap.radius[i]);
   }
-  SnapshotColumns c;
-  c.vz.assign(nx * nz, 0);
-  c.vx.assign(nx * nz, 0);
-  c.bed.assign(nx * nz, 0);
-  c.valid.assign(nx * nz, 0);
-  std::vector<double> count(nx * nz, 0);
-  for (std::size_t i = 0; i < n; ++i) {
-    if (col[i] < 0 || pos[3 * i + 1] < top[col[i]] - d) continue;
-    c.vz[col[i]] += vel[3 * i + 2];
-    c.vx[col[i]] += vel[3 * i];
-    count[col[i]] += 1;
-  }
-  for (std::size_t k = 0; k < nx * nz; ++k) {
-    if (count[k] == 0) continue;
-    c.vz[k] /= count[k];
-    c.vx[k] /= count[k];
-    c.valid[k] = 1;
-    const std::size_t iz = k / nx, ix = k % nx;
-    double peak = 0;
-    for (std::size_t iy = 0; iy < ny; ++iy) peak = std::max(peak, volume[(iz * ny + iy) * nx + ix]);
-    for (std::size_t iy = ny; iy-- > 0 && peak > 0;) {
-      const double f = volume[(iz * ny + iy) * nx + ix];
-      if (f < peak / 2) continue;
-      const double above = iy + 1 < ny ? volume[(iz * ny + iy + 1) * nx + ix] : 0;
-      c.bed[k] = y0 + (iy + 0.5 + (f - peak / 2) / (f - above)) * dy;
-      break;
-    }
-  }
-  return c;
+  const ColumnGrid grid = ColumnGrid::FromCentres(xs, ys, zs);
+  const ColumnParticles particles{x, y, z, vx, vz, snap.radius};
+  std::vector<double> volume(grid.cells(), 0.0);
+  AddSolidVolume(grid, particles, &volume);
+  return {TopLayerVelocity(grid, particles, d), HalfMaximumHeights(grid, volume)};
 }
 
 }  // namespace
@@ -529,120 +369,67 @@ DemProduct ReadDem(const RunInputs& run, const std::string& yaml_source, std::si
   DemProduct p;
   p.path = run.dem;
   const H5File file = OpenProduct(run.dem, "dem", "dem_run", yaml_source, run_index);
-  if (!file.HasAttribute("/", "config")) {
-    throw InputError(p.path + ": no config attribute: its rotation rate and axis are unknown");
-  }
-  YAML::Node config;
-  try {
-    config = YAML::Load(file.GetStringAttribute("/", "config"))["dem"];
-    if (!config || !config.IsMap() || !config["rpm"] || !config["chute"] ||
-        !config["chute"].IsMap() || !config["chute"]["z_axis"]) {
-      throw InputError(p.path + ": the config attribute lacks dem.rpm or dem.chute.z_axis");
-    }
-  } catch (const YAML::Exception& e) {
-    throw InputError(p.path + ": the config attribute is not YAML (" + e.what() + ")");
-  }
-  const std::string config_source = p.path + " (config attribute)";
-  p.rpm = FiniteNumber(config["rpm"], config_source, "dem.rpm");
-  p.z_axis_m = FiniteNumber(config["chute"]["z_axis"], config_source, "dem.chute.z_axis");
-  p.radius_m = config["chute"]["radius"]
-                   ? FiniteNumber(config["chute"]["radius"], config_source, "dem.chute.radius")
-                   : 0.035;
+  const dem::RunInfo info = dem::ReadRunInfo(file);
+  p.rpm = info.rpm;
+  p.z_axis_m = info.z_axis_m;
+  p.radius_m = info.radius_m;
   CheckRpm(p.rpm, run.rpm, "dem.rpm in its config", p.path, yaml_source, run_index);
-
-  for (const char* name : {"fields/x", "fields/y", "fields/z", "fields/surface_velocity_z",
-                           "fields/surface_velocity_x", "fields/surface_samples",
-                           "fields/bed_height", "fields/bed_height_valid"}) {
-    if (!file.Exists(name)) throw InputError(p.path + ": dataset " + name + " missing");
-  }
-  p.x = ReadDoubles(file, "fields/x");
-  p.z = ReadDoubles(file, "fields/z");
-  const std::vector<double> ys = ReadDoubles(file, "fields/y");
-  if (p.x.empty() || p.z.empty() || ys.empty()) throw InputError(p.path + ": empty field grid");
-  CheckFinite(p.x, nullptr, p.path, "fields/x");
-  CheckFinite(ys, nullptr, p.path, "fields/y");
-  CheckFinite(p.z, nullptr, p.path, "fields/z");
-  CheckIncreasing(ys, p.path, "fields/y");
-  CheckIncreasing(p.x, p.path, "fields/x");
-  CheckIncreasing(p.z, p.path, "fields/z");
-  for (const char* name :
-       {"fields/surface_velocity_z", "fields/surface_velocity_x", "fields/surface_samples",
-        "fields/bed_height", "fields/bed_height_valid"}) {
-    CheckShape(file, name, p.z.size(), p.x.size());
-  }
-  const std::vector<double> samples = ReadDoubles(file, "fields/surface_samples");
-  std::vector<std::uint8_t> valid(samples.size());
+  const dem::RunFields f = dem::ReadRunFields(file);
+  p.x = f.x;
+  p.z = f.z;
+  const std::size_t ncol = f.columns();
+  std::vector<std::uint8_t> valid(ncol);
   std::size_t n_valid = 0;
-  for (std::size_t k = 0; k < samples.size(); ++k) n_valid += valid[k] = samples[k] > 0;
+  for (std::size_t k = 0; k < ncol; ++k) n_valid += valid[k] = f.surface_samples[k] > 0;
   if (n_valid == 0) {
     throw InputError(p.path + ": empty DEM fields (no column was sampled; was the run averaged?)");
   }
-  p.bed = ReadDoubles(file, "fields/bed_height");
-  p.bed_valid = file.Read<std::uint8_t>("fields/bed_height_valid").data;
-  CheckFinite(samples, nullptr, p.path, "fields/surface_samples");
-  CheckFinite(p.bed, &p.bed_valid, p.path, "fields/bed_height");
-  const std::size_t ncol = p.z.size() * p.x.size();
+  p.bed = f.bed_height;
+  p.bed_valid = f.bed_height_valid;
   std::vector<double> se_vz(ncol, 0), se_vx(ncol, 0);
   p.bed_se.assign(ncol, 0);
 
   // Temporal standard error: from the run's own per-column spread if it stores one, else from
   // the snapshots taken while averaging (at least three), else none.
-  double from = 0, to = 0;
-  if (file.HasAttribute("fields", "average_from")) {
-    from = file.GetDoubleAttribute("fields", "average_from");
-    to = file.GetDoubleAttribute("fields", "average_to");
-  }
+  const double from = f.average_from, to = f.average_to;
   std::vector<std::string> window;
-  if (file.Exists("snapshots")) {
-    std::vector<std::string> names = file.List("snapshots");
-    std::sort(names.begin(), names.end());
-    for (const auto& name : names) {
-      const std::string g = "snapshots/" + name;
-      const double t = file.HasAttribute(g, "time") ? file.GetDoubleAttribute(g, "time") : -1;
-      if (t >= from - 1e-9 && t <= to + 1e-9) window.push_back(g);
-      p.last_snapshot = g;
-      p.last_snapshot_time = t;
-    }
+  for (const auto& snap : info.snapshots) {
+    if (snap.time_s >= from - 1e-9 && snap.time_s <= to + 1e-9) window.push_back(snap.name);
   }
-  if (file.Exists("fields/surface_velocity_z_std") &&
-      file.Exists("fields/surface_velocity_x_std")) {
-    const auto sz = ReadDoubles(file, "fields/surface_velocity_z_std");
-    const auto sx = ReadDoubles(file, "fields/surface_velocity_x_std");
-    if (sz.size() != ncol || sx.size() != ncol) {
-      throw InputError(p.path + ": fields/surface_velocity_*_std do not match the field grid");
-    }
-    CheckFinite(sz, &valid, p.path, "fields/surface_velocity_z_std");
-    CheckFinite(sx, &valid, p.path, "fields/surface_velocity_x_std");
+  if (!info.snapshots.empty()) {
+    p.last_snapshot = "snapshots/" + info.snapshots.back().name;
+    p.last_snapshot_time = info.snapshots.back().time_s;
+  }
+  auto standard_error = [](const std::vector<double>& std, const std::vector<double>& n,
+                           std::size_t k) { return n[k] > 1 ? std[k] / std::sqrt(n[k]) : 0.0; };
+  if (!f.surface_velocity_z_std.empty() && !f.surface_velocity_x_std.empty()) {
     for (std::size_t k = 0; k < ncol; ++k) {
-      if (samples[k] > 1) {
-        se_vz[k] = sz[k] / std::sqrt(samples[k]);
-        se_vx[k] = sx[k] / std::sqrt(samples[k]);
-      }
+      se_vz[k] = standard_error(f.surface_velocity_z_std, f.surface_samples, k);
+      se_vx[k] = standard_error(f.surface_velocity_x_std, f.surface_samples, k);
     }
     p.uncertainty =
         "DEM temporal standard error std/sqrt(samples) of fields/surface_velocity_*_std";
-    if (file.Exists("fields/bed_height_std")) {
-      const auto sb = ReadDoubles(file, "fields/bed_height_std");
-      if (sb.size() != ncol) {
-        throw InputError(p.path + ": fields/bed_height_std does not match the field grid");
-      }
-      CheckFinite(sb, &p.bed_valid, p.path, "fields/bed_height_std");
-      const double n = static_cast<double>(file.GetIntAttribute("fields", "samples"));
-      for (std::size_t k = 0; k < ncol; ++k) p.bed_se[k] = n > 1 ? sb[k] / std::sqrt(n) : 0;
+    if (!f.bed_height_std.empty()) {
+      // Per column: the samples that had a bed there (older files: all samples).
+      const std::vector<double> nb = f.bed_height_samples.empty()
+                                         ? std::vector<double>(ncol, f.samples)
+                                         : f.bed_height_samples;
+      for (std::size_t k = 0; k < ncol; ++k) p.bed_se[k] = standard_error(f.bed_height_std, nb, k);
+      p.uncertainty += " and fields/bed_height_std";
     }
   } else if (window.size() >= 3) {
     std::vector<double> s1z(ncol, 0), s2z(ncol, 0), s1x(ncol, 0), s2x(ncol, 0), s1b(ncol, 0),
         s2b(ncol, 0), nv(ncol, 0);
-    for (const auto& g : window) {
-      const SnapshotColumns c = ColumnsOf(file, g, p.x, ys, p.z);
+    for (const auto& name : window) {
+      const SnapshotColumns c = ColumnsOf(dem::ReadSnapshot(file, name), p.x, f.y, p.z);
       for (std::size_t k = 0; k < ncol; ++k) {
-        if (!c.valid[k]) continue;
-        s1z[k] += c.vz[k];
-        s2z[k] += c.vz[k] * c.vz[k];
-        s1x[k] += c.vx[k];
-        s2x[k] += c.vx[k] * c.vx[k];
-        s1b[k] += c.bed[k];
-        s2b[k] += c.bed[k] * c.bed[k];
+        if (!c.surface.valid[k]) continue;
+        s1z[k] += c.surface.vz[k];
+        s2z[k] += c.surface.vz[k] * c.surface.vz[k];
+        s1x[k] += c.surface.vx[k];
+        s2x[k] += c.surface.vx[k] * c.surface.vx[k];
+        s1b[k] += c.bed.height[k];
+        s2b[k] += c.bed.height[k] * c.bed.height[k];
         nv[k] += 1;
       }
     }
@@ -665,12 +452,8 @@ DemProduct ReadDem(const RunInputs& run, const std::string& yaml_source, std::si
         "0",
         window.size(), from, to);
   }
-  const std::vector<double> vz = ReadDoubles(file, "fields/surface_velocity_z"),
-                            vx = ReadDoubles(file, "fields/surface_velocity_x");
-  CheckFinite(vz, &valid, p.path, "fields/surface_velocity_z");
-  CheckFinite(vx, &valid, p.path, "fields/surface_velocity_x");
-  p.vz = {p.z, p.x, vz, valid};
-  p.vx = {p.z, p.x, vx, valid};
+  p.vz = {p.z, p.x, f.surface_velocity_z, valid};
+  p.vx = {p.z, p.x, f.surface_velocity_x, valid};
   p.se_vz = {p.z, p.x, se_vz, valid};
   p.se_vx = {p.z, p.x, se_vx, valid};
   return p;

@@ -376,4 +376,15 @@ std::string Config::EffectiveYaml() const {
 
 const std::string& Config::source() const { return root_->source; }
 
+double FiniteYamlNumber(const YAML::Node& node, const std::string& source, const std::string& key) {
+  double value = 0;
+  try {
+    value = node.as<double>();
+  } catch (const YAML::Exception&) {
+    throw InputError(source + ": " + key + " must be a number");
+  }
+  if (!std::isfinite(value)) throw InputError(source + ": " + key + " must be a finite number");
+  return value;
+}
+
 }  // namespace chutelab

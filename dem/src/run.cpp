@@ -10,9 +10,11 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include "chutelab/core/columns.h"
 #include "chutelab/core/error.h"
 #include "chutelab/core/hdf5.h"
 #include "chutelab/core/output.h"
+#include "chutelab/dem/run_file.h"
 #include "chutelab/dem/scene.h"
 
 namespace chutelab::dem {
@@ -47,72 +49,54 @@ std::vector<Eigen::Vector3d> FeedSlab(const SceneOptions& s, double* slab_depth)
 }
 
 struct Accumulators {
-  int nx, ny, nz;
-  double x0, y0, z0, dx, dy, dz;
+  ColumnGrid grid;
   std::vector<double> volume, mass, mvx, mvy, mvz;  // [z][y][x]
   std::vector<double> surf_vz, surf_vx;             // [z][x] sums over samples
   std::vector<double> surf_vz2, surf_vx2;           // [z][x] sums of squares (temporal spread)
   std::vector<double> surf_count;
+  std::vector<double> bed_sum, bed_sum2, bed_count;  // [z][x] of each sample's own bed height
+  std::vector<double> sample_volume;                 // [z][y][x] scratch: one sample's volume
   int samples = 0;
 };
 
 void Sample(const Engine& engine, Accumulators& acc, double d) {
-  const auto& x = engine.x();
+  const ColumnGrid& g = acc.grid;
+  const ColumnParticles particles{engine.x(),  engine.y(),  engine.z(),
+                                  engine.vx(), engine.vz(), engine.radius()};
+  // The running volume gets each particle directly (not a sample's sum), so the averaged solid
+  // fraction does not depend on how samples are grouped.
+  AddSolidVolume(g, particles, &acc.volume);
+  // Mass and momentum go to the centre's cell.
   const auto& y = engine.y();
-  const auto& z = engine.z();
-  const auto& vx = engine.vx();
-  const auto& vz = engine.vz();
-  const auto& vy = engine.vy();
   const auto& m = engine.mass();
-  const auto& r = engine.radius();
-  const int ncol = acc.nx * acc.nz;
-  std::vector<double> top(ncol, -1e30);
-  std::vector<int> col_of(engine.size(), -1);
   for (std::size_t i = 0; i < engine.size(); ++i) {
-    const int ix = static_cast<int>(std::floor((x[i] - acc.x0) / acc.dx));
-    const int iy = static_cast<int>(std::floor((y[i] - acc.y0) / acc.dy));
-    const int iz = static_cast<int>(std::floor((z[i] - acc.z0) / acc.dz));
-    if (ix < 0 || ix >= acc.nx || iz < 0 || iz >= acc.nz) continue;
-    col_of[i] = iz * acc.nx + ix;
-    top[col_of[i]] = std::max(top[col_of[i]], y[i]);
-    // Volume is shared among the y cells the sphere spans (exact slice volumes), so the
-    // solid-fraction profile that gives the bed height is not broken up by cells thinner
-    // than a particle; mass and momentum go to the centre's cell.
-    const double ri = r[i];
-    auto below = [&](double t) {  // volume of the sphere below y_i + t
-      t = std::clamp(t, -ri, ri);
-      return std::numbers::pi * (ri + t) * (ri + t) * (2 * ri - t) / 3;
-    };
-    const int iy_lo = std::max(0, static_cast<int>(std::floor((y[i] - ri - acc.y0) / acc.dy)));
-    const int iy_hi =
-        std::min(acc.ny - 1, static_cast<int>(std::floor((y[i] + ri - acc.y0) / acc.dy)));
-    for (int k = iy_lo; k <= iy_hi; ++k) {
-      const double ya = acc.y0 + k * acc.dy - y[i], yb = ya + acc.dy;
-      acc.volume[(iz * acc.ny + k) * acc.nx + ix] += below(yb) - below(ya);
-    }
-    if (iy < 0 || iy >= acc.ny) continue;
-    const int c = (iz * acc.ny + iy) * acc.nx + ix;
-    acc.mass[c] += m[i];
-    acc.mvx[c] += m[i] * vx[i];
-    acc.mvy[c] += m[i] * vy[i];
-    acc.mvz[c] += m[i] * vz[i];
+    const long c = g.ColumnOf(engine.x()[i], engine.z()[i]);
+    const int iy = static_cast<int>(std::floor((y[i] - g.y0) / g.dy));
+    if (c < 0 || iy < 0 || iy >= g.ny) continue;
+    const std::size_t cell = (c / g.nx * g.ny + iy) * g.nx + c % g.nx;
+    acc.mass[cell] += m[i];
+    acc.mvx[cell] += m[i] * engine.vx()[i];
+    acc.mvy[cell] += m[i] * engine.vy()[i];
+    acc.mvz[cell] += m[i] * engine.vz()[i];
   }
-  // Surface velocity: the particles within one diameter of the column's highest one.
-  std::vector<double> svz(ncol, 0), svx(ncol, 0), sn(ncol, 0);
-  for (std::size_t i = 0; i < engine.size(); ++i) {
-    const int c = col_of[i];
-    if (c < 0 || y[i] < top[c] - d) continue;
-    svz[c] += vz[i];
-    svx[c] += vx[i];
-    sn[c] += 1;
-  }
-  for (int c = 0; c < ncol; ++c) {
-    if (sn[c] == 0) continue;
-    acc.surf_vz[c] += svz[c] / sn[c];
-    acc.surf_vx[c] += svx[c] / sn[c];
-    acc.surf_vz2[c] += (svz[c] / sn[c]) * (svz[c] / sn[c]);
-    acc.surf_vx2[c] += (svx[c] / sn[c]) * (svx[c] / sn[c]);
+  const SurfaceLayer surface = TopLayerVelocity(g, particles, d);
+  for (std::size_t c = 0; c < g.columns(); ++c) {
+    if (!surface.valid[c]) continue;
+    acc.surf_vz[c] += surface.vz[c];
+    acc.surf_vx[c] += surface.vx[c];
+    acc.surf_vz2[c] += surface.vz[c] * surface.vz[c];
+    acc.surf_vx2[c] += surface.vx[c] * surface.vx[c];
     acc.surf_count[c] += 1;
+  }
+  // This sample's bed height, for the temporal spread (fields/bed_height_std).
+  std::fill(acc.sample_volume.begin(), acc.sample_volume.end(), 0.0);
+  AddSolidVolume(g, particles, &acc.sample_volume);
+  const ColumnHeights bed = HalfMaximumHeights(g, acc.sample_volume);
+  for (std::size_t c = 0; c < g.columns(); ++c) {
+    if (!bed.valid[c]) continue;
+    acc.bed_sum[c] += bed.height[c];
+    acc.bed_sum2[c] += bed.height[c] * bed.height[c];
+    acc.bed_count[c] += 1;
   }
   ++acc.samples;
 }
@@ -296,19 +280,23 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
                                   restart_path.empty() ? std::vector<std::string>{}
                                                        : std::vector<std::string>{restart_path}});
   Accumulators acc;
-  acc.nx = scene.fields.nx;
-  acc.ny = scene.fields.ny;
-  acc.nz = scene.fields.nz;
-  acc.x0 = -R;
-  acc.y0 = 0;
-  acc.z0 = scene.chute.z_start;
-  acc.dx = 2 * R / acc.nx;
-  acc.dy = R / acc.ny;
-  acc.dz = (scene.chute.z_outlet - scene.chute.z_start) / acc.nz;
-  const std::size_t ncell = static_cast<std::size_t>(acc.nx) * acc.ny * acc.nz;
-  for (auto* v : {&acc.volume, &acc.mass, &acc.mvx, &acc.mvy, &acc.mvz}) v->assign(ncell, 0);
-  for (auto* v : {&acc.surf_vz, &acc.surf_vx, &acc.surf_vz2, &acc.surf_vx2, &acc.surf_count}) {
-    v->assign(acc.nx * acc.nz, 0);
+  ColumnGrid& grid = acc.grid;
+  grid.nx = scene.fields.nx;
+  grid.ny = scene.fields.ny;
+  grid.nz = scene.fields.nz;
+  grid.x0 = -R;
+  grid.y0 = 0;
+  grid.z0 = scene.chute.z_start;
+  grid.dx = 2 * R / grid.nx;
+  grid.dy = R / grid.ny;
+  grid.dz = (scene.chute.z_outlet - scene.chute.z_start) / grid.nz;
+  const std::size_t ncell = grid.cells();
+  for (auto* v : {&acc.volume, &acc.mass, &acc.mvx, &acc.mvy, &acc.mvz, &acc.sample_volume}) {
+    v->assign(ncell, 0);
+  }
+  for (auto* v : {&acc.surf_vz, &acc.surf_vx, &acc.surf_vz2, &acc.surf_vx2, &acc.surf_count,
+                  &acc.bed_sum, &acc.bed_sum2, &acc.bed_count}) {
+    v->assign(grid.columns(), 0);
   }
 
   std::vector<double> series_t, series_rate, series_holdup;
@@ -319,26 +307,25 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   std::vector<std::size_t> snap_counts;
   auto write_snapshot = [&] {
     const std::string name = Num(static_cast<double>(snaps.size()), "%06.0f");
-    const std::string g = "snapshots/" + name;
     const std::uint64_t n = engine.size();
-    std::vector<double> pos(3 * n), vel(3 * n), om(3 * n), rad(n);
-    std::vector<std::int64_t> ids(n);
+    Snapshot snap;
+    snap.time_s = engine.time();
+    snap.position.resize(3 * n);
+    snap.velocity.resize(3 * n);
+    snap.omega.resize(3 * n);
+    snap.radius.resize(n);
+    snap.id.resize(n);
     for (std::size_t i = 0; i < n; ++i) {
       const ParticleState p = engine.Particle(i);
       for (int k = 0; k < 3; ++k) {
-        pos[3 * i + k] = p.position[k];
-        vel[3 * i + k] = p.velocity[k];
-        om[3 * i + k] = p.omega[k];
+        snap.position[3 * i + k] = p.position[k];
+        snap.velocity[3 * i + k] = p.velocity[k];
+        snap.omega[3 * i + k] = p.omega[k];
       }
-      rad[i] = p.radius;
-      ids[i] = p.id;
+      snap.radius[i] = p.radius;
+      snap.id[i] = p.id;
     }
-    out.Write(g + "/position", pos, {n, 3});
-    out.Write(g + "/velocity", vel, {n, 3});
-    out.Write(g + "/omega", om, {n, 3});
-    out.Write(g + "/radius", rad, {n});
-    out.Write(g + "/id", ids, {n});
-    out.SetAttribute(g, "time", engine.time());
+    WriteSnapshot(out, name, snap);
     snaps.emplace_back(name, engine.time());
     snap_counts.push_back(n);
   };
@@ -533,83 +520,51 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   if (snaps.empty() || snaps.back().second < engine.time() - 0.5 * dt) write_snapshot();
 
   // Fields [z, y, x] and surface fields [z, x].
-  const std::uint64_t nx = acc.nx, ny = acc.ny, nz = acc.nz;
-  const double cell_volume = acc.dx * acc.dy * acc.dz;
-  std::vector<double> phi(ncell, 0), ux(ncell, 0), uy(ncell, 0), uz(ncell, 0);
+  const std::size_t ncol = grid.columns();
+  const double cell_volume = grid.dx * grid.dy * grid.dz;
+  RunFields f;
+  for (auto* v : {&f.solid_fraction, &f.velocity_x, &f.velocity_y, &f.velocity_z}) {
+    v->assign(ncell, 0);
+  }
   for (std::size_t c = 0; c < ncell; ++c) {
-    if (acc.samples > 0) phi[c] = acc.volume[c] / (cell_volume * acc.samples);
+    if (acc.samples > 0) f.solid_fraction[c] = acc.volume[c] / (cell_volume * acc.samples);
     if (acc.mass[c] > 0) {
-      ux[c] = acc.mvx[c] / acc.mass[c];
-      uy[c] = acc.mvy[c] / acc.mass[c];
-      uz[c] = acc.mvz[c] / acc.mass[c];
+      f.velocity_x[c] = acc.mvx[c] / acc.mass[c];
+      f.velocity_y[c] = acc.mvy[c] / acc.mass[c];
+      f.velocity_z[c] = acc.mvz[c] / acc.mass[c];
     }
   }
-  std::vector<double> sx(nx * nz), sz(nx * nz), height(nx * nz, 0);
-  std::vector<double> sz_std(nx * nz, 0), sx_std(nx * nz, 0);
-  std::vector<std::uint8_t> valid(nx * nz, 0);
-  for (std::size_t c = 0; c < nx * nz; ++c) {
+  // Sample standard deviation over the samples (n - 1); 0 with fewer than two.
+  auto spread = [](double sum, double sum2, double n) {
+    if (n <= 1) return 0.0;
+    const double mean = sum / n;
+    return std::sqrt(std::max(0.0, (sum2 - n * mean * mean) / (n - 1)));
+  };
+  for (auto* v : {&f.surface_velocity_z, &f.surface_velocity_x, &f.surface_velocity_z_std,
+                  &f.surface_velocity_x_std, &f.bed_height_std}) {
+    v->assign(ncol, 0);
+  }
+  for (std::size_t c = 0; c < ncol; ++c) {
     const double n = acc.surf_count[c];
-    sz[c] = n > 0 ? acc.surf_vz[c] / n : 0;
-    sx[c] = n > 0 ? acc.surf_vx[c] / n : 0;
-    // Sample standard deviation over the samples (n - 1); 0 with fewer than two.
-    if (n > 1) {
-      sz_std[c] = std::sqrt(std::max(0.0, (acc.surf_vz2[c] - n * sz[c] * sz[c]) / (n - 1)));
-      sx_std[c] = std::sqrt(std::max(0.0, (acc.surf_vx2[c] - n * sx[c] * sx[c]) / (n - 1)));
-    }
+    f.surface_velocity_z[c] = n > 0 ? acc.surf_vz[c] / n : 0;
+    f.surface_velocity_x[c] = n > 0 ? acc.surf_vx[c] / n : 0;
+    f.surface_velocity_z_std[c] = spread(acc.surf_vz[c], acc.surf_vz2[c], n);
+    f.surface_velocity_x_std[c] = spread(acc.surf_vx[c], acc.surf_vx2[c], n);
+    f.bed_height_std[c] = spread(acc.bed_sum[c], acc.bed_sum2[c], acc.bed_count[c]);
   }
-  // Bed height: where the column's solid fraction, scanned from the top, first reaches half of
-  // its maximum (linear interpolation between cell centres).
-  for (std::size_t iz = 0; iz < nz; ++iz) {
-    for (std::size_t ix = 0; ix < nx; ++ix) {
-      double peak = 0;
-      for (std::size_t iy = 0; iy < ny; ++iy) peak = std::max(peak, phi[(iz * ny + iy) * nx + ix]);
-      if (peak <= 0) continue;
-      const double half = 0.5 * peak;
-      for (std::size_t iy = ny; iy-- > 0;) {
-        const double f = phi[(iz * ny + iy) * nx + ix];
-        if (f < half) continue;
-        const double above = iy + 1 < ny ? phi[(iz * ny + iy + 1) * nx + ix] : 0;
-        const double frac = (f - half) / (f - above);
-        height[iz * nx + ix] = acc.y0 + (iy + 0.5 + frac) * acc.dy;
-        valid[iz * nx + ix] = 1;
-        break;
-      }
-    }
-  }
-  std::vector<double> xs(nx), ys(ny), zs(nz);
-  for (std::size_t k = 0; k < nx; ++k) xs[k] = acc.x0 + (k + 0.5) * acc.dx;
-  for (std::size_t k = 0; k < ny; ++k) ys[k] = acc.y0 + (k + 0.5) * acc.dy;
-  for (std::size_t k = 0; k < nz; ++k) zs[k] = acc.z0 + (k + 0.5) * acc.dz;
-  out.Write("fields/x", xs);
-  out.Write("fields/y", ys);
-  out.Write("fields/z", zs);
-  for (const auto& [name, data] :
-       {std::pair<const char*, const std::vector<double>*>{"solid_fraction", &phi},
-        {"velocity_x", &ux},
-        {"velocity_y", &uy},
-        {"velocity_z", &uz}}) {
-    const std::string path = std::string("fields/") + name;
-    out.Write(path, *data, {nz, ny, nx});
-    out.AttachScale(path, 0, "fields/z");
-    out.AttachScale(path, 1, "fields/y");
-    out.AttachScale(path, 2, "fields/x");
-  }
-  for (const auto& [name, data] :
-       {std::pair<const char*, const std::vector<double>*>{"surface_velocity_z", &sz},
-        {"surface_velocity_x", &sx},
-        {"surface_velocity_z_std", &sz_std},
-        {"surface_velocity_x_std", &sx_std},
-        {"bed_height", &height},
-        {"surface_samples", &acc.surf_count}}) {
-    const std::string path = std::string("fields/") + name;
-    out.Write(path, *data, {nz, nx});
-    out.AttachScale(path, 0, "fields/z");
-    out.AttachScale(path, 1, "fields/x");
-  }
-  out.Write("fields/bed_height_valid", valid, {nz, nx});
-  out.SetAttribute("fields", "samples", static_cast<std::int64_t>(acc.samples));
-  out.SetAttribute("fields", "average_from", summary.average_from);
-  out.SetAttribute("fields", "average_to", summary.average_to);
+  f.surface_samples = acc.surf_count;
+  f.bed_height_samples = acc.bed_count;
+  // Bed height of the averaged solid fraction.
+  ColumnHeights bed = HalfMaximumHeights(grid, f.solid_fraction);
+  f.bed_height = std::move(bed.height);
+  f.bed_height_valid = std::move(bed.valid);
+  for (int k = 0; k < grid.nx; ++k) f.x.push_back(grid.x0 + (k + 0.5) * grid.dx);
+  for (int k = 0; k < grid.ny; ++k) f.y.push_back(grid.y0 + (k + 0.5) * grid.dy);
+  for (int k = 0; k < grid.nz; ++k) f.z.push_back(grid.z0 + (k + 0.5) * grid.dz);
+  f.samples = acc.samples;
+  f.average_from = summary.average_from;
+  f.average_to = summary.average_to;
+  WriteRunFields(out, f);
   out.Write("outflow/time", series_t);
   out.Write("outflow/mass_rate", series_rate);
   out.Write("outflow/holdup_mass", series_holdup);
@@ -619,19 +574,14 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   for (std::size_t k = 0; k < order.size(); ++k) order[k] = k;
   std::stable_sort(order.begin(), order.end(),
                    [&](std::size_t a, std::size_t b) { return tr_id[a] < tr_id[b]; });
-  auto pick = [&](const auto& v) {
-    std::remove_cvref_t<decltype(v)> o;
-    for (std::size_t k : order) o.push_back(v[k]);
-    return o;
-  };
-  if (!order.empty()) {
-    out.Write("tracers/id", pick(tr_id));
-    out.Write("tracers/frame", pick(tr_frame));
-    out.Write("tracers/time", pick(tr_t));
-    out.Write("tracers/X", pick(tr_x));
-    out.Write("tracers/Y", pick(tr_y));
-    out.Write("tracers/Z", pick(tr_z));
+  RunTracers tracers;
+  for (std::size_t k : order) {
+    tracers.id.push_back(tr_id[k]);
+    tracers.frame.push_back(tr_frame[k]);
+    tracers.time_s.push_back(tr_t[k]);
+    tracers.position.emplace_back(tr_x[k], tr_y[k], tr_z[k]);
   }
+  WriteRunTracers(out, tracers);
   out.SetAttribute("/", "dt", dt);  // after dem.stiffness, which may change dt and k_n
   out.SetAttribute("/", "k_n_particle", scene.engine.k_n_particle);
   out.SetAttribute("/", "k_n_wall", scene.engine.k_n_wall);

@@ -5,8 +5,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <numbers>
 
+#include "chutelab/core/columns.h"
 #include "chutelab/core/error.h"
 #include "chutelab/core/output.h"
 #include "chutelab/core/text_table.h"
@@ -117,28 +117,18 @@ void TrackDensity::AddTrack(std::span<const Eigen::Vector3d> world_positions) {
   scratch_.erase(std::unique(scratch_.begin(), scratch_.end()), scratch_.end());
   for (int c : scratch_) ++density_[c];
   ++tracks_;
-  // Volume of each track point's sphere, slice by slice over the cells of its column (as the
-  // DEM's solid fraction is made).
+  // Volume of each track point's sphere, slice by slice over the cells of its column (the DEM's
+  // solid volume, core/columns.h).
   const double r = 0.5 * options_.particle_diameter_m;
   const double y0 = options_.y_range_m[0];
   const double dy = cell.y();
-  auto below = [r](double t) {  // volume of the sphere below centre + t
-    t = std::clamp(t, -r, r);
-    return std::numbers::pi * (r + t) * (r + t) * (2 * r - t) / 3;
-  };
   for (const Eigen::Vector3d& p : positions) {
     Eigen::Vector3d in_column = p;
     in_column.y() = std::clamp(p.y(), y0 + 0.5 * dy, options_.y_range_m[1] - 0.5 * dy);
     const int c = CellIndex(in_column);
     if (c < 0 || p.y() + r < y0 || p.y() - r > options_.y_range_m[1]) continue;
     const int column = c - c % options_.y_cells;
-    const int lo = std::max(0, static_cast<int>(std::floor((p.y() - r - y0) / dy)));
-    const int hi =
-        std::min(options_.y_cells - 1, static_cast<int>(std::floor((p.y() + r - y0) / dy)));
-    for (int k = lo; k <= hi; ++k) {
-      const double a = y0 + k * dy - p.y();
-      volume_[column + k] += below(a + dy) - below(a);
-    }
+    AddSphereSlices(p.y(), r, y0, dy, options_.y_cells, &volume_[column], 1);
   }
 }
 
@@ -172,16 +162,12 @@ BedHeightMap TrackDensity::Compute() const {
       if (col[best] < o.min_tracks_per_column) continue;
       double h = map.y[best];
       if (o.estimator == HeightEstimator::kSolidFraction) {
-        const double* v = &volume_[(iz * nx + ix) * ny];
-        const double peak = *std::max_element(v, v + ny);
-        if (!(peak > 0)) continue;  // crossed by track segments, but no track point inside
-        const double half = 0.5 * peak;
+        // Crossed by track segments but holding no track point: no height.
         const double dy = (o.y_range_m[1] - o.y_range_m[0]) / o.y_cells;
-        std::size_t k = ny;
-        while (k-- > 0 && v[k] < half) {
+        if (!HalfMaximumHeight(&volume_[(iz * nx + ix) * ny], o.y_cells, 1, o.y_range_m[0], dy,
+                               &h)) {
+          continue;
         }
-        const double upper = k + 1 < ny ? v[k + 1] : 0.0;
-        h = map.y[k] + dy * (v[k] - half) / (v[k] - upper);
       }
       if (o.estimator == HeightEstimator::kHalfMaxEdge) {
         const double half = 0.5 * col[best];

@@ -12,57 +12,15 @@
 
 namespace chutelab::synth {
 
-DemRun ReadDemRun(const H5File& file) {
-  DemRun run;
-  if (!file.Exists("snapshots")) {
-    throw InputError(file.path() + ": not a DEM run (no snapshots/ group)");
-  }
-  for (const std::string& name : file.List("snapshots")) {
-    const std::string group = "snapshots/" + name;
-    DemSnapshotInfo info;
-    info.name = name;
-    info.time_s = file.GetDoubleAttribute(group, "time");
-    info.particles = static_cast<std::int64_t>(file.Shape(group + "/radius").at(0));
-    run.snapshots.push_back(info);
-  }
-  std::stable_sort(
-      run.snapshots.begin(), run.snapshots.end(),
-      [](const DemSnapshotInfo& a, const DemSnapshotInfo& b) { return a.time_s < b.time_s; });
-  if (file.Exists("tracers/id")) {
-    DemTracers& t = run.tracers;
-    t.id = file.Read<std::int64_t>("tracers/id").data;
-    t.frame = file.Read<std::int64_t>("tracers/frame").data;
-    t.time_s = file.Read<double>("tracers/time").data;
-    const auto x = file.Read<double>("tracers/X").data;
-    const auto y = file.Read<double>("tracers/Y").data;
-    const auto z = file.Read<double>("tracers/Z").data;
-    if (t.frame.size() != t.id.size() || x.size() != t.id.size() || y.size() != t.id.size() ||
-        z.size() != t.id.size() || t.time_s.size() != t.id.size()) {
-      throw InputError(file.path() + ": tracers/ arrays differ in length");
-    }
-    t.position.resize(t.id.size());
-    for (std::size_t i = 0; i < t.id.size(); ++i) t.position[i] = {x[i], y[i], z[i]};
-  }
-  return run;
-}
-
-std::vector<Sphere> ReadDemSnapshot(const H5File& file, const std::string& name) {
-  const std::string g = "snapshots/" + name;
-  const auto position = file.Read<double>(g + "/position");
-  const auto velocity = file.Read<double>(g + "/velocity");
-  const auto radius = file.Read<double>(g + "/radius");
-  const auto id = file.Read<std::int64_t>(g + "/id");
-  const std::size_t n = radius.size();
-  if (position.size() != 3 * n || velocity.size() != 3 * n || id.size() != n) {
-    throw InputError(file.path() + ": " + g + ": position/velocity/radius/id sizes differ");
-  }
-  std::vector<Sphere> spheres(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    spheres[i].centre = {position.data[3 * i], position.data[3 * i + 1], position.data[3 * i + 2]};
-    spheres[i].velocity = {velocity.data[3 * i], velocity.data[3 * i + 1],
-                           velocity.data[3 * i + 2]};
-    spheres[i].radius = radius.data[i];
-    spheres[i].id = id.data[i];
+std::vector<Sphere> SpheresOf(const dem::Snapshot& snapshot) {
+  std::vector<Sphere> spheres(snapshot.size());
+  for (std::size_t i = 0; i < spheres.size(); ++i) {
+    const double* p = &snapshot.position[3 * i];
+    const double* v = &snapshot.velocity[3 * i];
+    spheres[i].centre = {p[0], p[1], p[2]};
+    spheres[i].velocity = {v[0], v[1], v[2]};
+    spheres[i].radius = snapshot.radius[i];
+    spheres[i].id = snapshot.id[i];
   }
   return spheres;
 }

@@ -12,6 +12,7 @@
 
 #include "chutelab/compare/compare.h"
 #include "chutelab/core/hdf5.h"
+#include "chutelab/dem/run_file.h"
 
 namespace chutelab::compare::testing {
 
@@ -102,63 +103,49 @@ inline RunInputs WriteRate(const std::string& dir, double rpm, const Perturbatio
     f.Write("valid", valid, {zs.size(), xs.size()});
   }
   {
-    std::vector<double> dz, sz, sx, samples, bed;
-    std::vector<std::uint8_t> bed_valid;
-    for (double z : zs) dz.push_back(z + p.dem_z_offset);
+    // Through dem's writer; no *_std, so the comparison falls back to the snapshots' spread.
+    dem::RunFields f;
+    f.x = xs;
+    for (double z : zs) f.z.push_back(z + p.dem_z_offset);
+    for (int k = 0; k < 20; ++k) f.y.push_back(0.000875 + 0.00175 * k);
     for (double z : zs) {
       for (double x : xs) {
-        sz.push_back(p.dem_velocity_scale * Vz(z, x));
-        sx.push_back(p.dem_velocity_scale * Vx(z, x, rpm));
-        samples.push_back(50);
-        bed.push_back(Bed(z, rpm));
-        bed_valid.push_back(1);
+        f.surface_velocity_z.push_back(p.dem_velocity_scale * Vz(z, x));
+        f.surface_velocity_x.push_back(p.dem_velocity_scale * Vx(z, x, rpm));
+        f.surface_samples.push_back(50);
+        f.bed_height.push_back(Bed(z, rpm));
+        f.bed_height_valid.push_back(1);
       }
     }
-    std::vector<double> ys;
-    for (int k = 0; k < 20; ++k) ys.push_back(0.000875 + 0.00175 * k);
-    H5File f = H5File::Create(run.dem);
+    f.samples = 50;
+    f.average_from = 0.2;
+    f.average_to = 0.3;
+    H5File file = H5File::Create(run.dem);
     const double dem_rpm = p.dem_rpm >= 0 ? p.dem_rpm : rpm;
     WriteProvenance(
-        f, {"dem_run",
-            "dem:\n  rpm: " + std::to_string(dem_rpm) + "\n  chute: {radius: 0.035, z_axis: " +
-                std::to_string(-0.035 + p.dem_z_offset) + "}\n",
-            {}});
-    f.Write("fields/x", xs);
-    f.Write("fields/y", ys);
-    f.Write("fields/z", dz);
-    const std::vector<std::uint64_t> shape{zs.size(), xs.size()};
-    f.Write("fields/surface_velocity_z", sz, shape);
-    f.Write("fields/surface_velocity_x", sx, shape);
-    f.Write("fields/surface_samples", samples, shape);
-    f.Write("fields/bed_height", bed, shape);
-    f.Write("fields/bed_height_valid", bed_valid, shape);
-    f.SetAttribute("fields", "samples", std::int64_t{50});
-    f.SetAttribute("fields", "average_from", 0.2);
-    f.SetAttribute("fields", "average_to", 0.3);
+        file, {"dem_run",
+               "dem:\n  rpm: " + std::to_string(dem_rpm) + "\n  chute: {radius: 0.035, z_axis: " +
+                   std::to_string(-0.035 + p.dem_z_offset) + "}\n",
+               {}});
+    dem::WriteRunFields(file, f);
     // Snapshots: a particle per cell on the surface; the last one at t = 0.3 s (fig 2).
     const int count = std::max(1, p.window_snapshots);
     for (int k = 0; k < count; ++k) {
       const double factor = p.window_snapshots > 0 ? 1 + 0.01 * (k - (count - 1) / 2.0) : 1;
-      std::vector<double> pos, vel, rad;
-      std::vector<std::int64_t> id;
-      for (double z : dz) {
+      dem::Snapshot snap;
+      snap.time_s = count == 1 ? 0.3 : 0.22 + 0.08 * k / (count - 1);
+      for (double z : f.z) {
         for (double x : xs) {
           const double ze = z - p.dem_z_offset;
-          pos.insert(pos.end(), {x, Bed(ze, rpm), z});
-          vel.insert(vel.end(), {factor * p.dem_velocity_scale * Vx(ze, x, rpm), 0,
-                                 factor * p.dem_velocity_scale * Vz(ze, x)});
-          rad.push_back(1.5e-3);
-          id.push_back(static_cast<std::int64_t>(id.size()) + 1);
+          snap.position.insert(snap.position.end(), {x, Bed(ze, rpm), z});
+          snap.velocity.insert(snap.velocity.end(), {factor * p.dem_velocity_scale * Vx(ze, x, rpm),
+                                                     0, factor * p.dem_velocity_scale * Vz(ze, x)});
+          snap.omega.insert(snap.omega.end(), {0, 0, 0});
+          snap.radius.push_back(1.5e-3);
+          snap.id.push_back(static_cast<std::int64_t>(snap.id.size()) + 1);
         }
       }
-      const std::uint64_t n = rad.size();
-      const std::string g = "snapshots/00000" + std::to_string(k);
-      f.Write(g + "/position", pos, {n, 3});
-      f.Write(g + "/velocity", vel, {n, 3});
-      f.Write(g + "/omega", std::vector<double>(3 * n, 0), {n, 3});
-      f.Write(g + "/radius", rad, {n});
-      f.Write(g + "/id", id, {n});
-      f.SetAttribute(g, "time", count == 1 ? 0.3 : 0.22 + 0.08 * k / (count - 1));
+      dem::WriteSnapshot(file, "00000" + std::to_string(k), snap);
     }
   }
   return run;

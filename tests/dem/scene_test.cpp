@@ -163,6 +163,19 @@ TEST(DemRun, FeedsOutflowsAndWritesTheRunFile) {
   EXPECT_GT(valid_columns, 20);
   EXPECT_GT(h_max, 0.002);
   EXPECT_LT(h_max, 0.035);
+  // The temporal spread of each sample's bed height, where the bed stood in enough samples.
+  const auto height_std = file.Read<double>("fields/bed_height_std").data;
+  const auto height_samples = file.Read<double>("fields/bed_height_samples").data;
+  double std_max = 0;
+  for (std::size_t c = 0; c < height.size(); ++c) {
+    EXPECT_GE(height_std[c], 0);
+    if (height_samples[c] < 2) {
+      EXPECT_EQ(height_std[c], 0);
+    }
+    std_max = std::max(std_max, height_std[c]);
+  }
+  EXPECT_GT(std_max, 0);
+  EXPECT_LT(std_max, 0.035);
   EXPECT_GT(file.Shape("outflow/mass_rate")[0], 50u);
   EXPECT_TRUE(file.Exists("tracers/id"));
   EXPECT_TRUE(std::filesystem::exists(path + ".xdmf"));

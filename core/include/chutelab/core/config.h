@@ -238,4 +238,8 @@ void ConfigNode::GetEnum(std::string_view key, E* value, const EnumNames<E, N>& 
   Record(key, YAML::Node(std::string(EnumToString(names, *value))));
 }
 
+// A finite number from a YAML text outside a Config (a product's config attribute, a geometry
+// file); InputError "<source>: <key> must be a (finite) number" otherwise.
+double FiniteYamlNumber(const YAML::Node& node, const std::string& source, const std::string& key);
+
 }  // namespace chutelab

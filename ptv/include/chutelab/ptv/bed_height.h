@@ -120,4 +120,8 @@ void ReadBedHeightOptions(const ConfigNode& node, BedHeightOptions* options);
 void WriteBedHeight(const BedHeightMap& map, const std::string& h5_path,
                     const std::string& csv_path, const Provenance& provenance);
 
+// Reads the product back: z, x, height, valid (heights that are not finite count as invalid),
+// y when present; InputError naming the file and the dataset, or if no column is valid.
+BedHeightMap ReadBedHeight(const H5File& file);
+
 }  // namespace chutelab::ptv

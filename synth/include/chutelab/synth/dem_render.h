@@ -2,8 +2,8 @@
 // run file (DESIGN.md: snapshots/NNNNNN/{position, velocity, radius, id}, tracers/, fields/)
 // into PIV image pairs of the bed surface and 3-camera tracer sequences, with their truth.
 //
-//   DemRun run = ReadDemRun("run.h5");
-//   std::vector<Sphere> beads = ReadDemSnapshot(file, run.snapshots[k].name);
+//   const dem::RunInfo run = dem::ReadRunInfo(file);
+//   std::vector<Sphere> beads = SpheresOf(dem::ReadSnapshot(file, run.snapshots[k].name));
 //   ImageToChute map = FitImageToChute(piv_camera, surface_y_m);
 //   PivPair pair = RenderPivPair(renderer, beads, dt_s, 2 * k);
 //   SurfaceTruth truth(piv_camera.image_size, {16, 16});  truth.Add(pair, dt_s);
@@ -23,36 +23,14 @@
 #include <string>
 #include <vector>
 
-#include "chutelab/core/hdf5.h"
+#include "chutelab/dem/run_file.h"
 #include "chutelab/synth/camera.h"
 #include "chutelab/synth/scene_renderer.h"
 
 namespace chutelab::synth {
 
-struct DemSnapshotInfo {
-  std::string name;  // group under snapshots/
-  double time_s = 0;
-  std::int64_t particles = 0;
-};
-
-// Tracer states at the DEM's tracer rate: parallel arrays sorted by id then frame.
-struct DemTracers {
-  std::vector<std::int64_t> id, frame;
-  std::vector<double> time_s;
-  std::vector<Eigen::Vector3d> position;  // chute frame, m
-};
-
-struct DemRun {
-  std::vector<DemSnapshotInfo> snapshots;  // in time order
-  DemTracers tracers;
-};
-
-// Reads the snapshot list and the tracers of a DEM run file; InputError naming the file if it
-// is not one.
-DemRun ReadDemRun(const H5File& file);
-
-// All particles of one snapshot as spheres (chute frame), tracer flags unset.
-std::vector<Sphere> ReadDemSnapshot(const H5File& file, const std::string& name);
+// All particles of a DEM snapshot (dem::ReadSnapshot) as spheres, tracer flags unset.
+std::vector<Sphere> SpheresOf(const dem::Snapshot& snapshot);
 
 // The affine map from image coordinates (x_px, y_px; origin at the centre of the top-left pixel,
 // x right, y down) to chute (z, x) in metres on the plane y = surface_y_m:

@@ -1,0 +1,76 @@
+// The DEM run file (docs/formats.md, kind `dem_run`): its one reader and one writer. RunScene
+// writes through these; `compare`, `synth`, the apps and the tests read through them.
+//
+//   const H5File file = H5File::OpenReadOnly("run.h5");
+//   const RunInfo info = ReadRunInfo(file);        // the scene's rate and axis, the snapshots
+//   const RunFields fields = ReadRunFields(file);  // averaged grids, checked
+//   const Snapshot last = ReadSnapshot(file, info.snapshots.back().name);
+#pragma once
+
+#include <Eigen/Core>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "chutelab/core/hdf5.h"
+
+namespace chutelab::dem {
+
+// The averaged fields (`fields/`). Cells [z][y][x], columns [z][x]; SI units.
+struct RunFields {
+  std::vector<double> x, y, z;  // cell centres, m
+  // [z][y][x]; empty when read from a file without them.
+  std::vector<double> solid_fraction, velocity_x, velocity_y, velocity_z;
+  std::vector<double> surface_velocity_z, surface_velocity_x, surface_samples;  // [z][x]
+  // Temporal spread over the samples (core/columns.h per sample); empty when the file has none.
+  std::vector<double> surface_velocity_z_std, surface_velocity_x_std;
+  std::vector<double> bed_height;  // [z][x], m; valid where bed_height_valid
+  std::vector<std::uint8_t> bed_height_valid;
+  std::vector<double> bed_height_std, bed_height_samples;  // empty when the file has none
+  std::int64_t samples = 0;                                // averaging samples
+  double average_from = 0, average_to = 0;                 // s
+  std::size_t columns() const { return x.size() * z.size(); }
+};
+
+struct SnapshotInfo {
+  std::string name;  // group under snapshots/
+  double time_s = 0;
+  std::int64_t particles = 0;
+};
+
+// One snapshot's particles as parallel arrays (vectors as rows of three), chute frame.
+struct Snapshot {
+  double time_s = 0;
+  std::vector<double> position, velocity, omega;  // [n][3]: m, m/s (rotating frame), rad/s
+  std::vector<double> radius;                     // m
+  std::vector<std::int64_t> id;
+  std::size_t size() const { return radius.size(); }
+};
+
+// Tracer states at the DEM's tracer rate, sorted by id then frame (the PTV track layout).
+struct RunTracers {
+  std::vector<std::int64_t> id, frame;
+  std::vector<double> time_s;
+  std::vector<Eigen::Vector3d> position;  // chute frame, m
+};
+
+// What the run was: from its config attribute and its snapshot list.
+struct RunInfo {
+  std::string config_yaml;  // the effective configuration
+  double rpm = 0, z_axis_m = 0, radius_m = 0.035;
+  std::vector<SnapshotInfo> snapshots;  // in time order
+};
+
+// InputError naming the file (and the dataset or key) for anything missing or broken.
+RunInfo ReadRunInfo(const H5File& file);
+RunFields ReadRunFields(const H5File& file);
+Snapshot ReadSnapshot(const H5File& file, const std::string& name);
+RunTracers ReadRunTracers(const H5File& file);  // empty without tracers/
+
+// Writers of the same layout. WriteRunFields leaves out the arrays that are empty.
+void WriteRunFields(H5File& file, const RunFields& fields);
+void WriteSnapshot(H5File& file, const std::string& name, const Snapshot& snapshot);
+void WriteRunTracers(H5File& file, const RunTracers& tracers);
+
+}  // namespace chutelab::dem
