@@ -3,7 +3,8 @@
 # with Debian's matplotlib).
 chutelab_module(NAME compare
   SOURCES src/inputs.cpp src/products.cpp src/compare.cpp src/report.cpp src/digest.cpp
-  DEPS chutelab_core chutelab_piv chutelab_ptv chutelab_dem nlohmann_json::nlohmann_json
+  DEPS chutelab_core chutelab_piv chutelab_ptv chutelab_dem chutelab_synth
+       nlohmann_json::nlohmann_json
   PRIVATE_DEPS yaml-cpp OpenSSL::Crypto)
 # The figure script is found next to the executable (../share/chutelab), where it is installed,
 # or in the source tree; a copy in the build tree keeps build/apps/chutelab self-sufficient.

@@ -141,7 +141,8 @@ def ptv(samples, out):
 
 def piv(samples, out):
     geometry = read_yaml_scalars(samples / "piv" / "geometry.yaml")
-    dt, (a, b, _), (d, e, _) = geometry["dt_s"], geometry["image_to_chute.z"], geometry["image_to_chute.x"]
+    block = "chute_from_image" if "chute_from_image.z" in geometry else "image_to_chute"  # old name
+    dt, (a, b, _), (d, e, _) = geometry["dt_s"], geometry[block + ".z"], geometry[block + ".x"]
     truth = load_csv(samples / "piv" / "truth.csv")
     with h5py.File(out / "piv.h5", "r") as f:
         x, y = f["x"][...], f["y"][...]

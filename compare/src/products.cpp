@@ -20,6 +20,7 @@
 #include "chutelab/dem/run_file.h"
 #include "chutelab/piv/field_file.h"
 #include "chutelab/ptv/bed_height.h"
+#include "chutelab/synth/piv_geometry.h"
 
 namespace chutelab::compare::internal {
 
@@ -226,42 +227,12 @@ PivProduct ReadPiv(const RunInputs& run, const std::string& yaml_source, std::si
       throw InputError(fmt::format("{}: file not found (compare.runs[{}].piv_geometry in {})",
                                    run.piv_geometry, run_index, yaml_source));
     }
-    YAML::Node g;
-    try {
-      g = YAML::LoadFile(run.piv_geometry);
-    } catch (const YAML::Exception& e) {
-      throw InputError(run.piv_geometry + ": not a YAML file (" + e.what() + ")");
-    }
-    const YAML::Node map = g["image_to_chute"];
-    if (!map || !map["z"] || !map["x"]) {
-      throw InputError(run.piv_geometry + ": image_to_chute {z: [a, b, c], x: [d, e, f]} missing");
-    }
-    try {
-      const auto cz = map["z"].as<std::vector<double>>();
-      const auto cx = map["x"].as<std::vector<double>>();
-      if (cz.size() != 3 || cx.size() != 3) throw YAML::Exception(YAML::Mark(), "size");
-      for (const double c : {cz[0], cz[1], cz[2], cx[0], cx[1], cx[2]}) {
-        if (!std::isfinite(c)) {
-          throw InputError(run.piv_geometry + ": image_to_chute must hold finite numbers");
-        }
-      }
-      std::copy(cz.begin(), cz.end(), al.z_from_px.begin());
-      std::copy(cx.begin(), cx.end(), al.x_from_px.begin());
-      al.px_per_m =
-          g["px_per_m"] ? FiniteYamlNumber(g["px_per_m"], run.piv_geometry, "px_per_m") : 0;
-      al.dt_s = g["dt_s"] ? FiniteYamlNumber(g["dt_s"], run.piv_geometry, "dt_s") : 0;
-      al.rpm = g["rpm"] ? FiniteYamlNumber(g["rpm"], run.piv_geometry, "rpm") : -1;
-    } catch (const YAML::Exception&) {
-      throw InputError(run.piv_geometry +
-                       ": image_to_chute.z and .x must be three numbers each; px_per_m, dt_s, "
-                       "rpm numbers");
-    }
-    for (const char* key : {"units", "length_unit"}) {
-      if (g[key] && g[key].as<std::string>() != "m") {
-        throw InputError(run.piv_geometry + ": unknown units '" + g[key].as<std::string>() + "' (" +
-                         key + "); the chute frame is in m");
-      }
-    }
+    const synth::PivGeometry g = synth::ReadPivGeometry(run.piv_geometry);
+    al.z_from_px = g.z_from_px;
+    al.x_from_px = g.x_from_px;
+    al.px_per_m = g.px_per_m;
+    al.dt_s = g.dt_s;
+    al.rpm = g.rpm;
     al.source = run.piv_geometry;
     al.given = true;
     if (al.rpm >= 0) CheckRpm(al.rpm, run.rpm, "key rpm", run.piv_geometry, yaml_source, run_index);
@@ -275,11 +246,11 @@ PivProduct ReadPiv(const RunInputs& run, const std::string& yaml_source, std::si
   const double det = al.z_from_px[0] * al.x_from_px[1] - al.z_from_px[1] * al.x_from_px[0];
   if (!(std::abs(det) > 0) || !std::isfinite(det)) {
     throw InputError(al.source +
-                     ": image_to_chute is singular (z and x along the same image axis)");
+                     ": chute_from_image is singular (z and x along the same image axis)");
   }
   const double scale_of_map = 1 / std::sqrt(std::abs(det));  // px per m
   if (al.px_per_m > 0 && std::abs(al.px_per_m - scale_of_map) > 1e-3 * al.px_per_m) {
-    throw InputError(fmt::format("{}: px_per_m = {} but image_to_chute scales {} px per m",
+    throw InputError(fmt::format("{}: px_per_m = {} but chute_from_image scales {} px per m",
                                  al.source, al.px_per_m, scale_of_map));
   }
   if (file_scale > 0 && std::abs(file_scale - scale_of_map) > 1e-3 * file_scale) {

@@ -13,21 +13,21 @@
 
 namespace chutelab::ptv {
 
-bool WorldToChute::IsValid(std::string* why) const {
+bool ChuteFromWorld::IsValid(std::string* why) const {
   std::array<int, 3> seen{0, 0, 0};
   for (int k = 0; k < 3; ++k) {
     if (axis[k] < 0 || axis[k] > 2 || std::abs(sign[k]) != 1) {
-      if (why) *why = "world_to_chute: each of x, y, z must be X, Y or Z with an optional sign";
+      if (why) *why = "chute_from_world: each of x, y, z must be X, Y or Z with an optional sign";
       return false;
     }
     ++seen[static_cast<std::size_t>(axis[k])];
   }
   if (seen != std::array<int, 3>{1, 1, 1}) {
-    if (why) *why = "world_to_chute: x, y, z must use each world axis X, Y, Z once";
+    if (why) *why = "chute_from_world: x, y, z must use each world axis X, Y, Z once";
     return false;
   }
   if (!offset_m.allFinite()) {
-    if (why) *why = "world_to_chute: offset_m must be finite";
+    if (why) *why = "chute_from_world: offset_m must be finite";
     return false;
   }
   return true;
@@ -63,7 +63,7 @@ bool BedHeightOptions::IsValid(std::string* why) const {
   if (min_tracks_per_column < 1) {
     return fail(fmt::format("min_tracks_per_column = {}: must be >= 1", min_tracks_per_column));
   }
-  if (!world_to_chute.IsValid(why)) return false;
+  if (!chute_from_world.IsValid(why)) return false;
   return true;
 }
 
@@ -93,7 +93,7 @@ void TrackDensity::AddTrack(std::span<const Eigen::Vector3d> world_positions) {
   if (world_positions.empty()) return;
   chute_.resize(world_positions.size());
   for (std::size_t i = 0; i < world_positions.size(); ++i) {
-    chute_[i] = options_.world_to_chute.Apply(world_positions[i]);
+    chute_[i] = options_.chute_from_world.Apply(world_positions[i]);
   }
   const std::span<const Eigen::Vector3d> positions(chute_);
   scratch_.clear();
@@ -245,12 +245,14 @@ void ReadBedHeightOptions(const ConfigNode& node, BedHeightOptions* o) {
   node.Get("min_tracks_per_column", &o->min_tracks_per_column);
   node.Get("particle_diameter_m", &o->particle_diameter_m);
   node.GetEnum("estimator", &o->estimator, kHeightEstimatorNames);
-  const ConfigNode frame = node.Child("world_to_chute");
+  // world_to_chute is the key's older name, still read.
+  const ConfigNode frame =
+      node.Child(node.Has("world_to_chute") ? "world_to_chute" : "chute_from_world");
   const char* names[3] = {"x", "y", "z"};
   for (int k = 0; k < 3; ++k) {
     const char* axis_names[3] = {"X", "Y", "Z"};
-    std::string signed_axis = o->world_to_chute.sign[k] < 0 ? "-" : "";
-    signed_axis += axis_names[o->world_to_chute.axis[k]];
+    std::string signed_axis = o->chute_from_world.sign[k] < 0 ? "-" : "";
+    signed_axis += axis_names[o->chute_from_world.axis[k]];
     frame.Get(names[k], &signed_axis);
     std::string axis = signed_axis;
     double sign = 1;
@@ -261,10 +263,10 @@ void ReadBedHeightOptions(const ConfigNode& node, BedHeightOptions* o) {
     if (axis != "X" && axis != "Y" && axis != "Z") {
       frame.Fail(names[k], "'" + signed_axis + "': must be X, Y or Z, optionally signed (-Y)");
     }
-    o->world_to_chute.axis[k] = axis[0] - 'X';
-    o->world_to_chute.sign[k] = sign;
+    o->chute_from_world.axis[k] = axis[0] - 'X';
+    o->chute_from_world.sign[k] = sign;
   }
-  frame.Get("offset_m", &o->world_to_chute.offset_m);
+  frame.Get("offset_m", &o->chute_from_world.offset_m);
   std::string why;
   if (!o->IsValid(&why)) {
     const std::size_t space = why.find(' ');

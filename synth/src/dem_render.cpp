@@ -37,11 +37,11 @@ Eigen::Vector3d BackProjectToPlaneY(const PinholeCamera& camera, const Eigen::Ve
   return o + ((y_m - o.y()) / d.y()) * d;
 }
 
-Eigen::Vector2d ImageToChute::ChuteDisplacement(double dx_px, double dy_px) const {
+Eigen::Vector2d ChuteFromImage::ChuteDisplacement(double dx_px, double dy_px) const {
   return {z_row.x() * dx_px + z_row.y() * dy_px, x_row.x() * dx_px + x_row.y() * dy_px};
 }
 
-ImageToChute FitImageToChute(const PinholeCamera& camera, double surface_y_m) {
+ChuteFromImage FitChuteFromImage(const PinholeCamera& camera, double surface_y_m) {
   constexpr int kSteps = 17;
   const int w = camera.image_size.width, h = camera.image_size.height;
   Eigen::MatrixXd a(kSteps * kSteps, 3);
@@ -57,7 +57,7 @@ ImageToChute FitImageToChute(const PinholeCamera& camera, double surface_y_m) {
       ++row;
     }
   }
-  ImageToChute map;
+  ChuteFromImage map;
   map.surface_y_m = surface_y_m;
   const auto qr = a.colPivHouseholderQr();
   map.z_row = qr.solve(bz);

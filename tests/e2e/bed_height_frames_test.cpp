@@ -1,4 +1,4 @@
-// Bed height in the chute frame from plate-frame tracks (bedheight.world_to_chute): the PTV
+// Bed height in the chute frame from plate-frame tracks (bedheight.chute_from_world): the PTV
 // cameras are calibrated on the dot plate, so their tracks come in the plate frame (X = chute x,
 // Y = -chute z, Z = chute y); the option maps them back before binning.
 #include <gtest/gtest.h>
@@ -7,6 +7,7 @@
 
 #include "chutelab/core/config.h"
 #include "chutelab/core/error.h"
+#include "chutelab/core/frames.h"
 #include "chutelab/ptv/bed_height.h"
 #include "chutelab/synth/tracers.h"
 
@@ -23,7 +24,7 @@ BedHeightOptions Read(const std::string& yaml) {
 const char* kGrid =
     "  z_range_m: [-0.03, 0.03]\n  z_cells: 12\n  y_range_m: [0, 0.03]\n  y_cells: 20\n";
 
-TEST(BedHeightFrames, PlateFrameTracksWithWorldToChuteGiveTheChuteFrameBedHeight) {
+TEST(BedHeightFrames, PlateFrameTracksWithChuteFromWorldGiveTheChuteFrameBedHeight) {
   synth::ChuteStreamOptions flow;
   flow.surface_height_m = 0.012;
   flow.shear_exponent = 6;
@@ -41,7 +42,7 @@ TEST(BedHeightFrames, PlateFrameTracksWithWorldToChuteGiveTheChuteFrameBedHeight
   for (const auto& track : tracks) {
     chute.AddTrack(track.positions);
     std::vector<Eigen::Vector3d> in_plate;
-    for (const auto& p : track.positions) in_plate.emplace_back(p.x(), -p.z(), p.y());
+    for (const auto& p : track.positions) in_plate.push_back(PlateFromChute(p));
     plate.AddTrack(in_plate);
   }
   const BedHeightMap a = chute.Compute(), b = plate.Compute();
@@ -60,8 +61,8 @@ TEST(BedHeightFrames, PlateFrameTracksWithWorldToChuteGiveTheChuteFrameBedHeight
 
 TEST(BedHeightFrames, OffsetIsAddedInTheChuteFrame) {
   const BedHeightOptions o =
-      Read("bedheight:\n  world_to_chute: {x: X, y: Z, z: -Y, offset_m: [0.001, 0.002, 0.5]}\n");
-  const Eigen::Vector3d chute = o.world_to_chute.Apply({0.01, 0.02, 0.03});
+      Read("bedheight:\n  chute_from_world: {x: X, y: Z, z: -Y, offset_m: [0.001, 0.002, 0.5]}\n");
+  const Eigen::Vector3d chute = o.chute_from_world.Apply({0.01, 0.02, 0.03});
   EXPECT_DOUBLE_EQ(chute.x(), 0.011);
   EXPECT_DOUBLE_EQ(chute.y(), 0.032);
   EXPECT_DOUBLE_EQ(chute.z(), 0.48);

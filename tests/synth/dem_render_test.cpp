@@ -32,10 +32,10 @@ Eigen::Vector2d Centroid(const cv::Mat& image) {
   return {sx / sum, sy / sum};
 }
 
-TEST(ImageToChute, ExactForAStraightDownCamera) {
+TEST(ChuteFromImage, ExactForAStraightDownCamera) {
   const PinholeCamera camera = PivCamera();
   const double surface_y = 0.012;
-  const ImageToChute map = FitImageToChute(camera, surface_y);
+  const ChuteFromImage map = FitChuteFromImage(camera, surface_y);
   EXPECT_LT(map.rms_m, 1e-9);
   EXPECT_NEAR(map.px_per_m, 2200 / (1.0 - surface_y), 1e-6);
   // Image x runs downstream (+z), image y towards -x.
@@ -71,7 +71,7 @@ TEST(RenderPivPair, BeadImagesSitAtTheirProjectedCentresAndMoveByVelocityTimesDt
   EXPECT_NEAR(b.y(), seen.pixel_b.y(), 0.05);
   // Through the affine map at the bead's height, the displacement is (v_z, v_x) dt; the only
   // departure is the scale change of the bead's own y motion, |v_y| dt / depth (4e-5 here).
-  const ImageToChute map = FitImageToChute(camera, bead.centre.y());
+  const ChuteFromImage map = FitChuteFromImage(camera, bead.centre.y());
   const Eigen::Vector2d d = seen.pixel_b - seen.pixel_a;
   const Eigen::Vector2d chute = map.ChuteDisplacement(d.x(), d.y());
   const double displacement_px = bead.velocity.norm() * dt * map.px_per_m;  // ~4.9 px

@@ -21,7 +21,8 @@
 namespace chutelab::compare {
 
 // PIV image coordinates (px) to the chute frame (m): z = z_from_px . (x_px, y_px, 1),
-// x = x_from_px . (x_px, y_px, 1) (the `image_to_chute` block of a PIV geometry file).
+// x = x_from_px . (x_px, y_px, 1) (the `chute_from_image` block of a PIV geometry file,
+// synth/piv_geometry.h; `image_to_chute` is its older name).
 struct PivAlignment {
   std::array<double, 3> z_from_px{0, 0, 0};
   std::array<double, 3> x_from_px{0, 0, 0};

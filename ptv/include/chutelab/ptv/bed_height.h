@@ -38,9 +38,10 @@ inline constexpr EnumNames<HeightEstimator, 3> kHeightEstimatorNames{
 // The chute frame from the tracks' world frame: each chute axis is a signed world axis, then
 // `offset_m` (chute metres) is added: chute[k] = sign[k] * world[axis[k]] + offset_m[k].
 // PTV cameras calibrated on the dot plate give plate-frame tracks (X = chute x, Y = -chute z,
-// Z = chute y); read them with  world_to_chute: {x: X, y: Z, z: -Y}  (YAML; offset_m optional).
+// Z = chute y; core/frames.h); read them with  chute_from_world: {x: X, y: Z, z: -Y}  (YAML;
+// offset_m optional; the older key world_to_chute is still read).
 // Default: identity (tracks already in the chute frame).
-struct WorldToChute {
+struct ChuteFromWorld {
   std::array<int, 3> axis{0, 1, 2};     // world axis (0 = X, 1 = Y, 2 = Z) of chute x, y, z
   std::array<double, 3> sign{1, 1, 1};  // +1 or -1
   Eigen::Vector3d offset_m = Eigen::Vector3d::Zero();
@@ -54,7 +55,7 @@ struct WorldToChute {
 
 struct BedHeightOptions {
   // Track positions are mapped to the chute frame with this before binning.
-  WorldToChute world_to_chute;
+  ChuteFromWorld chute_from_world;
   // Cell grid in the chute frame (m): z streamwise, x spanwise, y normal to the chute axis.
   std::array<double, 2> z_range_m{0.0, 1.0};
   int z_cells = 250;
@@ -95,7 +96,7 @@ struct BedHeightMap {
 class TrackDensity {
  public:
   explicit TrackDensity(BedHeightOptions options);  // InputError if invalid
-  // One track's positions (world frame, see BedHeightOptions::world_to_chute) in frame order;
+  // One track's positions (world frame, see BedHeightOptions::chute_from_world) in frame order;
   // every cell a segment passes through counts once.
   void AddTrack(std::span<const Eigen::Vector3d> positions);
   BedHeightMap Compute() const;

@@ -4,7 +4,7 @@
 //
 //   const dem::RunInfo run = dem::ReadRunInfo(file);
 //   std::vector<Sphere> beads = SpheresOf(dem::ReadSnapshot(file, run.snapshots[k].name));
-//   ImageToChute map = FitImageToChute(piv_camera, surface_y_m);
+//   ChuteFromImage map = FitChuteFromImage(piv_camera, surface_y_m);
 //   PivPair pair = RenderPivPair(renderer, beads, dt_s, 2 * k);
 //   SurfaceTruth truth(piv_camera.image_size, {16, 16});  truth.Add(pair, dt_s);
 //
@@ -37,7 +37,7 @@ std::vector<Sphere> SpheresOf(const dem::Snapshot& snapshot);
 //   z = a x_px + b y_px + c,  x = d x_px + e y_px + f
 // fitted by least squares to the exact back-projection of a pixel grid. Exact for an
 // undistorted camera looking along -y; `rms_m` says how far from affine the view is.
-struct ImageToChute {
+struct ChuteFromImage {
   Eigen::Vector3d z_row = Eigen::Vector3d::Zero();  // (a, b, c)
   Eigen::Vector3d x_row = Eigen::Vector3d::Zero();  // (d, e, f)
   double px_per_m = 0;                              // 1 / sqrt(|ae - bd|)
@@ -46,7 +46,7 @@ struct ImageToChute {
   // Chute (z, x) displacement (m) of an image displacement (px).
   Eigen::Vector2d ChuteDisplacement(double dx_px, double dy_px) const;
 };
-ImageToChute FitImageToChute(const PinholeCamera& camera, double surface_y_m);
+ChuteFromImage FitChuteFromImage(const PinholeCamera& camera, double surface_y_m);
 
 // Where a ray through `pixel` meets the plane y = y_m (chute frame).
 Eigen::Vector3d BackProjectToPlaneY(const PinholeCamera& camera, const Eigen::Vector2d& pixel,
