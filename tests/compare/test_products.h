@@ -13,6 +13,8 @@
 #include "chutelab/compare/compare.h"
 #include "chutelab/core/hdf5.h"
 #include "chutelab/dem/run_file.h"
+#include "chutelab/piv/io.h"
+#include "chutelab/ptv/bed_height.h"
 
 namespace chutelab::compare::testing {
 
@@ -50,33 +52,37 @@ inline RunInputs WriteRate(const std::string& dir, double rpm, const Perturbatio
     std::vector<double> xp, yp;
     for (int i = 0; i < 100; ++i) xp.push_back(8 + 16 * i);
     for (int j = 0; j < 28; ++j) yp.push_back(8 + 16 * j);
-    std::vector<float> u, v, su, sv;
-    std::vector<std::int32_t> count;
+    // Through piv's writer: one pair, and the mean it is.
+    piv::PivField field;
+    field.nx = static_cast<int>(xp.size());
+    field.ny = static_cast<int>(yp.size());
+    field.x = xp;
+    field.y = yp;
+    piv::PivProduct product;
+    piv::FieldAverage& mean = product.average;
+    mean.nx = field.nx;
+    mean.ny = field.ny;
     for (double y : yp) {
       for (double x : xp) {
         const double z = x / px_per_m + 0.00125, xc = y / px_per_m - 0.035;
-        u.push_back(static_cast<float>(Vz(z, xc) * dt * px_per_m));
-        v.push_back(static_cast<float>(Vx(z, xc, rpm) * dt * px_per_m));
-        su.push_back(0.1f);
-        sv.push_back(0.1f);
-        count.push_back(p.piv_empty ? 0 : 10);
+        field.u.push_back(static_cast<float>(Vz(z, xc) * dt * px_per_m));
+        field.v.push_back(static_cast<float>(Vx(z, xc, rpm) * dt * px_per_m));
+        field.peak_ratio.push_back(2);
+        field.flag.push_back(0);
+        mean.std_u.push_back(0.1f);
+        mean.std_v.push_back(0.1f);
+        mean.count.push_back(p.piv_empty ? 0 : 10);
       }
     }
-    H5File f = H5File::Create(run.piv);
-    WriteProvenance(f, {"piv_field", "piv: {}\n", {}});
-    f.Write("x", xp);
-    f.Write("y", yp);
-    const std::vector<std::uint64_t> shape{yp.size(), xp.size()};
-    f.Write("mean/u", u, shape);
-    f.Write("mean/v", v, shape);
-    f.Write("std/u", su, shape);
-    f.Write("std/v", sv, shape);
-    f.Write("count", count, shape);
-    f.Write("u", u, {1, yp.size(), xp.size()});
-    f.SetAttribute("u", "units", p.piv_units);
-    f.SetAttribute("x", "units", "px");
-    f.SetAttribute("/", "dt", dt);
-    f.SetAttribute("/", "px_per_m", px_per_m);
+    mean.mean_u = field.u;
+    mean.mean_v = field.v;
+    product.pairs = {field};
+    product.pair_names = {"a.png b.png"};
+    product.units = {px_per_m, dt};
+    piv::WritePivH5(run.piv, product, {"piv_field", "piv: {}\n", {}});
+    if (p.piv_units != "px/pair") {
+      H5File::OpenReadWrite(run.piv).SetAttribute("u", "units", p.piv_units);
+    }
     std::ofstream g(run.piv_geometry);
     g << "px_per_m: 6400\ndt_s: 0.001\nimage_to_chute:\n  z: [" << 1 / px_per_m << ", 0, 0.00125]\n"
       << "  x: [0, " << 1 / px_per_m << ", -0.035]\n";
@@ -94,13 +100,17 @@ inline RunInputs WriteRate(const std::string& dir, double rpm, const Perturbatio
       }
     }
     for (int k = 0; k < 100; ++k) ys.push_back(0.00025 + 0.0005 * k);
-    H5File f = H5File::Create(run.bed);
-    WriteProvenance(f, {"bed_height", "bedheight: {}\n", {}});
-    f.Write("z", zs);
-    f.Write("x", xs);
-    f.Write("y", ys);
-    f.Write("height", h, {zs.size(), xs.size()});
-    f.Write("valid", valid, {zs.size(), xs.size()});
+    // Through ptv's writer (no tracks: the density grid is empty).
+    ptv::BedHeightMap map;
+    map.z = zs;
+    map.x = xs;
+    map.y = ys;
+    map.height = map.raw_height = h;
+    map.valid = valid;
+    map.density.assign(zs.size() * xs.size() * ys.size(), 0);
+    map.profile.assign(zs.size(), 0);
+    map.profile_valid.assign(zs.size(), 0);
+    ptv::WriteBedHeight(map, run.bed, "", {"bed_height", "bedheight: {}\n", {}});
   }
   {
     // Through dem's writer; no *_std, so the comparison falls back to the snapshots' spread.
