@@ -341,6 +341,12 @@ DemProduct ReadDem(const RunInputs& run, const std::string& yaml_source, std::si
   p.path = run.dem;
   const H5File file = OpenProduct(run.dem, "dem", "dem_run", yaml_source, run_index);
   const dem::RunInfo info = dem::ReadRunInfo(file);
+  if (info.config_yaml.empty()) {
+    throw InputError(p.path + ": no config attribute: its rotation rate and axis are unknown");
+  }
+  if (!info.scene_known) {
+    throw InputError(p.path + ": the config attribute lacks dem.rpm or dem.chute.z_axis");
+  }
   p.rpm = info.rpm;
   p.z_axis_m = info.z_axis_m;
   p.radius_m = info.radius_m;

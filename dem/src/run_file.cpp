@@ -36,25 +36,22 @@ void WriteScaled(H5File& file, const std::string& name, const std::vector<double
 RunInfo ReadRunInfo(const H5File& file) {
   RunInfo info;
   const std::string& path = file.path();
-  if (!file.HasAttribute("/", "config")) {
-    throw InputError(path + ": no config attribute: its rotation rate and axis are unknown");
-  }
-  info.config_yaml = file.GetStringAttribute("/", "config");
+  if (file.HasAttribute("/", "config")) info.config_yaml = file.GetStringAttribute("/", "config");
   YAML::Node config;
   try {
-    config = YAML::Load(info.config_yaml)["dem"];
+    if (!info.config_yaml.empty()) config = YAML::Load(info.config_yaml)["dem"];
   } catch (const YAML::Exception& e) {
     throw InputError(path + ": the config attribute is not YAML (" + e.what() + ")");
   }
-  if (!config || !config.IsMap() || !config["rpm"] || !config["chute"] ||
-      !config["chute"].IsMap() || !config["chute"]["z_axis"]) {
-    throw InputError(path + ": the config attribute lacks dem.rpm or dem.chute.z_axis");
-  }
-  const std::string source = path + " (config attribute)";
-  info.rpm = FiniteYamlNumber(config["rpm"], source, "dem.rpm");
-  info.z_axis_m = FiniteYamlNumber(config["chute"]["z_axis"], source, "dem.chute.z_axis");
-  if (config["chute"]["radius"]) {
-    info.radius_m = FiniteYamlNumber(config["chute"]["radius"], source, "dem.chute.radius");
+  if (config && config.IsMap() && config["rpm"] && config["chute"] && config["chute"].IsMap() &&
+      config["chute"]["z_axis"]) {
+    const std::string source = path + " (config attribute)";
+    info.rpm = FiniteYamlNumber(config["rpm"], source, "dem.rpm");
+    info.z_axis_m = FiniteYamlNumber(config["chute"]["z_axis"], source, "dem.chute.z_axis");
+    if (config["chute"]["radius"]) {
+      info.radius_m = FiniteYamlNumber(config["chute"]["radius"], source, "dem.chute.radius");
+    }
+    info.scene_known = true;
   }
   if (file.Exists("snapshots")) {
     for (const std::string& name : file.List("snapshots")) {

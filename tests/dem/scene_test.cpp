@@ -10,6 +10,7 @@
 #include "chutelab/core/config.h"
 #include "chutelab/core/error.h"
 #include "chutelab/core/hdf5.h"
+#include "chutelab/dem/run_file.h"
 #include "chutelab/dem/scene.h"
 
 namespace chutelab::dem {
@@ -137,26 +138,25 @@ TEST(DemRun, FeedsOutflowsAndWritesTheRunFile) {
 
   const H5File file = H5File::OpenReadOnly(path);
   EXPECT_EQ(file.GetStringAttribute("/", "kind"), "dem_run");
-  const auto snaps = file.List("snapshots");
-  ASSERT_GE(snaps.size(), 3u);
-  for (const char* name : {"position", "velocity", "omega", "radius", "id"}) {
-    EXPECT_TRUE(file.Exists("snapshots/" + snaps.back() + "/" + name)) << name;
-  }
-  EXPECT_NEAR(file.GetDoubleAttribute("snapshots/" + snaps.back(), "time"), 0.12, 1e-4);
-  EXPECT_EQ(file.Shape("fields/solid_fraction"), (std::vector<std::uint64_t>{20, 20, 28}));
-  EXPECT_EQ(file.Shape("fields/surface_velocity_z"), (std::vector<std::uint64_t>{20, 28}));
-  const auto phi = file.Read<double>("fields/solid_fraction").data;
-  const auto height = file.Read<double>("fields/bed_height").data;
-  const auto valid = file.Read<std::uint8_t>("fields/bed_height_valid").data;
-  const auto surface_vz = file.Read<double>("fields/surface_velocity_z").data;
+  const RunInfo info = ReadRunInfo(file);
+  ASSERT_GE(info.snapshots.size(), 3u);
+  EXPECT_NEAR(info.snapshots.back().time_s, 0.12, 1e-4);
+  const Snapshot last = ReadSnapshot(file, info.snapshots.back().name);
+  EXPECT_EQ(last.size(), static_cast<std::size_t>(summary.in_chute));
+  const RunFields fields = ReadRunFields(file);
+  EXPECT_EQ(fields.x.size(), 28u);
+  EXPECT_EQ(fields.y.size(), 20u);
+  EXPECT_EQ(fields.z.size(), 20u);
+  EXPECT_EQ(fields.solid_fraction.size(), 20u * 20u * 28u);
+  const auto& height = fields.bed_height;
   double phi_max = 0, h_max = 0;
-  for (double f : phi) phi_max = std::max(phi_max, f);
+  for (double f : fields.solid_fraction) phi_max = std::max(phi_max, f);
   int valid_columns = 0;
   for (std::size_t c = 0; c < height.size(); ++c) {
-    if (!valid[c]) continue;
+    if (!fields.bed_height_valid[c]) continue;
     ++valid_columns;
     h_max = std::max(h_max, height[c]);
-    EXPECT_TRUE(std::isfinite(surface_vz[c]));
+    EXPECT_TRUE(std::isfinite(fields.surface_velocity_z[c]));
   }
   EXPECT_GT(phi_max, 0.1);
   EXPECT_LE(phi_max, 1.0);
@@ -164,20 +164,19 @@ TEST(DemRun, FeedsOutflowsAndWritesTheRunFile) {
   EXPECT_GT(h_max, 0.002);
   EXPECT_LT(h_max, 0.035);
   // The temporal spread of each sample's bed height, where the bed stood in enough samples.
-  const auto height_std = file.Read<double>("fields/bed_height_std").data;
-  const auto height_samples = file.Read<double>("fields/bed_height_samples").data;
+  ASSERT_EQ(fields.bed_height_std.size(), height.size());
   double std_max = 0;
   for (std::size_t c = 0; c < height.size(); ++c) {
-    EXPECT_GE(height_std[c], 0);
-    if (height_samples[c] < 2) {
-      EXPECT_EQ(height_std[c], 0);
+    EXPECT_GE(fields.bed_height_std[c], 0);
+    if (fields.bed_height_samples[c] < 2) {
+      EXPECT_EQ(fields.bed_height_std[c], 0);
     }
-    std_max = std::max(std_max, height_std[c]);
+    std_max = std::max(std_max, fields.bed_height_std[c]);
   }
   EXPECT_GT(std_max, 0);
   EXPECT_LT(std_max, 0.035);
   EXPECT_GT(file.Shape("outflow/mass_rate")[0], 50u);
-  EXPECT_TRUE(file.Exists("tracers/id"));
+  EXPECT_FALSE(ReadRunTracers(file).id.empty());
   EXPECT_TRUE(std::filesystem::exists(path + ".xdmf"));
 }
 
@@ -195,11 +194,11 @@ TEST(DemRun, RestartFromCheckpointContinuesBitForBit) {
   RunScene(first, part);
   RunScene(scene, rest, {}, "", part + ".checkpoint.h5");
   const H5File a = H5File::OpenReadOnly(full), b = H5File::OpenReadOnly(rest);
-  const std::string last_a = "snapshots/" + a.List("snapshots").back();
-  const std::string last_b = "snapshots/" + b.List("snapshots").back();
-  EXPECT_EQ(a.Read<std::int64_t>(last_a + "/id").data, b.Read<std::int64_t>(last_b + "/id").data);
-  EXPECT_EQ(a.Read<double>(last_a + "/position").data, b.Read<double>(last_b + "/position").data);
-  EXPECT_EQ(a.Read<double>(last_a + "/omega").data, b.Read<double>(last_b + "/omega").data);
+  const Snapshot last_a = ReadSnapshot(a, ReadRunInfo(a).snapshots.back().name);
+  const Snapshot last_b = ReadSnapshot(b, ReadRunInfo(b).snapshots.back().name);
+  EXPECT_EQ(last_a.id, last_b.id);
+  EXPECT_EQ(last_a.position, last_b.position);
+  EXPECT_EQ(last_a.omega, last_b.omega);
 }
 
 TEST(DemLammps, ImportedBenchStateMatchesLammpsAfter1000Steps) {

@@ -9,6 +9,7 @@
 #include "chutelab/core/config.h"
 #include "chutelab/core/error.h"
 #include "chutelab/core/hdf5.h"
+#include "chutelab/dem/run_file.h"
 #include "chutelab/dem/scene.h"
 
 namespace chutelab::dem {
@@ -35,8 +36,9 @@ TEST(DemTracerRate, TracersAreWrittenEveryTracerInterval) {
       (std::filesystem::temp_directory_path() / "chutelab_lab_tracer_rate.h5").string();
   RunScene(scene, path);
   const H5File file = H5File::OpenReadOnly(path);
-  const auto frame = file.Read<std::int64_t>("tracers/frame").data;
-  const auto time = file.Read<double>("tracers/time").data;
+  const RunTracers tracers = ReadRunTracers(file);
+  const auto& frame = tracers.frame;
+  const auto& time = tracers.time_s;
   ASSERT_FALSE(frame.empty());
   std::map<std::int64_t, double> frame_time;
   for (std::size_t i = 0; i < frame.size(); ++i) {

@@ -57,7 +57,9 @@ struct RunTracers {
 
 // What the run was: from its config attribute and its snapshot list.
 struct RunInfo {
-  std::string config_yaml;  // the effective configuration
+  std::string config_yaml;  // the effective configuration ("" for a library run without one)
+  // From config_yaml when it holds dem.rpm and dem.chute.z_axis (scene_known), else unknown.
+  bool scene_known = false;
   double rpm = 0, z_axis_m = 0, radius_m = 0.035;
   std::vector<SnapshotInfo> snapshots;  // in time order
 };
