@@ -4,5 +4,5 @@ pkg_check_modules(FFTW3F REQUIRED IMPORTED_TARGET fftw3f)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 chutelab_module(NAME piv
   SOURCES src/correlation.cpp src/interpolation.cpp src/validation.cpp src/piv.cpp
-          src/average.cpp src/io.cpp src/options.cpp src/sequence.cpp
+          src/average.cpp src/field_file.cpp src/io.cpp src/options.cpp src/sequence.cpp
   DEPS chutelab_core PkgConfig::FFTW3F OpenMP::OpenMP_CXX)

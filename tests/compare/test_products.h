@@ -12,6 +12,9 @@
 
 #include "chutelab/compare/compare.h"
 #include "chutelab/core/hdf5.h"
+#include "chutelab/dem/run_file.h"
+#include "chutelab/piv/io.h"
+#include "chutelab/ptv/bed_height.h"
 
 namespace chutelab::compare::testing {
 
@@ -49,33 +52,37 @@ inline RunInputs WriteRate(const std::string& dir, double rpm, const Perturbatio
     std::vector<double> xp, yp;
     for (int i = 0; i < 100; ++i) xp.push_back(8 + 16 * i);
     for (int j = 0; j < 28; ++j) yp.push_back(8 + 16 * j);
-    std::vector<float> u, v, su, sv;
-    std::vector<std::int32_t> count;
+    // Through piv's writer: one pair, and the mean it is.
+    piv::PivField field;
+    field.nx = static_cast<int>(xp.size());
+    field.ny = static_cast<int>(yp.size());
+    field.x = xp;
+    field.y = yp;
+    piv::PivProduct product;
+    piv::FieldAverage& mean = product.average;
+    mean.nx = field.nx;
+    mean.ny = field.ny;
     for (double y : yp) {
       for (double x : xp) {
         const double z = x / px_per_m + 0.00125, xc = y / px_per_m - 0.035;
-        u.push_back(static_cast<float>(Vz(z, xc) * dt * px_per_m));
-        v.push_back(static_cast<float>(Vx(z, xc, rpm) * dt * px_per_m));
-        su.push_back(0.1f);
-        sv.push_back(0.1f);
-        count.push_back(p.piv_empty ? 0 : 10);
+        field.u.push_back(static_cast<float>(Vz(z, xc) * dt * px_per_m));
+        field.v.push_back(static_cast<float>(Vx(z, xc, rpm) * dt * px_per_m));
+        field.peak_ratio.push_back(2);
+        field.flag.push_back(0);
+        mean.std_u.push_back(0.1f);
+        mean.std_v.push_back(0.1f);
+        mean.count.push_back(p.piv_empty ? 0 : 10);
       }
     }
-    H5File f = H5File::Create(run.piv);
-    WriteProvenance(f, {"piv_field", "piv: {}\n", {}});
-    f.Write("x", xp);
-    f.Write("y", yp);
-    const std::vector<std::uint64_t> shape{yp.size(), xp.size()};
-    f.Write("mean/u", u, shape);
-    f.Write("mean/v", v, shape);
-    f.Write("std/u", su, shape);
-    f.Write("std/v", sv, shape);
-    f.Write("count", count, shape);
-    f.Write("u", u, {1, yp.size(), xp.size()});
-    f.SetAttribute("u", "units", p.piv_units);
-    f.SetAttribute("x", "units", "px");
-    f.SetAttribute("/", "dt", dt);
-    f.SetAttribute("/", "px_per_m", px_per_m);
+    mean.mean_u = field.u;
+    mean.mean_v = field.v;
+    product.pairs = {field};
+    product.pair_names = {"a.png b.png"};
+    product.units = {px_per_m, dt};
+    piv::WritePivH5(run.piv, product, {"piv_field", "piv: {}\n", {}});
+    if (p.piv_units != "px/pair") {
+      H5File::OpenReadWrite(run.piv).SetAttribute("u", "units", p.piv_units);
+    }
     std::ofstream g(run.piv_geometry);
     g << "px_per_m: 6400\ndt_s: 0.001\nimage_to_chute:\n  z: [" << 1 / px_per_m << ", 0, 0.00125]\n"
       << "  x: [0, " << 1 / px_per_m << ", -0.035]\n";
@@ -93,72 +100,62 @@ inline RunInputs WriteRate(const std::string& dir, double rpm, const Perturbatio
       }
     }
     for (int k = 0; k < 100; ++k) ys.push_back(0.00025 + 0.0005 * k);
-    H5File f = H5File::Create(run.bed);
-    WriteProvenance(f, {"bed_height", "bedheight: {}\n", {}});
-    f.Write("z", zs);
-    f.Write("x", xs);
-    f.Write("y", ys);
-    f.Write("height", h, {zs.size(), xs.size()});
-    f.Write("valid", valid, {zs.size(), xs.size()});
+    // Through ptv's writer (no tracks: the density grid is empty).
+    ptv::BedHeightMap map;
+    map.z = zs;
+    map.x = xs;
+    map.y = ys;
+    map.height = map.raw_height = h;
+    map.valid = valid;
+    map.density.assign(zs.size() * xs.size() * ys.size(), 0);
+    map.profile.assign(zs.size(), 0);
+    map.profile_valid.assign(zs.size(), 0);
+    ptv::WriteBedHeight(map, run.bed, "", {"bed_height", "bedheight: {}\n", {}});
   }
   {
-    std::vector<double> dz, sz, sx, samples, bed;
-    std::vector<std::uint8_t> bed_valid;
-    for (double z : zs) dz.push_back(z + p.dem_z_offset);
+    // Through dem's writer; no *_std, so the comparison falls back to the snapshots' spread.
+    dem::RunFields f;
+    f.x = xs;
+    for (double z : zs) f.z.push_back(z + p.dem_z_offset);
+    for (int k = 0; k < 20; ++k) f.y.push_back(0.000875 + 0.00175 * k);
     for (double z : zs) {
       for (double x : xs) {
-        sz.push_back(p.dem_velocity_scale * Vz(z, x));
-        sx.push_back(p.dem_velocity_scale * Vx(z, x, rpm));
-        samples.push_back(50);
-        bed.push_back(Bed(z, rpm));
-        bed_valid.push_back(1);
+        f.surface_velocity_z.push_back(p.dem_velocity_scale * Vz(z, x));
+        f.surface_velocity_x.push_back(p.dem_velocity_scale * Vx(z, x, rpm));
+        f.surface_samples.push_back(50);
+        f.bed_height.push_back(Bed(z, rpm));
+        f.bed_height_valid.push_back(1);
       }
     }
-    std::vector<double> ys;
-    for (int k = 0; k < 20; ++k) ys.push_back(0.000875 + 0.00175 * k);
-    H5File f = H5File::Create(run.dem);
+    f.samples = 50;
+    f.average_from = 0.2;
+    f.average_to = 0.3;
+    H5File file = H5File::Create(run.dem);
     const double dem_rpm = p.dem_rpm >= 0 ? p.dem_rpm : rpm;
     WriteProvenance(
-        f, {"dem_run",
-            "dem:\n  rpm: " + std::to_string(dem_rpm) + "\n  chute: {radius: 0.035, z_axis: " +
-                std::to_string(-0.035 + p.dem_z_offset) + "}\n",
-            {}});
-    f.Write("fields/x", xs);
-    f.Write("fields/y", ys);
-    f.Write("fields/z", dz);
-    const std::vector<std::uint64_t> shape{zs.size(), xs.size()};
-    f.Write("fields/surface_velocity_z", sz, shape);
-    f.Write("fields/surface_velocity_x", sx, shape);
-    f.Write("fields/surface_samples", samples, shape);
-    f.Write("fields/bed_height", bed, shape);
-    f.Write("fields/bed_height_valid", bed_valid, shape);
-    f.SetAttribute("fields", "samples", std::int64_t{50});
-    f.SetAttribute("fields", "average_from", 0.2);
-    f.SetAttribute("fields", "average_to", 0.3);
+        file, {"dem_run",
+               "dem:\n  rpm: " + std::to_string(dem_rpm) + "\n  chute: {radius: 0.035, z_axis: " +
+                   std::to_string(-0.035 + p.dem_z_offset) + "}\n",
+               {}});
+    dem::WriteRunFields(file, f);
     // Snapshots: a particle per cell on the surface; the last one at t = 0.3 s (fig 2).
     const int count = std::max(1, p.window_snapshots);
     for (int k = 0; k < count; ++k) {
       const double factor = p.window_snapshots > 0 ? 1 + 0.01 * (k - (count - 1) / 2.0) : 1;
-      std::vector<double> pos, vel, rad;
-      std::vector<std::int64_t> id;
-      for (double z : dz) {
+      dem::Snapshot snap;
+      snap.time_s = count == 1 ? 0.3 : 0.22 + 0.08 * k / (count - 1);
+      for (double z : f.z) {
         for (double x : xs) {
           const double ze = z - p.dem_z_offset;
-          pos.insert(pos.end(), {x, Bed(ze, rpm), z});
-          vel.insert(vel.end(), {factor * p.dem_velocity_scale * Vx(ze, x, rpm), 0,
-                                 factor * p.dem_velocity_scale * Vz(ze, x)});
-          rad.push_back(1.5e-3);
-          id.push_back(static_cast<std::int64_t>(id.size()) + 1);
+          snap.position.insert(snap.position.end(), {x, Bed(ze, rpm), z});
+          snap.velocity.insert(snap.velocity.end(), {factor * p.dem_velocity_scale * Vx(ze, x, rpm),
+                                                     0, factor * p.dem_velocity_scale * Vz(ze, x)});
+          snap.omega.insert(snap.omega.end(), {0, 0, 0});
+          snap.radius.push_back(1.5e-3);
+          snap.id.push_back(static_cast<std::int64_t>(snap.id.size()) + 1);
         }
       }
-      const std::uint64_t n = rad.size();
-      const std::string g = "snapshots/00000" + std::to_string(k);
-      f.Write(g + "/position", pos, {n, 3});
-      f.Write(g + "/velocity", vel, {n, 3});
-      f.Write(g + "/omega", std::vector<double>(3 * n, 0), {n, 3});
-      f.Write(g + "/radius", rad, {n});
-      f.Write(g + "/id", id, {n});
-      f.SetAttribute(g, "time", count == 1 ? 0.3 : 0.22 + 0.08 * k / (count - 1));
+      dem::WriteSnapshot(file, "00000" + std::to_string(k), snap);
     }
   }
   return run;
