@@ -36,6 +36,8 @@ set(CHUTELAB_MODULES "core;piv;calibration;ptv;dem;synth;compare" CACHE STRING "
 set(chutelab_all_modules core piv calibration ptv dem synth compare)
 # Modules each one links besides core (keep in step with its CMakeLists).
 set(chutelab_needs_ptv calibration)
+set(chutelab_needs_synth dem)
+set(chutelab_needs_compare piv ptv dem synth)
 # The tests and benchmarks make their cases with synth.
 set(chutelab_wanted core ${CHUTELAB_MODULES})
 if(CHUTELAB_BUILD_TESTS OR CHUTELAB_BUILD_BENCH)

@@ -1,13 +1,14 @@
 # One source per subcommand, each registering itself (see command.h). A job is built when the
 # module it drives is (CHUTELAB_MODULES may select a subset).
 find_package(CLI11 REQUIRED)
-file(GLOB command_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_command.cpp)
+set(command_sources bedheight_command.cpp calibrate_command.cpp camera_command.cpp
+    compare_command.cpp dem_command.cpp info_command.cpp piv_command.cpp ptv_command.cpp
+    render_command.cpp)
 set(job_module_calibrate calibration)
 set(job_module_camera calibration)
 set(job_module_bedheight ptv)
 set(job_module_render synth)
 set(job_module_info core)
-set(job_module_demo core)
 set(built_commands "")
 foreach(source ${command_sources})
   get_filename_component(job ${source} NAME_WE)

@@ -1,4 +1,4 @@
-file(GLOB calibration_test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 chutelab_test(NAME calibration_tests
-  SOURCES ${calibration_test_sources}
+  SOURCES camera_model_test.cpp dots_test.cpp grid_perspective_test.cpp myptv_test.cpp
+          pipeline_test.cpp target_test.cpp
   DEPS chutelab_calibration chutelab_synth opencv_imgcodecs)  # reads the report figure
