@@ -16,3 +16,11 @@ if(NOT fuzz_missing)
   add_subdirectory(fuzz)
   add_subdirectory(input)
 endif()
+
+# Each product's layout stands only in its owner's sources (docs/architecture.md).
+find_program(ARCHITECTURE_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+add_test(NAME architecture_product_owners
+         COMMAND ${ARCHITECTURE_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/architecture/check_owners.py
+                 ${PROJECT_SOURCE_DIR})
+# The bundled samples are what their manifest lists (data_samples/manifest rewrites it).
+add_test(NAME data_samples_manifest COMMAND bash ${PROJECT_SOURCE_DIR}/data_samples/manifest --check)
