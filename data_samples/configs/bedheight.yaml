@@ -2,7 +2,7 @@
 # calibrated cameras (X = chute x, Y = -chute z, Z = chute y); the grid is in the chute frame
 # over the PTV section.
 bedheight:
-  world_to_chute: {x: X, y: Z, z: -Y}
+  chute_from_world: {x: X, y: Z, z: -Y}
   z_range_m: [-0.03, 0.03]
   z_cells: 12
   x_range_m: [-0.035, 0.035]
