@@ -5,7 +5,7 @@
 # WORK_DIR receives in.chute_lammps and the unpacked chute_init.data.
 set -euo pipefail
 build=$1; work=$2; n=${3:-3}; threads=${4:-1}
-bench=/work/shared/dem_bench
+bench=$(cd "$(dirname "$0")/../../../shared/dem_bench" && pwd)  # ../shared beside the clone
 mkdir -p "$work"; cd "$work"
 cp -f "$bench/in.chute_lammps" .
 [ -f chute_init.data ] || gzip -dc "$bench/chute_init.data.gz" > chute_init.data

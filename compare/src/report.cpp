@@ -2,6 +2,7 @@
 #include "chutelab/compare/report.h"
 
 #include <fmt/format.h>
+#include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -9,6 +10,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <ctime>
 #include <filesystem>
 #include <fstream>
@@ -110,25 +112,30 @@ std::string MetricsRow(const std::string& label, const Metrics& m, const char* u
       100 * m.within_fraction, PassCell(m.pass) + " <small>" + Html(m.reason) + "</small>");
 }
 
-// Runs `argv` (no shell), returning its exit status and its merged output.
+// Runs `argv` (no shell), returning its exit status and its merged output. posix_spawn, not
+// fork: a forked child of a multithreaded (OpenMP) process may only call async-signal-safe
+// functions before exec.
 int Run(const std::vector<std::string>& argv, std::string* output) {
   int pipe_fd[2];
   if (pipe(pipe_fd) != 0) throw IoError("compare: cannot create a pipe");
-  const pid_t pid = fork();
-  if (pid < 0) throw IoError("compare: cannot fork");
-  if (pid == 0) {
-    dup2(pipe_fd[1], 1);
-    dup2(pipe_fd[1], 2);
-    close(pipe_fd[0]);
-    close(pipe_fd[1]);
-    std::vector<char*> args;
-    for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
-    args.push_back(nullptr);
-    execv(args[0], args.data());
-    std::fprintf(stderr, "cannot run %s\n", args[0]);
-    _exit(127);
-  }
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_adddup2(&actions, pipe_fd[1], 1);
+  posix_spawn_file_actions_adddup2(&actions, pipe_fd[1], 2);
+  posix_spawn_file_actions_addclose(&actions, pipe_fd[0]);
+  posix_spawn_file_actions_addclose(&actions, pipe_fd[1]);
+  std::vector<char*> args;
+  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
+  pid_t pid = 0;
+  const int spawned = posix_spawnp(&pid, args[0], &actions, nullptr, args.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
   close(pipe_fd[1]);
+  if (spawned != 0) {
+    close(pipe_fd[0]);
+    *output += fmt::format("cannot run {}: {}\n", argv[0], std::strerror(spawned));
+    return 127;
+  }
   char buffer[4096];
   ssize_t n;
   while ((n = read(pipe_fd[0], buffer, sizeof buffer)) > 0) output->append(buffer, n);

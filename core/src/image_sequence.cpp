@@ -1,0 +1,162 @@
+// Frame sequences: a frame-number pattern or a glob, sorted naturally (see image.h).
+#include <fmt/format.h>
+#include <glob.h>
+
+#include <algorithm>
+#include <cctype>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "chutelab/core/error.h"
+#include "chutelab/core/image.h"
+
+namespace chutelab {
+
+bool NaturalLess(const std::string& a, const std::string& b) {
+  std::size_t i = 0, j = 0;
+  while (i < a.size() && j < b.size()) {
+    if (std::isdigit(static_cast<unsigned char>(a[i])) &&
+        std::isdigit(static_cast<unsigned char>(b[j]))) {
+      std::size_t i_end = i, j_end = j;
+      while (i_end < a.size() && std::isdigit(static_cast<unsigned char>(a[i_end]))) ++i_end;
+      while (j_end < b.size() && std::isdigit(static_cast<unsigned char>(b[j_end]))) ++j_end;
+      // Compare numbers by value: strip leading zeros, then length, then digits.
+      std::size_t i0 = i, j0 = j;
+      while (i0 + 1 < i_end && a[i0] == '0') ++i0;
+      while (j0 + 1 < j_end && b[j0] == '0') ++j0;
+      if (i_end - i0 != j_end - j0) return i_end - i0 < j_end - j0;
+      const int c = a.compare(i0, i_end - i0, b, j0, j_end - j0);
+      if (c != 0) return c < 0;
+      if (i_end - i != j_end - j) return i_end - i > j_end - j;  // more zeros first
+      i = i_end;
+      j = j_end;
+    } else {
+      if (a[i] != b[j]) return a[i] < b[j];
+      ++i;
+      ++j;
+    }
+  }
+  return a.size() - i < b.size() - j;
+}
+
+namespace {
+
+// A frame-number pattern: text, one integer field (%d, %5d, %05d) and text; "%%" is a literal
+// '%'. The user's string is never a printf format (a "%s" or "%n" in a folder name must not
+// crash). Returns false when there is no integer field (the pattern is then a glob or a name).
+struct FramePattern {
+  std::string before, after;
+  int width = 0;
+  bool zero_pad = false;
+
+  std::string Name(int index) const {
+    std::string digits = std::to_string(index);
+    if (static_cast<int>(digits.size()) < width) {
+      digits.insert(0, static_cast<std::size_t>(width) - digits.size(), zero_pad ? '0' : ' ');
+    }
+    return before + digits + after;
+  }
+};
+
+bool ParseFramePattern(const std::string& pattern, FramePattern* out) {
+  FramePattern parsed;
+  std::string* text = &parsed.before;
+  bool found = false;
+  for (std::size_t i = 0; i < pattern.size(); ++i) {
+    if (pattern[i] != '%') {
+      *text += pattern[i];
+      continue;
+    }
+    if (i + 1 < pattern.size() && pattern[i + 1] == '%') {
+      *text += '%';
+      ++i;
+      continue;
+    }
+    // %[0][width]d
+    std::size_t j = i + 1;
+    const bool zero = j < pattern.size() && pattern[j] == '0';
+    if (zero) ++j;
+    int width = 0;
+    while (j < pattern.size() && std::isdigit(static_cast<unsigned char>(pattern[j])) &&
+           width < 100) {
+      width = 10 * width + (pattern[j] - '0');
+      ++j;
+    }
+    if (j < pattern.size() && pattern[j] == 'd' && width <= 32) {
+      if (found) {
+        throw InputError(pattern + ": more than one frame-number field (%d) in the pattern");
+      }
+      found = true;
+      parsed.zero_pad = zero;
+      parsed.width = width;
+      text = &parsed.after;
+      i = j;
+    } else {
+      *text += '%';  // any other '%' is part of a name
+    }
+  }
+  if (found) *out = std::move(parsed);
+  return found;
+}
+
+}  // namespace
+
+ImageSequence ImageSequence::FromPattern(const std::string& pattern) {
+  ImageSequence sequence;
+  sequence.pattern_ = pattern;
+  FramePattern frame_pattern;
+  if (ParseFramePattern(pattern, &frame_pattern)) {
+    // Start at 0 or 1 (whichever exists; else the lowest of the first 10000) and stop at the
+    // first gap.
+    auto exists = [&](int index) {
+      std::error_code error;
+      return std::filesystem::exists(frame_pattern.Name(index), error);
+    };
+    int first = -1;
+    for (int index = 0; index < 10000 && first < 0; ++index) {
+      if (exists(index)) first = index;
+    }
+    if (first < 0) throw InputError(pattern + ": no file matches this pattern");
+    for (int index = first; index < std::numeric_limits<int>::max() && exists(index); ++index) {
+      sequence.files_.push_back(frame_pattern.Name(index));
+    }
+    return sequence;
+  }
+  glob_t result{};
+  const int status = glob(pattern.c_str(), 0, nullptr, &result);
+  if (status == 0) {
+    for (std::size_t i = 0; i < result.gl_pathc; ++i)
+      sequence.files_.emplace_back(result.gl_pathv[i]);
+  }
+  globfree(&result);
+  if (sequence.files_.empty()) throw InputError(pattern + ": no file matches this pattern");
+  std::sort(sequence.files_.begin(), sequence.files_.end(), NaturalLess);
+  return sequence;
+}
+
+ImageSequence ImageSequence::FromFiles(std::vector<std::string> files) {
+  ImageSequence sequence;
+  sequence.files_ = std::move(files);
+  return sequence;
+}
+
+cv::Mat ImageSequence::Read(std::size_t index) const {
+  if (index >= files_.size()) {
+    throw InputError(fmt::format("{}: frame {} requested, the sequence has {}",
+                                 pattern_.empty() ? "sequence" : pattern_, index, files_.size()));
+  }
+  cv::Mat image = ReadImage(files_[index]);
+  if (depth_ < 0) {
+    size_ = image.size();
+    depth_ = image.depth();
+  } else if (image.size() != size_ || image.depth() != depth_) {
+    throw InputError(
+        fmt::format("{} (frame {}): {}x{} {}-bit differs from the sequence's {}x{} {}-bit",
+                    files_[index], index, image.cols, image.rows, image.depth() == CV_8U ? 8 : 16,
+                    size_.width, size_.height, depth_ == CV_8U ? 8 : 16));
+  }
+  return image;
+}
+
+}  // namespace chutelab
