@@ -6,6 +6,7 @@
 
 #include "chutelab/calibration/fit.h"
 #include "fit_internal.h"
+#include "outliers.h"
 
 namespace chutelab::calibration {
 
@@ -144,6 +145,27 @@ FitStatistics ComputeStatistics(const CameraModel& model, std::span<const Calibr
 }
 
 namespace internal {
+
+double RejectOutliers(const std::vector<Eigen::Vector2d>& residuals, const RobustOptions& robust,
+                      std::vector<bool>* inlier, CalibrationSummary* summary, bool* changed) {
+  std::vector<double> components;
+  for (std::size_t i = 0; i < residuals.size(); ++i) {
+    if (!(*inlier)[i]) continue;
+    components.push_back(std::abs(residuals[i].x()));
+    components.push_back(std::abs(residuals[i].y()));
+  }
+  const double sigma = RobustSigma(components);
+  const double threshold = std::max(robust.outlier_sigma * sigma, robust.min_outlier_px);
+  summary->outlier_threshold_px = threshold;
+  summary->outlier_sigma_px = sigma;
+  *changed = false;
+  for (std::size_t i = 0; i < residuals.size(); ++i) {
+    const bool keep = residuals[i].norm() <= threshold;
+    if (keep != (*inlier)[i]) *changed = true;
+    (*inlier)[i] = keep;
+  }
+  return sigma;
+}
 
 void FinishFit(CameraModel* model, std::span<const CalibrationPoint> points, cv::Size image_size,
                const std::vector<bool>& inlier, double condition,

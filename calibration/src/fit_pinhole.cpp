@@ -10,6 +10,7 @@
 
 #include "chutelab/calibration/pinhole_fit.h"
 #include "fit_internal.h"
+#include "outliers.h"
 
 namespace chutelab::calibration {
 
@@ -270,28 +271,12 @@ std::unique_ptr<PinholeModel> FitPinhole(std::span<const CalibrationPoint> point
     local.solver_iterations += static_cast<int>(solver_summary.iterations.size());
     local.termination = solver_summary.message;
 
-    std::vector<double> components;
-    std::vector<double> norms(n);
-    for (int i = 0; i < n; ++i) {
-      const Eigen::Vector2d r = project(points[i]);
-      norms[i] = r.norm();
-      if (inlier[i]) {
-        components.push_back(std::abs(r.x()));
-        components.push_back(std::abs(r.y()));
-      }
-    }
-    const double sigma = internal::RobustSigma(components);
-    loss_scale = std::max(options.robust.loss_scale_sigma * sigma, 1e-9);
-    const double threshold =
-        std::max(options.robust.outlier_sigma * sigma, options.robust.min_outlier_px);
-    local.outlier_threshold_px = threshold;
-    local.outlier_sigma_px = sigma;
+    std::vector<Eigen::Vector2d> residuals(n);
+    for (int i = 0; i < n; ++i) residuals[i] = project(points[i]);
     bool changed = false;
-    for (int i = 0; i < n; ++i) {
-      const bool keep = norms[i] <= threshold;
-      if (keep != inlier[i]) changed = true;
-      inlier[i] = keep;
-    }
+    const double sigma =
+        internal::RejectOutliers(residuals, options.robust, &inlier, &local, &changed);
+    loss_scale = std::max(options.robust.loss_scale_sigma * sigma, 1e-9);
     local.rejection_rounds = round;
     const bool robust_done = round >= 1 || options.robust.loss == RobustLoss::kNone;
     if ((robust_done && !changed) || round >= options.robust.max_rejection_rounds + 1) {

@@ -8,6 +8,7 @@
 
 #include "chutelab/calibration/fit.h"
 #include "fit_internal.h"
+#include "outliers.h"
 
 namespace chutelab::calibration {
 namespace {
@@ -191,27 +192,10 @@ std::unique_ptr<SoloffModel> FitSoloff(std::span<const CalibrationPoint> points,
 
     // Outlier rejection on the refined residuals.
     model = SoloffModel(orders, centre, scale, cx, cy);
-    std::vector<double> refined;
-    std::vector<double> norms(n);
-    for (int i = 0; i < n; ++i) {
-      const Eigen::Vector2d r = model.Project(points[i].world) - points[i].pixel;
-      norms[i] = r.norm();
-      if (inlier[i]) {
-        refined.push_back(std::abs(r.x()));
-        refined.push_back(std::abs(r.y()));
-      }
-    }
-    const double sigma = internal::RobustSigma(refined);
-    const double threshold =
-        std::max(options.robust.outlier_sigma * sigma, options.robust.min_outlier_px);
-    local.outlier_threshold_px = threshold;
-    local.outlier_sigma_px = sigma;
+    std::vector<Eigen::Vector2d> residuals(n);
+    for (int i = 0; i < n; ++i) residuals[i] = model.Project(points[i].world) - points[i].pixel;
     bool changed = false;
-    for (int i = 0; i < n; ++i) {
-      const bool keep = norms[i] <= threshold;
-      if (keep != inlier[i]) changed = true;
-      inlier[i] = keep;
-    }
+    internal::RejectOutliers(residuals, options.robust, &inlier, &local, &changed);
     local.rejection_rounds = round;
     if (!changed || round >= options.robust.max_rejection_rounds) break;
   }
