@@ -839,8 +839,11 @@ void CheckPairInput(const cv::Mat& a, const std::string& a_name, const cv::Mat& 
     if (image->channels() != 1) {
       throw InputError(*name + ": colour image; PIV needs one grey channel");
     }
-    if (image->depth() != CV_8U && image->depth() != CV_16U) {
-      throw InputError(*name + ": only 8- or 16-bit unsigned images are supported");
+    if (image->depth() != CV_8U && image->depth() != CV_16U && image->depth() != CV_32F) {
+      throw InputError(*name + ": only 8- or 16-bit unsigned or 32-bit float images are supported");
+    }
+    if (image->depth() == CV_32F && !cv::checkRange(*image)) {
+      throw InputError(*name + ": a float image must be finite (NaN or infinity found)");
     }
   }
   CheckSameGeometry(a, a_name, b, b_name);

@@ -1,0 +1,10 @@
+// One function per engine, each adding its part of the module (bind_<engine>.cpp).
+#pragma once
+
+#include <pybind11/pybind11.h>
+
+namespace chutelab::python {
+
+void BindPiv(pybind11::module_& m);
+
+}  // namespace chutelab::python
