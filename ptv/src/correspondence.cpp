@@ -361,8 +361,9 @@ std::vector<Candidate> FrameSearch::Triplets(double max_residual_px) {
     CurveHits(curve_, image_grids_[1], pts_[1], tol, nullptr, &hits_);
     ++stats_.band_curves;
     stats_.band_hits += static_cast<std::int64_t>(hits_.size());
-    for (const auto& [j, world] : hits_) {
-      const Eigen::Vector2d q = cameras_[2]->Project(world);
+    for (const auto& hit : hits_) {
+      const int j = hit.first;  // not a structured binding: the lambda captures it (clang 14)
+      const Eigen::Vector2d q = cameras_[2]->Project(hit.second);
       if (!q.allFinite()) continue;
       grids_[2].ForEachWithin(q, 2.0 * tol, [&](int k, double) {
         const std::array<Eigen::Vector2d, 3> px{pts_[0][i], pts_[1][j], pts_[2][k]};
@@ -441,8 +442,9 @@ std::vector<Candidate> FrameSearch::MergedTriplets(const std::array<std::vector<
       if (used[a][i]) continue;
       if (!MakeCurve(a, pts_[a][i], b, &curve_)) continue;
       CurveHits(curve_, image_grids_[b], pts_[b], tol, nullptr, &hits_);
-      for (const auto& [j, world] : hits_) {
-        const Eigen::Vector2d q = cameras_[c3]->Project(world);
+      for (const auto& hit : hits_) {
+        const int j = hit.first;  // captured below, so not a structured binding
+        const Eigen::Vector2d q = cameras_[c3]->Project(hit.second);
         if (!q.allFinite()) continue;
         grids_[c3].ForEachWithin(q, 2.0 * tol, [&](int k, double) {
           if (!used[b][j] && !used[c3][k]) return;  // not a merged case

@@ -4,4 +4,4 @@ The engines take and return NumPy arrays; every product file opens as an xarray 
 (chutelab.open) or as plain dicts of arrays (chutelab.read). See docs/python.md.
 """
 from ._chutelab import *  # noqa: F401,F403
-from ._chutelab import __version__  # noqa: F401
+from ._chutelab import __version__, _image_address  # noqa: F401

@@ -134,8 +134,8 @@ Sequence RunSequence(const py::object& frames, const std::string& pairing_name, 
     }
     load = piv::ReadPairFiles(out.pair_names, mask_image, "mask", options);
   } else {
-    const py::array stack = py::isinstance<py::array>(frames) ? frames.cast<py::array>()
-                                                              : py::array();
+    const py::array stack =
+        py::isinstance<py::array>(frames) ? frames.cast<py::array>() : py::array();
     if (stack && stack.ndim() == 3) {
       for (py::ssize_t k = 0; k < stack.shape(0); ++k) {
         arrays.push_back(stack[py::int_(k)].cast<py::array>());
@@ -200,30 +200,36 @@ void BindPiv(py::module_& m) {
       .def_property_readonly("ny", [](const Field& f) { return f.field.ny; })
       .def_property_readonly("window", [](const Field& f) { return f.field.window; })
       .def_property_readonly("step", [](const Field& f) { return f.field.step; })
-      .def_property_readonly("x", [](py::object self) {
-        const Field& f = self.cast<const Field&>();
-        return ViewOf(f.field.x, {f.field.nx}, self);
-      })
-      .def_property_readonly("y", [](py::object self) {
-        const Field& f = self.cast<const Field&>();
-        return ViewOf(f.field.y, {f.field.ny}, self);
-      })
-      .def_property_readonly("u", [](py::object self) {
-        const Field& f = self.cast<const Field&>();
-        return ViewOf(f.field.u, {f.field.ny, f.field.nx}, self);
-      })
-      .def_property_readonly("v", [](py::object self) {
-        const Field& f = self.cast<const Field&>();
-        return ViewOf(f.field.v, {f.field.ny, f.field.nx}, self);
-      })
-      .def_property_readonly("peak_ratio", [](py::object self) {
-        const Field& f = self.cast<const Field&>();
-        return ViewOf(f.field.peak_ratio, {f.field.ny, f.field.nx}, self);
-      })
-      .def_property_readonly("flag", [](py::object self) {
-        const Field& f = self.cast<const Field&>();
-        return ViewOf(f.field.flag, {f.field.ny, f.field.nx}, self);
-      })
+      .def_property_readonly("x",
+                             [](py::object self) {
+                               const Field& f = self.cast<const Field&>();
+                               return ViewOf(f.field.x, {f.field.nx}, self);
+                             })
+      .def_property_readonly("y",
+                             [](py::object self) {
+                               const Field& f = self.cast<const Field&>();
+                               return ViewOf(f.field.y, {f.field.ny}, self);
+                             })
+      .def_property_readonly("u",
+                             [](py::object self) {
+                               const Field& f = self.cast<const Field&>();
+                               return ViewOf(f.field.u, {f.field.ny, f.field.nx}, self);
+                             })
+      .def_property_readonly("v",
+                             [](py::object self) {
+                               const Field& f = self.cast<const Field&>();
+                               return ViewOf(f.field.v, {f.field.ny, f.field.nx}, self);
+                             })
+      .def_property_readonly("peak_ratio",
+                             [](py::object self) {
+                               const Field& f = self.cast<const Field&>();
+                               return ViewOf(f.field.peak_ratio, {f.field.ny, f.field.nx}, self);
+                             })
+      .def_property_readonly("flag",
+                             [](py::object self) {
+                               const Field& f = self.cast<const Field&>();
+                               return ViewOf(f.field.flag, {f.field.ny, f.field.nx}, self);
+                             })
       .def_property_readonly("summary", [](const Field& f) { return SummaryDict(f.summary); })
       .def("__repr__", [](const Field& f) {
         return fmt::format("<chutelab.PivField {}x{} nodes, window {} px, step {} px>", f.field.nx,
@@ -236,24 +242,30 @@ void BindPiv(py::module_& m) {
       .def_readonly("fields", &Sequence::fields)
       .def_readonly("ensemble", &Sequence::ensemble)
       .def_readonly("pairs", &Sequence::pair_names)
-      .def_property_readonly("x", [](const Sequence& s) { return py::cast(s.fields.front()).attr("x"); })
-      .def_property_readonly("y", [](const Sequence& s) { return py::cast(s.fields.front()).attr("y"); })
-      .def_property_readonly("mean_u", [](py::object self) {
-        const Sequence& s = self.cast<const Sequence&>();
-        return ViewOf(s.average.mean_u, {s.average.ny, s.average.nx}, self);
-      })
-      .def_property_readonly("mean_v", [](py::object self) {
-        const Sequence& s = self.cast<const Sequence&>();
-        return ViewOf(s.average.mean_v, {s.average.ny, s.average.nx}, self);
-      })
-      .def_property_readonly("std_u", [](py::object self) {
-        const Sequence& s = self.cast<const Sequence&>();
-        return ViewOf(s.average.std_u, {s.average.ny, s.average.nx}, self);
-      })
-      .def_property_readonly("std_v", [](py::object self) {
-        const Sequence& s = self.cast<const Sequence&>();
-        return ViewOf(s.average.std_v, {s.average.ny, s.average.nx}, self);
-      })
+      .def_property_readonly("x",
+                             [](const Sequence& s) { return py::cast(s.fields.front()).attr("x"); })
+      .def_property_readonly("y",
+                             [](const Sequence& s) { return py::cast(s.fields.front()).attr("y"); })
+      .def_property_readonly("mean_u",
+                             [](py::object self) {
+                               const Sequence& s = self.cast<const Sequence&>();
+                               return ViewOf(s.average.mean_u, {s.average.ny, s.average.nx}, self);
+                             })
+      .def_property_readonly("mean_v",
+                             [](py::object self) {
+                               const Sequence& s = self.cast<const Sequence&>();
+                               return ViewOf(s.average.mean_v, {s.average.ny, s.average.nx}, self);
+                             })
+      .def_property_readonly("std_u",
+                             [](py::object self) {
+                               const Sequence& s = self.cast<const Sequence&>();
+                               return ViewOf(s.average.std_u, {s.average.ny, s.average.nx}, self);
+                             })
+      .def_property_readonly("std_v",
+                             [](py::object self) {
+                               const Sequence& s = self.cast<const Sequence&>();
+                               return ViewOf(s.average.std_v, {s.average.ny, s.average.nx}, self);
+                             })
       .def_property_readonly("count", [](py::object self) {
         const Sequence& s = self.cast<const Sequence&>();
         return ViewOf(s.average.count, {s.average.ny, s.average.nx}, self);
@@ -265,10 +277,10 @@ void BindPiv(py::module_& m) {
         "arguments are the `piv:` keys of docs/cli.md (passes=[{'window': 64, 'overlap': 0.5}], "
         "subpixel='gaussian', validation={'median_threshold': 2}, ...), checked as in a "
         "configuration file. `progress(stage, done, total, detail)` may return False to stop.");
-  m.def("piv_sequence", &RunSequence, py::arg("frames"), py::kw_only(),
-        py::arg("pairing") = "ab", py::arg("first") = 0, py::arg("last") = -1,
-        py::arg("mask") = py::none(), py::arg("ensemble") = false,
-        py::arg("include_replaced") = false, py::arg("progress") = py::none(),
+  m.def("piv_sequence", &RunSequence, py::arg("frames"), py::kw_only(), py::arg("pairing") = "ab",
+        py::arg("first") = 0, py::arg("last") = -1, py::arg("mask") = py::none(),
+        py::arg("ensemble") = false, py::arg("include_replaced") = false,
+        py::arg("progress") = py::none(),
         "PIV of a sequence: `frames` a frame-number pattern or glob, a list of paths, a list of "
         "arrays or a 3-D array; pairs 'ab' (1-2, 3-4, ...) or 'sliding' (1-2, 2-3, ...) within "
         "[first, last]. Pairs are processed as `chutelab piv --sequence` does (bit for bit). "

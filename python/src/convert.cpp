@@ -26,7 +26,7 @@ void Emit(YAML::Emitter& out, py::handle value, const std::string& path) {
   } else if (py::isinstance<py::float_>(value)) {
     const double x = value.cast<double>();
     // YAML's spellings, so a NaN reaches the option's own range check (and its message).
-    out << (std::isnan(x) ? std::string(".nan")
+    out << (std::isnan(x)   ? std::string(".nan")
             : std::isinf(x) ? std::string(x > 0 ? ".inf" : "-.inf")
                             : fmt::format("{}", x));
   } else if (py::isinstance<py::str>(value)) {
@@ -45,10 +45,10 @@ void Emit(YAML::Emitter& out, py::handle value, const std::string& path) {
     for (const auto& item : value) Emit(out, item, path);
     out << YAML::EndSeq;
   } else if (py::hasattr(value, "__float__")) {  // NumPy scalars
-    Emit(out, py::float_(value), path);
+    Emit(out, py::float_(py::reinterpret_borrow<py::object>(value)), path);
   } else {
-    throw InputError(fmt::format("keyword arguments: {}: cannot use a {} as an option value",
-                                 path, py::str(value.get_type().attr("__name__")).cast<std::string>()));
+    throw InputError(fmt::format("keyword arguments: {}: cannot use a {} as an option value", path,
+                                 py::str(value.get_type().attr("__name__")).cast<std::string>()));
   }
 }
 
@@ -56,8 +56,8 @@ void Emit(YAML::Emitter& out, py::handle value, const std::string& path) {
 
 cv::Mat ImageView(const py::array& array, const std::string& name) {
   if (array.ndim() != 2) {
-    throw InputError(fmt::format("{}: a 2-D array is needed, this one has {} dimensions", name,
-                                 array.ndim()));
+    throw InputError(
+        fmt::format("{}: a 2-D array is needed, this one has {} dimensions", name, array.ndim()));
   }
   int type = -1;
   if (array.dtype().is(py::dtype::of<std::uint8_t>())) type = CV_8UC1;
@@ -67,9 +67,11 @@ cv::Mat ImageView(const py::array& array, const std::string& name) {
     throw InputError(fmt::format("{}: dtype {} is not supported (uint8, uint16 or float32)", name,
                                  py::str(array.dtype()).cast<std::string>()));
   }
-  if (array.strides(1) != array.itemsize() || array.strides(0) < array.shape(1) * array.itemsize()) {
+  if (array.strides(1) != array.itemsize() ||
+      array.strides(0) < array.shape(1) * array.itemsize()) {
     throw InputError(fmt::format(
-        "{}: pixels of a row must be adjacent in memory (pass numpy.ascontiguousarray(...))", name));
+        "{}: pixels of a row must be adjacent in memory (pass numpy.ascontiguousarray(...))",
+        name));
   }
   if (array.shape(0) == 0 || array.shape(1) == 0) throw InputError(name + ": empty image");
   return cv::Mat(static_cast<int>(array.shape(0)), static_cast<int>(array.shape(1)), type,
@@ -92,16 +94,16 @@ ProgressCallback PythonProgress(py::object callback) {
     delete p;
   });
   return [held](const ProgressEvent& event) {
-    const py::object& callback = *held;
+    const py::object& user = *held;
     py::gil_scoped_acquire gil;
     if (PyErr_CheckSignals() != 0) {  // only the main thread sees signals; others get 0
       PyErr_Clear();
       interrupted = true;
       return false;
     }
-    if (callback.is_none()) return true;
+    if (user.is_none()) return true;
     const py::object keep_going =
-        callback(std::string(event.stage), event.done, event.total, std::string(event.detail));
+        user(std::string(event.stage), event.done, event.total, std::string(event.detail));
     return keep_going.is_none() || keep_going.cast<bool>();
   };
 }

@@ -115,9 +115,9 @@ struct PivSummary {
   std::string BriefReport() const;
 };
 
-// Checks images at the API boundary: single channel, 8- or 16-bit or float (finite), same size and depth (names
-// used in messages); mask (optional) of the same size, any integer type, non-zero = flow.
-// Throws InputError.
+// Checks images at the API boundary: single channel, 8- or 16-bit or float (finite), same size and
+// depth (names used in messages); mask (optional) of the same size, any integer type, non-zero =
+// flow. Throws InputError.
 void CheckPairInput(const cv::Mat& a, const std::string& a_name, const cv::Mat& b,
                     const std::string& b_name, const cv::Mat& mask = {},
                     const std::string& mask_name = "mask");
