@@ -67,4 +67,5 @@ PYBIND11_MODULE(_chutelab, m) {
   });
 
   python::BindPiv(m);
+  python::BindDem(m);
 }
