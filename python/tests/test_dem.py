@@ -1,7 +1,5 @@
 """chutelab.Scene and chutelab.run against `chutelab dem` on data_samples/scenes/small.yaml."""
 import _thread
-import os
-import subprocess
 import threading
 import time
 
@@ -10,18 +8,21 @@ import numpy as np
 import pytest
 
 import chutelab
+from conftest import run_command
 
-EXE = os.environ["CHUTELAB_EXE"]
-SMALL = os.path.join(os.environ["CHUTELAB_SOURCE_DIR"], "data_samples", "scenes", "small.yaml")
 # Short, as tests/e2e runs it: two snapshots and fields averaged over the last 0.01 s.
 SHORT = ["dem.run.end_time=0.03", "dem.run.average_time=0.01", "dem.run.snapshot_interval=0.02"]
 
 
-def command(out, overrides):
-    args = [EXE, "dem", "--config", SMALL, "--out", str(out), "--threads", "1"]
-    for o in overrides:
-        args += ["--set", o]
-    return subprocess.run(args, capture_output=True, text=True)
+@pytest.fixture(scope="module")
+def small(samples):
+    return str(samples / "scenes" / "small.yaml")
+
+
+def command(exe, small, out, overrides):
+    """`chutelab dem` on small.yaml; returns (exit code, stderr)."""
+    sets = [arg for o in overrides for arg in ("--set", o)]
+    return run_command(exe, "dem", "--config", small, "--out", out, "--threads", 1, *sets)
 
 
 def datasets(path):
@@ -33,16 +34,16 @@ def datasets(path):
 
 
 @pytest.fixture(scope="module")
-def cli_run(tmp_path_factory):
+def cli_run(exe, small, tmp_path_factory):
     out = tmp_path_factory.mktemp("cli") / "run.h5"
-    done = command(out, SHORT)
-    assert done.returncode == 0, done.stderr
+    code, log = command(exe, small, out, SHORT)
+    assert code == 0, log
     return out
 
 
-def test_run_is_bit_identical_to_the_command(cli_run, tmp_path):
+def test_run_is_bit_identical_to_the_command(cli_run, small, tmp_path):
     out = tmp_path / "py.h5"
-    run = chutelab.run(chutelab.Scene.from_yaml(SMALL, SHORT), out=str(out))
+    run = chutelab.run(chutelab.Scene.from_yaml(small, SHORT), out=str(out))
     cli = datasets(cli_run)
     # The returned arrays are the command's, bit for bit.
     names = sorted(n for n in cli if n.startswith("snapshots/") and n.endswith("/position"))
@@ -67,27 +68,23 @@ def test_run_is_bit_identical_to_the_command(cli_run, tmp_path):
         assert np.array_equal(mine[name], value), name
     with h5py.File(out, "r") as a, h5py.File(cli_run, "r") as b:
         assert a.attrs["config"] == b.attrs["config"] == run.effective_yaml
-        assert a.attrs["dt"] == b.attrs["dt"] == run_scene_dt()
+        assert a.attrs["dt"] == b.attrs["dt"] == chutelab.Scene.from_yaml(small).dt
     assert (tmp_path / "py.h5.config.yaml").read_text() == open(f"{cli_run}.config.yaml").read()
     assert (tmp_path / "py.h5.xdmf").exists()
 
 
-def run_scene_dt():
-    return chutelab.Scene.from_yaml(SMALL).dt
-
-
-def test_tracer_flags_are_the_tracers_of_the_run():
-    run = chutelab.run(chutelab.Scene.from_yaml(SMALL, SHORT))
+def test_tracer_flags_are_the_tracers_of_the_run(small):
+    run = chutelab.run(chutelab.Scene.from_yaml(small, SHORT))
     last = run.last
     assert last.tracer.dtype == np.bool_ and 0 < last.tracer.sum() < len(last)
     at_end = run.tracers["time"] == run.tracers["time"].max()
     assert set(run.tracers["id"][at_end]) == set(last.id[last.tracer])
 
 
-def test_scene_from_keywords_reads_like_the_file():
-    from_file = chutelab.Scene.from_yaml(SMALL, {"dem.rpm": 8})
+def test_scene_from_keywords_reads_like_the_file(small):
+    from_file = chutelab.Scene.from_yaml(small, {"dem.rpm": 8})
     assert from_file.rpm == 8 and from_file.overrides == ["dem.rpm=8"]
-    small = {
+    keys = {
         "rpm": 8,
         "chute": {"z_start": -0.05, "z_outlet": 0.2},
         "particles": {"diameter": 3e-3, "density": 2550},
@@ -95,16 +92,16 @@ def test_scene_from_keywords_reads_like_the_file():
                     "particle_wall": {"e_n": 0.97, "e_t": 0.33, "mu": 0.22}},
         "stiffness": {"max_overlap": 0.02, "impact_speed": 2.0, "steps_per_contact": 20},
     }
-    scene = chutelab.Scene(**small)
+    scene = chutelab.Scene(**keys)
     assert scene.source == "keyword arguments"
     assert scene.dt == from_file.dt and scene.k_n_wall == from_file.k_n_wall
-    assert chutelab.Scene.from_dict(small).effective_yaml == scene.effective_yaml
+    assert chutelab.Scene.from_dict(keys).effective_yaml == scene.effective_yaml
     assert "rpm: 8" in scene.effective_yaml
     assert scene.with_overrides(["dem.run.end_time=0.5"]).end_time == 0.5
 
 
-def test_progress_is_called_with_increasing_steps_and_can_stop_the_run(tmp_path):
-    scene = chutelab.Scene.from_yaml(SMALL, SHORT + ["dem.run.progress_interval=0.001"])
+def test_progress_is_called_with_increasing_steps_and_can_stop_the_run(small, tmp_path):
+    scene = chutelab.Scene.from_yaml(small, SHORT + ["dem.run.progress_interval=0.001"])
     calls = []
     chutelab.run(scene, end_time=0.01, progress=lambda *event: calls.append(event))
     assert len(calls) >= 5
@@ -121,7 +118,7 @@ def test_progress_is_called_with_increasing_steps_and_can_stop_the_run(tmp_path)
     assert len(seen) == 3 and not out.exists()
 
 
-def test_the_run_releases_the_gil():
+def test_the_run_releases_the_gil(small):
     # Another thread keeps running in the middle of the run (not only around it).
     stamps, running = [], [True]
 
@@ -134,7 +131,7 @@ def test_the_run_releases_the_gil():
     thread.start()
     try:
         start = time.monotonic()
-        chutelab.run(chutelab.Scene.from_yaml(SMALL, SHORT))
+        chutelab.run(chutelab.Scene.from_yaml(small, SHORT))
         end = time.monotonic()
     finally:
         running[0] = False
@@ -143,8 +140,8 @@ def test_the_run_releases_the_gil():
     assert len(middle) >= 5, (end - start, len(stamps))
 
 
-def test_restart_continues_a_checkpoint_as_one_run(tmp_path):
-    scene = chutelab.Scene.from_yaml(SMALL, SHORT + ["dem.run.checkpoint_interval=0.02"])
+def test_restart_continues_a_checkpoint_as_one_run(small, tmp_path):
+    scene = chutelab.Scene.from_yaml(small, SHORT + ["dem.run.checkpoint_interval=0.02"])
     whole = chutelab.run(scene)
     first = tmp_path / "first.h5"
     chutelab.run(scene, end_time=0.02, out=str(first))
@@ -153,12 +150,12 @@ def test_restart_continues_a_checkpoint_as_one_run(tmp_path):
     assert np.array_equal(rest.last.id, whole.last.id)
 
 
-def test_ctrl_c_stops_the_run():
+def test_ctrl_c_stops_the_run(small):
     def interrupt(*event):
         _thread.interrupt_main()  # as Ctrl-C: the signal arrives while the run goes on
 
     with pytest.raises(KeyboardInterrupt):
-        chutelab.run(chutelab.Scene.from_yaml(SMALL, SHORT), progress=interrupt)
+        chutelab.run(chutelab.Scene.from_yaml(small, SHORT), progress=interrupt)
 
 
 @pytest.mark.parametrize("overrides", [
@@ -167,12 +164,12 @@ def test_ctrl_c_stops_the_run():
     ["dem.rmp=16"],
     ["dem.run.end_time=-1"],
 ])
-def test_bad_settings_give_the_command_s_message(overrides, tmp_path):
-    done = command(tmp_path / "bad.h5", overrides)
-    assert done.returncode == 2
-    message = done.stderr.strip().splitlines()[-1].removeprefix("chutelab: error: ")
+def test_bad_settings_give_the_command_s_message(exe, small, overrides, tmp_path):
+    code, log = command(exe, small, tmp_path / "bad.h5", overrides)
+    assert code == 2
+    message = log.strip().splitlines()[-1].removeprefix("chutelab: error: ")
     with pytest.raises(ValueError) as error:  # from the scene, or the run (the dt check)
-        chutelab.run(chutelab.Scene.from_yaml(SMALL, overrides))
+        chutelab.run(chutelab.Scene.from_yaml(small, overrides))
     assert str(error.value) == message
 
 
