@@ -254,10 +254,6 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   // A slab that could not be placed whole (the bed backs up to the feed) is tried again one
   // slab period later, not every step; the owed mass is kept, so the mean rate holds.
   std::int64_t next_feed_step = 0;
-  const std::int64_t tracer_every =
-      scene.feed.tracer_fraction > 0
-          ? std::max<std::int64_t>(1, std::llround(1 / scene.feed.tracer_fraction))
-          : 0;
 
   if (!restart_path.empty()) {
     const H5File checkpoint = H5File::OpenReadOnly(restart_path);
@@ -343,8 +339,8 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
       run.tracer_interval > 0 ? steps_of(run.tracer_interval) : sample_steps;
   // Tracer states (frame = step / tracer_steps), at the PTV frame rate if tracer_interval is set.
   auto sample_tracers = [&](std::int64_t step, double t) {
-    for (std::size_t i = 0; i < engine.size() && tracer_every > 0; ++i) {
-      if (engine.id()[i] % tracer_every != 0) continue;
+    for (std::size_t i = 0; i < engine.size() && scene.feed.tracer_fraction > 0; ++i) {
+      if (!scene.feed.IsTracer(engine.id()[i])) continue;
       tr_id.push_back(engine.id()[i]);
       tr_frame.push_back(step / tracer_steps);
       tr_t.push_back(t);
@@ -395,7 +391,7 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
           s.radius = d / 2;
           s.density = scene.particle_density;
           s.id = next_id++;
-          s.tracer = tracer_every > 0 && s.id % tracer_every == 0;
+          s.tracer = scene.feed.IsTracer(s.id);
           batch.push_back(s);
         }
         owed_mass -= m_particle * static_cast<double>(batch.size());

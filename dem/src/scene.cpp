@@ -1,5 +1,7 @@
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <fstream>
 #include <numbers>
 #include <sstream>
@@ -55,6 +57,11 @@ bool FeedOptions::IsValid(std::string* why) const {
   }
   if (!velocity.allFinite()) return Fail(why, "dem.feed.velocity must be finite");
   return true;
+}
+
+bool FeedOptions::IsTracer(std::int64_t id) const {
+  if (!(tracer_fraction > 0)) return false;
+  return id % std::max<std::int64_t>(1, std::llround(1 / tracer_fraction)) == 0;
 }
 
 bool RunOptions::IsValid(std::string* why) const {

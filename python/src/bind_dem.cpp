@@ -270,16 +270,11 @@ DemRun Run(const Scene& given, std::optional<double> end_time,
   r.effective_yaml = scene.effective_yaml;
   r.out = out;
   r.summary = SummaryDict(l.summary);
-  // Tracers are flagged at insertion as RunScene does (dem/src/run.cpp): every
-  // round(1 / tracer_fraction)-th id; the run file does not store the flag.
-  const double fraction = scene.options.feed.tracer_fraction;
-  const std::int64_t every =
-      fraction > 0 ? std::max<std::int64_t>(1, std::llround(1 / fraction)) : 0;
   for (dem::Snapshot& s : l.snapshots) {
     py::array_t<bool> tracer(static_cast<py::ssize_t>(s.id.size()));
     auto flag = tracer.mutable_unchecked<1>();
     for (std::size_t i = 0; i < s.id.size(); ++i) {
-      flag(static_cast<py::ssize_t>(i)) = every > 0 && s.id[i] % every == 0;
+      flag(static_cast<py::ssize_t>(i)) = scene.options.feed.IsTracer(s.id[i]);
     }
     DemSnapshot snap{s.time_s,
                      Rows3(std::move(s.position)),
