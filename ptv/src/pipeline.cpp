@@ -131,17 +131,28 @@ void ParallelFor(int n, Body&& body) {
   }
 }
 
+// A camera's frames are files or, from the Python module, images in memory.
+std::size_t FrameCount(const PtvCamera& cam) {
+  return cam.images.empty() ? cam.frames.size() : cam.images.size();
+}
+std::string FrameName(const PtvCamera& cam, std::size_t frame) {
+  return cam.images.empty() ? cam.frames.path(frame) : fmt::format("{} frame {}", cam.file, frame);
+}
+std::string SequenceName(const PtvCamera& cam) {
+  return cam.images.empty() ? cam.frames.pattern() : cam.file + " frames";
+}
+
 cv::Mat ReadFrame(const PtvCamera& cam, int camera_index, std::size_t frame) {
   cv::Mat image;
   try {
-    image = cam.frames.Read(frame);
+    image = cam.images.empty() ? cam.frames.Read(frame) : cam.images.at(frame);
   } catch (const InputError& e) {
     throw InputError(fmt::format("camera {} frame {}: {}", camera_index + 1, frame, e.what()));
   }
   const cv::Size expected = cam.model->image_size();
   if (expected.area() > 0 && image.size() != expected) {
     throw InputError(fmt::format("{}: frame {} is {}x{} px but camera file {} is for {}x{} px",
-                                 cam.frames.path(frame), frame, image.cols, image.rows, cam.file,
+                                 FrameName(cam, frame), frame, image.cols, image.rows, cam.file,
                                  expected.width, expected.height));
   }
   return image;
@@ -152,7 +163,7 @@ void ChooseFromSample(std::span<const PtvCamera> cameras,
                       const std::vector<const calibration::CameraModel*>& models,
                       const std::array<cv::Mat, 3>& background, PtvOptions* options,
                       PtvSummary* summary) {
-  const std::size_t total = cameras[0].frames.size();
+  const std::size_t total = FrameCount(cameras[0]);
   const std::size_t count = std::min<std::size_t>(options->auto_sample_frames, total);
   std::vector<std::array<cv::Mat, 3>> frames(count);
   ParallelFor(static_cast<int>(3 * count), [&](int task) {
@@ -188,7 +199,7 @@ void ChooseFromSample(std::span<const PtvCamera> cameras,
 }  // namespace
 
 PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_in,
-                  TrackWriter* writer, const ProgressCallback& progress) {
+                  TrackSink* writer, const ProgressCallback& progress) {
   const auto t_start = Clock::now();
   std::string why;
   if (!options_in.IsValid(&why)) throw InputError("ptv." + why);
@@ -198,13 +209,13 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
   }
   for (std::size_t c = 0; c < 3; ++c) {
     if (!cameras[c].model) throw InputError(fmt::format("ptv: camera {} has no model", c + 1));
-    if (cameras[c].frames.empty()) {
+    if (FrameCount(cameras[c]) == 0) {
       throw InputError(fmt::format("camera {} ({}): no frames match '{}'", c + 1, cameras[c].file,
-                                   cameras[c].frames.pattern()));
+                                   SequenceName(cameras[c])));
     }
   }
   for (std::size_t c = 1; c < 3; ++c) {
-    const std::size_t n0 = cameras[0].frames.size(), nc = cameras[c].frames.size();
+    const std::size_t n0 = FrameCount(cameras[0]), nc = FrameCount(cameras[c]);
     if (n0 != nc) {
       const std::size_t shorter = n0 < nc ? 0 : c;
       const std::size_t longer = n0 < nc ? c : 0;
@@ -212,9 +223,9 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
       throw InputError(fmt::format(
           "frame {} ({}) of camera {} has no counterpart in camera {}: '{}' has {} frames, "
           "'{}' has {} (a missing or extra frame)",
-          missing, cameras[longer].frames.path(missing), longer + 1, shorter + 1,
-          cameras[shorter].frames.pattern(), cameras[shorter].frames.size(),
-          cameras[longer].frames.pattern(), cameras[longer].frames.size()));
+          missing, FrameName(cameras[longer], missing), longer + 1, shorter + 1,
+          SequenceName(cameras[shorter]), n0 < nc ? n0 : nc, SequenceName(cameras[longer]),
+          n0 < nc ? nc : n0));
     }
   }
   std::vector<const calibration::CameraModel*> models;
@@ -228,7 +239,7 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
   std::vector<std::string> names;
   for (const PtvCamera& cam : cameras) names.push_back(cam.file);
   CheckRig(models, names);
-  const std::size_t total = cameras[0].frames.size();
+  const std::size_t total = FrameCount(cameras[0]);
   // Backgrounds from frames sampled evenly over the sequence.
   std::array<cv::Mat, 3> background;
   if (options.background.method != BackgroundMethod::kNone) {

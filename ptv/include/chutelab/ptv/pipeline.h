@@ -53,6 +53,9 @@ struct PtvCamera {
   std::string file;  // the camera file, for messages
   const calibration::CameraModel* model = nullptr;
   ImageSequence frames;
+  // Frames in memory instead (the Python module): used when not empty, all of one size and
+  // type; messages name them "<file> frame <k>".
+  std::vector<cv::Mat> images;
   cv::Mat mask;  // CV_8UC1 ROI, empty = whole image
 };
 
@@ -73,6 +76,6 @@ struct PtvSummary {
 // Throws InputError for mismatched frame counts (naming the camera and the frame), a frame whose
 // size differs from its camera model, a corrupt frame (naming it), or an invalid option.
 PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options,
-                  TrackWriter* writer, const ProgressCallback& progress = {});
+                  TrackSink* writer, const ProgressCallback& progress = {});
 
 }  // namespace chutelab::ptv

@@ -23,17 +23,26 @@ struct FrameParticle {
   std::int32_t cameras = 0;
 };
 
+// Where RunPtv sends tracks and particles as they finish: the product (TrackWriter), or memory
+// (the Python module).
+class TrackSink {
+ public:
+  virtual ~TrackSink() = default;
+  virtual void AddTrack(const Track& track) = 0;  // ids must increase
+  virtual void AddParticles(const std::vector<FrameParticle>& particles) = 0;
+};
+
 // Accumulates tracks and particles in temporary files beside `h5_path`, then writes the HDF5
 // product (and the optional CSV `id,frame,X,Y,Z`) in Finish().
-class TrackWriter {
+class TrackWriter : public TrackSink {
  public:
   TrackWriter(std::string h5_path, std::string csv_path);
-  ~TrackWriter();  // closes the spools (unnamed files: nothing is left on any exit)
+  ~TrackWriter() override;  // closes the spools (unnamed files: nothing is left on any exit)
   TrackWriter(const TrackWriter&) = delete;
   TrackWriter& operator=(const TrackWriter&) = delete;
 
-  void AddTrack(const Track& track);  // ids must increase
-  void AddParticles(const std::vector<FrameParticle>& particles);
+  void AddTrack(const Track& track) override;  // ids must increase
+  void AddParticles(const std::vector<FrameParticle>& particles) override;
   // Writes everything; `attributes` are set on the `tracks` group (dt_s, px-free numbers).
   void Finish(const Provenance& provenance, double dt_s);
 
