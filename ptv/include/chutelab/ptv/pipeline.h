@@ -75,7 +75,7 @@ struct PtvSummary {
 
 // Throws InputError for mismatched frame counts (naming the camera and the frame), a frame whose
 // size differs from its camera model, a corrupt frame (naming it), or an invalid option.
-PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options,
-                  TrackSink* writer, const ProgressCallback& progress = {});
+PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options, TrackSink* writer,
+                  const ProgressCallback& progress = {});
 
 }  // namespace chutelab::ptv
