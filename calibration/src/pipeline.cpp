@@ -126,7 +126,8 @@ PipelineResult RunCalibration(const PipelineInput& input, const PipelineOptions&
       const PlateImage& plate_image = input.plate_images[i];
       PlateResult& out = plates[i];
       try {
-        const cv::Mat image = ReadImage(plate_image.path);
+        const cv::Mat image =
+            plate_image.image.empty() ? ReadImage(plate_image.path) : plate_image.image;
         out.size = image.size();
         DotDetectionSummary dot_summary;
         const std::vector<Dot> dots = DetectDots(image, detection, &dot_summary);

@@ -22,7 +22,8 @@ inline double MetresPer(WorldUnit unit) { return unit == WorldUnit::kMillimetre 
 
 struct PlateImage {
   double z_m = 0;
-  std::string path;
+  std::string path;  // read unless `image` is given; names the image in messages
+  cv::Mat image;     // in memory instead (the Python module)
 };
 
 // Exactly one of: points_path; plate_path + plate_images; target_path + target_image +
