@@ -6,5 +6,7 @@
 namespace chutelab::python {
 
 void BindPiv(pybind11::module_& m);
+void BindCalibration(pybind11::module_& m);
+void BindPtv(pybind11::module_& m);
 
 }  // namespace chutelab::python
