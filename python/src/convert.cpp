@@ -45,7 +45,7 @@ void Emit(YAML::Emitter& out, py::handle value, const std::string& path) {
     for (const auto& item : value) Emit(out, item, path);
     out << YAML::EndSeq;
   } else if (py::hasattr(value, "__float__")) {  // NumPy scalars
-    Emit(out, py::float_(value), path);
+    Emit(out, py::float_(py::reinterpret_borrow<py::object>(value)), path);
   } else {
     throw InputError(fmt::format("keyword arguments: {}: cannot use a {} as an option value",
                                  path, py::str(value.get_type().attr("__name__")).cast<std::string>()));
@@ -92,16 +92,16 @@ ProgressCallback PythonProgress(py::object callback) {
     delete p;
   });
   return [held](const ProgressEvent& event) {
-    const py::object& callback = *held;
+    const py::object& user = *held;
     py::gil_scoped_acquire gil;
     if (PyErr_CheckSignals() != 0) {  // only the main thread sees signals; others get 0
       PyErr_Clear();
       interrupted = true;
       return false;
     }
-    if (callback.is_none()) return true;
+    if (user.is_none()) return true;
     const py::object keep_going =
-        callback(std::string(event.stage), event.done, event.total, std::string(event.detail));
+        user(std::string(event.stage), event.done, event.total, std::string(event.detail));
     return keep_going.is_none() || keep_going.cast<bool>();
   };
 }
