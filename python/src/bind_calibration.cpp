@@ -3,6 +3,7 @@
 #include <pybind11/stl.h>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <cmath>
 #include <memory>
@@ -32,11 +33,9 @@ py::array_t<double> Rows(const py::object& object, py::ssize_t columns, const st
   if (!rows) throw InputError(name + ": an array of numbers is needed");
   if (rows.ndim() == 1 && rows.shape(0) == columns) rows = rows.reshape({py::ssize_t{1}, columns});
   if (rows.ndim() != 2 || rows.shape(1) != columns) {
-    std::string shape;
-    for (py::ssize_t k = 0; k < rows.ndim(); ++k)
-      shape += (k ? ", " : "") + std::to_string(rows.shape(k));
+    std::vector<py::ssize_t> shape(rows.shape(), rows.shape() + rows.ndim());
     throw InputError(fmt::format("{}: an (N, {}) array is needed, this one has shape ({})", name,
-                                 columns, shape));
+                                 columns, fmt::join(shape, ", ")));
   }
   const double* data = rows.data();
   for (py::ssize_t i = 0; i < rows.size(); ++i) {

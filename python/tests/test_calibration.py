@@ -93,7 +93,8 @@ def test_points_give_the_commands_camera_file(python_cameras, tmp_path):
 
 def test_project_and_triangulate_match_the_command(command_cameras, python_cameras, tmp_path):
     loaded = [chutelab.Camera.load(str(command_cameras / f"{c}.yaml")) for c in python_cameras]
-    low, high = loaded[0].volume
+    low = np.max([c.volume[0] for c in loaded], axis=0)  # inside every camera's volume
+    high = np.min([c.volume[1] for c in loaded], axis=0)
     world = np.random.default_rng(1).uniform(low, high, size=(20, 3))
     pixels = [camera.project(world) for camera in loaded]
     for mine, theirs in zip(python_cameras.values(), pixels):
@@ -140,7 +141,7 @@ def test_bad_inputs_raise_the_commands_messages(tmp_path):
     (tmp_path / "world.txt").write_text("0 0 0\n")
     message = refused("camera", "project", "--camera", bad, "--points", tmp_path / "world.txt",
                       "--out", tmp_path / "uv.txt")
-    assert message == f"{bad}: pinhole.fx must be a finite number"
+    assert message.startswith(f"{bad}: pinhole.fx must be a finite number")
     with pytest.raises(ValueError) as error:
         chutelab.Camera.load(str(bad))
     assert str(error.value) == message

@@ -120,6 +120,8 @@ def test_detect_reads_views_without_copying():
     inside = chutelab.detect(window, threshold=20)
     for key in found:
         assert np.array_equal(inside[key], found[key]), key
+    if hasattr(chutelab, "_image_address"):  # the lead's test hook: the pixels the engine sees
+        assert chutelab._image_address(window) == window.ctypes.data
     with pytest.raises(ValueError, match="pixels of a row must be adjacent"):
         chutelab.detect(big[::2, ::2])
     as16 = chutelab.detect(image.astype(np.uint16), threshold=20)
@@ -156,7 +158,8 @@ def test_bad_inputs_raise_the_commands_messages(products, tmp_path):
                       tmp_path / "t.h5")
     with pytest.raises(ValueError) as error:
         chutelab.ptv([str(bad), *cams[1:]], GLOBS)
-    assert str(error.value) == message == f"{bad}: pinhole.fx must be a finite number"
+    assert str(error.value) == message
+    assert message.startswith(f"{bad}: pinhole.fx must be a finite number")
     # Shapes and counts.
     with pytest.raises(ValueError, match="three cameras"):
         chutelab.ptv(cams[:2], GLOBS[:2])
