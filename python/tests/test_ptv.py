@@ -90,6 +90,8 @@ def test_ptv_on_arrays_and_camera_objects_gives_the_same_tracks(products, result
     for column in TRACK_COLUMNS.values():
         assert np.array_equal(getattr(again.tracks, column), getattr(result.tracks, column)), column
     assert seen and seen[-1] == 30
+    with pytest.raises(chutelab.Cancelled):  # progress returning False stops the run
+        chutelab.ptv(cameras, GLOBS, progress=lambda *event: False)
 
 
 def test_bed_height_gives_the_commands_product(products, result):
