@@ -85,7 +85,8 @@ def test_ptv_on_arrays_and_camera_objects_gives_the_same_tracks(products, result
     cameras = [chutelab.Camera.load(str(products / f"{cam}.yaml")) for cam in CAMS]
     stacks = [np.stack([np.asarray(Image.open(f)) for f in frames_of(glob)]) for glob in GLOBS]
     seen = []
-    again = chutelab.ptv(cameras, [stacks[0], list(stacks[1]), [str(f) for f in frames_of(GLOBS[2])]],
+    paths = [str(f) for f in frames_of(GLOBS[2])]
+    again = chutelab.ptv(cameras, [stacks[0], list(stacks[1]), paths],
                          progress=lambda stage, done, total, detail: seen.append(done))
     for column in TRACK_COLUMNS.values():
         assert np.array_equal(getattr(again.tracks, column), getattr(result.tracks, column)), column
