@@ -67,5 +67,7 @@ PYBIND11_MODULE(_chutelab, m) {
   });
 
   python::BindPiv(m);
+  python::BindCalibration(m);
+  python::BindPtv(m);
   python::BindDem(m);
 }
