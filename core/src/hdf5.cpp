@@ -362,11 +362,10 @@ std::int64_t H5File::GetIntAttribute(const std::string& object, const std::strin
   return value;
 }
 
-std::string H5File::GetStringAttribute(const std::string& object, const std::string& name) const {
-  const ObjectHandle handle(impl_->file.getId(), impl_->path, object);
-  const hid_t attribute = OpenAttribute(handle.id(), impl_->path, object, name);
+namespace {
+// A string attribute, fixed or variable length; < 0 if it is not a string.
+herr_t ReadStringAttribute(hid_t attribute, std::string* value) {
   const hid_t file_type = H5Aget_type(attribute);
-  std::string value;
   herr_t status = -1;
   if (H5Tget_class(file_type) == H5T_STRING) {
     if (H5Tis_variable_str(file_type) > 0) {
@@ -375,17 +374,26 @@ std::string H5File::GetStringAttribute(const std::string& object, const std::str
       H5Tset_cset(memory_type, H5Tget_cset(file_type));
       char* text = nullptr;
       status = H5Aread(attribute, memory_type, &text);
-      if (status >= 0 && text != nullptr) value = text;
+      if (status >= 0 && text != nullptr) *value = text;
       if (text != nullptr) H5free_memory(text);
       H5Tclose(memory_type);
     } else {
       const std::size_t size = H5Tget_size(file_type);
       std::string buffer(size, '\0');
       status = H5Aread(attribute, file_type, buffer.data());
-      value = buffer.substr(0, buffer.find('\0'));
+      *value = buffer.substr(0, buffer.find('\0'));
     }
   }
   H5Tclose(file_type);
+  return status;
+}
+}  // namespace
+
+std::string H5File::GetStringAttribute(const std::string& object, const std::string& name) const {
+  const ObjectHandle handle(impl_->file.getId(), impl_->path, object);
+  const hid_t attribute = OpenAttribute(handle.id(), impl_->path, object, name);
+  std::string value;
+  const herr_t status = ReadStringAttribute(attribute, &value);
   H5Aclose(attribute);
   if (status < 0)
     throw InputError(fmt::format("{}: attribute {} is not a string", impl_->path, name));
@@ -494,6 +502,124 @@ herr_t VisitAttribute(hid_t object, const char* name, const H5A_info_t*, void* d
 }
 
 }  // namespace
+
+namespace {
+
+// H5File::Objects: what the HDF5 callbacks collect (they must not throw through the C library).
+struct ObjectsState {
+  std::string group;   // the visited group's path, "" for the root
+  std::string prefix;  // the same with a trailing '/', "" for the root
+  std::vector<H5Object>* objects = nullptr;
+  bool ok = true;
+};
+
+herr_t CollectAttribute(hid_t object, const char* name, const H5A_info_t*, void* data) {
+  auto* out = static_cast<H5Object*>(data);
+  const std::string key(name);
+  if (key == "CLASS" || key == "NAME" || key == "REFERENCE_LIST" || key == "DIMENSION_LIST") {
+    return 0;
+  }
+  const hid_t attribute = H5Aopen(object, name, H5P_DEFAULT);
+  if (attribute < 0) return -1;
+  const hid_t type = H5Aget_type(attribute);
+  const hid_t space = H5Aget_space(attribute);
+  const bool single = H5Sget_simple_extent_npoints(space) == 1;
+  herr_t status = 0;
+  if (single && H5Tget_class(type) == H5T_FLOAT) {
+    double value = 0;
+    status = H5Aread(attribute, H5T_NATIVE_DOUBLE, &value);
+    out->attributes.emplace_back(key, value);
+  } else if (single && H5Tget_class(type) == H5T_INTEGER) {
+    std::int64_t value = 0;
+    status = H5Aread(attribute, H5T_NATIVE_INT64, &value);
+    out->attributes.emplace_back(key, value);
+  } else if (single && H5Tget_class(type) == H5T_STRING) {
+    std::string value;
+    status = ReadStringAttribute(attribute, &value);
+    out->attributes.emplace_back(key, std::move(value));
+  }
+  H5Sclose(space);
+  H5Tclose(type);
+  H5Aclose(attribute);
+  return status < 0 ? -1 : 0;
+}
+
+herr_t FirstScale(hid_t, unsigned, hid_t scale, void* data) {
+  const ssize_t size = H5Iget_name(scale, nullptr, 0);
+  if (size <= 0) return -1;
+  std::string name(static_cast<std::size_t>(size) + 1, '\0');
+  H5Iget_name(scale, name.data(), name.size());
+  name.resize(static_cast<std::size_t>(size));
+  *static_cast<std::string*>(data) = name.substr(name[0] == '/' ? 1 : 0);
+  return 1;  // the first scale attached names the dimension
+}
+
+herr_t CollectObject(hid_t group, const char* name, const H5O_info_t* info, void* data) {
+  auto* state = static_cast<ObjectsState*>(data);
+  if (info->type != H5O_TYPE_GROUP && info->type != H5O_TYPE_DATASET) return 0;
+  const std::string relative(name);
+  H5Object object;
+  object.path = relative == "." ? state->group : state->prefix + relative;
+  const hid_t id = H5Oopen(group, name, H5P_DEFAULT);
+  if (id < 0) {
+    state->ok = false;
+    return -1;
+  }
+  bool ok = true;
+  if (info->type == H5O_TYPE_DATASET) {
+    object.is_dataset = true;
+    const hid_t type = H5Dget_type(id);
+    const hid_t space = H5Dget_space(id);
+    ok = type >= 0 && space >= 0;
+    if (ok) {
+      object.type = TypeName(type);
+      const int rank = H5Sget_simple_extent_ndims(space);
+      std::vector<hsize_t> dims(static_cast<std::size_t>(std::max(rank, 0)));
+      if (rank > 0) H5Sget_simple_extent_dims(space, dims.data(), nullptr);
+      object.shape.assign(dims.begin(), dims.end());
+      object.is_scale = H5DSis_scale(id) > 0;
+      object.scales.resize(dims.size());
+      for (unsigned d = 0; d < dims.size(); ++d) {
+        if (H5DSget_num_scales(id, d) > 0) {
+          ok = ok && H5DSiterate_scales(id, d, nullptr, FirstScale, &object.scales[d]) >= 0;
+        }
+      }
+    }
+    if (space >= 0) H5Sclose(space);
+    if (type >= 0) H5Tclose(type);
+  }
+  hsize_t index = 0;
+  ok = ok && H5Aiterate2(id, H5_INDEX_NAME, H5_ITER_INC, &index, CollectAttribute, &object) >= 0;
+  H5Oclose(id);
+  if (!ok) {
+    state->ok = false;
+    return -1;
+  }
+  state->objects->push_back(std::move(object));
+  return 0;
+}
+
+}  // namespace
+
+std::vector<H5Object> H5File::Objects(const std::string& group) const {
+  const std::string absolute = Absolute(group);
+  if (!Exists(absolute)) {
+    throw InputError(fmt::format("{}: missing group '{}'", impl_->path, group));
+  }
+  std::vector<H5Object> objects;
+  ObjectsState state;
+  state.group = absolute == "/" ? "" : absolute.substr(1);
+  state.prefix = state.group.empty() ? "" : state.group + "/";
+  state.objects = &objects;
+  const ObjectHandle handle(impl_->file.getId(), impl_->path, absolute);
+  const herr_t status =
+      H5Ovisit2(handle.id(), H5_INDEX_NAME, H5_ITER_INC, CollectObject, &state, H5O_INFO_BASIC);
+  if (status < 0 || !state.ok) {
+    throw InputError(
+        fmt::format("{}: cannot read the file's structure (truncated or corrupt?)", impl_->path));
+  }
+  return objects;
+}
 
 std::string DescribeH5(const std::string& path) {
   H5File file = H5File::OpenReadOnly(path);

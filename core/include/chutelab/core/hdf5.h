@@ -5,6 +5,8 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <utility>
+#include <variant>
 #include <vector>
 
 namespace chutelab {
@@ -19,6 +21,22 @@ struct NdArray {
 struct DatasetWriteOptions {
   int compression_level = 4;                 // deflate 0-9; 0 = off
   std::size_t compress_min_elements = 4096;  // smaller datasets are stored contiguous
+};
+
+// One group or dataset as a reader that knows no layout sees it (H5File::Objects).
+struct H5Object {
+  using Attribute = std::variant<std::int64_t, double, std::string>;
+  std::string path;  // from the root, without the leading slash ("group/dataset")
+  bool is_dataset = false;
+  // Datasets only. `type` names the element type as DescribeH5 does: "float32", "float64",
+  // "int32", "int64", "uint8", ..., "string" or "other".
+  std::string type;
+  std::vector<std::uint64_t> shape;
+  bool is_scale = false;            // a dimension scale (H5DSset_scale)
+  std::vector<std::string> scales;  // per dimension, the path of the scale attached; "" if none
+  // Attributes of one value, in name order; the dimension-scale bookkeeping (CLASS, NAME,
+  // REFERENCE_LIST, DIMENSION_LIST) and attributes of several values are left out.
+  std::vector<std::pair<std::string, Attribute>> attributes;
 };
 
 // Supported element types: float, double, std::int32_t, std::int64_t, std::uint8_t,
@@ -76,6 +94,11 @@ class H5File {
 
   // Names of the direct members of a group.
   std::vector<std::string> List(const std::string& group) const;
+
+  // `group` itself and every group and dataset below it, in name order, for readers that know
+  // no layout (the Python module's chutelab.read reads each dataset with Read<T> of its type).
+  // InputError naming the file if its structure cannot be read (truncated or corrupt).
+  std::vector<H5Object> Objects(const std::string& group = "/") const;
 
   struct Impl;
 
