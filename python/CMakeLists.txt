@@ -2,13 +2,13 @@
 # <build>/python/chutelab, importable with PYTHONPATH=<build>/python, and installed by
 # `cmake --install` into the system Python's path (CHUTELAB_PYTHON_INSTALL_DIR).
 pybind11_add_module(_chutelab MODULE
-  src/module.cpp src/convert.cpp src/bind_piv.cpp)
+  src/module.cpp src/convert.cpp src/bind_piv.cpp src/bind_products.cpp)
 target_link_libraries(_chutelab PRIVATE chutelab_piv chutelab_calibration chutelab_ptv
                                         chutelab_dem Python3::NumPy)
 chutelab_target_defaults(_chutelab)
 set(package_dir ${CMAKE_CURRENT_BINARY_DIR}/chutelab)
 set_target_properties(_chutelab PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${package_dir})
-set(python_sources chutelab/__init__.py)
+set(python_sources chutelab/__init__.py chutelab/products.py)
 foreach(source ${python_sources})
   configure_file(${source} ${CMAKE_CURRENT_BINARY_DIR}/${source} COPYONLY)
 endforeach()
@@ -22,7 +22,7 @@ install(FILES ${python_sources} DESTINATION ${CHUTELAB_PYTHON_INSTALL_DIR}/chute
 
 # One ctest per test file (pytest), so ctest -j runs them side by side.
 if(CHUTELAB_BUILD_TESTS)
-  set(python_tests piv)
+  set(python_tests piv products)
   foreach(name ${python_tests})
     add_test(NAME python_${name}
              COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider

@@ -5,3 +5,4 @@ The engines take and return NumPy arrays; every product file opens as an xarray 
 """
 from ._chutelab import *  # noqa: F401,F403
 from ._chutelab import __version__  # noqa: F401
+from .products import open, read  # noqa: F401,A004

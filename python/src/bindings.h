@@ -6,5 +6,6 @@
 namespace chutelab::python {
 
 void BindPiv(pybind11::module_& m);
+void BindProducts(pybind11::module_& m);
 
 }  // namespace chutelab::python

@@ -40,4 +40,5 @@ PYBIND11_MODULE(_chutelab, m) {
   m.def("threads", &ThreadCount, "The thread count in use.");
 
   python::BindPiv(m);
+  python::BindProducts(m);
 }
