@@ -16,13 +16,7 @@ import yaml
 
 import chutelab
 
-SOURCE = pathlib.Path(os.environ.get("CHUTELAB_SOURCE_DIR", pathlib.Path(__file__).parents[2]))
-SAMPLES = SOURCE / "data_samples"
-EXE = os.environ.get("CHUTELAB_EXE", str(SOURCE / "build" / "apps" / "chutelab"))
-
-
-def run(*args):
-    subprocess.run([EXE, "-q", *map(str, args)], check=True, stdout=subprocess.DEVNULL)
+SAMPLES = pathlib.Path(os.environ.get("CHUTELAB_SOURCE_DIR", ".")) / "data_samples"
 
 
 def geometry(key):
@@ -30,7 +24,13 @@ def geometry(key):
 
 
 @pytest.fixture(scope="session")
-def products(tmp_path_factory):
+def products(tmp_path_factory, exe, samples):
+    assert samples == SAMPLES
+
+    def run(*args):
+        done = subprocess.run([exe, "-q", *map(str, args)], capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+
     out = tmp_path_factory.mktemp("products")
     heights = [line.split() for line in (SAMPLES / "plates" / "heights.txt").read_text().splitlines()
                if line.strip()]
