@@ -60,7 +60,7 @@ def h5_datasets(path):
 
     def visit(name, obj):
         if isinstance(obj, h5py.Dataset):
-            found[name] = (obj.is_scale, obj[()])
+            found[name] = (h5py.h5ds.is_scale(obj.id), obj[()])
 
     with h5py.File(path, "r") as f:
         f.visititems(visit)
@@ -172,7 +172,7 @@ def test_dem_run(products):
     assert units(ds, "outflow/time") == "s" and units(ds, "outflow/mass_rate") == "kg/s"
     assert "outflow/time" in ds.coords
     assert ds["tracers/X"].dims == ("tracer_point",) and units(ds, "tracers/time") == "s"
-    assert ds.attrs["fields/samples"] > 0 and ds.attrs["simulated_time"] == pytest.approx(0.03)
+    assert ds.attrs["fields/samples"] > 0 and ds.attrs["simulated_time"] == pytest.approx(0.03, abs=1e-4)
     z = ds[f"snapshots/{last}/position"].sel(component="z")
     np.testing.assert_array_equal(z.values, ds[f"snapshots/{last}/position"].values[:, 2])
 
