@@ -126,7 +126,8 @@ def read(path, group=None, kind=None):
        "coords": {name: {"dims": (...), "data": ndarray, "attrs": {"units": ...}}},
        "data_vars": {name: {...}}}
     `group` reads only the datasets under one group ("fields", "snapshots/000010"); `kind`, if
-    given, is the product kind expected. A camera file (.yaml) gives the dict of its YAML.
+    given, is the product kind expected (and the kind of a file without a `kind` attribute,
+    such as one written by hand in a product's layout). A camera file (.yaml) gives the dict of its YAML.
     Bad files raise ValueError (or OSError) with one line naming the file.
     """
     path = os.fspath(path)
@@ -139,8 +140,13 @@ def read(path, group=None, kind=None):
     root = raw["groups"].get("", {})
     product = root.get("kind")
     if not isinstance(product, str) or not product:
-        raise ValueError(f"{path}: not a chutelab product (no root attribute 'kind')")
-    if kind is not None and product != kind:
+        # Files made by hand in a product's layout (the demo's truth_tracks.h5) carry no kind:
+        # as the owners' readers do, take the caller's word for it.
+        if kind is None:
+            raise ValueError(f"{path}: not a chutelab product (no root attribute 'kind'; "
+                             "kind= reads it as one)")
+        product = kind
+    elif kind is not None and product != kind:
         raise ValueError(f"{path}: a {product} product, expected {kind}")
 
     attrs = dict(root)

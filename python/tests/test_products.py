@@ -229,6 +229,18 @@ def test_read_one_group(products):
         chutelab.read(products / "dem.h5", group="nowhere")
 
 
+def test_file_without_kind(tmp_path):
+    # As the demo's truth_tracks.h5: the tracks layout written by hand with h5py, no provenance.
+    path = tmp_path / "truth_tracks.h5"
+    with h5py.File(path, "w") as f:
+        f["tracks/id"] = np.array([1, 1, 2], dtype=np.int64)
+        f["tracks/frame"] = np.array([0, 1, 0], dtype=np.int64)
+        f["tracks/X"] = np.array([0.1, 0.2, 0.3])
+    ds = chutelab.open(path, kind="ptv_tracks")
+    assert ds["tracks/X"].dims == ("track_point",) and units(ds, "tracks/X") == "m"
+    assert "kind" not in ds.attrs and "tracks/id" in ds.coords
+
+
 def one_line(error):
     message = str(error.value)
     assert "\n" not in message
@@ -258,7 +270,8 @@ def test_bad_files(products, tmp_path):
         f["data"] = np.arange(3)
     with pytest.raises(ValueError) as error:
         chutelab.read(foreign)
-    assert one_line(error) == f"{foreign}: not a chutelab product (no root attribute 'kind')"
+    assert one_line(error) == (f"{foreign}: not a chutelab product (no root attribute 'kind'; "
+                               "kind= reads it as one)")
 
     with pytest.raises(ValueError) as error:
         chutelab.open(tmp_path / "missing.h5")
