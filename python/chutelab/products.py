@@ -191,10 +191,14 @@ def read(path, group=None, kind=None):
 def open(path, group=None, kind=None):  # noqa: A001 (chutelab.open, as xarray.open_dataset)
     """A product as an xarray.Dataset: named dimensions, coordinates, units in attrs["units"],
     the provenance and the product's attributes as the Dataset's attributes (see read).
-    A camera file (.yaml) gives the dict of its YAML. The data are in memory; the file is closed.
+    A camera file (.yaml) gives a chutelab.Camera where the calibration bindings are built in,
+    else the dict of its YAML (as read). The data are in memory; the file is closed.
     """
     path = os.fspath(path)
     if path.endswith(_CAMERA_SUFFIXES):
+        camera = getattr(_chutelab, "Camera", None)
+        if camera is not None and kind in (None, "camera_model"):
+            return camera.load(path)
         return read(path, kind=kind)
     product = read(path, group=group, kind=kind)
     import xarray  # only open() needs it

@@ -195,10 +195,15 @@ def test_dem_checkpoint(products):
 
 def test_camera_file(products):
     path = products / "cam1.yaml"
-    camera = chutelab.open(path)
+    camera = chutelab.read(path)
     assert camera == yaml.safe_load(path.read_text())
     assert camera["name"] == "cam1" and camera["fit"]["rms_px"] < 1
-    assert chutelab.read(str(path)) == camera
+    opened = chutelab.open(str(path))
+    if hasattr(chutelab, "Camera"):  # the calibration bindings are built in
+        assert isinstance(opened, chutelab.Camera)
+        assert yaml.safe_load(opened.to_yaml())["name"] == "cam1"
+    else:
+        assert opened == camera
 
 
 def test_read_without_xarray(products, monkeypatch):
