@@ -67,5 +67,6 @@ PYBIND11_MODULE(_chutelab, m) {
   });
 
   python::BindPiv(m);
+  python::BindDem(m);
   python::BindProducts(m);
 }
