@@ -9,5 +9,6 @@ void BindPiv(pybind11::module_& m);
 void BindCalibration(pybind11::module_& m);
 void BindPtv(pybind11::module_& m);
 void BindDem(pybind11::module_& m);
+void BindProducts(pybind11::module_& m);
 
 }  // namespace chutelab::python

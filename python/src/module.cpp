@@ -70,4 +70,5 @@ PYBIND11_MODULE(_chutelab, m) {
   python::BindCalibration(m);
   python::BindPtv(m);
   python::BindDem(m);
+  python::BindProducts(m);
 }
