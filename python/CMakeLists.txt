@@ -31,4 +31,10 @@ if(CHUTELAB_BUILD_TESTS)
     set_tests_properties(python_${name} PROPERTIES TIMEOUT 600 ENVIRONMENT
       "PYTHONPATH=${CMAKE_CURRENT_BINARY_DIR};CHUTELAB_EXE=$<TARGET_FILE:chutelab>;CHUTELAB_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
   endforeach()
+  # The example of docs/python.md runs the lab's chain on data_samples and writes its figure.
+  add_test(NAME python_example
+           COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/examples/lab_chain.py
+                   ${PROJECT_SOURCE_DIR}/data_samples ${CMAKE_CURRENT_BINARY_DIR}/lab_chain.png)
+  set_tests_properties(python_example PROPERTIES TIMEOUT 600 ENVIRONMENT
+    "PYTHONPATH=${CMAKE_CURRENT_BINARY_DIR}")
 endif()

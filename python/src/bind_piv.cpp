@@ -243,9 +243,17 @@ void BindPiv(py::module_& m) {
       .def_readonly("ensemble", &Sequence::ensemble)
       .def_readonly("pairs", &Sequence::pair_names)
       .def_property_readonly("x",
-                             [](const Sequence& s) { return py::cast(s.fields.front()).attr("x"); })
+                             [](py::object self) {
+                               const piv::PivField& f =
+                                   self.cast<const Sequence&>().fields[0].field;
+                               return ViewOf(f.x, {f.nx}, self);
+                             })
       .def_property_readonly("y",
-                             [](const Sequence& s) { return py::cast(s.fields.front()).attr("y"); })
+                             [](py::object self) {
+                               const piv::PivField& f =
+                                   self.cast<const Sequence&>().fields[0].field;
+                               return ViewOf(f.y, {f.ny}, self);
+                             })
       .def_property_readonly("mean_u",
                              [](py::object self) {
                                const Sequence& s = self.cast<const Sequence&>();

@@ -59,6 +59,8 @@ def test_sequence_is_the_command_bit_for_bit(exe, samples, frames, tmp_path):
     from_arrays = chutelab.piv_sequence(np.stack(images), pairing="sliding")
     for seq in (from_files, from_arrays):
         assert len(seq.fields) == 5
+        np.testing.assert_array_equal(seq.x, want["x"])  # views that keep the result alive
+        np.testing.assert_array_equal(seq.y, want["y"])
         np.testing.assert_array_equal(np.stack([f.u for f in seq.fields]), want["u"])
         np.testing.assert_array_equal(seq.mean_u, want["mean_u"])
         np.testing.assert_array_equal(seq.count, want["count"])
