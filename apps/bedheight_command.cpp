@@ -21,16 +21,8 @@ void Run(const chutelab::app::CommonOptions& common, const BedArgs& args) {
   config.CheckUnknownKeys();
   const OutputClaim claim({args.out, args.csv}, {common.config_path, args.tracks});
   const ptv::TrackSet tracks = ptv::ReadTracks(args.tracks);
-  ptv::TrackDensity density(options);
-  std::vector<Eigen::Vector3d> positions;
-  for (const auto& [begin, end] : tracks.ranges) {
-    positions.clear();
-    for (std::size_t i = begin; i < end; ++i) {
-      positions.emplace_back(tracks.x[i], tracks.y[i], tracks.z[i]);
-    }
-    density.AddTrack(positions);
-  }
-  const ptv::BedHeightMap map = density.Compute();
+  const ptv::BedHeightMap map =
+      ptv::BedHeightOfTracks(options, tracks.x, tracks.y, tracks.z, tracks.ranges);
   ptv::WriteBedHeight(map, args.out, args.csv,
                       Provenance{"bed_height", config.EffectiveYaml(), {args.tracks}});
   app::WriteEffectiveConfig(config, args.out);

@@ -45,7 +45,7 @@ const PipelineInput& PlateSet() {
       const auto rendered = synth::RenderDotPlate(TwoMegapixelCamera(), {}, z, render);
       const std::string path = (dir / ("plate_" + std::to_string(level) + ".png")).string();
       WriteImage(path, rendered.image);
-      in.plate_images.push_back({z, path});
+      in.plate_images.push_back({z, path, {}});
     }
     return in;
   }();

@@ -315,4 +315,17 @@ void WriteBedHeight(const BedHeightMap& map, const std::string& h5_path,
   }
 }
 
+BedHeightMap BedHeightOfTracks(const BedHeightOptions& options, std::span<const double> x,
+                               std::span<const double> y, std::span<const double> z,
+                               std::span<const std::pair<std::size_t, std::size_t>> ranges) {
+  TrackDensity density(options);
+  std::vector<Eigen::Vector3d> positions;
+  for (const auto& [begin, end] : ranges) {
+    positions.clear();
+    for (std::size_t i = begin; i < end; ++i) positions.emplace_back(x[i], y[i], z[i]);
+    density.AddTrack(positions);
+  }
+  return density.Compute();
+}
+
 }  // namespace chutelab::ptv

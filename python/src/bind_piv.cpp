@@ -76,11 +76,7 @@ py::dict SummaryDict(const piv::PivSummary& summary) {
 }
 
 piv::PivOptions OptionsFrom(const py::dict& kwargs) {
-  const Config config = ConfigFromKwargs("piv", kwargs);
-  piv::PivOptions options;
-  piv::ReadPivOptions(config.Root().Child("piv"), &options);
-  config.CheckUnknownKeys();
-  return options;
+  return OptionsFromKwargs<piv::PivOptions>("piv", kwargs, piv::ReadPivOptions);
 }
 
 cv::Mat MaskView(const std::optional<py::array>& mask) {

@@ -139,11 +139,7 @@ std::shared_ptr<Tracks> MakeTracks(std::vector<std::int64_t> id, std::vector<std
 
 // The `ptv` section from keyword arguments, read as the command reads it.
 ptv::PtvOptions PtvOptionsFrom(const py::dict& kwargs) {
-  const Config config = ConfigFromKwargs("ptv", kwargs);
-  ptv::PtvOptions options;
-  ptv::ReadPtvOptions(config.Root().Child("ptv"), &options);
-  config.CheckUnknownKeys();
-  return options;
+  return OptionsFromKwargs<ptv::PtvOptions>("ptv", kwargs, ptv::ReadPtvOptions);
 }
 
 py::dict Detect(const py::array& image, const std::optional<py::array>& background,
@@ -270,25 +266,14 @@ std::shared_ptr<PtvResult> RunPtv(const py::list& cameras_in, const py::list& fr
 }
 
 std::shared_ptr<BedHeight> ComputeBedHeight(const py::object& tracks_in, const py::kwargs& kwargs) {
-  const Config config = ConfigFromKwargs("bedheight", kwargs);
-  ptv::BedHeightOptions options;
-  ptv::ReadBedHeightOptions(config.Root().Child("bedheight"), &options);
-  config.CheckUnknownKeys();
+  const auto options =
+      OptionsFromKwargs<ptv::BedHeightOptions>("bedheight", kwargs, ptv::ReadBedHeightOptions);
   const std::shared_ptr<Tracks> tracks = py::isinstance<py::str>(tracks_in)
                                              ? LoadTracks(tracks_in.cast<std::string>())
                                              : tracks_in.cast<std::shared_ptr<Tracks>>();
   auto out = std::make_shared<BedHeight>();
   WithoutGil([&] {
-    ptv::TrackDensity density(options);
-    std::vector<Eigen::Vector3d> positions;
-    for (const auto& [begin, end] : tracks->ranges) {
-      positions.clear();
-      for (std::size_t i = begin; i < end; ++i) {
-        positions.emplace_back(tracks->x[i], tracks->y[i], tracks->z[i]);
-      }
-      density.AddTrack(positions);
-    }
-    out->map = density.Compute();
+    out->map = ptv::BedHeightOfTracks(options, tracks->x, tracks->y, tracks->z, tracks->ranges);
     return 0;
   });
   return out;

@@ -30,6 +30,17 @@ cv::Mat ImageView(const py::array& array, const std::string& name);
 // configuration file; messages name "keyword arguments".
 Config ConfigFromKwargs(std::string_view section, const py::dict& kwargs);
 
+// The options of `section` from keyword arguments: `read(node, &options)` is the command's reader
+// of that section, and unknown keys are refused as in a file.
+template <class Options, class Reader>
+Options OptionsFromKwargs(std::string_view section, const py::dict& kwargs, Reader read) {
+  const Config config = ConfigFromKwargs(section, kwargs);
+  Options options;
+  read(config.Root().Child(section), &options);
+  config.CheckUnknownKeys();
+  return options;
+}
+
 // A ProgressCallback that calls `callback(stage, done, total, detail)` under the GIL when it is
 // not None (returning False stops the work), and stops the work on Ctrl-C: the call then raises
 // KeyboardInterrupt (see module.cpp).

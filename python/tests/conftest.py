@@ -26,3 +26,17 @@ def run_command(exe, *args):
     """Runs the chutelab command; returns (exit code, stderr)."""
     done = subprocess.run([exe, *map(str, args)], capture_output=True, text=True)
     return done.returncode, done.stderr
+
+
+def run(*args):
+    """The command ($CHUTELAB_EXE); returns its stderr (it must succeed)."""
+    code, stderr = run_command(os.environ["CHUTELAB_EXE"], *args)
+    assert code == 0, stderr
+    return stderr
+
+
+def refused(*args):
+    """The command's one-line error, without the 'chutelab: error: ' prefix (exit 2)."""
+    code, stderr = run_command(os.environ["CHUTELAB_EXE"], *args)
+    assert code == 2, stderr
+    return stderr.strip().splitlines()[-1].removeprefix("chutelab: error: ")

@@ -2,32 +2,17 @@
 `chutelab camera` on data_samples/plates: the same camera files, bit for bit."""
 import os
 import pathlib
-import subprocess
 
 import numpy as np
 import pytest
-from PIL import Image
 
 import chutelab
+from conftest import refused, run
 
 EXE = os.environ["CHUTELAB_EXE"]
 SOURCE = pathlib.Path(os.environ["CHUTELAB_SOURCE_DIR"])
 PLATES = SOURCE / "data_samples" / "plates"
 SEED_CAMERA = SOURCE / "tests" / "fuzz" / "seeds" / "camera" / "pinhole.yaml"
-
-
-def run(*args):
-    """The command; returns its stderr (it must succeed)."""
-    done = subprocess.run([EXE, *map(str, args)], capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-    return done.stderr
-
-
-def refused(*args):
-    """The command's one-line error, without the 'chutelab: error: ' prefix (exit 2)."""
-    done = subprocess.run([EXE, *map(str, args)], capture_output=True, text=True)
-    assert done.returncode == 2, done.stderr
-    return done.stderr.strip().splitlines()[-1].removeprefix("chutelab: error: ")
 
 
 def heights():
@@ -74,7 +59,7 @@ def test_plates_give_the_commands_camera_files(command_cameras, python_cameras, 
 
 
 def test_plate_images_as_arrays_give_the_same_camera(python_cameras):
-    images = {z: np.asarray(Image.open(PLATES / "cam2" / name)) for z, name in heights()}
+    images = {z: chutelab.read_image(str(PLATES / "cam2" / name)) for z, name in heights()}
     camera = chutelab.calibrate_plates(str(PLATES / "plate.yaml"), images, name="cam2")
     assert camera.to_yaml() == python_cameras["cam2"].to_yaml()
 

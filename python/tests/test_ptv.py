@@ -3,15 +3,14 @@ data_samples/ptv (scripts/run_chain steps 2 and 3, on the first 30 frames): the 
 bit for bit."""
 import os
 import pathlib
-import subprocess
 
 import h5py
 import numpy as np
 import pytest
 import yaml
-from PIL import Image
 
 import chutelab
+from conftest import refused, run
 
 EXE = os.environ["CHUTELAB_EXE"]
 SOURCE = pathlib.Path(os.environ["CHUTELAB_SOURCE_DIR"])
@@ -23,19 +22,6 @@ TRACK_COLUMNS = {"id": "id", "frame": "frame", "X": "x", "Y": "y", "Z": "z", "U"
                  "W": "w", "AX": "ax", "AY": "ay", "AZ": "az", "residual_px": "residual_px"}
 PARTICLE_COLUMNS = {"frame": "frame", "X": "x", "Y": "y", "Z": "z", "residual_px": "residual_px",
                     "cameras": "cameras"}
-
-
-def run(*args):
-    done = subprocess.run([EXE, *map(str, args)], capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-    return done.stderr
-
-
-def refused(*args):
-    """The command's one-line error, without the 'chutelab: error: ' prefix (exit 2)."""
-    done = subprocess.run([EXE, *map(str, args)], capture_output=True, text=True)
-    assert done.returncode == 2, done.stderr
-    return done.stderr.strip().splitlines()[-1].removeprefix("chutelab: error: ")
 
 
 def frames_of(glob):
@@ -83,7 +69,7 @@ def test_ptv_gives_the_commands_tracks_and_particles(products, result):
 
 def test_ptv_on_arrays_and_camera_objects_gives_the_same_tracks(products, result):
     cameras = [chutelab.Camera.load(str(products / f"{cam}.yaml")) for cam in CAMS]
-    stacks = [np.stack([np.asarray(Image.open(f)) for f in frames_of(glob)]) for glob in GLOBS]
+    stacks = [np.stack([chutelab.read_image(str(f)) for f in frames_of(glob)]) for glob in GLOBS]
     seen = []
     paths = [str(f) for f in frames_of(GLOBS[2])]
     again = chutelab.ptv(cameras, [stacks[0], list(stacks[1]), paths],
@@ -110,7 +96,7 @@ def test_bed_height_gives_the_commands_product(products, result):
 
 
 def test_detect_reads_views_without_copying():
-    image = np.asarray(Image.open(SAMPLES / "ptv/cam1/00000.png"))
+    image = chutelab.read_image(str(SAMPLES / "ptv/cam1/00000.png"))
     found = chutelab.detect(image, threshold=20)
     assert len(found["x"]) > 20
     assert ((found["x"] >= 0) & (found["x"] <= 511) & (found["y"] >= 0) & (found["y"] <= 511)).all()

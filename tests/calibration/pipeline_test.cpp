@@ -48,7 +48,7 @@ PipelineInput WritePlateSet(const synth::PinholeCamera& camera, const std::strin
     const auto rendered = synth::RenderDotPlate(camera, geometry, z, render);
     const std::string path = dir + "/plate_" + std::to_string(level) + ".png";
     WriteImage(path, rendered.image);
-    input.plate_images.push_back({z, path});
+    input.plate_images.push_back({z, path, {}});
   }
   return input;
 }

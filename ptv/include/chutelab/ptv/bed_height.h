@@ -14,6 +14,7 @@
 #include <cstdint>
 #include <span>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "chutelab/core/config.h"
@@ -115,6 +116,13 @@ class TrackDensity {
 
 // Reads the `bedheight` section (ranges as two-element lists), recording defaults.
 void ReadBedHeightOptions(const ConfigNode& node, BedHeightOptions* options);
+
+// The bed height of tracks held as position columns with the [begin, end) range of each track
+// (as TrackSet holds them): every track through one TrackDensity. InputError if `options` are
+// invalid.
+BedHeightMap BedHeightOfTracks(const BedHeightOptions& options, std::span<const double> x,
+                               std::span<const double> y, std::span<const double> z,
+                               std::span<const std::pair<std::size_t, std::size_t>> ranges);
 
 // The bed-height product (docs/formats.md) and, if `csv_path` is not empty, the centreline
 // band profile as `z,height` rows (valid z cells only).
