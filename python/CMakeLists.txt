@@ -31,6 +31,10 @@ if(CHUTELAB_BUILD_TESTS)
     set_tests_properties(python_${name} PROPERTIES TIMEOUT 600 ENVIRONMENT
       "PYTHONPATH=${CMAKE_CURRENT_BINARY_DIR};CHUTELAB_EXE=$<TARGET_FILE:chutelab>;CHUTELAB_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
   endforeach()
+  # `cmake --install` gives an importable package (into a scratch prefix here).
+  set(install_check ${CMAKE_CURRENT_BINARY_DIR}/install_check)
+  add_test(NAME python_install
+           COMMAND sh -c "rm -rf '${install_check}' && '${CMAKE_COMMAND}' --install '${CMAKE_BINARY_DIR}' --prefix '${install_check}' >/dev/null && cd / && PYTHONPATH='${install_check}/${CHUTELAB_PYTHON_INSTALL_DIR}' '${Python3_EXECUTABLE}' -c 'import chutelab, sys; assert chutelab.__file__.startswith(sys.argv[1]), chutelab.__file__; chutelab.Camera; chutelab.open' '${install_check}'")
   # The example of docs/python.md runs the lab's chain on data_samples and writes its figure.
   add_test(NAME python_example
            COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/examples/lab_chain.py
