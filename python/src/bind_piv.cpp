@@ -37,6 +37,18 @@ struct Sequence {
   std::vector<std::pair<std::string, std::string>> pair_names;  // files, when read from files
 };
 
+const piv::PivField& GridOf(const Field& f) { return f.field; }
+const piv::FieldAverage& GridOf(const Sequence& s) { return s.average; }
+
+// A [y, x] array of the grid's nodes, viewing the result's storage (the view keeps it alive).
+template <class Owner, class Grid, class T>
+void AddGridArray(py::class_<Owner>& c, const char* name, std::vector<T> Grid::*member) {
+  c.def_property_readonly(name, [member](py::object self) {
+    const Grid& grid = GridOf(self.cast<const Owner&>());
+    return ViewOf(grid.*member, {grid.ny, grid.nx}, self);
+  });
+}
+
 py::dict SummaryDict(const piv::PivSummary& summary) {
   py::list passes;
   for (const piv::PassReport& pass : summary.passes) {
@@ -189,10 +201,11 @@ Sequence RunSequence(const py::object& frames, const std::string& pairing_name, 
 }  // namespace
 
 void BindPiv(py::module_& m) {
-  py::class_<Field>(m, "PivField",
-                    "A displacement field on the window-centre grid: x, y (px, image "
-                    "coordinates), u, v (px per pair) and flag, peak_ratio as [y, x] arrays.")
-      .def_property_readonly("nx", [](const Field& f) { return f.field.nx; })
+  py::class_<Field> field(
+      m, "PivField",
+      "A displacement field on the window-centre grid: x, y (px, image "
+      "coordinates), u, v (px per pair) and flag, peak_ratio as [y, x] arrays.");
+  field.def_property_readonly("nx", [](const Field& f) { return f.field.nx; })
       .def_property_readonly("ny", [](const Field& f) { return f.field.ny; })
       .def_property_readonly("window", [](const Field& f) { return f.field.window; })
       .def_property_readonly("step", [](const Field& f) { return f.field.step; })
@@ -206,36 +219,23 @@ void BindPiv(py::module_& m) {
                                const Field& f = self.cast<const Field&>();
                                return ViewOf(f.field.y, {f.field.ny}, self);
                              })
-      .def_property_readonly("u",
-                             [](py::object self) {
-                               const Field& f = self.cast<const Field&>();
-                               return ViewOf(f.field.u, {f.field.ny, f.field.nx}, self);
-                             })
-      .def_property_readonly("v",
-                             [](py::object self) {
-                               const Field& f = self.cast<const Field&>();
-                               return ViewOf(f.field.v, {f.field.ny, f.field.nx}, self);
-                             })
-      .def_property_readonly("peak_ratio",
-                             [](py::object self) {
-                               const Field& f = self.cast<const Field&>();
-                               return ViewOf(f.field.peak_ratio, {f.field.ny, f.field.nx}, self);
-                             })
-      .def_property_readonly("flag",
-                             [](py::object self) {
-                               const Field& f = self.cast<const Field&>();
-                               return ViewOf(f.field.flag, {f.field.ny, f.field.nx}, self);
-                             })
       .def_property_readonly("summary", [](const Field& f) { return SummaryDict(f.summary); })
       .def("__repr__", [](const Field& f) {
         return fmt::format("<chutelab.PivField {}x{} nodes, window {} px, step {} px>", f.field.nx,
                            f.field.ny, f.field.window, f.field.step);
       });
+  for (const auto& [name, member] : {std::pair{"u", &piv::PivField::u},
+                                     {"v", &piv::PivField::v},
+                                     {"peak_ratio", &piv::PivField::peak_ratio}}) {
+    AddGridArray<Field>(field, name, member);
+  }
+  AddGridArray<Field>(field, "flag", &piv::PivField::flag);
 
-  py::class_<Sequence>(m, "PivSequence",
-                       "The fields of a sequence and their time average (mean_u, mean_v, std_u, "
-                       "std_v in px per pair and count, each [y, x]).")
-      .def_readonly("fields", &Sequence::fields)
+  py::class_<Sequence> sequence(
+      m, "PivSequence",
+      "The fields of a sequence and their time average (mean_u, mean_v, std_u, "
+      "std_v in px per pair and count, each [y, x]).");
+  sequence.def_readonly("fields", &Sequence::fields)
       .def_readonly("ensemble", &Sequence::ensemble)
       .def_readonly("pairs", &Sequence::pair_names)
       .def_property_readonly("x",
@@ -244,36 +244,17 @@ void BindPiv(py::module_& m) {
                                    self.cast<const Sequence&>().fields[0].field;
                                return ViewOf(f.x, {f.nx}, self);
                              })
-      .def_property_readonly("y",
-                             [](py::object self) {
-                               const piv::PivField& f =
-                                   self.cast<const Sequence&>().fields[0].field;
-                               return ViewOf(f.y, {f.ny}, self);
-                             })
-      .def_property_readonly("mean_u",
-                             [](py::object self) {
-                               const Sequence& s = self.cast<const Sequence&>();
-                               return ViewOf(s.average.mean_u, {s.average.ny, s.average.nx}, self);
-                             })
-      .def_property_readonly("mean_v",
-                             [](py::object self) {
-                               const Sequence& s = self.cast<const Sequence&>();
-                               return ViewOf(s.average.mean_v, {s.average.ny, s.average.nx}, self);
-                             })
-      .def_property_readonly("std_u",
-                             [](py::object self) {
-                               const Sequence& s = self.cast<const Sequence&>();
-                               return ViewOf(s.average.std_u, {s.average.ny, s.average.nx}, self);
-                             })
-      .def_property_readonly("std_v",
-                             [](py::object self) {
-                               const Sequence& s = self.cast<const Sequence&>();
-                               return ViewOf(s.average.std_v, {s.average.ny, s.average.nx}, self);
-                             })
-      .def_property_readonly("count", [](py::object self) {
-        const Sequence& s = self.cast<const Sequence&>();
-        return ViewOf(s.average.count, {s.average.ny, s.average.nx}, self);
+      .def_property_readonly("y", [](py::object self) {
+        const piv::PivField& f = self.cast<const Sequence&>().fields[0].field;
+        return ViewOf(f.y, {f.ny}, self);
       });
+  for (const auto& [name, member] : {std::pair{"mean_u", &piv::FieldAverage::mean_u},
+                                     {"mean_v", &piv::FieldAverage::mean_v},
+                                     {"std_u", &piv::FieldAverage::std_u},
+                                     {"std_v", &piv::FieldAverage::std_v}}) {
+    AddGridArray<Sequence>(sequence, name, member);
+  }
+  AddGridArray<Sequence>(sequence, "count", &piv::FieldAverage::count);
 
   m.def("piv", &Pair, py::arg("a"), py::arg("b"), py::kw_only(), py::arg("mask") = py::none(),
         py::arg("progress") = py::none(),
