@@ -35,7 +35,7 @@ void ReadPipelineOptions(const ConfigNode& node, PipelineOptions* options) {
   const ConfigNode target = node.Child("target");
   target.Get("match_tolerance_px", &options->target.match_tolerance_px);
   target.Get("iterations", &options->target.iterations);
-  ReadTargetImageOptions(target, &options->target_image);
+  options->target_image.Read(target);
   std::string why;
   if (!options->IsValid(&why)) throw InputError(node.SourceFor(why) + ": " + why);
 }

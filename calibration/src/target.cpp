@@ -38,17 +38,17 @@ bool TargetImageOptions::IsValid(std::string* why) const {
   return true;
 }
 
-void ReadTargetImageOptions(const ConfigNode& node, TargetImageOptions* options) {
-  node.Get("min_snr", &options->min_snr);
-  node.Get("search_radius", &options->search_radius);
-  node.Get("min_relative_diameter", &options->min_relative_diameter);
-  node.Get("max_relative_diameter", &options->max_relative_diameter);
-  node.Get("max_aspect_ratio", &options->max_aspect_ratio);
-  node.Get("residual_sigma", &options->residual_sigma);
-  node.Get("max_residual_pitch", &options->max_residual_pitch);
-  node.Get("border_margin_px", &options->border_margin_px);
+void TargetImageOptions::Read(const ConfigNode& node) {
+  node.Get("min_snr", &min_snr);
+  node.Get("search_radius", &search_radius);
+  node.Get("min_relative_diameter", &min_relative_diameter);
+  node.Get("max_relative_diameter", &max_relative_diameter);
+  node.Get("max_aspect_ratio", &max_aspect_ratio);
+  node.Get("residual_sigma", &residual_sigma);
+  node.Get("max_residual_pitch", &max_residual_pitch);
+  node.Get("border_margin_px", &border_margin_px);
   std::string why;
-  if (!options->IsValid(&why)) throw InputError(node.source() + ": " + why);
+  if (!IsValid(&why)) throw InputError(node.source() + ": " + why);
 }
 
 std::string TargetImageSummary::BriefReport() const {

@@ -64,6 +64,18 @@ bool FeedOptions::IsTracer(std::int64_t id) const {
   return id % std::max<std::int64_t>(1, std::llround(1 / tracer_fraction)) == 0;
 }
 
+void FeedOptions::Read(const ConfigNode& node) {
+  node.Get("mass_rate", &mass_rate);
+  node.Get("x_min", &x_min);
+  node.Get("x_max", &x_max);
+  node.Get("y_min", &y_min);
+  node.Get("y_max", &y_max);
+  node.Get("z", &z);
+  node.Get("velocity", &velocity);
+  node.Get("lattice_gap", &lattice_gap);
+  node.Get("tracer_fraction", &tracer_fraction);
+}
+
 bool RunOptions::IsValid(std::string* why) const {
   if (!(end_time > 0))
     return Fail(why, "dem.run.end_time = " + Num(end_time) + ": must be positive");
@@ -132,16 +144,7 @@ SceneOptions SceneOptions::FromConfig(const ConfigNode& dem) {
   stiffness.Get("max_overlap", &s.max_overlap);
   stiffness.Get("impact_speed", &s.impact_speed);
   stiffness.Get("steps_per_contact", &s.steps_per_contact);
-  const ConfigNode feed = dem.Child("feed");
-  feed.Get("mass_rate", &s.feed.mass_rate);
-  feed.Get("x_min", &s.feed.x_min);
-  feed.Get("x_max", &s.feed.x_max);
-  feed.Get("y_min", &s.feed.y_min);
-  feed.Get("y_max", &s.feed.y_max);
-  feed.Get("z", &s.feed.z);
-  feed.Get("velocity", &s.feed.velocity);
-  feed.Get("lattice_gap", &s.feed.lattice_gap);
-  feed.Get("tracer_fraction", &s.feed.tracer_fraction);
+  s.feed.Read(dem.Child("feed"));
   const ConfigNode run = dem.Child("run");
   run.Get("end_time", &s.run.end_time);
   run.Get("stop_when_steady", &s.run.stop_when_steady);

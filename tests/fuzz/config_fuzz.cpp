@@ -1,8 +1,9 @@
 // Fuzz target: a YAML config and --set overrides, read by every module's options reader. The
 // input is the YAML text, then optionally a line "#--set" and one override per line. An accepted
-// configuration must be finite: its effective YAML holds no .nan or .inf.
-#include <algorithm>
-#include <cctype>
+// configuration must be finite: no number in its effective YAML is .nan or .inf.
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
 #include <sstream>
 
 #include "chutelab/calibration/pipeline.h"
@@ -13,6 +14,23 @@
 #include "chutelab/ptv/bed_height.h"
 #include "chutelab/ptv/pipeline.h"
 #include "fuzz_util.h"
+
+namespace {
+
+// A number in `node` that is not finite. Only whole scalars count: ".inf" inside a path is text,
+// and so is any quoted scalar.
+bool HasNonFiniteNumber(const YAML::Node& node) {
+  if (node.IsScalar()) {
+    double x = 0;
+    return node.Tag() != "!" && YAML::convert<double>::decode(node, x) && !std::isfinite(x);
+  }
+  for (const auto& item : node) {
+    if (HasNonFiniteNumber(node.IsMap() ? item.second : item)) return true;
+  }
+  return false;
+}
+
+}  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   using namespace chutelab;
@@ -50,11 +68,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       compare::CompareOptions::FromConfig(root.Child("compare"), fuzz::ScratchDir().string());
     });
     fuzz::ExpectOnlyInputErrors("unknown keys", [&] { config.CheckUnknownKeys(); });
-    std::string effective = config.EffectiveYaml();
-    std::transform(effective.begin(), effective.end(), effective.begin(),
-                   [](unsigned char c) { return std::tolower(c); });
-    if (effective.find(".nan") != std::string::npos ||
-        effective.find(".inf") != std::string::npos) {
+    const std::string effective = config.EffectiveYaml();
+    if (HasNonFiniteNumber(YAML::Load(effective))) {
       fuzz::Finding("a non-finite number was accepted:\n" + effective);
     }
   });

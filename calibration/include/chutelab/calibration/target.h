@@ -39,6 +39,9 @@ struct TargetImageOptions {
   double max_residual_pitch = 0.15;
   int border_margin_px = 2;  // dots whose window touches the border are refused (cut dots)
   bool IsValid(std::string* why) const;
+  // Reads the `calibration.target` keys (docs/cli.md) over these values, then checks them
+  // (InputError naming the file).
+  void Read(const ConfigNode& node);
 };
 
 // A target dot not accepted, and why.
@@ -75,8 +78,5 @@ std::vector<CalibrationPoint> DetectTargetDots(const cv::Mat& image,
                                                const std::vector<CalibrationPoint>& start,
                                                const TargetImageOptions& options,
                                                TargetImageSummary* summary = nullptr);
-
-// Reads the `calibration.target` keys of these options (docs/cli.md).
-void ReadTargetImageOptions(const ConfigNode& node, TargetImageOptions* options);
 
 }  // namespace chutelab::calibration

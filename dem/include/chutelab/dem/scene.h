@@ -41,6 +41,7 @@ struct FeedOptions {
   double lattice_gap = 0.02;
   double tracer_fraction = 0;  // share of inserted particles flagged as tracers
   bool IsValid(std::string* why) const;
+  void Read(const ConfigNode& node);  // the `dem.feed` keys over these values
   // Particle `id` (1, 2, ... in insertion order) is a tracer: every round(1 / tracer_fraction)-th.
   bool IsTracer(std::int64_t id) const;
 };
