@@ -29,7 +29,9 @@ struct RateData {
   Profile1 bed_exp, bed_dem;
 };
 
-Metrics Score(const Series& s, const Tolerance& tol, double k_sigma, const std::string& unit) {
+// `what` names the profile in a refusal: "piv.h5 and dem.h5: 16 rpm, streamwise velocity at ...".
+Metrics Score(const Series& s, const Tolerance& tol, double k_sigma, const std::string& unit,
+              const std::string& what) {
   Metrics m;
   m.points = static_cast<int>(s.coord.size());
   if (m.points == 0) {
@@ -49,6 +51,14 @@ Metrics Score(const Series& s, const Tolerance& tol, double k_sigma, const std::
   m.rms = std::sqrt(sum2 / m.points);
   m.bias = sum / m.points;
   m.nrms = m.scale > 0 ? m.rms / m.scale : 0;
+  // The readers accept any finite value, but squares of values beyond ~1e154 overflow: no
+  // verdict from an infinite RMS.
+  if (!std::isfinite(m.rms) || !std::isfinite(m.bias) || !std::isfinite(m.nrms)) {
+    throw InputError(
+        fmt::format("{}: values too large to compare (largest |DEM - experiment| "
+                    "{:.3g} {})",
+                    what, m.max_abs, unit));
+  }
   m.within_fraction = static_cast<double>(within) / m.points;
   const bool close = (m.scale > 0 && m.nrms <= tol.nrms_max) || m.rms <= tol.rms_abs_max;
   const bool agree = m.within_fraction >= tol.within_fraction_min;
@@ -390,8 +400,12 @@ CompareResult Compare(const CompareOptions& options, const ProgressCallback& pro
       StationResult st;
       st.z_m = z;
       SampleStation(r, options, shift, &st);
-      st.streamwise_metrics = Score(st.streamwise, options.streamwise, options.k_sigma, "m/s");
-      st.spanwise_metrics = Score(st.spanwise, options.spanwise, options.k_sigma, "m/s");
+      const std::string where =
+          fmt::format("{} and {}: {:g} rpm at z = {:g} m", r.run->piv, r.run->dem, rate.rpm, z);
+      st.streamwise_metrics = Score(st.streamwise, options.streamwise, options.k_sigma, "m/s",
+                                    where + ", streamwise velocity");
+      st.spanwise_metrics = Score(st.spanwise, options.spanwise, options.k_sigma, "m/s",
+                                  where + ", spanwise velocity");
       st.pass = st.streamwise_metrics.pass && st.spanwise_metrics.pass;
       if (!st.pass) {
         std::string what;
@@ -410,7 +424,9 @@ CompareResult Compare(const CompareOptions& options, const ProgressCallback& pro
       rate.stations.push_back(std::move(st));
     }
     rate.bed = SampleBed(r, options, shift);
-    rate.bed_metrics = Score(rate.bed, options.bed_height, options.k_sigma, "m");
+    rate.bed_metrics =
+        Score(rate.bed, options.bed_height, options.k_sigma, "m",
+              fmt::format("{} and {}: {:g} rpm, bed height", r.run->bed, r.run->dem, rate.rpm));
     if (!rate.bed_metrics.pass) {
       failures.push_back(fmt::format("{:g} rpm: bed height{}", rate.rpm,
                                      rate.bed_metrics.points == 0 ? " (no data)" : ""));

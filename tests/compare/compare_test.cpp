@@ -85,6 +85,24 @@ TEST(Compare, ScaledDemVelocityFailsTheVerdict) {
   EXPECT_EQ(r.qualitative[2].dem_status, "not applicable");
 }
 
+// Issue 16 (fuzz_products' finding): finite values whose squares overflow gave an infinite RMS
+// and still a verdict; now a refusal naming the products.
+TEST(Compare, HugeFiniteValuesAreRefusedNotScored) {
+  const std::string dir = Dir("huge");
+  Perturbation p;
+  p.dem_velocity_scale = 1e300;
+  CompareOptions o = Options({WriteRate(dir, 0, p)});
+  o.auto_shift = false;
+  try {
+    Compare(o);
+    ADD_FAILURE() << "Compare scored DEM velocities of 1e299 m/s";
+  } catch (const InputError& e) {
+    const std::string message = e.what();
+    EXPECT_NE(message.find("values too large to compare"), std::string::npos) << message;
+    EXPECT_NE(message.find("dem_0.h5"), std::string::npos) << message;
+  }
+}
+
 TEST(Compare, AutomaticShiftRecoversTheOffset) {
   const std::string dir = Dir("shift");
   Perturbation p;

@@ -225,12 +225,18 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     const compare::CompareResult result = compare::Compare(options);
     for (const auto& rate : result.rates) {
       for (const auto& station : rate.stations) {
+        // Each on its own: a sum of huge finite values overflows by itself.
         for (const auto* m : {&station.streamwise_metrics, &station.spanwise_metrics}) {
-          CheckFinite(m->rms + m->bias + m->max_abs + m->scale + m->nrms, "station metrics");
+          for (double value : {m->rms, m->bias, m->max_abs, m->scale, m->nrms}) {
+            CheckFinite(value, "station metrics");
+          }
         }
       }
-      CheckFinite(rate.bed_metrics.rms + rate.bed_metrics.nrms, "bed metrics");
-      CheckFinite(rate.piv_px_per_m + rate.piv_dt_s + rate.dem_axis_z_m, "alignment");
+      CheckFinite(rate.bed_metrics.rms, "bed metrics");
+      CheckFinite(rate.bed_metrics.nrms, "bed metrics");
+      for (double value : {rate.piv_px_per_m, rate.piv_dt_s, rate.dem_axis_z_m}) {
+        CheckFinite(value, "alignment");
+      }
     }
     CheckFinite(result.shift_m, "shift");
   });
