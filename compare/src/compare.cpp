@@ -73,10 +73,22 @@ Metrics Score(const Series& s, const Tolerance& tol, double k_sigma, const std::
   return m;
 }
 
+// Points spaced `spacing` over `span`. Product coordinates can be any finite value, so a count
+// beyond what a chute could hold is refused rather than cast to int.
+int SampleCount(double span, double spacing, const std::string& what) {
+  constexpr double kMaxSamples = 1e6;
+  const double n = std::floor(span / spacing + 1e-9);
+  if (!(n >= 0 && n <= kMaxSamples)) {
+    throw InputError(fmt::format("{}: {:.3g} m at a spacing of {:.3g} m is more than {:.0e} points",
+                                 what, span, spacing, kMaxSamples));
+  }
+  return static_cast<int>(n);
+}
+
 // Profiles across the width at station z (experiment) / z + shift (DEM).
 void SampleStation(const RateData& r, const CompareOptions& o, double shift, StationResult* st) {
-  const int n =
-      static_cast<int>(std::floor(2 * o.profile_half_width_m / o.profile_spacing_m + 1e-9));
+  const int n = SampleCount(2 * o.profile_half_width_m, o.profile_spacing_m,
+                            o.config_source + ": compare.profile");
   for (int k = 0; k < n; ++k) {
     const double x = -o.profile_half_width_m + (k + 0.5) * o.profile_spacing_m;
     double ez = 0, ex = 0, sez = 0, sex = 0, dz = 0, dx = 0, sdz = 0, sdx = 0;
@@ -101,7 +113,7 @@ Series SampleBed(const RateData& r, const CompareOptions& o, double shift) {
   Series s;
   if (r.bed_exp.a.empty()) return s;
   const double lo = r.bed_exp.Min(), hi = r.bed_exp.Max();
-  const int n = static_cast<int>(std::floor((hi - lo) / o.bed_spacing_m + 1e-9));
+  const int n = SampleCount(hi - lo, o.bed_spacing_m, r.bed_product.path + ": the bed's extent");
   for (int k = 0; k <= n; ++k) {
     const double z = lo + k * o.bed_spacing_m;
     double e = 0, se = 0, d = 0, sd = 0;
@@ -141,7 +153,8 @@ double Mismatch(const RateData& r, const CompareOptions& o, double shift) {
   {
     int possible = 0, used = 0;
     std::vector<std::pair<double, double>> exp_points;
-    const int n = static_cast<int>(std::floor((r.piv.z_max - r.piv.z_min) / o.bed_spacing_m));
+    const int n = SampleCount(r.piv.z_max - r.piv.z_min, o.bed_spacing_m,
+                              r.piv.path + ": the PIV field's streamwise extent");
     double scale = 0;
     for (int k = 0; k <= n; ++k) {
       const double z = r.piv.z_min + k * o.bed_spacing_m;
@@ -304,8 +317,8 @@ CompareResult Compare(const CompareOptions& options, const ProgressCallback& pro
   if (options.auto_shift) {
     const RateData& ref = data.front();
     double best = std::numeric_limits<double>::infinity(), best_s = 0;
-    const int n = static_cast<int>(
-        std::floor((options.search_max_m - options.search_min_m) / options.search_step_m + 1e-9));
+    const int n = SampleCount(options.search_max_m - options.search_min_m, options.search_step_m,
+                              src + ": compare.alignment's search");
     for (int k = 0; k <= n; ++k) {
       const double s = options.search_min_m + k * options.search_step_m;
       const double m = Mismatch(ref, options, s);

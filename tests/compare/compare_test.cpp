@@ -103,6 +103,22 @@ TEST(Compare, HugeFiniteValuesAreRefusedNotScored) {
   }
 }
 
+TEST(Compare, AFieldSpanningFarBeyondAnyChuteIsRefusedNotSampled) {
+  // fuzz_products' second finding: the alignment sampled a span of 1e296 m and cast its point
+  // count to int.
+  const std::string dir = Dir("span");
+  Perturbation p;
+  p.piv_last_column_px = 1e300;
+  try {
+    Compare(Options({WriteRate(dir, 0, p)}));
+    ADD_FAILURE() << "Compare sampled a PIV field 1e296 m long";
+  } catch (const InputError& e) {
+    const std::string message = e.what();
+    EXPECT_NE(message.find("more than 1e+06 points"), std::string::npos) << message;
+    EXPECT_NE(message.find("piv_0.h5"), std::string::npos) << message;
+  }
+}
+
 TEST(Compare, AutomaticShiftRecoversTheOffset) {
   const std::string dir = Dir("shift");
   Perturbation p;

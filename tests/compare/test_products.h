@@ -32,6 +32,7 @@ struct Perturbation {
   double dem_rpm = -1;      // rpm written into the DEM config (< 0: the true one)
   std::string piv_units = "px/pair";
   bool piv_empty = false;
+  double piv_last_column_px = 0;  // > 0: the PIV grid's last column of nodes moved there
   // Snapshots inside the averaging window [0.2, 0.3] s whose velocities are the fields' times
   // 1 - 0.01, 1, 1 + 0.01, ... (their spread gives the DEM's temporal standard error).
   int window_snapshots = 0;
@@ -74,6 +75,7 @@ inline RunInputs WriteRate(const std::string& dir, double rpm, const Perturbatio
         mean.count.push_back(p.piv_empty ? 0 : 10);
       }
     }
+    if (p.piv_last_column_px > 0) field.x.back() = p.piv_last_column_px;
     mean.mean_u = field.u;
     mean.mean_v = field.v;
     product.pairs = {field};
