@@ -24,8 +24,11 @@ if(CHUTELAB_FUZZ)
   add_compile_options("-Dtarget_clones(...)=unused")
 endif()
 if(CHUTELAB_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
-  add_link_options(-fsanitize=address,undefined)
+  # g++'s "undefined" leaves out float-cast-overflow (a huge double cast to int), which clang's
+  # fuzz build found twice in product readers.
+  add_compile_options(-fsanitize=address,undefined,float-cast-overflow -fno-omit-frame-pointer
+                      -fno-sanitize-recover=undefined,float-cast-overflow)
+  add_link_options(-fsanitize=address,undefined,float-cast-overflow)
 endif()
 
 include(cmake/ChutelabTarget.cmake)

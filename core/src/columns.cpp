@@ -33,8 +33,11 @@ void AddSphereSlices(double y, double r, double y0, double dy, int ny, double* c
     t = std::clamp(t, -r, r);
     return std::numbers::pi * (r + t) * (r + t) * (2 * r - t) / 3;
   };
-  const int lo = std::max(0, static_cast<int>(std::floor((y - r - y0) / dy)));
-  const int hi = std::min(ny - 1, static_cast<int>(std::floor((y + r - y0) / dy)));
+  // Clamped before the cast: a product may place a sphere at any finite height (or NaN).
+  const double first = std::floor((y - r - y0) / dy), last = std::floor((y + r - y0) / dy);
+  if (!(last >= 0 && first <= ny - 1)) return;
+  const int lo = first > 0 ? static_cast<int>(first) : 0;
+  const int hi = last < ny - 1 ? static_cast<int>(last) : ny - 1;
   for (int k = lo; k <= hi; ++k) {
     const double a = y0 + k * dy - y;
     column[k * stride] += below(a + dy) - below(a);

@@ -1,6 +1,6 @@
 chutelab_test(NAME core_tests
-  SOURCES config_test.cpp image_test.cpp hdf5_test.cpp input_checks_test.cpp output_test.cpp
-          progress_test.cpp text_table_test.cpp
+  SOURCES columns_test.cpp config_test.cpp image_test.cpp hdf5_test.cpp input_checks_test.cpp
+          output_test.cpp progress_test.cpp text_table_test.cpp
   DEPS chutelab_core opencv_imgcodecs)  # fixtures are written with OpenCV
 
 # Products must open in Python: h5py reads a field written by core, with named dimensions.
