@@ -384,13 +384,14 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
       if (owed_mass >= slab_mass && engine.step() >= next_feed_step) {
         std::vector<ParticleState> batch;
         for (const Eigen::Vector3d& p : slab) {
-          if (!engine.IsFree(p, d / 2)) continue;
           ParticleState s;
-          s.position = p;
+          s.id = next_id;
+          s.position = p + Eigen::Vector3d(0, 0, scene.feed.Jitter(s.id, d));
+          if (!engine.IsFree(s.position, d / 2)) continue;
+          ++next_id;
           s.velocity = scene.feed.velocity;
           s.radius = d / 2;
           s.density = scene.particle_density;
-          s.id = next_id++;
           s.tracer = scene.feed.IsTracer(s.id);
           batch.push_back(s);
         }

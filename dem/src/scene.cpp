@@ -56,12 +56,26 @@ bool FeedOptions::IsValid(std::string* why) const {
     return Fail(why, "dem.feed.tracer_fraction = " + Num(tracer_fraction) + ": must be in [0, 1]");
   }
   if (!velocity.allFinite()) return Fail(why, "dem.feed.velocity must be finite");
+  if (seed < 0) return Fail(why, "dem.feed.seed = " + std::to_string(seed) + ": must be >= 0");
   return true;
 }
 
 bool FeedOptions::IsTracer(std::int64_t id) const {
   if (!(tracer_fraction > 0)) return false;
   return id % std::max<std::int64_t>(1, std::llround(1 / tracer_fraction)) == 0;
+}
+
+double FeedOptions::Jitter(std::int64_t id, double diameter) const {
+  if (seed == 0) return 0;
+  // splitmix64 of (seed, id): uniform in [-1, 1).
+  std::uint64_t h =
+      static_cast<std::uint64_t>(seed) * 0x9E3779B97F4A7C15ull + static_cast<std::uint64_t>(id);
+  h = (h ^ (h >> 30)) * 0xBF58476D1CE4E5B9ull;
+  h = (h ^ (h >> 27)) * 0x94D049BB133111EBull;
+  h ^= h >> 31;
+  const double u = static_cast<double>(h >> 11) * 0x1.0p-52 - 1;
+  // Two neighbours' z move apart or together by at most 0.9 gap d: they stay clear.
+  return 0.45 * lattice_gap * diameter * u;
 }
 
 void FeedOptions::Read(const ConfigNode& node) {
@@ -74,6 +88,7 @@ void FeedOptions::Read(const ConfigNode& node) {
   node.Get("velocity", &velocity);
   node.Get("lattice_gap", &lattice_gap);
   node.Get("tracer_fraction", &tracer_fraction);
+  node.Get("seed", &seed);
 }
 
 bool RunOptions::IsValid(std::string* why) const {

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <numbers>
 
 #include "chutelab/core/config.h"
@@ -117,6 +118,55 @@ TEST(DemScene, OverlappingFeedLatticeIsRefused) {
   // Feeding too fast for the insertion velocity would stack slabs into each other.
   const SceneOptions fast = Scene(kShortScene, {"dem.feed.mass_rate=5"});
   EXPECT_THROW(RunScene(fast, TempPath("fast.h5")), InputError);
+}
+
+TEST(DemScene, FeedSeedDisplacesWithinTheLatticeGap) {
+  FeedOptions feed;
+  EXPECT_EQ(feed.Jitter(12345, 3e-3), 0);  // no seed: the lattice as is
+  feed.seed = 2;
+  const double bound = 0.45 * feed.lattice_gap * 3e-3;
+  double sum = 0, largest = 0;
+  for (std::int64_t id = 1; id <= 100000; ++id) {
+    const double j = feed.Jitter(id, 3e-3);
+    ASSERT_LE(std::abs(j), bound) << id;
+    sum += j;
+    largest = std::max(largest, std::abs(j));
+  }
+  EXPECT_NEAR(sum / 100000, 0, 0.01 * bound);  // uniform: mean 0 within 3 standard errors
+  EXPECT_GT(largest, 0.99 * bound);
+  FeedOptions other = feed;
+  other.seed = 3;
+  EXPECT_NE(feed.Jitter(7, 3e-3), other.Jitter(7, 3e-3));
+  EXPECT_THROW(Scene(kShortScene, {"dem.feed.seed=-1"}), InputError);
+}
+
+TEST(DemRun, AnotherFeedSeedGivesOtherPathsOfTheSameFlow) {
+  const std::vector<std::string> common = {"dem.run.end_time=0.05", "dem.run.snapshot_interval=0"};
+  std::vector<std::string> seeded = common;
+  seeded.push_back("dem.feed.seed=5");
+  const RunSummary a = RunScene(Scene(kShortScene, common), TempPath("seed0.h5"));
+  const RunSummary b = RunScene(Scene(kShortScene, seeded), TempPath("seed5.h5"));
+  EXPECT_EQ(a.inserted, b.inserted);
+  const H5File fa = H5File::OpenReadOnly(TempPath("seed0.h5"));
+  const H5File fb = H5File::OpenReadOnly(TempPath("seed5.h5"));
+  const Snapshot sa = ReadSnapshot(fa, ReadRunInfo(fa).snapshots.back().name);
+  const Snapshot sb = ReadSnapshot(fb, ReadRunInfo(fb).snapshots.back().name);
+  ASSERT_FALSE(sa.id.empty());
+  ASSERT_FALSE(sb.id.empty());
+  double moved = 0, vz_a = 0, vz_b = 0;
+  for (std::size_t i = 0; i < sa.size(); ++i) vz_a += sa.velocity[3 * i + 2] / sa.size();
+  for (std::size_t i = 0; i < sb.size(); ++i) vz_b += sb.velocity[3 * i + 2] / sb.size();
+  std::map<std::int64_t, std::size_t> index_b;
+  for (std::size_t j = 0; j < sb.size(); ++j) index_b[sb.id[j]] = j;
+  for (std::size_t i = 0; i < sa.size(); ++i) {
+    const auto it = index_b.find(sa.id[i]);
+    if (it == index_b.end()) continue;
+    for (int c = 0; c < 3; ++c) {
+      moved = std::max(moved, std::abs(sa.position[3 * i + c] - sb.position[3 * it->second + c]));
+    }
+  }
+  EXPECT_GT(moved, 1e-5);                          // other paths...
+  EXPECT_NEAR(vz_b, vz_a, 0.05 * std::abs(vz_a));  // ...of the same flow
 }
 
 TEST(DemRun, FeedsOutflowsAndWritesTheRunFile) {

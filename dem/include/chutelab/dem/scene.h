@@ -40,10 +40,16 @@ struct FeedOptions {
   // Lattice nearest-neighbour distance = diameter (1 + gap); a negative gap would overlap.
   double lattice_gap = 0.02;
   double tracer_fraction = 0;  // share of inserted particles flagged as tracers
+  // 0: every slab on the lattice. Otherwise each particle is moved along z by up to
+  // +-0.45 gap d, a hash of (seed, id): another seed gives the same flow with other particle
+  // paths (run-to-run scatter), and a restart repeats it without a generator state.
+  std::int64_t seed = 0;
   bool IsValid(std::string* why) const;
   void Read(const ConfigNode& node);  // the `dem.feed` keys over these values
   // Particle `id` (1, 2, ... in insertion order) is a tracer: every round(1 / tracer_fraction)-th.
   bool IsTracer(std::int64_t id) const;
+  // The z displacement of particle `id` at insertion (0 without a seed), m.
+  double Jitter(std::int64_t id, double diameter) const;
 };
 
 struct RunOptions {
