@@ -187,7 +187,10 @@ std::string RecordDemPtv(const dem::RunTracers& tr, const DemPtvRecordingOptions
   for (std::size_t i = 0; i < tr.id.size(); ++i) {
     const std::int64_t f = tr.frame[i] - first;
     if (f < 0 || f >= static_cast<std::int64_t>(frames.size())) continue;
-    const Eigen::Vector3d w = WorldFromChute(tr.position[i], ptv.world);
+    const Eigen::Vector3d w =
+        ptv.world == WorldFrame::kPlate
+            ? WorldFromChute(tr.position[i] - Eigen::Vector3d(0, 0, ptv.plate_z_m), ptv.world)
+            : tr.position[i];
     // Tracers no camera sees are left out of the frames and the truth (they would only fill it).
     bool seen = false;
     for (const auto& cam : rig) seen = seen || cam.camera.Sees(w);
@@ -212,7 +215,9 @@ std::string RecordDemPtv(const dem::RunTracers& tr, const DemPtvRecordingOptions
           "# is DEM tracer frame first_dem_frame + f. World frame of rig.yaml and "
           "truth_tracks.csv:\n"
        << (ptv.world == WorldFrame::kPlate
-               ? "# plate: X = chute x, Y = -chute z, Z = chute y.\nworld: plate\n"
+               ? fmt::format("# plate: X = chute x, Y = -(chute z - plate_z_m), Z = chute y.\n"
+                             "world: plate\nplate_z_m: {:.9g}\n",
+                             ptv.plate_z_m)
                : "# chute.\nworld: chute\n")
        << fmt::format("frames: {}\nfirst_dem_frame: {}\nfirst_time_s: {:.9g}\nframe_dt_s: {:.9g}\n",
                       frames.size(), first, frame_time.at(first), frame_dt);
@@ -256,6 +261,7 @@ DemRecordingOptions DemRecordingOptions::FromConfig(const ConfigNode& node) {
   t.Get("enabled", &ptv.enabled);
   t.Get("rig", &ptv.rig);
   t.GetEnum("world", &ptv.world, kWorldFrameNames);
+  t.Get("plate_z_m", &ptv.plate_z_m);
   t.Get("frames", &ptv.frames);
   t.Get("first_time_s", &ptv.first_time_s);
   t.Get("margin_px", &ptv.margin_px);
@@ -268,6 +274,7 @@ DemRecordingOptions DemRecordingOptions::FromConfig(const ConfigNode& node) {
   if (piv.pairs < 1) p.Fail("pairs", "must be >= 1");
   if (!(piv.dt_s > 0)) p.Fail("dt_s", "must be > 0");
   if (ptv.frames < 1) t.Fail("frames", "must be >= 1");
+  if (!std::isfinite(ptv.plate_z_m)) t.Fail("plate_z_m", "must be finite");
   if (ptv.enabled && ptv.rig.empty()) t.Fail("rig", "the PTV camera rig YAML is required");
   return o;
 }

@@ -1,7 +1,8 @@
-# Bed height from plate-frame tracks in the chute frame (bedheight.world_to_chute).
-if(TARGET chutelab_ptv AND TARGET chutelab_synth)
+# Bed height from plate-frame tracks in the chute frame (bedheight.chute_from_world), and
+# render dem's plate at a station (render_dem.ptv.plate_z_m).
+if(TARGET chutelab_ptv AND TARGET chutelab_synth AND TARGET chutelab_dem)
   chutelab_test(NAME e2e_frames_tests SOURCES bed_height_frames_test.cpp
-                DEPS chutelab_ptv chutelab_synth)
+                DEPS chutelab_ptv chutelab_synth chutelab_dem)
 endif()
 # The DEM's tracer rate (dem.run.tracer_interval) that `chutelab render dem` renders PTV from.
 if(TARGET chutelab_dem)

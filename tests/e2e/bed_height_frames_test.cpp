@@ -4,11 +4,19 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <utility>
 
 #include "chutelab/core/config.h"
 #include "chutelab/core/error.h"
 #include "chutelab/core/frames.h"
+#include "chutelab/core/text_table.h"
+#include "chutelab/dem/scene.h"
 #include "chutelab/ptv/bed_height.h"
+#include "chutelab/synth/recordings.h"
 #include "chutelab/synth/tracers.h"
 
 namespace chutelab::ptv {
@@ -66,6 +74,57 @@ TEST(BedHeightFrames, OffsetIsAddedInTheChuteFrame) {
   EXPECT_DOUBLE_EQ(chute.x(), 0.011);
   EXPECT_DOUBLE_EQ(chute.y(), 0.032);
   EXPECT_DOUBLE_EQ(chute.z(), 0.48);
+}
+
+// `render dem` with render_dem.ptv.plate_z_m places the plate (and the cameras) at that station:
+// the same tracers, their plate Y moved by -plate_z_m, and the offset that maps them back.
+TEST(BedHeightFrames, RenderDemPlatesAtAStationShiftOnlyPlateY) {
+  Config scene_config = Config::FromString(R"(
+dem:
+  chute: {z_start: -0.05, z_outlet: 0.03}
+  stiffness: {max_overlap: 0.02, impact_speed: 2.0, steps_per_contact: 20}
+  feed: {mass_rate: 0.2, x_min: -0.01, x_max: 0.01, y_min: 0.002, y_max: 0.012, z: -0.045,
+         velocity: [0, 0, 1.0], tracer_fraction: 0.2}
+  run: {end_time: 0.03, average_time: 0.01, tracer_interval: 0.0005, snapshot_interval: 0}
+  fields: {nx: 28, ny: 20, nz: 20}
+)");
+  const auto tmp = std::filesystem::temp_directory_path() / "chutelab_plate_station";
+  std::filesystem::create_directories(tmp);
+  const std::string run = (tmp / "run.h5").string();
+  dem::RunScene(dem::SceneOptions::FromConfig(scene_config.Root().Child("dem")), run);
+  std::map<std::pair<int, int>, std::vector<double>> seen[2];
+  const double station[2] = {0, 0.01};
+  for (int k = 0; k < 2; ++k) {
+    Config render = Config::FromString(
+        "render_dem:\n  piv: {enabled: false}\n  ptv: {rig: " + std::string(CHUTELAB_SOURCE_DIR) +
+        "/data_samples/rigs/ptv_rig.yaml, frames: 20, plate_z_m: " + std::to_string(station[k]) +
+        "}\n");
+    const std::string out = (tmp / ("out" + std::to_string(k))).string();
+    synth::RecordDem(synth::DemRecordingOptions::FromConfig(render.Root().Child("render_dem")), run,
+                     out);
+    for (const auto& row : ReadNumericTable(out + "/ptv/truth_tracks.csv", 5).rows) {
+      seen[k][{static_cast<int>(row[0]), static_cast<int>(row[1])}] = {row[2], row[3], row[4]};
+    }
+    std::ifstream sequence(out + "/ptv/sequence.yaml");
+    std::stringstream text;
+    text << sequence.rdbuf();
+    EXPECT_NE(text.str().find(k == 0 ? "plate_z_m: 0\n" : "plate_z_m: 0.01\n"), std::string::npos)
+        << text.str();
+  }
+  int common = 0;
+  for (const auto& [key, a] : seen[0]) {
+    const auto b = seen[1].find(key);
+    if (b == seen[1].end()) continue;
+    ++common;
+    EXPECT_EQ(b->second[0], a[0]);
+    EXPECT_NEAR(b->second[1], a[1] + 0.01, 1e-12);
+    EXPECT_EQ(b->second[2], a[2]);
+  }
+  EXPECT_GE(common, 20);
+  const BedHeightOptions back =
+      Read("bedheight:\n  chute_from_world: {x: X, y: Z, z: -Y, offset_m: [0, 0, 0.01]}\n");
+  const Eigen::Vector3d chute = back.chute_from_world.Apply({0, -0.005, 0.01});
+  EXPECT_NEAR(chute.z(), 0.015, 1e-15);
 }
 
 TEST(BedHeightFrames, RejectsAxesThatAreNotAPermutation) {

@@ -98,6 +98,7 @@ struct DemPtvRecordingOptions {
   bool enabled = true;
   std::string rig;  // required when enabled
   WorldFrame world = WorldFrame::kPlate;
+  double plate_z_m = 0;  // chute z of the plate frame's origin: the station the cameras watch
   int frames = 300;
   double first_time_s = -1;  // < 0: the last `frames` tracer frames
   double margin_px = 3;      // in_volume: seen by every camera this far inside the image
