@@ -1,0 +1,23 @@
+# The four-rate validation report of the paper's chute (data_samples/make --paper made these
+# products): the experiment measured on renders of the seed-0 DEM runs (PIV of the surface over
+# z = -0.1 to 0.68 m, PTV bed height at z = 0.37 to 0.43 m), against the seed-1 DEM runs.
+#   chutelab compare --config data_samples/paper/validation.yaml --out report/ [--check]
+# Relative paths resolve against this file's folder. The streamwise shift is fitted on the
+# 0 rpm rate; the truth is 0 (both sides are the same chute frame).
+compare:
+  runs:
+    - {rpm: 0, piv: rpm0/piv.h5, piv_geometry: rpm0/geometry.yaml, bed: rpm0/bed.h5, dem: rpm0/dem.h5}
+    - {rpm: 4, piv: rpm4/piv.h5, piv_geometry: rpm4/geometry.yaml, bed: rpm4/bed.h5, dem: rpm4/dem.h5}
+    - {rpm: 8, piv: rpm8/piv.h5, piv_geometry: rpm8/geometry.yaml, bed: rpm8/bed.h5, dem: rpm8/dem.h5}
+    - {rpm: 16, piv: rpm16/piv.h5, piv_geometry: rpm16/geometry.yaml, bed: rpm16/bed.h5, dem: rpm16/dem.h5}
+  stations: [0, 0.2, 0.4, 0.6]
+  profile: {half_width: 0.035, spacing: 0.0025}
+  bed: {band_centre: 0, band_width: 0.005, spacing: 0.005}
+  alignment: {shift: auto}
+  experiment: {axis_z: -0.035}
+  tolerances:
+    k_sigma: 2
+    streamwise: {nrms_max: 0.15, rms_abs_max: 0.05}
+    spanwise: {nrms_max: 0.3, rms_abs_max: 0.05}
+    bed_height: {nrms_max: 0.15, rms_abs_max: 0.0015}
+  report: {title: "chutelab validation: the paper's chute at 0, 4, 8 and 16 rpm"}
