@@ -180,9 +180,13 @@ double Mismatch(const RateData& r, const CompareOptions& o, double shift) {
   return terms > 0 ? total / terms : -1;
 }
 
-double MaxAbs(const std::vector<double>& v) {
-  double m = 0;
-  for (double a : v) m = std::max(m, std::abs(a));
+// The largest |value| and the standard error of the point where it is.
+std::pair<double, double> LargestMagnitude(const std::vector<double>& v,
+                                           const std::vector<double>& se) {
+  std::pair<double, double> m{0, 0};
+  for (std::size_t k = 0; k < v.size(); ++k) {
+    if (std::abs(v[k]) > m.first) m = {std::abs(v[k]), se[k]};
+  }
   return m;
 }
 
@@ -192,29 +196,56 @@ std::string Join(const std::vector<double>& v, const char* unit) {
   return s + " " + unit;
 }
 
+// "a ± se" per value, and how far apart two values are in combined standard errors.
+std::string WithError(double v, double se, const char* unit) {
+  return fmt::format("{:.3g} ± {:.2g} {}", v, se, unit);
+}
+double Sigmas(double a, double sa, double b, double sb) {
+  const double s = std::hypot(sa, sb);
+  return s > 0 ? (a - b) / s : std::numeric_limits<double>::infinity() * (a - b);
+}
+
 // Rising then falling: the largest value at an interior station, above both ends.
-std::string RiseThenFall(const std::vector<double>& v, std::string* detail) {
-  *detail = "max |v_x| per station: " + Join(v, "m/s");
+std::string RiseThenFall(const std::vector<double>& v, const std::vector<double>& se,
+                         std::string* detail) {
+  *detail = "max |v_x| per station: ";
+  for (std::size_t k = 0; k < v.size(); ++k) {
+    *detail += (k ? ", " : "") + WithError(v[k], se[k], "m/s");
+  }
   if (v.size() < 3) {
     *detail += " (needs 3 stations or more)";
     return "not applicable";
   }
   const auto peak = std::max_element(v.begin(), v.end()) - v.begin();
+  const std::size_t last = v.size() - 1;
+  *detail += fmt::format(
+      "; the largest at station {} is {:.1f} and {:.1f} standard errors above the first and the "
+      "last",
+      peak + 1, Sigmas(v[peak], se[peak], v[0], se[0]),
+      Sigmas(v[peak], se[peak], v[last], se[last]));
   const bool ok = peak > 0 && peak + 1 < static_cast<long>(v.size()) && v[peak] > v.front() &&
                   v[peak] > v.back();
   return ok ? "pass" : "fail";
 }
 
-std::string Monotone(const std::vector<double>& rpm, const std::vector<double>& v, bool increasing,
-                     const char* unit, std::string* detail) {
+std::string Monotone(const std::vector<double>& rpm, const std::vector<double>& v,
+                     const std::vector<double>& se, bool increasing, const char* unit,
+                     std::string* detail) {
   *detail = "";
   for (std::size_t k = 0; k < v.size(); ++k) {
-    *detail += (k ? ", " : "") + fmt::format("{:g} rpm: {:.4g} {}", rpm[k], v[k], unit);
+    *detail += (k ? ", " : "") + fmt::format("{:g} rpm: ", rpm[k]) + WithError(v[k], se[k], unit);
   }
   if (v.size() < 2) {
     *detail += " (needs 2 rates or more)";
     return "not applicable";
   }
+  *detail += "; steps of";
+  for (std::size_t k = 1; k < v.size(); ++k) {
+    const double step = increasing ? Sigmas(v[k], se[k], v[k - 1], se[k - 1])
+                                   : Sigmas(v[k - 1], se[k - 1], v[k], se[k]);
+    *detail += fmt::format("{} {:+.1f}", k > 1 ? "," : "", step);
+  }
+  *detail += " standard errors";
   for (std::size_t k = 1; k < v.size(); ++k) {
     if (increasing ? !(v[k] > v[k - 1]) : !(v[k] < v[k - 1])) return "fail";
   }
@@ -432,8 +463,12 @@ CompareResult Compare(const CompareOptions& options, const ProgressCallback& pro
         failures.push_back(fmt::format("{:g} rpm at z = {:g} m: {}", rate.rpm, z, what));
       }
       rate.pass = rate.pass && st.pass;
-      rate.max_spanwise_exp.push_back(MaxAbs(st.spanwise.exp));
-      rate.max_spanwise_dem.push_back(MaxAbs(st.spanwise.dem));
+      const auto [exp_max, exp_se] = LargestMagnitude(st.spanwise.exp, st.spanwise.exp_se);
+      const auto [dem_max, dem_se] = LargestMagnitude(st.spanwise.dem, st.spanwise.dem_se);
+      rate.max_spanwise_exp.push_back(exp_max);
+      rate.max_spanwise_exp_se.push_back(exp_se);
+      rate.max_spanwise_dem.push_back(dem_max);
+      rate.max_spanwise_dem_se.push_back(dem_se);
       rate.stations.push_back(std::move(st));
     }
     rate.bed = SampleBed(r, options, shift);
@@ -458,16 +493,20 @@ CompareResult Compare(const CompareOptions& options, const ProgressCallback& pro
     hi = std::min(hi, r.bed.coord.back());
   }
   for (RateResult& r : result.rates) {
-    double se = 0, sd = 0;
+    double e = 0, d = 0, e_se = 0, d_se = 0;
     int n = 0;
     for (std::size_t k = 0; k < r.bed.coord.size(); ++k) {
       if (r.bed.coord[k] < lo - 1e-12 || r.bed.coord[k] > hi + 1e-12) continue;
-      se += r.bed.exp[k];
-      sd += r.bed.dem[k];
+      e += r.bed.exp[k];
+      d += r.bed.dem[k];
+      e_se += r.bed.exp_se[k];
+      d_se += r.bed.dem_se[k];
       ++n;
     }
-    r.centre_bed_exp = n ? se / n : 0;
-    r.centre_bed_dem = n ? sd / n : 0;
+    r.centre_bed_exp = n ? e / n : 0;
+    r.centre_bed_dem = n ? d / n : 0;
+    r.centre_bed_exp_se = n ? e_se / n : 0;
+    r.centre_bed_dem_se = n ? d_se / n : 0;
   }
 
   // The paper's qualitative findings (section 4), for experiment and DEM separately.
@@ -481,8 +520,8 @@ CompareResult Compare(const CompareOptions& options, const ProgressCallback& pro
     for (const RateResult& r : result.rates) {
       if (r.rpm == 0) continue;
       std::string a, b;
-      se.push_back(RiseThenFall(r.max_spanwise_exp, &a));
-      sd.push_back(RiseThenFall(r.max_spanwise_dem, &b));
+      se.push_back(RiseThenFall(r.max_spanwise_exp, r.max_spanwise_exp_se, &a));
+      sd.push_back(RiseThenFall(r.max_spanwise_dem, r.max_spanwise_dem_se, &b));
       de.push_back(fmt::format("{:g} rpm: {}", r.rpm, a));
       dd.push_back(fmt::format("{:g} rpm: {}", r.rpm, b));
     }
@@ -501,28 +540,34 @@ CompareResult Compare(const CompareOptions& options, const ProgressCallback& pro
     if (de.empty()) q.exp_detail = q.dem_detail = "no rotating case";
     result.qualitative.push_back(q);
   }
-  std::vector<double> rpms, span_e, span_d, bed_e, bed_d;
+  std::vector<double> rpms, span_e, span_d, bed_e, bed_d, span_e_se, span_d_se, bed_e_se, bed_d_se;
   for (const RateResult& r : result.rates) {
     rpms.push_back(r.rpm);
-    span_e.push_back(MaxAbs(r.max_spanwise_exp));
-    span_d.push_back(MaxAbs(r.max_spanwise_dem));
+    const auto [e, e_se] = LargestMagnitude(r.max_spanwise_exp, r.max_spanwise_exp_se);
+    const auto [d, d_se] = LargestMagnitude(r.max_spanwise_dem, r.max_spanwise_dem_se);
+    span_e.push_back(e);
+    span_e_se.push_back(e_se);
+    span_d.push_back(d);
+    span_d_se.push_back(d_se);
     bed_e.push_back(r.centre_bed_exp);
+    bed_e_se.push_back(r.centre_bed_exp_se);
     bed_d.push_back(r.centre_bed_dem);
+    bed_d_se.push_back(r.centre_bed_dem_se);
   }
   {
     QualitativeCheck q;
     q.name = "spanwise_max_grows_with_rate";
     q.finding = "the maximum spanwise velocity increases with the rotation rate";
-    q.exp_status = Monotone(rpms, span_e, true, "m/s", &q.exp_detail);
-    q.dem_status = Monotone(rpms, span_d, true, "m/s", &q.dem_detail);
+    q.exp_status = Monotone(rpms, span_e, span_e_se, true, "m/s", &q.exp_detail);
+    q.dem_status = Monotone(rpms, span_d, span_d_se, true, "m/s", &q.dem_detail);
     result.qualitative.push_back(q);
   }
   {
     QualitativeCheck q;
     q.name = "centre_bed_falls_with_rate";
     q.finding = "the bed height at the centre decreases as the rotation rate increases";
-    q.exp_status = Monotone(rpms, bed_e, false, "m", &q.exp_detail);
-    q.dem_status = Monotone(rpms, bed_d, false, "m", &q.dem_detail);
+    q.exp_status = Monotone(rpms, bed_e, bed_e_se, false, "m", &q.exp_detail);
+    q.dem_status = Monotone(rpms, bed_d, bed_d_se, false, "m", &q.dem_detail);
     if (std::isfinite(lo) && std::isfinite(hi)) {
       q.exp_detail += fmt::format(" (mean over z in [{:.4g}, {:.4g}] m)", lo, hi);
       q.dem_detail += fmt::format(" (mean over z in [{:.4g}, {:.4g}] m)", lo, hi);

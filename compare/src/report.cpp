@@ -215,9 +215,13 @@ json SummaryJson(const CompareResult& r) {
                      {"bed_height", SeriesJson(rate.bed)},
                      {"bed_height_metrics", MetricsJson(rate.bed_metrics)},
                      {"max_spanwise_exp", rate.max_spanwise_exp},
+                     {"max_spanwise_exp_se", rate.max_spanwise_exp_se},
                      {"max_spanwise_dem", rate.max_spanwise_dem},
+                     {"max_spanwise_dem_se", rate.max_spanwise_dem_se},
                      {"centre_bed_exp_m", rate.centre_bed_exp},
-                     {"centre_bed_dem_m", rate.centre_bed_dem}});
+                     {"centre_bed_exp_se_m", rate.centre_bed_exp_se},
+                     {"centre_bed_dem_m", rate.centre_bed_dem},
+                     {"centre_bed_dem_se_m", rate.centre_bed_dem_se}});
   }
   j["rates"] = rates;
   json qual = json::array();

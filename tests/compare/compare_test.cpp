@@ -2,6 +2,7 @@
 // recovered, and bad inputs give one clear error naming the file.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 
 #include "chutelab/compare/compare.h"
@@ -58,6 +59,21 @@ TEST(Compare, ExactProductsAgreeAndPass) {
   for (const auto& q : r.qualitative) {
     EXPECT_EQ(q.exp_status, "pass") << q.name << ": " << q.exp_detail;
     EXPECT_EQ(q.dem_status, "pass") << q.name << ": " << q.dem_detail;
+    EXPECT_NE(q.exp_detail.find("±"), std::string::npos) << q.exp_detail;
+    EXPECT_NE(q.exp_detail.find("standard errors"), std::string::npos) << q.exp_detail;
+  }
+  // The numbers that decide the findings carry their standard errors: PIV std 0.1 px over 10
+  // pairs at 6400 px/m and 1 ms (at 0 rpm v_x is 0 everywhere: no maximum, no error); none for
+  // this DEM; for the PTV bed, its y cell (0.5 mm) / sqrt 12 over the band's two columns.
+  for (const RateResult& rate : r.rates) {
+    ASSERT_EQ(rate.max_spanwise_exp_se.size(), rate.stations.size());
+    ASSERT_EQ(rate.max_spanwise_dem_se.size(), rate.stations.size());
+    for (double se : rate.max_spanwise_exp_se) {
+      EXPECT_NEAR(se, rate.rpm > 0 ? 0.1 / std::sqrt(10.0) / 6.4 : 0, 1e-9) << rate.rpm;
+    }
+    for (double se : rate.max_spanwise_dem_se) EXPECT_EQ(se, 0);
+    EXPECT_NEAR(rate.centre_bed_exp_se, 5e-4 / std::sqrt(12.0) / std::sqrt(2.0), 1e-12);
+    EXPECT_EQ(rate.centre_bed_dem_se, 0);
   }
   // Inputs hashed: 4 files per rate.
   EXPECT_EQ(r.inputs.size(), 12u);

@@ -121,9 +121,14 @@ struct RateResult {
   std::string piv_uncertainty, dem_uncertainty;  // how the standard errors were obtained
   std::string snapshot;                          // last DEM snapshot group (fig 2)
   double snapshot_time_s = 0;
-  // Spanwise speed max_x |v_x| per station, experiment and DEM (qualitative checks).
+  // Spanwise speed max_x |v_x| per station, experiment and DEM (qualitative checks), with the
+  // standard error of the point where the maximum is.
   std::vector<double> max_spanwise_exp, max_spanwise_dem;
-  double centre_bed_exp = 0, centre_bed_dem = 0;  // mean band height over the common z range
+  std::vector<double> max_spanwise_exp_se, max_spanwise_dem_se;
+  // Mean band height over the z range every rate has, and its standard error (the mean of the
+  // points' errors: the points along the band are correlated).
+  double centre_bed_exp = 0, centre_bed_dem = 0;
+  double centre_bed_exp_se = 0, centre_bed_dem_se = 0;
   bool pass = false;
 };
 
