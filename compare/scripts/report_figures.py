@@ -6,7 +6,9 @@ Usage: report_figures.py SUMMARY_JSON OUT_DIR
 Writes fig2.png (top view of the last DEM snapshot coloured by streamwise velocity), fig3.png
 and fig4.png (streamwise and spanwise surface velocity across the width at the stations, one
 panel per rotation rate: symbols experiment, lines DEM), fig5.png (centreline bed height along
-the chute) and shift.png (the streamwise-shift search), in the layout of Shirsath et al. 2015.
+the chute) and shift.png (the streamwise-shift search), in the layout of Shirsath et al. 2015;
+and one figure per qualitative finding of the paper (finding1.png to finding3.png): the numbers
+that decide it, experiment and DEM with k standard errors, under the paper's statement.
 """
 import json
 import math
@@ -143,6 +145,56 @@ def shift(summary, out):
     plt.close(fig)
 
 
+def finding_panel(summary, name, out, draw):
+    """One figure per finding: the paper's statement as title, our two verdicts below it."""
+    q = next(q for q in summary["qualitative"] if q["name"] == name)
+    fig, ax = plt.subplots(figsize=(6.4, 3.9))
+    draw(ax, summary["options"]["k_sigma"])
+    ax.set_title(f"Paper: {q['finding']}", fontsize=8.5, wrap=True)
+    ax.text(0.01, 0.98, f"experiment: {q['experiment']}\nDEM: {q['dem']}", transform=ax.transAxes,
+            va="top", fontsize=8, bbox=dict(facecolor="white", alpha=0.8, lw=0.5))
+    ax.grid(alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, loc="lower right")
+    else:
+        ax.text(0.5, 0.5, "no rotating rate", transform=ax.transAxes, ha="center")
+    fig.tight_layout()
+    fig.savefig(out, dpi=DPI)
+    plt.close(fig)
+
+
+def rise_then_fall(summary, ax, k):
+    for i, rate in enumerate(r for r in summary["rates"] if r["rpm"] != 0):
+        z = [st["z_m"] for st in rate["stations"]]
+        colour = f"C{i % 10}"
+        ax.errorbar(z, rate["max_spanwise_exp"], yerr=k * np.asarray(rate["max_spanwise_exp_se"]),
+                    fmt="o", mfc="none", color=colour, capsize=2, label=f"{rate['rpm']:g} rpm exp.")
+        ax.errorbar(z, rate["max_spanwise_dem"], yerr=k * np.asarray(rate["max_spanwise_dem_se"]),
+                    fmt="-", color=colour, capsize=2, label=f"{rate['rpm']:g} rpm DEM")
+    ax.set_xlabel("station z (m)")
+    ax.set_ylabel("max |spanwise velocity| (m/s)")
+
+
+def against_rate(summary, key, scale, ylabel):
+    def draw(ax, k):
+        rates = summary["rates"]
+        rpm = [r["rpm"] for r in rates]
+        for side, style in (("exp", "o"), ("dem", "s-")):
+            if key == "max_spanwise":
+                # The largest over the stations, with the error of the station where it is.
+                pairs = [max(zip(r[f"max_spanwise_{side}"], r[f"max_spanwise_{side}_se"]),
+                             default=(0, 0)) for r in rates]
+                value, se = [p[0] for p in pairs], [p[1] for p in pairs]
+            else:
+                value = [r[f"centre_bed_{side}_m"] for r in rates]
+                se = [r[f"centre_bed_{side}_se_m"] for r in rates]
+            ax.errorbar(rpm, scale * np.asarray(value), yerr=scale * k * np.asarray(se), fmt=style,
+                        mfc="none", capsize=2, label="experiment" if side == "exp" else "DEM")
+        ax.set_xlabel("rotation rate (rpm)")
+        ax.set_ylabel(ylabel)
+    return draw
+
+
 def main():
     if len(sys.argv) != 3:
         sys.exit(__doc__)
@@ -154,6 +206,12 @@ def main():
     profiles(summary, "spanwise", "spanwise velocity (m/s)", out / "fig4.png")
     bed(summary, out / "fig5.png")
     shift(summary, out / "shift.png")
+    finding_panel(summary, "spanwise_rise_then_fall", out / "finding1.png",
+                  lambda ax, k: rise_then_fall(summary, ax, k))
+    finding_panel(summary, "spanwise_max_grows_with_rate", out / "finding2.png",
+                  against_rate(summary, "max_spanwise", 1, "max |spanwise velocity| (m/s)"))
+    finding_panel(summary, "centre_bed_falls_with_rate", out / "finding3.png",
+                  against_rate(summary, "centre_bed", 1000, "centre bed height (mm)"))
 
 
 if __name__ == "__main__":

@@ -307,7 +307,16 @@ ReportFiles WriteReport(const CompareResult& r, const std::string& out_dir,
       {"fig5.png",
        "Bed height along the chute in the centreline band: symbols experiment (PTV track "
        "density), lines DEM (cf. fig. 5)."},
-      {"shift.png", "Streamwise shift search: mismatch against the shift (lowest rate)."}};
+      {"shift.png", "Streamwise shift search: mismatch against the shift (lowest rate)."},
+      {"finding1.png",
+       "The paper's first finding: the largest spanwise speed across the width at each station, "
+       "per rotating rate, experiment and DEM (error bars k sigma)."},
+      {"finding2.png",
+       "The paper's second finding: the largest spanwise speed over the stations against the "
+       "rotation rate."},
+      {"finding3.png",
+       "The paper's third finding: the centre bed height (band mean over the z range every rate "
+       "has) against the rotation rate."}};
 
   const CompareOptions& o = r.options;
   std::string h;

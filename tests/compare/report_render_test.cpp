@@ -71,14 +71,14 @@ TEST(Report, SummaryJsonHoldsEveryNumber) {
 TEST(Report, FiguresAreEmbeddedAndRenderInHeadlessChromium) {
   CHUTELAB_REQUIRE(HaveMatplotlib(), "python3-matplotlib or python3-h5py");
   const ReportFiles files = MakeReport("chromium", Script());
-  EXPECT_EQ(files.figures.size(), 5u);
+  EXPECT_EQ(files.figures.size(), 8u);
   std::string html = Slurp(files.html);
   std::size_t images = 0;
   for (std::size_t at = html.find("src=\"data:image/png;base64,"); at != std::string::npos;
        at = html.find("src=\"data:image/png;base64,", at + 1)) {
     ++images;
   }
-  EXPECT_EQ(images, 5u);
+  EXPECT_EQ(images, 8u);
   EXPECT_EQ(html.find("src=\"fig"), std::string::npos);  // nothing outside the file
 
   const char* chromium = "/usr/bin/chromium";
@@ -107,7 +107,7 @@ TEST(Report, FiguresAreEmbeddedAndRenderInHeadlessChromium) {
   ASSERT_NE(at, std::string::npos) << "no render result in the DOM (" << out.size() << " bytes)";
   const std::size_t close = out.find('"', at + key.size());
   ASSERT_NE(close, std::string::npos);
-  EXPECT_EQ(out.substr(at + key.size(), close - at - key.size()), "5/5");
+  EXPECT_EQ(out.substr(at + key.size(), close - at - key.size()), "8/8");
   EXPECT_NE(out.find("Verdict: pass"), std::string::npos);
 }
 
