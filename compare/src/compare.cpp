@@ -2,6 +2,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <filesystem>
 #include <limits>
@@ -128,56 +129,56 @@ Series SampleBed(const RateData& r, const CompareOptions& o, double shift) {
 }
 
 // Mismatch of bed height (along the band) and centreline streamwise velocity (along z) at shift
-// s, each normalised by the experiment's largest value; < 0 when the overlap is too small.
+// s; < 0 when the overlap is too small. kScale: each term's mean square divided by the
+// experiment's largest value squared, then the mean of the terms. kUncertainty: chi^2 per point,
+// each squared difference divided by the point's combined variance (a floor of 1e-3 of the
+// term's scale keeps error-free products finite), so each term weighs by what it knows.
 double Mismatch(const RateData& r, const CompareOptions& o, double shift) {
+  const bool chi2 = o.alignment_weighting == AlignmentWeighting::kUncertainty;
   double total = 0;
-  int terms = 0;
-  {
-    int possible = 0, used = 0;
-    double sum = 0, scale = 0;
-    for (std::size_t k = 0; k < r.bed_exp.a.size(); ++k) {
-      if (!r.bed_exp.valid[k]) continue;
-      ++possible;
-      scale = std::max(scale, std::abs(r.bed_exp.value[k]));
-      double d = 0, sd = 0;
-      if (!r.bed_dem.Sample(r.bed_exp.a[k] + shift, &d, &sd)) continue;
-      sum += (d - r.bed_exp.value[k]) * (d - r.bed_exp.value[k]);
-      ++used;
-    }
-    if (possible > 0) {
-      if (used < o.min_overlap_fraction * possible || used == 0) return -1;
-      total += sum / used / std::max(scale * scale, 1e-300);
-      ++terms;
-    }
-  }
-  {
-    int possible = 0, used = 0;
-    std::vector<std::pair<double, double>> exp_points;
-    const int n = SampleCount(r.piv.z_max - r.piv.z_min, o.bed_spacing_m,
-                              r.piv.path + ": the PIV field's streamwise extent");
+  int terms = 0, points = 0;
+  // One term from (coordinate, experiment, experiment se) and a DEM sampler.
+  auto add_term = [&](const std::vector<std::array<double, 3>>& exp, auto&& dem_at) {
     double scale = 0;
-    for (int k = 0; k <= n; ++k) {
-      const double z = r.piv.z_min + k * o.bed_spacing_m;
-      double ez = 0, ex = 0, s1 = 0, s2 = 0;
-      if (!r.piv.Sample(z, o.band_centre_m, &ez, &ex, &s1, &s2)) continue;
-      exp_points.emplace_back(z, ez);
-      scale = std::max(scale, std::abs(ez));
-    }
+    for (const auto& p : exp) scale = std::max(scale, std::abs(p[1]));
+    const double floor2 = 1e-6 * scale * scale;
+    int used = 0;
     double sum = 0;
-    for (const auto& [z, e] : exp_points) {
-      ++possible;
-      double d = 0;
-      if (!r.dem.vz.Sample(z + shift, o.band_centre_m, &d)) continue;
-      sum += (d - e) * (d - e);
+    for (const auto& [a, e, se] : exp) {
+      double d = 0, sd = 0;
+      if (!dem_at(a + shift, &d, &sd)) continue;
+      sum += chi2 ? (d - e) * (d - e) / (se * se + sd * sd + floor2) : (d - e) * (d - e);
       ++used;
     }
-    if (possible > 0) {
-      if (used < o.min_overlap_fraction * possible || used == 0) return -1;
-      total += sum / used / std::max(scale * scale, 1e-300);
-      ++terms;
-    }
+    if (exp.empty()) return true;
+    if (used < o.min_overlap_fraction * static_cast<double>(exp.size()) || used == 0) return false;
+    total += chi2 ? sum : sum / used / std::max(scale * scale, 1e-300);
+    points += used;
+    ++terms;
+    return true;
+  };
+  std::vector<std::array<double, 3>> bed;
+  for (std::size_t k = 0; k < r.bed_exp.a.size(); ++k) {
+    if (r.bed_exp.valid[k]) bed.push_back({r.bed_exp.a[k], r.bed_exp.value[k], r.bed_exp.se[k]});
   }
-  return terms > 0 ? total / terms : -1;
+  if (!add_term(bed, [&](double z, double* d, double* sd) { return r.bed_dem.Sample(z, d, sd); })) {
+    return -1;
+  }
+  std::vector<std::array<double, 3>> velocity;
+  const int n = SampleCount(r.piv.z_max - r.piv.z_min, o.bed_spacing_m,
+                            r.piv.path + ": the PIV field's streamwise extent");
+  for (int k = 0; k <= n; ++k) {
+    const double z = r.piv.z_min + k * o.bed_spacing_m;
+    double ez = 0, ex = 0, s1 = 0, s2 = 0;
+    if (r.piv.Sample(z, o.band_centre_m, &ez, &ex, &s1, &s2)) velocity.push_back({z, ez, s1});
+  }
+  if (!add_term(velocity, [&](double z, double* d, double* sd) {
+        return r.dem.vz.Sample(z, o.band_centre_m, d) && r.dem.se_vz.Sample(z, o.band_centre_m, sd);
+      })) {
+    return -1;
+  }
+  if (terms == 0) return -1;
+  return chi2 ? total / points : total / terms;
 }
 
 // The largest |value| and the standard error of the point where it is.

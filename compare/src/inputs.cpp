@@ -147,6 +147,7 @@ CompareOptions CompareOptions::FromConfig(const ConfigNode& node,
   align.Get("search_max", &o.search_max_m);
   align.Get("search_step", &o.search_step_m);
   align.Get("min_overlap_fraction", &o.min_overlap_fraction);
+  align.GetEnum("weighting", &o.alignment_weighting, kAlignmentWeightingNames);
   align.Get("axis_tolerance", &o.axis_tolerance_m);
   for (double* v : {&o.search_min_m, &o.search_max_m, &o.search_step_m, &o.axis_tolerance_m}) {
     *v *= unit;

@@ -13,7 +13,8 @@ compare:
   stations: [0, 0.2, 0.4, 0.6]
   profile: {half_width: 0.035, spacing: 0.0025}
   bed: {band_centre: 0, band_width: 0.005, spacing: 0.005}
-  alignment: {shift: auto}
+  # The shift is found within 2 mm (issue 20's bound), so the axis is checked to 2 mm.
+  alignment: {shift: auto, weighting: uncertainty, axis_tolerance: 0.002}
   experiment: {axis_z: -0.035}
   tolerances:
     k_sigma: 2

@@ -135,6 +135,26 @@ TEST(Compare, AFieldSpanningFarBeyondAnyChuteIsRefusedNotSampled) {
   }
 }
 
+// A biased bed height (the PTV estimator's, a few tenths of a mm) along a bed that falls only
+// 2 cm per m reads as a shift of centimetres when each term is weighed by its scale; weighed by
+// their uncertainties, the velocity profile (known to 0.005 m/s at 50 points) holds the shift.
+TEST(Compare, AutomaticShiftWeighsTheTermsByTheirUncertainty) {
+  const std::string dir = Dir("biased_bed");
+  Perturbation p;
+  p.dem_z_offset = 0.0123;
+  p.bed_bias_m = 2e-4;
+  CompareOptions o = Options({WriteRate(dir, 0, p)});
+  o.alignment_weighting = AlignmentWeighting::kScale;
+  const double by_scale = Compare(o).shift_m;
+  o.alignment_weighting = AlignmentWeighting::kUncertainty;
+  const double by_uncertainty = Compare(o).shift_m;
+  // A 0.2 mm bias is 2 standard errors of this bed: 6 mm off by scale, 2 mm by uncertainty.
+  EXPECT_GT(std::abs(by_scale - 0.0123), 0.005) << by_scale;
+  EXPECT_LT(std::abs(by_uncertainty - 0.0123), 0.0025) << by_uncertainty;
+  EXPECT_GT(std::abs(by_scale - 0.0123), 2.5 * std::abs(by_uncertainty - 0.0123));
+  EXPECT_EQ(CompareOptions().alignment_weighting, AlignmentWeighting::kUncertainty);
+}
+
 TEST(Compare, AutomaticShiftRecoversTheOffset) {
   const std::string dir = Dir("shift");
   Perturbation p;

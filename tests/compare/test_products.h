@@ -33,6 +33,7 @@ struct Perturbation {
   std::string piv_units = "px/pair";
   bool piv_empty = false;
   double piv_last_column_px = 0;  // > 0: the PIV grid's last column of nodes moved there
+  double bed_bias_m = 0;          // added to the experiment's (PTV) bed height
   // Snapshots inside the averaging window [0.2, 0.3] s whose velocities are the fields' times
   // 1 - 0.01, 1, 1 + 0.01, ... (their spread gives the DEM's temporal standard error).
   int window_snapshots = 0;
@@ -97,7 +98,7 @@ inline RunInputs WriteRate(const std::string& dir, double rpm, const Perturbatio
     std::vector<std::uint8_t> valid;
     for (double z : zs) {
       for (std::size_t i = 0; i < xs.size(); ++i) {
-        h.push_back(Bed(z, rpm));
+        h.push_back(Bed(z, rpm) + p.bed_bias_m);
         valid.push_back(1);
       }
     }

@@ -50,6 +50,11 @@ struct Tolerance {
   double within_fraction_min = 0;
 };
 
+// How the automatic shift weighs the mismatch of its terms (Mismatch in compare.cpp).
+enum class AlignmentWeighting { kScale, kUncertainty };
+inline constexpr EnumNames<AlignmentWeighting, 2> kAlignmentWeightingNames{
+    {{"scale", AlignmentWeighting::kScale}, {"uncertainty", AlignmentWeighting::kUncertainty}}};
+
 struct CompareOptions {
   std::vector<RunInputs> runs;
   std::vector<std::string> extra_inputs;  // hashed into the provenance (camera files, ...)
@@ -63,7 +68,8 @@ struct CompareOptions {
   bool auto_shift = true;
   double shift_m = 0;
   double search_min_m = -0.05, search_max_m = 0.05, search_step_m = 5e-4;
-  double min_overlap_fraction = 0.5;          // of the experiment's points, for a shift to count
+  double min_overlap_fraction = 0.5;  // of the experiment's points, for a shift to count
+  AlignmentWeighting alignment_weighting = AlignmentWeighting::kUncertainty;
   std::optional<double> experiment_axis_z_m;  // rotation axis in the experiment's frame
   double axis_tolerance_m = 1e-3;
   double k_sigma = 2;
