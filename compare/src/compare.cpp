@@ -147,7 +147,8 @@ double Mismatch(const RateData& r, const CompareOptions& o, double shift) {
     for (const auto& [a, e, se] : exp) {
       double d = 0, sd = 0;
       if (!dem_at(a + shift, &d, &sd)) continue;
-      sum += chi2 ? (d - e) * (d - e) / (se * se + sd * sd + floor2) : (d - e) * (d - e);
+      const double variance = se * se + sd * sd + floor2;  // 0 only for an all-zero term
+      sum += chi2 && variance > 0 ? (d - e) * (d - e) / variance : (d - e) * (d - e);
       ++used;
     }
     if (exp.empty()) return true;
