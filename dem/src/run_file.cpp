@@ -188,21 +188,12 @@ void WriteRunFields(H5File& file, const RunFields& f) {
   file.Write("fields/x", f.x);
   file.Write("fields/y", f.y);
   file.Write("fields/z", f.z);
-  for (const auto& [name, data] : {std::pair{"fields/solid_fraction", &f.solid_fraction},
-                                   {"fields/velocity_x", &f.velocity_x},
-                                   {"fields/velocity_y", &f.velocity_y},
-                                   {"fields/velocity_z", &f.velocity_z}}) {
-    WriteScaled(file, name, *data, {nz, ny, nx}, {"fields/z", "fields/y", "fields/x"});
+  for (const auto& [name, data] : CellFields(f)) {
+    WriteScaled(file, std::string("fields/") + name, *data, {nz, ny, nx},
+                {"fields/z", "fields/y", "fields/x"});
   }
-  for (const auto& [name, data] : {std::pair{"fields/surface_velocity_z", &f.surface_velocity_z},
-                                   {"fields/surface_velocity_x", &f.surface_velocity_x},
-                                   {"fields/surface_velocity_z_std", &f.surface_velocity_z_std},
-                                   {"fields/surface_velocity_x_std", &f.surface_velocity_x_std},
-                                   {"fields/bed_height", &f.bed_height},
-                                   {"fields/bed_height_std", &f.bed_height_std},
-                                   {"fields/bed_height_samples", &f.bed_height_samples},
-                                   {"fields/surface_samples", &f.surface_samples}}) {
-    WriteScaled(file, name, *data, {nz, nx}, {"fields/z", "fields/x"});
+  for (const auto& [name, data] : ColumnFields(f)) {
+    WriteScaled(file, std::string("fields/") + name, *data, {nz, nx}, {"fields/z", "fields/x"});
   }
   file.Write("fields/bed_height_valid", f.bed_height_valid, {nz, nx});
   file.SetAttribute("fields", "samples", f.samples);

@@ -208,22 +208,8 @@ py::dict FieldsDict(dem::RunFields&& f) {
   auto put = [&](const char* name, auto&& v, std::vector<py::ssize_t> shape) {
     if (!v.empty()) d[name] = ArrayOf(std::move(v), std::move(shape));
   };
-  for (auto [name, v] : {std::pair{"solid_fraction", &f.solid_fraction},
-                         {"velocity_x", &f.velocity_x},
-                         {"velocity_y", &f.velocity_y},
-                         {"velocity_z", &f.velocity_z}}) {
-    put(name, std::move(*v), {nz, ny, nx});
-  }
-  for (auto [name, v] : {std::pair{"surface_velocity_z", &f.surface_velocity_z},
-                         {"surface_velocity_x", &f.surface_velocity_x},
-                         {"surface_velocity_z_std", &f.surface_velocity_z_std},
-                         {"surface_velocity_x_std", &f.surface_velocity_x_std},
-                         {"surface_samples", &f.surface_samples},
-                         {"bed_height", &f.bed_height},
-                         {"bed_height_std", &f.bed_height_std},
-                         {"bed_height_samples", &f.bed_height_samples}}) {
-    put(name, std::move(*v), {nz, nx});
-  }
+  for (auto [name, v] : dem::CellFields(f)) put(name, std::move(*v), {nz, ny, nx});
+  for (auto [name, v] : dem::ColumnFields(f)) put(name, std::move(*v), {nz, nx});
   put("bed_height_valid", std::move(f.bed_height_valid), {nz, nx});
   d["x"] = Vector(std::move(f.x));
   d["y"] = Vector(std::move(f.y));

@@ -9,8 +9,10 @@
 
 #include <Eigen/Core>
 
+#include <array>
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "chutelab/core/hdf5.h"
@@ -32,6 +34,26 @@ struct RunFields {
   double average_from = 0, average_to = 0;                 // s
   std::size_t columns() const { return x.size() * z.size(); }
 };
+
+// The named double fields of `fields/`, one list for the writer and the Python module:
+// CellFields [z][y][x], ColumnFields [z][x]. `Fields` is RunFields or const RunFields.
+template <class Fields>
+auto CellFields(Fields& f) {
+  return std::array{std::pair{"solid_fraction", &f.solid_fraction},
+                    std::pair{"velocity_x", &f.velocity_x}, std::pair{"velocity_y", &f.velocity_y},
+                    std::pair{"velocity_z", &f.velocity_z}};
+}
+template <class Fields>
+auto ColumnFields(Fields& f) {
+  return std::array{std::pair{"surface_velocity_z", &f.surface_velocity_z},
+                    std::pair{"surface_velocity_x", &f.surface_velocity_x},
+                    std::pair{"surface_velocity_z_std", &f.surface_velocity_z_std},
+                    std::pair{"surface_velocity_x_std", &f.surface_velocity_x_std},
+                    std::pair{"bed_height", &f.bed_height},
+                    std::pair{"bed_height_std", &f.bed_height_std},
+                    std::pair{"bed_height_samples", &f.bed_height_samples},
+                    std::pair{"surface_samples", &f.surface_samples}};
+}
 
 struct SnapshotInfo {
   std::string name;  // group under snapshots/
