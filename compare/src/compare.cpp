@@ -128,12 +128,34 @@ Series SampleBed(const RateData& r, const CompareOptions& o, double shift) {
   return s;
 }
 
+// The experiment's side of the alignment, (coordinate, value, standard error), the same for
+// every shift: the centreline-band bed height, and the centreline streamwise velocity every
+// bed.spacing along the PIV field.
+struct AlignmentPoints {
+  std::vector<std::array<double, 3>> bed, velocity;
+};
+AlignmentPoints ExperimentAlignmentPoints(const RateData& r, const CompareOptions& o) {
+  AlignmentPoints p;
+  for (std::size_t k = 0; k < r.bed_exp.a.size(); ++k) {
+    if (r.bed_exp.valid[k]) p.bed.push_back({r.bed_exp.a[k], r.bed_exp.value[k], r.bed_exp.se[k]});
+  }
+  const int n = SampleCount(r.piv.z_max - r.piv.z_min, o.bed_spacing_m,
+                            r.piv.path + ": the PIV field's streamwise extent");
+  for (int k = 0; k <= n; ++k) {
+    const double z = r.piv.z_min + k * o.bed_spacing_m;
+    double ez = 0, ex = 0, s1 = 0, s2 = 0;
+    if (r.piv.Sample(z, o.band_centre_m, &ez, &ex, &s1, &s2)) p.velocity.push_back({z, ez, s1});
+  }
+  return p;
+}
+
 // Mismatch of bed height (along the band) and centreline streamwise velocity (along z) at shift
 // s; < 0 when the overlap is too small. kScale: each term's mean square divided by the
 // experiment's largest value squared, then the mean of the terms. kUncertainty: chi^2 per point,
 // each squared difference divided by the point's combined variance (a floor of 1e-3 of the
 // term's scale keeps error-free products finite), so each term weighs by what it knows.
-double Mismatch(const RateData& r, const CompareOptions& o, double shift) {
+double Mismatch(const RateData& r, const AlignmentPoints& experiment, const CompareOptions& o,
+                double shift) {
   const bool chi2 = o.alignment_weighting == AlignmentWeighting::kUncertainty;
   double total = 0;
   int terms = 0, points = 0;
@@ -158,22 +180,11 @@ double Mismatch(const RateData& r, const CompareOptions& o, double shift) {
     ++terms;
     return true;
   };
-  std::vector<std::array<double, 3>> bed;
-  for (std::size_t k = 0; k < r.bed_exp.a.size(); ++k) {
-    if (r.bed_exp.valid[k]) bed.push_back({r.bed_exp.a[k], r.bed_exp.value[k], r.bed_exp.se[k]});
-  }
-  if (!add_term(bed, [&](double z, double* d, double* sd) { return r.bed_dem.Sample(z, d, sd); })) {
+  if (!add_term(experiment.bed,
+                [&](double z, double* d, double* sd) { return r.bed_dem.Sample(z, d, sd); })) {
     return -1;
   }
-  std::vector<std::array<double, 3>> velocity;
-  const int n = SampleCount(r.piv.z_max - r.piv.z_min, o.bed_spacing_m,
-                            r.piv.path + ": the PIV field's streamwise extent");
-  for (int k = 0; k <= n; ++k) {
-    const double z = r.piv.z_min + k * o.bed_spacing_m;
-    double ez = 0, ex = 0, s1 = 0, s2 = 0;
-    if (r.piv.Sample(z, o.band_centre_m, &ez, &ex, &s1, &s2)) velocity.push_back({z, ez, s1});
-  }
-  if (!add_term(velocity, [&](double z, double* d, double* sd) {
+  if (!add_term(experiment.velocity, [&](double z, double* d, double* sd) {
         return r.dem.vz.Sample(z, o.band_centre_m, d) && r.dem.se_vz.Sample(z, o.band_centre_m, sd);
       })) {
     return -1;
@@ -349,12 +360,13 @@ CompareResult Compare(const CompareOptions& options, const ProgressCallback& pro
   // The streamwise shift, found on the lowest rate present (the non-rotating case when there).
   if (options.auto_shift) {
     const RateData& ref = data.front();
+    const AlignmentPoints points = ExperimentAlignmentPoints(ref, options);
     double best = std::numeric_limits<double>::infinity(), best_s = 0;
     const int n = SampleCount(options.search_max_m - options.search_min_m, options.search_step_m,
                               src + ": compare.alignment's search");
     for (int k = 0; k <= n; ++k) {
       const double s = options.search_min_m + k * options.search_step_m;
-      const double m = Mismatch(ref, options, s);
+      const double m = Mismatch(ref, points, options, s);
       result.shift_grid_m.push_back(s);
       result.mismatch.push_back(m);
       if (m >= 0 && m < best) {
@@ -379,7 +391,7 @@ CompareResult Compare(const CompareOptions& options, const ProgressCallback& pro
       const double denom = a - 2 * b + c;
       if (denom > 0) {
         const double s = best_s + 0.5 * options.search_step_m * (a - c) / denom;
-        const double m = Mismatch(ref, options, s);
+        const double m = Mismatch(ref, points, options, s);
         if (m >= 0 && m < best) {
           best = m;
           best_s = s;
