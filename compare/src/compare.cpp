@@ -218,7 +218,9 @@ double Sigmas(double a, double sa, double b, double sb) {
   return s > 0 ? (a - b) / s : std::numeric_limits<double>::infinity() * (a - b);
 }
 
-// Rising then falling: the largest value at an interior station, above both ends.
+// Rising then falling, as the paper says of consecutive stations: every step up to the largest
+// value (at an interior station) a rise, every step after it a fall. A profile that dips and
+// rises again after its peak fails, however large the peak.
 std::string RiseThenFall(const std::vector<double>& v, const std::vector<double>& se,
                          std::string* detail) {
   *detail = "max |v_x| per station: ";
@@ -229,15 +231,15 @@ std::string RiseThenFall(const std::vector<double>& v, const std::vector<double>
     *detail += " (needs 3 stations or more)";
     return "not applicable";
   }
-  const auto peak = std::max_element(v.begin(), v.end()) - v.begin();
-  const std::size_t last = v.size() - 1;
-  *detail += fmt::format(
-      "; the largest at station {} is {:.1f} and {:.1f} standard errors above the first and the "
-      "last",
-      peak + 1, Sigmas(v[peak], se[peak], v[0], se[0]),
-      Sigmas(v[peak], se[peak], v[last], se[last]));
-  const bool ok = peak > 0 && peak + 1 < static_cast<long>(v.size()) && v[peak] > v.front() &&
-                  v[peak] > v.back();
+  const std::size_t peak = std::max_element(v.begin(), v.end()) - v.begin();
+  *detail += "; steps of";
+  bool ok = peak > 0 && peak + 1 < v.size();
+  for (std::size_t k = 1; k < v.size(); ++k) {
+    *detail +=
+        fmt::format("{} {:+.1f}", k > 1 ? "," : "", Sigmas(v[k], se[k], v[k - 1], se[k - 1]));
+    ok = ok && (k <= peak ? v[k] > v[k - 1] : v[k] < v[k - 1]);
+  }
+  *detail += fmt::format(" standard errors, the largest at station {}", peak + 1);
   return ok ? "pass" : "fail";
 }
 

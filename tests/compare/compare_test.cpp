@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <numbers>
 
 #include "chutelab/compare/compare.h"
 #include "chutelab/compare/report.h"
@@ -78,6 +79,31 @@ TEST(Compare, ExactProductsAgreeAndPass) {
   // Inputs hashed: 4 files per rate.
   EXPECT_EQ(r.inputs.size(), 12u);
   EXPECT_EQ(r.inputs[0].sha256.size(), 64u);
+}
+
+// Finding (1) is about consecutive stations: a DEM whose spanwise speed dips after its peak and
+// rises again at the last station fails it, though the peak is interior and above both ends
+// (max |v_x| 0.34, 0.96, 0.56, 0.70 of 0.2 m/s); the experiment (0.34, 0.96, 0.56, 0.28) passes.
+TEST(Compare, ASpanwiseRiseAfterThePeakFailsTheFirstFinding) {
+  const std::string dir = Dir("rise_after_peak");
+  Perturbation p;
+  p.dem_spanwise_factor = 2.5;
+  p.dem_spanwise_from_z_m = 0.215;
+  CompareOptions o = Options({WriteRate(dir, 0), WriteRate(dir, 16, p)});
+  o.stations_m = {0.0275, 0.1025, 0.2025, 0.2275};
+  o.auto_shift = false;
+  const CompareResult r = Compare(o);
+  const QualitativeCheck& q = r.qualitative[0];
+  ASSERT_EQ(q.name, "spanwise_rise_then_fall");
+  EXPECT_EQ(q.exp_status, "pass") << q.exp_detail;
+  EXPECT_EQ(q.dem_status, "fail") << q.dem_detail;
+  const std::vector<double>& v = r.rates[1].max_spanwise_dem;
+  ASSERT_EQ(v.size(), 4u);
+  EXPECT_NEAR(
+      v[3] / v[2],
+      2.5 * std::sin(std::numbers::pi * 0.2275 / 0.25) / std::sin(std::numbers::pi * 0.2025 / 0.25),
+      0.05);
+  EXPECT_NE(q.dem_detail.find("the largest at station 2"), std::string::npos) << q.dem_detail;
 }
 
 TEST(Compare, ScaledDemVelocityFailsTheVerdict) {

@@ -34,6 +34,9 @@ struct Perturbation {
   bool piv_empty = false;
   double piv_last_column_px = 0;  // > 0: the PIV grid's last column of nodes moved there
   double bed_bias_m = 0;          // added to the experiment's (PTV) bed height
+  // The DEM's spanwise velocity times this factor from z = dem_spanwise_from_z_m on.
+  double dem_spanwise_factor = 1;
+  double dem_spanwise_from_z_m = 0;
   // Snapshots inside the averaging window [0.2, 0.3] s whose velocities are the fields' times
   // 1 - 0.01, 1, 1 + 0.01, ... (their spread gives the DEM's temporal standard error).
   int window_snapshots = 0;
@@ -118,13 +121,16 @@ inline RunInputs WriteRate(const std::string& dir, double rpm, const Perturbatio
   {
     // Through dem's writer; no *_std, so the comparison falls back to the snapshots' spread.
     dem::RunFields f;
+    const auto DemSpanwise = [&](double z) {
+      return z >= p.dem_spanwise_from_z_m ? p.dem_spanwise_factor : 1.0;
+    };
     f.x = xs;
     for (double z : zs) f.z.push_back(z + p.dem_z_offset);
     for (int k = 0; k < 20; ++k) f.y.push_back(0.000875 + 0.00175 * k);
     for (double z : zs) {
       for (double x : xs) {
         f.surface_velocity_z.push_back(p.dem_velocity_scale * Vz(z, x));
-        f.surface_velocity_x.push_back(p.dem_velocity_scale * Vx(z, x, rpm));
+        f.surface_velocity_x.push_back(p.dem_velocity_scale * DemSpanwise(z) * Vx(z, x, rpm));
         f.surface_samples.push_back(50);
         f.bed_height.push_back(Bed(z, rpm));
         f.bed_height_valid.push_back(1);
@@ -151,8 +157,9 @@ inline RunInputs WriteRate(const std::string& dir, double rpm, const Perturbatio
         for (double x : xs) {
           const double ze = z - p.dem_z_offset;
           snap.position.insert(snap.position.end(), {x, Bed(ze, rpm), z});
-          snap.velocity.insert(snap.velocity.end(), {factor * p.dem_velocity_scale * Vx(ze, x, rpm),
-                                                     0, factor * p.dem_velocity_scale * Vz(ze, x)});
+          snap.velocity.insert(snap.velocity.end(),
+                               {factor * p.dem_velocity_scale * DemSpanwise(ze) * Vx(ze, x, rpm), 0,
+                                factor * p.dem_velocity_scale * Vz(ze, x)});
           snap.omega.insert(snap.omega.end(), {0, 0, 0});
           snap.radius.push_back(1.5e-3);
           snap.id.push_back(static_cast<std::int64_t>(snap.id.size()) + 1);
