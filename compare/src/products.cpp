@@ -26,6 +26,9 @@ namespace chutelab::compare::internal {
 
 namespace {
 
+// The least share of a DEM run's samples in which a column must have seen the surface.
+constexpr double kLeastSurfaceShare = 0.1;
+
 // Index i and fraction f with a[i] + f (a[i+1] - a[i]) = t; false outside [a0, a_{n-1}].
 bool Locate(const std::vector<double>& a, double t, std::size_t* i, double* f) {
   const std::size_t n = a.size();
@@ -357,7 +360,11 @@ DemProduct ReadDem(const RunInputs& run, const std::string& yaml_source, std::si
   const std::size_t ncol = f.columns();
   std::vector<std::uint8_t> valid(ncol);
   std::size_t n_valid = 0;
-  for (std::size_t k = 0; k < ncol; ++k) n_valid += valid[k] = f.surface_samples[k] > 0;
+  // A column at the dry edge of the bed sees the surface in a few samples only: its mean is
+  // one or two samples' noise and would set the largest spanwise speed of a station (the
+  // paper's chute at 16 rpm: 0.25 m/s from 2 samples of 501). It counts from a tenth on.
+  const double least = std::max(1.0, kLeastSurfaceShare * f.samples);
+  for (std::size_t k = 0; k < ncol; ++k) n_valid += valid[k] = f.surface_samples[k] >= least;
   if (n_valid == 0) {
     throw InputError(p.path + ": empty DEM fields (no column was sampled; was the run averaged?)");
   }

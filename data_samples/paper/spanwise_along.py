@@ -1,13 +1,15 @@
 #!/usr/bin/env python3
 """The spanwise surface speed along the chute, from reduced DEM runs (paper finding 1).
 
-    spanwise_along.py RUN.h5 [RUN.h5 ...] [--band 0.05] [--inner 0.025]
+    spanwise_along.py RUN.h5 [RUN.h5 ...] [--start -0.08] [--step 0.04] [--band 0.025]
+                      [--inner 0.025] [--min-share 0.1]
 
-For each run and each station z = 0, 0.1, ... (as far as the fields go) it averages the
-time-averaged spanwise surface velocity v_x over the cells within band/2 of z, then prints
-max |v_x| across the inner width (|x| < inner) and across the whole width with the x where it
-is. Averaging a band before taking the maximum keeps the cell noise (~0.02 m/s std over 500
-samples per cell) from lifting the maximum, which a single cell row does.
+At stations z = start, start + step, ... (as far as the fields go) it averages the
+time-averaged spanwise surface velocity v_x over the cells within band/2 of z (weighted by
+their samples; cells that saw the surface in less than min_share of the samples are left out),
+then prints, in mm/s, max |v_x| across the inner width (|x| < inner) and across the whole width
+(walls included). Averaging a band before taking the maximum keeps the cell noise (~0.02 m/s
+std over 500 samples per cell) from lifting the maximum, which a single row of cells does.
 """
 import argparse
 
@@ -15,34 +17,47 @@ import h5py
 import numpy as np
 
 
+def along(path, stations, band, inner, min_share):
+    with h5py.File(path, "r") as f:
+        fields = f["fields"]
+        z, x = fields["z"][()], fields["x"][()]
+        vx = fields["surface_velocity_x"][()]
+        # Cells at the dry edge of the bed see the surface in a few samples only: left out.
+        n = fields["surface_samples"][()]
+        n = np.where(n >= min_share * fields.attrs["samples"], n, 0)
+    rows_inner, rows_full = [], []
+    for zc in stations:
+        rows = np.abs(z - zc) <= band / 2
+        counts = n[rows].sum(axis=0)
+        profile = (vx[rows] * n[rows]).sum(axis=0) / np.maximum(counts, 1)
+        rows_inner.append(np.abs(profile[np.abs(x) < inner]).max())
+        rows_full.append(np.abs(profile).max())
+    return rows_inner, rows_full
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+")
-    parser.add_argument("--band", type=float, default=0.05, help="z band per station, m")
+    parser.add_argument("--start", type=float, default=-0.08, help="first station, m")
+    parser.add_argument("--step", type=float, default=0.04, help="station spacing, m")
+    parser.add_argument("--band", type=float, default=0.025, help="z band per station, m")
     parser.add_argument("--inner", type=float, default=0.025, help="inner half width, m")
+    parser.add_argument("--min-share", type=float, default=0.1,
+                        help="least share of the samples in which a cell saw the surface")
     args = parser.parse_args()
+    width = max(len(p) for p in args.runs) + 8
+    header = None
     for path in args.runs:
         with h5py.File(path, "r") as f:
-            fields = f["fields"]
-            z, x = fields["z"][()], fields["x"][()]
-            vx = fields["surface_velocity_x"][()]
-            seen = fields["surface_samples"][()] > 0
-        stations = np.arange(0, z[-1] - args.band / 2 + 1e-9, 0.1)
-        inner, full, where = [], [], []
-        for zc in stations:
-            rows = np.abs(z - zc) <= args.band / 2
-            counts = seen[rows].sum(axis=0)
-            profile = np.where(counts > 0, (vx[rows] * seen[rows]).sum(axis=0) / np.maximum(counts, 1), 0)
-            inside = np.abs(x) < args.inner
-            inner.append(np.abs(profile[inside]).max())
-            k = np.abs(profile).argmax()
-            full.append(abs(profile[k]))
-            where.append(x[k])
-        print(path)
-        print("  z, m          " + " ".join(f"{s:6.2f}" for s in stations))
-        print("  inner, m/s    " + " ".join(f"{v:6.3f}" for v in inner))
-        print("  full, m/s     " + " ".join(f"{v:6.3f}" for v in full))
-        print("  at x, cm      " + " ".join(f"{100 * v:6.1f}" for v in where))
+            last = f["fields/z"][-1]
+        stations = np.arange(args.start, last - args.band / 2 + 1e-9, args.step)
+        inner, full = along(path, stations, args.band, args.inner, args.min_share)
+        line = " ".join(f"{s * 100:4.0f}" for s in stations)
+        if line != header:
+            print(f"{'z, cm':<{width}}{line}")
+            header = line
+        print(f"{path + ' inner':<{width}}" + " ".join(f"{1000 * v:4.0f}" for v in inner))
+        print(f"{path + ' full':<{width}}" + " ".join(f"{1000 * v:4.0f}" for v in full))
 
 
 if __name__ == "__main__":

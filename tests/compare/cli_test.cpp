@@ -2,12 +2,15 @@
 // for bad input.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
+#include <nlohmann/json.hpp>
 
+#include <chrono>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 
+#include "chromium_probe.h"
 #include "require.h"
 #include "test_products.h"
 
@@ -24,11 +27,15 @@ int RunCli(const std::string& args, const fs::path& log) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
-std::string Slurp(const fs::path& path) {
-  std::ifstream in(path);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
+// The paper's set: its report config, relative to which its products are found.
+const std::string kPaperConfig =
+    std::string(CHUTELAB_SOURCE_DIR) + "/data_samples/paper/validation.yaml";
+
+fs::path FreshDir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / name;
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
 }
 #endif
 
@@ -51,24 +58,52 @@ compare:
                        " --no-figures --out " + (dir / "report").string(),
                    dir / "ok.log"),
             0)
-      << Slurp(dir / "ok.log");
+      << testing::SlurpFile(dir / "ok.log");
   EXPECT_TRUE(fs::exists(dir / "report/report.html"));
   EXPECT_TRUE(fs::exists(dir / "report/summary.json"));
   EXPECT_TRUE(fs::exists(dir / "report/validation.config.yaml"));
-  EXPECT_NE(Slurp(dir / "ok.log").find("verdict pass"), std::string::npos) << Slurp(dir / "ok.log");
+  EXPECT_NE(testing::SlurpFile(dir / "ok.log").find("verdict pass"), std::string::npos)
+      << testing::SlurpFile(dir / "ok.log");
 
   // Relative paths resolve against the config's folder by default: nothing there.
   EXPECT_EQ(RunCli("--config " + config + " --no-figures --out " + (dir / "r2").string(),
                    dir / "missing.log"),
             2);
-  const std::string log = Slurp(dir / "missing.log");
+  const std::string log = testing::SlurpFile(dir / "missing.log");
   EXPECT_NE(log.find("missing inputs: " + (dir / "piv_0.h5").string()), std::string::npos) << log;
   // An unknown key is refused with a suggestion.
   std::ofstream(dir / "typo.yaml") << "compare:\n  runs: [{rpm: 0}]\n  stationz: [0]\n";
   EXPECT_EQ(RunCli("--config " + (dir / "typo.yaml").string() + " --out " + (dir / "r3").string(),
                    dir / "typo.log"),
             2);
-  EXPECT_NE(Slurp(dir / "typo.log").find("stationz"), std::string::npos) << Slurp(dir / "typo.log");
+  EXPECT_NE(testing::SlurpFile(dir / "typo.log").find("stationz"), std::string::npos)
+      << testing::SlurpFile(dir / "typo.log");
+#endif
+}
+
+// The paper's four-rate set, committed in data_samples/paper/ (issue 20): its report
+// regenerates in under a minute, passes, finds the streamwise shift within 2 mm of the truth
+// (0: both sides are the same chute frame) and opens in Chromium with every figure.
+TEST(PaperSet, FourRateReportPassesInUnderAMinuteWithEveryFigure) {
+#ifndef CHUTELAB_EXE
+  CHUTELAB_REQUIRE(false, "the chutelab executable (not part of this build)");
+#else
+  const fs::path dir = FreshDir("chutelab_paper_report");
+  const auto start = std::chrono::steady_clock::now();
+  const int status =
+      RunCli("--config " + kPaperConfig + " --check --out " + (dir / "report").string(),
+             dir / "report.log");
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  ASSERT_EQ(status, 0) << testing::SlurpFile(dir / "report.log");
+  EXPECT_LT(seconds, 60);
+  const nlohmann::json j = nlohmann::json::parse(testing::SlurpFile(dir / "report/summary.json"));
+  EXPECT_EQ(j["verdict"], "pass");
+  ASSERT_EQ(j["rates"].size(), 4u);
+  EXPECT_LE(std::abs(j["alignment"]["shift_m"].get<double>()), 0.002);
+  EXPECT_EQ(j["qualitative"].size(), 3u);
+  CHUTELAB_REQUIRE(fs::exists(testing::kChromium), "/usr/bin/chromium (Debian package chromium)");
+  EXPECT_EQ(testing::ImagesLoadedInChromium(dir / "report/report.html"), "8/8");
 #endif
 }
 

@@ -106,6 +106,27 @@ TEST(Compare, ASpanwiseRiseAfterThePeakFailsTheFirstFinding) {
   EXPECT_NE(q.dem_detail.find("the largest at station 2"), std::string::npos) << q.dem_detail;
 }
 
+// A DEM column that saw the surface in 4 of 50 samples (the dry edge of a bed) is left out:
+// its 1 m/s sets neither a station's largest spanwise speed nor a metric; in 5 of 50 it counts.
+TEST(Compare, DemColumnsSeenInFewSamplesAreLeftOut) {
+  for (const int samples : {4, 5}) {
+    const std::string dir = Dir("edge_" + std::to_string(samples));
+    Perturbation p;
+    p.dem_edge_samples = samples;
+    CompareOptions o = Options({WriteRate(dir, 16, p)});
+    o.auto_shift = false;
+    const CompareResult r = Compare(o);
+    for (double v : r.rates[0].max_spanwise_dem) {
+      if (samples == 4) {
+        EXPECT_LT(v, 0.25) << samples;
+      } else {
+        EXPECT_GT(v, 0.25) << samples;
+      }
+    }
+    EXPECT_EQ(r.pass, samples == 4) << r.verdict;
+  }
+}
+
 TEST(Compare, ScaledDemVelocityFailsTheVerdict) {
   const std::string dir = Dir("scaled");
   Perturbation p;

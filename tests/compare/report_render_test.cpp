@@ -9,6 +9,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "chromium_probe.h"
 #include "chutelab/compare/compare.h"
 #include "chutelab/compare/report.h"
 #include "require.h"
@@ -18,13 +19,6 @@ namespace chutelab::compare {
 namespace {
 
 namespace fs = std::filesystem;
-
-std::string Slurp(const std::string& path) {
-  std::ifstream in(path);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 std::string Script() {
   return std::string(CHUTELAB_SOURCE_DIR) + "/compare/scripts/report_figures.py";
@@ -46,7 +40,7 @@ ReportFiles MakeReport(const std::string& name, const std::string& script) {
 
 TEST(Report, SummaryJsonHoldsEveryNumber) {
   const ReportFiles files = MakeReport("summary", "");
-  const nlohmann::json j = nlohmann::json::parse(Slurp(files.summary));
+  const nlohmann::json j = nlohmann::json::parse(testing::SlurpFile(files.summary));
   EXPECT_EQ(j["verdict"], "pass");
   EXPECT_EQ(j["program"], "chutelab");
   ASSERT_EQ(j["rates"].size(), 2u);
@@ -62,17 +56,16 @@ TEST(Report, SummaryJsonHoldsEveryNumber) {
   EXPECT_EQ(j["axis_check"]["status"], "pass");
   EXPECT_EQ(j["alignment"]["search_shift_m"].size(), j["alignment"]["search_mismatch"].size());
   EXPECT_TRUE(files.figures.empty());
-  EXPECT_NE(Slurp(files.html).find("Figures not drawn"), std::string::npos);
+  EXPECT_NE(testing::SlurpFile(files.html).find("Figures not drawn"), std::string::npos);
 }
 
-// The figures are drawn and embedded; headless Chromium opens the report and a script added to
-// a copy records, after the load event, how many images there are and how many decoded to a
-// non-empty picture.
+// The figures are drawn and embedded; headless Chromium opens the report and every image
+// decodes to a non-empty picture.
 TEST(Report, FiguresAreEmbeddedAndRenderInHeadlessChromium) {
   CHUTELAB_REQUIRE(HaveMatplotlib(), "python3-matplotlib or python3-h5py");
   const ReportFiles files = MakeReport("chromium", Script());
   EXPECT_EQ(files.figures.size(), 8u);
-  std::string html = Slurp(files.html);
+  std::string html = testing::SlurpFile(files.html);
   std::size_t images = 0;
   for (std::size_t at = html.find("src=\"data:image/png;base64,"); at != std::string::npos;
        at = html.find("src=\"data:image/png;base64,", at + 1)) {
@@ -81,34 +74,10 @@ TEST(Report, FiguresAreEmbeddedAndRenderInHeadlessChromium) {
   EXPECT_EQ(images, 8u);
   EXPECT_EQ(html.find("src=\"fig"), std::string::npos);  // nothing outside the file
 
-  const char* chromium = "/usr/bin/chromium";
-  CHUTELAB_REQUIRE(fs::exists(chromium), "/usr/bin/chromium (Debian package chromium)");
-  const std::string probe =
-      "<script>window.addEventListener('load', () => { const all = [...document.images]; "
-      "const ok = all.filter(i => i.complete && i.naturalWidth > 0 && i.naturalHeight > 0); "
-      "document.body.setAttribute('data-render-check', all.length + '/' + ok.length); "
-      "});</script>";
-  const auto end = html.rfind("</body>");
-  ASSERT_NE(end, std::string::npos);
-  html.insert(end, probe);
-  const fs::path folder = fs::path(files.html).parent_path();
-  const fs::path check = folder / "render_check.html";
-  std::ofstream(check) << html;
-  const fs::path dom = folder / "dom.html";
-  const std::string command =
-      std::string(chromium) + " --headless --disable-gpu --no-sandbox --user-data-dir=" +
-      (folder / "chromium_profile").string() + " --virtual-time-budget=10000 --dump-dom file://" +
-      check.string() + " > " + dom.string() + " 2>/dev/null";
-  ASSERT_EQ(std::system(command.c_str()), 0) << command;
-  const std::string out = Slurp(dom.string());
-  // The probe writes data-render-check="LOADED/TOTAL" into the DOM.
-  const std::string key = "data-render-check=\"";
-  const std::size_t at = out.find(key);
-  ASSERT_NE(at, std::string::npos) << "no render result in the DOM (" << out.size() << " bytes)";
-  const std::size_t close = out.find('"', at + key.size());
-  ASSERT_NE(close, std::string::npos);
-  EXPECT_EQ(out.substr(at + key.size(), close - at - key.size()), "8/8");
-  EXPECT_NE(out.find("Verdict: pass"), std::string::npos);
+  CHUTELAB_REQUIRE(fs::exists(testing::kChromium), "/usr/bin/chromium (Debian package chromium)");
+  std::string dom;
+  EXPECT_EQ(testing::ImagesLoadedInChromium(files.html, &dom), "8/8");
+  EXPECT_NE(dom.find("Verdict: pass"), std::string::npos);
 }
 
 }  // namespace

@@ -37,6 +37,9 @@ struct Perturbation {
   // The DEM's spanwise velocity times this factor from z = dem_spanwise_from_z_m on.
   double dem_spanwise_factor = 1;
   double dem_spanwise_from_z_m = 0;
+  // > 0: the DEM's last column across the width saw the surface in this many of its 50 samples,
+  // at 1 m/s spanwise (the dry edge of a bed).
+  int dem_edge_samples = 0;
   // Snapshots inside the averaging window [0.2, 0.3] s whose velocities are the fields' times
   // 1 - 0.01, 1, 1 + 0.01, ... (their spread gives the DEM's temporal standard error).
   int window_snapshots = 0;
@@ -130,8 +133,10 @@ inline RunInputs WriteRate(const std::string& dir, double rpm, const Perturbatio
     for (double z : zs) {
       for (double x : xs) {
         f.surface_velocity_z.push_back(p.dem_velocity_scale * Vz(z, x));
-        f.surface_velocity_x.push_back(p.dem_velocity_scale * DemSpanwise(z) * Vx(z, x, rpm));
-        f.surface_samples.push_back(50);
+        const bool edge = p.dem_edge_samples > 0 && x == xs.back();
+        f.surface_velocity_x.push_back(
+            edge ? 1.0 : p.dem_velocity_scale * DemSpanwise(z) * Vx(z, x, rpm));
+        f.surface_samples.push_back(edge ? p.dem_edge_samples : 50);
         f.bed_height.push_back(Bed(z, rpm));
         f.bed_height_valid.push_back(1);
       }
