@@ -107,5 +107,31 @@ TEST(PaperSet, FourRateReportPassesInUnderAMinuteWithEveryFigure) {
 #endif
 }
 
+// The report tells a different physics apart (issue 20): with the 16 rpm simulation replaced by
+// a run with the particle friction x0.5 or x1.5 the verdict fails at 16 rpm; with a 7x softer
+// spring it passes.
+TEST(PaperSet, SensitivityRunsFailForFrictionAndPassForASofterSpring) {
+#ifndef CHUTELAB_EXE
+  CHUTELAB_REQUIRE(false, "the chutelab executable (not part of this build)");
+#else
+  const fs::path dir = FreshDir("chutelab_paper_sensitivity");
+  for (const auto& [name, verdict] : {std::pair{"mu_low", 3}, {"mu_high", 3}, {"soft", 0}}) {
+    const fs::path out = dir / name;
+    const int status =
+        RunCli("--config " + kPaperConfig + " --set 'compare.runs[3].dem=sensitivity/dem_16rpm_" +
+                   name + ".h5' --no-figures --check --out " + out.string(),
+               dir / (std::string(name) + ".log"));
+    EXPECT_EQ(status, verdict) << name << ": "
+                               << testing::SlurpFile(dir / (std::string(name) + ".log"));
+    if (status != 0 && status != 3) continue;
+    const nlohmann::json j = nlohmann::json::parse(testing::SlurpFile(out / "summary.json"));
+    // Only the 16 rpm rate, the one replaced, may fail.
+    ASSERT_EQ(j["rates"].size(), 4u);
+    for (int r = 0; r < 3; ++r) EXPECT_TRUE(j["rates"][r]["pass"]) << name << ": " << j["verdict"];
+    EXPECT_EQ(j["rates"][3]["pass"], verdict == 0) << name << ": " << j["verdict"];
+  }
+#endif
+}
+
 }  // namespace
 }  // namespace chutelab::compare
