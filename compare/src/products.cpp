@@ -366,7 +366,9 @@ DemProduct ReadDem(const RunInputs& run, const std::string& yaml_source, std::si
   const double least = std::max(1.0, kLeastSurfaceShare * f.samples);
   for (std::size_t k = 0; k < ncol; ++k) n_valid += valid[k] = f.surface_samples[k] >= least;
   if (n_valid == 0) {
-    throw InputError(p.path + ": empty DEM fields (no column was sampled; was the run averaged?)");
+    throw InputError(p.path +
+                     ": empty DEM fields (no column saw the surface in a tenth of the samples; "
+                     "was the run averaged?)");
   }
   p.bed = f.bed_height;
   p.bed_valid = f.bed_height_valid;
