@@ -17,7 +17,8 @@ import h5py
 import numpy as np
 
 
-def along(path, stations, band, inner, min_share):
+def along(path, start, step, band, inner, min_share):
+    """The stations and, at each, max |v_x| over the inner and the whole width."""
     with h5py.File(path, "r") as f:
         fields = f["fields"]
         z, x = fields["z"][()], fields["x"][()]
@@ -25,6 +26,7 @@ def along(path, stations, band, inner, min_share):
         # Cells at the dry edge of the bed see the surface in a few samples only: left out.
         n = fields["surface_samples"][()]
         n = np.where(n >= min_share * fields.attrs["samples"], n, 0)
+    stations = np.arange(start, z[-1] - band / 2 + 1e-9, step)
     rows_inner, rows_full = [], []
     for zc in stations:
         rows = np.abs(z - zc) <= band / 2
@@ -32,7 +34,7 @@ def along(path, stations, band, inner, min_share):
         profile = (vx[rows] * n[rows]).sum(axis=0) / np.maximum(counts, 1)
         rows_inner.append(np.abs(profile[np.abs(x) < inner]).max())
         rows_full.append(np.abs(profile).max())
-    return rows_inner, rows_full
+    return stations, rows_inner, rows_full
 
 
 def main():
@@ -48,10 +50,8 @@ def main():
     width = max(len(p) for p in args.runs) + 8
     header = None
     for path in args.runs:
-        with h5py.File(path, "r") as f:
-            last = f["fields/z"][-1]
-        stations = np.arange(args.start, last - args.band / 2 + 1e-9, args.step)
-        inner, full = along(path, stations, args.band, args.inner, args.min_share)
+        stations, inner, full = along(path, args.start, args.step, args.band, args.inner,
+                                      args.min_share)
         line = " ".join(f"{s * 100:4.0f}" for s in stations)
         if line != header:
             print(f"{'z, cm':<{width}}{line}")

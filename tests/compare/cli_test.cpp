@@ -116,13 +116,12 @@ TEST(PaperSet, SensitivityRunsFailForFrictionAndPassForASofterSpring) {
 #else
   const fs::path dir = FreshDir("chutelab_paper_sensitivity");
   for (const auto& [name, verdict] : {std::pair{"mu_low", 3}, {"mu_high", 3}, {"soft", 0}}) {
-    const fs::path out = dir / name;
+    const fs::path out = dir / name, log = dir / (std::string(name) + ".log");
     const int status =
         RunCli("--config " + kPaperConfig + " --set 'compare.runs[3].dem=sensitivity/dem_16rpm_" +
                    name + ".h5' --no-figures --check --out " + out.string(),
-               dir / (std::string(name) + ".log"));
-    EXPECT_EQ(status, verdict) << name << ": "
-                               << testing::SlurpFile(dir / (std::string(name) + ".log"));
+               log);
+    EXPECT_EQ(status, verdict) << name << ": " << testing::SlurpFile(log);
     if (status != 0 && status != 3) continue;
     const nlohmann::json j = nlohmann::json::parse(testing::SlurpFile(out / "summary.json"));
     // Only the 16 rpm rate, the one replaced, may fail.
