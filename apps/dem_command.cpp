@@ -3,8 +3,11 @@
 
 #include <unistd.h>
 
+#include <optional>
+
 #include "chutelab/core/error.h"
 #include "chutelab/core/output.h"
+#include "chutelab/dem/ranks.h"
 #include "chutelab/dem/scene.h"
 #include "command.h"
 
@@ -22,11 +25,17 @@ void Setup(CLI::App* command) {
     chutelab::Config config = chutelab::app::LoadConfig(common);
     const auto scene = chutelab::dem::SceneOptions::FromConfig(config.Root().Child("dem"));
     config.CheckUnknownKeys();
-    const chutelab::OutputClaim claim({out_path}, {common.config_path, restart_path});
-    chutelab::ProgressPrinter printer(isatty(fileno(stderr)) != 0);
+    // Under mpirun every rank runs the scene; rank 0 claims and writes the outputs.
+    const bool root = chutelab::dem::Ranks::World().root();
+    std::optional<chutelab::OutputClaim> claim;
+    if (root)
+      claim.emplace(std::vector<std::string>{out_path},
+                    std::vector<std::string>{common.config_path, restart_path});
+    chutelab::ProgressPrinter printer(root && isatty(fileno(stderr)) != 0);
     const auto summary = chutelab::dem::RunScene(scene, out_path, printer.Callback(),
                                                  config.EffectiveYaml(), restart_path);
     printer.Finish();
+    if (!root) return;
     chutelab::app::WriteEffectiveConfig(config, out_path);
     spdlog::info("{}", summary.BriefReport());
   });

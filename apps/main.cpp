@@ -13,6 +13,9 @@
 #include "chutelab/core/runtime.h"
 #include "chutelab/core/version.h"
 #include "command.h"
+#ifdef CHUTELAB_WITH_DEM
+#include "chutelab/dem/ranks.h"
+#endif
 
 namespace chutelab::app {
 
@@ -51,8 +54,31 @@ void WriteEffectiveConfig(const Config& config, const std::string& output_path) 
 
 }  // namespace chutelab::app
 
+namespace {
+
+// Under mpirun (dem): rank 0 speaks; after an error every rank ends, since the others would wait
+// for it forever.
+#ifdef CHUTELAB_WITH_DEM
+bool QuietRank() { return !chutelab::dem::Ranks::World().root(); }
+int Exit(int code) {
+  if (code != 0 && chutelab::dem::MpiSession::Distributed()) {
+    std::fflush(stderr);
+    chutelab::dem::MpiSession::AbortAll(code);
+  }
+  return code;
+}
+#else
+bool QuietRank() { return false; }
+int Exit(int code) { return code; }
+#endif
+
+}  // namespace
+
 int main(int argc, char** argv) {
   using namespace chutelab;
+#ifdef CHUTELAB_WITH_DEM
+  const dem::MpiSession mpi(&argc, &argv);
+#endif
   CLI::App app{
       "chutelab: granular-flow measurements (PIV, PTV, calibration) and their DEM "
       "validation"};
@@ -78,7 +104,9 @@ int main(int argc, char** argv) {
   }
   InstallStopHandlers();
   app.parse_complete_callback([&] {
-    InitLogging(quiet ? LogLevel::kQuiet : verbose ? LogLevel::kVerbose : LogLevel::kNormal);
+    InitLogging(quiet || QuietRank() ? LogLevel::kQuiet
+                : verbose            ? LogLevel::kVerbose
+                                     : LogLevel::kNormal);
   });
   try {
     app.parse(argc, argv);
@@ -90,24 +118,24 @@ int main(int argc, char** argv) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
     std::fprintf(stderr, "chutelab: %s\n", e.what());
-    return 2;
+    return Exit(2);
   } catch (const InputError& e) {
     std::fprintf(stderr, "chutelab: error: %s\n", e.what());
-    return 2;
+    return Exit(2);
   } catch (const app::CheckFailed& e) {
     std::fprintf(stderr, "chutelab: check failed: %s\n", e.what());
-    return 3;
+    return Exit(3);
   } catch (const Cancelled&) {
     if (StopSignal() != 0) {  // outputs were not put in place; the shell's 128 + signal
       std::fprintf(stderr, "chutelab: stopped by %s; no product written\n",
                    StopSignal() == SIGINT ? "SIGINT" : "SIGTERM");
-      return 128 + StopSignal();
+      return Exit(128 + StopSignal());
     }
     std::fprintf(stderr, "chutelab: cancelled\n");
-    return 1;
+    return Exit(1);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "chutelab: internal error: %s\n", e.what());
-    return 1;
+    return Exit(1);
   }
   return 0;
 }

@@ -9,6 +9,8 @@
 //                                              LAMMPS counterpart, for its cost only)
 //   dem_peer_check DATA_FILE --soft KN NDT T   softer spring: k_n = KN, dt = t_c / NDT, T seconds
 //                                              (the soft_summary.md table)
+//   mpirun -np N dem_peer_check DATA_FILE ...  over N ranks (rank 0 prints; the figures are of
+//                                              the whole run, the CPU time rank 0's)
 #include <omp.h>
 #include <time.h>
 
@@ -25,6 +27,8 @@
 using namespace chutelab::dem;
 
 int main(int argc, char** argv) {
+  const MpiSession mpi(&argc, &argv);
+  const Ranks ranks = Ranks::World();
   if (argc < 2) {
     std::fprintf(stderr, "usage: dem_peer_check chute_init.data [threads...] [--steps W N]\n");
     return 2;
@@ -96,24 +100,29 @@ int main(int argc, char** argv) {
       return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
     };
     const EngineStats::PhaseSeconds before = engine.stats().seconds;
+    const double sent_before = engine.stats().sent_bytes;
+    ranks.Any(false);  // every rank starts the clock together
     const double cpu_start = cpu_now();
     const auto start = std::chrono::steady_clock::now();
     engine.Step(timed);
+    ranks.Any(false);
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     const double cpu_seconds = cpu_now() - cpu_start;
-    double ke = 0, vz = 0;
-    for (std::size_t i = 0; i < engine.size(); ++i) {
-      ke += 0.5 * engine.mass()[i] *
-            (engine.vx()[i] * engine.vx()[i] + engine.vy()[i] * engine.vy()[i] +
-             engine.vz()[i] * engine.vz()[i]);
-      vz += engine.vz()[i];
+    const double sent_per_step = (engine.stats().sent_bytes - sent_before) / timed;
+    const ParticleArrays state = engine.Gather();
+    if (!ranks.root()) continue;
+    const std::size_t count = state.size();
+    double ke = 0, vz = 0, rot = 0;
+    for (std::size_t i = 0; i < count; ++i) {
+      ke += 0.5 * state.mass[i] *
+            (state.vx[i] * state.vx[i] + state.vy[i] * state.vy[i] + state.vz[i] * state.vz[i]);
+      vz += state.vz[i];
+      const double w2 =
+          state.wx[i] * state.wx[i] + state.wy[i] * state.wy[i] + state.wz[i] * state.wz[i];
+      rot += 0.5 * 0.4 * state.mass[i] * state.radius[i] * state.radius[i] * w2;
     }
-    vz /= static_cast<double>(engine.size());
-    double rot = 0;
-    for (const auto& p : engine.Particles()) {
-      rot += 0.5 * 0.4 * engine.mass()[0] * p.radius * p.radius * p.omega.squaredNorm();
-    }
+    vz /= static_cast<double>(count);
     if (soft_kn > 0) {
       std::printf(
           "soft k_n %.3g N/m  dt %.3g s  steps %d  loop %.2f s  ms/step %.3f  "
@@ -124,16 +133,17 @@ int main(int argc, char** argv) {
       continue;
     }
     std::printf(
-        "threads %d  particles %zu  steps %d+%d  KE %.6f J  mean_vz %.6f m/s  loop %.3f s  "
+        "ranks %d  ghosts %lld  sent/step %.0f B  threads %d  particles %zu  steps %d+%d  KE "
+        "%.6f J  mean_vz %.6f m/s  loop %.3f s  "
         "particle-steps/s %.4g  cpu %.3f s  cpu_psteps %.4g  rebuilds %lld  pairs %lld  active "
         "%lld "
         "(lists %lld)  contacts "
         "%lld  wall_contacts %lld  "
         "max_overlap %.3g d  seconds: pairs %.3f walls %.3f scatter %.3f integrate %.3f "
         "rebuild %.3f\n",
-        t, engine.size(), warm, timed, ke, vz, seconds,
-        static_cast<double>(engine.size()) * timed / seconds, cpu_seconds,
-        static_cast<double>(engine.size()) * timed / cpu_seconds,
+        ranks.size(), static_cast<long long>(engine.stats().ghosts), sent_per_step, t, count, warm,
+        timed, ke, vz, seconds, static_cast<double>(count) * timed / seconds, cpu_seconds,
+        static_cast<double>(count) * timed / cpu_seconds,
         static_cast<long long>(engine.stats().rebuilds),
         static_cast<long long>(engine.stats().pairs),
         static_cast<long long>(engine.stats().active_pairs),

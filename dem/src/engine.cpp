@@ -68,10 +68,11 @@ Eigen::Vector3d FrameAcceleration(const Eigen::Vector3d& omega_frame,
 }
 
 void Engine::Impl::CheckTimeStep() {
-  if (n() == 0) return;
   // The lightest particle sets the shortest contact.
   double m_min = std::numeric_limits<double>::infinity();
   for (double m : mass) m_min = std::min(m_min, m);
+  m_min = ranks.Min(m_min);
+  if (!std::isfinite(m_min)) return;  // no particle yet
   const double m_pp = m_min / 2, m_pw = m_min;
   const double t_pp = ContactTime(pp.k_n, pp.c_n * std::sqrt(m_pp), m_pp);
   const double t_pw = ContactTime(pw.k_n, pw.c_n * std::sqrt(m_pw), m_pw);
@@ -90,10 +91,15 @@ void Engine::Impl::CheckTimeStep() {
   }
 }
 
-Engine::Engine(const EngineOptions& options, std::vector<Wall> walls, std::vector<Sink> sinks)
+Engine::Engine(const EngineOptions& options, std::vector<Wall> walls, std::vector<Sink> sinks,
+               Ranks ranks)
     : impl_(std::make_unique<Impl>()) {
   std::string why;
   if (!options.IsValid(&why)) throw InputError(why);
+  if (options.track_energy && ranks.size() > 1) {
+    throw InputError("dem.track_energy: the energy tally runs on one rank, not " +
+                     std::to_string(ranks.size()));
+  }
   for (const Wall& wall : walls) {
     if (wall.kind == Wall::Kind::kPlane && std::abs(wall.normal.norm() - 1) > 1e-9) {
       throw InputError("dem wall '" + wall.name + "': the normal must be a unit vector");
@@ -103,6 +109,7 @@ Engine::Engine(const EngineOptions& options, std::vector<Wall> walls, std::vecto
     }
   }
   auto& d = *impl_;
+  d.ranks = ranks;
   d.opt = options;
   d.walls = std::move(walls);
   d.sinks = std::move(sinks);
@@ -121,12 +128,13 @@ Engine& Engine::operator=(Engine&&) noexcept = default;
 
 bool Engine::IsFree(const Eigen::Vector3d& position, double radius, double gap) const {
   const auto& d = *impl_;
-  for (std::size_t i = 0; i < d.n(); ++i) {
+  bool taken = false;
+  for (int i = d.own_begin; i < d.own_end && !taken; ++i) {
     const double dx = d.x[i] - position.x(), dy = d.y[i] - position.y(), dz = d.z[i] - position.z();
     const double rs = d.rad[i] + radius + gap;
-    if (dx * dx + dy * dy + dz * dz < rs * rs) return false;
+    taken = dx * dx + dy * dy + dz * dz < rs * rs;
   }
-  return true;
+  return !d.ranks.Any(taken);
 }
 
 void Engine::AddParticles(const std::vector<ParticleState>& particles, bool check_overlap) {
@@ -191,8 +199,13 @@ void Engine::AddParticles(const std::vector<ParticleState>& particles, bool chec
       }
     }
   }
+  // New particles come last in one process's order, so with ranks the last one takes them (the
+  // rebuild moves them to their slabs); the history is of the pairs before.
+  const std::vector<HistoryEntry> history = d.CollectHistory();
+  const bool mine = d.ranks.rank() == d.ranks.size() - 1;
+  if (d.distributed()) d.DropGhosts();
   const std::size_t nw = d.walls.size();
-  for (const ParticleState& p : particles) {
+  for (const ParticleState& p : mine ? particles : std::vector<ParticleState>{}) {
     const double m = p.density * 4.0 / 3.0 * std::numbers::pi * p.radius * p.radius * p.radius;
     d.x.push_back(p.position.x());
     d.y.push_back(p.position.y());
@@ -220,16 +233,34 @@ void Engine::AddParticles(const std::vector<ParticleState>& particles, bool chec
       d.wall_touch.push_back(0);
     }
   }
+  d.own_end = static_cast<int>(d.n());
   d.max_radius = r_max;
   d.CheckTimeStep();
-  // New particles keep the history of the old ones; the list is rebuilt before the next step.
-  const std::vector<HistoryEntry> history = d.CollectHistory();
   d.Rebuild(&history);
 }
 
 void Engine::Rebuild() { impl_->Rebuild(); }
 
 std::size_t Engine::size() const { return impl_->n(); }
+std::size_t Engine::total_size() const {
+  return impl_->distributed() ? static_cast<std::size_t>(impl_->total) : impl_->n();
+}
+const Ranks& Engine::ranks() const { return impl_->ranks; }
+
+double Engine::TotalMass() const {
+  const auto& d = *impl_;
+  if (!d.distributed()) {
+    double sum = 0;
+    for (double m : d.mass) sum += m;
+    return sum;
+  }
+  const std::vector<double> all =
+      d.ranks.Gather(std::vector<double>(d.mass.begin() + d.own_begin, d.mass.begin() + d.own_end));
+  std::vector<double> sum(1, 0.0);
+  for (double m : all) sum[0] += m;
+  d.ranks.Broadcast(sum);
+  return sum[0];
+}
 double Engine::time() const { return impl_->time; }
 std::int64_t Engine::step() const { return impl_->step; }
 
@@ -288,7 +319,9 @@ EnergyReport Engine::Energies() const {
   const auto& d = *impl_;
   EnergyReport e;
   const Eigen::Vector3d omega = d.opt.frame_omega;
-  for (std::size_t i = 0; i < d.n(); ++i) {
+  // This rank's particles and the pairs of their rows (each pair once over the ranks).
+  const std::size_t begin = d.own_begin, end = d.own_end;
+  for (std::size_t i = begin; i < end; ++i) {
     const double m = d.mass[i];
     e.kinetic += 0.5 * m * (d.vx[i] * d.vx[i] + d.vy[i] * d.vy[i] + d.vz[i] * d.vz[i]);
     e.rotational +=
@@ -298,7 +331,7 @@ EnergyReport Engine::Energies() const {
         -m * d.opt.gravity.dot(r) - 0.5 * m * omega.cross(r - d.opt.axis_point).squaredNorm();
   }
   const double len_z = d.opt.box_hi.z() - d.opt.box_lo.z();
-  for (std::size_t i = 0; i < d.n() && !d.nbr_start.empty(); ++i) {
+  for (std::size_t i = begin; i < end && !d.nbr_start.empty(); ++i) {
     for (int p = d.nbr_start[i]; p < d.nbr_start[i + 1]; ++p) {
       const int j = d.nbr[p];
       const double dx = d.x[i] - d.x[j], dy = d.y[i] - d.y[j];
@@ -313,7 +346,7 @@ EnergyReport Engine::Energies() const {
     }
   }
   const std::size_t nw = d.walls.size();
-  for (std::size_t i = 0; i < d.n(); ++i) {
+  for (std::size_t i = begin; i < end; ++i) {
     for (std::size_t w = 0; w < nw; ++w) {
       const Wall& wall = d.walls[w];
       double gap = 0;
@@ -337,6 +370,18 @@ EnergyReport Engine::Energies() const {
     }
   }
   e.dissipated = d.dissipated;
+  if (d.distributed()) {
+    // Summed in rank order, the same on every rank (not the bits of one process's sums).
+    const std::vector<double> parts =
+        d.ranks.Gather({e.kinetic, e.rotational, e.potential, e.elastic}, /*everywhere=*/true);
+    e.kinetic = e.rotational = e.potential = e.elastic = 0;
+    for (std::size_t k = 0; k + 3 < parts.size(); k += 4) {
+      e.kinetic += parts[k];
+      e.rotational += parts[k + 1];
+      e.potential += parts[k + 2];
+      e.elastic += parts[k + 3];
+    }
+  }
   return e;
 }
 

@@ -14,31 +14,74 @@ namespace chutelab::dem {
 
 using internal::HistoryEntry;
 
-void Engine::Save(H5File& file, const std::string& group) const {
-  const auto& d = *impl_;
-  const std::uint64_t count = d.n();
-  auto pack3 = [&](const std::vector<double>& a, const std::vector<double>& b,
-                   const std::vector<double>& c) {
-    std::vector<double> out(3 * count);
+void Engine::Save(H5File* file, const std::string& group) const {
+  auto& d = *impl_;
+  // Each rank's particles and pair history, gathered to rank 0 in the order of one process.
+  const std::size_t nw = d.walls.size();
+  const std::size_t record = 19 + 4 * nw;
+  std::vector<double> mine;
+  mine.reserve(record * static_cast<std::size_t>(d.own_end - d.own_begin));
+  for (int i = d.own_begin; i < d.own_end; ++i) {
+    mine.insert(mine.end(),
+                {d.x[i], d.y[i], d.z[i], d.vx[i], d.vy[i], d.vz[i], d.wx[i], d.wy[i], d.wz[i],
+                 d.fx[i], d.fy[i], d.fz[i], d.tx[i], d.ty[i], d.tz[i], d.rad[i], d.density[i],
+                 static_cast<double>(d.id[i]), static_cast<double>(d.tracer[i])});
+    mine.insert(mine.end(), d.wall_shear.begin() + 3 * nw * i,
+                d.wall_shear.begin() + 3 * nw * (i + 1));
+    for (std::size_t w = 0; w < nw; ++w) mine.push_back(d.wall_touch[nw * i + w]);
+  }
+  const std::vector<double> all = d.ranks.Gather(mine);
+  std::vector<double> pairs;
+  for (const HistoryEntry& h : d.CollectHistory()) {
+    pairs.insert(pairs.end(),
+                 {static_cast<double>(h.a), static_cast<double>(h.b), h.s[0], h.s[1], h.s[2]});
+  }
+  pairs = d.ranks.Gather(pairs);
+  if (!d.ranks.root()) return;
+  CHUTELAB_CHECK(file != nullptr, "rank 0 saves to a file");
+  const std::uint64_t count = all.size() / record;
+  auto column = [&](std::size_t from, std::size_t width) {
+    std::vector<double> out(width * count);
     for (std::size_t i = 0; i < count; ++i) {
-      out[3 * i] = a[i];
-      out[3 * i + 1] = b[i];
-      out[3 * i + 2] = c[i];
+      std::copy_n(&all[i * record + from], width, &out[i * width]);
     }
     return out;
   };
-  file.Write(group + "/position", pack3(d.x, d.y, d.z), {count, 3});
-  file.Write(group + "/velocity", pack3(d.vx, d.vy, d.vz), {count, 3});
-  file.Write(group + "/omega", pack3(d.wx, d.wy, d.wz), {count, 3});
-  file.Write(group + "/force", pack3(d.fx, d.fy, d.fz), {count, 3});
-  file.Write(group + "/torque", pack3(d.tx, d.ty, d.tz), {count, 3});
-  file.Write(group + "/radius", d.rad, {count});
-  file.Write(group + "/density", d.density, {count});
-  file.Write(group + "/id", d.id, {count});
-  file.Write(group + "/tracer", d.tracer, {count});
-  file.Write(group + "/wall_shear", d.wall_shear, {count, d.walls.size(), 3});
-  file.Write(group + "/wall_touch", d.wall_touch, {count, d.walls.size()});
-  const std::vector<HistoryEntry> history = d.CollectHistory();
+  auto whole = [&](std::size_t at) {
+    std::vector<std::int64_t> out(count);
+    for (std::size_t i = 0; i < count; ++i) out[i] = std::llround(all[i * record + at]);
+    return out;
+  };
+  file->Write(group + "/position", column(0, 3), {count, 3});
+  file->Write(group + "/velocity", column(3, 3), {count, 3});
+  file->Write(group + "/omega", column(6, 3), {count, 3});
+  file->Write(group + "/force", column(9, 3), {count, 3});
+  file->Write(group + "/torque", column(12, 3), {count, 3});
+  file->Write(group + "/radius", column(15, 1), {count});
+  file->Write(group + "/density", column(16, 1), {count});
+  file->Write(group + "/id", whole(17), {count});
+  const std::vector<std::int64_t> tracer = whole(18);
+  file->Write(group + "/tracer", std::vector<std::uint8_t>(tracer.begin(), tracer.end()), {count});
+  file->Write(group + "/wall_shear", column(19, 3 * nw), {count, nw, 3});
+  std::vector<std::uint8_t> touch(count * nw);
+  for (std::size_t i = 0; i < count; ++i) {
+    for (std::size_t w = 0; w < nw; ++w) touch[i * nw + w] = all[i * record + 19 + 3 * nw + w] != 0;
+  }
+  file->Write(group + "/wall_touch", touch, {count, nw});
+  // Pairs between two ranks' particles were listed by both.
+  std::vector<HistoryEntry> history(pairs.size() / 5);
+  for (std::size_t k = 0; k < history.size(); ++k) {
+    const double* r = &pairs[5 * k];
+    history[k] = HistoryEntry{std::llround(r[0]), std::llround(r[1]), {r[2], r[3], r[4]}};
+  }
+  std::sort(history.begin(), history.end(), [](const HistoryEntry& l, const HistoryEntry& r) {
+    return l.a < r.a || (l.a == r.a && l.b < r.b);
+  });
+  history.erase(std::unique(history.begin(), history.end(),
+                            [](const HistoryEntry& l, const HistoryEntry& r) {
+                              return l.a == r.a && l.b == r.b;
+                            }),
+                history.end());
   std::vector<std::int64_t> ids(2 * history.size());
   std::vector<double> springs(3 * history.size());
   for (std::size_t k = 0; k < history.size(); ++k) {
@@ -46,21 +89,21 @@ void Engine::Save(H5File& file, const std::string& group) const {
     ids[2 * k + 1] = history[k].b;
     for (int c = 0; c < 3; ++c) springs[3 * k + c] = history[k].s[c];
   }
-  file.Write(group + "/pair_ids", ids, {history.size(), 2});
-  file.Write(group + "/pair_spring", springs, {history.size(), 3});
+  file->Write(group + "/pair_ids", ids, {history.size(), 2});
+  file->Write(group + "/pair_spring", springs, {history.size(), 3});
   std::vector<std::int64_t> sink_particles;
   std::vector<double> sink_mass;
   for (const auto& s : d.sink_counts) {
     sink_particles.push_back(s.particles);
     sink_mass.push_back(s.mass);
   }
-  file.Write(group + "/sink_particles", sink_particles, {sink_particles.size()});
-  file.Write(group + "/sink_mass", sink_mass, {sink_mass.size()});
-  file.SetAttribute(group, "time", d.time);
-  file.SetAttribute(group, "step", static_cast<std::int64_t>(d.step));
-  file.SetAttribute(group, "escaped", static_cast<std::int64_t>(d.stats.escaped));
-  file.SetAttribute(group, "dissipated", d.dissipated);
-  file.SetAttribute(group, "forces_valid", static_cast<std::int64_t>(d.forces_valid));
+  file->Write(group + "/sink_particles", sink_particles, {sink_particles.size()});
+  file->Write(group + "/sink_mass", sink_mass, {sink_mass.size()});
+  file->SetAttribute(group, "time", d.time);
+  file->SetAttribute(group, "step", static_cast<std::int64_t>(d.step));
+  file->SetAttribute(group, "escaped", static_cast<std::int64_t>(d.stats.escaped));
+  file->SetAttribute(group, "dissipated", d.dissipated);
+  file->SetAttribute(group, "forces_valid", static_cast<std::int64_t>(d.forces_valid));
 }
 
 void Engine::Load(const H5File& file, const std::string& group) {
@@ -97,27 +140,29 @@ void Engine::Load(const H5File& file, const std::string& group) {
   const EngineOptions opt = d.opt;
   std::vector<Wall> walls = d.walls;
   std::vector<Sink> sinks = d.sinks;
-  *this = Engine(opt, walls, sinks);
+  *this = Engine(opt, walls, sinks, d.ranks);
   auto& e = *impl_;
   e.time = file.GetDoubleAttribute(group, "time");
   e.step = file.GetIntAttribute(group, "step");
   e.stats.escaped = file.GetIntAttribute(group, "escaped");
   e.dissipated = file.GetDoubleAttribute(group, "dissipated");
   AddParticles(particles, /*check_overlap=*/false);
-  // AddParticles rebuilt (and re-sorted); restore per-particle history by id.
-  std::vector<std::size_t> slot_of(count);
+  // AddParticles rebuilt (re-sorted, and with ranks spread the particles); restore per-particle
+  // history by id.
+  const std::size_t local = e.n();
+  std::vector<std::size_t> slot_of(local);
   {
     std::vector<std::pair<std::int64_t, std::size_t>> by_id(count);
     for (std::size_t k = 0; k < count; ++k) by_id[k] = {ids.data[k], k};
     std::sort(by_id.begin(), by_id.end());
-    for (std::size_t i = 0; i < count; ++i) {
+    for (std::size_t i = 0; i < local; ++i) {
       auto it = std::lower_bound(by_id.begin(), by_id.end(),
                                  std::pair<std::int64_t, std::size_t>{e.id[i], 0});
       slot_of[i] = it->second;
     }
   }
   const std::size_t nw = e.walls.size();
-  for (std::size_t i = 0; i < count; ++i) {
+  for (std::size_t i = 0; i < local; ++i) {
     const std::size_t k = slot_of[i];
     e.fx[i] = force.data[3 * k];
     e.fy[i] = force.data[3 * k + 1];

@@ -119,7 +119,7 @@ void Engine::Impl::PairForces(int k, std::int64_t& contacts_out, double& max_ove
   Part& part = parts[k];
   part.contacts.clear();
   part.cross.clear();
-  const int own_end = part_begin[k + 1];
+  const int part_end = part_begin[k + 1];
   const int nactive = static_cast<int>(part.active.size());
   const int* __restrict ACT = part.active.data();
   const int* __restrict PI = pair_i.data();
@@ -206,7 +206,7 @@ void Engine::Impl::PairForces(int k, std::int64_t& contacts_out, double& max_ove
           cz = nx * ft[1] - ny * ft[0];
         }
         TOUCH[p] = 1;
-        if (j >= own_end) part.cross.push_back(static_cast<int>(part.contacts.size()));
+        if (j >= part_end) part.cross.push_back(static_cast<int>(part.contacts.size()));
         part.contacts.push_back({i, j, {fxp, fyp, fzp}, {cx, cy, cz}, diss_p});
         ++contacts;
         if (delta > max_overlap) max_overlap = delta;

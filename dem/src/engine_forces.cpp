@@ -12,10 +12,12 @@
 namespace chutelab::dem {
 
 void Engine::Impl::Partition() {
-  const int count = static_cast<int>(n());
+  // The owned particles are split; part 0 also takes the rows of the lower ghosts (their pairs
+  // with owned particles), which are neither kicked nor drifted.
+  const int count = own_end - own_begin;
   const int np =
       !opt.track_energy && count > opt.parallel_min_particles ? omp_get_max_threads() : 1;
-  if (!split_again && static_cast<int>(part_begin.size()) == np + 1 && part_begin[np] == count) {
+  if (!split_again && static_cast<int>(part_begin.size()) == np + 1 && part_begin[np] == own_end) {
     return;
   }
   split_again = false;
@@ -36,7 +38,8 @@ void Engine::Impl::Partition() {
     if (timed && part_begin[np] > 0) {
       double sum = 0;
       for (int k = 0; k < np; ++k) {
-        const double old = static_cast<double>(part_begin[k + 1] - part_begin[k]) / part_begin[np];
+        const double old = static_cast<double>(part_begin[k + 1] - part_begin[k]) /
+                           (part_begin[np] - part_begin[0]);
         share[k] = std::max(0.25 / np, 0.5 * (old + rate[k] / total_rate));
         sum += share[k];
       }
@@ -58,9 +61,10 @@ void Engine::Impl::Partition() {
   part_begin[0] = 0;
   for (int k = 1; k < np; ++k) {
     at += share[k - 1];
-    part_begin[k] = std::clamp(static_cast<int>(std::lround(at * count)), part_begin[k - 1], count);
+    part_begin[k] = std::clamp(own_begin + static_cast<int>(std::lround(at * count)),
+                               std::max(part_begin[k - 1], own_begin), own_end);
   }
-  part_begin[np] = count;
+  part_begin[np] = own_end;
   for (const int i : dirty) {
     const int k = static_cast<int>(std::upper_bound(part_begin.begin(), part_begin.end(), i) -
                                    part_begin.begin()) -
@@ -99,7 +103,7 @@ void Engine::Impl::Scatter(int k) {
   // first (their rows come first, and j > i), from those parts' cross lists; then its own
   // part's contacts. So the bits do not depend on the number of parts.
   Part& part = parts[k];
-  const int own_begin = part_begin[k], own_end = part_begin[k + 1];
+  const int first = OwnedBegin(k), last = part_begin[k + 1];
   const bool track = opt.track_energy;
   double* FX = fx.data();
   double* FY = fy.data();
@@ -140,10 +144,20 @@ void Engine::Impl::Scatter(int k) {
   for (int q = 0; q < k; ++q) {
     for (const int index : parts[q].cross) {
       const ContactForce& cf = parts[q].contacts[index];
-      if (cf.j >= own_begin && cf.j < own_end) add_to_j(cf);
+      if (cf.j >= first && cf.j < last) add_to_j(cf);
     }
   }
-  for (const ContactForce& cf : part.contacts) {
+  // Part 0's contacts start with those of the lower ghosts' rows (ascending rows): only their
+  // owned particles receive a force.
+  const auto owned_rows =
+      std::partition_point(part.contacts.begin(), part.contacts.end(),
+                           [first](const ContactForce& cf) { return cf.i < first; });
+  part.first_owned_contact = static_cast<int>(owned_rows - part.contacts.begin());
+  for (auto cf = part.contacts.begin(); cf != owned_rows; ++cf) {
+    if (cf->j >= first && cf->j < last) add_to_j(*cf);
+  }
+  for (auto it = owned_rows; it != part.contacts.end(); ++it) {
+    const ContactForce& cf = *it;
     const int i = cf.i;
     FX[i] += cf.f[0];
     FY[i] += cf.f[1];
@@ -153,13 +167,15 @@ void Engine::Impl::Scatter(int k) {
     TZ[i] -= R[i] * cf.c[2];
     if (track) DI[i] += cf.diss;
     mark(i);
-    if (cf.j < own_end) add_to_j(cf);
+    if (cf.j < last) add_to_j(cf);
   }
 }
 
 void Engine::Impl::ComputeForces() {
   const int count = static_cast<int>(n());
   const bool track = opt.track_energy;
+  SendGhosts();
+  const double work_start = omp_get_wtime();
   Partition();
   const int np = static_cast<int>(parts.size());
   auto& seconds = stats.seconds;
@@ -230,10 +246,12 @@ void Engine::Impl::ComputeForces() {
   seconds.pairs += t_pairs - start;
   seconds.walls += t_walls - t_pairs;
   seconds.scatter += now - t_walls;
+  rank_busy += now - work_start;
+  rank_particle_steps += own_end - own_begin;
   std::int64_t active_pairs = 0;
   for (const Part& part : parts) active_pairs += static_cast<std::int64_t>(part.active.size());
   stats.active_pairs = active_pairs;
-  stats.contacts = contacts;
+  stats.contacts = contacts - parts[0].first_owned_contact;  // other ranks count those
   stats.wall_contacts = wall_contacts;
   stats.max_overlap = max_overlap;
   forces_valid = true;

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -197,15 +198,19 @@ Kicker MakeKicker(const EngineOptions& opt, double h, std::vector<double>& vx,
 }  // namespace
 
 void Engine::Impl::ThrowNonFinite() {
-  for (std::size_t i = 0; i < n(); ++i) {
+  // The lowest id over the ranks, so that every rank reports the same particle.
+  double first = std::numeric_limits<double>::infinity();
+  for (int i = own_begin; i < own_end; ++i) {
     if (!std::isfinite(x[i] + y[i] + z[i] + vx[i] + vy[i] + vz[i] + wx[i] + wy[i] + wz[i])) {
-      throw InputError("dem: particle id " + std::to_string(id[i]) +
-                       " has a non-finite position, velocity or spin at step " +
-                       std::to_string(step) + " (t = " + Fmt(time) +
-                       " s); the time step is probably too large for the stiffness");
+      first = std::min(first, static_cast<double>(id[i]));
     }
   }
-  CHUTELAB_CHECK(false, "non-finite state reported but not found");
+  first = ranks.Min(first);
+  CHUTELAB_CHECK(std::isfinite(first), "non-finite state reported but not found");
+  throw InputError("dem: particle id " + std::to_string(static_cast<std::int64_t>(first)) +
+                   " has a non-finite position, velocity or spin at step " + std::to_string(step) +
+                   " (t = " + Fmt(time) +
+                   " s); the time step is probably too large for the stiffness");
 }
 
 namespace {
@@ -385,7 +390,7 @@ void Engine::Impl::Kick(double h) {
   const GravityDrift g = MakeDrift(*this, k, 1, h);
 #pragma omp parallel num_threads(np)
   for (int p = omp_get_thread_num(); p < np; p += omp_get_num_threads()) {
-    const int begin = part_begin[p], end = part_begin[p + 1];
+    const int begin = OwnedBegin(p), end = part_begin[p + 1];
     if (gravity_only) {
       for (int i = begin; i < end; ++i) k.Plain(i, HF[i] != 0);
       continue;
@@ -434,7 +439,7 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
     DriftMaxima mine;
     for (int k = t; k < np; k += nt) {
       const double part_start = omp_get_wtime();
-      const int begin = part_begin[k], end = part_begin[k + 1];
+      const int begin = OwnedBegin(k), end = part_begin[k + 1];
       double spins = 0;  // without rotation, spins change only with a torque
       auto kick = [&](int i) {
         for (int m_kick = 0; m_kick < kicks; ++m_kick) {
@@ -473,10 +478,23 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
 #pragma omp critical
     m.Merge(mine);
   }
+  rank_busy += omp_get_wtime() - start;
   max_v2 = m.v2;
   max_u2 = m.u2;
   leaving = std::llround(m.leaving);
   if (!std::isfinite(m.finite_sum)) bad = 1;
+  if (distributed()) {
+    // One collective: the maxima, the leavers (exact in a double) and the finiteness.
+    const std::vector<double> all = ranks.Gather(
+        {max_v2, max_u2, static_cast<double>(leaving), bad ? 1.0 : 0.0}, /*everywhere=*/true);
+    leaving = 0;
+    for (std::size_t k = 0; k + 3 < all.size(); k += 4) {
+      max_v2 = std::max(max_v2, all[k]);
+      max_u2 = std::max(max_u2, all[k + 1]);
+      leaving += std::llround(all[k + 2]);
+      bad = bad || all[k + 3] > 0;
+    }
+  }
   time += dt;
   ++step;
   stats.seconds.integrate += omp_get_wtime() - start;
@@ -485,7 +503,8 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
   // crowd of leavers is removed at once, the others at the next rebuild or at the end of Step.
   if (leaving > pending_gone) {
     MarkLeaving();
-    if (pending_gone > std::max<std::int64_t>(64, count / 32)) need_rebuild = true;
+    const std::int64_t all = distributed() ? total : count;
+    if (pending_gone > std::max<std::int64_t>(64, all / 32)) need_rebuild = true;
   }
   const double half_skin = 0.5 * opt.skin;
   moved_since_active += dt * std::sqrt(max_u2);
@@ -506,7 +525,7 @@ double Engine::Impl::MaxDeviation() const {
   const double tau = static_cast<double>(step - rebuild_step) * opt.dt;
   const double sx = drift_velocity.x() * tau, sy = drift_velocity.y() * tau,
                sz = drift_velocity.z() * tau;
-  const int count = static_cast<int>(n());
+  const int begin = own_begin, end = own_end;
   const double* X = x.data();
   const double* Y = y.data();
   const double* Z = z.data();
@@ -514,20 +533,22 @@ double Engine::Impl::MaxDeviation() const {
   const double* Y0 = y0.data();
   const double* Z0 = z0.data();
   double max_d2 = 0;
-#pragma omp parallel for simd schedule(static) if (count > opt.parallel_min_particles) \
-    reduction(max                                                                      \
+#pragma omp parallel for simd schedule(static) if (end - begin > opt.parallel_min_particles) \
+    reduction(max                                                                            \
               : max_d2)
-  for (int i = 0; i < count; ++i) {
+  for (int i = begin; i < end; ++i) {
     const double dx = X[i] - (X0[i] + sx), dy = Y[i] - (Y0[i] + sy), dz = Z[i] - (Z0[i] + sz);
     max_d2 = std::max(max_d2, dx * dx + dy * dy + dz * dz);
   }
-  return std::sqrt(max_d2);
+  return std::sqrt(ranks.Max(max_d2));
 }
 
 void Engine::Impl::MarkLeaving() {
-  const std::size_t count = n();
+  // Each rank lists its leavers (sink, or -1 for escaped, and mass); the counts take them in
+  // the order of one process, so the sums are its bits.
   const Eigen::Vector3d lo = opt.box_lo, hi = opt.box_hi;
-  for (std::size_t i = 0; i < count; ++i) {
+  std::vector<double> left;
+  for (int i = own_begin; i < own_end; ++i) {
     if (gone[i]) continue;
     const Eigen::Vector3d r(x[i], y[i], z[i]);
     int sink = -1;
@@ -536,15 +557,20 @@ void Engine::Impl::MarkLeaving() {
     }
     bool out = r.x() < lo.x() || r.x() >= hi.x() || r.y() < lo.y() || r.y() >= hi.y();
     if (!opt.periodic_z) out = out || r.z() < lo.z() || r.z() >= hi.z();
+    if (sink < 0 && !out) continue;
+    left.push_back(sink);
+    left.push_back(mass[i]);
+    gone[i] = 1;
+  }
+  left = ranks.Gather(left, /*everywhere=*/true);
+  for (std::size_t k = 0; k + 1 < left.size(); k += 2) {
+    const int sink = static_cast<int>(left[k]);
     if (sink >= 0) {
       ++sink_counts[sink].particles;
-      sink_counts[sink].mass += mass[i];
-    } else if (out) {
-      ++stats.escaped;
+      sink_counts[sink].mass += left[k + 1];
     } else {
-      continue;
+      ++stats.escaped;
     }
-    gone[i] = 1;
     ++pending_gone;
   }
 }
@@ -563,6 +589,7 @@ void Engine::Impl::RemoveGone() {
     v.resize(k * stride);
   });
   pending_gone = 0;
+  own_end = static_cast<int>(n());
 }
 
 void Engine::Step(std::int64_t steps) {

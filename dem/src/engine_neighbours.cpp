@@ -29,19 +29,14 @@ bool KeyLess(const HistoryEntry& h, std::pair<std::int64_t, std::int64_t> key) {
 
 }  // namespace
 
-void Engine::Impl::SetupCells() {
+void Engine::Impl::SetupCells(const Eigen::Vector3d& p_lo, const Eigen::Vector3d& p_hi,
+                              double particles) {
   // The grid covers the particles' bounding box (the whole period along a periodic z), so a
   // large, mostly empty domain costs nothing; cells are at least one cutoff wide.
   const double cut = 2 * max_radius + opt.skin;
   grid_lo = opt.box_lo;
   Eigen::Vector3d hi = opt.box_hi;
-  if (n() > 0) {
-    Eigen::Vector3d p_lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
-    Eigen::Vector3d p_hi = -p_lo;
-    for (std::size_t i = 0; i < n(); ++i) {
-      p_lo = p_lo.cwiseMin(Eigen::Vector3d(x[i], y[i], z[i]));
-      p_hi = p_hi.cwiseMax(Eigen::Vector3d(x[i], y[i], z[i]));
-    }
+  if (particles > 0) {
     for (int k = 0; k < (opt.periodic_z ? 2 : 3); ++k) {
       grid_lo[k] = std::max(opt.box_lo[k], p_lo[k] - 1e-9);
       hi[k] = std::min(opt.box_hi[k], p_hi[k] + 1e-9);
@@ -54,7 +49,7 @@ void Engine::Impl::SetupCells() {
   ncy = count(extent.y());
   ncz = count(extent.z());
   // At most ~8 cells per particle; coarser cells stay correct, only slower.
-  const double cap = 8.0 * static_cast<double>(n()) + 64;
+  const double cap = 8.0 * particles + 64;
   while (static_cast<double>(ncx) * ncy * ncz > cap) {
     if (ncx >= ncy && ncx >= ncz) {
       ncx = std::max(1, ncx / 2);
@@ -76,11 +71,13 @@ void Engine::Impl::SetupCells() {
 std::vector<HistoryEntry> Engine::Impl::CollectHistory() const {
   std::vector<HistoryEntry> history;
   // The list may predate particles just appended (AddParticles): only listed ones have history.
+  // With ranks: the pairs of this rank's particles (a ghost row's pair with a ghost may be stale).
   const int count = nbr_start.empty() ? 0 : static_cast<int>(nbr_start.size()) - 1;
   for (int i = 0; i < count; ++i) {
     for (int p = nbr_start[i]; p < nbr_start[i + 1]; ++p) {
       if (!touching[p]) continue;
       const int j = nbr[p];
+      if (i < own_begin && (j < own_begin || j >= own_end)) continue;
       const double* s = &shear[3 * p];
       if (s[0] == 0 && s[1] == 0 && s[2] == 0) continue;
       HistoryEntry h;
@@ -97,12 +94,16 @@ std::vector<HistoryEntry> Engine::Impl::CollectHistory() const {
   return history;
 }
 
-void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
-  const double start = omp_get_wtime();
-  const std::vector<HistoryEntry> history = given_history ? *given_history : CollectHistory();
+void Engine::Impl::SortByCell() {
   if (pending_gone > 0) RemoveGone();
   const int count = static_cast<int>(n());
-  SetupCells();
+  Eigen::Vector3d p_lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+  Eigen::Vector3d p_hi = -p_lo;
+  for (int i = 0; i < count; ++i) {
+    p_lo = p_lo.cwiseMin(Eigen::Vector3d(x[i], y[i], z[i]));
+    p_hi = p_hi.cwiseMax(Eigen::Vector3d(x[i], y[i], z[i]));
+  }
+  SetupCells(p_lo, p_hi, count);
   const double lo_z = opt.box_lo.z(), len_z = opt.box_hi.z() - opt.box_lo.z();
   if (opt.periodic_z) {
     for (int i = 0; i < count; ++i) {
@@ -147,8 +148,28 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
   });
   cell_of.resize(count);
   for (int k = 0; k < count; ++k) cell_of[k] = cell[order[k]];
+  own_begin = 0;
+  own_end = count;
+}
 
-  // Neighbour list (half list, j > i, within r_i + r_j + skin).
+void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
+  const double start = omp_get_wtime();
+  std::vector<HistoryEntry> history = given_history ? *given_history : CollectHistory();
+  if (distributed()) {
+    Redistribute(history);
+    const int ncell = ncx * ncy * ncz;
+    cell_start.assign(ncell + 1, 0);
+    for (const int c : cell_of) ++cell_start[c + 1];
+    for (int c = 0; c < ncell; ++c) cell_start[c + 1] += cell_start[c];
+  } else {
+    SortByCell();
+  }
+  const int count = static_cast<int>(n());
+  const double len_z = opt.box_hi.z() - opt.box_lo.z();
+
+  // Neighbour list (half list, j > i, within r_i + r_j + skin). With ranks the rows stop at the
+  // last owned particle: a higher ghost's pairs are all of other ranks' particles.
+  const int rows = own_end;
   nbr_start.assign(count + 1, 0);
   const double skin = opt.skin;
   const bool periodic = opt.periodic_z;
@@ -203,7 +224,7 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
     std::vector<int> mine;
     mine.swap(nbr_local[omp_get_thread_num()]);
 #pragma omp for schedule(static) nowait
-    for (int i = 0; i < count; ++i) {
+    for (int i = 0; i < rows; ++i) {
       const std::size_t before = mine.size();
       visit(i, mine);
       nbr_start[i + 1] = static_cast<int>(mine.size() - before);
@@ -223,7 +244,7 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
   }
   pair_i.resize(pairs);
 #pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
-  for (int i = 0; i < count; ++i) {
+  for (int i = 0; i < rows; ++i) {
     for (int p = nbr_start[i]; p < nbr_start[i + 1]; ++p) pair_i[p] = i;
   }
   // assign() would reallocate to the exact size whenever the list grows a little (fresh pages:
@@ -240,7 +261,7 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
     const bool track = opt.track_energy;
     // Without the energy tally every row is independent (own slots only).
 #pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles && !track)
-    for (int i = 0; i < count; ++i) {
+    for (int i = 0; i < rows; ++i) {
       for (int p = nbr_start[i]; p < nbr_start[i + 1]; ++p) {
         const int j = nbr[p];
         const double ddx = x[i] - x[j], ddy = y[i] - y[j];
@@ -268,12 +289,18 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
   x0 = x;
   y0 = y;
   z0 = z;
-  if (count > 0) {
+  if ((distributed() ? total : count) > 0) {
     Eigen::Vector3d v_lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
     Eigen::Vector3d v_hi = -v_lo;
-    for (int i = 0; i < count; ++i) {
+    for (int i = own_begin; i < own_end; ++i) {
       v_lo = v_lo.cwiseMin(Eigen::Vector3d(vx[i], vy[i], vz[i]));
       v_hi = v_hi.cwiseMax(Eigen::Vector3d(vx[i], vy[i], vz[i]));
+    }
+    if (distributed()) {
+      std::vector<double> bounds = {-v_lo.x(), -v_lo.y(), -v_lo.z(), v_hi.x(), v_hi.y(), v_hi.z()};
+      ranks.Max(bounds);
+      v_lo = -Eigen::Vector3d(bounds[0], bounds[1], bounds[2]);
+      v_hi = Eigen::Vector3d(bounds[3], bounds[4], bounds[5]);
     }
     drift_velocity = 0.5 * (v_lo + v_hi);
     if (!drift_velocity.allFinite()) drift_velocity.setZero();
@@ -303,14 +330,14 @@ void Engine::Impl::FindWallCandidates() {
   const int count = static_cast<int>(n());
   std::vector<std::uint8_t> near(count, 0);
 #pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
-  for (int i = 0; i < count; ++i) {
+  for (int i = own_begin; i < own_end; ++i) {
     for (std::size_t w = 0; w < nw && !near[i]; ++w) {
       double normal[3], gap;
       near[i] = wall_touch[i * nw + w] ||
                 WallContact(walls[w], x[i], y[i], z[i], rad[i] + opt.skin, normal, &gap);
     }
   }
-  for (int i = 0; i < count; ++i) {
+  for (int i = own_begin; i < own_end; ++i) {
     if (near[i]) wall_cand.push_back(i);
   }
   wall_buf.resize(7 * wall_cand.size());

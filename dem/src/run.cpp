@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <limits>
 #include <numbers>
+#include <optional>
 #include <sstream>
 
 #include <yaml-cpp/yaml.h>
@@ -59,25 +60,24 @@ struct Accumulators {
   int samples = 0;
 };
 
-void Sample(const Engine& engine, Accumulators& acc, double d) {
+void Sample(const ParticleArrays& state, Accumulators& acc, double d) {
   const ColumnGrid& g = acc.grid;
-  const ColumnParticles particles{engine.x(),  engine.y(),  engine.z(),
-                                  engine.vx(), engine.vz(), engine.radius()};
+  const ColumnParticles particles{state.x, state.y, state.z, state.vx, state.vz, state.radius};
   // The running volume gets each particle directly (not a sample's sum), so the averaged solid
   // fraction does not depend on how samples are grouped.
   AddSolidVolume(g, particles, &acc.volume);
   // Mass and momentum go to the centre's cell.
-  const auto& y = engine.y();
-  const auto& m = engine.mass();
-  for (std::size_t i = 0; i < engine.size(); ++i) {
-    const long c = g.ColumnOf(engine.x()[i], engine.z()[i]);
+  const auto& y = state.y;
+  const auto& m = state.mass;
+  for (std::size_t i = 0; i < state.size(); ++i) {
+    const long c = g.ColumnOf(state.x[i], state.z[i]);
     const int iy = static_cast<int>(std::floor((y[i] - g.y0) / g.dy));
     if (c < 0 || iy < 0 || iy >= g.ny) continue;
     const std::size_t cell = (c / g.nx * g.ny + iy) * g.nx + c % g.nx;
     acc.mass[cell] += m[i];
-    acc.mvx[cell] += m[i] * engine.vx()[i];
-    acc.mvy[cell] += m[i] * engine.vy()[i];
-    acc.mvz[cell] += m[i] * engine.vz()[i];
+    acc.mvx[cell] += m[i] * state.vx[i];
+    acc.mvy[cell] += m[i] * state.vy[i];
+    acc.mvz[cell] += m[i] * state.vz[i];
   }
   const SurfaceLayer surface = TopLayerVelocity(g, particles, d);
   for (std::size_t c = 0; c < g.columns(); ++c) {
@@ -232,7 +232,11 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   Sink outlet{{0, 0, scene.chute.z_outlet}, {0, 0, 1}, "outlet"};
   Sink rim_right{{R + d / 2, 0, 0}, {1, 0, 0}, "rim+x"};
   Sink rim_left{{-R - d / 2, 0, 0}, {-1, 0, 0}, "rim-x"};
+  // With MPI ranks every rank runs this function; the engine spreads the particles, rank 0
+  // gathers them for the outputs and alone writes files.
   Engine engine(scene.engine, {chute, top_end}, {outlet, rim_right, rim_left});
+  const Ranks ranks = engine.ranks();  // a copy: Load replaces the engine's state
+  const bool root = ranks.root();
 
   // Feeding: whole slabs once enough mass is owed.
   double slab_depth = 0;
@@ -270,11 +274,16 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
     }
   }
 
-  AtomicFile out_target(out_path);
-  H5File out = H5File::Create(out_target.temp_path());
-  WriteProvenance(out, Provenance{"dem_run", config_yaml,
-                                  restart_path.empty() ? std::vector<std::string>{}
-                                                       : std::vector<std::string>{restart_path}});
+  std::optional<AtomicFile> out_target;
+  std::optional<H5File> out;
+  if (root) {
+    out_target.emplace(out_path);
+    out.emplace(H5File::Create(out_target->temp_path()));
+    WriteProvenance(*out,
+                    Provenance{"dem_run", config_yaml,
+                               restart_path.empty() ? std::vector<std::string>{}
+                                                    : std::vector<std::string>{restart_path}});
+  }
   Accumulators acc;
   ColumnGrid& grid = acc.grid;
   grid.nx = scene.fields.nx;
@@ -303,7 +312,11 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   std::vector<std::size_t> snap_counts;
   auto write_snapshot = [&] {
     const std::string name = Num(static_cast<double>(snaps.size()), "%06.0f");
-    const std::uint64_t n = engine.size();
+    const ParticleArrays state = engine.Gather();
+    snaps.emplace_back(name, engine.time());
+    snap_counts.push_back(engine.total_size());
+    if (!root) return;
+    const std::uint64_t n = state.size();
     Snapshot snap;
     snap.time_s = engine.time();
     snap.position.resize(3 * n);
@@ -312,18 +325,18 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
     snap.radius.resize(n);
     snap.id.resize(n);
     for (std::size_t i = 0; i < n; ++i) {
-      const ParticleState p = engine.Particle(i);
+      const double p[3] = {state.x[i], state.y[i], state.z[i]};
+      const double v[3] = {state.vx[i], state.vy[i], state.vz[i]};
+      const double w[3] = {state.wx[i], state.wy[i], state.wz[i]};
       for (int k = 0; k < 3; ++k) {
-        snap.position[3 * i + k] = p.position[k];
-        snap.velocity[3 * i + k] = p.velocity[k];
-        snap.omega[3 * i + k] = p.omega[k];
+        snap.position[3 * i + k] = p[k];
+        snap.velocity[3 * i + k] = v[k];
+        snap.omega[3 * i + k] = w[k];
       }
-      snap.radius[i] = p.radius;
-      snap.id[i] = p.id;
+      snap.radius[i] = state.radius[i];
+      snap.id[i] = state.id[i];
     }
-    WriteSnapshot(out, name, snap);
-    snaps.emplace_back(name, engine.time());
-    snap_counts.push_back(n);
+    WriteSnapshot(*out, name, snap);
   };
   auto mass_out = [&] {
     double m = 0;
@@ -338,15 +351,15 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   const std::int64_t tracer_steps =
       run.tracer_interval > 0 ? steps_of(run.tracer_interval) : sample_steps;
   // Tracer states (frame = step / tracer_steps), at the PTV frame rate if tracer_interval is set.
-  auto sample_tracers = [&](std::int64_t step, double t) {
-    for (std::size_t i = 0; i < engine.size() && scene.feed.tracer_fraction > 0; ++i) {
-      if (!scene.feed.IsTracer(engine.id()[i])) continue;
-      tr_id.push_back(engine.id()[i]);
+  auto sample_tracers = [&](const ParticleArrays& state, std::int64_t step, double t) {
+    for (std::size_t i = 0; i < state.size() && scene.feed.tracer_fraction > 0; ++i) {
+      if (!scene.feed.IsTracer(state.id[i])) continue;
+      tr_id.push_back(state.id[i]);
       tr_frame.push_back(step / tracer_steps);
       tr_t.push_back(t);
-      tr_x.push_back(engine.x()[i]);
-      tr_y.push_back(engine.y()[i]);
-      tr_z.push_back(engine.z()[i]);
+      tr_x.push_back(state.x[i]);
+      tr_y.push_back(state.y[i]);
+      tr_z.push_back(state.z[i]);
     }
   };
   const std::int64_t progress_steps = steps_of(run.progress_interval);
@@ -420,21 +433,22 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
       }
       stretch = steps;
     }
-    const std::int64_t in_engine = static_cast<std::int64_t>(engine.size());
+    const std::int64_t in_engine = static_cast<std::int64_t>(engine.total_size());
     engine.Step(stretch);
     particle_steps += in_engine * stretch;
     const std::int64_t step = engine.step();
     const double t = engine.time();
-    if (tracer_steps != sample_steps && step % tracer_steps == 0) sample_tracers(step, t);
+    const bool tracers = scene.feed.tracer_fraction > 0;
+    if (tracers && tracer_steps != sample_steps && step % tracer_steps == 0) {
+      sample_tracers(engine.Gather(), step, t);
+    }
     if (step % sample_steps == 0) {
       const double m_out = mass_out();
       series_t.push_back(t);
       series_rate.push_back((m_out - last_mass_out) / (sample_steps * dt));
       last_mass_out = m_out;
-      double holdup = 0;
-      for (double m : engine.mass()) holdup += m;
-      series_holdup.push_back(holdup);
-      series_count.push_back(static_cast<std::int64_t>(engine.size()));
+      series_holdup.push_back(engine.TotalMass());
+      series_count.push_back(static_cast<std::int64_t>(engine.total_size()));
       // Steady: the last two windows agree in outflow rate and hold-up.
       if (run.stop_when_steady && !summary.steady &&
           static_cast<std::int64_t>(series_t.size()) >= 2 * window_samples) {
@@ -461,8 +475,12 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
         mass_out_at_average = m_out;
         summary.average_from = t;
       }
-      if (averaging) Sample(engine, acc, d);
-      if (tracer_steps == sample_steps) sample_tracers(step, t);
+      const bool sampled_tracers = tracers && tracer_steps == sample_steps;
+      if (averaging || sampled_tracers) {
+        const ParticleArrays state = engine.Gather();
+        if (averaging && root) Sample(state, acc, d);
+        if (sampled_tracers) sample_tracers(state, step, t);
+      }
       if (averaging && t >= average_to - 0.5 * dt) {
         summary.average_to = t;
         if (t < run.end_time - 0.5 * dt) summary.stop_reason = "steady and averaged";
@@ -471,27 +489,34 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
     }
     if (snapshot_steps > 0 && step % snapshot_steps == 0) write_snapshot();
     // On SIGINT/SIGTERM: a checkpoint of this step, then stop (the product is not written).
-    const bool stop = StopRequested();
+    // Every rank stops at the same step, whichever received the signal.
+    const bool stop = ranks.Any(StopRequested());
     if (stop || (checkpoint_steps > 0 && step % checkpoint_steps == 0)) {
       engine.Rebuild();  // so that a restart continues bit for bit
       // The previous checkpoint stays in place until this one is complete.
-      AtomicFile target(out_path + ".checkpoint.h5");
-      H5File checkpoint = H5File::Create(target.temp_path());
-      WriteProvenance(checkpoint, Provenance{"dem_checkpoint", config_yaml, {}});
-      engine.Save(checkpoint, "state");
-      checkpoint.SetAttribute("state", "owed_mass", owed_mass);
-      checkpoint.SetAttribute("state", "next_id", next_id);
-      checkpoint.SetAttribute("state", "inserted", inserted);
-      checkpoint.SetAttribute("state", "next_feed_step", next_feed_step);
-      checkpoint.Close();
-      target.Commit();
+      std::optional<AtomicFile> target;
+      std::optional<H5File> checkpoint;
+      if (root) {
+        target.emplace(out_path + ".checkpoint.h5");
+        checkpoint.emplace(H5File::Create(target->temp_path()));
+        WriteProvenance(*checkpoint, Provenance{"dem_checkpoint", config_yaml, {}});
+      }
+      engine.Save(checkpoint ? &*checkpoint : nullptr, "state");
+      if (root) {
+        checkpoint->SetAttribute("state", "owed_mass", owed_mass);
+        checkpoint->SetAttribute("state", "next_id", next_id);
+        checkpoint->SetAttribute("state", "inserted", inserted);
+        checkpoint->SetAttribute("state", "next_feed_step", next_feed_step);
+        checkpoint->Close();
+        target->Commit();
+      }
     }
     if (stop) throw Cancelled();
-    if (step % progress_steps == 0) {
+    if (root && step % progress_steps == 0) {
       const double wall =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
       const std::string detail =
-          "t = " + Num(t) + " s, " + std::to_string(engine.size()) + " particles, " +
+          "t = " + Num(t) + " s, " + std::to_string(engine.total_size()) + " particles, " +
           Num(particle_steps / std::max(wall, 1e-9), "%.3g") + " particle-steps/s";
       // Not ReportProgress: a stop signal is handled above, with a checkpoint.
       if (progress && !progress({"dem", step, end_step, detail})) throw Cancelled();
@@ -508,13 +533,14 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   summary.out_outlet = engine.sink_counts()[0].particles;
   summary.out_rim = engine.sink_counts()[1].particles + engine.sink_counts()[2].particles;
   summary.escaped = engine.stats().escaped;
-  summary.in_chute = static_cast<std::int64_t>(engine.size());
+  summary.in_chute = static_cast<std::int64_t>(engine.total_size());
   const double span = summary.average_to - summary.average_from;
   summary.mass_rate_out = span > 0 ? (mass_out() - mass_out_at_average) / span : 0;
   summary.warnings = engine.stats().warnings;
   if (acc.samples == 0)
     summary.warnings.push_back("no averaging sample was taken: fields are empty");
   if (snaps.empty() || snaps.back().second < engine.time() - 0.5 * dt) write_snapshot();
+  if (!root) return summary;
 
   // Fields [z, y, x] and surface fields [z, x].
   const std::size_t ncol = grid.columns();
@@ -561,11 +587,11 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   f.samples = acc.samples;
   f.average_from = summary.average_from;
   f.average_to = summary.average_to;
-  WriteRunFields(out, f);
-  out.Write("outflow/time", series_t);
-  out.Write("outflow/mass_rate", series_rate);
-  out.Write("outflow/holdup_mass", series_holdup);
-  out.Write("outflow/particles", series_count);
+  WriteRunFields(*out, f);
+  out->Write("outflow/time", series_t);
+  out->Write("outflow/mass_rate", series_rate);
+  out->Write("outflow/holdup_mass", series_holdup);
+  out->Write("outflow/particles", series_count);
   // Tracers sorted by id then frame, as PTV tracks.
   std::vector<std::size_t> order(tr_id.size());
   for (std::size_t k = 0; k < order.size(); ++k) order[k] = k;
@@ -578,14 +604,14 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
     tracers.time_s.push_back(tr_t[k]);
     tracers.position.emplace_back(tr_x[k], tr_y[k], tr_z[k]);
   }
-  WriteRunTracers(out, tracers);
-  out.SetAttribute("/", "dt", dt);  // after dem.stiffness, which may change dt and k_n
-  out.SetAttribute("/", "k_n_particle", scene.engine.k_n_particle);
-  out.SetAttribute("/", "k_n_wall", scene.engine.k_n_wall);
-  out.SetAttribute("/", "simulated_time", summary.simulated_time);
-  out.SetAttribute("/", "summary", summary.BriefReport());
-  out.Close();
-  out_target.Commit();
+  WriteRunTracers(*out, tracers);
+  out->SetAttribute("/", "dt", dt);  // after dem.stiffness, which may change dt and k_n
+  out->SetAttribute("/", "k_n_particle", scene.engine.k_n_particle);
+  out->SetAttribute("/", "k_n_wall", scene.engine.k_n_wall);
+  out->SetAttribute("/", "simulated_time", summary.simulated_time);
+  out->SetAttribute("/", "summary", summary.BriefReport());
+  out->Close();
+  out_target->Commit();
   WriteXdmf(out_path, snaps, snap_counts);  // the sidecar once the product is in place
   return summary;
 }

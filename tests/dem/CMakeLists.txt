@@ -14,3 +14,30 @@ if(TARGET chutelab)
   set_tests_properties(dem_cli_unknown_key PROPERTIES
                        PASS_REGULAR_EXPRESSION "unknown key 'dem.rpmm'")
 endif()
+
+# Two MPI ranks against one process (ranks_test.cpp), when the DEM is built with MPI.
+if(CHUTELAB_HAVE_MPI)
+  find_package(OpenMP REQUIRED COMPONENTS CXX)
+  add_executable(dem_ranks_tests ranks_test.cpp)
+  target_link_libraries(dem_ranks_tests PRIVATE chutelab_dem OpenMP::OpenMP_CXX GTest::gtest)
+  target_include_directories(dem_ranks_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
+  target_compile_definitions(dem_ranks_tests PRIVATE
+    CHUTELAB_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
+  chutelab_target_defaults(dem_ranks_tests)
+  add_test(NAME dem_ranks
+           COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} 2 --oversubscribe
+                   $<TARGET_FILE:dem_ranks_tests>)
+  if(TARGET chutelab)
+    add_test(NAME dem_ranks_cli
+             COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/ranks_cli_test.sh $<TARGET_FILE:chutelab>
+                     ${MPIEXEC_EXECUTABLE} ${PROJECT_SOURCE_DIR}/data_samples/scenes/small.yaml
+                     ${CMAKE_CURRENT_BINARY_DIR}/ranks_cli)
+    set(ranks_tests dem_ranks dem_ranks_cli)
+  else()
+    set(ranks_tests dem_ranks)
+  endif()
+  # OpenMPI refuses root without the first two (CI runs as root); the third keeps OpenMPI's own
+  # allocations out of LeakSanitizer's report.
+  set_tests_properties(${ranks_tests} PROPERTIES TIMEOUT 900 PROCESSORS 2 ENVIRONMENT
+    "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan_mpi.supp")
+endif()

@@ -15,10 +15,10 @@
 // Results do not depend on the thread count: every pair force is computed once, and each
 // particle sums its contacts in pair order (docs/physics.md, "Parallel parts and determinism").
 //
-// Scale-out: the engine owns a contiguous block of particles and a box; the neighbour search
-// only needs the particles inside the box plus a halo of width cutoff. A later MPI layer can give
-// each rank a box and exchange halo particles (ids and positions are what pairs and history are
-// keyed on) without changing the force kernel.
+// Over several MPI ranks (Ranks::World() under mpirun) each rank owns the particles of a slab
+// along z and holds copies (ghosts) of the cell layer on either side; the result does not depend
+// on the number of ranks either (docs/physics.md, "Ranks"). Every member that says "collective"
+// must then be called by every rank, in the same order.
 #pragma once
 
 #include <Eigen/Core>
@@ -30,6 +30,7 @@
 
 #include "chutelab/core/config.h"
 #include "chutelab/dem/contact.h"
+#include "chutelab/dem/ranks.h"
 
 namespace chutelab {
 class H5File;
@@ -128,6 +129,8 @@ struct EngineStats {
   std::int64_t wall_contacts = 0;  // last step
   std::int64_t escaped = 0;        // left the domain other than through a sink
   double max_overlap = 0;          // m, last step, over particle and wall contacts
+  std::int64_t ghosts = 0;         // with ranks: other ranks' particles this rank holds
+  double sent_bytes = 0;           // with ranks: sent to other ranks since the start
   double contact_time_particle = 0;
   double contact_time_wall = 0;
   std::vector<std::string> warnings;
@@ -141,29 +144,49 @@ struct EngineStats {
   } seconds;
 };
 
+// Every particle's state, in the order of one process (Engine::Gather).
+struct ParticleArrays {
+  std::vector<double> x, y, z, vx, vy, vz, wx, wy, wz, radius, mass;
+  std::vector<std::int64_t> id;
+  std::size_t size() const { return x.size(); }
+};
+
 class Engine {
  public:
-  // Validates the options and walls; throws InputError naming the field.
-  Engine(const EngineOptions& options, std::vector<Wall> walls, std::vector<Sink> sinks = {});
+  // Validates the options and walls; throws InputError naming the field. The particles are
+  // spread over `ranks` (every rank constructs the engine with the same arguments).
+  Engine(const EngineOptions& options, std::vector<Wall> walls, std::vector<Sink> sinks = {},
+         Ranks ranks = Ranks::World());
   ~Engine();
   Engine(Engine&&) noexcept;
   Engine& operator=(Engine&&) noexcept;
 
-  // Adds particles at rest in history. Throws InputError naming the ids if one overlaps another
-  // particle (when check_overlap), has a non-positive radius or density, or lies outside the box.
+  // Adds particles at rest in history (collective: every rank passes the same particles). Throws
+  // InputError naming the ids if one overlaps another particle (when check_overlap), has a
+  // non-positive radius or density, or lies outside the box.
   void AddParticles(const std::vector<ParticleState>& particles, bool check_overlap = true);
-  // True if a sphere of `radius` at `position` would overlap no particle (gap >= `gap`).
+  // True if a sphere of `radius` at `position` would overlap no particle (gap >= `gap`);
+  // collective.
   bool IsFree(const Eigen::Vector3d& position, double radius, double gap = 0) const;
 
-  // Advances `steps` steps. Throws InputError naming the particle id and step if a position,
-  // velocity or spin becomes non-finite.
+  // Advances `steps` steps (collective). Throws InputError naming the particle id and step if a
+  // position, velocity or spin becomes non-finite.
   void Step(std::int64_t steps = 1);
 
   // Re-sorts the particles by cell and rebuilds the neighbour list now (done automatically when
-  // needed; a checkpoint calls it so that a restart continues bit for bit).
+  // needed; a checkpoint calls it so that a restart continues bit for bit); collective.
   void Rebuild();
 
+  // This rank's particles (with ranks, its ghosts too: use Gather for the whole state).
   std::size_t size() const;
+  // The particles over all ranks.
+  std::size_t total_size() const;
+  // Every particle, in the order of one process, on rank 0 (`everywhere`: on every rank);
+  // collective.
+  ParticleArrays Gather(bool everywhere = false) const;
+  // The mass of all particles, summed in the order of one process, on every rank; collective.
+  double TotalMass() const;
+  const Ranks& ranks() const;
   double time() const;
   std::int64_t step() const;
   ParticleState Particle(std::size_t index) const;
@@ -182,14 +205,17 @@ class Engine {
   const std::vector<double>& mass() const;
   const std::vector<std::int64_t>& id() const;
 
-  EnergyReport Energies() const;
+  EnergyReport Energies() const;  // collective
   const EngineStats& stats() const;
   const std::vector<SinkCount>& sink_counts() const;
   const EngineOptions& options() const;
   const std::vector<Wall>& walls() const;
 
-  // Full state (particles, contact history, time, counters) for checkpoint and restart.
-  void Save(H5File& file, const std::string& group) const;
+  // Full state (particles, contact history, time, counters) for checkpoint and restart, in the
+  // order of one process: a state saved from N ranks loads on M. Both collective: rank 0 writes
+  // (the others pass no file); every rank reads.
+  void Save(H5File* file, const std::string& group) const;
+  void Save(H5File& file, const std::string& group) const { Save(&file, group); }
   void Load(const H5File& file, const std::string& group);
 
   struct Impl;

@@ -1,0 +1,344 @@
+// The engine over several ranks: the slabs, the particles' moves between them at rebuilds, the
+// ghosts and their traffic before each force evaluation, and the gathering of the whole state.
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <vector>
+
+#include "chutelab/core/error.h"
+#include "engine_impl.h"
+
+namespace chutelab::dem {
+
+using internal::HistoryEntry;
+
+namespace {
+
+// Integers travel in doubles bit for bit.
+double Bits(std::int64_t v) {
+  double d;
+  std::memcpy(&d, &v, sizeof d);
+  return d;
+}
+std::int64_t Int(double d) {
+  std::int64_t v;
+  std::memcpy(&v, &d, sizeof v);
+  return v;
+}
+
+constexpr std::size_t kHistoryRecord = 5;  // ids a, b and the spring
+
+}  // namespace
+
+std::size_t Engine::Impl::RecordSize() {
+  std::size_t size = 0;
+  ForEachPerParticleArray([&](auto&, std::size_t stride) { size += stride; });
+  return size;
+}
+
+void Engine::Impl::AppendRecord(int i, std::vector<double>& out) {
+  ForEachPerParticleArray([&](auto& v, std::size_t stride) {
+    using T = typename std::decay_t<decltype(v)>::value_type;
+    for (std::size_t k = 0; k < stride; ++k) {
+      const T value = v[i * stride + k];
+      if constexpr (std::is_same_v<T, std::int64_t>) {
+        out.push_back(Bits(value));
+      } else {
+        out.push_back(static_cast<double>(value));
+      }
+    }
+  });
+}
+
+void Engine::Impl::ReadRecords(const double* records, std::size_t count) {
+  const std::size_t size = RecordSize();
+  std::size_t offset = 0;
+  ForEachPerParticleArray([&](auto& v, std::size_t stride) {
+    using T = typename std::decay_t<decltype(v)>::value_type;
+    v.resize(count * stride);
+    for (std::size_t i = 0; i < count; ++i) {
+      const double* r = records + i * size + offset;
+      for (std::size_t k = 0; k < stride; ++k) {
+        if constexpr (std::is_same_v<T, std::int64_t>) {
+          v[i * stride + k] = Int(r[k]);
+        } else {
+          v[i * stride + k] = static_cast<T>(r[k]);
+        }
+      }
+    }
+    offset += stride;
+  });
+}
+
+void Engine::Impl::DropGhosts() {
+  if (own_begin == 0 && own_end == static_cast<int>(n())) return;
+  ForEachPerParticleArray([&](auto& v, std::size_t stride) {
+    std::copy(v.begin() + own_begin * stride, v.begin() + own_end * stride, v.begin());
+    v.resize((own_end - own_begin) * stride);
+  });
+  own_end -= own_begin;
+  own_begin = 0;
+  nbr_start.clear();
+  need_rebuild = true;
+}
+
+void Engine::Impl::Redistribute(std::vector<HistoryEntry>& history) {
+  DropGhosts();
+  if (pending_gone > 0) RemoveGone();
+  const int count = static_cast<int>(n());
+  const int nranks = ranks.size(), me = ranks.rank();
+  total = ranks.Sum(static_cast<std::int64_t>(count));
+  const std::int64_t old_offset = ranks.ExclusiveSum(count);
+
+  // The grid of one process: over the bounding box of all particles.
+  std::vector<double> bounds(6, -std::numeric_limits<double>::infinity());
+  for (int i = 0; i < count; ++i) {
+    const double p[3] = {x[i], y[i], z[i]};
+    for (int k = 0; k < 3; ++k) {
+      bounds[k] = std::max(bounds[k], -p[k]);
+      bounds[3 + k] = std::max(bounds[3 + k], p[k]);
+    }
+  }
+  ranks.Max(bounds);
+  SetupCells(Eigen::Vector3d(-bounds[0], -bounds[1], -bounds[2]),
+             Eigen::Vector3d(bounds[3], bounds[4], bounds[5]), static_cast<double>(total));
+  const double lo_z = opt.box_lo.z(), len_z = opt.box_hi.z() - opt.box_lo.z();
+  if (opt.periodic_z) {
+    for (int i = 0; i < count; ++i) {
+      z[i] = lo_z + (z[i] - lo_z) - len_z * std::floor((z[i] - lo_z) / len_z);
+      if (z[i] >= lo_z + len_z) z[i] -= len_z;
+    }
+  }
+  const int layer_cells = ncx * ncy;
+  std::vector<int> cell(count);
+  for (int i = 0; i < count; ++i) {
+    const int cx = std::clamp(static_cast<int>((x[i] - grid_lo.x()) / cell_x), 0, ncx - 1);
+    const int cy = std::clamp(static_cast<int>((y[i] - grid_lo.y()) / cell_y), 0, ncy - 1);
+    const int cz = std::clamp(static_cast<int>((z[i] - grid_lo.z()) / cell_z), 0, ncz - 1);
+    cell[i] = (cz * ncy + cy) * ncx + cx;
+  }
+
+  // The slab faces: layers weighted by their particles' cost (the seconds per particle-step
+  // each rank measured since the last rebuild, halfway to the mean so that the faces settle),
+  // cut into equal shares. The integer weights sum exactly, so every rank finds the same faces.
+  std::vector<double> cost(1, rank_particle_steps > 0 && rank_busy > 0
+                                  ? rank_busy / rank_particle_steps
+                                  : -1.0);
+  cost = ranks.Gather(cost, /*everywhere=*/true);
+  double mean = 0;
+  int measured = 0;
+  for (double c : cost) {
+    if (c > 0) mean += c, ++measured;
+  }
+  mean = measured > 0 ? mean / measured : 1.0;
+  const double my_cost = cost[me] > 0 ? 0.5 * (cost[me] + mean) : mean;
+  const std::int64_t weight = std::max<std::int64_t>(1, std::llround(1024.0 * my_cost / mean));
+  std::vector<std::int64_t> layer_weight(ncz, 0);
+  for (int i = 0; i < count; ++i) layer_weight[cell[i] / layer_cells] += weight;
+  ranks.Sum(layer_weight);
+  std::int64_t all_weight = 0;
+  for (std::int64_t w : layer_weight) all_weight += w;
+  layer_begin.assign(nranks + 1, ncz);
+  layer_begin[0] = 0;
+  {
+    std::int64_t below = 0;
+    int layer = 0;
+    for (int q = 1; q < nranks; ++q) {
+      const double target = static_cast<double>(all_weight) * q / nranks;
+      while (layer < ncz && below + layer_weight[layer] / 2 < target) below += layer_weight[layer++];
+      layer_begin[q] = std::max(layer, layer_begin[q - 1]);
+    }
+  }
+  auto owner_of_layer = [&](int layer) {
+    return static_cast<int>(std::upper_bound(layer_begin.begin(), layer_begin.end(), layer) -
+                            layer_begin.begin()) -
+           1;
+  };
+
+  // Each particle to its new owner, with the history of its pairs (a pair whose particles go to
+  // two ranks goes to both). A record leads with its cell and its index in one process's order.
+  const std::size_t size = RecordSize();
+  const std::size_t record = 2 + size;
+  std::vector<std::vector<double>> outgoing(nranks);
+  std::vector<std::pair<std::int64_t, int>> owner_by_id(count);
+  for (int i = 0; i < count; ++i) {
+    const int q = owner_of_layer(cell[i] / layer_cells);
+    std::vector<double>& out = outgoing[q];
+    out.push_back(cell[i]);
+    out.push_back(static_cast<double>(old_offset + i));
+    AppendRecord(i, out);
+    owner_by_id[i] = {id[i], q};
+  }
+  std::sort(owner_by_id.begin(), owner_by_id.end());
+  std::vector<std::vector<double>> history_out(nranks);
+  for (const HistoryEntry& h : history) {
+    int sent_to = -1;
+    for (const std::int64_t member : {h.a, h.b}) {
+      auto it = std::lower_bound(owner_by_id.begin(), owner_by_id.end(),
+                                 std::pair<std::int64_t, int>{member, -1});
+      if (it == owner_by_id.end() || it->first != member || it->second == sent_to) continue;
+      sent_to = it->second;
+      std::vector<double>& out = history_out[sent_to];
+      out.insert(out.end(), {Bits(h.a), Bits(h.b), h.s[0], h.s[1], h.s[2]});
+    }
+  }
+  // Received in rank order, so in one process's order; a stable sort by cell keeps it.
+  for (int q = 0; q < nranks; ++q) {
+    if (q != me) stats.sent_bytes += 8.0 * (outgoing[q].size() + history_out[q].size());
+  }
+  std::vector<double> mine = ranks.Exchange(outgoing);
+  const std::vector<double> pairs_in = ranks.Exchange(history_out);
+  history.resize(pairs_in.size() / kHistoryRecord);
+  for (std::size_t k = 0; k < history.size(); ++k) {
+    const double* r = &pairs_in[kHistoryRecord * k];
+    history[k] = HistoryEntry{Int(r[0]), Int(r[1]), {r[2], r[3], r[4]}};
+  }
+  auto key_less = [](const HistoryEntry& l, const HistoryEntry& r) {
+    return l.a < r.a || (l.a == r.a && l.b < r.b);
+  };
+  std::sort(history.begin(), history.end(), key_less);
+  history.erase(std::unique(history.begin(), history.end(),
+                            [](const HistoryEntry& l, const HistoryEntry& r) {
+                              return l.a == r.a && l.b == r.b;
+                            }),
+                history.end());
+  const int owned = static_cast<int>(mine.size() / record);
+  std::vector<int> order(owned);
+  for (int k = 0; k < owned; ++k) order[k] = k;
+  std::stable_sort(order.begin(), order.end(), [&](int l, int r) {
+    return mine[l * record] < mine[r * record];
+  });
+  const std::int64_t offset = ranks.ExclusiveSum(owned);
+
+  // The ghosts: rank q needs the layer below its slab and the one above it (wrapped when
+  // periodic). Records lead with the cell and the new index in one process's order.
+  std::vector<std::vector<int>> needed_by(ncz);
+  for (int q = 0; q < nranks; ++q) {
+    if (layer_begin[q] == layer_begin[q + 1] || q == me) continue;
+    for (int layer : {layer_begin[q] - 1, layer_begin[q + 1]}) {
+      if (opt.periodic_z) layer = (layer + ncz) % ncz;
+      if (layer < 0 || layer >= ncz || owner_of_layer(layer) == q) continue;
+      if (std::find(needed_by[layer].begin(), needed_by[layer].end(), q) == needed_by[layer].end()) {
+        needed_by[layer].push_back(q);
+      }
+    }
+  }
+  std::vector<double> sorted(static_cast<std::size_t>(owned) * record);
+  std::vector<std::vector<double>> ghosts_out(nranks);
+  std::vector<std::vector<int>> sent_index(nranks);
+  for (int k = 0; k < owned; ++k) {
+    double* r = &sorted[k * record];
+    std::copy_n(&mine[order[k] * record], record, r);
+    r[1] = static_cast<double>(offset + k);
+    for (const int q : needed_by[static_cast<int>(r[0]) / layer_cells]) {
+      ghosts_out[q].insert(ghosts_out[q].end(), r, r + record);
+      sent_index[q].push_back(k);
+    }
+  }
+  mine.clear();
+  mine.shrink_to_fit();
+  for (const auto& out : ghosts_out) stats.sent_bytes += 8.0 * out.size();
+  std::vector<int> from;
+  const std::vector<double> ghosts = ranks.Exchange(ghosts_out, &from);
+
+  // The arrays: the ghosts of lower ranks, the owned particles, the ghosts of higher ranks.
+  std::size_t below = 0;
+  for (int q = 0; q < me; ++q) below += from[q] / record;
+  const std::size_t all = ghosts.size() / record + owned;
+  std::vector<double> records(all * size);
+  cell_of.resize(all);
+  auto put = [&](std::size_t at, const double* r) {
+    cell_of[at] = static_cast<int>(r[0]);
+    std::copy_n(r + 2, size, &records[at * size]);
+  };
+  for (std::size_t k = 0; k < below; ++k) put(k, &ghosts[k * record]);
+  for (int k = 0; k < owned; ++k) put(below + k, &sorted[k * record]);
+  for (std::size_t k = below; k < ghosts.size() / record; ++k) {
+    put(owned + k, &ghosts[k * record]);
+  }
+  ReadRecords(records.data(), all);
+  own_begin = static_cast<int>(below);
+  own_end = own_begin + owned;
+  stats.ghosts = static_cast<std::int64_t>(all) - owned;
+
+  send_rank.clear();
+  send_index.clear();
+  receive_rank.clear();
+  receive_at.clear();
+  receive_count.clear();
+  std::size_t at = 0;
+  for (int q = 0; q < nranks; ++q) {
+    if (q == me) at = own_end;
+    if (!sent_index[q].empty()) {
+      send_rank.push_back(q);
+      send_index.push_back(sent_index[q]);
+      for (int& i : send_index.back()) i += own_begin;
+    }
+    const int got = from[q] / static_cast<int>(record);
+    if (got > 0) {
+      receive_rank.push_back(q);
+      receive_at.push_back(static_cast<int>(at));
+      receive_count.push_back(got);
+      at += got;
+    }
+  }
+  send_buffer.resize(send_rank.size());
+  receive_buffer.resize(receive_rank.size());
+  rank_busy = 0;
+  rank_particle_steps = 0;
+}
+
+void Engine::Impl::SendGhosts() {
+  if (!distributed()) return;
+  constexpr int kState = 9;
+  std::vector<double>* fields[kState] = {&x, &y, &z, &vx, &vy, &vz, &wx, &wy, &wz};
+  for (std::size_t k = 0; k < send_rank.size(); ++k) {
+    std::vector<double>& out = send_buffer[k];
+    out.resize(kState * send_index[k].size());
+    double* o = out.data();
+    for (const int i : send_index[k]) {
+      for (const auto* f : fields) *o++ = (*f)[i];
+    }
+  }
+  for (std::size_t k = 0; k < receive_rank.size(); ++k) {
+    receive_buffer[k].resize(kState * static_cast<std::size_t>(receive_count[k]));
+  }
+  for (const auto& out : send_buffer) stats.sent_bytes += 8.0 * out.size();
+  ranks.Trade(send_rank, send_buffer, receive_rank, receive_buffer);
+  for (std::size_t k = 0; k < receive_rank.size(); ++k) {
+    const double* r = receive_buffer[k].data();
+    for (int i = receive_at[k]; i < receive_at[k] + receive_count[k]; ++i) {
+      for (auto* f : fields) (*f)[i] = *r++;
+    }
+  }
+}
+
+ParticleArrays Engine::Gather(bool everywhere) const {
+  const auto& d = *impl_;
+  constexpr int kFields = 12;
+  std::vector<double> mine;
+  mine.reserve(kFields * static_cast<std::size_t>(d.own_end - d.own_begin));
+  for (int i = d.own_begin; i < d.own_end; ++i) {
+    mine.insert(mine.end(), {d.x[i], d.y[i], d.z[i], d.vx[i], d.vy[i], d.vz[i], d.wx[i], d.wy[i],
+                             d.wz[i], d.rad[i], d.mass[i], Bits(d.id[i])});
+  }
+  const std::vector<double> all = d.ranks.Gather(mine, everywhere);
+  ParticleArrays out;
+  const std::size_t count = all.size() / kFields;
+  std::vector<double>* fields[kFields - 1] = {&out.x,  &out.y,  &out.z,  &out.vx,
+                                              &out.vy, &out.vz, &out.wx, &out.wy,
+                                              &out.wz, &out.radius, &out.mass};
+  for (auto* f : fields) f->resize(count);
+  out.id.resize(count);
+  for (std::size_t i = 0; i < count; ++i) {
+    const double* r = &all[kFields * i];
+    for (int k = 0; k < kFields - 1; ++k) (*fields[k])[i] = r[k];
+    out.id[i] = Int(r[kFields - 1]);
+  }
+  return out;
+}
+
+}  // namespace chutelab::dem
