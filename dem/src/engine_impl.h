@@ -217,7 +217,8 @@ struct Engine::Impl {
   // One record per particle (every per-particle array) for the traffic between ranks.
   std::size_t RecordSize();
   void AppendRecord(int i, std::vector<double>& out);
-  void ReadRecords(const double* records, std::size_t count);
+  // Particles [at, at + count) from records `stride` values apart (the arrays are sized).
+  void ReadRecords(const double* records, std::size_t count, std::size_t stride, std::size_t at);
   void FindWallCandidates();
   // Splits the particles into one part per thread (or one part), keeping the dirty lists.
   void Partition();

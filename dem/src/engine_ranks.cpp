@@ -53,23 +53,23 @@ void Engine::Impl::AppendRecord(int i, std::vector<double>& out) {
   });
 }
 
-void Engine::Impl::ReadRecords(const double* records, std::size_t count) {
-  const std::size_t size = RecordSize();
+void Engine::Impl::ReadRecords(const double* records, std::size_t count, std::size_t stride,
+                               std::size_t at) {
   std::size_t offset = 0;
-  ForEachPerParticleArray([&](auto& v, std::size_t stride) {
+  ForEachPerParticleArray([&](auto& v, std::size_t width) {
     using T = typename std::decay_t<decltype(v)>::value_type;
-    v.resize(count * stride);
     for (std::size_t i = 0; i < count; ++i) {
-      const double* r = records + i * size + offset;
-      for (std::size_t k = 0; k < stride; ++k) {
+      const double* r = records + i * stride + offset;
+      T* out = &v[(at + i) * width];
+      for (std::size_t k = 0; k < width; ++k) {
         if constexpr (std::is_same_v<T, std::int64_t>) {
-          v[i * stride + k] = Int(r[k]);
+          out[k] = Int(r[k]);
         } else {
-          v[i * stride + k] = static_cast<T>(r[k]);
+          out[k] = static_cast<T>(r[k]);
         }
       }
     }
-    offset += stride;
+    offset += width;
   });
 }
 
@@ -124,9 +124,8 @@ void Engine::Impl::Redistribute(std::vector<HistoryEntry>& history) {
   // The slab faces: layers weighted by their particles' cost (the seconds per particle-step
   // each rank measured since the last rebuild, halfway to the mean so that the faces settle),
   // cut into equal shares. The integer weights sum exactly, so every rank finds the same faces.
-  std::vector<double> cost(1, rank_particle_steps > 0 && rank_busy > 0
-                                  ? rank_busy / rank_particle_steps
-                                  : -1.0);
+  std::vector<double> cost(
+      1, rank_particle_steps > 0 && rank_busy > 0 ? rank_busy / rank_particle_steps : -1.0);
   cost = ranks.Gather(cost, /*everywhere=*/true);
   double mean = 0;
   int measured = 0;
@@ -148,7 +147,8 @@ void Engine::Impl::Redistribute(std::vector<HistoryEntry>& history) {
     int layer = 0;
     for (int q = 1; q < nranks; ++q) {
       const double target = static_cast<double>(all_weight) * q / nranks;
-      while (layer < ncz && below + layer_weight[layer] / 2 < target) below += layer_weight[layer++];
+      while (layer < ncz && below + layer_weight[layer] / 2 < target)
+        below += layer_weight[layer++];
       layer_begin[q] = std::max(layer, layer_begin[q - 1]);
     }
   }
@@ -158,19 +158,23 @@ void Engine::Impl::Redistribute(std::vector<HistoryEntry>& history) {
            1;
   };
 
-  // Each particle to its new owner, with the history of its pairs (a pair whose particles go to
-  // two ranks goes to both). A record leads with its cell and its index in one process's order.
+  // The particles that change rank go to their new owner, with the history of their pairs (every
+  // entry goes to the owners of its particles; a pair across a face goes to both). A record
+  // leads with the particle's cell and its index in one process's order.
   const std::size_t size = RecordSize();
   const std::size_t record = 2 + size;
   std::vector<std::vector<double>> outgoing(nranks);
+  std::vector<std::uint8_t> leaves(count, 0);
   std::vector<std::pair<std::int64_t, int>> owner_by_id(count);
   for (int i = 0; i < count; ++i) {
     const int q = owner_of_layer(cell[i] / layer_cells);
+    owner_by_id[i] = {id[i], q};
+    if (q == me) continue;
+    leaves[i] = 1;
     std::vector<double>& out = outgoing[q];
     out.push_back(cell[i]);
     out.push_back(static_cast<double>(old_offset + i));
     AppendRecord(i, out);
-    owner_by_id[i] = {id[i], q};
   }
   std::sort(owner_by_id.begin(), owner_by_id.end());
   std::vector<std::vector<double>> history_out(nranks);
@@ -185,11 +189,11 @@ void Engine::Impl::Redistribute(std::vector<HistoryEntry>& history) {
       out.insert(out.end(), {Bits(h.a), Bits(h.b), h.s[0], h.s[1], h.s[2]});
     }
   }
-  // Received in rank order, so in one process's order; a stable sort by cell keeps it.
   for (int q = 0; q < nranks; ++q) {
     if (q != me) stats.sent_bytes += 8.0 * (outgoing[q].size() + history_out[q].size());
   }
-  std::vector<double> mine = ranks.Exchange(outgoing);
+  std::vector<int> from;
+  const std::vector<double> arrived = ranks.Exchange(outgoing, &from);
   const std::vector<double> pairs_in = ranks.Exchange(history_out);
   history.resize(pairs_in.size() / kHistoryRecord);
   for (std::size_t k = 0; k < history.size(); ++k) {
@@ -205,64 +209,108 @@ void Engine::Impl::Redistribute(std::vector<HistoryEntry>& history) {
                               return l.a == r.a && l.b == r.b;
                             }),
                 history.end());
-  const int owned = static_cast<int>(mine.size() / record);
-  std::vector<int> order(owned);
-  for (int k = 0; k < owned; ++k) order[k] = k;
-  std::stable_sort(order.begin(), order.end(), [&](int l, int r) {
-    return mine[l * record] < mine[r * record];
+
+  // The staying particles keep their places, the arrivals follow them. In one process's order
+  // the arrivals from lower ranks come first, then the staying ones, then those from higher
+  // ranks; a stable counting sort of that sequence by cell gives this rank's share of its order.
+  int staying = 0;
+  ForEachPerParticleArray([&](auto& v, std::size_t stride) {
+    std::size_t k = 0;
+    for (int i = 0; i < count; ++i) {
+      if (leaves[i]) continue;
+      if (k != static_cast<std::size_t>(i)) {
+        std::copy_n(v.begin() + i * stride, stride, v.begin() + k * stride);
+      }
+      ++k;
+    }
+    staying = static_cast<int>(k);
   });
+  {
+    int k = 0;
+    for (int i = 0; i < count; ++i) {
+      if (!leaves[i]) cell[k++] = cell[i];
+    }
+  }
+  const int arrivals = static_cast<int>(arrived.size() / record);
+  const int owned = staying + arrivals;
+  ForEachPerParticleArray([&](auto& v, std::size_t stride) { v.resize(owned * stride); });
+  ReadRecords(arrived.data() + 2, arrivals, record, staying);
+  cell.resize(owned);
+  for (int k = 0; k < arrivals; ++k) cell[staying + k] = static_cast<int>(arrived[k * record]);
+  int from_below = 0;
+  for (int q = 0; q < me; ++q) from_below += from[q] / static_cast<int>(record);
+  std::vector<int> sequence;
+  sequence.reserve(owned);
+  for (int k = 0; k < from_below; ++k) sequence.push_back(staying + k);
+  for (int k = 0; k < staying; ++k) sequence.push_back(k);
+  for (int k = from_below; k < arrivals; ++k) sequence.push_back(staying + k);
+  const int ncell = ncx * ncy * ncz;
+  cell_start.assign(ncell + 1, 0);
+  for (const int c : cell) ++cell_start[c + 1];
+  for (int c = 0; c < ncell; ++c) cell_start[c + 1] += cell_start[c];
+  std::vector<int> order(owned);
+  {
+    std::vector<int> fill(cell_start.begin(), cell_start.end() - 1);
+    for (const int i : sequence) order[fill[cell[i]]++] = i;
+  }
   const std::int64_t offset = ranks.ExclusiveSum(owned);
 
   // The ghosts: rank q needs the layer below its slab and the one above it (wrapped when
-  // periodic). Records lead with the cell and the new index in one process's order.
+  // periodic). Their records lead with the cell and the index in one process's order.
   std::vector<std::vector<int>> needed_by(ncz);
   for (int q = 0; q < nranks; ++q) {
     if (layer_begin[q] == layer_begin[q + 1] || q == me) continue;
     for (int layer : {layer_begin[q] - 1, layer_begin[q + 1]}) {
       if (opt.periodic_z) layer = (layer + ncz) % ncz;
       if (layer < 0 || layer >= ncz || owner_of_layer(layer) == q) continue;
-      if (std::find(needed_by[layer].begin(), needed_by[layer].end(), q) == needed_by[layer].end()) {
+      if (std::find(needed_by[layer].begin(), needed_by[layer].end(), q) ==
+          needed_by[layer].end()) {
         needed_by[layer].push_back(q);
       }
     }
   }
-  std::vector<double> sorted(static_cast<std::size_t>(owned) * record);
   std::vector<std::vector<double>> ghosts_out(nranks);
   std::vector<std::vector<int>> sent_index(nranks);
   for (int k = 0; k < owned; ++k) {
-    double* r = &sorted[k * record];
-    std::copy_n(&mine[order[k] * record], record, r);
-    r[1] = static_cast<double>(offset + k);
-    for (const int q : needed_by[static_cast<int>(r[0]) / layer_cells]) {
-      ghosts_out[q].insert(ghosts_out[q].end(), r, r + record);
+    const int i = order[k];
+    for (const int q : needed_by[cell[i] / layer_cells]) {
+      ghosts_out[q].push_back(cell[i]);
+      ghosts_out[q].push_back(static_cast<double>(offset + k));
+      AppendRecord(i, ghosts_out[q]);
       sent_index[q].push_back(k);
     }
   }
-  mine.clear();
-  mine.shrink_to_fit();
   for (const auto& out : ghosts_out) stats.sent_bytes += 8.0 * out.size();
-  std::vector<int> from;
   const std::vector<double> ghosts = ranks.Exchange(ghosts_out, &from);
 
-  // The arrays: the ghosts of lower ranks, the owned particles, the ghosts of higher ranks.
-  std::size_t below = 0;
-  for (int q = 0; q < me; ++q) below += from[q] / record;
-  const std::size_t all = ghosts.size() / record + owned;
-  std::vector<double> records(all * size);
+  // The arrays: the ghosts of lower ranks, the owned particles in order, the ghosts of higher
+  // ranks.
+  int below = 0;
+  for (int q = 0; q < me; ++q) below += from[q] / static_cast<int>(record);
+  const int above = static_cast<int>(ghosts.size() / record) - below;
+  const int all = below + owned + above;
+  ForEachPerParticleArray([&](auto& v, std::size_t stride) {
+    using T = typename std::decay_t<decltype(v)>::value_type;
+    const std::size_t bytes = v.size() * sizeof(T);
+    if (scratch.size() * sizeof(double) < bytes) scratch.resize(bytes / sizeof(double) + 1);
+    T* copy = reinterpret_cast<T*>(scratch.data());
+    std::copy(v.begin(), v.end(), copy);
+    v.resize(all * stride);
+    for (int k = 0; k < owned; ++k) {
+      std::copy_n(copy + order[k] * stride, stride, v.begin() + (below + k) * stride);
+    }
+  });
+  ReadRecords(ghosts.data() + 2, below, record, 0);
+  ReadRecords(ghosts.data() + below * record + 2, above, record, below + owned);
   cell_of.resize(all);
-  auto put = [&](std::size_t at, const double* r) {
-    cell_of[at] = static_cast<int>(r[0]);
-    std::copy_n(r + 2, size, &records[at * size]);
-  };
-  for (std::size_t k = 0; k < below; ++k) put(k, &ghosts[k * record]);
-  for (int k = 0; k < owned; ++k) put(below + k, &sorted[k * record]);
-  for (std::size_t k = below; k < ghosts.size() / record; ++k) {
-    put(owned + k, &ghosts[k * record]);
+  for (int k = 0; k < below; ++k) cell_of[k] = static_cast<int>(ghosts[k * record]);
+  for (int k = 0; k < owned; ++k) cell_of[below + k] = cell[order[k]];
+  for (int k = 0; k < above; ++k) {
+    cell_of[below + owned + k] = static_cast<int>(ghosts[(below + k) * record]);
   }
-  ReadRecords(records.data(), all);
-  own_begin = static_cast<int>(below);
-  own_end = own_begin + owned;
-  stats.ghosts = static_cast<std::int64_t>(all) - owned;
+  own_begin = below;
+  own_end = below + owned;
+  stats.ghosts = below + above;
 
   send_rank.clear();
   send_index.clear();
@@ -328,8 +376,8 @@ ParticleArrays Engine::Gather(bool everywhere) const {
   const std::vector<double> all = d.ranks.Gather(mine, everywhere);
   ParticleArrays out;
   const std::size_t count = all.size() / kFields;
-  std::vector<double>* fields[kFields - 1] = {&out.x,  &out.y,  &out.z,  &out.vx,
-                                              &out.vy, &out.vz, &out.wx, &out.wy,
+  std::vector<double>* fields[kFields - 1] = {&out.x,  &out.y,      &out.z,   &out.vx,
+                                              &out.vy, &out.vz,     &out.wx,  &out.wy,
                                               &out.wz, &out.radius, &out.mass};
   for (auto* f : fields) f->resize(count);
   out.id.resize(count);

@@ -149,8 +149,8 @@ std::vector<double> Ranks::Gather(const std::vector<double>& values, bool everyw
     MPI_Allgatherv(values.data(), count, MPI_DOUBLE, out.data(), counts.data(), at.data(),
                    MPI_DOUBLE, Comm(handle_));
   } else {
-    MPI_Gatherv(values.data(), count, MPI_DOUBLE, out.data(), counts.data(), at.data(),
-                MPI_DOUBLE, 0, Comm(handle_));
+    MPI_Gatherv(values.data(), count, MPI_DOUBLE, out.data(), counts.data(), at.data(), MPI_DOUBLE,
+                0, Comm(handle_));
   }
   return out;
 }
@@ -174,8 +174,8 @@ void Ranks::Trade(const std::vector<int>& send_rank, const std::vector<std::vect
 
 MpiSession::MpiSession(int* argc, char*** argv) {
   // Only under a launcher: OpenMPI's and MPICH's set these in every rank's environment.
-  const bool launched = std::getenv("OMPI_COMM_WORLD_SIZE") || std::getenv("PMI_SIZE") ||
-                        std::getenv("PMIX_RANK");
+  const bool launched =
+      std::getenv("OMPI_COMM_WORLD_SIZE") || std::getenv("PMI_SIZE") || std::getenv("PMIX_RANK");
   if (!launched || Running()) return;
   int provided = 0;
   // Only the thread that runs the engine calls MPI (the threads work between the calls).
@@ -212,9 +212,7 @@ std::vector<double> Ranks::Exchange(const std::vector<std::vector<double>>& outg
   if (from) *from = {static_cast<int>(outgoing.at(0).size())};
   return outgoing.at(0);
 }
-std::vector<double> Ranks::Gather(const std::vector<double>& values, bool) const {
-  return values;
-}
+std::vector<double> Ranks::Gather(const std::vector<double>& values, bool) const { return values; }
 void Ranks::Trade(const std::vector<int>&, const std::vector<std::vector<double>>&,
                   const std::vector<int>&, std::vector<std::vector<double>>&) const {}
 MpiSession::MpiSession(int*, char***) {}

@@ -40,8 +40,7 @@ class Ranks {
   // Point to point: send[k] goes to send_rank[k], receive[k] (sized by the caller) comes from
   // receive_rank[k]; each message sent here must be received there.
   void Trade(const std::vector<int>& send_rank, const std::vector<std::vector<double>>& send,
-             const std::vector<int>& receive_rank,
-             std::vector<std::vector<double>>& receive) const;
+             const std::vector<int>& receive_rank, std::vector<std::vector<double>>& receive) const;
 
  private:
   int handle_ = 0;  // the communicator's MPI_Fint (0 without MPI)
