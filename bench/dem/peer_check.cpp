@@ -110,6 +110,9 @@ int main(int argc, char** argv) {
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     const double cpu_seconds = cpu_now() - cpu_start;
     const double sent_per_step = (engine.stats().sent_bytes - sent_before) / timed;
+    // Over all ranks: the listed pairs (a pair across a face is listed by both) and the moves.
+    const long long all_pairs = ranks.Sum(engine.stats().pairs);
+    const long long moved = ranks.Sum(engine.stats().moved);
     const ParticleArrays state = engine.Gather();
     if (!ranks.root()) continue;
     const std::size_t count = state.size();
@@ -133,7 +136,8 @@ int main(int argc, char** argv) {
       continue;
     }
     std::printf(
-        "ranks %d  ghosts %lld  sent/step %.0f B  threads %d  particles %zu  steps %d+%d  KE "
+        "ranks %d  ghosts %lld  sent/step %.0f B  pairs_all_ranks %lld  moved %lld  threads %d  "
+        "particles %zu  steps %d+%d  KE "
         "%.6f J  mean_vz %.6f m/s  loop %.3f s  "
         "particle-steps/s %.4g  cpu %.3f s  cpu_psteps %.4g  rebuilds %lld  pairs %lld  active "
         "%lld "
@@ -141,9 +145,9 @@ int main(int argc, char** argv) {
         "%lld  wall_contacts %lld  "
         "max_overlap %.3g d  seconds: pairs %.3f walls %.3f scatter %.3f integrate %.3f "
         "rebuild %.3f\n",
-        ranks.size(), static_cast<long long>(engine.stats().ghosts), sent_per_step, t, count, warm,
-        timed, ke, vz, seconds, static_cast<double>(count) * timed / seconds, cpu_seconds,
-        static_cast<double>(count) * timed / cpu_seconds,
+        ranks.size(), static_cast<long long>(engine.stats().ghosts), sent_per_step, all_pairs,
+        moved, t, count, warm, timed, ke, vz, seconds, static_cast<double>(count) * timed / seconds,
+        cpu_seconds, static_cast<double>(count) * timed / cpu_seconds,
         static_cast<long long>(engine.stats().rebuilds),
         static_cast<long long>(engine.stats().pairs),
         static_cast<long long>(engine.stats().active_pairs),

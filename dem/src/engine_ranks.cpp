@@ -140,6 +140,11 @@ void Engine::Impl::Redistribute(std::vector<HistoryEntry>& history) {
   ranks.Sum(layer_weight);
   std::int64_t all_weight = 0;
   for (std::int64_t w : layer_weight) all_weight += w;
+  // A face moves by one layer only when that layer's whole weight is to gain: otherwise it
+  // would swing between two layers at every rebuild and move a layer's particles each time.
+  const std::vector<int> old_faces = layer_begin;
+  const bool same_grid =
+      static_cast<int>(old_faces.size()) == nranks + 1 && old_faces[nranks] == ncz;
   layer_begin.assign(nranks + 1, ncz);
   layer_begin[0] = 0;
   {
@@ -147,9 +152,21 @@ void Engine::Impl::Redistribute(std::vector<HistoryEntry>& history) {
     int layer = 0;
     for (int q = 1; q < nranks; ++q) {
       const double target = static_cast<double>(all_weight) * q / nranks;
-      while (layer < ncz && below + layer_weight[layer] / 2 < target)
+      while (layer < ncz && below + layer_weight[layer] / 2 < target) {
         below += layer_weight[layer++];
-      layer_begin[q] = std::max(layer, layer_begin[q - 1]);
+      }
+      int face = layer;
+      if (same_grid && std::abs(old_faces[q] - face) == 1) {
+        // The weight below the old face against the target, and the same for the new one.
+        std::int64_t below_old = below;
+        for (int l = face; l < old_faces[q]; ++l) below_old += layer_weight[l];
+        for (int l = old_faces[q]; l < face; ++l) below_old -= layer_weight[l];
+        const double miss_old = std::abs(static_cast<double>(below_old) - target);
+        const double miss_new = std::abs(static_cast<double>(below) - target);
+        const std::int64_t one_layer = layer_weight[std::min(face, old_faces[q])];
+        if (miss_old - miss_new < 0.5 * static_cast<double>(one_layer)) face = old_faces[q];
+      }
+      layer_begin[q] = std::max(face, layer_begin[q - 1]);
     }
   }
   auto owner_of_layer = [&](int layer) {
@@ -171,6 +188,7 @@ void Engine::Impl::Redistribute(std::vector<HistoryEntry>& history) {
     owner_by_id[i] = {id[i], q};
     if (q == me) continue;
     leaves[i] = 1;
+    ++stats.moved;
     std::vector<double>& out = outgoing[q];
     out.push_back(cell[i]);
     out.push_back(static_cast<double>(old_offset + i));

@@ -105,6 +105,41 @@ TEST(DemRanks, BenchSliceGivesTheBitsOfOneProcessAfter1000Steps) {
   }
 }
 
+TEST(DemRanks, OtherContactOptionsAndSymplecticEulerGiveTheBitsOfOneProcess) {
+  Slice s = BenchSlice(16);
+  CHUTELAB_REQUIRE(s.particles.size() == 14060u, "../shared/dem_bench/chute_init.data.gz");
+  s.options.integrator = Integrator::kSymplecticEuler;
+  s.options.particle_particle.tangential = TangentialModel::kNone;
+  s.options.particle_wall.damping = DampingModel::kNone;
+  omp_set_num_threads(1);
+  Engine one(s.options, s.walls, {}, Ranks::Self());
+  one.AddParticles(s.particles, false);
+  one.Step(500);
+  omp_set_num_threads(2);
+  Engine spread(s.options, s.walls, {}, Ranks::World());
+  spread.AddParticles(s.particles, false);
+  spread.Step(500);
+  ExpectSameBits(spread.Gather(true), one.Gather(), "no tangential spring, no wall damping");
+}
+
+// The slab faces split the particles, not the length: a bed in the first quarter of a long box
+// (not periodic) is shared half and half.
+TEST(DemRanks, SlabFacesFollowTheParticlesNotTheBox) {
+  Slice s = BenchSlice(0);
+  CHUTELAB_REQUIRE(s.particles.size() == 14060u, "../shared/dem_bench/chute_init.data.gz");
+  s.options.periodic_z = false;
+  s.options.box_hi.z() = 1.0;
+  omp_set_num_threads(1);
+  Engine spread(s.options, s.walls, {}, Ranks::World());
+  spread.AddParticles(s.particles, false);
+  spread.Step(200);
+  const std::int64_t ghosts = spread.stats().ghosts;
+  const double owned = static_cast<double>(spread.size()) - static_cast<double>(ghosts);
+  EXPECT_NEAR(owned / static_cast<double>(spread.total_size()), 0.5, 0.03);
+  EXPECT_GT(ghosts, 0);
+  EXPECT_LT(ghosts, 400);  // one cell layer of the other slab (about 195 particles)
+}
+
 // The slice in the frame co-rotating at 16 rpm, with a feed (slabs of new particles above the
 // bed every 100 steps, where free) and a sink (a half-space that the bed's upper edge crosses).
 ParticleArrays FedAndDrained(const Ranks& ranks, int threads, std::vector<SinkCount>* sinks,

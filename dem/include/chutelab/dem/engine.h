@@ -131,6 +131,7 @@ struct EngineStats {
   double max_overlap = 0;          // m, last step, over particle and wall contacts
   std::int64_t ghosts = 0;         // with ranks: other ranks' particles this rank holds
   double sent_bytes = 0;           // with ranks: sent to other ranks since the start
+  std::int64_t moved = 0;          // with ranks: particles this rank sent to another since then
   double contact_time_particle = 0;
   double contact_time_wall = 0;
   std::vector<std::string> warnings;
