@@ -202,6 +202,8 @@ struct Engine::Impl {
   std::vector<internal::HistoryEntry> CollectHistory() const;
   // The grid over the bounding box [p_lo, p_hi] of `particles` particles (over all ranks).
   void SetupCells(const Eigen::Vector3d& p_lo, const Eigen::Vector3d& p_hi, double particles);
+  // Particle order[k] to place at + k of every per-particle array, resized to `size` particles.
+  void Permute(const std::vector<int>& order, int at, int size);
   // One process's part of a rebuild: removes the particles that left, sorts by cell (stably, so
   // the order only depends on the state) and sets cell_of.
   void SortByCell();

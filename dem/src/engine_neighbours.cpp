@@ -94,6 +94,28 @@ std::vector<HistoryEntry> Engine::Impl::CollectHistory() const {
   return history;
 }
 
+void Engine::Impl::Permute(const std::vector<int>& order, int at, int size) {
+  const int count = static_cast<int>(order.size());
+  ForEachPerParticleArray([&](auto& v, std::size_t stride) {
+    using T = typename std::decay_t<decltype(v)>::value_type;
+    // The buffer is reused across rebuilds (no allocation once it has grown).
+    const std::size_t bytes = v.size() * sizeof(T);
+    if (scratch.size() * sizeof(double) < bytes) scratch.resize(bytes / sizeof(double) + 1);
+    T* copy = reinterpret_cast<T*>(scratch.data());
+    std::copy(v.begin(), v.end(), copy);
+    v.resize(static_cast<std::size_t>(size) * stride);
+    if (stride == 1) {
+#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
+      for (int k = 0; k < count; ++k) v[at + k] = copy[order[k]];
+    } else {
+#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
+      for (int k = 0; k < count; ++k) {
+        std::copy_n(copy + order[k] * stride, stride, v.begin() + (at + k) * stride);
+      }
+    }
+  });
+}
+
 void Engine::Impl::SortByCell() {
   if (pending_gone > 0) RemoveGone();
   const int count = static_cast<int>(n());
@@ -129,23 +151,7 @@ void Engine::Impl::SortByCell() {
     std::vector<int> fill(cell_start.begin(), cell_start.end() - 1);
     for (int i = 0; i < count; ++i) order[fill[cell[i]]++] = i;
   }
-  ForEachPerParticleArray([&](auto& v, std::size_t stride) {
-    using T = typename std::decay_t<decltype(v)>::value_type;
-    // The buffer is reused across rebuilds (no allocation once it has grown).
-    const std::size_t bytes = v.size() * sizeof(T);
-    if (scratch.size() * sizeof(double) < bytes) scratch.resize(bytes / sizeof(double) + 1);
-    T* copy = reinterpret_cast<T*>(scratch.data());
-    std::copy(v.begin(), v.end(), copy);
-    if (stride == 1) {
-#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
-      for (int k = 0; k < count; ++k) v[k] = copy[order[k]];
-    } else {
-#pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
-      for (int k = 0; k < count; ++k) {
-        std::copy_n(copy + order[k] * stride, stride, v.begin() + k * stride);
-      }
-    }
-  });
+  Permute(order, 0, count);
   cell_of.resize(count);
   for (int k = 0; k < count; ++k) cell_of[k] = cell[order[k]];
   own_begin = 0;

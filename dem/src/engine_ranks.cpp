@@ -307,17 +307,7 @@ void Engine::Impl::Redistribute(std::vector<HistoryEntry>& history) {
   for (int q = 0; q < me; ++q) below += from[q] / static_cast<int>(record);
   const int above = static_cast<int>(ghosts.size() / record) - below;
   const int all = below + owned + above;
-  ForEachPerParticleArray([&](auto& v, std::size_t stride) {
-    using T = typename std::decay_t<decltype(v)>::value_type;
-    const std::size_t bytes = v.size() * sizeof(T);
-    if (scratch.size() * sizeof(double) < bytes) scratch.resize(bytes / sizeof(double) + 1);
-    T* copy = reinterpret_cast<T*>(scratch.data());
-    std::copy(v.begin(), v.end(), copy);
-    v.resize(all * stride);
-    for (int k = 0; k < owned; ++k) {
-      std::copy_n(copy + order[k] * stride, stride, v.begin() + (below + k) * stride);
-    }
-  });
+  Permute(order, below, all);
   ReadRecords(ghosts.data() + 2, below, record, 0);
   ReadRecords(ghosts.data() + below * record + 2, above, record, below + owned);
   cell_of.resize(all);
