@@ -36,8 +36,10 @@ if(CHUTELAB_HAVE_MPI)
   else()
     set(ranks_tests dem_ranks)
   endif()
-  # OpenMPI refuses root without the first two (CI runs as root); the third keeps OpenMPI's own
-  # allocations out of LeakSanitizer's report.
+  # OpenMPI refuses root without the first two (CI runs as root). Under ASan, LeakSanitizer
+  # would report what OpenMPI keeps until exit (in libmpi and in components whose frames it
+  # cannot name, so no suppression matches); the engine's code is leak-checked by dem_tests,
+  # and ASan's other checks stay on here.
   set_tests_properties(${ranks_tests} PROPERTIES TIMEOUT 900 PROCESSORS 2 ENVIRONMENT
-    "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan_mpi.supp")
+    "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;ASAN_OPTIONS=detect_leaks=0")
 endif()

@@ -123,7 +123,8 @@ TEST(DemRanks, OtherContactOptionsAndSymplecticEulerGiveTheBitsOfOneProcess) {
 }
 
 // The slab faces split the particles, not the length: a bed in the first quarter of a long box
-// (not periodic) is shared half and half.
+// (not periodic) is shared half and half. Checked at the first rebuild, before any cost is
+// measured (the measured costs then move the faces by the ranks' speed, which a test cannot fix).
 TEST(DemRanks, SlabFacesFollowTheParticlesNotTheBox) {
   Slice s = BenchSlice(0);
   CHUTELAB_REQUIRE(s.particles.size() == 14060u, "../shared/dem_bench/chute_init.data.gz");
@@ -132,10 +133,10 @@ TEST(DemRanks, SlabFacesFollowTheParticlesNotTheBox) {
   omp_set_num_threads(1);
   Engine spread(s.options, s.walls, {}, Ranks::World());
   spread.AddParticles(s.particles, false);
-  spread.Step(200);
   const std::int64_t ghosts = spread.stats().ghosts;
   const double owned = static_cast<double>(spread.size()) - static_cast<double>(ghosts);
-  EXPECT_NEAR(owned / static_cast<double>(spread.total_size()), 0.5, 0.03);
+  EXPECT_NEAR(owned / static_cast<double>(spread.total_size()), 0.5, 0.03)
+      << "rank " << Ranks::World().rank();
   EXPECT_GT(ghosts, 0);
   EXPECT_LT(ghosts, 400);  // one cell layer of the other slab (about 195 particles)
 }
