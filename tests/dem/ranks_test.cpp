@@ -1,7 +1,7 @@
-// The engine over two MPI ranks gives the bits of one process. Runs under `mpirun -np 2` (ctest
-// does so); each rank also runs the one-process reference on MPI_COMM_SELF, so one launch
-// compares both. Checks stay non-fatal: a rank that returned early would leave the other
-// waiting in a collective.
+// The engine over MPI ranks gives the bits of one process. Runs under `mpirun -np 2` (ctest does
+// so; any count of two or more works); each rank also runs the one-process reference on
+// MPI_COMM_SELF, so one launch compares both. Checks stay non-fatal: a rank that returned early
+// would leave the other waiting in a collective.
 #include <gtest/gtest.h>
 #include <omp.h>
 
@@ -80,8 +80,8 @@ void ExpectSameBits(const ParticleArrays& a, const ParticleArrays& b, const std:
   EXPECT_EQ(differing, 0) << what << ": values that differ in their bits";
 }
 
-TEST(DemRanks, RunsOnTwoRanks) {
-  ASSERT_EQ(Ranks::World().size(), 2) << "this suite runs under mpirun -np 2 (see ctest)";
+TEST(DemRanks, RunsOnSeveralRanks) {
+  ASSERT_GE(Ranks::World().size(), 2) << "this suite runs under mpirun -np 2 (see ctest)";
 }
 
 TEST(DemRanks, BenchSliceGivesTheBitsOfOneProcessAfter1000Steps) {
@@ -123,7 +123,7 @@ TEST(DemRanks, OtherContactOptionsAndSymplecticEulerGiveTheBitsOfOneProcess) {
 }
 
 // The slab faces split the particles, not the length: a bed in the first quarter of a long box
-// (not periodic) is shared half and half. Checked at the first rebuild, before any cost is
+// (not periodic) is shared evenly. Checked at the first rebuild, before any cost is
 // measured (the measured costs then move the faces by the ranks' speed, which a test cannot fix).
 TEST(DemRanks, SlabFacesFollowTheParticlesNotTheBox) {
   Slice s = BenchSlice(0);
@@ -135,10 +135,10 @@ TEST(DemRanks, SlabFacesFollowTheParticlesNotTheBox) {
   spread.AddParticles(s.particles, false);
   const std::int64_t ghosts = spread.stats().ghosts;
   const double owned = static_cast<double>(spread.size()) - static_cast<double>(ghosts);
-  EXPECT_NEAR(owned / static_cast<double>(spread.total_size()), 0.5, 0.03)
+  EXPECT_NEAR(owned / static_cast<double>(spread.total_size()), 1.0 / Ranks::World().size(), 0.03)
       << "rank " << Ranks::World().rank();
   EXPECT_GT(ghosts, 0);
-  EXPECT_LT(ghosts, 400);  // one cell layer of the other slab (about 195 particles)
+  EXPECT_LT(ghosts, 800);  // a cell layer on either side (about 195 particles each)
 }
 
 // The slice in the frame co-rotating at 16 rpm, with a feed (slabs of new particles above the
