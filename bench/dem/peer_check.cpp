@@ -109,8 +109,11 @@ int main(int argc, char** argv) {
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     const double cpu_seconds = cpu_now() - cpu_start;
-    const double sent_per_step = (engine.stats().sent_bytes - sent_before) / timed;
-    // Over all ranks: the listed pairs (a pair across a face is listed by both) and the moves.
+    // Over all ranks: the bytes sent, the ghosts held, the listed pairs and the moves.
+    const double sent_per_step =
+        static_cast<double>(ranks.Sum(std::llround(engine.stats().sent_bytes - sent_before))) /
+        timed;
+    const long long ghosts = ranks.Sum(engine.stats().ghosts);
     const long long all_pairs = ranks.Sum(engine.stats().pairs);
     const long long moved = ranks.Sum(engine.stats().moved);
     const ParticleArrays state = engine.Gather();
@@ -145,9 +148,9 @@ int main(int argc, char** argv) {
         "%lld  wall_contacts %lld  "
         "max_overlap %.3g d  seconds: pairs %.3f walls %.3f scatter %.3f integrate %.3f "
         "rebuild %.3f\n",
-        ranks.size(), static_cast<long long>(engine.stats().ghosts), sent_per_step, all_pairs,
-        moved, t, count, warm, timed, ke, vz, seconds, static_cast<double>(count) * timed / seconds,
-        cpu_seconds, static_cast<double>(count) * timed / cpu_seconds,
+        ranks.size(), ghosts, sent_per_step, all_pairs, moved, t, count, warm, timed, ke, vz,
+        seconds, static_cast<double>(count) * timed / seconds, cpu_seconds,
+        static_cast<double>(count) * timed / cpu_seconds,
         static_cast<long long>(engine.stats().rebuilds),
         static_cast<long long>(engine.stats().pairs),
         static_cast<long long>(engine.stats().active_pairs),

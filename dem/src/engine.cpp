@@ -129,7 +129,7 @@ Engine& Engine::operator=(Engine&&) noexcept = default;
 bool Engine::IsFree(const Eigen::Vector3d& position, double radius, double gap) const {
   const auto& d = *impl_;
   bool taken = false;
-  for (int i = d.own_begin; i < d.own_end && !taken; ++i) {
+  for (int i = 0; i < d.own_end && !taken; ++i) {
     const double dx = d.x[i] - position.x(), dy = d.y[i] - position.y(), dz = d.z[i] - position.z();
     const double rs = d.rad[i] + radius + gap;
     taken = dx * dx + dy * dy + dz * dz < rs * rs;
@@ -255,7 +255,7 @@ double Engine::TotalMass() const {
     return sum;
   }
   const std::vector<double> all =
-      d.ranks.Gather(std::vector<double>(d.mass.begin() + d.own_begin, d.mass.begin() + d.own_end));
+      d.ranks.Gather(std::vector<double>(d.mass.begin(), d.mass.begin() + d.own_end));
   std::vector<double> sum(1, 0.0);
   for (double m : all) sum[0] += m;
   d.ranks.Broadcast(sum);
@@ -320,8 +320,8 @@ EnergyReport Engine::Energies() const {
   EnergyReport e;
   const Eigen::Vector3d omega = d.opt.frame_omega;
   // This rank's particles and the pairs of their rows (each pair once over the ranks).
-  const std::size_t begin = d.own_begin, end = d.own_end;
-  for (std::size_t i = begin; i < end; ++i) {
+  const std::size_t end = d.own_end;
+  for (std::size_t i = 0; i < end; ++i) {
     const double m = d.mass[i];
     e.kinetic += 0.5 * m * (d.vx[i] * d.vx[i] + d.vy[i] * d.vy[i] + d.vz[i] * d.vz[i]);
     e.rotational +=
@@ -331,7 +331,7 @@ EnergyReport Engine::Energies() const {
         -m * d.opt.gravity.dot(r) - 0.5 * m * omega.cross(r - d.opt.axis_point).squaredNorm();
   }
   const double len_z = d.opt.box_hi.z() - d.opt.box_lo.z();
-  for (std::size_t i = begin; i < end && !d.nbr_start.empty(); ++i) {
+  for (std::size_t i = 0; i < end && !d.nbr_start.empty(); ++i) {
     for (int p = d.nbr_start[i]; p < d.nbr_start[i + 1]; ++p) {
       const int j = d.nbr[p];
       const double dx = d.x[i] - d.x[j], dy = d.y[i] - d.y[j];
@@ -346,7 +346,7 @@ EnergyReport Engine::Energies() const {
     }
   }
   const std::size_t nw = d.walls.size();
-  for (std::size_t i = begin; i < end; ++i) {
+  for (std::size_t i = 0; i < end; ++i) {
     for (std::size_t w = 0; w < nw; ++w) {
       const Wall& wall = d.walls[w];
       double gap = 0;

@@ -20,8 +20,8 @@ void Engine::Save(H5File* file, const std::string& group) const {
   const std::size_t nw = d.walls.size();
   const std::size_t record = 19 + 4 * nw;
   std::vector<double> mine;
-  mine.reserve(record * static_cast<std::size_t>(d.own_end - d.own_begin));
-  for (int i = d.own_begin; i < d.own_end; ++i) {
+  mine.reserve(record * static_cast<std::size_t>(d.own_end));
+  for (int i = 0; i < d.own_end; ++i) {
     mine.insert(mine.end(),
                 {d.x[i], d.y[i], d.z[i], d.vx[i], d.vy[i], d.vz[i], d.wx[i], d.wy[i], d.wz[i],
                  d.fx[i], d.fy[i], d.fz[i], d.tx[i], d.ty[i], d.tz[i], d.rad[i], d.density[i],

@@ -12,9 +12,8 @@
 namespace chutelab::dem {
 
 void Engine::Impl::Partition() {
-  // The owned particles are split; part 0 also takes the rows of the lower ghosts (their pairs
-  // with owned particles), which are neither kicked nor drifted.
-  const int count = own_end - own_begin;
+  // The owned particles are split (the ghosts after them are in no part).
+  const int count = own_end;
   const int np =
       !opt.track_energy && count > opt.parallel_min_particles ? omp_get_max_threads() : 1;
   if (!split_again && static_cast<int>(part_begin.size()) == np + 1 && part_begin[np] == own_end) {
@@ -61,8 +60,7 @@ void Engine::Impl::Partition() {
   part_begin[0] = 0;
   for (int k = 1; k < np; ++k) {
     at += share[k - 1];
-    part_begin[k] = std::clamp(own_begin + static_cast<int>(std::lround(at * count)),
-                               std::max(part_begin[k - 1], own_begin), own_end);
+    part_begin[k] = std::clamp(static_cast<int>(std::lround(at * count)), part_begin[k - 1], count);
   }
   part_begin[np] = own_end;
   for (const int i : dirty) {
@@ -103,7 +101,7 @@ void Engine::Impl::Scatter(int k) {
   // first (their rows come first, and j > i), from those parts' cross lists; then its own
   // part's contacts. So the bits do not depend on the number of parts.
   Part& part = parts[k];
-  const int first = OwnedBegin(k), last = part_begin[k + 1];
+  const int first = part_begin[k], last = part_begin[k + 1];
   const bool track = opt.track_energy;
   double* FX = fx.data();
   double* FY = fy.data();
@@ -141,23 +139,18 @@ void Engine::Impl::Scatter(int k) {
     TZ[j] -= R[j] * cf.c[2];
     mark(j);
   };
+  // Pairs with an earlier particle: of lower ranks (their rows come first), then of earlier
+  // parts.
+  for (const ContactForce& cf : face_forces) {
+    if (cf.j >= first && cf.j < last) add_to_j(cf);
+  }
   for (int q = 0; q < k; ++q) {
     for (const int index : parts[q].cross) {
       const ContactForce& cf = parts[q].contacts[index];
       if (cf.j >= first && cf.j < last) add_to_j(cf);
     }
   }
-  // Part 0's contacts start with those of the lower ghosts' rows (ascending rows): only their
-  // owned particles receive a force.
-  const auto owned_rows =
-      std::partition_point(part.contacts.begin(), part.contacts.end(),
-                           [first](const ContactForce& cf) { return cf.i < first; });
-  part.first_owned_contact = static_cast<int>(owned_rows - part.contacts.begin());
-  for (auto cf = part.contacts.begin(); cf != owned_rows; ++cf) {
-    if (cf->j >= first && cf->j < last) add_to_j(*cf);
-  }
-  for (auto it = owned_rows; it != part.contacts.end(); ++it) {
-    const ContactForce& cf = *it;
+  for (const ContactForce& cf : part.contacts) {
     const int i = cf.i;
     FX[i] += cf.f[0];
     FY[i] += cf.f[1];
@@ -228,6 +221,9 @@ void Engine::Impl::ComputeForces() {
       if (t == 0) t_walls = part_end;
     }
 #pragma omp barrier
+#pragma omp master
+    SendFaceForces();
+#pragma omp barrier
     // The tally starts from the contacts that ended (one part when tracking).
     if (track) std::copy(ended.begin(), ended.end(), diss.begin());
     for (int k = t; k < np; k += nt) {
@@ -246,12 +242,13 @@ void Engine::Impl::ComputeForces() {
   seconds.pairs += t_pairs - start;
   seconds.walls += t_walls - t_pairs;
   seconds.scatter += now - t_walls;
-  rank_busy += now - work_start;
-  rank_particle_steps += own_end - own_begin;
+  rank_busy += now - work_start - face_wait;
+  face_wait = 0;
+  rank_particle_steps += own_end;
   std::int64_t active_pairs = 0;
   for (const Part& part : parts) active_pairs += static_cast<std::int64_t>(part.active.size());
   stats.active_pairs = active_pairs;
-  stats.contacts = contacts - parts[0].first_owned_contact;  // other ranks count those
+  stats.contacts = contacts;
   stats.wall_contacts = wall_contacts;
   stats.max_overlap = max_overlap;
   forces_valid = true;

@@ -75,24 +75,26 @@ inline bool WallContact(const Wall& wall, double px, double py, double pz, doubl
 struct Engine::Impl {
   EngineOptions opt;
   // The ranks the particles are spread over (engine_ranks.cpp). Each owns the particles of a
-  // slab of whole cell layers along z, [own_begin, own_end) of its arrays; before and after them
-  // the ghosts, copies of the other ranks' particles in the cell layer on either side of the
-  // slab. All are in the order of one process (the stable cell order of the whole state), so
-  // every rank lists, computes and sums its particles' pairs exactly as one process would.
+  // slab of whole cell layers along z, [0, own_end) of its arrays; after them the ghosts, copies
+  // of the higher ranks' particles in the cell layer on either side of the slab. All are in the
+  // order of one process (the stable cell order of the whole state), so every rank lists,
+  // computes and sums its particles' pairs exactly as one process would.
   Ranks ranks;
-  int own_begin = 0, own_end = 0;
+  int own_end = 0;
   std::int64_t total = 0;        // particles over all ranks (after the last rebuild or removal)
   std::vector<int> layer_begin;  // rank q owns the cell layers [layer_begin[q], layer_begin[q + 1])
   // The ghosts' traffic between rebuilds: send_index[k] are the owned particles whose state goes
   // to send_rank[k] before each force evaluation; the ghosts from receive_rank[k] are the
-  // particles [receive_at[k], receive_at[k] + receive_count[k]).
-  std::vector<int> send_rank, receive_rank, receive_at, receive_count;
+  // particles [receive_at[k], receive_at[k] + receive_count[k]). Ghost own_end + g came from
+  // receive_rank[ghost_block[g]], the ghost_slot[g]-th it sent.
+  std::vector<int> send_rank, receive_rank, receive_at, receive_count, ghost_block, ghost_slot;
   std::vector<std::vector<int>> send_index;
-  std::vector<std::vector<double>> send_buffer, receive_buffer;
+  std::vector<std::vector<double>> send_buffer, receive_buffer, face_out, face_in;
   // Seconds of work (not waiting for other ranks) and particle-steps since the last rebuild:
   // the cost per particle-step that moves the slab faces.
   double rank_busy = 0;
   double rank_particle_steps = 0;
+  double face_wait = 0;  // seconds in SendFaceForces's exchange during this force evaluation
   std::vector<Wall> walls;
   std::vector<Sink> sinks;
   internal::Coef pp, pw;
@@ -141,11 +143,11 @@ struct Engine::Impl {
     std::vector<int> cross;              // indices of those whose second particle a later part owns
     std::vector<int> dirty;              // its particles whose force or torque may be non-zero
     int cand_begin = 0, cand_end = 0;    // its wall candidates
-    int first_owned_contact = 0;         // part 0: its contacts before are of ghost rows
     double busy = 0;  // seconds of work on it since the parts were made (not waiting)
   };
   std::vector<Part> parts;
   std::vector<int> part_begin;
+  std::vector<ContactForce> face_forces;  // from lower ranks' pairs this step, in their order
   bool split_again = true;  // set by a rebuild: the sizes follow the parts' measured speed
   // After a rebuild (which permutes the arrays) every particle may hold a force (the dirty
   // lists are void) until the next force evaluation clears them all.
@@ -210,12 +212,15 @@ struct Engine::Impl {
   // This rank's part of a rebuild (engine_ranks.cpp): drops the ghosts and the particles that
   // left, moves each particle to the rank that owns its cell layer (the faces follow the
   // measured cost), sorts by cell, receives the new ghosts and keeps of `history` what its
-  // pairs need. Sets cell_of, own_begin and own_end.
+  // pairs need. Sets cell_of and own_end.
   void Redistribute(std::vector<internal::HistoryEntry>& history);
   // Keeps only the owned particles (the lists are void until the rebuild).
   void DropGhosts();
   // The owned particles' positions, velocities and spins to the ranks that hold them as ghosts.
   void SendGhosts();
+  // This rank's pair forces on ghosts to their owners, and theirs on this rank's particles into
+  // face_forces (the pairs of an earlier particle, so they come first in one process's sums).
+  void SendFaceForces();
   // One record per particle (every per-particle array) for the traffic between ranks.
   std::size_t RecordSize();
   void AppendRecord(int i, std::vector<double>& out);
@@ -238,8 +243,6 @@ struct Engine::Impl {
   void KickDriftAndCheck(int kicks, double h);
   // The largest displacement of a particle from its drifting reference since the rebuild.
   double MaxDeviation() const;
-  // The first particle of part k that this rank owns (part 0 starts with the lower ghosts).
-  int OwnedBegin(int k) const { return k == 0 ? own_begin : part_begin[k]; }
   // Marks and counts the particles that left (through a sink, or out of the domain).
   void MarkLeaving();
   // Removes the marked particles from the arrays (the lists are void until the rebuild).

@@ -200,7 +200,7 @@ Kicker MakeKicker(const EngineOptions& opt, double h, std::vector<double>& vx,
 void Engine::Impl::ThrowNonFinite() {
   // The lowest id over the ranks, so that every rank reports the same particle.
   double first = std::numeric_limits<double>::infinity();
-  for (int i = own_begin; i < own_end; ++i) {
+  for (int i = 0; i < own_end; ++i) {
     if (!std::isfinite(x[i] + y[i] + z[i] + vx[i] + vy[i] + vz[i] + wx[i] + wy[i] + wz[i])) {
       first = std::min(first, static_cast<double>(id[i]));
     }
@@ -390,7 +390,7 @@ void Engine::Impl::Kick(double h) {
   const GravityDrift g = MakeDrift(*this, k, 1, h);
 #pragma omp parallel num_threads(np)
   for (int p = omp_get_thread_num(); p < np; p += omp_get_num_threads()) {
-    const int begin = OwnedBegin(p), end = part_begin[p + 1];
+    const int begin = part_begin[p], end = part_begin[p + 1];
     if (gravity_only) {
       for (int i = begin; i < end; ++i) k.Plain(i, HF[i] != 0);
       continue;
@@ -439,7 +439,7 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
     DriftMaxima mine;
     for (int k = t; k < np; k += nt) {
       const double part_start = omp_get_wtime();
-      const int begin = OwnedBegin(k), end = part_begin[k + 1];
+      const int begin = part_begin[k], end = part_begin[k + 1];
       double spins = 0;  // without rotation, spins change only with a torque
       auto kick = [&](int i) {
         for (int m_kick = 0; m_kick < kicks; ++m_kick) {
@@ -525,7 +525,7 @@ double Engine::Impl::MaxDeviation() const {
   const double tau = static_cast<double>(step - rebuild_step) * opt.dt;
   const double sx = drift_velocity.x() * tau, sy = drift_velocity.y() * tau,
                sz = drift_velocity.z() * tau;
-  const int begin = own_begin, end = own_end;
+  const int begin = 0, end = own_end;
   const double* X = x.data();
   const double* Y = y.data();
   const double* Z = z.data();
@@ -548,7 +548,7 @@ void Engine::Impl::MarkLeaving() {
   // the order of one process, so the sums are its bits.
   const Eigen::Vector3d lo = opt.box_lo, hi = opt.box_hi;
   std::vector<double> left;
-  for (int i = own_begin; i < own_end; ++i) {
+  for (int i = 0; i < own_end; ++i) {
     if (gone[i]) continue;
     const Eigen::Vector3d r(x[i], y[i], z[i]);
     int sink = -1;

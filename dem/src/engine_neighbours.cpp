@@ -71,13 +71,11 @@ void Engine::Impl::SetupCells(const Eigen::Vector3d& p_lo, const Eigen::Vector3d
 std::vector<HistoryEntry> Engine::Impl::CollectHistory() const {
   std::vector<HistoryEntry> history;
   // The list may predate particles just appended (AddParticles): only listed ones have history.
-  // With ranks: the pairs of this rank's particles (a ghost row's pair with a ghost may be stale).
   const int count = nbr_start.empty() ? 0 : static_cast<int>(nbr_start.size()) - 1;
   for (int i = 0; i < count; ++i) {
     for (int p = nbr_start[i]; p < nbr_start[i + 1]; ++p) {
       if (!touching[p]) continue;
       const int j = nbr[p];
-      if (i < own_begin && (j < own_begin || j >= own_end)) continue;
       const double* s = &shear[3 * p];
       if (s[0] == 0 && s[1] == 0 && s[2] == 0) continue;
       HistoryEntry h;
@@ -154,7 +152,6 @@ void Engine::Impl::SortByCell() {
   Permute(order, 0, count);
   cell_of.resize(count);
   for (int k = 0; k < count; ++k) cell_of[k] = cell[order[k]];
-  own_begin = 0;
   own_end = count;
 }
 
@@ -298,7 +295,7 @@ void Engine::Impl::Rebuild(const std::vector<HistoryEntry>* given_history) {
   if ((distributed() ? total : count) > 0) {
     Eigen::Vector3d v_lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
     Eigen::Vector3d v_hi = -v_lo;
-    for (int i = own_begin; i < own_end; ++i) {
+    for (int i = 0; i < own_end; ++i) {
       v_lo = v_lo.cwiseMin(Eigen::Vector3d(vx[i], vy[i], vz[i]));
       v_hi = v_hi.cwiseMax(Eigen::Vector3d(vx[i], vy[i], vz[i]));
     }
@@ -336,14 +333,14 @@ void Engine::Impl::FindWallCandidates() {
   const int count = static_cast<int>(n());
   std::vector<std::uint8_t> near(count, 0);
 #pragma omp parallel for schedule(static) if (count > opt.parallel_min_particles)
-  for (int i = own_begin; i < own_end; ++i) {
+  for (int i = 0; i < own_end; ++i) {
     for (std::size_t w = 0; w < nw && !near[i]; ++w) {
       double normal[3], gap;
       near[i] = wall_touch[i * nw + w] ||
                 WallContact(walls[w], x[i], y[i], z[i], rad[i] + opt.skin, normal, &gap);
     }
   }
-  for (int i = own_begin; i < own_end; ++i) {
+  for (int i = 0; i < own_end; ++i) {
     if (near[i]) wall_cand.push_back(i);
   }
   wall_buf.resize(7 * wall_cand.size());

@@ -74,13 +74,8 @@ void Engine::Impl::ReadRecords(const double* records, std::size_t count, std::si
 }
 
 void Engine::Impl::DropGhosts() {
-  if (own_begin == 0 && own_end == static_cast<int>(n())) return;
-  ForEachPerParticleArray([&](auto& v, std::size_t stride) {
-    std::copy(v.begin() + own_begin * stride, v.begin() + own_end * stride, v.begin());
-    v.resize((own_end - own_begin) * stride);
-  });
-  own_end -= own_begin;
-  own_begin = 0;
+  if (own_end == static_cast<int>(n())) return;
+  ForEachPerParticleArray([&](auto& v, std::size_t stride) { v.resize(own_end * stride); });
   nbr_start.clear();
   need_rebuild = true;
 }
@@ -273,14 +268,16 @@ void Engine::Impl::Redistribute(std::vector<HistoryEntry>& history) {
   }
   const std::int64_t offset = ranks.ExclusiveSum(owned);
 
-  // The ghosts: rank q needs the layer below its slab and the one above it (wrapped when
-  // periodic). Their records lead with the cell and the index in one process's order.
+  // The ghosts: rank q needs the particles of the layer below its slab and of the one above it
+  // (wrapped when periodic) that come later in one process's order, those of higher ranks: a
+  // pair with an earlier particle is in that particle's row, on its rank (see SendFaceForces).
+  // Their records lead with the cell and the index in one process's order.
   std::vector<std::vector<int>> needed_by(ncz);
   for (int q = 0; q < nranks; ++q) {
-    if (layer_begin[q] == layer_begin[q + 1] || q == me) continue;
+    if (layer_begin[q] == layer_begin[q + 1] || q >= me) continue;
     for (int layer : {layer_begin[q] - 1, layer_begin[q + 1]}) {
       if (opt.periodic_z) layer = (layer + ncz) % ncz;
-      if (layer < 0 || layer >= ncz || owner_of_layer(layer) == q) continue;
+      if (layer < 0 || layer >= ncz || owner_of_layer(layer) != me) continue;
       if (std::find(needed_by[layer].begin(), needed_by[layer].end(), q) ==
           needed_by[layer].end()) {
         needed_by[layer].push_back(q);
@@ -301,48 +298,47 @@ void Engine::Impl::Redistribute(std::vector<HistoryEntry>& history) {
   for (const auto& out : ghosts_out) stats.sent_bytes += 8.0 * out.size();
   const std::vector<double> ghosts = ranks.Exchange(ghosts_out, &from);
 
-  // The arrays: the ghosts of lower ranks, the owned particles in order, the ghosts of higher
-  // ranks.
-  int below = 0;
-  for (int q = 0; q < me; ++q) below += from[q] / static_cast<int>(record);
-  const int above = static_cast<int>(ghosts.size() / record) - below;
-  const int all = below + owned + above;
-  Permute(order, below, all);
-  ReadRecords(ghosts.data() + 2, below, record, 0);
-  ReadRecords(ghosts.data() + below * record + 2, above, record, below + owned);
+  // The arrays: the owned particles in order, then the ghosts (in rank order, so in one
+  // process's order).
+  const int received = static_cast<int>(ghosts.size() / record);
+  const int all = owned + received;
+  Permute(order, 0, all);
+  ReadRecords(ghosts.data() + 2, received, record, owned);
   cell_of.resize(all);
-  for (int k = 0; k < below; ++k) cell_of[k] = static_cast<int>(ghosts[k * record]);
-  for (int k = 0; k < owned; ++k) cell_of[below + k] = cell[order[k]];
-  for (int k = 0; k < above; ++k) {
-    cell_of[below + owned + k] = static_cast<int>(ghosts[(below + k) * record]);
-  }
-  own_begin = below;
-  own_end = below + owned;
-  stats.ghosts = below + above;
+  for (int k = 0; k < owned; ++k) cell_of[k] = cell[order[k]];
+  for (int k = 0; k < received; ++k) cell_of[owned + k] = static_cast<int>(ghosts[k * record]);
+  own_end = owned;
+  stats.ghosts = received;
 
   send_rank.clear();
   send_index.clear();
   receive_rank.clear();
   receive_at.clear();
   receive_count.clear();
-  std::size_t at = 0;
+  ghost_block.assign(received, 0);
+  ghost_slot.assign(received, 0);
+  int at = own_end;
   for (int q = 0; q < nranks; ++q) {
-    if (q == me) at = own_end;
     if (!sent_index[q].empty()) {
       send_rank.push_back(q);
       send_index.push_back(sent_index[q]);
-      for (int& i : send_index.back()) i += own_begin;
     }
     const int got = from[q] / static_cast<int>(record);
     if (got > 0) {
+      for (int m = 0; m < got; ++m) {
+        ghost_block[at - own_end + m] = static_cast<int>(receive_rank.size());
+        ghost_slot[at - own_end + m] = m;
+      }
       receive_rank.push_back(q);
-      receive_at.push_back(static_cast<int>(at));
+      receive_at.push_back(at);
       receive_count.push_back(got);
       at += got;
     }
   }
   send_buffer.resize(send_rank.size());
   receive_buffer.resize(receive_rank.size());
+  face_out.resize(receive_rank.size());
+  face_in.resize(send_rank.size());
   rank_busy = 0;
   rank_particle_steps = 0;
 }
@@ -372,12 +368,49 @@ void Engine::Impl::SendGhosts() {
   }
 }
 
+void Engine::Impl::SendFaceForces() {
+  face_forces.clear();
+  if (!distributed()) return;
+  // This rank's contacts with ghosts, in pair order (the parts in order, each part's cross
+  // list in order), back to the ghosts' owners: their slot in what the owner sent, f and c.
+  for (auto& out : face_out) out.clear();
+  for (const Part& part : parts) {
+    for (const int index : part.cross) {
+      const ContactForce& cf = part.contacts[index];
+      if (cf.j < own_end) continue;
+      const int g = cf.j - own_end;
+      face_out[ghost_block[g]].insert(face_out[ghost_block[g]].end(),
+                                      {static_cast<double>(ghost_slot[g]), cf.f[0], cf.f[1],
+                                       cf.f[2], cf.c[0], cf.c[1], cf.c[2]});
+    }
+  }
+  for (const auto& out : face_out) stats.sent_bytes += 8.0 * out.size();
+  const double wait_start = omp_get_wtime();  // waiting, not work (the load balance's cost)
+  ranks.TradeAnySize(receive_rank, face_out, send_rank, face_in);
+  face_wait += omp_get_wtime() - wait_start;
+  // From the lower ranks in rank order, each in its pair order: the order of one process.
+  for (std::size_t k = 0; k < send_rank.size(); ++k) {
+    const std::vector<double>& in = face_in[k];
+    for (std::size_t r = 0; r + 6 < in.size(); r += 7) {
+      ContactForce cf;
+      cf.i = -1;
+      cf.j = send_index[k][static_cast<std::size_t>(in[r])];
+      for (int c = 0; c < 3; ++c) {
+        cf.f[c] = in[r + 1 + c];
+        cf.c[c] = in[r + 4 + c];
+      }
+      cf.diss = 0;
+      face_forces.push_back(cf);
+    }
+  }
+}
+
 ParticleArrays Engine::Gather(bool everywhere) const {
   const auto& d = *impl_;
   constexpr int kFields = 12;
   std::vector<double> mine;
-  mine.reserve(kFields * static_cast<std::size_t>(d.own_end - d.own_begin));
-  for (int i = d.own_begin; i < d.own_end; ++i) {
+  mine.reserve(kFields * static_cast<std::size_t>(d.own_end));
+  for (int i = 0; i < d.own_end; ++i) {
     mine.insert(mine.end(), {d.x[i], d.y[i], d.z[i], d.vx[i], d.vy[i], d.vz[i], d.wx[i], d.wy[i],
                              d.wz[i], d.rad[i], d.mass[i], Bits(d.id[i])});
   }

@@ -172,6 +172,28 @@ void Ranks::Trade(const std::vector<int>& send_rank, const std::vector<std::vect
   MPI_Waitall(static_cast<int>(requests.size()), requests.data(), MPI_STATUSES_IGNORE);
 }
 
+void Ranks::TradeAnySize(const std::vector<int>& send_rank,
+                         const std::vector<std::vector<double>>& send,
+                         const std::vector<int>& receive_rank,
+                         std::vector<std::vector<double>>& receive) const {
+  if (size_ == 1) return;
+  std::vector<MPI_Request> requests(send_rank.size());
+  for (std::size_t k = 0; k < send_rank.size(); ++k) {
+    MPI_Isend(send[k].data(), static_cast<int>(send[k].size()), MPI_DOUBLE, send_rank[k], 8,
+              Comm(handle_), &requests[k]);
+  }
+  for (std::size_t k = 0; k < receive_rank.size(); ++k) {
+    MPI_Status status;
+    MPI_Probe(receive_rank[k], 8, Comm(handle_), &status);
+    int count = 0;
+    MPI_Get_count(&status, MPI_DOUBLE, &count);
+    receive[k].resize(count);
+    MPI_Recv(receive[k].data(), count, MPI_DOUBLE, receive_rank[k], 8, Comm(handle_),
+             MPI_STATUS_IGNORE);
+  }
+  MPI_Waitall(static_cast<int>(requests.size()), requests.data(), MPI_STATUSES_IGNORE);
+}
+
 MpiSession::MpiSession(int* argc, char*** argv) {
   // Only under a launcher: OpenMPI's and MPICH's set these in every rank's environment.
   const bool launched =
@@ -215,6 +237,8 @@ std::vector<double> Ranks::Exchange(const std::vector<std::vector<double>>& outg
 std::vector<double> Ranks::Gather(const std::vector<double>& values, bool) const { return values; }
 void Ranks::Trade(const std::vector<int>&, const std::vector<std::vector<double>>&,
                   const std::vector<int>&, std::vector<std::vector<double>>&) const {}
+void Ranks::TradeAnySize(const std::vector<int>&, const std::vector<std::vector<double>>&,
+                         const std::vector<int>&, std::vector<std::vector<double>>&) const {}
 MpiSession::MpiSession(int*, char***) {}
 MpiSession::~MpiSession() = default;
 bool MpiSession::Distributed() { return false; }

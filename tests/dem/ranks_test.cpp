@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -97,8 +98,10 @@ TEST(DemRanks, BenchSliceGivesTheBitsOfOneProcessAfter1000Steps) {
     Engine spread(s.options, s.walls, {}, Ranks::World());
     spread.AddParticles(s.particles, false);
     spread.Step(1000);
-    // Each rank holds a share (its slab and ghosts), not the whole state.
-    EXPECT_LT(spread.size(), spread.total_size() * 3 / 4);
+    // Each rank holds a share (its slab and ghosts), not the whole state. (How large depends on
+    // the ranks' measured speed, which a loaded machine changes.)
+    EXPECT_GT(spread.size(), static_cast<std::size_t>(spread.stats().ghosts));
+    EXPECT_LT(spread.size(), spread.total_size());
     EXPECT_EQ(spread.total_size(), s.particles.size());
     ExpectSameBits(spread.Gather(/*everywhere=*/true), reference,
                    "2 ranks x " + std::to_string(threads) + " threads");
@@ -137,8 +140,10 @@ TEST(DemRanks, SlabFacesFollowTheParticlesNotTheBox) {
   const double owned = static_cast<double>(spread.size()) - static_cast<double>(ghosts);
   EXPECT_NEAR(owned / static_cast<double>(spread.total_size()), 1.0 / Ranks::World().size(), 0.03)
       << "rank " << Ranks::World().rank();
-  EXPECT_GT(ghosts, 0);
-  EXPECT_LT(ghosts, 800);  // a cell layer on either side (about 195 particles each)
+  // The ghosts are the next rank's first layer (about 195 particles); the last rank has none.
+  const bool last = Ranks::World().rank() == Ranks::World().size() - 1;
+  EXPECT_EQ(ghosts > 0, !last);
+  EXPECT_LT(ghosts, 400);
 }
 
 // The slice in the frame co-rotating at 16 rpm, with a feed (slabs of new particles above the
@@ -224,14 +229,24 @@ TEST(DemRanks, CheckpointOfTwoRanksContinuesWithTheBitsOnOne) {
   if (world.root()) std::filesystem::remove(path);
 }
 
+class FailurePrinter : public testing::EmptyTestEventListener {
+  void OnTestPartResult(const testing::TestPartResult& result) override {
+    if (!result.failed()) return;
+    std::fprintf(stderr, "rank %d: %s:%d: %s\n", Ranks::World().rank(), result.file_name(),
+                 result.line_number(), result.summary());
+  }
+};
+
 }  // namespace
 
 int main(int argc, char** argv) {
   const chutelab::dem::MpiSession mpi(&argc, &argv);
   testing::InitGoogleTest(&argc, argv);
   if (!chutelab::dem::Ranks::World().root()) {
+    // Rank 0 prints the run; the others only their failures.
     auto& listeners = testing::UnitTest::GetInstance()->listeners();
     delete listeners.Release(listeners.default_result_printer());
+    listeners.Append(new FailurePrinter);
   }
   return RUN_ALL_TESTS();
 }

@@ -41,6 +41,10 @@ class Ranks {
   // receive_rank[k]; each message sent here must be received there.
   void Trade(const std::vector<int>& send_rank, const std::vector<std::vector<double>>& send,
              const std::vector<int>& receive_rank, std::vector<std::vector<double>>& receive) const;
+  // The same when the receiver does not know the sizes (receive[k] is resized to what came).
+  void TradeAnySize(const std::vector<int>& send_rank, const std::vector<std::vector<double>>& send,
+                    const std::vector<int>& receive_rank,
+                    std::vector<std::vector<double>>& receive) const;
 
  private:
   int handle_ = 0;  // the communicator's MPI_Fint (0 without MPI)
