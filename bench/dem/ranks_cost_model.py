@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Cost per step of the DEM over MPI ranks (z slabs, one cell layer of ghosts each side),
+"""Cost per step of the DEM over MPI ranks (z slabs; each rank holds the next slab's first cell
+layer as ghosts and sends the face forces back),
 estimated for 1e6-1e8 particles from the figures measured on dem_bench (bench/RESULTS.md,
 issue 19) and stated network assumptions. An estimate, not a measurement.
 
@@ -36,10 +37,10 @@ for n, length in cases:
             continue  # slabs thinner than one cell layer
         owned = n / ranks
         cores = threads * (a.thread_efficiency if threads > 1 else 1.0)
-        ghosts = 0 if ranks == 1 else 2 * layer
-        # Ghost rows cost about as much as owned ones (the lower layer's rows are listed).
-        compute = (owned + 0.5 * ghosts) / (a.per_core * cores)
-        ghost = 0 if ranks == 1 else 2 * (a.latency + layer * a.ghost_bytes / a.bandwidth)
+        ghosts = 0 if ranks == 1 else layer
+        compute = owned / (a.per_core * cores)
+        # Two messages: the ghosts' state out, the face forces back (small beside it).
+        ghost = 0 if ranks == 1 else 2 * a.latency + layer * a.ghost_bytes / a.bandwidth
         sync = 0 if ranks == 1 else 2 * a.latency * max(1, (ranks - 1).bit_length())
         step = compute + ghost + sync
         eff = single / (step * ranks * threads)
