@@ -16,9 +16,9 @@
 // particle sums its contacts in pair order (docs/physics.md, "Parallel parts and determinism").
 //
 // Over several MPI ranks (Ranks::World() under mpirun) each rank owns the particles of a slab
-// along z and holds copies (ghosts) of the cell layer on either side; the result does not depend
-// on the number of ranks either (docs/physics.md, "Ranks"). Every member that says "collective"
-// must then be called by every rank, in the same order.
+// along z and holds copies (ghosts) of the higher ranks' particles in the cell layer on either
+// side; the result does not depend on the number of ranks either (docs/physics.md, "Ranks").
+// Every member that says "collective" must then be called by every rank, in the same order.
 #pragma once
 
 #include <Eigen/Core>
