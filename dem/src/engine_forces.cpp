@@ -199,6 +199,7 @@ void Engine::Impl::ComputeForces() {
   double max_overlap = 0;
   double t_pairs = 0, t_walls = 0;
   const bool periodic = opt.periodic_z;
+  const bool spread = distributed();
 #pragma omp parallel num_threads(np) reduction(+ : contacts, wall_contacts) \
     reduction(max : max_overlap)
   {
@@ -221,9 +222,11 @@ void Engine::Impl::ComputeForces() {
       if (t == 0) t_walls = part_end;
     }
 #pragma omp barrier
+    if (spread) {  // the same on every thread: the barrier is met by all or none
 #pragma omp master
-    SendFaceForces();
+      SendFaceForces();
 #pragma omp barrier
+    }
     // The tally starts from the contacts that ended (one part when tracking).
     if (track) std::copy(ended.begin(), ended.end(), diss.begin());
     for (int k = t; k < np; k += nt) {
