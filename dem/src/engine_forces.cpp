@@ -37,8 +37,7 @@ void Engine::Impl::Partition() {
     if (timed && part_begin[np] > 0) {
       double sum = 0;
       for (int k = 0; k < np; ++k) {
-        const double old = static_cast<double>(part_begin[k + 1] - part_begin[k]) /
-                           (part_begin[np] - part_begin[0]);
+        const double old = static_cast<double>(part_begin[k + 1] - part_begin[k]) / part_begin[np];
         share[k] = std::max(0.25 / np, 0.5 * (old + rate[k] / total_rate));
         sum += share[k];
       }
