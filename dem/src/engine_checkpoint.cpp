@@ -12,7 +12,9 @@
 
 namespace chutelab::dem {
 
+using internal::BitsOf;
 using internal::HistoryEntry;
+using internal::IntOf;
 
 void Engine::Save(H5File* file, const std::string& group) const {
   auto& d = *impl_;
@@ -25,7 +27,7 @@ void Engine::Save(H5File* file, const std::string& group) const {
     mine.insert(mine.end(),
                 {d.x[i], d.y[i], d.z[i], d.vx[i], d.vy[i], d.vz[i], d.wx[i], d.wy[i], d.wz[i],
                  d.fx[i], d.fy[i], d.fz[i], d.tx[i], d.ty[i], d.tz[i], d.rad[i], d.density[i],
-                 static_cast<double>(d.id[i]), static_cast<double>(d.tracer[i])});
+                 BitsOf(d.id[i]), static_cast<double>(d.tracer[i])});
     mine.insert(mine.end(), d.wall_shear.begin() + 3 * nw * i,
                 d.wall_shear.begin() + 3 * nw * (i + 1));
     for (std::size_t w = 0; w < nw; ++w) mine.push_back(d.wall_touch[nw * i + w]);
@@ -33,8 +35,7 @@ void Engine::Save(H5File* file, const std::string& group) const {
   const std::vector<double> all = d.ranks.Gather(mine);
   std::vector<double> pairs;
   for (const HistoryEntry& h : d.CollectHistory()) {
-    pairs.insert(pairs.end(),
-                 {static_cast<double>(h.a), static_cast<double>(h.b), h.s[0], h.s[1], h.s[2]});
+    pairs.insert(pairs.end(), {BitsOf(h.a), BitsOf(h.b), h.s[0], h.s[1], h.s[2]});
   }
   pairs = d.ranks.Gather(pairs);
   if (!d.ranks.root()) return;
@@ -47,11 +48,12 @@ void Engine::Save(H5File* file, const std::string& group) const {
     }
     return out;
   };
-  auto whole = [&](std::size_t at) {
-    std::vector<std::int64_t> out(count);
-    for (std::size_t i = 0; i < count; ++i) out[i] = std::llround(all[i * record + at]);
-    return out;
-  };
+  std::vector<std::int64_t> ids_out(count);
+  std::vector<std::uint8_t> tracer(count);
+  for (std::size_t i = 0; i < count; ++i) {
+    ids_out[i] = IntOf(all[i * record + 17]);
+    tracer[i] = all[i * record + 18] != 0;
+  }
   file->Write(group + "/position", column(0, 3), {count, 3});
   file->Write(group + "/velocity", column(3, 3), {count, 3});
   file->Write(group + "/omega", column(6, 3), {count, 3});
@@ -59,9 +61,8 @@ void Engine::Save(H5File* file, const std::string& group) const {
   file->Write(group + "/torque", column(12, 3), {count, 3});
   file->Write(group + "/radius", column(15, 1), {count});
   file->Write(group + "/density", column(16, 1), {count});
-  file->Write(group + "/id", whole(17), {count});
-  const std::vector<std::int64_t> tracer = whole(18);
-  file->Write(group + "/tracer", std::vector<std::uint8_t>(tracer.begin(), tracer.end()), {count});
+  file->Write(group + "/id", ids_out, {count});
+  file->Write(group + "/tracer", tracer, {count});
   file->Write(group + "/wall_shear", column(19, 3 * nw), {count, nw, 3});
   std::vector<std::uint8_t> touch(count * nw);
   for (std::size_t i = 0; i < count; ++i) {
@@ -72,7 +73,7 @@ void Engine::Save(H5File* file, const std::string& group) const {
   std::vector<HistoryEntry> history(pairs.size() / 5);
   for (std::size_t k = 0; k < history.size(); ++k) {
     const double* r = &pairs[5 * k];
-    history[k] = HistoryEntry{std::llround(r[0]), std::llround(r[1]), {r[2], r[3], r[4]}};
+    history[k] = HistoryEntry{IntOf(r[0]), IntOf(r[1]), {r[2], r[3], r[4]}};
   }
   std::sort(history.begin(), history.end(), [](const HistoryEntry& l, const HistoryEntry& r) {
     return l.a < r.a || (l.a == r.a && l.b < r.b);

@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <string>
 #include <utility>
 #include <vector>
@@ -23,6 +24,18 @@ struct Coef {
   double k_n = 0, k_t = 0, c_n = 0, c_t = 0, mu = 0;
   bool tangential = false;
 };
+
+// Integers travel between ranks (and in gathered records) inside doubles, bit for bit.
+inline double BitsOf(std::int64_t v) {
+  double d;
+  std::memcpy(&d, &v, sizeof d);
+  return d;
+}
+inline std::int64_t IntOf(double d) {
+  std::int64_t v;
+  std::memcpy(&v, &d, sizeof v);
+  return v;
+}
 
 // "%.6g" of v, for messages.
 std::string Fmt(double v);

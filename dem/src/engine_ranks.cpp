@@ -13,21 +13,11 @@
 
 namespace chutelab::dem {
 
+using internal::BitsOf;
 using internal::HistoryEntry;
+using internal::IntOf;
 
 namespace {
-
-// Integers travel in doubles bit for bit.
-double Bits(std::int64_t v) {
-  double d;
-  std::memcpy(&d, &v, sizeof d);
-  return d;
-}
-std::int64_t Int(double d) {
-  std::int64_t v;
-  std::memcpy(&v, &d, sizeof v);
-  return v;
-}
 
 constexpr std::size_t kHistoryRecord = 5;  // ids a, b and the spring
 
@@ -45,7 +35,7 @@ void Engine::Impl::AppendRecord(int i, std::vector<double>& out) {
     for (std::size_t k = 0; k < stride; ++k) {
       const T value = v[i * stride + k];
       if constexpr (std::is_same_v<T, std::int64_t>) {
-        out.push_back(Bits(value));
+        out.push_back(BitsOf(value));
       } else {
         out.push_back(static_cast<double>(value));
       }
@@ -63,7 +53,7 @@ void Engine::Impl::ReadRecords(const double* records, std::size_t count, std::si
       T* out = &v[(at + i) * width];
       for (std::size_t k = 0; k < width; ++k) {
         if constexpr (std::is_same_v<T, std::int64_t>) {
-          out[k] = Int(r[k]);
+          out[k] = IntOf(r[k]);
         } else {
           out[k] = static_cast<T>(r[k]);
         }
@@ -199,7 +189,7 @@ void Engine::Impl::Redistribute(std::vector<HistoryEntry>& history) {
       if (it == owner_by_id.end() || it->first != member || it->second == sent_to) continue;
       sent_to = it->second;
       std::vector<double>& out = history_out[sent_to];
-      out.insert(out.end(), {Bits(h.a), Bits(h.b), h.s[0], h.s[1], h.s[2]});
+      out.insert(out.end(), {BitsOf(h.a), BitsOf(h.b), h.s[0], h.s[1], h.s[2]});
     }
   }
   for (int q = 0; q < nranks; ++q) {
@@ -211,7 +201,7 @@ void Engine::Impl::Redistribute(std::vector<HistoryEntry>& history) {
   history.resize(pairs_in.size() / kHistoryRecord);
   for (std::size_t k = 0; k < history.size(); ++k) {
     const double* r = &pairs_in[kHistoryRecord * k];
-    history[k] = HistoryEntry{Int(r[0]), Int(r[1]), {r[2], r[3], r[4]}};
+    history[k] = HistoryEntry{IntOf(r[0]), IntOf(r[1]), {r[2], r[3], r[4]}};
   }
   auto key_less = [](const HistoryEntry& l, const HistoryEntry& r) {
     return l.a < r.a || (l.a == r.a && l.b < r.b);
@@ -412,7 +402,7 @@ ParticleArrays Engine::Gather(bool everywhere) const {
   mine.reserve(kFields * static_cast<std::size_t>(d.own_end));
   for (int i = 0; i < d.own_end; ++i) {
     mine.insert(mine.end(), {d.x[i], d.y[i], d.z[i], d.vx[i], d.vy[i], d.vz[i], d.wx[i], d.wy[i],
-                             d.wz[i], d.rad[i], d.mass[i], Bits(d.id[i])});
+                             d.wz[i], d.rad[i], d.mass[i], BitsOf(d.id[i])});
   }
   const std::vector<double> all = d.ranks.Gather(mine, everywhere);
   ParticleArrays out;
@@ -425,7 +415,7 @@ ParticleArrays Engine::Gather(bool everywhere) const {
   for (std::size_t i = 0; i < count; ++i) {
     const double* r = &all[kFields * i];
     for (int k = 0; k < kFields - 1; ++k) (*fields[k])[i] = r[k];
-    out.id[i] = Int(r[kFields - 1]);
+    out.id[i] = IntOf(r[kFields - 1]);
   }
   return out;
 }

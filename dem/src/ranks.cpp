@@ -12,14 +12,6 @@
 
 namespace chutelab::dem {
 
-bool BuiltWithMpi() {
-#ifdef CHUTELAB_HAVE_MPI
-  return true;
-#else
-  return false;
-#endif
-}
-
 #ifdef CHUTELAB_HAVE_MPI
 
 namespace {
@@ -104,14 +96,6 @@ void Ranks::Broadcast(std::vector<double>& values) const {
   MPI_Bcast(&count, 1, MPI_INT, 0, Comm(handle_));
   values.resize(count);
   MPI_Bcast(values.data(), count, MPI_DOUBLE, 0, Comm(handle_));
-}
-
-void Ranks::Broadcast(std::vector<int>& values) const {
-  if (size_ == 1) return;
-  int count = static_cast<int>(values.size());
-  MPI_Bcast(&count, 1, MPI_INT, 0, Comm(handle_));
-  values.resize(count);
-  MPI_Bcast(values.data(), count, MPI_INT, 0, Comm(handle_));
 }
 
 std::vector<double> Ranks::Exchange(const std::vector<std::vector<double>>& outgoing,
@@ -228,7 +212,6 @@ void Ranks::Sum(std::vector<std::int64_t>&) const {}
 void Ranks::Max(std::vector<double>&) const {}
 std::int64_t Ranks::ExclusiveSum(std::int64_t) const { return 0; }
 void Ranks::Broadcast(std::vector<double>&) const {}
-void Ranks::Broadcast(std::vector<int>&) const {}
 std::vector<double> Ranks::Exchange(const std::vector<std::vector<double>>& outgoing,
                                     std::vector<int>* from) const {
   if (from) *from = {static_cast<int>(outgoing.at(0).size())};

@@ -30,7 +30,6 @@ class Ranks {
   std::int64_t ExclusiveSum(std::int64_t value) const;
   // Rank 0's values on every rank.
   void Broadcast(std::vector<double>& values) const;
-  void Broadcast(std::vector<int>& values) const;
   // outgoing[q] goes to rank q; returns what every rank sent here, in rank order, and (if
   // `from` is given) how many values came from each rank.
   std::vector<double> Exchange(const std::vector<std::vector<double>>& outgoing,
@@ -64,8 +63,5 @@ class MpiSession {
   // Ends every rank with `code` (after an error on one rank the others would wait forever).
   static void AbortAll(int code);
 };
-
-// True if chutelab was built with MPI.
-bool BuiltWithMpi();
 
 }  // namespace chutelab::dem
