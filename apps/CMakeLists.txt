@@ -1,6 +1,7 @@
 # One source per subcommand, each registering itself (see command.h). A job is built when the
 # module it drives is (CHUTELAB_MODULES may select a subset).
 find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
 set(command_sources bedheight_command.cpp calibrate_command.cpp camera_command.cpp
     compare_command.cpp dem_command.cpp info_command.cpp piv_command.cpp ptv_command.cpp
     render_command.cpp)
@@ -23,7 +24,7 @@ foreach(source ${command_sources})
   endif()
 endforeach()
 add_executable(chutelab main.cpp ${built_commands})
-set(app_deps chutelab_core CLI11::CLI11)
+set(app_deps chutelab_core CLI11::CLI11 nlohmann_json::nlohmann_json)
 foreach(module piv calibration ptv dem synth compare)
   if(TARGET chutelab_${module})
     list(APPEND app_deps chutelab_${module})

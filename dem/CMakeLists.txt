@@ -3,7 +3,7 @@ find_package(OpenMP REQUIRED COMPONENTS CXX)
 chutelab_module(NAME dem
   SOURCES src/contact.cpp src/engine.cpp src/engine_checkpoint.cpp src/engine_contacts.cpp
           src/engine_forces.cpp src/engine_integrate.cpp src/engine_neighbours.cpp
-          src/engine_ranks.cpp src/ranks.cpp src/run.cpp src/run_file.cpp src/scene.cpp
+          src/dump_import.cpp src/engine_ranks.cpp src/field_average.cpp src/ranks.cpp src/run.cpp src/run_file.cpp src/scene.cpp
   DEPS chutelab_core OpenMP::OpenMP_CXX Eigen3::Eigen)
 # No fused multiply-add contraction: the AVX2 clones of the kernels would otherwise fuse where
 # the optimiser happens to see a*b+c, which differs between Release and sanitizer builds; the

@@ -60,7 +60,8 @@ ContactCoefficients CoefficientsFromRestitution(const ContactOptions& options, d
   c.eta_n = options.damping == DampingModel::kViscous
                 ? DampingFactor(options.restitution_normal) * std::sqrt(m_star * k_n)
                 : 0.0;
-  c.tangential = options.tangential == TangentialModel::kHistory && options.friction > 0;
+  c.tangential = options.tangential != TangentialModel::kNone && options.friction > 0;
+  c.spring_cap = c.tangential && options.tangential == TangentialModel::kHistorySpringCap;
   // Equal normal and tangential periods for a solid sphere (tangential effective mass 2/7 m*).
   c.k_t = c.tangential ? 2.0 / 7.0 * k_n * (kPi2 + ln_et * ln_et) / (kPi2 + ln_en * ln_en) : 0.0;
   c.eta_t = c.tangential ? DampingFactor(options.restitution_tangential) *

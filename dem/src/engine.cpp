@@ -23,7 +23,7 @@ namespace {
 Coef MakeCoef(const ContactOptions& options, double k_n, const std::string& where) {
   // Coefficients for m* = 1 kg: eta scales as sqrt(m*), k_t does not depend on m*.
   const ContactCoefficients c = CoefficientsFromRestitution(options, k_n, 1.0, where);
-  return Coef{c.k_n, c.k_t, c.eta_n, c.eta_t, c.mu, c.tangential};
+  return Coef{c.k_n, c.k_t, c.eta_n, c.eta_t, c.mu, c.tangential, c.spring_cap};
 }
 
 }  // namespace

@@ -13,10 +13,38 @@ using internal::WallContact;
 
 namespace {
 
+// The LIGGGHTS law (TangentialModel::kHistorySpringCap) for the advanced spring (sx, sy, sz):
+// sticking while k_t |s| <= mu f_n, with the dashpot; sliding beyond, at mu f_n along the spring
+// and without the dashpot, the spring shortened to match. Writes the spring into s, the force
+// into f.
+[[gnu::always_inline]] inline void SpringCappedForce(const Coef& c, double eta_t, double fn,
+                                                     const double vt[3], double sx, double sy,
+                                                     double sz, double s[3], double f[3]) {
+  const double spring2 = c.k_t * c.k_t * (sx * sx + sy * sy + sz * sz);
+  const double cap = c.mu * fn;
+  if (spring2 > cap * cap) {
+    const double scale = cap / std::sqrt(spring2);
+    sx *= scale;
+    sy *= scale;
+    sz *= scale;
+    f[0] = -c.k_t * sx;
+    f[1] = -c.k_t * sy;
+    f[2] = -c.k_t * sz;
+  } else {
+    f[0] = -c.k_t * sx - eta_t * vt[0];
+    f[1] = -c.k_t * sy - eta_t * vt[1];
+    f[2] = -c.k_t * sz - eta_t * vt[2];
+  }
+  s[0] = sx;
+  s[1] = sy;
+  s[2] = sz;
+}
+
 // The tangential spring of one contact (particle-particle and particle-wall alike): turned with
 // the contact plane keeping its length, advanced by the slip v_t dt, and, while sliding,
-// shortened so that k_t |s| + eta_t v_t matches the Coulomb cap mu f_n. Returns the tangential
-// force; `s` is updated in place and `old2` receives |s|^2 before the step (energy tally).
+// shortened so that k_t |s| + eta_t v_t matches the Coulomb cap mu f_n (or, with
+// c.spring_cap, as SpringCappedForce). Returns the tangential force; `s` is updated in place and
+// `old2` receives |s|^2 before the step (energy tally).
 [[gnu::always_inline]] inline void TangentialSpring(const Coef& c, double eta_t, double fn,
                                                     const double n[3], const double vt[3],
                                                     double dt, double s[3], double f[3],
@@ -39,6 +67,10 @@ namespace {
   sx += vt[0] * dt;
   sy += vt[1] * dt;
   sz += vt[2] * dt;
+  if (c.spring_cap) {
+    SpringCappedForce(c, eta_t, fn, vt, sx, sy, sz, s, f);
+    return;
+  }
   double ftx = -c.k_t * sx - eta_t * vt[0];
   double fty = -c.k_t * sy - eta_t * vt[1];
   double ftz = -c.k_t * sz - eta_t * vt[2];

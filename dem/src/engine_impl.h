@@ -23,6 +23,7 @@ namespace internal {
 struct Coef {
   double k_n = 0, k_t = 0, c_n = 0, c_t = 0, mu = 0;
   bool tangential = false;
+  bool spring_cap = false;  // TangentialModel::kHistorySpringCap
 };
 
 // Integers travel between ranks (and in gathered records) inside doubles, bit for bit.

@@ -15,6 +15,7 @@
 #include "chutelab/core/error.h"
 #include "chutelab/core/hdf5.h"
 #include "chutelab/core/output.h"
+#include "chutelab/dem/field_average.h"
 #include "chutelab/dem/run_file.h"
 #include "chutelab/dem/scene.h"
 
@@ -26,79 +27,6 @@ std::string Num(double v, const char* format = "%.4g") {
   char buffer[64];
   std::snprintf(buffer, sizeof buffer, format, v);
   return buffer;
-}
-
-// bcc slab positions (one cube layer along z) inside the feed rectangle and the chute.
-std::vector<Eigen::Vector3d> FeedSlab(const SceneOptions& s, double* slab_depth) {
-  const double d = s.particle_diameter, r = d / 2;
-  const double a = 2 * d * (1 + s.feed.lattice_gap) / std::sqrt(3.0);  // cube edge
-  *slab_depth = a;
-  const double R = s.chute.radius;
-  std::vector<Eigen::Vector3d> out;
-  for (int layer = 0; layer < 2; ++layer) {
-    const double off = layer * a / 2;
-    for (double x = s.feed.x_min + r + off; x <= s.feed.x_max - r + 1e-12; x += a) {
-      for (double y = s.feed.y_min + r + off; y <= s.feed.y_max - r + 1e-12; y += a) {
-        const double rho = std::hypot(x, y - R);
-        if (y <= R && rho > R - r * 1.01) continue;  // outside the semi-cylinder
-        if (std::abs(x) > R - r * 1.01) continue;
-        out.emplace_back(x, y, s.feed.z + r + off);
-      }
-    }
-  }
-  return out;
-}
-
-struct Accumulators {
-  ColumnGrid grid;
-  std::vector<double> volume, mass, mvx, mvy, mvz;  // [z][y][x]
-  std::vector<double> surf_vz, surf_vx;             // [z][x] sums over samples
-  std::vector<double> surf_vz2, surf_vx2;           // [z][x] sums of squares (temporal spread)
-  std::vector<double> surf_count;
-  std::vector<double> bed_sum, bed_sum2, bed_count;  // [z][x] of each sample's own bed height
-  std::vector<double> sample_volume;                 // [z][y][x] scratch: one sample's volume
-  int samples = 0;
-};
-
-void Sample(const ParticleArrays& state, Accumulators& acc, double d) {
-  const ColumnGrid& g = acc.grid;
-  const ColumnParticles particles{state.x, state.y, state.z, state.vx, state.vz, state.radius};
-  // The running volume gets each particle directly (not a sample's sum), so the averaged solid
-  // fraction does not depend on how samples are grouped.
-  AddSolidVolume(g, particles, &acc.volume);
-  // Mass and momentum go to the centre's cell.
-  const auto& y = state.y;
-  const auto& m = state.mass;
-  for (std::size_t i = 0; i < state.size(); ++i) {
-    const long c = g.ColumnOf(state.x[i], state.z[i]);
-    const int iy = static_cast<int>(std::floor((y[i] - g.y0) / g.dy));
-    if (c < 0 || iy < 0 || iy >= g.ny) continue;
-    const std::size_t cell = (c / g.nx * g.ny + iy) * g.nx + c % g.nx;
-    acc.mass[cell] += m[i];
-    acc.mvx[cell] += m[i] * state.vx[i];
-    acc.mvy[cell] += m[i] * state.vy[i];
-    acc.mvz[cell] += m[i] * state.vz[i];
-  }
-  const SurfaceLayer surface = TopLayerVelocity(g, particles, d);
-  for (std::size_t c = 0; c < g.columns(); ++c) {
-    if (!surface.valid[c]) continue;
-    acc.surf_vz[c] += surface.vz[c];
-    acc.surf_vx[c] += surface.vx[c];
-    acc.surf_vz2[c] += surface.vz[c] * surface.vz[c];
-    acc.surf_vx2[c] += surface.vx[c] * surface.vx[c];
-    acc.surf_count[c] += 1;
-  }
-  // This sample's bed height, for the temporal spread (fields/bed_height_std).
-  std::fill(acc.sample_volume.begin(), acc.sample_volume.end(), 0.0);
-  AddSolidVolume(g, particles, &acc.sample_volume);
-  const ColumnHeights bed = HalfMaximumHeights(g, acc.sample_volume);
-  for (std::size_t c = 0; c < g.columns(); ++c) {
-    if (!bed.valid[c]) continue;
-    acc.bed_sum[c] += bed.height[c];
-    acc.bed_sum2[c] += bed.height[c] * bed.height[c];
-    acc.bed_count[c] += 1;
-  }
-  ++acc.samples;
 }
 
 void WriteXdmf(const std::string& h5_path, const std::vector<std::pair<std::string, double>>& snaps,
@@ -284,25 +212,7 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
                                restart_path.empty() ? std::vector<std::string>{}
                                                     : std::vector<std::string>{restart_path}});
   }
-  Accumulators acc;
-  ColumnGrid& grid = acc.grid;
-  grid.nx = scene.fields.nx;
-  grid.ny = scene.fields.ny;
-  grid.nz = scene.fields.nz;
-  grid.x0 = -R;
-  grid.y0 = 0;
-  grid.z0 = scene.chute.z_start;
-  grid.dx = 2 * R / grid.nx;
-  grid.dy = R / grid.ny;
-  grid.dz = (scene.chute.z_outlet - scene.chute.z_start) / grid.nz;
-  const std::size_t ncell = grid.cells();
-  for (auto* v : {&acc.volume, &acc.mass, &acc.mvx, &acc.mvy, &acc.mvz, &acc.sample_volume}) {
-    v->assign(ncell, 0);
-  }
-  for (auto* v : {&acc.surf_vz, &acc.surf_vx, &acc.surf_vz2, &acc.surf_vx2, &acc.surf_count,
-                  &acc.bed_sum, &acc.bed_sum2, &acc.bed_count}) {
-    v->assign(grid.columns(), 0);
-  }
+  FieldAverager average(scene);
 
   std::vector<double> series_t, series_rate, series_holdup;
   std::vector<std::int64_t> series_count;
@@ -478,7 +388,7 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
       const bool sampled_tracers = tracers && tracer_steps == sample_steps;
       if (averaging || sampled_tracers) {
         const ParticleArrays state = engine.Gather();
-        if (averaging && root) Sample(state, acc, d);
+        if (averaging && root) average.Add(state);
         if (sampled_tracers) sample_tracers(state, step, t);
       }
       if (averaging && t >= average_to - 0.5 * dt) {
@@ -537,57 +447,12 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   const double span = summary.average_to - summary.average_from;
   summary.mass_rate_out = span > 0 ? (mass_out() - mass_out_at_average) / span : 0;
   summary.warnings = engine.stats().warnings;
-  if (acc.samples == 0)
+  if (average.samples() == 0)
     summary.warnings.push_back("no averaging sample was taken: fields are empty");
   if (snaps.empty() || snaps.back().second < engine.time() - 0.5 * dt) write_snapshot();
   if (!root) return summary;
 
-  // Fields [z, y, x] and surface fields [z, x].
-  const std::size_t ncol = grid.columns();
-  const double cell_volume = grid.dx * grid.dy * grid.dz;
-  RunFields f;
-  for (auto* v : {&f.solid_fraction, &f.velocity_x, &f.velocity_y, &f.velocity_z}) {
-    v->assign(ncell, 0);
-  }
-  for (std::size_t c = 0; c < ncell; ++c) {
-    if (acc.samples > 0) f.solid_fraction[c] = acc.volume[c] / (cell_volume * acc.samples);
-    if (acc.mass[c] > 0) {
-      f.velocity_x[c] = acc.mvx[c] / acc.mass[c];
-      f.velocity_y[c] = acc.mvy[c] / acc.mass[c];
-      f.velocity_z[c] = acc.mvz[c] / acc.mass[c];
-    }
-  }
-  // Sample standard deviation over the samples (n - 1); 0 with fewer than two.
-  auto spread = [](double sum, double sum2, double n) {
-    if (n <= 1) return 0.0;
-    const double mean = sum / n;
-    return std::sqrt(std::max(0.0, (sum2 - n * mean * mean) / (n - 1)));
-  };
-  for (auto* v : {&f.surface_velocity_z, &f.surface_velocity_x, &f.surface_velocity_z_std,
-                  &f.surface_velocity_x_std, &f.bed_height_std}) {
-    v->assign(ncol, 0);
-  }
-  for (std::size_t c = 0; c < ncol; ++c) {
-    const double n = acc.surf_count[c];
-    f.surface_velocity_z[c] = n > 0 ? acc.surf_vz[c] / n : 0;
-    f.surface_velocity_x[c] = n > 0 ? acc.surf_vx[c] / n : 0;
-    f.surface_velocity_z_std[c] = spread(acc.surf_vz[c], acc.surf_vz2[c], n);
-    f.surface_velocity_x_std[c] = spread(acc.surf_vx[c], acc.surf_vx2[c], n);
-    f.bed_height_std[c] = spread(acc.bed_sum[c], acc.bed_sum2[c], acc.bed_count[c]);
-  }
-  f.surface_samples = acc.surf_count;
-  f.bed_height_samples = acc.bed_count;
-  // Bed height of the averaged solid fraction.
-  ColumnHeights bed = HalfMaximumHeights(grid, f.solid_fraction);
-  f.bed_height = std::move(bed.height);
-  f.bed_height_valid = std::move(bed.valid);
-  for (int k = 0; k < grid.nx; ++k) f.x.push_back(grid.x0 + (k + 0.5) * grid.dx);
-  for (int k = 0; k < grid.ny; ++k) f.y.push_back(grid.y0 + (k + 0.5) * grid.dy);
-  for (int k = 0; k < grid.nz; ++k) f.z.push_back(grid.z0 + (k + 0.5) * grid.dz);
-  f.samples = acc.samples;
-  f.average_from = summary.average_from;
-  f.average_to = summary.average_to;
-  WriteRunFields(*out, f);
+  WriteRunFields(*out, average.Fields(summary.average_from, summary.average_to));
   out->Write("outflow/time", series_t);
   out->Write("outflow/mass_rate", series_rate);
   out->Write("outflow/holdup_mass", series_holdup);

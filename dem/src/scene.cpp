@@ -220,6 +220,26 @@ void SceneOptions::Derive() {
   }
 }
 
+std::vector<Eigen::Vector3d> FeedSlab(const SceneOptions& s, double* slab_depth) {
+  const double d = s.particle_diameter, r = d / 2;
+  const double a = 2 * d * (1 + s.feed.lattice_gap) / std::sqrt(3.0);  // cube edge
+  *slab_depth = a;
+  const double R = s.chute.radius;
+  std::vector<Eigen::Vector3d> out;
+  for (int layer = 0; layer < 2; ++layer) {
+    const double off = layer * a / 2;
+    for (double x = s.feed.x_min + r + off; x <= s.feed.x_max - r + 1e-12; x += a) {
+      for (double y = s.feed.y_min + r + off; y <= s.feed.y_max - r + 1e-12; y += a) {
+        const double rho = std::hypot(x, y - R);
+        if (y <= R && rho > R - r * 1.01) continue;  // outside the semi-cylinder
+        if (std::abs(x) > R - r * 1.01) continue;
+        out.emplace_back(x, y, s.feed.z + r + off);
+      }
+    }
+  }
+  return out;
+}
+
 std::vector<ParticleState> ReadLammpsData(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw InputError(path + ": cannot open LAMMPS data file");

@@ -1,5 +1,5 @@
 chutelab_test(NAME dem_tests
-  SOURCES physics_test.cpp scene_test.cpp
+  SOURCES dump_import_test.cpp physics_test.cpp scene_test.cpp
   DEPS chutelab_dem)
 
 # The command-line contract: a short run succeeds, an unknown key is refused with its name.

@@ -19,11 +19,15 @@ enum class DampingModel { kViscous, kNone };
 inline constexpr EnumNames<DampingModel, 2> kDampingModelNames{
     {{"viscous", DampingModel::kViscous}, {"none", DampingModel::kNone}}};
 
-// history: spring integrated from the contact-point slip, its dashpot and the Coulomb cap;
-// none: frictionless.
-enum class TangentialModel { kHistory, kNone };
-inline constexpr EnumNames<TangentialModel, 2> kTangentialModelNames{
-    {{"history", TangentialModel::kHistory}, {"none", TangentialModel::kNone}}};
+// history: spring integrated from the contact-point slip, its dashpot and the Coulomb cap on
+// their sum (as LAMMPS's gran/hooke/history); history_spring_cap: the same spring and dashpot,
+// but the cap tests the spring alone and a sliding contact has no dashpot (as LIGGGHTS 3.8's
+// `tangential history`), for runs side by side with LIGGGHTS; none: frictionless.
+enum class TangentialModel { kHistory, kHistorySpringCap, kNone };
+inline constexpr EnumNames<TangentialModel, 3> kTangentialModelNames{
+    {{"history", TangentialModel::kHistory},
+     {"history_spring_cap", TangentialModel::kHistorySpringCap},
+     {"none", TangentialModel::kNone}}};
 
 // What the user writes for one pair of materials (particle-particle or particle-wall).
 struct ContactOptions {
@@ -48,6 +52,7 @@ struct ContactCoefficients {
   double eta_t = 0;  // tangential damping, kg/s
   double mu = 0;     // Coulomb friction
   bool tangential = true;
+  bool spring_cap = false;  // history_spring_cap: the cap on the spring alone
 };
 
 // Coefficients for stiffness k_n and effective mass m_star (m/2 between equal particles, m for

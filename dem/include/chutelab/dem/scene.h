@@ -113,6 +113,10 @@ struct RunSummary {
   std::string BriefReport() const;
 };
 
+// The feed's slab: bcc positions (two layers, one cube edge deep along z) inside the feed
+// rectangle and the chute, the slab's depth along z in *slab_depth (m).
+std::vector<Eigen::Vector3d> FeedSlab(const SceneOptions& scene, double* slab_depth);
+
 // Runs the scene, writing `out_path` (HDF5) and `out_path` with .xdmf. `restart_path`: a
 // checkpoint written by an earlier run of the same scene.
 RunSummary RunScene(const SceneOptions& scene, const std::string& out_path,
