@@ -13,6 +13,11 @@ if(TARGET chutelab)
                    --out ${CMAKE_CURRENT_BINARY_DIR}/cli_bad.h5 --set dem.rpmm=16)
   set_tests_properties(dem_cli_unknown_key PROPERTIES
                        PASS_REGULAR_EXPRESSION "unknown key 'dem.rpmm'")
+  # LIGGGHTS beside chutelab on the small scene cut at 0.1 m, its dump read back (dem import).
+  add_test(NAME dem_liggghts_small_scene
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/liggghts_small_test.sh $<TARGET_FILE:chutelab>
+                   ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/liggghts_small)
+  set_tests_properties(dem_liggghts_small_scene PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
 endif()
 
 # Two MPI ranks against one process (ranks_test.cpp), when the DEM is built with MPI.

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -18,6 +19,7 @@
 #include "chutelab/dem/field_average.h"
 #include "chutelab/dem/run_file.h"
 #include "chutelab/dem/scene.h"
+#include "require.h"
 
 namespace chutelab::dem {
 namespace {
@@ -395,6 +397,97 @@ TEST(DemImport, DamagedAndTruncatedBinaryDumpsAreRefusedCleanly) {
   std::filesystem::remove(path);
   std::filesystem::remove(dump);
   std::filesystem::remove(TempPath("damaged.h5"));
+}
+
+// LAMMPS itself (Debian's lmp) dumps ../shared/dem_bench's initial state: its binary dump,
+// read through the bench scene's axes, is the data file's state bit for bit (as ReadLammpsData
+// and ChuteFromLammps read it), and so are the fields; its text dump (6 digits) within 1e-5.
+TEST(DemImport, LammpsDumpsOfTheBenchSliceAreItsDataFile) {
+  const std::string gz = std::string(CHUTELAB_SHARED_DIR) + "/dem_bench/chute_init.data.gz";
+  CHUTELAB_REQUIRE(std::filesystem::exists(gz), gz);
+  CHUTELAB_REQUIRE(std::system("command -v lmp > /dev/null 2>&1") == 0,
+                   "lmp (Debian package lammps)");
+  const std::string dir = TempPath("lammps/");
+  std::filesystem::create_directories(dir);
+  ASSERT_EQ(std::system(("gzip -dc '" + gz + "' > '" + dir + "chute_init.data'").c_str()), 0);
+  std::ofstream(dir + "in.dump")
+      << "units si\natom_style sphere\natom_modify map array\nboundary f f p\n"
+         "read_data chute_init.data\n"
+         "write_dump all custom lammps.bin id type diameter mass x y z vx vy vz omegax omegay "
+         "omegaz\n"
+         "write_dump all custom lammps.dump id type diameter mass x y z vx vy vz omegax omegay "
+         "omegaz modify sort id\n";
+  ASSERT_EQ(std::system(("cd '" + dir + "' && lmp -in in.dump -log none -screen none").c_str()), 0);
+  Config config =
+      Config::Load(std::string(CHUTELAB_SOURCE_DIR) + "/bench/dem/dem_bench_scene.yaml");
+  SceneOptions scene = SceneOptions::FromConfig(config.Root().Child("dem"));
+  DumpImportOptions options;
+  options.Read(config.Root().Child("import"));
+  const std::string yaml = config.EffectiveYaml();
+  scene.Derive();
+
+  // The data file's state in the chute frame, in id order, averaged directly.
+  std::vector<ParticleState> data;
+  const double length = scene.chute.z_outlet - scene.chute.z_start;  // the periodic box
+  for (const auto& p : ReadLammpsData(dir + "chute_init.data")) {
+    data.push_back(ChuteFromLammps(p, scene.chute.radius));
+    // LAMMPS puts what lies beyond the periodic box back into it when it reads the file.
+    double& z = data.back().position.z();
+    if (z >= length) z -= length;
+    if (z < 0) z += length;
+  }
+  ASSERT_EQ(data.size(), 14060u);
+  std::sort(data.begin(), data.end(),
+            [](const ParticleState& a, const ParticleState& b) { return a.id < b.id; });
+  ParticleArrays state;
+  const double d = scene.particle_diameter;
+  for (const auto& p : data) {
+    state.x.push_back(p.position.x()), state.y.push_back(p.position.y());
+    state.z.push_back(p.position.z());
+    state.vx.push_back(p.velocity.x()), state.vy.push_back(p.velocity.y());
+    state.vz.push_back(p.velocity.z());
+    state.radius.push_back(p.radius);
+    state.mass.push_back(p.density * std::numbers::pi / 6 * d * d * d);
+    state.id.push_back(p.id);
+  }
+  FieldAverager average(scene);
+  average.Add(state);
+  const RunFields direct = average.Fields(0, 0);
+
+  for (const char* name : {"lammps.bin", "lammps.dump"}) {
+    SCOPED_TRACE(name);
+    const bool binary = std::string(name).ends_with(".bin");
+    const std::string out = dir + name + ".h5";
+    ImportDumps(scene, {dir + name}, options, out, {}, yaml);
+    const H5File file = H5File::OpenReadOnly(out);
+    const Snapshot snap = ReadSnapshot(file, ReadRunInfo(file).snapshots.back().name);
+    ASSERT_EQ(snap.size(), data.size());
+    double worst = 0;
+    for (std::size_t i = 0; i < data.size(); ++i) {
+      ASSERT_EQ(snap.id[i], data[i].id);
+      for (int k = 0; k < 3; ++k) {
+        worst = std::max({worst, std::abs(snap.position[3 * i + k] - data[i].position[k]),
+                          std::abs(snap.velocity[3 * i + k] - data[i].velocity[k])});
+      }
+    }
+    if (binary) {
+      EXPECT_EQ(worst, 0.0);
+      const RunFields f = ReadRunFields(file);
+      EXPECT_EQ(f.solid_fraction, direct.solid_fraction);
+      EXPECT_EQ(f.surface_velocity_z, direct.surface_velocity_z);
+      EXPECT_EQ(f.bed_height, direct.bed_height);
+    } else {
+      EXPECT_LE(worst, 1e-5);  // 6 significant digits of values up to 2 m/s
+    }
+  }
+  // Read in LAMMPS's own frame (no axes), the bed lies on a side of the chute: refused.
+  try {
+    ImportDumps(scene, {dir + "lammps.bin"}, DumpImportOptions(), dir + "bad.h5", {}, yaml);
+    ADD_FAILURE() << "the dump in LAMMPS's frame was accepted as the chute frame";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("import.axes"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove_all(dir);
 }
 
 TEST(DemImport, OldBinaryLayoutNeedsItsColumnNames) {

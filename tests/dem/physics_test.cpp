@@ -5,11 +5,15 @@
 #include <Eigen/Geometry>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <numbers>
+#include <string>
+#include <vector>
 
 #include "chutelab/core/error.h"
 #include "chutelab/dem/contact.h"
 #include "chutelab/dem/engine.h"
+#include "require.h"
 
 namespace chutelab::dem {
 namespace {
@@ -153,23 +157,31 @@ TEST(DemImpact, NormalRestitutionAndContactTimeParticleParticle) {
 
 // Tangential restitution of the contact point for an oblique wall impact at 1 m/s, `angle`
 // from the normal: beta = -(slip after) / (slip before).
-double ObliqueBeta(double angle_deg, double mu) {
+// `gap`: the sphere starts this far above the wall (the phase of the first contact step
+// against the time grid moves beta by up to 0.012 near the stick-slip transition).
+double ObliqueBeta(double angle_deg, double mu,
+                   TangentialModel tangential = TangentialModel::kHistory, double gap = 1e-9) {
   EngineOptions o = Quiet();
   o.integrator = Integrator::kVelocityVerlet;
   o.particle_wall.friction = mu;
+  o.particle_wall.tangential = tangential;
   o.dt = 2.5e-7;
   Engine engine(o, {Floor()});
   const double a = angle_deg * std::numbers::pi / 180;
   const Eigen::Vector3d v0(std::sin(a), -std::cos(a), 0);
-  engine.AddParticles({At({0, kRadius + 1e-9, 0}, v0)});
+  engine.AddParticles({At({0, kRadius + gap, 0}, v0)});
   auto slip = [&] {
     const auto p = engine.Particle(0);
     const Eigen::Vector3d n = Eigen::Vector3d::UnitY();
     return (p.velocity + p.omega.cross(-kRadius * n)).x();
   };
   const double before = slip();
-  for (int s = 0; s < 5000 && engine.Particle(0).position.y() < kRadius + 1e-6; ++s) {
+  bool touched = false;  // until the sphere has met the wall and left it
+  for (int s = 0; s < 20000; ++s) {
     engine.Step();
+    const double y = engine.Particle(0).position.y();
+    touched = touched || y < kRadius;
+    if (touched && y >= kRadius + 1e-6) break;
   }
   return -slip() / before;
 }
@@ -187,6 +199,57 @@ TEST(DemImpact, ObliqueTangentialRestitutionFollowsRigidBodyReference) {
     }
   }
   RecordProperty("worst_beta_abs", Sci(worst));
+}
+
+// LIGGGHTS 3.8 on the same impacts (bench/dem/liggghts/oblique.py, run here: 1-2 s), its rows
+// "angle_deg,mu,e_n,beta,energy_ratio" after a comment line.
+struct LiggghtsImpact {
+  double angle = 0, mu = 0, e_n = 0, beta = 0;
+};
+std::vector<LiggghtsImpact> RunLiggghtsObliqueImpacts() {
+  const std::string script = std::string(CHUTELAB_SOURCE_DIR) + "/bench/dem/liggghts/oblique.py";
+  const std::string csv = testing::TempDir() + "chutelab_oblique_liggghts.csv";
+  const std::string command =
+      "/usr/bin/python3 '" + script + "' --mu 0.22,0.5 --out '" + csv + "' > /dev/null";
+  if (std::system(command.c_str()) != 0) return {};
+  std::vector<LiggghtsImpact> rows;
+  std::FILE* f = std::fopen(csv.c_str(), "r");
+  if (!f) return {};
+  char line[512];
+  while (std::fgets(line, sizeof line, f)) {
+    LiggghtsImpact r;
+    if (std::sscanf(line, "%lf,%lf,%lf,%lf", &r.angle, &r.mu, &r.e_n, &r.beta) == 4) {
+      rows.push_back(r);
+    }
+  }
+  std::fclose(f);
+  return rows;
+}
+
+// history_spring_cap is LIGGGHTS's law: the same impacts give its rebound within 0.01 at
+// 5-85 deg (what remains is LIGGGHTS's lever arm r - delta/2 where ours is r: 0.008 while
+// sticking), where the default law (the cap on the total force) differs by up to 0.3 in the
+// partly sticking range (45 deg at mu 0.22, 65 deg at mu 0.5).
+TEST(DemImpact, SpringCapFollowsLiggghtsOnObliqueImpacts) {
+  const bool have = std::system("command -v liggghts > /dev/null 2>&1") == 0;
+  CHUTELAB_REQUIRE(have, "liggghts (Debian package liggghts)");
+  const std::vector<LiggghtsImpact> rows = RunLiggghtsObliqueImpacts();
+  ASSERT_EQ(rows.size(), 18u) << "bench/dem/liggghts/oblique.py gave no full table";
+  double worst = 0, worst_default = 0;
+  for (const LiggghtsImpact& r : rows) {
+    // oblique.py starts each sphere 10 um above the wall.
+    const double beta = ObliqueBeta(r.angle, r.mu, TangentialModel::kHistorySpringCap, 1e-5);
+    worst = std::max(worst, std::abs(beta - r.beta));
+    const double beta_default = ObliqueBeta(r.angle, r.mu, TangentialModel::kHistory, 1e-5);
+    worst_default = std::max(worst_default, std::abs(beta_default - r.beta));
+    EXPECT_LE(std::abs(beta - r.beta), 0.01)
+        << "mu " << r.mu << ", angle " << r.angle << ": beta " << beta << ", LIGGGHTS " << r.beta;
+    EXPECT_NEAR(r.e_n, 0.97, 0.005) << "LIGGGHTS e_n at " << r.angle << " deg";
+  }
+  // The two laws differ where the test can see it.
+  EXPECT_GE(worst_default, 0.1);
+  RecordProperty("worst_beta_vs_liggghts", Sci(worst));
+  RecordProperty("worst_beta_default_law_vs_liggghts", Sci(worst_default));
 }
 
 // A few particles in a closed box (six planes).
