@@ -267,6 +267,34 @@ std::string Monotone(const std::vector<double>& rpm, const std::vector<double>& 
   return "pass";
 }
 
+// The peer's series against ours at the coordinates both have (the same sampling grid).
+PeerAgreement Agreement(const Series& ours, const Series& peer, double factor, double k_sigma) {
+  PeerAgreement a;
+  double sum = 0, sum2 = 0;
+  int within = 0;
+  for (std::size_t i = 0; i < ours.coord.size(); ++i) {
+    const auto j = std::find_if(peer.coord.begin(), peer.coord.end(),
+                                [&](double c) { return std::abs(c - ours.coord[i]) < 1e-9; });
+    if (j == peer.coord.end()) continue;
+    const std::size_t k = static_cast<std::size_t>(j - peer.coord.begin());
+    const double d = peer.dem[k] - ours.dem[i];
+    const double sigma = factor * std::hypot(ours.dem_se[i], peer.dem_se[k]);
+    ++a.points;
+    sum += d;
+    sum2 += d * d;
+    const double sigmas = sigma > 0 ? std::abs(d) / sigma : (d == 0 ? 0.0 : 1e9);
+    a.max_sigmas = std::max(a.max_sigmas, sigmas);
+    within += sigmas <= k_sigma;
+  }
+  if (a.points > 0) {
+    a.rms = std::sqrt(sum2 / a.points);
+    a.bias = sum / a.points;
+    a.within_fraction = static_cast<double>(within) / a.points;
+  }
+  a.within = a.points > 0 && within == a.points;
+  return a;
+}
+
 InputFile Describe(const std::string& role, const std::string& path, double rpm) {
   InputFile f;
   f.role = role;
@@ -288,6 +316,10 @@ InputFile Describe(const std::string& role, const std::string& path, double rpm)
 }
 
 }  // namespace
+
+// The runs of other codes (compare.runs[i].peers), into result->peers.
+void ComparePeers(const CompareOptions& options, CompareResult* result,
+                  const ProgressCallback& progress);
 
 CompareResult Compare(const CompareOptions& options, const ProgressCallback& progress) {
   std::string why;
@@ -318,6 +350,15 @@ CompareResult Compare(const CompareOptions& options, const ProgressCallback& pro
       } else if (!std::filesystem::exists(*path)) {
         missing.push_back(
             fmt::format("{} (compare.runs[{}].{}, {} rpm) not found", *path, k, role, run.rpm));
+      }
+    }
+  }
+  for (std::size_t k : order) {
+    const RunInputs& run = options.runs[k];
+    for (std::size_t j = 0; j < run.peers.size(); ++j) {
+      if (!std::filesystem::exists(run.peers[j].dem)) {
+        missing.push_back(fmt::format("{} (compare.runs[{}].peers[{}].dem, {}, {} rpm) not found",
+                                      run.peers[j].dem, k, j, run.peers[j].name, run.rpm));
       }
     }
   }
@@ -599,7 +640,62 @@ CompareResult Compare(const CompareOptions& options, const ProgressCallback& pro
     for (const auto& f : failures) text += (text.empty() ? "" : "; ") + f;
     result.verdict = "fail: " + text;
   }
+  ComparePeers(options, &result, progress);
   return result;
+}
+
+void ComparePeers(const CompareOptions& options, CompareResult* result,
+                  const ProgressCallback& progress) {
+  std::vector<std::string> names;
+  for (const RunInputs& run : options.runs) {
+    for (const PeerRun& p : run.peers) {
+      if (std::find(names.begin(), names.end(), p.name) == names.end()) names.push_back(p.name);
+    }
+  }
+  for (const std::string& name : names) {
+    // The peer in our DEM's place, at the rates it has, with our alignment.
+    CompareOptions po = options;
+    po.runs.clear();
+    for (std::size_t k = 0; k < options.runs.size(); ++k) {
+      for (const PeerRun& p : options.runs[k].peers) {
+        if (p.name != name) continue;
+        RunInputs run = options.runs[k];
+        run.dem = p.dem;
+        run.peers.clear();
+        po.runs.push_back(run);
+      }
+    }
+    po.auto_shift = false;
+    po.shift_m = result->shift_m;
+    const CompareResult pr = Compare(po, progress);
+    PeerResult peer;
+    peer.name = name;
+    peer.rates = pr.rates;
+    peer.qualitative = pr.qualitative;
+    peer.pass = pr.pass;
+    peer.verdict = pr.verdict;
+    const double f = options.peer_scatter_factor, k = options.k_sigma;
+    for (const RateResult& theirs : pr.rates) {
+      const auto ours = std::find_if(result->rates.begin(), result->rates.end(),
+                                     [&](const RateResult& r) { return r.rpm == theirs.rpm; });
+      PeerRate a;
+      a.rpm = theirs.rpm;
+      for (std::size_t s = 0; s < theirs.stations.size(); ++s) {
+        a.z_m.push_back(theirs.stations[s].z_m);
+        a.streamwise.push_back(
+            Agreement(ours->stations[s].streamwise, theirs.stations[s].streamwise, f, k));
+        a.spanwise.push_back(
+            Agreement(ours->stations[s].spanwise, theirs.stations[s].spanwise, f, k));
+      }
+      a.bed = Agreement(ours->bed, theirs.bed, f, k);
+      const double sigma = f * std::hypot(ours->centre_bed_dem_se, theirs.centre_bed_dem_se);
+      a.centre_bed_sigmas =
+          sigma > 0 ? (theirs.centre_bed_dem - ours->centre_bed_dem) / sigma : 0.0;
+      peer.agreement.push_back(a);
+      result->inputs.push_back(Describe("dem peer " + name, theirs.inputs.dem, theirs.rpm));
+    }
+    result->peers.push_back(peer);
+  }
 }
 
 }  // namespace chutelab::compare

@@ -79,6 +79,17 @@ CompareOptions CompareOptions::FromConfig(const ConfigNode& node,
     }
     r.Get("piv_geometry", &run.piv_geometry);
     run.piv_geometry = resolve(run.piv_geometry);
+    for (const ConfigNode& peer : r.ChildList("peers")) {
+      PeerRun p;
+      peer.Require("name", &p.name);
+      peer.Require("dem", &p.dem);
+      if (p.name.empty()) peer.Fail("name", "must not be empty");
+      for (const PeerRun& other : run.peers) {
+        if (other.name == p.name) peer.Fail("name", "'" + p.name + "' is given twice");
+      }
+      p.dem = resolve(p.dem);
+      run.peers.push_back(p);
+    }
     if (r.Has("piv_alignment")) {
       if (!run.piv_geometry.empty()) {
         r.Fail("piv_alignment", "give either piv_geometry or piv_alignment, not both");
@@ -161,6 +172,7 @@ CompareOptions CompareOptions::FromConfig(const ConfigNode& node,
 
   const ConfigNode tol = node.Child("tolerances");
   tol.Get("k_sigma", &o.k_sigma);
+  node.Get("peer_scatter_factor", &o.peer_scatter_factor);
   for (auto [key, t] : {std::pair<const char*, Tolerance*>{"streamwise", &o.streamwise},
                         {"spanwise", &o.spanwise},
                         {"bed_height", &o.bed_height}}) {
@@ -215,6 +227,12 @@ bool CompareOptions::IsValid(std::string* why) const {
                             min_overlap_fraction));
   }
   if (!(k_sigma > 0)) return fail(fmt::format("tolerances.k_sigma = {}: must be > 0", k_sigma));
+  if (!(peer_scatter_factor >= 1)) {
+    return fail(
+        fmt::format("peer_scatter_factor = {}: must be >= 1 (the scatter of one seed "
+                    "is at least its temporal standard error)",
+                    peer_scatter_factor));
+  }
   for (auto [name, t] : {std::pair<const char*, const Tolerance*>{"streamwise", &streamwise},
                          {"spanwise", &spanwise},
                          {"bed_height", &bed_height}}) {

@@ -145,6 +145,69 @@ int Run(const std::vector<std::string>& argv, std::string* output) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : 128;
 }
 
+// Other codes' runs beside ours: each against the experiment, and against our DEM in standard
+// errors of the seed-to-seed scatter.
+std::string PeersHtml(const CompareResult& r) {
+  if (r.peers.empty()) return "";
+  const CompareOptions& o = r.options;
+  std::string h = "<h2>Other DEM codes</h2>\n";
+  h += "<p>Each peer run is compared with the experiment as our DEM is (same shift), and with "
+       "our DEM: &sigma; = " +
+       Fmt(o.peer_scatter_factor) +
+       " &times; &radic;(se<sub>DEM</sub>&sup2; + se<sub>peer</sub>&sup2;), the temporal standard "
+       "errors scaled to the measured seed-to-seed scatter; <i>within</i> = share of points with "
+       "|peer &minus; DEM| &le; " +
+       Fmt(o.k_sigma) + " &sigma;.</p>\n";
+  auto cell = [](const PeerAgreement& a, const char* unit, double scale) {
+    return fmt::format("<td>{}</td><td>{} {}</td><td>{} {}</td><td>{:.1f}</td><td>{:.0f} %</td>",
+                       a.points, Fmt(a.rms * scale), unit, Fmt(a.bias * scale), unit, a.max_sigmas,
+                       100 * a.within_fraction);
+  };
+  for (const PeerResult& peer : r.peers) {
+    h += fmt::format("<h3>{}: {} against the experiment</h3>\n<p>{}</p>\n", Html(peer.name),
+                     PassCell(peer.pass), Html(peer.verdict));
+    for (std::size_t k = 0; k < peer.rates.size(); ++k) {
+      const RateResult& rate = peer.rates[k];
+      const PeerRate& a = peer.agreement[k];
+      h += fmt::format(
+          "<table><caption>{:g} rpm: {} &minus; chutelab DEM ({})</caption><tr><th>quantity"
+          "</th><th>points</th><th>RMS</th><th>bias</th><th>max |diff| / &sigma;</th><th>within"
+          "</th><th>{} vs experiment: normalised RMS</th></tr>\n",
+          rate.rpm, Html(peer.name), Html(rate.inputs.dem), Html(peer.name));
+      for (std::size_t s = 0; s < a.z_m.size(); ++s) {
+        h += "<tr><td>streamwise, z = " + Fmt(a.z_m[s]) + " m</td>" +
+             cell(a.streamwise[s], "m/s", 1) + "<td>" +
+             Fmt(rate.stations[s].streamwise_metrics.nrms) + "</td></tr>\n";
+      }
+      for (std::size_t s = 0; s < a.z_m.size(); ++s) {
+        h += "<tr><td>spanwise, z = " + Fmt(a.z_m[s]) + " m</td>" + cell(a.spanwise[s], "m/s", 1) +
+             "<td>" + Fmt(rate.stations[s].spanwise_metrics.nrms) + "</td></tr>\n";
+      }
+      h += "<tr><td>bed height, centreline band</td>" + cell(a.bed, "mm", 1000) + "<td>" +
+           Fmt(rate.bed_metrics.nrms) + "</td></tr>\n";
+      h += fmt::format(
+          "<tr><td>centre bed height (band mean)</td><td colspan=\"6\">{} "
+          "&minus; DEM = {:+.1f} &sigma;</td></tr>\n</table>\n",
+          Html(peer.name), a.centre_bed_sigmas);
+    }
+    h += "<table><caption>the paper's findings</caption><tr><th>finding</th><th>experiment</th>"
+         "<th>chutelab DEM</th><th>" +
+         Html(peer.name) + "</th></tr>\n";
+    for (std::size_t q = 0; q < peer.qualitative.size(); ++q) {
+      const QualitativeCheck& theirs = peer.qualitative[q];
+      const auto ours =
+          std::find_if(r.qualitative.begin(), r.qualitative.end(),
+                       [&](const QualitativeCheck& c) { return c.name == theirs.name; });
+      h += "<tr><td>" + Html(theirs.finding) + "</td><td>" + Status(theirs.exp_status) +
+           "</td><td>" + (ours != r.qualitative.end() ? Status(ours->dem_status) : std::string()) +
+           "</td><td>" + Status(theirs.dem_status) + "<br><small>" + Html(theirs.dem_detail) +
+           "</small></td></tr>\n";
+    }
+    h += "</table>\n";
+  }
+  return h;
+}
+
 }  // namespace
 
 json SummaryJson(const CompareResult& r) {
@@ -244,6 +307,57 @@ json SummaryJson(const CompareResult& r) {
                       {"kind", f.kind},
                       {"program_version", f.program_version}});
   }
+  json peers = json::array();
+  for (const PeerResult& peer : r.peers) {
+    auto agreement_json = [](const PeerAgreement& a) {
+      return json{{"points", a.points},
+                  {"rms", a.rms},
+                  {"bias", a.bias},
+                  {"max_sigmas", a.max_sigmas},
+                  {"within_fraction", a.within_fraction},
+                  {"within", a.within}};
+    };
+    json rates_peer = json::array();
+    for (std::size_t k = 0; k < peer.rates.size(); ++k) {
+      const RateResult& rate = peer.rates[k];
+      const PeerRate& a = peer.agreement[k];
+      json stations = json::array();
+      for (std::size_t s = 0; s < rate.stations.size(); ++s) {
+        const StationResult& st = rate.stations[s];
+        stations.push_back({{"z_m", st.z_m},
+                            {"streamwise", SeriesJson(st.streamwise)},
+                            {"spanwise", SeriesJson(st.spanwise)},
+                            {"streamwise_metrics", MetricsJson(st.streamwise_metrics)},
+                            {"spanwise_metrics", MetricsJson(st.spanwise_metrics)},
+                            {"streamwise_vs_dem", agreement_json(a.streamwise[s])},
+                            {"spanwise_vs_dem", agreement_json(a.spanwise[s])}});
+      }
+      rates_peer.push_back({{"rpm", rate.rpm},
+                            {"pass", rate.pass},
+                            {"dem", rate.inputs.dem},
+                            {"dem_uncertainty", rate.dem_uncertainty},
+                            {"stations", stations},
+                            {"bed_height", SeriesJson(rate.bed)},
+                            {"bed_height_metrics", MetricsJson(rate.bed_metrics)},
+                            {"bed_height_vs_dem", agreement_json(a.bed)},
+                            {"max_spanwise", rate.max_spanwise_dem},
+                            {"max_spanwise_se", rate.max_spanwise_dem_se},
+                            {"centre_bed_m", rate.centre_bed_dem},
+                            {"centre_bed_se_m", rate.centre_bed_dem_se},
+                            {"centre_bed_vs_dem_sigmas", a.centre_bed_sigmas}});
+    }
+    json findings = json::array();
+    for (const QualitativeCheck& q : peer.qualitative) {
+      findings.push_back({{"name", q.name}, {"status", q.dem_status}, {"detail", q.dem_detail}});
+    }
+    peers.push_back({{"name", peer.name},
+                     {"pass", peer.pass},
+                     {"verdict", peer.verdict},
+                     {"scatter_factor", o.peer_scatter_factor},
+                     {"rates", rates_peer},
+                     {"qualitative", findings}});
+  }
+  j["peers"] = peers;
   j["provenance"] = {
       {"config_file", o.config_source}, {"config_yaml", o.config_yaml}, {"inputs", inputs}};
   j["notes"] = r.notes;
@@ -383,7 +497,9 @@ ReportFiles WriteReport(const CompareResult& r, const std::string& out_dir,
          Html(q.exp_detail) + "</small></td><td>" + Status(q.dem_status) + "<br><small>" +
          Html(q.dem_detail) + "</small></td></tr>\n";
   }
-  h += "</table>\n<h2>Notes</h2>\n<ul>";
+  h += "</table>\n";
+  h += PeersHtml(r);
+  h += "<h2>Notes</h2>\n<ul>";
   for (const auto& n : r.notes) h += "<li>" + Html(n) + "</li>\n";
   h += "</ul>\n<h2>Provenance</h2>\n<p>chutelab " + Html(Version()) + ", " + UtcNow() +
        "; every number is in <code>summary.json</code>.</p>\n<table><tr><th>role</th><th>rpm"

@@ -132,5 +132,59 @@ TEST(PaperSet, SensitivityRunsFailForFrictionAndPassForASofterSpring) {
 #endif
 }
 
+// Other codes' runs beside ours (compare.runs[i].peers): the same code with another seed (the
+// set's seed-0 run at 16 rpm) agrees with the seed-1 DEM within 2 sigma of the seed scatter at
+// nine points in ten or more; the friction x0.5 run is tens of sigma away, and fails on its own.
+TEST(PaperSet, PeerRunsAreScoredAgainstTheDemInSeedScatter) {
+#ifndef CHUTELAB_EXE
+  CHUTELAB_REQUIRE(false, "the chutelab executable (not part of this build)");
+#else
+  const fs::path dir = FreshDir("chutelab_paper_peers");
+  const int status =
+      RunCli("--config " + kPaperConfig +
+                 " --set 'compare.runs[3].peers=[{name: seed 0, dem: rpm16/dem_seed0.h5}, {name: "
+                 "friction x0.5, dem: sensitivity/dem_16rpm_mu_low.h5}]' --no-figures --out " +
+                 (dir / "report").string(),
+             dir / "report.log");
+  ASSERT_EQ(status, 0) << testing::SlurpFile(dir / "report.log");
+  const nlohmann::json j = nlohmann::json::parse(testing::SlurpFile(dir / "report/summary.json"));
+  EXPECT_EQ(j["verdict"], "pass");  // the peers do not change our DEM's verdict
+  ASSERT_EQ(j["peers"].size(), 2u);
+  const nlohmann::json& seed = j["peers"][0];
+  const nlohmann::json& friction = j["peers"][1];
+  EXPECT_EQ(seed["name"], "seed 0");
+  ASSERT_EQ(seed["rates"].size(), 1u);
+  EXPECT_EQ(seed["rates"][0]["rpm"], 16);
+  int points = 0;
+  double within = 0;
+  for (const auto& st : seed["rates"][0]["stations"]) {
+    for (const char* q : {"streamwise_vs_dem", "spanwise_vs_dem"}) {
+      points += st[q]["points"].get<int>();
+      within += st[q]["within_fraction"].get<double>() * st[q]["points"].get<int>();
+    }
+  }
+  ASSERT_GT(points, 50);
+  EXPECT_GE(within / points, 0.9);
+  EXPECT_TRUE(seed["rates"][0]["bed_height_vs_dem"]["within"]);
+  EXPECT_LE(std::abs(seed["rates"][0]["centre_bed_vs_dem_sigmas"].get<double>()), 2);
+  EXPECT_TRUE(seed["pass"]);
+  EXPECT_FALSE(friction["pass"]);
+  EXPECT_LE(friction["rates"][0]["centre_bed_vs_dem_sigmas"].get<double>(), -10);
+  EXPECT_EQ(friction["rates"][0]["stations"][2]["streamwise_vs_dem"]["within_fraction"], 0);
+  EXPECT_NE(testing::SlurpFile(dir / "report/report.html").find("Other DEM codes"),
+            std::string::npos);
+  // A peer file that is not there is named with its key, as every missing input is.
+  EXPECT_EQ(RunCli("--config " + kPaperConfig +
+                       " --set 'compare.runs[0].peers=[{name: X, dem: nowhere.h5}]' --no-figures "
+                       "--out " +
+                       (dir / "r2").string(),
+                   dir / "missing.log"),
+            2);
+  EXPECT_NE(testing::SlurpFile(dir / "missing.log").find("compare.runs[0].peers[0].dem"),
+            std::string::npos)
+      << testing::SlurpFile(dir / "missing.log");
+#endif
+}
+
 }  // namespace
 }  // namespace chutelab::compare

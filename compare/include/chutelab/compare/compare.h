@@ -33,11 +33,19 @@ struct PivAlignment {
   bool given = false;
 };
 
+// Another code's run of the same rate (a LIGGGHTS or LAMMPS run read by `chutelab dem
+// import`): compared with the experiment as our DEM is, and with our DEM.
+struct PeerRun {
+  std::string name;  // "LIGGGHTS"
+  std::string dem;   // a dem_run product
+};
+
 // One rotation rate: the three products (paths resolved) and how PIV pixels map to the chute.
 struct RunInputs {
   double rpm = 0;
   std::string piv, piv_geometry, bed, dem;
-  PivAlignment alignment;  // from piv_alignment (scale + origin) or the geometry file
+  PivAlignment alignment;      // from piv_alignment (scale + origin) or the geometry file
+  std::vector<PeerRun> peers;  // compare.runs[i].peers: [{name, dem}]
 };
 
 // A quantity passes when its normalised RMS difference is within `nrms_max` or its RMS
@@ -73,6 +81,10 @@ struct CompareOptions {
   std::optional<double> experiment_axis_z_m;  // rotation axis in the experiment's frame
   double axis_tolerance_m = 1e-3;
   double k_sigma = 2;
+  // The seed-to-seed scatter of a DEM field over the temporal standard error of its average
+  // (measured 1.35-1.62 per cell, docs/validation.md): a peer and our DEM differ "within k
+  // sigma" when |peer - dem| <= k_sigma * peer_scatter_factor * sqrt(se_dem^2 + se_peer^2).
+  double peer_scatter_factor = 1.62;
   Tolerance streamwise{0.15, 0.05, 0}, spanwise{0.3, 0.05, 0}, bed_height{0.15, 1.5e-3, 0};
   std::string title = "chutelab validation report";
   std::string python = "/usr/bin/python3";
@@ -151,6 +163,35 @@ struct AxisCheck {
   std::string detail;
 };
 
+// A peer against our DEM over the points both sampled, in standard errors of the seed-to-seed
+// scatter (sigma = peer_scatter_factor * sqrt(se_dem^2 + se_peer^2)).
+struct PeerAgreement {
+  int points = 0;
+  double rms = 0, bias = 0;    // of peer - dem
+  double max_sigmas = 0;       // largest |peer - dem| / sigma
+  double within_fraction = 0;  // of the points with |peer - dem| <= k_sigma sigma
+  bool within = false;         // every point within k_sigma sigma
+};
+
+struct PeerRate {
+  double rpm = 0;
+  std::vector<double> z_m;                          // the stations
+  std::vector<PeerAgreement> streamwise, spanwise;  // per station
+  PeerAgreement bed;                                // the centreline band along z
+  double centre_bed_sigmas = 0;  // (peer - dem) of the mean band height, in sigma
+};
+
+struct PeerResult {
+  std::string name;
+  // The peer in our DEM's place against the experiment, with the same shift: its metrics, its
+  // verdict and the paper's findings as it shows them (dem_status).
+  std::vector<RateResult> rates;
+  std::vector<QualitativeCheck> qualitative;
+  bool pass = false;
+  std::string verdict;
+  std::vector<PeerRate> agreement;  // the peer against our DEM, per rate it has
+};
+
 struct CompareResult {
   CompareOptions options;
   std::vector<RateResult> rates;  // by increasing rpm
@@ -161,6 +202,7 @@ struct CompareResult {
   std::vector<QualitativeCheck> qualitative;
   std::vector<InputFile> inputs;
   std::vector<std::string> notes;  // missing pieces and how uncertainties were estimated
+  std::vector<PeerResult> peers;   // in the order they first appear in compare.runs
   bool pass = false;
   std::string verdict;  // "pass" or "fail: ..."
 };
