@@ -5,7 +5,8 @@ Usage: report_figures.py SUMMARY_JSON OUT_DIR
 
 Writes fig2.png (top view of the last DEM snapshot coloured by streamwise velocity), fig3.png
 and fig4.png (streamwise and spanwise surface velocity across the width at the stations, one
-panel per rotation rate: symbols experiment, lines DEM), fig5.png (centreline bed height along
+panel per rotation rate: symbols experiment, lines DEM, dashed and dotted the peers' runs of
+other codes when the summary has them), fig5.png (centreline bed height along
 the chute) and shift.png (the streamwise-shift search), in the layout of Shirsath et al. 2015;
 and one figure per qualitative finding of the paper (finding1.png to finding3.png): the numbers
 that decide it, experiment and DEM with k standard errors, under the paper's statement.
@@ -33,6 +34,27 @@ def panels(n):
     return fig, list(axes.flat[:n])
 
 
+PEER_STYLES = ["--", ":", "-."]
+
+
+def peer_rates(summary, rpm):
+    """(name, linestyle, the peer's rate entry) of every peer run at this rate."""
+    out = []
+    for k, peer in enumerate(summary.get("peers", [])):
+        for rate in peer["rates"]:
+            if rate["rpm"] == rpm:
+                out.append((peer["name"], PEER_STYLES[k % len(PEER_STYLES)], rate))
+    return out
+
+
+def lines_title(summary, what):
+    names = [f"{PEER_STYLES[k % len(PEER_STYLES)]} {p['name']}"
+             for k, p in enumerate(summary.get("peers", []))]
+    if not names:
+        return f"lines DEM, symbols {what}"
+    return f"lines: — chutelab DEM, {', '.join(names)}\nsymbols: {what}"
+
+
 def profiles(summary, key, ylabel, out):
     rates = summary["rates"]
     k = summary["options"]["k_sigma"]
@@ -49,11 +71,14 @@ def profiles(summary, key, ylabel, out):
             ax.errorbar(x, s["exp"], yerr=k * np.asarray(s["exp_se"]), fmt="o", ms=3.5,
                         color=colour, mfc="none", capsize=1.5, lw=0.8)
             ax.plot(x, s["dem"], "-", color=colour, label=label)
+            for _, style, peer in peer_rates(summary, rate["rpm"]):
+                p = peer["stations"][i][key]
+                ax.plot(100 * np.asarray(p["coord_m"]), p["dem"], style, color=colour, lw=1)
         ax.set_title(f"{rate['rpm']:g} rpm")
         ax.set_xlabel("x (cm)")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, title="lines DEM, symbols exp.", title_fontsize=7)
+        ax.legend(fontsize=7, title=lines_title(summary, "exp."), title_fontsize=7)
     fig.tight_layout()
     fig.savefig(out, dpi=DPI)
     plt.close(fig)
@@ -72,12 +97,15 @@ def bed(summary, out):
         ax.errorbar(z, 1000 * np.asarray(s["exp"]), yerr=1000 * k * np.asarray(s["exp_se"]),
                     fmt="s", ms=3.5, mfc="none", color=colour, capsize=1.5, lw=0.8)
         ax.plot(z, 1000 * np.asarray(s["dem"]), "-", color=colour, label=f"{rate['rpm']:g} rpm")
+        for _, style, peer in peer_rates(summary, rate["rpm"]):
+            p = peer["bed_height"]
+            ax.plot(p["coord_m"], 1000 * np.asarray(p["dem"]), style, color=colour, lw=1)
     o = summary["options"]
     ax.set_title(f"bed height, band {100 * o['band_centre_m']:g} ± {50 * o['band_width_m']:g} cm")
     ax.set_xlabel("z (m)")
     ax.set_ylabel("bed height (mm)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, title="lines DEM, symbols PTV", title_fontsize=8)
+    ax.legend(fontsize=8, title=lines_title(summary, "PTV"), title_fontsize=8)
     fig.tight_layout()
     fig.savefig(out, dpi=DPI)
     plt.close(fig)
