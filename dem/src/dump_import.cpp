@@ -481,27 +481,6 @@ class FrameConverter {
   double radius_ = 0, mass_ = 0;
 };
 
-Snapshot SnapshotOf(const ParticleArrays& p, double time_s) {
-  Snapshot s;
-  s.time_s = time_s;
-  const std::size_t n = p.size();
-  s.position.resize(3 * n);
-  s.velocity.resize(3 * n);
-  s.omega.resize(3 * n);
-  for (std::size_t i = 0; i < n; ++i) {
-    const double x[3] = {p.x[i], p.y[i], p.z[i]}, v[3] = {p.vx[i], p.vy[i], p.vz[i]},
-                 w[3] = {p.wx[i], p.wy[i], p.wz[i]};
-    for (int k = 0; k < 3; ++k) {
-      s.position[3 * i + k] = x[k];
-      s.velocity[3 * i + k] = v[k];
-      s.omega[3 * i + k] = w[k];
-    }
-  }
-  s.radius = p.radius;
-  s.id = p.id;
-  return s;
-}
-
 }  // namespace
 
 DumpImportSummary ImportDumps(const SceneOptions& scene_in, const std::vector<std::string>& dumps,

@@ -115,4 +115,26 @@ RunFields FieldAverager::Fields(double average_from, double average_to) const {
   return f;
 }
 
+Snapshot SnapshotOf(const ParticleArrays& state, double time_s) {
+  Snapshot s;
+  s.time_s = time_s;
+  const std::size_t n = state.size();
+  s.position.resize(3 * n);
+  s.velocity.resize(3 * n);
+  s.omega.resize(3 * n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const double p[3] = {state.x[i], state.y[i], state.z[i]};
+    const double v[3] = {state.vx[i], state.vy[i], state.vz[i]};
+    const double w[3] = {state.wx[i], state.wy[i], state.wz[i]};
+    for (int k = 0; k < 3; ++k) {
+      s.position[3 * i + k] = p[k];
+      s.velocity[3 * i + k] = v[k];
+      s.omega[3 * i + k] = w[k];
+    }
+  }
+  s.radius = state.radius;
+  s.id = state.id;
+  return s;
+}
+
 }  // namespace chutelab::dem

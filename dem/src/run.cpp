@@ -226,27 +226,7 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
     snaps.emplace_back(name, engine.time());
     snap_counts.push_back(engine.total_size());
     if (!root) return;
-    const std::uint64_t n = state.size();
-    Snapshot snap;
-    snap.time_s = engine.time();
-    snap.position.resize(3 * n);
-    snap.velocity.resize(3 * n);
-    snap.omega.resize(3 * n);
-    snap.radius.resize(n);
-    snap.id.resize(n);
-    for (std::size_t i = 0; i < n; ++i) {
-      const double p[3] = {state.x[i], state.y[i], state.z[i]};
-      const double v[3] = {state.vx[i], state.vy[i], state.vz[i]};
-      const double w[3] = {state.wx[i], state.wy[i], state.wz[i]};
-      for (int k = 0; k < 3; ++k) {
-        snap.position[3 * i + k] = p[k];
-        snap.velocity[3 * i + k] = v[k];
-        snap.omega[3 * i + k] = w[k];
-      }
-      snap.radius[i] = state.radius[i];
-      snap.id[i] = state.id[i];
-    }
-    WriteSnapshot(*out, name, snap);
+    WriteSnapshot(*out, name, SnapshotOf(state, engine.time()));
   };
   auto mass_out = [&] {
     double m = 0;

@@ -5,6 +5,7 @@
 //   FieldAverager average(scene);             // the grid of dem.fields over the chute
 //   for (...) average.Add(state);             // one sample: the particles at one time
 //   RunFields fields = average.Fields(t0, t1);
+//   WriteSnapshot(file, "000000", SnapshotOf(state, t));
 #pragma once
 
 #include <vector>
@@ -41,5 +42,8 @@ class FieldAverager {
   std::vector<double> sample_volume_;                   // [z][y][x] scratch: one sample's volume
   int samples_ = 0;
 };
+
+// One sample's particles as a run file snapshot (position, velocity, omega, radius, id).
+Snapshot SnapshotOf(const ParticleArrays& state, double time_s);
 
 }  // namespace chutelab::dem
