@@ -20,6 +20,8 @@ Usage:
   make_input.py scene.yaml|scene.json OUTDIR [--set dem.key=value ...] [--chutelab EXE]
                 [--end-time T] [--dump-all] [--binary] [--n-around 128]
                 [--n-along 40] [--thermo-interval 0.01] [--run] [--np 2] [--liggghts EXE]
+--state RUN.h5 starts from the last snapshot of a chutelab run (state.data, read_data) at its
+time instead of an empty chute; --end-time is then the duration to run.
 --run runs `nice -n 10 liggghts -in in.chute` in OUTDIR (--np N: mpirun --allow-run-as-root -np N)
 and prints the particle count over time, the mass lost (outlet + rims), loop time and
 particle-steps/s from log.liggghts.
@@ -93,21 +95,53 @@ def frame_forces(omega, axis):
     return lines
 
 
-def feed_schedule(dt, end_time, period, dump_start):
-    """[(steps, action)] chunks; action 'slab' (insert after the chunk) or 'dump' or 'end'.
-    Slabs at the first step where the owed mass reaches a slab (t = k * period), as chutelab."""
+def feed_schedule(dt, end_time, period, dump_start, start_step=0):
+    """[(steps, action)] chunks from start_step; action 'slab' (insert after the chunk) or 'dump'
+    or 'end'. Slabs at the first step where the owed mass reaches a slab (t = k * period), as
+    chutelab."""
     end = int(round(end_time / dt))
     events = [(int(math.ceil(k * period / dt - 1e-9)), "slab") for k in range(1, int(end_time / period) + 1)]
-    events = [e for e in events if e[0] < end]
-    if 0 < dump_start < end:
+    events = [e for e in events if start_step < e[0] < end]
+    if start_step < dump_start < end:
         events.append((dump_start, "dump"))
     events.sort()
-    out, now = [], 0
+    out, now = [], start_step
     for step, what in events:
         out.append((step - now, what))
         now = step
     out.append((end - now, "end"))
     return out
+
+
+def write_state(run_path, scene, path):
+    """The last snapshot of a chutelab dem_run as a LIGGGHTS data file (atom_style granular:
+    id type diameter density x y z; Velocities id vx vy vz wx wy wz, the spin made relative to
+    the chute as LIGGGHTS integrates it). Returns the snapshot's time."""
+    import h5py
+    import numpy as np
+
+    with h5py.File(run_path, "r") as f:
+        names = sorted(f["snapshots"], key=lambda n: f["snapshots"][n].attrs["time"])
+        if not names:
+            sys.exit(f"make_input.py: {run_path}: no snapshot")
+        g = f["snapshots"][names[-1]]
+        t = float(g.attrs["time"])
+        x, v, w = g["position"][()], g["velocity"][()], g["omega"][()] - np.asarray(scene["frame_omega"])
+        r, ids = g["radius"][()], g["id"][()]
+    d, rho = need(scene, "particle.diameter"), need(scene, "particle.density")
+    lo, hi, R = need(scene, "box.lo"), need(scene, "box.hi"), need(scene, "chute.radius")
+    xr = R + d / 2
+    with open(path, "w") as out:
+        out.write(f"chutelab {run_path} at t = {t:.9g} s\n\n{len(ids)} atoms\n2 atom types\n\n")
+        out.write(f"{-xr:.10g} {xr:.10g} xlo xhi\n{lo[1]:.10g} {hi[1]:.10g} ylo yhi\n"
+                  f"{lo[2]:.10g} {need(scene, 'chute.z_outlet'):.10g} zlo zhi\n\nAtoms\n\n")
+        for k in range(len(ids)):
+            out.write(f"{ids[k]} 1 {2 * r[k]:.17g} {rho:.10g} {x[k, 0]:.17g} {x[k, 1]:.17g} {x[k, 2]:.17g}\n")
+        out.write("\nVelocities\n\n")
+        for k in range(len(ids)):
+            out.write(f"{ids[k]} {v[k, 0]:.17g} {v[k, 1]:.17g} {v[k, 2]:.17g} "
+                      f"{w[k, 0]:.17g} {w[k, 1]:.17g} {w[k, 2]:.17g}\n")
+    return t
 
 
 def make(scene, outdir, a):
@@ -132,9 +166,17 @@ def make(scene, outdir, a):
     os.makedirs(outdir, exist_ok=True)
     nfacets = write_stl(os.path.join(outdir, "chute.stl"), R, z0, z1, a.n_around, a.n_along)
 
+    start_step = 0
+    if a.state:
+        t0 = write_state(a.state, scene, os.path.join(outdir, "state.data"))
+        start_step = int(round(t0 / dt))
+        if a.end_time is not None:
+            end_time = t0 + a.end_time  # a duration after the state's time
     sample = max(1, int(round(run["sample_interval"] / dt)))
     end_step = int(round(end_time / dt))
     dump_start = 0 if a.dump_all else max(0, end_step - int(round(run["average_time"] / dt)))
+    if a.no_dump:
+        dump_start = end_step + 1  # never
     dump_file = "dump.chute.bin" if a.binary else "dump.chute"
     thermo = max(1, int(round(a.thermo_interval / dt)))
     xr = R + d / 2
@@ -142,8 +184,13 @@ def make(scene, outdir, a):
         f"# chutelab scene as LIGGGHTS input (make_input.py; {nfacets}-facet chute.stl)",
         "units si", "atom_style granular", "atom_modify map array sort 0 0", "boundary f f f",
         "newton off", "communicate single vel yes", "processors 1 1 *",
-        f"region box block {-xr:.10g} {xr:.10g} {lo[1]:.10g} {hi[1]:.10g} {lo[2]:.10g} {z1:.10g} units box",
-        "create_box 2 box",
+    ]
+    if a.state:
+        L += ["read_data state.data", f"reset_timestep {start_step}"]
+    else:
+        L += [f"region box block {-xr:.10g} {xr:.10g} {lo[1]:.10g} {hi[1]:.10g} {lo[2]:.10g} "
+              f"{z1:.10g} units box", "create_box 2 box"]
+    L += [
         f"neighbor {need(scene, 'skin'):.10g} bin", "neigh_modify delay 0",
         f"fix m1 all property/global kn peratomtypepair 2 {matrix(pp, pw, 'k_n')}",
         f"fix m2 all property/global kt peratomtypepair 2 {matrix(pp, pw, 'k_t')}",
@@ -170,7 +217,7 @@ def make(scene, outdir, a):
         "variable dumpcmd string "
         f"\"dump out all custom {sample} {dump_file} id type radius mass x y z vx vy vz omegax omegay omegaz\"",
     ]
-    if dump_start == 0:
+    if dump_start <= start_step:
         L.append("${dumpcmd}")
     L += ["include schedule.in"]
     with open(os.path.join(outdir, "in.chute"), "w") as f:
@@ -188,8 +235,8 @@ def make(scene, outdir, a):
     with open(os.path.join(outdir, "slab.in"), "w") as f:
         f.write("\n".join(S) + "\n")
 
-    chunks = feed_schedule(dt, end_time, feed["slab_period"], dump_start) if feed["mass_rate"] > 0 \
-        else [(end_step, "end")]
+    chunks = feed_schedule(dt, end_time, feed["slab_period"], dump_start, start_step) \
+        if feed["mass_rate"] > 0 else [(end_step - start_step, "end")]
     with open(os.path.join(outdir, "schedule.in"), "w") as f:
         f.write(f"# {len(chunks)} chunks; slab every {feed['slab_period']:.6g} s "
                 f"({len(feed['slab'])} spheres, {feed['slab_mass']:.6g} kg); dt {dt:.6g}\n")
@@ -226,7 +273,10 @@ def main():
     p.add_argument("--set", action="append", default=[], help="chutelab override, e.g. dem.rpm=16")
     p.add_argument("--chutelab", default=os.path.join(os.path.dirname(os.path.abspath(__file__)),
                                                       "../../../build/apps/chutelab"))
-    p.add_argument("--end-time", type=float, help="override end_time, s")
+    p.add_argument("--end-time", type=float,
+                   help="override end_time, s (with --state: the duration after the state)")
+    p.add_argument("--state", help="start from the last snapshot of this chutelab dem_run")
+    p.add_argument("--no-dump", action="store_true", help="no dump (speed runs)")
     p.add_argument("--dump-all", action="store_true", help="dump the whole run, not the last average_time")
     p.add_argument("--binary", action="store_true", help="binary dump (dump.chute.bin)")
     p.add_argument("--n-around", type=int, default=128)
