@@ -150,14 +150,13 @@ def make(scene, outdir, a):
     z0, z1 = need(scene, "chute.z_start"), need(scene, "chute.z_outlet")
     end_time = a.end_time if a.end_time is not None else need(scene, "end_time")
     pp, pw = need(scene, "contact.particle_particle"), need(scene, "contact.particle_wall")
-    for c in (pp, pw):
-        law = c.get("tangential", "history")
-        if law == "history":
-            print("make_input.py: note: LIGGGHTS has only its own cap (chutelab's "
-                  "tangential: history_spring_cap); chutelab's default 'history' caps the total "
-                  "force (docs/physics.md)", file=sys.stderr)
-        elif law != "history_spring_cap":
-            sys.exit(f"make_input.py: tangential '{law}' has no LIGGGHTS counterpart here")
+    laws = {c.get("tangential", "history") for c in (pp, pw)}
+    if laws - {"history", "history_spring_cap"}:
+        sys.exit(f"make_input.py: tangential {sorted(laws)} has no LIGGGHTS counterpart here")
+    if "history" in laws:
+        print("make_input.py: note: LIGGGHTS has only its own cap (chutelab's "
+              "tangential: history_spring_cap); chutelab's default 'history' caps the total "
+              "force (docs/physics.md)", file=sys.stderr)
     lo, hi = need(scene, "box.lo"), need(scene, "box.hi")
     g = need(scene, "gravity")
     gmag = math.sqrt(sum(x * x for x in g))
