@@ -7,6 +7,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <numbers>
 #include <numeric>
 #include <optional>
@@ -47,16 +48,23 @@ int DumpFrame::Column(const std::string& name) const {
 
 DumpReader::DumpReader(std::string path, std::vector<std::string> binary_columns)
     : path_(std::move(path)), binary_columns_(std::move(binary_columns)) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path_, ec)) {
+    throw InputError(path_ + ": not a regular file (a dump file is needed)");
+  }
   file_ = std::fopen(path_.c_str(), "rb");
   if (!file_) throw InputError(path_ + ": cannot open the dump (" + std::strerror(errno) + ")");
   if (std::fseek(file_, 0, SEEK_END) == 0) size_ = std::ftell(file_);
   std::rewind(file_);
+  if (size_ <= 0) {
+    std::fclose(file_);
+    throw InputError(path_ + ": the dump is empty");
+  }
   // A text dump starts with "ITEM:"; anything else is taken for binary and checked as such.
   char head[5] = {};
   const std::size_t got = std::fread(head, 1, sizeof head, file_);
   std::rewind(file_);
   binary_ = !(got == sizeof head && std::memcmp(head, "ITEM:", 5) == 0);
-  if (size_ == 0) Fail("the file is empty");
 }
 
 DumpReader::~DumpReader() {

@@ -316,6 +316,7 @@ TEST(DemImport, MissingColumnsOtherUnitsAndStepsThatGoBackAreRefused) {
   ExpectRefused(TextFrame(0, cols, good_row).substr(0, 60), "the file ends");
   ExpectRefused(TextFrame(0, cols, good_row + " 7"), "more values");
   ExpectRefused(TextFrame(0, cols, "1 0.0015 nan 0.002 0.01 0 0 1"), "not finite");
+  ExpectRefused("", "the dump is empty");
   DumpImportOptions late;
   late.average_from = 1;
   ExpectRefused(TextFrame(0, cols, good_row), "no frame in the averaging window", late);

@@ -1,0 +1,22 @@
+# LIGGGHTS (its own tangential law) beside chutelab's default law (the seed-1 runs of the paper
+# set, ../rpmN/dem.h5), made by ./make: what the contact law changes. Peers: LIGGGHTS, and
+# chutelab with LIGGGHTS's law (history_spring_cap, seed 1).
+#   chutelab compare --config data_samples/paper/liggghts/validation_default_law.yaml --out report/
+# Rates that ./make has run so far: 0 rpm.
+compare:
+  runs:
+    - {rpm: 0, piv: ../rpm0/piv.h5, piv_geometry: ../rpm0/geometry.yaml, bed: ../rpm0/bed.h5,
+       dem: ../rpm0/dem.h5,
+       peers: [{name: LIGGGHTS, dem: liggghts_rpm0.h5},
+               {name: chutelab history_spring_cap, dem: chutelab_spring_cap_rpm0.h5}]}
+  stations: [0, 0.2, 0.4, 0.6]
+  profile: {half_width: 0.035, spacing: 0.0025}
+  bed: {band_centre: 0, band_width: 0.005, spacing: 0.005}
+  alignment: {shift: auto, weighting: uncertainty, axis_tolerance: 0.002}
+  experiment: {axis_z: -0.035}
+  tolerances:
+    k_sigma: 2
+    streamwise: {nrms_max: 0.15, rms_abs_max: 0.05}
+    spanwise: {nrms_max: 0.3, rms_abs_max: 0.05}
+    bed_height: {nrms_max: 0.15, rms_abs_max: 0.0015}
+  report: {title: "LIGGGHTS beside chutelab's default contact law"}

@@ -1,0 +1,21 @@
+# LIGGGHTS beside chutelab on the paper's chute with one contact law (LIGGGHTS's tangential
+# cap: chutelab's history_spring_cap), made by ./make: each rate's recording (the seed-0 run's
+# PIV and PTV, ../rpmN) against chutelab with that law (seed 1), and LIGGGHTS as a peer, scored
+# against the experiment and against chutelab in sigma of the seed-to-seed scatter.
+#   chutelab compare --config data_samples/paper/liggghts/validation_same_law.yaml --out report/
+# Rates that ./make has run so far: 0 rpm (docs/validation.md, "LIGGGHTS beside chutelab").
+compare:
+  runs:
+    - {rpm: 0, piv: ../rpm0/piv.h5, piv_geometry: ../rpm0/geometry.yaml, bed: ../rpm0/bed.h5,
+       dem: chutelab_spring_cap_rpm0.h5, peers: [{name: LIGGGHTS, dem: liggghts_rpm0.h5}]}
+  stations: [0, 0.2, 0.4, 0.6]
+  profile: {half_width: 0.035, spacing: 0.0025}
+  bed: {band_centre: 0, band_width: 0.005, spacing: 0.005}
+  alignment: {shift: auto, weighting: uncertainty, axis_tolerance: 0.002}
+  experiment: {axis_z: -0.035}
+  tolerances:
+    k_sigma: 2
+    streamwise: {nrms_max: 0.15, rms_abs_max: 0.05}
+    spanwise: {nrms_max: 0.3, rms_abs_max: 0.05}
+    bed_height: {nrms_max: 0.15, rms_abs_max: 0.0015}
+  report: {title: "LIGGGHTS beside chutelab, one contact law (LIGGGHTS's tangential cap)"}
