@@ -521,7 +521,8 @@ DumpImportSummary ImportDumps(const SceneOptions& scene_in, const std::vector<st
     WriteSnapshot(out, fmt::format("{:06d}", snapshots++), SnapshotOf(state, t));
     last_snapshot_time = t;
   };
-  for (std::size_t f = 0; f < dumps.size(); ++f) {
+  bool past_window = false;
+  for (std::size_t f = 0; f < dumps.size() && !past_window; ++f) {
     DumpReader reader(dumps[f], options.binary_columns);
     DumpFrame frame;
     while (reader.Next(&frame)) {
@@ -549,11 +550,14 @@ DumpImportSummary ImportDumps(const SceneOptions& scene_in, const std::vector<st
             "dump's time step",
             where, Num(frame.time_s), Num(t), Num(dt)));
       }
+      // Past the window nothing more is read (a run still writing may end in a partial frame).
+      if (options.average_to > 0 && t > options.average_to + dt / 2) {
+        past_window = true;
+        break;
+      }
       if (summary.frames++ == 0) summary.first_time = t;
       summary.last_time = t;
-      const bool in_window = t >= options.average_from - dt / 2 &&
-                             (options.average_to == 0 || t <= options.average_to + dt / 2);
-      if (!in_window) continue;
+      if (t < options.average_from - dt / 2) continue;
       bool has_spin = false;
       ParticleArrays state = convert.Convert(frame, where, &has_spin);
       if (!has_spin && !spin_warned) {

@@ -265,6 +265,15 @@ TEST(DemImport, LammpsFrameAxesAndTheAveragingWindow) {
   }
   EXPECT_LE(worst, 1e-12);
   EXPECT_DOUBLE_EQ(f.average_from, o.average_from);
+  // A window that ends early reads no later frame: a partial last frame is never parsed.
+  std::ifstream in(dump, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  in.close();
+  std::ofstream(dump, std::ios::binary) << bytes.substr(0, bytes.size() - 100);
+  o.average_to = 3 * kStepsPerFrame * dt;
+  EXPECT_EQ(Import(dump, o, out).samples, 2);
+  o.average_to = 0;
+  EXPECT_THROW(Import(dump, o, out), InputError);
   // The same dump read without its axes: the particles lie outside the chute.
   try {
     Import(dump, Options(false), out);

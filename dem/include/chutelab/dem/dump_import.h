@@ -84,9 +84,9 @@ struct DumpImportOptions {
   std::array<std::string, 3> axes = {"x", "y", "z"};
   Eigen::Vector3d offset = Eigen::Vector3d::Zero();  // m, added after the axes
   SpinFrame spin = SpinFrame::kRelative;
-  double dt = 0;                            // s per time step; 0: the scene's dem.dt
-  double average_from = 0;                  // s: frames at or after this time are averaged
-  double average_to = 0;                    // s: and at or before this one; 0: up to the last frame
+  double dt = 0;            // s per time step; 0: the scene's dem.dt
+  double average_from = 0;  // s: frames at or after this time are averaged
+  double average_to = 0;    // s: and at or before this one (no later frame is read); 0: to the end
   std::vector<std::string> binary_columns;  // column names for binary dumps that carry none
 
   void Read(const ConfigNode& node);
