@@ -4,6 +4,7 @@
 #include <Eigen/LU>
 
 #include <algorithm>
+#include <cctype>
 #include <charconv>
 #include <cmath>
 #include <cstring>
@@ -181,7 +182,8 @@ bool DumpReader::NextText(DumpFrame* frame) {
       }
       return true;
     }
-    // Other items (a future LAMMPS's) are skipped with their lines unread: refuse instead.
+    // An item this reader does not know (a later LAMMPS's) is refused, not skipped: its value
+    // lines could not be told from the next item's.
     else {
       Fail("unknown item '" + std::string(item) + "'");
     }
