@@ -5,7 +5,7 @@
 
 Keeps what the validation reads: the root attributes (kind, config, provenance, dt, ...), the
 averaged surface fields and bed height with their standard deviations and sample counts
-(fields/, on the run's z and x, with dimension scales) and the outflow series; with
+(fields/, on the run's z and x, with dimension scales) and the outflow series if it has one; with
 --snapshot also the last snapshot (the report's top view). The 3-D fields, the snapshots at
 the camera rate and the tracers, which only the renderer and ParaView need, are left out: a
 paper-scale run is 150 MB, its reduced product 0.7 MB (4 MB with the snapshot).
@@ -50,7 +50,7 @@ def main(argv):
                 out = copy_dataset(src, dst, f"fields/{name}")
                 out.dims[0].attach_scale(scales["z"])
                 out.dims[1].attach_scale(scales["x"])
-            for name in src["outflow"]:
+            for name in src.get("outflow", {}):  # an imported run (dem import) has none
                 copy_dataset(src, dst, f"outflow/{name}")
             if len(argv) == 4:
                 last = sorted(src["snapshots"])[-1]
