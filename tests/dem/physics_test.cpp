@@ -236,12 +236,17 @@ TEST(DemImpact, SpringCapFollowsLiggghtsOnObliqueImpacts) {
   const std::vector<LiggghtsImpact> rows = RunLiggghtsObliqueImpacts();
   ASSERT_EQ(rows.size(), 18u) << "bench/dem/liggghts/oblique.py gave no full table";
   double worst = 0, worst_default = 0;
+  std::string table;  // "mu angle LIGGGHTS spring_cap default" per impact, for the record
   for (const LiggghtsImpact& r : rows) {
     // oblique.py starts each sphere 10 um above the wall.
     const double beta = ObliqueBeta(r.angle, r.mu, TangentialModel::kHistorySpringCap, 1e-5);
     worst = std::max(worst, std::abs(beta - r.beta));
     const double beta_default = ObliqueBeta(r.angle, r.mu, TangentialModel::kHistory, 1e-5);
     worst_default = std::max(worst_default, std::abs(beta_default - r.beta));
+    char row[96];
+    std::snprintf(row, sizeof row, "%g %g %.4f %.4f %.4f; ", r.mu, r.angle, r.beta, beta,
+                  beta_default);
+    table += row;
     EXPECT_LE(std::abs(beta - r.beta), 0.01)
         << "mu " << r.mu << ", angle " << r.angle << ": beta " << beta << ", LIGGGHTS " << r.beta;
     EXPECT_NEAR(r.e_n, 0.97, 0.005) << "LIGGGHTS e_n at " << r.angle << " deg";
@@ -250,6 +255,7 @@ TEST(DemImpact, SpringCapFollowsLiggghtsOnObliqueImpacts) {
   EXPECT_GE(worst_default, 0.1);
   RecordProperty("worst_beta_vs_liggghts", Sci(worst));
   RecordProperty("worst_beta_default_law_vs_liggghts", Sci(worst_default));
+  RecordProperty("beta_mu_angle_liggghts_spring_cap_default", table);
 }
 
 // A few particles in a closed box (six planes).

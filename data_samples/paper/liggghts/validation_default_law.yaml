@@ -12,7 +12,9 @@ compare:
   stations: [0, 0.2, 0.4, 0.6]
   profile: {half_width: 0.035, spacing: 0.0025}
   bed: {band_centre: 0, band_width: 0.005, spacing: 0.005}
-  alignment: {shift: auto, weighting: uncertainty, axis_tolerance: 0.002}
+  # Both sides are in one chute frame by construction (the paper set fits 1.4 mm against a truth
+  # of 0 with `shift: auto`): the codes are compared at the same points, the shift given.
+  alignment: {shift: 0, axis_tolerance: 0.002}
   experiment: {axis_z: -0.035}
   tolerances:
     k_sigma: 2
