@@ -184,7 +184,12 @@ CompareOptions CompareOptions::FromConfig(const ConfigNode& node,
   o.bed_height.rms_abs_max *= unit;
   const ConfigNode report = node.Child("report");
   report.Get("title", &o.title);
-  report.Get("python", &o.python);
+  if (report.Has("python")) {
+    // A shared config must not name a program for compare to start: only --python does.
+    report.Fail("python",
+                "is not read from a config (a shared file would choose the program compare "
+                "starts); pass --python on the command line");
+  }
   o.config_source = node.source();
 
   std::string why;

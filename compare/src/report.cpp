@@ -393,19 +393,6 @@ ReportFiles WriteReport(const CompareResult& r, const std::string& out_dir,
   files.summary = (fs::path(out_dir) / "summary.json").string();
   WriteSummaryJson(r, files.summary);
 
-  std::string figure_note;
-  if (options.script.empty()) {
-    figure_note = "Figures not drawn: report_figures.py was not found.";
-  } else {
-    const std::string python = options.python.empty() ? r.options.python : options.python;
-    std::string output;
-    const int status = Run(
-        {python, options.script, files.summary, (fs::path(out_dir) / "figures").string()}, &output);
-    if (status != 0) {
-      throw IoError(
-          fmt::format("{} {} failed (exit {}): {}", python, options.script, status, output));
-    }
-  }
   struct Figure {
     const char* file;
     const char* caption;
@@ -432,6 +419,22 @@ ReportFiles WriteReport(const CompareResult& r, const std::string& out_dir,
        "The paper's third finding: the centre bed height (band mean over the z range every rate "
        "has) against the rotation rate."}};
 
+  // Only figures this run drew are embedded: the folder may hold an earlier run's, or files
+  // someone put there, under the same names.
+  const fs::path figure_dir = fs::path(out_dir) / "figures";
+  for (const Figure& f : figures) fs::remove(figure_dir / f.file);
+  std::string figure_note;
+  if (options.script.empty()) {
+    figure_note = "Figures not drawn (--no-figures, or report_figures.py not found).";
+  } else {
+    const std::string python = options.python.empty() ? r.options.python : options.python;
+    std::string output;
+    const int status = Run({python, options.script, files.summary, figure_dir.string()}, &output);
+    if (status != 0) {
+      throw IoError(
+          fmt::format("{} {} failed (exit {}): {}", python, options.script, status, output));
+    }
+  }
   const CompareOptions& o = r.options;
   std::string h;
   h += "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>" + Html(o.title) +
@@ -458,8 +461,8 @@ ReportFiles WriteReport(const CompareResult& r, const std::string& out_dir,
   h += "</ul>\n<h2>Figures</h2>\n";
   if (!figure_note.empty()) h += "<p class=\"fail\">" + Html(figure_note) + "</p>\n";
   for (const Figure& f : figures) {
-    const fs::path path = fs::path(out_dir) / "figures" / f.file;
-    if (!fs::exists(path)) continue;
+    const fs::path path = figure_dir / f.file;
+    if (options.script.empty() || !fs::exists(path)) continue;
     files.figures.push_back(path.string());
     h += fmt::format(
         "<figure><img alt=\"{}\" src=\"data:image/png;base64,{}\"><figcaption>{}</figcaption>"

@@ -152,10 +152,29 @@ std::FILE* OpenScratchFile(const std::string& folder) {
 OutputLock::OutputLock(const std::string& path)
     : lock_path_((fs::path(FolderOf(path)) / ("." + NameOf(path) + ".lock")).string()) {
   for (int attempt = 0; attempt < 10; ++attempt) {
-    fd_ = ::open(lock_path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    // Never through a link: a planted `.name.lock` pointing elsewhere must not be written.
+    fd_ = ::open(lock_path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW, 0644);
+    if (fd_ < 0 && errno == ELOOP) {
+      throw InputError(
+          fmt::format("{}: the lock file {} is a symbolic link; remove it", path, lock_path_));
+    }
     if (fd_ < 0) {
       throw InputError(fmt::format("{}: cannot create files in folder '{}' ({})", path,
                                    FolderOf(path), std::strerror(errno)));
+    }
+    struct stat opened {};
+    if (::fstat(fd_, &opened) == 0 && S_ISREG(opened.st_mode) && opened.st_nlink == 0) {
+      ::close(fd_);  // removed by the previous holder since our open: take the new one
+      fd_ = -1;
+      continue;
+    }
+    if (::fstat(fd_, &opened) != 0 || !S_ISREG(opened.st_mode) || opened.st_nlink != 1) {
+      ::close(fd_);
+      fd_ = -1;
+      throw InputError(fmt::format(
+          "{}: the lock file {} is not a plain file of its own (a device, or a hard link to "
+          "another file); remove it",
+          path, lock_path_));
     }
     struct flock lock {};
     lock.l_type = F_WRLCK;

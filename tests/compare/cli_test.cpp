@@ -31,6 +31,15 @@ int RunCli(const std::string& args, const fs::path& log) {
 const std::string kPaperConfig =
     std::string(CHUTELAB_SOURCE_DIR) + "/data_samples/paper/validation.yaml";
 
+// One rate of testing::WriteRate's products.
+const char kOneRateConfig[] = R"(
+compare:
+  runs:
+    - {rpm: 0, piv: piv_0.h5, piv_geometry: geometry_0.yaml, bed: bed_0.h5, dem: dem_0.h5}
+  stations: [0.0525, 0.1025]
+  experiment: {axis_z: -0.035}
+)";
+
 fs::path FreshDir(const std::string& name) {
   const fs::path dir = fs::temp_directory_path() / name;
   fs::remove_all(dir);
@@ -46,13 +55,7 @@ TEST(CompareCli, WritesTheReportFolderAndRejectsMissingInputs) {
   const fs::path dir = fs::temp_directory_path() / "chutelab_compare_cli";
   fs::remove_all(dir);
   testing::WriteRate((dir / "products").string(), 0);
-  std::ofstream(dir / "validation.yaml") << R"(
-compare:
-  runs:
-    - {rpm: 0, piv: piv_0.h5, piv_geometry: geometry_0.yaml, bed: bed_0.h5, dem: dem_0.h5}
-  stations: [0.0525, 0.1025]
-  experiment: {axis_z: -0.035}
-)";
+  std::ofstream(dir / "validation.yaml") << kOneRateConfig;
   const std::string config = (dir / "validation.yaml").string();
   EXPECT_EQ(RunCli("--config " + config + " --inputs " + (dir / "products").string() +
                        " --no-figures --out " + (dir / "report").string(),
@@ -78,6 +81,39 @@ compare:
             2);
   EXPECT_NE(testing::SlurpFile(dir / "typo.log").find("stationz"), std::string::npos)
       << testing::SlurpFile(dir / "typo.log");
+#endif
+}
+
+// Issue 31, items 3 and 4: a config does not choose the program compare starts, and a report
+// without figures embeds none, whatever PNGs its folder already holds.
+TEST(CompareCli, NeitherTheConfigNorTheOldFolderChoosesWhatTheReportRunsOrShows) {
+#ifndef CHUTELAB_EXE
+  CHUTELAB_REQUIRE(false, "the chutelab executable (not part of this build)");
+#else
+  const fs::path dir = FreshDir("chutelab_compare_planted");
+  testing::WriteRate((dir / "products").string(), 0);
+  std::ofstream(dir / "python.yaml") << kOneRateConfig << "  report: {python: /bin/touch}\n";
+  EXPECT_EQ(RunCli("--config " + (dir / "python.yaml").string() + " --inputs " +
+                       (dir / "products").string() + " --out " + (dir / "r1").string(),
+                   dir / "python.log"),
+            2);
+  const std::string log = testing::SlurpFile(dir / "python.log");
+  EXPECT_NE(log.find("compare.report.python"), std::string::npos) << log;
+  EXPECT_NE(log.find("--python"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(dir / "r1/summary.json"));
+
+  std::ofstream(dir / "plain.yaml") << kOneRateConfig;
+  fs::create_directories(dir / "r2/figures");
+  std::ofstream(dir / "r2/figures/fig3.png") << "planted";
+  ASSERT_EQ(RunCli("--config " + (dir / "plain.yaml").string() + " --inputs " +
+                       (dir / "products").string() + " --no-figures --out " + (dir / "r2").string(),
+                   dir / "plain.log"),
+            0)
+      << testing::SlurpFile(dir / "plain.log");
+  const std::string html = testing::SlurpFile(dir / "r2/report.html");
+  EXPECT_EQ(html.find("fig3.png"), std::string::npos);
+  EXPECT_NE(html.find("Figures not drawn"), std::string::npos);
+  EXPECT_FALSE(fs::exists(dir / "r2/figures/fig3.png"));
 #endif
 }
 

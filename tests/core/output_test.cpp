@@ -125,6 +125,35 @@ TEST(OutputLock, SecondRunIsRefusedNamingTheFirstRunsPid) {
   EXPECT_EQ(WEXITSTATUS(status), 0) << "10: other error, 11: not refused, 12: message";
 }
 
+// A planted lock file is never written through (issue 31, item 2): a symbolic link or a hard
+// link to another file is refused by name, and the file it points at keeps its bytes.
+TEST(OutputLock, RefusesALockFileThatIsALinkAndLeavesItsTargetAlone) {
+  const fs::path dir = Folder("planted");
+  const fs::path victim = dir / "victim.txt";
+  std::ofstream(victim) << "keep me";
+  const std::string path = (dir / "run.h5").string();
+  fs::create_symlink(victim, dir / ".run.h5.lock");
+  try {
+    const OutputLock lock(path);
+    ADD_FAILURE() << "a symlinked lock file was taken";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("symbolic link"), std::string::npos) << e.what();
+  }
+  fs::remove(dir / ".run.h5.lock");
+  fs::create_hard_link(victim, dir / ".run.h5.lock");
+  try {
+    const OutputLock lock(path);
+    ADD_FAILURE() << "a hard-linked lock file was taken";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("hard link"), std::string::npos) << e.what();
+  }
+  std::ifstream in(victim);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(bytes, "keep me");
+  fs::remove(dir / ".run.h5.lock");
+  EXPECT_NO_THROW(OutputLock{path});  // a plain lock file again once the link is gone
+}
+
 TEST(OutputLock, IsReleasedAndItsFileRemoved) {
   const fs::path dir = Folder("release");
   const std::string path = (dir / "run.h5").string();
