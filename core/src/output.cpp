@@ -133,6 +133,18 @@ void WriteFileAtomically(const std::string& path, const std::string& text) {
   target.Commit();
 }
 
+std::string PathComponentProblem(std::string_view name) {
+  if (name.empty()) return "is empty";
+  if (name == "." || name == "..") return "must not be '.' or '..'";
+  for (const char c : name) {
+    if (c == '/') return "must be a plain name, without '/'";
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) {
+      return "must not hold control characters";
+    }
+  }
+  return "";
+}
+
 std::FILE* OpenScratchFile(const std::string& folder) {
   std::string pattern = (fs::path(folder.empty() ? "." : folder) / ".tmp.scratch.XXXXXX").string();
   const int fd = ::mkstemp(pattern.data());

@@ -18,6 +18,13 @@ std::vector<RigCamera> ReadRig(const ConfigNode& node) {
     RigCamera rc;
     std::string name = fmt::format("cam{}", rig.size() + 1);
     entry.Get("name", &name);
+    // The name becomes each camera's folder under --out.
+    if (const std::string problem = PathComponentProblem(name); !problem.empty()) {
+      entry.Fail("name", fmt::format("'{}' {} (it names the camera's folder)", name, problem));
+    }
+    for (const RigCamera& other : rig) {
+      if (other.camera.name == name) entry.Fail("name", "'" + name + "' names two cameras");
+    }
     std::vector<int> size = {1024, 1024};
     entry.Get("image_size", &size);
     if (size.size() != 2 || size[0] <= 0 || size[1] <= 0) {

@@ -326,6 +326,41 @@ TEST(RefusedRun, UnusableOutputPathsAreExit2BeforeAnyWork) {
   EXPECT_FALSE(fs::exists(tracks));
 }
 
+// Issue 31, item 1: a rig's camera name becomes a folder under --out, so one that climbs out
+// ("../x/cam1"), or two cameras with one name, are refused before anything is written.
+TEST(RefusedRun, RigCameraNamesThatAreNotOneFolderNameAreExit2) {
+  const fs::path dir = Folder("rig_names");
+  const std::string rig = Slurp(kSamples + "/rigs/ptv_rig.yaml");
+  ASSERT_NE(rig.find("name: cam1"), std::string::npos);
+  auto with = [&](const std::string& from, const std::string& to) {
+    std::string text = rig;
+    text.replace(text.find(from), from.size(), to);
+    return text;
+  };
+  fs::create_directories(dir / "x");
+  std::ofstream(dir / "x/keep.txt") << "keep";
+  for (const auto& [name, text] : {std::pair{"climbs", with("name: cam1", "name: ../x/cam1")},
+                                   {"dots", with("name: cam1", "name: ..")},
+                                   {"twice", with("name: cam1", "name: cam2")}}) {
+    const fs::path yaml = dir / (std::string(name) + ".yaml");
+    std::ofstream(yaml) << text;
+    for (const char* what : {"plates", "tracers"}) {
+      const fs::path out = dir / "out" / (std::string(name) + what);
+      const Result r = RunCli({"render", what, "--rig", yaml.string(), "--out", out.string()},
+                              dir / "render.log");
+      EXPECT_EQ(r.code, 2) << name << " " << what << ": " << r.log;
+      EXPECT_EQ(Lines(r.log), 1) << r.log;
+      EXPECT_NE(r.log.find("name"), std::string::npos) << r.log;
+      EXPECT_FALSE(fs::exists(out)) << name << " " << what;
+    }
+  }
+  std::vector<std::string> under_x;
+  for (const auto& e : fs::directory_iterator(dir / "x")) {
+    under_x.push_back(e.path().filename().string());
+  }
+  EXPECT_EQ(under_x, std::vector<std::string>{"keep.txt"});
+}
+
 // ---- restarts check the scene (row 10) ---------------------------------------------------------
 
 TEST(Restart, AnotherSceneOrAnEarlierEndIsRefusedByKey) {

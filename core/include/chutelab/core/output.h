@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace chutelab {
@@ -38,6 +39,11 @@ class AtomicFile {
 
 // Writes `text` to `path` through an AtomicFile.
 void WriteFileAtomically(const std::string& path, const std::string& text);
+
+// Why `name` (a camera name, anything read from a file that becomes a file or folder name) is
+// not one plain path component: empty, "." or "..", or holding '/', a NUL or a control
+// character. Empty if it is one.
+std::string PathComponentProblem(std::string_view name);
 
 // A scratch file in `folder` that no name points to (created and unlinked at once): the
 // system frees it on any exit, SIGKILL included. Throws IoError naming the folder.
