@@ -190,6 +190,10 @@ void ConfigNode::Fail(std::string_view key, std::string_view problem) const {
   throw InputError(fmt::format("{}: {} {}", SourceOf(*state_, PathOf(key)), PathOf(key), problem));
 }
 
+void ConfigNode::FailEmpty(std::string_view key) const {
+  Fail(key, "has no value (remove the key to take the default)");
+}
+
 std::string ConfigNode::SourceFor(std::string_view why) const {
   const std::string key(why.substr(0, why.find_first_of(" :=")));
   for (const std::string& path : {key, PathOf(key)}) {

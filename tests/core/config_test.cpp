@@ -108,6 +108,30 @@ TEST(Config, WrongTypesAreNamed) {
   EXPECT_THROW(ReadOptions(Config::FromString("piv: 3\n")), InputError);
 }
 
+// Issue 31, item 12a: an empty value is not the default. `threads:` in a file, or
+// `--set piv.threads=` from an unset shell variable, is refused naming the key and its source.
+TEST(Config, AnEmptyValueIsRefusedNotTakenAsTheDefault) {
+  auto message = [](Config config) -> std::string {
+    try {
+      ReadOptions(config);
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    return "";
+  };
+  EXPECT_EQ(message(Config::FromString("piv:\n  threads:\n", "a.yaml")),
+            "a.yaml: piv.threads has no value (remove the key to take the default)");
+  Config set = Config::FromString("piv:\n  threads: 4\n", "a.yaml");
+  set.ApplyOverride("piv.threads=");
+  EXPECT_NE(message(set).find("--set 'piv.threads='"), std::string::npos) << message(set);
+  EXPECT_NE(message(Config::FromString("piv:\n  interpolation: ~\n")).find("has no value"),
+            std::string::npos);
+  EXPECT_NE(message(Config::FromString("piv:\n  passes:\n    - {window: }\n")).find("window"),
+            std::string::npos);
+  EXPECT_EQ(message(Config::FromString("piv:\n  name: ''\n")), "");  // an empty string is a value
+  EXPECT_EQ(message(Config::FromString("piv:\n")), "");              // an empty section is not
+}
+
 TEST(Config, UnknownEnumValueListsValidOnes) {
   try {
     ReadOptions(Config::FromString("piv:\n  interpolation: bspline\n", "a.yaml"));

@@ -94,6 +94,9 @@ class ConfigNode {
   // Throws InputError naming the path, the source and what went wrong. The source is the
   // `--set` assignment that gave the key, if one did, else the file.
   [[noreturn]] void Fail(std::string_view key, std::string_view problem) const;
+  // A key given with no value (`rpm:`, `--set dem.rpm=` from an unset shell variable) is
+  // refused: taking the default there would run another setting than the one written.
+  [[noreturn]] void FailEmpty(std::string_view key) const;
   // Where an IsValid message came from: `why` starts with a key path, relative to this node
   // or absolute ("passes[1].window = 4: ...", "dem.rpm = ..."); the --set assignment that gave
   // that key, or else the file.
@@ -159,7 +162,8 @@ struct IsVector<std::vector<T>> : std::true_type {};
 template <class T>
 void ConfigNode::Get(std::string_view key, T* value) const {
   YAML::Node raw = Raw(key);
-  if (raw && !raw.IsNull()) {
+  if (raw && raw.IsNull()) FailEmpty(key);
+  if (raw) {
     try {
       if constexpr (std::is_same_v<T, bool>) {
         *value = raw.as<bool>();
@@ -221,7 +225,8 @@ void ConfigNode::Require(std::string_view key, T* value) const {
 template <class E, std::size_t N>
 void ConfigNode::GetEnum(std::string_view key, E* value, const EnumNames<E, N>& names) const {
   YAML::Node raw = Raw(key);
-  if (raw && !raw.IsNull()) {
+  if (raw && raw.IsNull()) FailEmpty(key);
+  if (raw) {
     const std::string text = raw.IsScalar() ? raw.Scalar() : std::string{};
     if (!EnumFromString(names, text, value)) {
       std::string valid;
