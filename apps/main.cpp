@@ -72,6 +72,18 @@ bool QuietRank() { return false; }
 int Exit(int code) { return code; }
 #endif
 
+// `--out ''` (an unset shell variable) or a name too long for its temporaries is a usage
+// error before any work, on every job and sub-job.
+void CheckOutputNames(CLI::App* app) {
+  const CLI::Validator output_name(
+      [](std::string& path) { return chutelab::OutputNameProblem(path); }, "", "output name");
+  for (CLI::Option* option : app->get_options()) {
+    const std::string& name = option->get_name();
+    if (name == "--out" || name == "--csv") option->check(output_name);
+  }
+  for (CLI::App* sub : app->get_subcommands({})) CheckOutputNames(sub);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -91,6 +103,7 @@ int main(int argc, char** argv) {
   std::sort(table.begin(), table.end(),
             [](const auto& a, const auto& b) { return std::string(a.name) < b.name; });
   for (const auto& spec : table) spec.setup(app.add_subcommand(spec.name, spec.summary));
+  CheckOutputNames(&app);
   // A mistyped job name gets a suggestion instead of CLI11's generic message.
   if (argc > 1 && argv[1][0] != '-') {
     std::vector<std::string> names;

@@ -145,6 +145,20 @@ std::string PathComponentProblem(std::string_view name) {
   return "";
 }
 
+std::string OutputNameProblem(const std::string& path) {
+  if (path.empty()) return "an output name is empty";
+  // ".tmp." + pid + "." + counter + "." + name + ".checkpoint.h5" within NAME_MAX (255).
+  constexpr std::size_t kLongest = 255 - 48;
+  const std::size_t length = fs::path(path).filename().string().size();
+  if (length > kLongest) {
+    return fmt::format(
+        "{}: the file name is {} bytes, longer than the {} that leave room for "
+        "the temporaries written beside it",
+        path, length, kLongest);
+  }
+  return "";
+}
+
 std::FILE* OpenScratchFile(const std::string& folder) {
   std::string pattern = (fs::path(folder.empty() ? "." : folder) / ".tmp.scratch.XXXXXX").string();
   const int fd = ::mkstemp(pattern.data());
@@ -230,6 +244,9 @@ OutputClaim::OutputClaim(const std::vector<std::string>& outputs,
   for (std::size_t i = 0; i < outputs.size(); ++i) {
     const std::string& out = outputs[i];
     if (out.empty()) continue;
+    if (const std::string problem = OutputNameProblem(out); !problem.empty()) {
+      throw InputError(problem);
+    }
     std::error_code ec;
     if (fs::is_directory(out, ec)) {
       throw InputError(out + ": is a folder; give the name of the file to write");

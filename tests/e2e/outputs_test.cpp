@@ -318,6 +318,18 @@ TEST(RefusedRun, UnusableOutputPathsAreExit2BeforeAnyWork) {
     EXPECT_EQ(Lines(r.log), 1) << r.log;
     EXPECT_NE(r.log.find(out.string()), std::string::npos) << r.log;
   }
+  // Issue 31, item 7: an empty name (an unset shell variable) and a name too long for the
+  // temporaries beside it are usage errors before any work.
+  for (const std::string& out : {std::string(), (dir / (std::string(243, 'x') + ".h5")).string()}) {
+    const Result r = RunCli({"piv", a, b, "--out", out}, dir / "piv.log");
+    EXPECT_EQ(r.code, 2) << r.log;
+    EXPECT_EQ(Lines(r.log), 1) << r.log;
+    EXPECT_NE(r.log.find(out.empty() ? "empty" : "longer than"), std::string::npos) << r.log;
+  }
+  const Result csv =
+      RunCli({"piv", a, b, "--out", (dir / "f.h5").string(), "--csv", ""}, dir / "csv.log");
+  EXPECT_EQ(csv.code, 2) << csv.log;
+  EXPECT_FALSE(fs::exists(dir / "f.h5"));
   // ptv --csv into a missing folder: refused at the start, so no product either.
   const fs::path tracks = dir / "tracks.h5";
   const Result ptv =

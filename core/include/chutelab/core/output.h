@@ -45,6 +45,11 @@ void WriteFileAtomically(const std::string& path, const std::string& text);
 // character. Empty if it is one.
 std::string PathComponentProblem(std::string_view name);
 
+// Why `path` cannot name an output: empty, or a file name so long that the temporaries and
+// sidecars written beside it (".tmp.<pid>.<n>.<name>.checkpoint.h5") would not fit in a
+// file name (255 bytes). Empty if it can.
+std::string OutputNameProblem(const std::string& path);
+
 // A scratch file in `folder` that no name points to (created and unlinked at once): the
 // system frees it on any exit, SIGKILL included. Throws IoError naming the folder.
 std::FILE* OpenScratchFile(const std::string& folder);
