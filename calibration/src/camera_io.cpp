@@ -1,6 +1,7 @@
 // Camera files (YAML): see docs/formats.md.
 #include <yaml-cpp/yaml.h>
 
+#include <Eigen/LU>  // determinant
 #include <chrono>
 #include <cmath>
 #include <ctime>
@@ -206,11 +207,13 @@ std::unique_ptr<CameraModel> LoadCameraModel(const std::string& yaml_path) {
     }
     node.Require("cx", &p.cx);
     node.Require("cy", &p.cy);
-    node.Get("k1", &p.k1);
-    node.Get("k2", &p.k2);
-    node.Get("k3", &p.k3);
-    node.Get("p1", &p.p1);
-    node.Get("p2", &p.p2);
+    // Distortion of normalised coordinates: beyond these no lens maps its field of view one to
+    // one, and k1 = 1e300 projects to inf.
+    node.GetInRange("k1", &p.k1, -1e3, 1e3);
+    node.GetInRange("k2", &p.k2, -1e3, 1e3);
+    node.GetInRange("k3", &p.k3, -1e3, 1e3);
+    node.GetInRange("p1", &p.p1, -10, 10);
+    node.GetInRange("p2", &p.p2, -10, 10);
     const auto r = GetVector(node, "rotation_camera_from_world", 9);
     for (int i = 0; i < 3; ++i) {
       for (int j = 0; j < 3; ++j) p.rotation_camera_from_world(i, j) = r[3 * i + j];
@@ -220,6 +223,10 @@ std::unique_ptr<CameraModel> LoadCameraModel(const std::string& yaml_path) {
          Eigen::Matrix3d::Identity())
             .norm();
     if (orthogonality > 1e-6) node.Fail("rotation_camera_from_world", "is not a rotation");
+    if (p.rotation_camera_from_world.determinant() < 0) {
+      node.Fail("rotation_camera_from_world",
+                "is a reflection (determinant -1), not a rotation: the camera would be mirrored");
+    }
     p.translation_camera_from_world = GetVector3(node, "translation_camera_from_world");
     model = std::make_unique<PinholeModel>(p);
   } else {

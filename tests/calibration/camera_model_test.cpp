@@ -272,6 +272,27 @@ TEST(CameraFile, BadFilesNameTheKey) {
     EXPECT_NE(std::string(e.what()).find("coefficients_x"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("bad.yaml"), std::string::npos) << e.what();
   }
+  // Issue 31, item 12: a mirrored rotation and an absurd distortion are refused by key.
+  const std::string pinhole =
+      "kind: pinhole\nimage_size: [10, 10]\nvolume: {min: [0, 0, 0], max: [1, 1, 1]}\npinhole:\n  "
+      "fx: 100\n  fy: 100\n  cx: 5\n  cy: 5\n"
+      "  translation_camera_from_world: [0, 0, 1]\n";
+  auto message = [&](const std::string& extra) -> std::string {
+    std::ofstream(path) << pinhole << extra;
+    try {
+      LoadCameraModel(path);
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    return "";
+  };
+  EXPECT_EQ(message("  rotation_camera_from_world: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n"), "");
+  EXPECT_NE(
+      message("  rotation_camera_from_world: [1, 0, 0, 0, 1, 0, 0, 0, -1]\n").find("reflection"),
+      std::string::npos);
+  EXPECT_NE(message("  rotation_camera_from_world: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n  k1: 1e300\n")
+                .find("pinhole.k1"),
+            std::string::npos);
   std::ofstream(path) << "kind: fisheye\nimage_size: [10, 10]\n";
   EXPECT_THROW(LoadCameraModel(path), InputError);
   EXPECT_THROW(LoadCameraModel(TempPath("missing.yaml")), InputError);
