@@ -51,7 +51,7 @@ void Project(const app::CommonOptions& common, const CameraArgs& args) {
   const OutputClaim claim({args.out}, inputs);
   if (args.cameras.size() != 1) throw InputError("camera project: give exactly one --camera");
   const auto camera = LoadCameraModel(args.cameras[0]);
-  const NumericTable table = ReadNumericTable(args.points, 3);
+  const NumericTable table = ReadNumericTable(args.points, 3, TableValues::kFinite);
   std::vector<std::vector<double>> rows;
   int outside = 0;
   for (const auto& row : table.rows) {
@@ -82,7 +82,7 @@ void Triangulate(const app::CommonOptions& common, const CameraArgs& args) {
     cameras.push_back(models.back().get());
   }
   const std::size_t columns = 2 * cameras.size();
-  const NumericTable table = ReadNumericTable(args.points, columns);
+  const NumericTable table = ReadNumericTable(args.points, columns, TableValues::kFinite);
   if (!table.rows.empty() && table.rows[0].size() != columns) {
     throw InputError(args.points + ": expected " + std::to_string(columns) +
                      " columns (x y per camera), got " + std::to_string(table.rows[0].size()));

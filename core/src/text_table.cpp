@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <cerrno>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -13,7 +14,8 @@
 
 namespace chutelab {
 
-NumericTable ReadNumericTable(const std::string& path, std::size_t min_columns) {
+NumericTable ReadNumericTable(const std::string& path, std::size_t min_columns,
+                              TableValues values) {
   if (!std::filesystem::exists(path)) throw InputError(path + ": file not found");
   std::ifstream in(path);
   if (!in) throw InputError(path + ": cannot open");
@@ -22,6 +24,7 @@ NumericTable ReadNumericTable(const std::string& path, std::size_t min_columns) 
   int line_number = 0;
   while (std::getline(in, line)) {
     ++line_number;
+    if (line_number == 1 && line.rfind("\xEF\xBB\xBF", 0) == 0) line.erase(0, 3);
     if (const auto hash = line.find('#'); hash != std::string::npos) line.erase(hash);
     for (char& c : line) {
       if (c == ',' || c == ';' || c == '\t' || c == '\r') c = ' ';
@@ -31,23 +34,30 @@ NumericTable ReadNumericTable(const std::string& path, std::size_t min_columns) 
     for (std::string token; fields >> token;) tokens.push_back(token);
     if (tokens.empty()) continue;
     std::vector<double> row;
-    bool numeric = true;
+    std::size_t numbers = 0;
+    const std::string* bad = nullptr;
     for (const auto& token : tokens) {
       char* end = nullptr;
       errno = 0;
       const double value = std::strtod(token.c_str(), &end);
       if (end != token.c_str() + token.size() || errno == ERANGE) {
-        numeric = false;
-        break;
+        if (!bad) bad = &token;
+        continue;
+      }
+      ++numbers;
+      if (values == TableValues::kFinite && !std::isfinite(value)) {
+        throw InputError(
+            fmt::format("{}:{}: '{}' is not a finite number", path, line_number, token));
       }
       row.push_back(value);
     }
-    if (!numeric) {
-      if (table.rows.empty() && table.header.empty()) {
+    if (bad) {
+      if (numbers == 0 && table.rows.empty() && table.header.empty()) {
         table.header = tokens;  // a header line of column names
         continue;
       }
-      throw InputError(fmt::format("{}:{}: not a number in '{}'", path, line_number, line));
+      throw InputError(
+          fmt::format("{}:{}: '{}' is not a number in '{}'", path, line_number, *bad, line));
     }
     if (row.size() < min_columns) {
       throw InputError(fmt::format("{}:{}: expected at least {} values, found {}", path,

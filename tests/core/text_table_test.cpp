@@ -36,6 +36,37 @@ TEST(TextTable, BadRowsNameTheLine) {
   EXPECT_THROW(ReadNumericTable("/nonexistent.txt"), InputError);
 }
 
+// Issue 31, item 12d: a first data row with a typo, or after a byte-order mark, is not a
+// header; nan and inf are refused where the caller needs finite values.
+TEST(TextTable, ATypoIsNotAHeaderAndNonFiniteValuesAreRefusedWhenAsked) {
+  try {
+    ReadNumericTable(Write("typo.txt", "0.1 0.2x 0.3\n1 2 3\n"), 3);
+    FAIL() << "a typo in the first row was taken as a header";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find(":1: '0.2x' is not a number"), std::string::npos)
+        << e.what();
+  }
+  const auto bom = ReadNumericTable(Write("bom.txt",
+                                          "\xEF\xBB\xBF"
+                                          "1 2 3\n4 5 6\n"),
+                                    3);
+  ASSERT_EQ(bom.rows.size(), 2u);
+  EXPECT_TRUE(bom.header.empty());
+  const auto names = ReadNumericTable(Write("names.txt", "\xEF\xBB\xBFx y z\n1 2 3\n"), 3);
+  EXPECT_EQ(names.header, (std::vector<std::string>{"x", "y", "z"}));
+  const std::string nan = Write("nan.txt", "1 2 3\nnan 5 6\n");
+  EXPECT_EQ(ReadNumericTable(nan, 3).rows.size(), 2u);  // a field export may hold nan
+  try {
+    ReadNumericTable(nan, 3, TableValues::kFinite);
+    FAIL() << "nan accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find(":2: 'nan' is not a finite number"), std::string::npos)
+        << e.what();
+  }
+  EXPECT_THROW(ReadNumericTable(Write("inf.txt", "1 inf 3\n"), 3, TableValues::kFinite),
+               InputError);
+}
+
 TEST(TextTable, CsvRoundTrip) {
   const auto path = Write("e.csv", "");
   WriteCsv(path, {"x", "y"}, {{1.5, -2}, {3, 4.25}});

@@ -12,9 +12,16 @@ struct NumericTable {
   std::vector<std::vector<double>> rows;
 };
 
-// Throws InputError naming the file and line for a non-number, or for a row with fewer than
-// `min_columns` values (or a column count that differs from the first row's).
-NumericTable ReadNumericTable(const std::string& path, std::size_t min_columns = 1);
+// Whether nan and inf may stand in the table (a field export's invalid vectors) or not (points
+// given to a camera).
+enum class TableValues { kAny, kFinite };
+
+// Throws InputError naming the file and line for a non-number (a non-finite one under
+// kFinite), or for a row with fewer than `min_columns` values (or a column count that differs
+// from the first row's). Only a first line made of names alone is a header: "x 0.2y 3" is a
+// data row with a typo. A UTF-8 byte-order mark at the start is skipped.
+NumericTable ReadNumericTable(const std::string& path, std::size_t min_columns = 1,
+                              TableValues values = TableValues::kAny);
 
 // Writes `header` (comma-separated) then one line per row with `precision` significant digits.
 void WriteCsv(const std::string& path, const std::vector<std::string>& header,
