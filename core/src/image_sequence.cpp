@@ -100,6 +100,54 @@ bool ParseFramePattern(const std::string& pattern, FramePattern* out) {
   return found;
 }
 
+// A missing frame must not end the sequence silently (10 frames used of 48): the folder is
+// listed for frames of the pattern after `last`; any is exit 2 naming the missing one.
+void CheckNoLaterFrames(const std::string& pattern, const FramePattern& frame_pattern, int last) {
+  if (frame_pattern.after.find('/') != std::string::npos) return;  // the field names a folder
+  const std::filesystem::path before(frame_pattern.before);
+  const std::string prefix = before.filename().string();
+  const std::filesystem::path folder =
+      frame_pattern.before.empty() || frame_pattern.before.back() == '/' ? before
+                                                                         : before.parent_path();
+  const std::string& suffix = frame_pattern.after;
+  std::error_code error;
+  std::filesystem::directory_iterator it(folder.empty() ? "." : folder, error);
+  if (error) return;
+  int later = 0;
+  int next = -1;
+  for (const auto& entry : it) {
+    const std::string name = entry.path().filename().string();
+    if (name.size() <= prefix.size() + suffix.size() || name.rfind(prefix, 0) != 0 ||
+        name.compare(name.size() - suffix.size(), suffix.size(), suffix) != 0) {
+      continue;
+    }
+    const std::string digits =
+        name.substr(prefix.size(), name.size() - prefix.size() - suffix.size());
+    std::size_t i = 0;
+    while (i < digits.size() && digits[i] == ' ') ++i;  // "%5d" pads with spaces
+    if (i == digits.size() || digits.size() - i > 9 ||
+        !std::all_of(digits.begin() + i, digits.end(),
+                     [](char c) { return std::isdigit(static_cast<unsigned char>(c)); })) {
+      continue;
+    }
+    const int index = std::stoi(digits.substr(i));
+    // Only names the pattern writes (its width and padding) are its frames.
+    if (index <= last ||
+        std::filesystem::path(frame_pattern.Name(index)).filename().string() != name) {
+      continue;
+    }
+    ++later;
+    if (next < 0 || index < next) next = index;
+  }
+  if (later > 0) {
+    throw InputError(fmt::format(
+        "{}: frame {} is missing, but {} later frame(s) follow from {} on; fill the gap, or give "
+        "a glob (e.g. '{}*{}') to take the frames that exist",
+        pattern, frame_pattern.Name(last + 1), later, frame_pattern.Name(next),
+        frame_pattern.before, frame_pattern.after));
+  }
+}
+
 }  // namespace
 
 ImageSequence ImageSequence::FromPattern(const std::string& pattern) {
@@ -118,9 +166,12 @@ ImageSequence ImageSequence::FromPattern(const std::string& pattern) {
       if (exists(index)) first = index;
     }
     if (first < 0) throw InputError(pattern + ": no file matches this pattern");
-    for (int index = first; index < std::numeric_limits<int>::max() && exists(index); ++index) {
+    int last = first;
+    while (last < std::numeric_limits<int>::max() && exists(last + 1)) ++last;
+    for (int index = first; index <= last; ++index) {
       sequence.files_.push_back(frame_pattern.Name(index));
     }
+    CheckNoLaterFrames(pattern, frame_pattern, last);
     return sequence;
   }
   glob_t result{};

@@ -202,8 +202,22 @@ TEST_F(ImageTest, SequencesFromPatternAndGlob) {
   ASSERT_EQ(glob.size(), 4u);
   EXPECT_EQ(fs::path(glob.path(3)).filename(), "f10.png");
   EXPECT_EQ(fs::path(glob.path(0)).filename(), "f1.png");
-  const auto printf = ImageSequence::FromPattern(Path("f%d.png"));
-  EXPECT_EQ(printf.size(), 3u);  // stops at the first gap
+  // A gap inside a pattern is named, not the silent end of the sequence (issue 31, item 6).
+  try {
+    ImageSequence::FromPattern(Path("f%d.png"));
+    FAIL() << "frames 4-9 missing, 10 there: no error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("frame " + Path("f4.png") + " is missing"),
+              std::string::npos)
+        << e.what();
+    EXPECT_NE(std::string(e.what()).find("1 later frame(s) follow from " + Path("f10.png")),
+              std::string::npos)
+        << e.what();
+  }
+  fs::remove(Path("f10.png"));
+  EXPECT_EQ(ImageSequence::FromPattern(Path("f%d.png")).size(), 3u);  // no gap: 1-3
+  WriteImage(Path("f0012.png"), frame);                               // not a name "f%d.png" writes
+  EXPECT_EQ(ImageSequence::FromPattern(Path("f%d.png")).size(), 3u);
   EXPECT_THROW(ImageSequence::FromPattern(Path("g*.png")), InputError);
   EXPECT_THROW(ImageSequence::FromPattern(Path("g%05d.png")), InputError);
 }
