@@ -572,6 +572,12 @@ std::vector<cv::Mat> ReadTiff(const std::string& path, bool all_pages) {
     const std::string name = all_pages ? fmt::format("{} (page {})", path, pages.size()) : path;
     pages.push_back(ReadTiffDirectory(tiff.get(), name, path, &call));
   } while (all_pages && TIFFReadDirectory(tiff.get()) == 1);
+  // One image was asked for: a stack must not give its first page as if it were the file.
+  if (!all_pages && TIFFNumberOfDirectories(tiff.get()) > 1) {
+    throw InputError(fmt::format(
+        "{}: a multi-page TIFF ({} pages) where one image is read; write one file per frame", path,
+        TIFFNumberOfDirectories(tiff.get())));
+  }
   return pages;
 }
 

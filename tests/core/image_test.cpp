@@ -62,6 +62,14 @@ TEST_F(ImageTest, MultipageTiffRoundTrips) {
   const auto back = ReadImagePages(Path("m.tif"));
   ASSERT_EQ(back.size(), 3u);
   for (std::size_t i = 0; i < 3; ++i) EXPECT_EQ(cv::countNonZero(back[i] != pages[i]), 0);
+  // Read as one image, the stack is refused, not its page 0 (issue 31, item 9).
+  try {
+    ReadImage(Path("m.tif"));
+    FAIL() << "page 0 of a 3-page TIFF read as the image";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("multi-page TIFF (3 pages)"), std::string::npos)
+        << e.what();
+  }
 }
 
 TEST_F(ImageTest, GreyStoredAsRgbIsAcceptedColourIsRefused) {
