@@ -20,11 +20,10 @@ BedHeightMap ReadBedHeight(const H5File& file) {
   CheckShape(file, "valid", map.z.size(), map.x.size());
   map.height = ReadDoubles(file, "height");
   map.valid = file.Read<std::uint8_t>("valid").data;
+  // A NaN where the product says valid is a broken product, never a column to drop quietly.
+  CheckFinite(map.height, &map.valid, path, "height");
   std::size_t n = 0;
-  for (std::size_t k = 0; k < map.valid.size(); ++k) {
-    if (!std::isfinite(map.height[k])) map.valid[k] = 0;
-    n += map.valid[k];
-  }
+  for (const std::uint8_t v : map.valid) n += v != 0;
   if (n == 0) throw InputError(path + ": empty bed-height product (no valid column)");
   if (file.Exists("y")) {
     map.y = ReadDoubles(file, "y");

@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <limits>
 #include <numbers>
 
 #include "chutelab/compare/compare.h"
@@ -163,6 +164,24 @@ TEST(Compare, HugeFiniteValuesAreRefusedNotScored) {
     const std::string message = e.what();
     EXPECT_NE(message.find("values too large to compare"), std::string::npos) << message;
     EXPECT_NE(message.find("dem_0.h5"), std::string::npos) << message;
+  }
+}
+
+// Issue 31, item 13: a NaN bed height in a column the product marks valid is a broken product,
+// not a column to leave out while the reported value changes.
+TEST(Compare, ANanBedHeightMarkedValidIsRefusedNamingTheProduct) {
+  const std::string dir = Dir("nan_bed");
+  Perturbation p;
+  p.bed_bias_m = std::numeric_limits<double>::quiet_NaN();
+  CompareOptions o = Options({WriteRate(dir, 0, p)});
+  o.auto_shift = false;
+  try {
+    Compare(o);
+    ADD_FAILURE() << "Compare used a bed product whose valid columns hold NaN";
+  } catch (const InputError& e) {
+    const std::string message = e.what();
+    EXPECT_NE(message.find("bed_0.h5"), std::string::npos) << message;
+    EXPECT_NE(message.find("dataset height holds nan"), std::string::npos) << message;
   }
 }
 
