@@ -551,12 +551,15 @@ void Engine::Impl::MarkLeaving() {
   for (int i = 0; i < own_end; ++i) {
     if (gone[i]) continue;
     const Eigen::Vector3d r(x[i], y[i], z[i]);
-    int sink = -1;
-    for (std::size_t k = 0; k < sinks.size() && sink < 0; ++k) {
-      if ((r - sinks[k].point).dot(sinks[k].normal) > 0) sink = static_cast<int>(k);
-    }
     bool out = r.x() < lo.x() || r.x() >= hi.x() || r.y() < lo.y() || r.y() >= hi.y();
     if (!opt.periodic_z) out = out || r.z() < lo.z() || r.z() >= hi.z();
+    // A particle is marked the step after it crosses a sink, microns past it and inside the
+    // box; one already outside the box was thrown there in one step (a blown-up contact):
+    // escaped, whatever sink plane it also passed.
+    int sink = -1;
+    for (std::size_t k = 0; k < sinks.size() && sink < 0 && !out; ++k) {
+      if ((r - sinks[k].point).dot(sinks[k].normal) > 0) sink = static_cast<int>(k);
+    }
     if (sink < 0 && !out) continue;
     left.push_back(sink);
     left.push_back(mass[i]);

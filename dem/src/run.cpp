@@ -9,6 +9,7 @@
 #include <optional>
 #include <sstream>
 
+#include <fmt/format.h>
 #include <yaml-cpp/yaml.h>
 
 #include "chutelab/core/columns.h"
@@ -236,7 +237,16 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
 
   const RunOptions& run = scene.run;
   const double dt = scene.engine.dt;
-  auto steps_of = [&](double t) { return std::max<std::int64_t>(1, std::llround(t / dt)); };
+  auto steps_of = [&](double t) {
+    // llround of 1e152 is no step count (k_n = 1e300 gives dt ~ 1e-154 s): refuse, not 1 step.
+    if (!(t / dt <= 1e13)) {
+      throw InputError(fmt::format(
+          "dem.run: {:.6g} s is {:.3g} steps of dem.dt = {:.3g} s (at most 1e13); the step is "
+          "too small for this run (an extreme dem.contact.*.k_n?)",
+          t, t / dt, dt));
+    }
+    return std::max<std::int64_t>(1, std::llround(t / dt));
+  };
   const std::int64_t sample_steps = steps_of(run.sample_interval);
   const std::int64_t tracer_steps =
       run.tracer_interval > 0 ? steps_of(run.tracer_interval) : sample_steps;
@@ -280,6 +290,18 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   auto to_next = [](std::int64_t step, std::int64_t every) {
     return every > 0 ? every - step % every : std::numeric_limits<std::int64_t>::max();
   };
+  // Particles that leave the box other than through the outlet and the rims: a healthy chute
+  // loses none, a blown-up run (a step too large for the stiffness under dt_check: warn)
+  // throws them out by the hundred while its fields still look like numbers.
+  const std::int64_t escaped_at_start = engine.stats().escaped;
+  const std::int64_t present_at_start = static_cast<std::int64_t>(engine.total_size());
+  const std::int64_t inserted_at_start = inserted;
+  // No particle of a lab chute moves at ten times what the fall through the box and the feed
+  // give it; NaN (a k_n of 1e300 under dt_check: warn) fails the test too.
+  const Eigen::Vector3d box = scene.engine.box_hi - scene.engine.box_lo;
+  const double speed_limit =
+      10 * (scene.feed.velocity.norm() + std::sqrt(2 * scene.engine.gravity.norm() * box.norm())) +
+      10;
   while (engine.step() < end_step) {
     // Feed.
     if (scene.feed.mass_rate > 0) {
@@ -333,6 +355,31 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
       sample_tracers(engine.Gather(), step, t);
     }
     if (step % sample_steps == 0) {
+      const std::int64_t escaped = engine.stats().escaped - escaped_at_start;
+      const std::int64_t entered = present_at_start + inserted - inserted_at_start;
+      double v2 = 0;
+      for (std::size_t i = 0; i < engine.size(); ++i) {
+        const double s2 = engine.vx()[i] * engine.vx()[i] + engine.vy()[i] * engine.vy()[i] +
+                          engine.vz()[i] * engine.vz()[i];
+        v2 = std::isfinite(s2) ? std::max(v2, s2) : std::numeric_limits<double>::infinity();
+      }
+      const double fastest = std::sqrt(ranks.Max(v2));
+      if (!(fastest <= speed_limit)) {
+        throw InputError(fmt::format(
+            "dem: the run blew up at t = {:.4g} s: a particle moves at {:.3g} m/s, over the {:.3g} "
+            "m/s the fall and the feed allow (dem.dt = {:.3g} s against a contact time of {:.3g} "
+            "s); nothing written",
+            t, fastest, speed_limit, dt,
+            std::min(engine.stats().contact_time_particle, engine.stats().contact_time_wall)));
+      }
+      if (escaped > std::max<std::int64_t>(10, entered / 100)) {
+        throw InputError(fmt::format(
+            "dem: the run blew up at t = {:.4g} s: {} of {} particles left the box elsewhere "
+            "than through the outlet and the rims (dem.dt = {:.3g} s against a contact time of "
+            "{:.3g} s); nothing written",
+            t, escaped, entered, dt,
+            std::min(engine.stats().contact_time_particle, engine.stats().contact_time_wall)));
+      }
       const double m_out = mass_out();
       series_t.push_back(t);
       series_rate.push_back((m_out - last_mass_out) / (sample_steps * dt));

@@ -27,6 +27,32 @@ bool Fail(std::string* why, const std::string& message) {
   if (why) *why = message;
   return false;
 }
+// Ranges that follow from the scene rather than from one key (issue 31, item 12b): a spring
+// that the particle's own weight squashes by a tenth of its diameter holds no bed (k_n =
+// 1e-3 N/m runs, and its product looks normal), and a feed slab of over 10^7 spheres
+// (diameter 1e-9 m) is not a chute but an allocation failure.
+void CheckScale(const SceneOptions& s, const ConfigNode& dem) {
+  const double d = s.particle_diameter;
+  const double weight = s.particle_density * std::numbers::pi / 6 * d * d * d * 9.81;
+  for (const auto& [key, k_n] : {std::pair{"contact.particle_particle.k_n", s.engine.k_n_particle},
+                                 {"contact.particle_wall.k_n", s.engine.k_n_wall}}) {
+    if (weight / k_n > 0.1 * d) {
+      dem.Fail(key, fmt::format("= {:.6g} N/m is too soft: a particle's own weight ({:.3g} N) "
+                                "squashes it by {:.3g} m, over a tenth of its diameter",
+                                k_n, weight, weight / k_n));
+    }
+  }
+  const double a = 2 * d * (1 + s.feed.lattice_gap) / std::sqrt(3.0);
+  const double slab =
+      2 * ((s.feed.x_max - s.feed.x_min) / a + 1) * ((s.feed.y_max - s.feed.y_min) / a + 1);
+  if (s.feed.mass_rate > 0 && !(slab <= 1e7)) {
+    dem.Fail("particles.diameter",
+             fmt::format("= {:.6g} m: a feed slab across the inlet would hold {:.3g} spheres "
+                         "(at most 1e7)",
+                         d, slab));
+  }
+}
+
 }  // namespace
 
 bool ChuteOptions::IsValid(std::string* why) const {
@@ -179,6 +205,7 @@ SceneOptions SceneOptions::FromConfig(const ConfigNode& dem) {
   if (!s.IsValid(&why)) throw InputError(dem.SourceFor(why) + ": " + why);
   s.Derive();
   if (!s.engine.IsValid(&why)) throw InputError(dem.SourceFor(why) + ": " + why);
+  CheckScale(s, dem);
   return s;
 }
 

@@ -338,6 +338,42 @@ TEST(RefusedRun, UnusableOutputPathsAreExit2BeforeAnyWork) {
   EXPECT_FALSE(fs::exists(tracks));
 }
 
+// Issue 31, item 12b: a run that blows up (a step too large for the stiffness under
+// dt_check: warn, a k_n of 1e300) stops with exit 2 naming it, and a spring too soft to hold a
+// particle's weight, a step count beyond counting or a nanometre particle are refused up front.
+TEST(RefusedRun, ADemRunThatBlowsUpOrCannotHoldABedIsExit2WithNoProduct) {
+  const fs::path dir = Folder("dem_blowup");
+  const std::vector<std::string> warn = {"--set", "dem.run.end_time=0.1",
+                                         "--set", "dem.stiffness.steps_per_contact=0",
+                                         "--set", "dem.dt_check=warn"};
+  auto with = [&](std::vector<std::string> extra) {
+    extra.insert(extra.begin(), warn.begin(), warn.end());
+    return extra;
+  };
+  const std::vector<std::pair<std::vector<std::string>, std::string>> cases = {
+      {with({"--set", "dem.dt=2e-4"}), "blew up"},
+      {with({"--set", "dem.stiffness.max_overlap=0", "--set",
+             "dem.contact.particle_particle.k_n=1e300"}),
+       "blew up"},
+      {{"--set", "dem.stiffness.max_overlap=0", "--set", "dem.contact.particle_particle.k_n=1e300"},
+       "steps of dem.dt"},
+      {{"--set", "dem.stiffness.max_overlap=0", "--set", "dem.contact.particle_wall.k_n=1e-3"},
+       "too soft"},
+      {{"--set", "dem.particles.diameter=1e-9"}, "feed slab"}};
+  for (const auto& [extra, expected] : cases) {
+    const fs::path out = dir / "r.h5";
+    const Result r = RunCli(DemArgs(out, extra), dir / "dem.log");
+    EXPECT_EQ(r.code, 2) << expected << ": " << r.log;
+    // One error line (after the progress lines of a run that started).
+    EXPECT_NE(r.log.find("error: "), std::string::npos) << r.log;
+    EXPECT_EQ(r.log.find("error: "), r.log.rfind("error: ")) << r.log;
+    EXPECT_NE(r.log.find(expected), std::string::npos) << r.log;
+    EXPECT_FALSE(fs::exists(out)) << expected;
+  }
+  // The same scene with a sound step runs as before.
+  EXPECT_EQ(RunCli(DemArgs(dir / "ok.h5"), dir / "ok.log").code, 0) << Slurp(dir / "ok.log");
+}
+
 // Issue 31, item 1: a rig's camera name becomes a folder under --out, so one that climbs out
 // ("../x/cam1"), or two cameras with one name, are refused before anything is written.
 TEST(RefusedRun, RigCameraNamesThatAreNotOneFolderNameAreExit2) {
