@@ -251,6 +251,12 @@ OutputClaim::OutputClaim(const std::vector<std::string>& outputs,
     if (fs::is_directory(out, ec)) {
       throw InputError(out + ": is a folder; give the name of the file to write");
     }
+    // The product replaces `out` by a rename: a device or a FIFO there (`--out /dev/null` as
+    // root) would be replaced by a plain file.
+    if (const fs::file_status st = fs::status(out, ec);
+        fs::exists(st) && !fs::is_regular_file(st)) {
+      throw InputError(out + ": is a device, FIFO or socket, not a file; give a file name");
+    }
     const std::string folder = FolderOf(out);
     if (!fs::exists(folder, ec)) throw InputError(out + ": folder '" + folder + "' does not exist");
     if (!fs::is_directory(folder, ec)) {

@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <spawn.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -312,12 +313,15 @@ TEST(RefusedRun, UnusableOutputPathsAreExit2BeforeAnyWork) {
   const std::string a = kSamples + "/piv/frame_00000.png", b = kSamples + "/piv/frame_00001.png";
   const fs::path file = dir / "plain.txt";
   std::ofstream(file) << "x";
-  for (const fs::path& out : {dir / "missing" / "x.h5", file / "x.h5", dir}) {
+  const fs::path fifo = dir / "pipe.h5";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0644), 0);
+  for (const fs::path& out : {dir / "missing" / "x.h5", file / "x.h5", dir, fifo}) {
     const Result r = RunCli({"piv", a, b, "--out", out.string()}, dir / "piv.log");
     EXPECT_EQ(r.code, 2) << out << ": " << r.log;
     EXPECT_EQ(Lines(r.log), 1) << r.log;
     EXPECT_NE(r.log.find(out.string()), std::string::npos) << r.log;
   }
+  EXPECT_TRUE(fs::is_fifo(fifo)) << "the FIFO was replaced";  // issue 31, item 4a
   // Issue 31, item 7: an empty name (an unset shell variable) and a name too long for the
   // temporaries beside it are usage errors before any work.
   for (const std::string& out : {std::string(), (dir / (std::string(243, 'x') + ".h5")).string()}) {
