@@ -266,15 +266,24 @@ OutputClaim::OutputClaim(const std::vector<std::string>& outputs,
       throw InputError(out + ": folder '" + folder + "' is not writable");
     }
     CheckNotInput(out, inputs);
-    for (std::size_t j = 0; j < i; ++j) {
-      if (!outputs[j].empty() && SamePath(out, outputs[j])) {
+    for (std::size_t j = 0; j < outputs.size(); ++j) {
+      if (j == i || outputs[j].empty()) continue;
+      if (j < i && SamePath(out, outputs[j])) {
         throw InputError(out + ": given as two outputs of one run");
+      }
+      for (const char* suffix : kSidecarSuffixes) {
+        if (SamePath(out, outputs[j] + suffix)) {
+          throw InputError(out + ": is the name of the file written beside " + outputs[j]);
+        }
       }
     }
   }
   for (const std::string& out : outputs) {
     if (out.empty()) continue;
     locks_.push_back(std::make_unique<OutputLock>(out));
+    for (const char* suffix : kSidecarSuffixes) {
+      locks_.push_back(std::make_unique<OutputLock>(out + suffix));
+    }
     RemoveStaleTemporaries(out);
   }
 }

@@ -200,6 +200,39 @@ TEST(OutputClaim, RefusesBadOutputsBeforeAnyWork) {
   EXPECT_EQ(message({out, ""}), "");
 }
 
+// Issue 31, item 4a: the names a job writes beside its output are claimed with it: another run
+// cannot take `run.h5.checkpoint.h5` as its output, nor one run a CSV named like a sidecar.
+TEST(OutputClaim, SidecarNamesAreClaimedWithTheOutput) {
+  const fs::path dir = Folder("sidecars");
+  const std::string out = (dir / "run.h5").string();
+  const OutputClaim held({out}, {});
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    int code = 0;
+    for (const char* suffix : kSidecarSuffixes) {
+      try {
+        const OutputClaim second({out + suffix}, {});
+        code = 11;  // not refused
+      } catch (const InputError& e) {
+        if (std::string(e.what()).find("another chutelab run") == std::string::npos) code = 12;
+      }
+    }
+    ::_exit(code);
+  }
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0) << "11: a sidecar name was taken, 12: another message";
+  const std::string bed = (dir / "b.h5").string();
+  try {
+    const OutputClaim both({bed, bed + ".config.yaml"}, {});
+    ADD_FAILURE() << "a CSV named like the product's config sidecar was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("written beside " + bed), std::string::npos) << e.what();
+  }
+}
+
 TEST(OutputClaim, UnwritableFolderIsInputError) {
   // Root may write anywhere on a normal file system; /proc refuses everyone.
   const std::string out = ::geteuid() == 0 ? "/proc/chutelab_x.h5" : "/x.h5";

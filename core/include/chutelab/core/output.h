@@ -69,10 +69,15 @@ class OutputLock {
   int fd_ = -1;
 };
 
+// The files a job writes beside an output `X`: `X.config.yaml` (every job), `X.xdmf` and
+// `X.checkpoint.h5` (dem). They are locked with it, so no other run takes one as its output.
+inline constexpr const char* kSidecarSuffixes[] = {".config.yaml", ".xdmf", ".checkpoint.h5"};
+
 // What a run checks and claims before any work. Outputs that are empty strings are skipped.
 // Each output must lie in an existing, writable folder, must not be a folder itself, must not
-// name an input or another output (InputError naming the path). Then every output is locked
-// and temporaries left by killed runs on it are removed.
+// name an input, another output or another output's sidecar (InputError naming the path). Then
+// every output and its sidecar names are locked and temporaries left by killed runs on it are
+// removed.
 class OutputClaim {
  public:
   OutputClaim(const std::vector<std::string>& outputs, const std::vector<std::string>& inputs);
