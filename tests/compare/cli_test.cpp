@@ -222,5 +222,56 @@ TEST(PaperSet, PeerRunsAreScoredAgainstTheDemInSeedScatter) {
 #endif
 }
 
+// LIGGGHTS 3.8 on the paper's chute at 0 rpm beside chutelab (issue 33, data_samples/paper/
+// liggghts/, measured 2026-12-24): with one tangential law (chutelab's history_spring_cap) the
+// two codes' surface velocities agree within 2 sigma of the seed scatter at 92-100 % of the
+// points of every station and their centre bed heights within 0.6 sigma; with our default law
+// the same holds (92-100 %, 1.0 sigma), and the law itself moves nothing beyond the scatter.
+// Both codes pass against the recording; the paper's findings need two rates (not applicable).
+TEST(PaperSet, LiggghtsAgreesWithChutelabWithinTheSeedScatterAtZeroRpm) {
+#ifndef CHUTELAB_EXE
+  CHUTELAB_REQUIRE(false, "the chutelab executable (not part of this build)");
+#else
+  const fs::path dir = FreshDir("chutelab_paper_liggghts");
+  const std::string configs = std::string(CHUTELAB_SOURCE_DIR) + "/data_samples/paper/liggghts/";
+  auto summary = [&](const std::string& name) {
+    const int status = RunCli("--config " + configs + "validation_" + name +
+                                  ".yaml --no-figures --check --out " + (dir / name).string(),
+                              dir / (name + ".log"));
+    EXPECT_EQ(status, 0) << testing::SlurpFile(dir / (name + ".log"));
+    return nlohmann::json::parse(testing::SlurpFile(dir / name / "summary.json"));
+  };
+  // Every station of a peer against our DEM: velocity points within 2 sigma, none far out.
+  auto expect_agreement = [](const nlohmann::json& peer, double within_min, double centre_max) {
+    SCOPED_TRACE(peer["name"].get<std::string>());
+    EXPECT_TRUE(peer["pass"]);
+    ASSERT_EQ(peer["rates"].size(), 1u);
+    const nlohmann::json& rate = peer["rates"][0];
+    ASSERT_EQ(rate["stations"].size(), 4u);
+    for (const auto& st : rate["stations"]) {
+      for (const char* q : {"streamwise_vs_dem", "spanwise_vs_dem"}) {
+        EXPECT_GE(st[q]["points"].get<int>(), 20) << q;
+        EXPECT_GE(st[q]["within_fraction"].get<double>(), within_min) << q;
+        EXPECT_LE(st[q]["max_sigmas"].get<double>(), 3) << q;
+      }
+    }
+    EXPECT_TRUE(rate["bed_height_vs_dem"]["within"]);
+    EXPECT_LE(rate["bed_height_vs_dem"]["rms"].get<double>(), 0.0005);
+    EXPECT_LE(std::abs(rate["centre_bed_vs_dem_sigmas"].get<double>()), centre_max);
+    for (const auto& finding : peer["qualitative"]) EXPECT_EQ(finding["status"], "not applicable");
+  };
+  const nlohmann::json same = summary("same_law");
+  EXPECT_EQ(same["verdict"], "pass");
+  ASSERT_EQ(same["peers"].size(), 1u);
+  EXPECT_EQ(same["peers"][0]["name"], "LIGGGHTS");
+  expect_agreement(same["peers"][0], 0.9, 1);
+  const nlohmann::json other = summary("default_law");
+  EXPECT_EQ(other["verdict"], "pass");
+  ASSERT_EQ(other["peers"].size(), 2u);
+  expect_agreement(other["peers"][0], 0.9, 1.5);  // LIGGGHTS against our default law
+  expect_agreement(other["peers"][1], 0.9, 1);    // the spring cap against our default law
+#endif
+}
+
 }  // namespace
 }  // namespace chutelab::compare
