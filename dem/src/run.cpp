@@ -364,21 +364,24 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
         v2 = std::isfinite(s2) ? std::max(v2, s2) : std::numeric_limits<double>::infinity();
       }
       const double fastest = std::sqrt(ranks.Max(v2));
-      if (!(fastest <= speed_limit)) {
-        throw InputError(fmt::format(
-            "dem: the run blew up at t = {:.4g} s: a particle moves at {:.3g} m/s, over the {:.3g} "
-            "m/s the fall and the feed allow (dem.dt = {:.3g} s against a contact time of {:.3g} "
-            "s); nothing written",
-            t, fastest, speed_limit, dt,
+      auto blew_up = [&](const std::string& what) {
+        return InputError(fmt::format(
+            "dem: the run blew up at t = {:.4g} s: {} (dem.dt = {:.3g} s against a contact time "
+            "of {:.3g} s); nothing written",
+            t, what, dt,
             std::min(engine.stats().contact_time_particle, engine.stats().contact_time_wall)));
+      };
+      if (!(fastest <= speed_limit)) {
+        throw blew_up(
+            fmt::format("a particle moves at {:.3g} m/s, over the {:.3g} m/s the fall "
+                        "and the feed allow",
+                        fastest, speed_limit));
       }
       if (escaped > std::max<std::int64_t>(10, entered / 100)) {
-        throw InputError(fmt::format(
-            "dem: the run blew up at t = {:.4g} s: {} of {} particles left the box elsewhere "
-            "than through the outlet and the rims (dem.dt = {:.3g} s against a contact time of "
-            "{:.3g} s); nothing written",
-            t, escaped, entered, dt,
-            std::min(engine.stats().contact_time_particle, engine.stats().contact_time_wall)));
+        throw blew_up(
+            fmt::format("{} of {} particles left the box elsewhere than through the "
+                        "outlet and the rims",
+                        escaped, entered));
       }
       const double m_out = mass_out();
       series_t.push_back(t);
