@@ -141,9 +141,9 @@ void CheckNoLaterFrames(const std::string& pattern, const FramePattern& frame_pa
   }
   if (later > 0) {
     throw InputError(fmt::format(
-        "{}: frame {} is missing, but {} later frame(s) follow from {} on; fill the gap, or give "
-        "a glob (e.g. '{}*{}') to take the frames that exist",
-        pattern, frame_pattern.Name(last + 1), later, frame_pattern.Name(next),
+        "{}: frame {} ({}) is missing, but {} later frame(s) follow from {} on; fill the gap, or "
+        "give a glob (e.g. '{}*{}') to take the frames that exist",
+        pattern, last + 1, frame_pattern.Name(last + 1), later, frame_pattern.Name(next),
         frame_pattern.before, frame_pattern.after));
   }
 }

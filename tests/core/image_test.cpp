@@ -215,7 +215,7 @@ TEST_F(ImageTest, SequencesFromPatternAndGlob) {
     ImageSequence::FromPattern(Path("f%d.png"));
     FAIL() << "frames 4-9 missing, 10 there: no error";
   } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("frame " + Path("f4.png") + " is missing"),
+    EXPECT_NE(std::string(e.what()).find("frame 4 (" + Path("f4.png") + ") is missing"),
               std::string::npos)
         << e.what();
     EXPECT_NE(std::string(e.what()).find("1 later frame(s) follow from " + Path("f10.png")),

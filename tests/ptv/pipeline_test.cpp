@@ -154,18 +154,32 @@ TEST(Pipeline, MismatchedMissingAndCorruptFramesAreNamed) {
   const std::string dir = TempDir("bad");
   testing::WriteSample(dir, 6, 40);
   {
-    // Frame 3 of camera 2 is missing: its sequence stops after frame 2.
+    // Frame 3 of camera 2 is missing, frames 4 and 5 are there: the gap is named as the
+    // sequence is read (issue 31), not taken as its end.
     fs::rename(dir + "/cam2/00003.tif", dir + "/cam2_00003.tif");
+    try {
+      Load(dir);
+      FAIL();
+    } catch (const InputError& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find("frame 3"), std::string::npos) << what;
+      EXPECT_NE(what.find("cam2/00003.tif"), std::string::npos) << what;
+    }
+    fs::rename(dir + "/cam2_00003.tif", dir + "/cam2/00003.tif");
+  }
+  {
+    // Camera 2 ends a frame early: the cameras' frame counts differ.
+    fs::rename(dir + "/cam2/00005.tif", dir + "/cam2_00005.tif");
     Loaded in = Load(dir);
     try {
       RunPtv(in.cameras, SampleOptions(), nullptr);
       FAIL();
     } catch (const InputError& e) {
       const std::string what = e.what();
-      EXPECT_NE(what.find("frame 3"), std::string::npos) << what;
+      EXPECT_NE(what.find("frame 5"), std::string::npos) << what;
       EXPECT_NE(what.find("camera 2"), std::string::npos) << what;
     }
-    fs::rename(dir + "/cam2_00003.tif", dir + "/cam2/00003.tif");
+    fs::rename(dir + "/cam2_00005.tif", dir + "/cam2/00005.tif");
   }
   {
     std::ofstream(dir + "/cam3/00004.tif", std::ios::binary) << "not a tiff at all";
