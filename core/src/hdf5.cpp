@@ -167,16 +167,27 @@ void H5File::Close() {
 }
 
 bool H5File::Exists(const std::string& name) const {
-  // Walk the path so that a missing parent is "absent", not an error.
+  // Walk the path so that a missing parent is "absent", not an error. An external link on the
+  // way is refused: it would read a file the user never named.
   const std::string absolute = Absolute(name);
   if (absolute == "/") return true;
+  auto present = [&](const std::string& prefix) {
+    const hid_t file = impl_->file.getId();
+    if (H5Lexists(file, prefix.c_str(), H5P_DEFAULT) <= 0) return false;
+    H5L_info_t info{};
+    if (H5Lget_info(file, prefix.c_str(), &info, H5P_DEFAULT) >= 0 &&
+        info.type == H5L_TYPE_EXTERNAL) {
+      throw InputError(
+          fmt::format("{}: {} is an external link to another file; only the file given is read",
+                      impl_->path, prefix));
+    }
+    return true;
+  };
   std::size_t position = 0;
   while ((position = absolute.find('/', position + 1)) != std::string::npos) {
-    if (H5Lexists(impl_->file.getId(), absolute.substr(0, position).c_str(), H5P_DEFAULT) <= 0) {
-      return false;
-    }
+    if (!present(absolute.substr(0, position))) return false;
   }
-  return H5Lexists(impl_->file.getId(), absolute.c_str(), H5P_DEFAULT) > 0;
+  return present(absolute);
 }
 
 void H5File::CreateGroup(const std::string& name) {

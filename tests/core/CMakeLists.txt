@@ -1,7 +1,8 @@
 chutelab_test(NAME core_tests
   SOURCES columns_test.cpp config_test.cpp image_test.cpp hdf5_test.cpp input_checks_test.cpp
           output_test.cpp progress_test.cpp text_table_test.cpp
-  DEPS chutelab_core opencv_imgcodecs)  # fixtures are written with OpenCV
+  # fixtures are written with OpenCV; HDF5 directly for a link the API never writes
+  DEPS chutelab_core opencv_imgcodecs chutelab_hdf5)
 
 # Products must open in Python: h5py reads a field written by core, with named dimensions.
 find_program(SYSTEM_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)

@@ -1,6 +1,7 @@
 #include "chutelab/core/hdf5.h"
 
 #include <gtest/gtest.h>
+#include <hdf5.h>
 
 #include <filesystem>
 #include <fstream>
@@ -89,6 +90,35 @@ TEST(Hdf5, DimensionScalesAttach) {
   EXPECT_NO_THROW(file.AttachScale("u", 1, "x"));
   EXPECT_THROW(file.AttachScale("u", 1, "nothere"), InputError);
   std::filesystem::remove(path);
+}
+
+// Issue 31, item 14: an external link inside a product (to a dataset or a group of another
+// file) is refused by name, never followed to a file the user did not give.
+TEST(Hdf5, ExternalLinksAreRefusedNotFollowed) {
+  const std::string other = TempPath("other.h5"), product = TempPath("linked.h5");
+  H5File::Create(other).Write("fields/x", std::vector<double>{1, 2, 3});
+  {
+    auto file = H5File::Create(product);
+    file.Write("own", std::vector<double>{4});
+  }
+  const hid_t raw = H5Fopen(product.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  ASSERT_GE(raw, 0);
+  ASSERT_GE(H5Lcreate_external(other.c_str(), "/fields/x", raw, "x", H5P_DEFAULT, H5P_DEFAULT), 0);
+  ASSERT_GE(H5Lcreate_external(other.c_str(), "/fields", raw, "fields", H5P_DEFAULT, H5P_DEFAULT),
+            0);
+  H5Fclose(raw);
+  const auto file = H5File::OpenReadOnly(product);
+  EXPECT_EQ(file.Read<double>("own").data, std::vector<double>{4});
+  for (const char* name : {"x", "fields/x"}) {
+    try {
+      file.Read<double>(name);
+      ADD_FAILURE() << name << " was read through an external link";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("is an external link"), std::string::npos) << e.what();
+    }
+  }
+  std::filesystem::remove(other);
+  std::filesystem::remove(product);
 }
 
 TEST(Hdf5, NotHdf5OrMissingFileIsInputError) {
