@@ -495,6 +495,7 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
       bad = bad || all[k + 3] > 0;
     }
   }
+  stats.max_speed = std::sqrt(max_v2);
   time += dt;
   ++step;
   stats.seconds.integrate += omp_get_wtime() - start;

@@ -297,7 +297,7 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   const std::int64_t present_at_start = static_cast<std::int64_t>(engine.total_size());
   const std::int64_t inserted_at_start = inserted;
   // No particle of a lab chute moves at ten times what the fall through the box and the feed
-  // give it; NaN (a k_n of 1e300 under dt_check: warn) fails the test too.
+  // give it (a non-finite state stops the engine itself).
   const Eigen::Vector3d box = scene.engine.box_hi - scene.engine.box_lo;
   const double speed_limit =
       10 * (scene.feed.velocity.norm() + std::sqrt(2 * scene.engine.gravity.norm() * box.norm())) +
@@ -357,13 +357,7 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
     if (step % sample_steps == 0) {
       const std::int64_t escaped = engine.stats().escaped - escaped_at_start;
       const std::int64_t entered = present_at_start + inserted - inserted_at_start;
-      double v2 = 0;
-      for (std::size_t i = 0; i < engine.size(); ++i) {
-        const double s2 = engine.vx()[i] * engine.vx()[i] + engine.vy()[i] * engine.vy()[i] +
-                          engine.vz()[i] * engine.vz()[i];
-        v2 = std::isfinite(s2) ? std::max(v2, s2) : std::numeric_limits<double>::infinity();
-      }
-      const double fastest = std::sqrt(ranks.Max(v2));
+      const double fastest = engine.stats().max_speed;  // over all ranks, this step
       auto blew_up = [&](const std::string& what) {
         return InputError(fmt::format(
             "dem: the run blew up at t = {:.4g} s: {} (dem.dt = {:.3g} s against a contact time "

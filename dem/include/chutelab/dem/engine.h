@@ -129,6 +129,7 @@ struct EngineStats {
   std::int64_t wall_contacts = 0;  // last step
   std::int64_t escaped = 0;        // left the domain other than through a sink
   double max_overlap = 0;          // m, last step, over particle and wall contacts
+  double max_speed = 0;            // m/s, last step, over all particles (and ranks)
   std::int64_t ghosts = 0;         // with ranks: other ranks' particles this rank holds
   double sent_bytes = 0;           // with ranks: sent to other ranks since the start
   std::int64_t moved = 0;          // with ranks: particles this rank sent to another since then
