@@ -497,7 +497,7 @@ std::vector<std::string> WriteCalibrationReport(const CalibrationResult& result,
                           "orange cross: target dot not found",
                           model.Kind(), gain, max_residual),
               {10, 25}, cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
-  WriteColourPng(png_path, canvas);
+  WriteColourImage(png_path, canvas);
 
   std::ostringstream out;
   out << "# Calibration report: " << model.name() << "\n\n";

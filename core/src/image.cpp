@@ -17,6 +17,7 @@
 #include <limits>
 #include <memory>
 #include <mutex>
+#include <opencv2/imgproc.hpp>
 
 #include "chutelab/core/error.h"
 #include "chutelab/core/limits.h"
@@ -64,6 +65,22 @@ std::string DecodeFailure(const std::string& path, const std::string& library_me
                           const char* what) {
   return fmt::format("{}: {}{}", path, what,
                      library_message.empty() ? "" : " (" + library_message + ")");
+}
+
+// Interleaved RGB(A) samples as OpenCV's BGR, alpha dropped: what a colour read returns.
+template <class T>
+cv::Mat BgrFromInterleaved(const T* data, int rows, int cols, int channels) {
+  cv::Mat bgr(rows, cols, CV_MAKETYPE(cv::DataType<T>::depth, 3));
+  for (int r = 0; r < rows; ++r) {
+    const T* in = data + static_cast<std::size_t>(r) * cols * channels;
+    T* out = bgr.ptr<T>(r);
+    for (int c = 0; c < cols; ++c, in += channels, out += 3) {
+      out[0] = in[2];
+      out[1] = in[1];
+      out[2] = in[0];
+    }
+  }
+  return bgr;
 }
 
 // Grey stored as interleaved channels: channel 0 when channels 0..2 are equal in every pixel
@@ -249,8 +266,9 @@ bool DecodePngPixels(std::FILE* file, PngDecode* decode) {
   return true;
 }
 
-// `name` is what a colour refusal names ("x.png (page 0)" from ReadImagePages, as before).
-cv::Mat ReadPng(const std::string& path, const std::string& name) {
+// `name` is what a colour refusal names ("x.png (page 0)" from ReadImagePages, as before);
+// `keep_colour` returns an RGB file as BGR instead.
+cv::Mat ReadPng(const std::string& path, const std::string& name, bool keep_colour) {
   const File file = OpenForReading(path);
   // The size check reads the header's bytes before libpng does (libpng would stop at a CRC).
   unsigned char header[24] = {};
@@ -270,6 +288,12 @@ cv::Mat ReadPng(const std::string& path, const std::string& name) {
   }
   const cv::Mat& pixels = decode.pixels;
   if (pixels.channels() == 1) return pixels;
+  if (keep_colour) {
+    return pixels.depth() == CV_16U ? BgrFromInterleaved(pixels.ptr<std::uint16_t>(), pixels.rows,
+                                                         pixels.cols, pixels.channels())
+                                    : BgrFromInterleaved(pixels.ptr<std::uint8_t>(), pixels.rows,
+                                                         pixels.cols, pixels.channels());
+  }
   if (pixels.depth() == CV_16U) {
     return GreyFromInterleaved(pixels.ptr<std::uint16_t>(), pixels.rows, pixels.cols,
                                pixels.channels(), true, name);
@@ -461,9 +485,10 @@ bool ReadTiffSamples(TIFF* tiff, int cols, int rows, int spp, int bytes_each, cv
   return true;
 }
 
-// The current directory as CV_8UC1 or CV_16UC1. `name` is what the messages name.
+// The current directory as CV_8UC1 or CV_16UC1 (or, `keep_colour`, an RGB one as CV_8UC3 or
+// CV_16UC3 BGR). `name` is what the messages name.
 cv::Mat ReadTiffDirectory(TIFF* tiff, const std::string& name, const std::string& path,
-                          TiffCall* call) {
+                          TiffCall* call, bool keep_colour) {
   const auto cols_u = TiffField<std::uint32_t>(tiff, TIFFTAG_IMAGEWIDTH, 0);
   const auto rows_u = TiffField<std::uint32_t>(tiff, TIFFTAG_IMAGELENGTH, 0);
   const int bits = TiffField<std::uint16_t>(tiff, TIFFTAG_BITSPERSAMPLE, 1);
@@ -533,6 +558,9 @@ cv::Mat ReadTiffDirectory(TIFF* tiff, const std::string& name, const std::string
     }
     if (spp == 1) {
       image = samples;
+    } else if (keep_colour && rgb) {
+      return bits == 16 ? BgrFromInterleaved(samples.ptr<std::uint16_t>(), rows, cols, spp)
+                        : BgrFromInterleaved(samples.ptr<std::uint8_t>(), rows, cols, spp);
     } else {  // RGB must be grey; a grey image's extra samples (alpha) are dropped
       image = bits == 16
                   ? GreyFromInterleaved(samples.ptr<std::uint16_t>(), rows, cols, spp, rgb, name)
@@ -560,17 +588,18 @@ cv::Mat ReadTiffDirectory(TIFF* tiff, const std::string& name, const std::string
                                 ORIENTATION_TOPLEFT, 1) != 1) {
     throw failure();
   }
+  if (keep_colour) return BgrFromInterleaved(rgba.ptr<std::uint8_t>(), rows, cols, 4);
   return GreyFromInterleaved(rgba.ptr<std::uint8_t>(), rows, cols, 4, true, name);
 }
 
-std::vector<cv::Mat> ReadTiff(const std::string& path, bool all_pages) {
+std::vector<cv::Mat> ReadTiff(const std::string& path, bool all_pages, bool keep_colour) {
   TiffCall call;
   const Tiff tiff = OpenTiff(path, "r", &call);
   if (!tiff) throw InputError(DecodeFailure(path, call.message, "cannot decode image"));
   std::vector<cv::Mat> pages;
   do {
     const std::string name = all_pages ? fmt::format("{} (page {})", path, pages.size()) : path;
-    pages.push_back(ReadTiffDirectory(tiff.get(), name, path, &call));
+    pages.push_back(ReadTiffDirectory(tiff.get(), name, path, &call, keep_colour));
   } while (all_pages && TIFFReadDirectory(tiff.get()) == 1);
   // One image was asked for: a stack must not give its first page as if it were the file.
   if (!all_pages && TIFFNumberOfDirectories(tiff.get()) > 1) {
@@ -593,9 +622,11 @@ void WriteTiff(const std::string& path, const std::string& temp_path,
     TIFFSetField(t, TIFFTAG_IMAGEWIDTH, static_cast<std::uint32_t>(page.cols));
     TIFFSetField(t, TIFFTAG_IMAGELENGTH, static_cast<std::uint32_t>(page.rows));
     TIFFSetField(t, TIFFTAG_BITSPERSAMPLE, static_cast<std::uint16_t>(8 * bytes));
-    TIFFSetField(t, TIFFTAG_SAMPLESPERPIXEL, static_cast<std::uint16_t>(1));
+    const bool colour = page.channels() == 3;
+    TIFFSetField(t, TIFFTAG_SAMPLESPERPIXEL, static_cast<std::uint16_t>(page.channels()));
     TIFFSetField(t, TIFFTAG_SAMPLEFORMAT, static_cast<std::uint16_t>(SAMPLEFORMAT_UINT));
-    TIFFSetField(t, TIFFTAG_PHOTOMETRIC, static_cast<std::uint16_t>(PHOTOMETRIC_MINISBLACK));
+    TIFFSetField(t, TIFFTAG_PHOTOMETRIC,
+                 static_cast<std::uint16_t>(colour ? PHOTOMETRIC_RGB : PHOTOMETRIC_MINISBLACK));
     TIFFSetField(t, TIFFTAG_PLANARCONFIG, static_cast<std::uint16_t>(PLANARCONFIG_CONTIG));
     TIFFSetField(t, TIFFTAG_COMPRESSION, static_cast<std::uint16_t>(COMPRESSION_LZW));
     TIFFSetField(t, TIFFTAG_PREDICTOR, static_cast<std::uint16_t>(PREDICTOR_HORIZONTAL));
@@ -605,10 +636,18 @@ void WriteTiff(const std::string& path, const std::string& temp_path,
       TIFFSetField(t, TIFFTAG_PAGENUMBER, static_cast<std::uint16_t>(i),
                    static_cast<std::uint16_t>(pages.size()));
     }
-    // libtiff's predictor differences the row in place: a copy, not the caller's pixels.
+    // libtiff's predictor differences the row in place: a copy, not the caller's pixels (and
+    // BGR turned into the file's RGB).
     std::vector<std::uint8_t> row(page.cols * page.elemSize());
     for (int r = 0; r < page.rows; ++r) {
       std::memcpy(row.data(), page.ptr(r), row.size());
+      if (colour) {
+        const std::size_t sample = page.elemSize1();
+        for (std::size_t at = 0; at < row.size(); at += 3 * sample) {
+          std::swap_ranges(row.begin() + at, row.begin() + at + sample,
+                           row.begin() + at + 2 * sample);
+        }
+      }
       if (TIFFWriteScanline(t, row.data(), static_cast<std::uint32_t>(r), 0) != 1) {
         throw IoError(DecodeFailure(path, call.message, "cannot write image"));
       }
@@ -762,14 +801,14 @@ void WriteBmp(const std::string& path, const std::string& temp_path, const cv::M
   if (!ok || std::fflush(file.get()) != 0) throw IoError(path + ": cannot write image");
 }
 
-std::vector<cv::Mat> Decode(const std::string& path, bool all_pages) {
+std::vector<cv::Mat> Decode(const std::string& path, bool all_pages, bool keep_colour = false) {
   CheckReadable(path);
   const std::string page_name = all_pages ? path + " (page 0)" : path;
   switch (SniffFile(path)) {
     case Format::kPng:
-      return {ReadPng(path, page_name)};
+      return {ReadPng(path, page_name, keep_colour)};
     case Format::kTiff:
-      return ReadTiff(path, all_pages);
+      return ReadTiff(path, all_pages, keep_colour);
     case Format::kBmp:
       return {ReadBmp(path, page_name)};
     case Format::kUnknown:
@@ -790,6 +829,74 @@ std::string LowerExtension(const std::string& path) {
 cv::Mat ReadImage(const std::string& path) { return Decode(path, false).front(); }
 
 std::vector<cv::Mat> ReadImagePages(const std::string& path) { return Decode(path, true); }
+
+cv::Mat ReadImageKeepingColour(const std::string& path) {
+  return Decode(path, false, true).front();
+}
+
+namespace {
+// OpenCV names a Bayer conversion by the second row's first two pixels, so RGGB is "BG".
+int DemosaicCode(BayerPattern pattern) {
+  switch (pattern) {
+    case BayerPattern::kRggb:
+      return cv::COLOR_BayerBG2BGR_EA;
+    case BayerPattern::kBggr:
+      return cv::COLOR_BayerRG2BGR_EA;
+    case BayerPattern::kGrbg:
+      return cv::COLOR_BayerGB2BGR_EA;
+    case BayerPattern::kGbrg:
+      return cv::COLOR_BayerGR2BGR_EA;
+    case BayerPattern::kNone:
+      break;
+  }
+  throw InputError("demosaic: no Bayer pattern given");
+}
+
+// Which BGR channel the sensor samples at (row, col) of `pattern`'s 2x2 tile.
+int BayerChannel(BayerPattern pattern, int row, int col) {
+  static constexpr int kTiles[4][2][2] = {
+      {{2, 1}, {1, 0}},  // RGGB
+      {{0, 1}, {1, 2}},  // BGGR
+      {{1, 2}, {0, 1}},  // GRBG
+      {{1, 0}, {2, 1}},  // GBRG
+  };
+  return kTiles[static_cast<int>(pattern) - 1][row & 1][col & 1];
+}
+}  // namespace
+
+cv::Mat Demosaic(const cv::Mat& raw, BayerPattern pattern, const std::string& name) {
+  if (raw.empty() || raw.channels() != 1 || (raw.depth() != CV_8U && raw.depth() != CV_16U)) {
+    throw InputError(name + ": a Bayer mosaic must be an 8- or 16-bit single-channel image");
+  }
+  if (raw.cols < 4 || raw.rows < 4 || raw.cols % 2 != 0 || raw.rows % 2 != 0) {
+    throw InputError(
+        fmt::format("{}: a Bayer mosaic of {}x{} px; it needs even sides of at least "
+                    "4 px",
+                    name, raw.cols, raw.rows));
+  }
+  cv::Mat bgr;
+  cv::cvtColor(raw, bgr, DemosaicCode(pattern));
+  return bgr;
+}
+
+cv::Mat Mosaic(const cv::Mat& bgr, BayerPattern pattern) {
+  if (pattern == BayerPattern::kNone) throw InputError("mosaic: no Bayer pattern given");
+  if (bgr.channels() != 3) throw InputError("mosaic: a 3-channel image is needed");
+  cv::Mat raw(bgr.size(), CV_MAKETYPE(bgr.depth(), 1));
+  std::vector<cv::Mat> planes;
+  cv::split(bgr, planes);
+  for (int row = 0; row < bgr.rows; ++row) {
+    for (int col = 0; col < bgr.cols; ++col) {
+      const cv::Mat& plane = planes[static_cast<std::size_t>(BayerChannel(pattern, row, col))];
+      if (bgr.depth() == CV_16U) {
+        raw.at<std::uint16_t>(row, col) = plane.at<std::uint16_t>(row, col);
+      } else {
+        raw.at<std::uint8_t>(row, col) = plane.at<std::uint8_t>(row, col);
+      }
+    }
+  }
+  return raw;
+}
 
 namespace {
 void CheckWritable(const std::string& path, const cv::Mat& image) {
@@ -820,12 +927,19 @@ void WriteImage(const std::string& path, const cv::Mat& image) {
   target.Commit();
 }
 
-void WriteColourPng(const std::string& path, const cv::Mat& bgr) {
-  if (bgr.empty() || bgr.type() != CV_8UC3) {
-    throw InputError(path + ": only 8-bit 3-channel (BGR) figures can be written as colour PNG");
+void WriteColourImage(const std::string& path, const cv::Mat& bgr) {
+  if (bgr.empty() || (bgr.type() != CV_8UC3 && bgr.type() != CV_16UC3)) {
+    throw InputError(path + ": only 8- or 16-bit 3-channel (BGR) images can be written in colour");
   }
+  const std::string ext = LowerExtension(path);
   AtomicFile target(path);
-  WritePng(path, target.temp_path(), bgr);
+  if (ext == ".png") {
+    WritePng(path, target.temp_path(), bgr);
+  } else if (ext == ".tif" || ext == ".tiff") {
+    WriteTiff(path, target.temp_path(), {bgr});
+  } else {
+    throw IoError(path + ": cannot write a colour image (unknown extension; use .png or .tif)");
+  }
   target.Commit();
 }
 

@@ -256,6 +256,7 @@ DemRecordingOptions DemRecordingOptions::FromConfig(const ConfigNode& node) {
   g.Get("step_px", &piv.grid.step_px);
   p.Get("rig", &piv.rig);
   ReadSceneRenderOptions(p.Child("render"), &piv.render);
+  if (piv.render.colour) p.Child("render").Fail("colour", "PIV images are grey (one channel)");
   DemPtvRecordingOptions& ptv = o.ptv;
   const ConfigNode t = node.Child("ptv");
   t.Get("enabled", &ptv.enabled);

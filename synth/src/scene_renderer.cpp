@@ -35,6 +35,10 @@ bool SceneRenderOptions::IsValid(std::string* why) const {
     return fail(fmt::format("bit_depth = {}: must be 8, 12 or 16", bit_depth));
   }
   if (wall.radius_m <= 0) return fail("wall.radius_m must be > 0");
+  if (bead_rgb.minCoeff() < 0 || tracer_rgb.minCoeff() < 0) {
+    return fail("bead_rgb and tracer_rgb must be >= 0");
+  }
+  if (bayer != BayerPattern::kNone && !colour) return fail("bayer needs colour: true");
   return true;
 }
 
@@ -47,6 +51,10 @@ void ReadSceneRenderOptions(const ConfigNode& node, SceneRenderOptions* options)
   node.Get("bead_albedo", &options->bead_albedo);
   node.Get("tracer_albedo", &options->tracer_albedo);
   node.Get("bulk_dimming", &options->bulk_dimming);
+  node.Get("colour", &options->colour);
+  node.Get("bead_rgb", &options->bead_rgb);
+  node.Get("tracer_rgb", &options->tracer_rgb);
+  node.GetEnum("bayer", &options->bayer, kBayerPatternNames);
   const ConfigNode wall = node.Child("wall");
   wall.Get("enabled", &options->wall.enabled);
   wall.Get("radius_m", &options->wall.radius_m);
@@ -105,7 +113,44 @@ PinholeCamera Supersampled(const PinholeCamera& camera, int factor) {
 
 constexpr int kBandRows = 32;
 
+// Area of a closed polygon (shoelace), px^2.
+double PolygonArea(const std::vector<Eigen::Vector2d>& points) {
+  double twice = 0;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const Eigen::Vector2d& a = points[i];
+    const Eigen::Vector2d& b = points[(i + 1) % points.size()];
+    twice += a.x() * b.y() - b.x() * a.y();
+  }
+  return 0.5 * std::abs(twice);
+}
+
 }  // namespace
+
+std::vector<Eigen::Vector2d> SphereOutline(const PinholeCamera& camera,
+                                           const Eigen::Vector3d& centre, double radius,
+                                           int points) {
+  const Eigen::Vector3d eye = camera.Centre();
+  const Eigen::Vector3d to_centre = centre - eye;
+  const double distance = to_centre.norm();
+  const Eigen::Vector3d axis_cam = camera.rotation_camera_from_world * to_centre;
+  if (distance <= radius || axis_cam.z() <= 0) return {};
+  // The rays touching the sphere meet it on a circle about the line of sight.
+  const Eigen::Vector3d w = to_centre / distance;
+  const Eigen::Vector3d u = w.unitOrthogonal();
+  const Eigen::Vector3d v = w.cross(u);
+  const double along = (distance * distance - radius * radius) / distance;
+  const double circle_radius = radius * std::sqrt(distance * distance - radius * radius) / distance;
+  std::vector<Eigen::Vector2d> outline;
+  outline.reserve(static_cast<std::size_t>(points));
+  for (int k = 0; k < points; ++k) {
+    const double angle = 2 * M_PI * k / points;
+    const Eigen::Vector3d touch =
+        eye + along * w + circle_radius * (std::cos(angle) * u + std::sin(angle) * v);
+    if ((camera.rotation_camera_from_world * (touch - eye)).z() <= 0) return {};
+    outline.push_back(camera.Project(touch));
+  }
+  return outline;
+}
 
 SceneRenderer::SceneRenderer(const PinholeCamera& camera, SceneRenderOptions options)
     : camera_(camera), options_(std::move(options)) {
@@ -172,8 +217,19 @@ cv::Mat SceneRenderer::RenderRadiance(std::span<const Sphere> spheres, double ti
     }
   }
 
-  cv::Mat radiance(size, CV_32FC1, cv::Scalar(0));
+  const int channels = options_.colour ? 3 : 1;
+  cv::Mat radiance(size, CV_32FC(channels), cv::Scalar::all(0));
   cv::Mat ids(size, CV_32SC1, cv::Scalar(-1));
+  // Per channel (BGR): a grey bead reflects its albedo in the one channel.
+  auto albedo_of = [&](const Sphere& sphere) -> Eigen::Vector3d {
+    if (options_.colour) {
+      const Eigen::Vector3d& rgb = sphere.tracer ? options_.tracer_rgb : options_.bead_rgb;
+      return {rgb.z(), rgb.y(), rgb.x()};
+    }
+    const double grey =
+        sphere.tracer ? options_.tracer_albedo : options_.bead_albedo * options_.bulk_dimming;
+    return Eigen::Vector3d::Constant(grey);
+  };
   const ChuteWall& wall = options_.wall;
 #pragma omp parallel for schedule(dynamic, 1)
   for (int band = 0; band < bands; ++band) {
@@ -206,8 +262,9 @@ cv::Mat SceneRenderer::RenderRadiance(std::span<const Sphere> spheres, double ti
           if (p.y() > R || p.z() < wall.z_min_m || p.z() > wall.z_max_m) continue;
           const Eigen::Vector3d n = Eigen::Vector3d(-p.x(), R - p.y(), 0).normalized();
           const double lambert = std::abs(n.dot(light));
-          out[col] =
+          const auto value =
               static_cast<float>(wall.albedo * (options_.ambient + options_.diffuse * lambert));
+          for (int ch = 0; ch < channels; ++ch) out[col * channels + ch] = value;
           depth[static_cast<std::size_t>((row - row_begin) * size.width + col)] =
               static_cast<float>(t);
           ids.at<int>(row, col) = -2;
@@ -218,8 +275,7 @@ cv::Mat SceneRenderer::RenderRadiance(std::span<const Sphere> spheres, double ti
     for (const int p : in_band[static_cast<std::size_t>(band)]) {
       const Placed& s = placed[static_cast<std::size_t>(p)];
       const Sphere& sphere = spheres[static_cast<std::size_t>(s.index)];
-      const float albedo =
-          sphere.tracer ? options_.tracer_albedo : options_.bead_albedo * options_.bulk_dimming;
+      const Eigen::Vector3d albedo = albedo_of(sphere);
       const double c2 = s.centre.squaredNorm() - s.radius * s.radius;
       for (int row = std::max(row_begin, s.row0); row <= std::min(row_end - 1, s.row1); ++row) {
         const auto* ray = rays_.ptr<cv::Vec3f>(row);
@@ -240,8 +296,11 @@ cv::Mat SceneRenderer::RenderRadiance(std::span<const Sphere> spheres, double ti
           const double lambert = std::max(0.0, normal.dot(light));
           const Eigen::Vector3d half = (light + view).normalized();
           const double highlight = std::pow(std::max(0.0, normal.dot(half)), options_.shininess);
-          out[col] = static_cast<float>(albedo * (options_.ambient + options_.diffuse * lambert) +
-                                        options_.specular * highlight);
+          const double shade = options_.ambient + options_.diffuse * lambert;
+          for (int ch = 0; ch < channels; ++ch) {
+            out[col * channels + ch] =
+                static_cast<float>(albedo[ch] * shade + options_.specular * highlight);
+          }
           id[col] = s.index;
         }
       }
@@ -265,25 +324,28 @@ cv::Mat SceneRenderer::ToSensor(const cv::Mat& fine_radiance, std::uint64_t nois
   if (options_.vignetting > 0) {
     const double half_w = 0.5 * (radiance.cols - 1), half_h = 0.5 * (radiance.rows - 1);
     const double corner2 = half_w * half_w + half_h * half_h;
+    const int channels = radiance.channels();
     for (int row = 0; row < radiance.rows; ++row) {
       float* out = radiance.ptr<float>(row);
       for (int col = 0; col < radiance.cols; ++col) {
         const double r2 = (col - half_w) * (col - half_w) + (row - half_h) * (row - half_h);
-        out[col] *= static_cast<float>(1 - options_.vignetting * r2 / corner2);
+        const auto gain = static_cast<float>(1 - options_.vignetting * r2 / corner2);
+        for (int ch = 0; ch < channels; ++ch) out[col * channels + ch] *= gain;
       }
     }
   }
   const double max_value = std::pow(2.0, options_.bit_depth) - 1;
   cv::Mat counts = radiance * (max_value / options_.full_scale);
   if (options_.noise_sigma > 0) {
-    cv::Mat noise(counts.size(), CV_32FC1);
+    cv::Mat noise(counts.size(), counts.type());
     cv::RNG rng(noise_seed);
     rng.fill(noise, cv::RNG::NORMAL, 0.0, options_.noise_sigma * max_value);
     counts += noise;
   }
   cv::Mat image;
   counts.convertTo(image, options_.bit_depth == 8 ? CV_8U : CV_16U);  // rounds and saturates
-  if (options_.bit_depth == 12) image = cv::min(image, 4095);
+  if (options_.bit_depth == 12) image = cv::min(image, cv::Scalar::all(4095));
+  if (options_.bayer != BayerPattern::kNone) return Mosaic(image, options_.bayer);
   return image;
 }
 
@@ -319,8 +381,14 @@ cv::Mat SceneRenderer::Render(std::span<const Sphere> spheres, std::vector<Visib
     const int per_pixel = options_.supersample * options_.supersample;
     for (std::size_t i = 0; i < spheres.size(); ++i) {
       if (counts[i] == 0) continue;
-      visible->push_back({spheres[i].id, camera_.Project(spheres[i].centre),
-                          (counts[i] + per_pixel - 1) / per_pixel, spheres[i].tracer});
+      VisibleSphere seen{spheres[i].id, camera_.Project(spheres[i].centre),
+                         (counts[i] + per_pixel - 1) / per_pixel, spheres[i].tracer};
+      seen.disc_px = PolygonArea(SphereOutline(camera_, spheres[i].centre, spheres[i].radius));
+      if (seen.disc_px > 0) {
+        seen.visible_share =
+            std::min(1.0, static_cast<double>(counts[i]) / per_pixel / seen.disc_px);
+      }
+      visible->push_back(seen);
     }
   }
   return ToSensor(accumulated, noise_seed);

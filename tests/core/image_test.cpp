@@ -7,6 +7,7 @@
 #include <future>
 #include <opencv2/imgcodecs.hpp>
 
+#include "chutelab/core/config.h"
 #include "chutelab/core/error.h"
 
 namespace chutelab {
@@ -85,6 +86,80 @@ TEST_F(ImageTest, GreyStoredAsRgbIsAcceptedColourIsRefused) {
     EXPECT_NE(std::string(e.what()).find("colour image"), std::string::npos);
     EXPECT_NE(std::string(e.what()).find("colour.png"), std::string::npos);
   }
+}
+
+// A colour image whose three channels all differ, so a swapped or dropped channel shows.
+cv::Mat ColourRamp(int depth) {
+  cv::Mat image(6, 10, CV_MAKETYPE(depth, 3));
+  const double scale = depth == CV_16U ? 257 : 1;
+  for (int r = 0; r < image.rows; ++r) {
+    for (int c = 0; c < image.cols; ++c) {
+      const cv::Vec3d bgr(10 + 20 * c, 200 - 30 * r, 7 * (r + c));
+      for (int ch = 0; ch < 3; ++ch) {
+        if (depth == CV_16U) {
+          image.at<cv::Vec3w>(r, c)[ch] = static_cast<std::uint16_t>(bgr[ch] * scale);
+        } else {
+          image.at<cv::Vec3b>(r, c)[ch] = static_cast<std::uint8_t>(bgr[ch]);
+        }
+      }
+    }
+  }
+  return image;
+}
+
+TEST_F(ImageTest, ColourPngAndTiffRoundTripInBothDepths) {
+  for (const int depth : {CV_8U, CV_16U}) {
+    for (const std::string ext : {".png", ".tif"}) {
+      const cv::Mat image = ColourRamp(depth);
+      const std::string path = Path("colour" + std::to_string(depth) + ext);
+      WriteColourImage(path, image);
+      const cv::Mat back = ReadImageKeepingColour(path);
+      ASSERT_EQ(back.type(), image.type()) << path;
+      EXPECT_EQ(cv::norm(back, image, cv::NORM_INF), 0) << path;
+      // The file is RGB: OpenCV's own reader (BGR in memory) agrees channel for channel.
+      const cv::Mat theirs = cv::imread(path, cv::IMREAD_UNCHANGED);
+      EXPECT_EQ(cv::norm(theirs, image, cv::NORM_INF), 0) << path;
+      // The grey readers still refuse it.
+      EXPECT_THROW(ReadImage(path), InputError) << path;
+    }
+  }
+  const cv::Mat grey(8, 8, CV_8UC1, cv::Scalar(9));
+  WriteImage(Path("grey.png"), grey);
+  EXPECT_EQ(ReadImageKeepingColour(Path("grey.png")).type(), CV_8UC1);
+  EXPECT_THROW(WriteColourImage(Path("x.png"), grey), InputError);
+  EXPECT_THROW(WriteColourImage(Path("x.bmp"), ColourRamp(CV_8U)), IoError);
+}
+
+TEST_F(ImageTest, BayerMosaicSamplesTheNamedFilterAndDemosaicsBack) {
+  // A pure red scene: only the red sites of the tile see it.
+  const cv::Mat red(8, 8, CV_8UC3, cv::Scalar(0, 0, 200));
+  struct Case {
+    BayerPattern pattern;
+    int red_row, red_col;
+  };
+  for (const Case& c : {Case{BayerPattern::kRggb, 0, 0}, Case{BayerPattern::kBggr, 1, 1},
+                        Case{BayerPattern::kGrbg, 0, 1}, Case{BayerPattern::kGbrg, 1, 0}}) {
+    const cv::Mat raw = Mosaic(red, c.pattern);
+    ASSERT_EQ(raw.type(), CV_8UC1);
+    for (int r = 0; r < 2; ++r) {
+      for (int col = 0; col < 2; ++col) {
+        const bool red_site = r == c.red_row && col == c.red_col;
+        EXPECT_EQ(raw.at<std::uint8_t>(r + 2, col + 4), red_site ? 200 : 0);
+      }
+    }
+    // A uniform colour comes back as itself away from the border, in both depths.
+    for (const int depth : {CV_8U, CV_16U}) {
+      cv::Mat scene(16, 16, CV_MAKETYPE(depth, 3), cv::Scalar(40, 120, 200));
+      const cv::Mat back = Demosaic(Mosaic(scene, c.pattern), c.pattern);
+      ASSERT_EQ(back.type(), scene.type());
+      const cv::Rect inner(2, 2, 12, 12);
+      EXPECT_LE(cv::norm(back(inner), scene(inner), cv::NORM_INF), 1)
+          << EnumToString(kBayerPatternNames, c.pattern) << " depth " << depth;
+    }
+  }
+  EXPECT_THROW(Demosaic(cv::Mat(7, 8, CV_8UC1), BayerPattern::kRggb), InputError);
+  EXPECT_THROW(Demosaic(cv::Mat(8, 8, CV_8UC3), BayerPattern::kRggb), InputError);
+  EXPECT_THROW(Demosaic(cv::Mat(8, 8, CV_8UC1), BayerPattern::kNone), InputError);
 }
 
 // Bytes of a little-endian, uncompressed, one-strip TIFF (8-bit, one sample).

@@ -170,5 +170,86 @@ TEST(SceneRenderer, EmptySceneShowsTheWallOnly) {
   EXPECT_EQ(cv::countNonZero(black), 0);
 }
 
+// The point `distance` from the camera centre on the line of sight of `pixel` (no distortion).
+Eigen::Vector3d PointOnRay(const PinholeCamera& camera, const Eigen::Vector2d& pixel,
+                           double distance) {
+  const Eigen::Vector3d in_camera((pixel.x() - camera.cx) / camera.fx,
+                                  (pixel.y() - camera.cy) / camera.fy, 1);
+  return camera.Centre() +
+         distance * (camera.rotation_camera_from_world.transpose() * in_camera).normalized();
+}
+
+TEST(SceneRenderer, ColourBeadsReflectTheirOwnAlbedoAndTheMosaicSamplesThem) {
+  const PinholeCamera camera = TopCamera();
+  SceneRenderOptions options = PlainRenderOptions();
+  options.colour = true;
+  options.bead_rgb = {0.8, 0.8, 0.8};
+  options.tracer_rgb = {0.2, 0.4, 1.0};
+  std::vector<Sphere> spheres(2);
+  spheres[0].centre = {-0.01, 0.02, 0.2};
+  spheres[1].centre = {0.01, 0.02, 0.2};
+  spheres[1].tracer = true;
+  const cv::Mat image = SceneRenderer(camera, options).Render(spheres);
+  ASSERT_EQ(image.type(), CV_8UC3);
+  const auto at = [&](const Sphere& s) {
+    const Eigen::Vector2d p = camera.Project(s.centre);
+    return image.at<cv::Vec3b>(static_cast<int>(std::lround(p.y())),
+                               static_cast<int>(std::lround(p.x())));
+  };
+  // BGR in memory: flat shading (ambient 1) gives albedo x 255 per channel.
+  EXPECT_EQ(at(spheres[0]), cv::Vec3b(204, 204, 204));
+  EXPECT_EQ(at(spheres[1]), cv::Vec3b(255, 102, 51));
+  options.bayer = BayerPattern::kRggb;
+  const cv::Mat raw = SceneRenderer(camera, options).Render(spheres);
+  ASSERT_EQ(raw.type(), CV_8UC1);
+  EXPECT_EQ(cv::norm(raw, Mosaic(image, BayerPattern::kRggb), cv::NORM_INF), 0);
+  options.colour = false;
+  EXPECT_THROW(SceneRenderer(camera, options), InputError);  // a mosaic needs colour
+}
+
+TEST(SceneRenderer, VisibleShareIsTheUnhiddenPartOfTheWholeDisc) {
+  const PinholeCamera camera = TopCamera();
+  SceneRenderOptions options = PlainRenderOptions();
+  const SceneRenderer renderer(camera, options);
+  // Alone: the whole disc.
+  Sphere lone;
+  lone.centre = {0.002, 0.02, 0.2};
+  std::vector<VisibleSphere> visible;
+  renderer.Render(std::span(&lone, 1), &visible);
+  ASSERT_EQ(visible.size(), 1u);
+  const double distance = (lone.centre - camera.Centre()).norm();
+  const double r_px = camera.fx * lone.radius / std::sqrt(distance * distance - 2.25e-6);
+  EXPECT_NEAR(visible[0].disc_px, M_PI * r_px * r_px, 0.003 * M_PI * r_px * r_px);
+  EXPECT_NEAR(visible[0].visible_share, 1.0, 0.01);
+  // Half hidden: a nearer sphere of the same size one radius across covers the lens-shaped
+  // overlap of two discs one radius apart, (2 pi / 3 - sqrt(3) / 2) r^2 of pi r^2 (39.1 %).
+  std::vector<Sphere> pair(2);
+  pair[0].centre = lone.centre;
+  pair[0].id = 0;
+  // The nearer one (98 % of the distance and of the radius: the same disc in px) is seen one
+  // disc radius to the side.
+  const Eigen::Vector2d pixel = camera.Project(lone.centre);
+  const double lone_distance = (lone.centre - camera.Centre()).norm();
+  pair[1].centre = PointOnRay(camera, pixel + Eigen::Vector2d(r_px, 0), 0.98 * lone_distance);
+  pair[1].radius = 0.98 * lone.radius;
+  pair[1].id = 1;
+  renderer.Render(pair, &visible);
+  ASSERT_EQ(visible.size(), 2u);
+  const double hidden = (2 * M_PI / 3 - std::sqrt(3.0) / 2) / M_PI;
+  for (const VisibleSphere& v : visible) {
+    if (v.id == 0) {
+      EXPECT_NEAR(v.visible_share, 1 - hidden, 0.03);
+    } else {
+      EXPECT_NEAR(v.visible_share, 1.0, 0.01);
+    }
+  }
+  // Cut by the image border: the share counts the disc outside the image as unseen.
+  Sphere edge;
+  edge.centre = PointOnRay(camera, {-0.5, pixel.y()}, lone_distance);  // on the left edge
+  renderer.Render(std::span(&edge, 1), &visible);
+  ASSERT_EQ(visible.size(), 1u);
+  EXPECT_NEAR(visible[0].visible_share, 0.5, 0.04);
+}
+
 }  // namespace
 }  // namespace chutelab::synth

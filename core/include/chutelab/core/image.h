@@ -1,10 +1,15 @@
 // Single-channel image I/O that keeps the bit depth (8- or 16-bit PNG, TIFF, BMP), multipage
-// TIFF, and image sequences from a frame-number pattern or a glob, sorted naturally.
+// TIFF, and image sequences from a frame-number pattern or a glob, sorted naturally. Colour
+// (RGB PNG and TIFF, and the Bayer mosaic a colour high-speed camera stores) is read only where
+// asked for, kept as channels; PIV and grey PTV refuse it rather than average it.
 #pragma once
 
 #include <opencv2/core.hpp>
 
+#include <array>
 #include <string>
+#include <string_view>
+#include <utility>
 #include <vector>
 
 namespace chutelab {
@@ -18,9 +23,27 @@ std::vector<cv::Mat> ReadImagePages(const std::string& path);
 // Writes CV_8UC1 or CV_16UC1 (PNG, TIFF, BMP by extension; 16-bit BMP is refused).
 void WriteImage(const std::string& path, const cv::Mat& image);
 void WriteMultipageTiff(const std::string& path, const std::vector<cv::Mat>& pages);
-// Writes an 8-bit 3-channel image in OpenCV's BGR order as an RGB PNG: figures (a calibration
-// report's residual plot), not data, which ReadImage would refuse as colour.
-void WriteColourPng(const std::string& path, const cv::Mat& bgr);
+// Reads an image keeping its colour: an RGB(A) PNG or TIFF as CV_8UC3 or CV_16UC3 in OpenCV's
+// BGR order (alpha dropped), a grey or Bayer-mosaic one as ReadImage does.
+cv::Mat ReadImageKeepingColour(const std::string& path);
+// Writes CV_8UC3 or CV_16UC3 (BGR) as an RGB PNG or TIFF: colour recordings, and figures (a
+// calibration report's residual plot).
+void WriteColourImage(const std::string& path, const cv::Mat& bgr);
+
+// The colour filter of a single-sensor colour camera, named by its top-left 2x2 tile as camera
+// makers write it (RGGB: red at (0, 0), blue at (1, 1)).
+enum class BayerPattern { kNone, kRggb, kBggr, kGrbg, kGbrg };
+inline constexpr std::array<std::pair<std::string_view, BayerPattern>, 5> kBayerPatternNames{
+    {{"none", BayerPattern::kNone},
+     {"RGGB", BayerPattern::kRggb},
+     {"BGGR", BayerPattern::kBggr},
+     {"GRBG", BayerPattern::kGrbg},
+     {"GBRG", BayerPattern::kGbrg}}};
+// A mosaic (8- or 16-bit, one channel, even sides) to BGR with OpenCV's edge-aware
+// interpolation; `name` is what an error names.
+cv::Mat Demosaic(const cv::Mat& raw, BayerPattern pattern, const std::string& name = "image");
+// What the sensor records of a BGR scene: one channel, each pixel the filter's colour.
+cv::Mat Mosaic(const cv::Mat& bgr, BayerPattern pattern);
 
 // Throws InputError unless a and b have the same size and depth.
 void CheckSameGeometry(const cv::Mat& a, const std::string& a_name, const cv::Mat& b,

@@ -1,7 +1,9 @@
 // Renders what a lab camera records of a granular flow: shaded spheres with occlusion (the
 // nearest surface wins), the chute wall behind them, tracers with their own brightness, motion
 // blur over the exposure, defocus, vignetting, sensor noise and quantisation. Used to turn DEM
-// snapshots into PIV and PTV images whose every answer is known.
+// snapshots into PIV and PTV images whose every answer is known. In colour, beads and tracers
+// have their own RGB albedo (the lab's blue tracers among clear beads) and the sensor writes
+// BGR images or the Bayer mosaic a colour high-speed camera stores.
 #pragma once
 
 #include <Eigen/Core>
@@ -13,6 +15,7 @@
 #include <vector>
 
 #include "chutelab/core/config.h"
+#include "chutelab/core/image.h"
 #include "chutelab/synth/camera.h"
 
 namespace chutelab::synth {
@@ -45,6 +48,13 @@ struct SceneRenderOptions {
   float bead_albedo = 0.75f;
   float tracer_albedo = 1.0f;  // tracers: brighter (the lab's coloured beads)
   float bulk_dimming = 1.0f;   // < 1 renders bulk beads darker (tracer-only PTV views)
+  // Colour: 3-channel images (BGR in memory, RGB in files); beads and tracers reflect these RGB
+  // albedos (the grey albedos above are then unused), highlights and the wall stay white.
+  bool colour = false;
+  Eigen::Vector3d bead_rgb = Eigen::Vector3d(0.75, 0.75, 0.75);
+  Eigen::Vector3d tracer_rgb = Eigen::Vector3d(0.15, 0.3, 0.9);
+  // With colour: the sensor's single-channel Bayer mosaic instead of three channels.
+  BayerPattern bayer = BayerPattern::kNone;
   ChuteWall wall;
   // Exposure: positions are swept over [-exposure/2, +exposure/2] with `blur_samples` sub-frames.
   double exposure_s = 0;
@@ -65,13 +75,24 @@ struct SceneRenderOptions {
 
 void ReadSceneRenderOptions(const ConfigNode& node, SceneRenderOptions* options);
 
-// Where each visible sphere appears: the projected centre and how many pixels show it.
+// Where each visible sphere appears: the projected centre, how many pixels show it, and which
+// share of its whole disc (the projected outline, occluders and the image border ignored) that
+// is, so a test can select the beads a camera sees well.
 struct VisibleSphere {
   std::int64_t id = 0;
   Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
   int visible_pixels = 0;
   bool tracer = false;
+  double disc_px = 0;        // area of the whole disc, px^2
+  double visible_share = 0;  // visible area / disc_px, in [0, 1]
 };
+
+// The outline of a sphere as `camera` sees it: the projections of `points` points of the circle
+// where the rays from the camera centre touch the sphere (distortion included). Empty when the
+// camera is inside the sphere or the sphere is behind it.
+std::vector<Eigen::Vector2d> SphereOutline(const PinholeCamera& camera,
+                                           const Eigen::Vector3d& centre, double radius,
+                                           int points = 64);
 
 class SceneRenderer {
  public:
@@ -88,7 +109,7 @@ class SceneRenderer {
   cv::Mat Render(std::span<const Sphere> spheres, std::vector<VisibleSphere>* visible,
                  std::uint64_t noise_seed) const;
 
-  // Linear radiance image (float, before optics and sensor), for tests.
+  // Linear radiance image (CV_32FC1, or CV_32FC3 in colour; before optics and sensor), for tests.
   cv::Mat RenderRadiance(std::span<const Sphere> spheres, double time_offset_s,
                          cv::Mat* id_buffer = nullptr) const;
 
