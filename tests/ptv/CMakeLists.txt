@@ -1,6 +1,6 @@
 chutelab_test(NAME ptv_tests
   SOURCES detection_test.cpp tracking_test.cpp bed_height_test.cpp correspondence_test.cpp
-          pipeline_test.cpp myptv_frame_test.cpp defaults_test.cpp
+          pipeline_test.cpp myptv_frame_test.cpp defaults_test.cpp beads_test.cpp
   DEPS chutelab_ptv chutelab_synth chutelab_calibration)
 
 # The command-line contract of the issue, run on a small synthetic sample.

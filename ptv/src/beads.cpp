@@ -1,0 +1,702 @@
+#include "chutelab/ptv/beads.h"
+
+#include <fmt/format.h>
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <opencv2/imgproc.hpp>
+
+#include "chutelab/core/error.h"
+
+namespace chutelab::ptv {
+namespace {
+
+constexpr double kDegree = M_PI / 180;
+
+double Median(std::vector<double> values) {
+  if (values.empty()) return 0;
+  const auto middle = values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2);
+  std::nth_element(values.begin(), middle, values.end());
+  return *middle;
+}
+
+// Median and 1.4826 x the median absolute deviation: a Gaussian's sigma, robust to outliers.
+std::pair<double, double> MedianAndSigma(std::vector<double> values) {
+  const double median = Median(values);
+  for (double& v : values) v = std::abs(v - median);
+  return {median, 1.4826 * Median(std::move(values))};
+}
+
+double FullScale(const cv::Mat& image) { return image.depth() == CV_16U ? 65535.0 : 255.0; }
+
+// The colours the tracer signal must not see, as orthonormal vectors: the bulk colour, and white
+// (highlights, a grey wall) unless the bulk is within 8 degrees of it. A near-grey bulk leaves
+// white alone: the plane of two nearly equal colours points anywhere, and could take most of the
+// tracer's colour with it (clear glass is 1-2 degrees off white).
+std::vector<Eigen::Vector3d> NeutralPlane(const Eigen::Vector3d& bulk) {
+  const Eigen::Vector3d white = Eigen::Vector3d::Constant(1 / std::sqrt(3.0));
+  std::vector<Eigen::Vector3d> basis{bulk};
+  const Eigen::Vector3d rest = white - white.dot(bulk) * bulk;
+  if (rest.norm() > std::sin(8 * kDegree)) basis.push_back(rest.normalized());
+  return basis;
+}
+
+Eigen::Vector3d OffPlane(const Eigen::Vector3d& colour, const std::vector<Eigen::Vector3d>& plane) {
+  Eigen::Vector3d off = colour;
+  for (const Eigen::Vector3d& e : plane) off -= colour.dot(e) * e;
+  return off;
+}
+
+void Finish(BeadColours* colours) {
+  const std::vector<Eigen::Vector3d> plane = NeutralPlane(colours->bulk);
+  const Eigen::Vector3d off = OffPlane(colours->tracer, plane);
+  if (off.norm() < std::sin(0.5 * kDegree)) {
+    throw InputError(
+        fmt::format("tracer colour {} is within half a degree of the bulk colour (or of white); "
+                    "the tracers cannot be told apart by colour",
+                    colours->Describe()));
+  }
+  colours->axis = off.normalized();
+  colours->contrast = colours->axis.dot(colours->tracer);
+  const Eigen::Vector3d bulk_off = colours->bulk - colours->bulk.dot(colours->tracer) * colours->tracer;
+  colours->bulk_axis = bulk_off.normalized();
+  colours->bulk_contrast = colours->bulk_axis.dot(colours->bulk);
+}
+
+}  // namespace
+
+std::string BeadColours::Describe() const {
+  // RGB as a user writes it, BGR inside.
+  std::string line = fmt::format(
+      "bulk rgb ({:.3f}, {:.3f}, {:.3f}), tracer rgb ({:.3f}, {:.3f}, {:.3f}), contrast {:.3f} "
+      "({:.1f} deg off bulk and white)",
+      bulk.z(), bulk.y(), bulk.x(), tracer.z(), tracer.y(), tracer.x(), contrast,
+      std::asin(std::clamp(contrast, 0.0, 1.0)) / kDegree);
+  if (pixels_fitted > 0) {
+    line += fmt::format(", tracers {:.1f} % of {} coloured pixels", 100 * tracer_pixel_share,
+                        pixels_fitted);
+  }
+  return line;
+}
+
+bool BeadColourOptions::IsValid(std::string* why) const {
+  if (!(min_brightness >= 0 && min_brightness < 1)) {
+    *why = "min_brightness must be in [0, 1)";
+    return false;
+  }
+  if (!(min_angle_deg > 0 && min_angle_deg < 45)) {
+    *why = "min_angle_deg must be in (0, 45)";
+    return false;
+  }
+  return true;
+}
+
+BeadColours BeadColoursFromRgb(const Eigen::Vector3d& bulk_rgb, const Eigen::Vector3d& tracer_rgb) {
+  if (!(bulk_rgb.minCoeff() >= 0 && tracer_rgb.minCoeff() >= 0 && bulk_rgb.norm() > 0 &&
+        tracer_rgb.norm() > 0)) {
+    throw InputError("bead colours must be non-negative RGB triplets, not black");
+  }
+  BeadColours colours;
+  colours.bulk = Eigen::Vector3d(bulk_rgb.z(), bulk_rgb.y(), bulk_rgb.x()).normalized();
+  colours.tracer = Eigen::Vector3d(tracer_rgb.z(), tracer_rgb.y(), tracer_rgb.x()).normalized();
+  Finish(&colours);
+  return colours;
+}
+
+BeadColours FitBeadColours(std::span<const cv::Mat> frames, const BeadColourOptions& options) {
+  std::string why;
+  if (!options.IsValid(&why)) throw InputError("bead colours: " + why);
+  if (frames.empty()) throw InputError("bead colours: no frames");
+  // Unit colours of the pixels bright enough to carry one, at most ~4e5 of them.
+  std::vector<Eigen::Vector3d> colours;
+  std::size_t total = 0;
+  for (const cv::Mat& frame : frames) {
+    if (frame.channels() != 3 || (frame.depth() != CV_8U && frame.depth() != CV_16U)) {
+      throw InputError("bead colours: the frames must be 8- or 16-bit colour images");
+    }
+    total += frame.total();
+  }
+  const std::size_t stride = std::max<std::size_t>(1, total / 400000);
+  std::size_t index = 0;
+  for (const cv::Mat& frame : frames) {
+    cv::Mat bgr;
+    frame.convertTo(bgr, CV_64FC3, 1.0 / FullScale(frame));
+    for (int row = 0; row < bgr.rows; ++row) {
+      const auto* pixel = bgr.ptr<cv::Vec3d>(row);
+      for (int col = 0; col < bgr.cols; ++col, ++index) {
+        if (index % stride != 0) continue;
+        const Eigen::Vector3d c(pixel[col][0], pixel[col][1], pixel[col][2]);
+        if (c.sum() / 3 < options.min_brightness) continue;
+        colours.push_back(c.normalized());
+      }
+    }
+  }
+  if (colours.size() < 100) {
+    throw InputError(fmt::format(
+        "bead colours: only {} pixels are brighter than min_brightness {} of full scale",
+        colours.size(), options.min_brightness));
+  }
+  BeadColours fit;
+  fit.pixels_fitted = static_cast<std::int64_t>(colours.size());
+  // The bulk: the dominant colour, the per-channel median.
+  for (int ch = 0; ch < 3; ++ch) {
+    std::vector<double> channel(colours.size());
+    for (std::size_t i = 0; i < colours.size(); ++i) channel[i] = colours[i][ch];
+    fit.bulk[ch] = Median(std::move(channel));
+  }
+  fit.bulk.normalize();
+  const std::vector<Eigen::Vector3d> plane = NeutralPlane(fit.bulk);
+  std::vector<Eigen::Vector3d> off(colours.size());
+  std::vector<double> distance(colours.size());
+  for (std::size_t i = 0; i < colours.size(); ++i) {
+    off[i] = OffPlane(colours[i], plane);
+    distance[i] = off[i].norm();
+  }
+  const auto [median, sigma] = MedianAndSigma(distance);
+  const double threshold = std::max(std::sin(options.min_angle_deg * kDegree), median + 6 * sigma);
+  // The off-plane direction the far pixels share (their principal axis), signed toward them.
+  Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  int far = 0;
+  for (std::size_t i = 0; i < colours.size(); ++i) {
+    if (distance[i] <= threshold) continue;
+    scatter += off[i] * off[i].transpose();
+    sum += off[i];
+    ++far;
+  }
+  if (far < 20) {
+    throw InputError(fmt::format(
+        "bead colours: no second colour in the frames (bulk rgb ({:.3f}, {:.3f}, {:.3f}); {} of "
+        "{} pixels lie {:.1f} deg or more off it); give the colours instead",
+        fit.bulk.z(), fit.bulk.y(), fit.bulk.x(), far, colours.size(),
+        std::asin(std::min(threshold, 1.0)) / kDegree));
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen(scatter);
+  Eigen::Vector3d direction = eigen.eigenvectors().col(2);
+  if (direction.dot(sum) < 0) direction = -direction;
+  std::vector<double> beyond;
+  for (std::size_t i = 0; i < colours.size(); ++i) {
+    const double along = off[i].dot(direction);
+    if (along > threshold) beyond.push_back(along);
+  }
+  const int tracers = static_cast<int>(beyond.size());
+  // The tracer's own colour: its most saturated half (the rest mixes with neighbours at the
+  // outline and with white in the highlights).
+  const double saturated = Median(beyond);
+  Eigen::Vector3d tracer = Eigen::Vector3d::Zero();
+  for (std::size_t i = 0; i < colours.size(); ++i) {
+    if (off[i].dot(direction) >= saturated) tracer += colours[i];
+  }
+  fit.tracer = tracer.normalized();
+  fit.tracer_pixel_share = static_cast<double>(tracers) / static_cast<double>(colours.size());
+  // Noise alone puts a few pixels past the threshold in scattered directions: a second colour
+  // needs a share of the pixels (a tenth of a percent: one 6 px tracer in a megapixel) and must
+  // itself lie past the threshold.
+  const double tracer_off = OffPlane(fit.tracer, plane).norm();
+  if (static_cast<std::size_t>(tracers) < std::max<std::size_t>(50, colours.size() / 1000) ||
+      tracer_off <= threshold) {
+    throw InputError(fmt::format(
+        "bead colours: no second colour in the frames (bulk rgb ({:.3f}, {:.3f}, {:.3f}); {} of "
+        "{} coloured pixels lie {:.1f} deg or more off it, their mean {:.1f} deg); give the "
+        "colours instead",
+        fit.bulk.z(), fit.bulk.y(), fit.bulk.x(), tracers, colours.size(),
+        std::asin(std::min(threshold, 1.0)) / kDegree,
+        std::asin(std::min(tracer_off, 1.0)) / kDegree));
+  }
+  Finish(&fit);
+  return fit;
+}
+
+namespace {
+cv::Mat Component(const cv::Mat& bgr, const Eigen::Vector3d& axis, const char* what) {
+  if (bgr.channels() != 3 || (bgr.depth() != CV_8U && bgr.depth() != CV_16U)) {
+    throw InputError(fmt::format("{}: an 8- or 16-bit colour image is needed", what));
+  }
+  cv::Mat as_float;
+  bgr.convertTo(as_float, CV_32FC3);
+  const cv::Matx13f weights(static_cast<float>(axis.x()), static_cast<float>(axis.y()),
+                            static_cast<float>(axis.z()));
+  cv::Mat component;
+  cv::transform(as_float, component, weights);
+  return component;
+}
+}  // namespace
+
+cv::Mat TracerSignal(const cv::Mat& bgr, const BeadColours& colours) {
+  return Component(bgr, colours.axis, "tracer signal");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Tracer images
+
+bool BeadDetectionOptions::IsValid(std::string* why) const {
+  auto fail = [&](const std::string& message) {
+    *why = message;
+    return false;
+  };
+  if (!(edge_snr > 0) || !(blob_snr > 0)) return fail("edge_snr and blob_snr must be > 0");
+  if (min_radius_px < 0 || max_radius_px < 0 ||
+      (max_radius_px > 0 && max_radius_px < min_radius_px)) {
+    return fail("min_radius_px <= max_radius_px, both >= 0 (0: from the frame)");
+  }
+  if (!(min_arc_share > 0 && min_arc_share <= 1)) return fail("min_arc_share must be in (0, 1]");
+  if (!(inlier_px > 0)) return fail("inlier_px must be > 0");
+  return true;
+}
+
+namespace {
+
+struct EdgePoint {
+  Eigen::Vector2d at;
+  Eigen::Vector2d uphill;  // unit gradient: toward the brighter (tracer) side
+};
+
+float Bilinear(const cv::Mat& image, double x, double y) {
+  x = std::clamp(x, 0.0, image.cols - 1.0);
+  y = std::clamp(y, 0.0, image.rows - 1.0);
+  const int x0 = std::min(static_cast<int>(x), image.cols - 2 < 0 ? 0 : image.cols - 2);
+  const int y0 = std::min(static_cast<int>(y), image.rows - 2 < 0 ? 0 : image.rows - 2);
+  const int x1 = std::min(x0 + 1, image.cols - 1), y1 = std::min(y0 + 1, image.rows - 1);
+  const double fx = x - x0, fy = y - y0;
+  const float* r0 = image.ptr<float>(y0);
+  const float* r1 = image.ptr<float>(y1);
+  return static_cast<float>((1 - fy) * ((1 - fx) * r0[x0] + fx * r0[x1]) +
+                            fy * ((1 - fx) * r1[x0] + fx * r1[x1]));
+}
+
+// A lit sphere darkens steeply toward its limb: the surface turns away from the light as
+// sqrt(depth inside the outline), so the pixel the outline halves is darker than half the pixels
+// inside it, and a threshold at half of them, or the gradient's maximum, lands up to 0.7 px
+// inside the outline. Inside, a pixel centred `d` px in from the outline reads A + b m(d), m the
+// pixel's mean of sqrt(depth); two samples inside (at 1 and 2 px) give A and b, hence what the
+// halved pixel reads, 0.5 background + 0.5 A + b (2/3) 0.5^1.5, and the outline is where the
+// profile along the gradient crosses that. Started at the gradient's maximum `at`, twice.
+Eigen::Vector2d OutlineCrossing(const cv::Mat& signal, const Eigen::Vector2d& at,
+                                const Eigen::Vector2d& uphill) {
+  auto value = [&](const Eigen::Vector2d& from, double t) {
+    const Eigen::Vector2d q = from + t * uphill;
+    return static_cast<double>(Bilinear(signal, q.x(), q.y()));
+  };
+  auto mean_root = [](double d) {
+    return (2.0 / 3.0) * (std::pow(d + 0.5, 1.5) - std::pow(std::max(0.0, d - 0.5), 1.5));
+  };
+  const double m1 = mean_root(1), m2 = mean_root(2), m_half = (2.0 / 3.0) * std::pow(0.5, 1.5);
+  Eigen::Vector2d edge = at;
+  for (int pass = 0; pass < 2; ++pass) {
+    const double s1 = value(edge, 1), s2 = value(edge, 2), outside = value(edge, -1.5);
+    const double b = std::max(0.0, (s2 - s1) / (m2 - m1));
+    const double limb = s1 - b * m1;
+    const double level = 0.5 * outside + 0.5 * limb + b * m_half;
+    double best = 0, best_distance = 1e9;
+    double previous = value(edge, -1.5) - level;
+    for (int k = 1; k <= 25; ++k) {
+      const double t = -1.5 + 0.1 * k;
+      const double current = value(edge, t) - level;
+      if ((previous <= 0 && current > 0) || (previous >= 0 && current < 0)) {
+        const double crossing = t - 0.1 * current / (current - previous);
+        if (std::abs(crossing) < best_distance) {
+          best_distance = std::abs(crossing);
+          best = crossing;
+        }
+      }
+      previous = current;
+    }
+    edge += best * uphill;
+  }
+  return edge;
+}
+
+struct Circle {
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();
+  double radius = 0;
+};
+
+bool CircleThrough(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c,
+                   Circle* circle) {
+  const Eigen::Vector2d ab = b - a, ac = c - a;
+  const double d = 2 * (ab.x() * ac.y() - ab.y() * ac.x());
+  if (std::abs(d) < 1e-9) return false;
+  const double ab2 = ab.squaredNorm(), ac2 = ac.squaredNorm();
+  const Eigen::Vector2d offset((ac.y() * ab2 - ab.y() * ac2) / d, (ab.x() * ac2 - ac.x() * ab2) / d);
+  circle->centre = a + offset;
+  circle->radius = offset.norm();
+  return true;
+}
+
+// An outline point of the circle: on it, and brighter toward its centre.
+bool OnCircle(const EdgePoint& p, const Circle& circle, double tolerance) {
+  const Eigen::Vector2d inward = circle.centre - p.at;
+  const double distance = inward.norm();
+  if (std::abs(distance - circle.radius) > tolerance || distance <= 0) return false;
+  return p.uphill.dot(inward) > 0.7 * distance;
+}
+
+// Geometric least squares (Gauss-Newton on centre and radius), from `circle`.
+void RefineCircle(const std::vector<EdgePoint>& points, const std::vector<int>& members,
+                  Circle* circle) {
+  for (int iteration = 0; iteration < 10; ++iteration) {
+    Eigen::Matrix3d normal = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
+    for (const int m : members) {
+      const Eigen::Vector2d d = points[static_cast<std::size_t>(m)].at - circle->centre;
+      const double distance = d.norm();
+      if (distance <= 0) continue;
+      const Eigen::Vector3d row(-d.x() / distance, -d.y() / distance, -1);
+      normal += row * row.transpose();
+      rhs -= row * (distance - circle->radius);
+    }
+    const Eigen::Vector3d step = normal.ldlt().solve(rhs);
+    if (!step.allFinite()) return;
+    circle->centre += step.head<2>();
+    circle->radius += step.z();
+    if (step.norm() < 1e-6) return;
+  }
+}
+
+// Circles one at a time in a blob's outline points, each by RANSAC over the points no earlier
+// circle took, refined by least squares; those covering min_arc_share of their perimeter are
+// appended to `found` (outline and circle; the blob centroid is the caller's).
+std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_lo, double r_hi,
+                                const BeadDetectionOptions& options, std::uint64_t seed,
+                                std::vector<BeadImage>* found) {
+  std::vector<Circle> circles;
+  std::vector<char> used(points.size(), 0);
+  cv::RNG rng(seed);
+  for (int round = 0; round < 8; ++round) {
+    std::vector<int> free;
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      if (!used[i]) free.push_back(static_cast<int>(i));
+    }
+    if (free.size() < 8) break;
+    Circle best;
+    std::vector<int> best_members;
+    // Samples of three points within a bead's diameter of each other: in a cluster of touching
+    // tracers, three points drawn anywhere rarely share one outline.
+    const int trials = std::clamp(3 * static_cast<int>(free.size()), 150, 1500);
+    std::vector<int> nearby;
+    for (int trial = 0; trial < trials; ++trial) {
+      const int a = free[rng.uniform(0, static_cast<int>(free.size()))];
+      nearby.clear();
+      for (const int i : free) {
+        if (i != a && (points[i].at - points[a].at).squaredNorm() < 4 * r_hi * r_hi) {
+          nearby.push_back(i);
+        }
+      }
+      if (nearby.size() < 2) continue;
+      const int b = nearby[rng.uniform(0, static_cast<int>(nearby.size()))];
+      const int c = nearby[rng.uniform(0, static_cast<int>(nearby.size()))];
+      if (b == c) continue;
+      Circle circle;
+      if (!CircleThrough(points[a].at, points[b].at, points[c].at, &circle)) continue;
+      if (circle.radius < r_lo || circle.radius > r_hi) continue;
+      if (!OnCircle(points[a], circle, options.inlier_px) ||
+          !OnCircle(points[b], circle, options.inlier_px) ||
+          !OnCircle(points[c], circle, options.inlier_px)) {
+        continue;
+      }
+      std::vector<int> inliers;
+      for (const int i : free) {
+        if (OnCircle(points[static_cast<std::size_t>(i)], circle, options.inlier_px)) {
+          inliers.push_back(i);
+        }
+      }
+      if (inliers.size() > best_members.size()) {
+        best = circle;
+        best_members = std::move(inliers);
+      }
+    }
+    if (best_members.size() < 8) break;
+    for (int pass = 0; pass < 2; ++pass) {
+      RefineCircle(points, best_members, &best);
+      best_members.clear();
+      for (const int i : free) {
+        if (OnCircle(points[static_cast<std::size_t>(i)], best, options.inlier_px)) {
+          best_members.push_back(i);
+        }
+      }
+    }
+    for (const int i : best_members) used[static_cast<std::size_t>(i)] = 1;
+    // Perimeter covered: sectors of about 2 px that hold an outline point.
+    const int sectors = std::clamp(static_cast<int>(M_PI * best.radius), 8, 64);
+    std::vector<char> covered(static_cast<std::size_t>(sectors), 0);
+    for (const int i : best_members) {
+      const Eigen::Vector2d d = points[static_cast<std::size_t>(i)].at - best.centre;
+      const double turn = (std::atan2(d.y(), d.x()) + M_PI) / (2 * M_PI);
+      covered[static_cast<std::size_t>(std::min(sectors - 1, static_cast<int>(turn * sectors)))] =
+          1;
+    }
+    const double share = std::accumulate(covered.begin(), covered.end(), 0.0) / sectors;
+    if (share < options.min_arc_share || best.radius < r_lo || best.radius > r_hi) continue;
+    // The same bead again (outline points just outside the first circle's band).
+    const bool repeat = std::any_of(circles.begin(), circles.end(), [&](const Circle& other) {
+      return (other.centre - best.centre).norm() < 0.6 * std::min(other.radius, best.radius);
+    });
+    if (repeat) continue;
+    circles.push_back(best);
+    BeadImage bead;
+    bead.centre = best.centre;
+    bead.radius_px = best.radius;
+    bead.arc_share = share;
+    double sum2 = 0;
+    for (const int i : best_members) {
+      const EdgePoint& p = points[static_cast<std::size_t>(i)];
+      bead.outline.push_back(p.at);
+      sum2 += std::pow((p.at - best.centre).norm() - best.radius, 2);
+    }
+    bead.rms_px = std::sqrt(sum2 / static_cast<double>(best_members.size()));
+    found->push_back(std::move(bead));
+  }
+  return circles;
+}
+
+}  // namespace
+
+std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& colours,
+                                         const BeadDetectionOptions& options,
+                                         BeadDetectionStats* stats) {
+  std::string why;
+  if (!options.IsValid(&why)) throw InputError("tracer beads: " + why);
+  if (bgr.empty()) throw InputError("tracer beads: empty image");
+  const cv::Mat signal = TracerSignal(bgr, colours);
+  const cv::Mat bulk = Component(bgr, colours.bulk_axis, "tracer beads");
+  BeadDetectionStats local;
+  BeadDetectionStats& s = stats != nullptr ? *stats : local;
+  s = BeadDetectionStats();
+  // Noise: the robust spread of the signal over the frame, where bulk beads dominate; never
+  // below a tenth of a count (a quantised, noise-free frame has a zero spread).
+  std::vector<double> sample;
+  const std::size_t stride = std::max<std::size_t>(1, signal.total() / 200000);
+  for (std::size_t i = 0; i < signal.total(); i += stride) sample.push_back(signal.at<float>(static_cast<int>(i)));
+  s.noise = std::max(0.1, MedianAndSigma(std::move(sample)).second);
+
+  cv::Mat blob_mask = signal > options.blob_snr * s.noise;
+  cv::Mat labels, blob_stats, centroids;
+  const int label_count =
+      cv::connectedComponentsWithStats(blob_mask, labels, blob_stats, centroids, 8, CV_32S);
+  s.blobs = label_count - 1;
+  if (s.blobs == 0) return {};
+
+  // Sub-pixel outline points: maxima of the gradient magnitude along the gradient (Devernay's
+  // parabola through the two neighbours on the dominant axis), near a blob.
+  cv::Mat gx, gy;
+  cv::Sobel(signal, gx, CV_32F, 1, 0, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
+  cv::Sobel(signal, gy, CV_32F, 0, 1, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
+  cv::Mat magnitude;
+  cv::magnitude(gx, gy, magnitude);
+  // Labels grown by 2 px (as float: OpenCV dilates no 32-bit integers; exact below 2^24).
+  cv::Mat near_label;
+  labels.convertTo(near_label, CV_32F);
+  cv::dilate(near_label, near_label, cv::getStructuringElement(cv::MORPH_RECT, {5, 5}));
+  near_label.convertTo(near_label, CV_32S);
+  const double edge_level = options.edge_snr * s.noise * std::sqrt(12.0 / 64);  // Sobel's gain
+  std::vector<std::vector<EdgePoint>> edges(static_cast<std::size_t>(label_count));
+  for (int row = 1; row + 1 < signal.rows; ++row) {
+    const float* m = magnitude.ptr<float>(row);
+    const float* up = magnitude.ptr<float>(row - 1);
+    const float* down = magnitude.ptr<float>(row + 1);
+    const float* dx = gx.ptr<float>(row);
+    const float* dy = gy.ptr<float>(row);
+    const int* near = near_label.ptr<int>(row);
+    for (int col = 1; col + 1 < signal.cols; ++col) {
+      if (near[col] <= 0 || m[col] < edge_level) continue;
+      const bool horizontal = std::abs(dx[col]) >= std::abs(dy[col]);
+      const float before = horizontal ? m[col - 1] : up[col];
+      const float after = horizontal ? m[col + 1] : down[col];
+      if (!(m[col] > before && m[col] >= after)) continue;
+      const double curvature = before - 2.0 * m[col] + after;
+      const double offset = curvature < 0 ? 0.5 * (before - after) / curvature : 0;
+      EdgePoint p;
+      p.at = Eigen::Vector2d(col, row) +
+             (horizontal ? Eigen::Vector2d(offset, 0) : Eigen::Vector2d(0, offset));
+      p.uphill = Eigen::Vector2d(dx[col], dy[col]) / m[col];
+      p.at = OutlineCrossing(signal, p.at, p.uphill);
+      // An outline has no tracer outside it: dark (a gap) or bulk-coloured there. Inside a
+      // tracer, its shading (the terminator, the limb's darkening) makes edges with tracer on
+      // both sides.
+      const Eigen::Vector2d outside = p.at - 1.5 * p.uphill;
+      const double tracer_out = Bilinear(signal, outside.x(), outside.y()) / colours.contrast;
+      const double bulk_out = Bilinear(bulk, outside.x(), outside.y()) / colours.bulk_contrast;
+      if (tracer_out * colours.contrast > 3 * s.noise && bulk_out < tracer_out) continue;
+      edges[static_cast<std::size_t>(near[col])].push_back(p);
+      ++s.edge_points;
+    }
+  }
+
+  // Radius range: given, or from a first pass with a wide range over the largest blobs: the median
+  // radius of the circles that show most of their outline.
+  double r_lo = options.min_radius_px, r_hi = options.max_radius_px;
+  if (r_hi <= 0) {
+    std::vector<int> order(static_cast<std::size_t>(label_count - 1));
+    std::iota(order.begin(), order.end(), 1);
+    std::sort(order.begin(), order.end(), [&](int a, int b) {
+      return blob_stats.at<int>(a, cv::CC_STAT_AREA) > blob_stats.at<int>(b, cv::CC_STAT_AREA);
+    });
+    order.resize(std::min<std::size_t>(order.size(), 40));
+    BeadDetectionOptions wide = options;
+    wide.min_arc_share = std::max(options.min_arc_share, 0.6);
+    std::vector<BeadImage> trial;
+    for (const int label : order) {
+      FindCircles(edges[static_cast<std::size_t>(label)], 2, 60, wide,
+                  static_cast<std::uint64_t>(label), &trial);
+    }
+    std::vector<double> radii;
+    for (const BeadImage& bead : trial) radii.push_back(bead.radius_px);
+    if (radii.empty()) return {};
+    const double typical = Median(std::move(radii));
+    r_lo = 0.85 * typical;
+    r_hi = 1.2 * typical;
+  }
+  s.radius_px = 0.5 * (r_lo + r_hi);
+
+  std::vector<BeadImage> found;
+  for (int label = 1; label < label_count; ++label) {
+    std::vector<Circle> circles = FindCircles(edges[static_cast<std::size_t>(label)], r_lo, r_hi,
+                                              options, static_cast<std::uint64_t>(label), &found);
+    if (circles.empty()) {
+      ++s.rejected_blobs;
+      continue;
+    }
+    // Each blob pixel goes to the circle it lies deepest in; the signal-weighted centroid of a
+    // circle's pixels is the blob estimate.
+    const std::size_t first = found.size() - circles.size();
+    std::vector<Eigen::Vector3d> moments(circles.size(), Eigen::Vector3d::Zero());
+    std::vector<float> peaks(circles.size(), 0);
+    const int x0 = blob_stats.at<int>(label, cv::CC_STAT_LEFT);
+    const int y0 = blob_stats.at<int>(label, cv::CC_STAT_TOP);
+    const int w = blob_stats.at<int>(label, cv::CC_STAT_WIDTH);
+    const int h = blob_stats.at<int>(label, cv::CC_STAT_HEIGHT);
+    for (int row = y0; row < y0 + h; ++row) {
+      const int* l = labels.ptr<int>(row);
+      const float* value = signal.ptr<float>(row);
+      for (int col = x0; col < x0 + w; ++col) {
+        if (l[col] != label) continue;
+        std::size_t nearest = 0;
+        double depth = -1e300;
+        for (std::size_t k = 0; k < circles.size(); ++k) {
+          const double inside =
+              circles[k].radius - (Eigen::Vector2d(col, row) - circles[k].centre).norm();
+          if (inside > depth) {
+            depth = inside;
+            nearest = k;
+          }
+        }
+        moments[nearest] += value[col] * Eigen::Vector3d(col, row, 1);
+        peaks[nearest] = std::max(peaks[nearest], value[col]);
+      }
+    }
+    for (std::size_t k = 0; k < circles.size(); ++k) {
+      BeadImage& bead = found[first + k];
+      bead.peak = peaks[k];
+      bead.blob_centroid = moments[k].z() > 0 ? Eigen::Vector2d(moments[k].head<2>() / moments[k].z())
+                                              : bead.centre;
+    }
+  }
+  return found;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Sphere centres
+
+namespace {
+
+// Outline points' distances (px) from the silhouettes of the sphere at `centre`, grown by
+// `offset_px`.
+bool SilhouetteResiduals(std::span<const calibration::CameraModel* const> cameras,
+                         std::span<const std::vector<Eigen::Vector2d>> outlines, double radius_m,
+                         const Eigen::Vector4d& parameters, Eigen::VectorXd* residuals) {
+  const Eigen::Vector3d centre = parameters.head<3>();
+  int at = 0;
+  for (std::size_t c = 0; c < cameras.size(); ++c) {
+    if (outlines[c].empty()) continue;
+    Eigen::Matrix<double, 2, 3> jacobian;
+    const Eigen::Vector2d projected = cameras[c]->ProjectWithJacobian(centre, &jacobian);
+    const Eigen::Matrix2d inverse = (jacobian * jacobian.transpose()).inverse();
+    if (!projected.allFinite() || !inverse.allFinite()) return false;
+    for (const Eigen::Vector2d& q : outlines[c]) {
+      const Eigen::Vector2d d = q - projected;
+      const double distance = d.norm();
+      const Eigen::Vector2d u = distance > 0 ? Eigen::Vector2d(d / distance) : Eigen::Vector2d(1, 0);
+      (*residuals)[at++] = distance - radius_m / std::sqrt(u.dot(inverse * u)) - parameters[3];
+    }
+  }
+  return true;
+}
+
+}  // namespace
+
+SphereFit FitSphereCentre(std::span<const calibration::CameraModel* const> cameras,
+                          std::span<const std::vector<Eigen::Vector2d>> outlines, double radius_m,
+                          const Eigen::Vector3d& start, double offset_px) {
+  if (cameras.size() != outlines.size()) {
+    throw InputError("sphere centre: one outline per camera is needed");
+  }
+  if (!(radius_m > 0)) throw InputError("sphere centre: the bead radius must be > 0");
+  SphereFit fit;
+  fit.centre = start;
+  int views = 0;
+  for (const auto& outline : outlines) {
+    fit.points += static_cast<int>(outline.size());
+    views += outline.empty() ? 0 : 1;
+  }
+  if (views == 0 || fit.points < 5) return fit;
+  // Centre (m) and outline offset (px); the derivative steps in the same order.
+  const bool fit_offset = std::isnan(offset_px);
+  const int unknowns = fit_offset ? 4 : 3;
+  Eigen::Vector4d parameters(start.x(), start.y(), start.z(), fit_offset ? 0 : offset_px);
+  const Eigen::Vector4d steps(1e-6, 1e-6, 1e-6, 1e-3);
+  Eigen::VectorXd residuals(fit.points), trial(fit.points), plus(fit.points), minus(fit.points);
+  if (!SilhouetteResiduals(cameras, outlines, radius_m, parameters, &residuals)) return fit;
+  double cost = residuals.squaredNorm();
+  Eigen::MatrixXd jacobian = Eigen::MatrixXd::Zero(fit.points, 4);
+  for (int iteration = 0; iteration < 20; ++iteration) {
+    for (int k = 0; k < unknowns; ++k) {
+      Eigen::Vector4d up = parameters, down = parameters;
+      up[k] += steps[k];
+      down[k] -= steps[k];
+      if (!SilhouetteResiduals(cameras, outlines, radius_m, up, &plus) ||
+          !SilhouetteResiduals(cameras, outlines, radius_m, down, &minus)) {
+        return fit;
+      }
+      jacobian.col(k) = (plus - minus) / (2 * steps[k]);
+    }
+    const Eigen::MatrixXd used = jacobian.leftCols(unknowns);
+    Eigen::Vector4d step = Eigen::Vector4d::Zero();
+    step.head(unknowns) =
+        -(used.transpose() * used).ldlt().solve(used.transpose() * residuals);
+    if (!step.allFinite()) return fit;
+    // Halve a step that does not lower the cost.
+    double scale = 1;
+    for (; scale > 1e-3; scale *= 0.5) {
+      if (SilhouetteResiduals(cameras, outlines, radius_m, parameters + scale * step, &trial) &&
+          trial.squaredNorm() <= cost) {
+        break;
+      }
+    }
+    if (scale <= 1e-3) {
+      fit.converged = true;  // no step lowers the cost: at the minimum
+      break;
+    }
+    parameters += scale * step;
+    residuals = trial;
+    cost = residuals.squaredNorm();
+    if ((scale * step).head<3>().norm() < 1e-10) {
+      fit.converged = true;
+      break;
+    }
+  }
+  fit.centre = parameters.head<3>();
+  fit.offset_px = parameters[3];
+  fit.rms_px = std::sqrt(cost / fit.points);
+  if (fit.points > unknowns) {
+    const Eigen::MatrixXd used = jacobian.leftCols(unknowns);
+    const Eigen::MatrixXd covariance =
+        (used.transpose() * used).inverse() * (cost / (fit.points - unknowns));
+    fit.covariance = covariance.topLeftCorner<3, 3>();
+  }
+  return fit;
+}
+
+}  // namespace chutelab::ptv
