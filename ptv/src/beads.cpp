@@ -257,8 +257,8 @@ struct EdgePoint {
 float Bilinear(const cv::Mat& image, double x, double y) {
   x = std::clamp(x, 0.0, image.cols - 1.0);
   y = std::clamp(y, 0.0, image.rows - 1.0);
-  const int x0 = std::min(static_cast<int>(x), image.cols - 2 < 0 ? 0 : image.cols - 2);
-  const int y0 = std::min(static_cast<int>(y), image.rows - 2 < 0 ? 0 : image.rows - 2);
+  const int x0 = std::min(static_cast<int>(x), std::max(0, image.cols - 2));
+  const int y0 = std::min(static_cast<int>(y), std::max(0, image.rows - 2));
   const int x1 = std::min(x0 + 1, image.cols - 1), y1 = std::min(y0 + 1, image.rows - 1);
   const double fx = x - x0, fy = y - y0;
   const float* r0 = image.ptr<float>(y0);
@@ -280,23 +280,25 @@ Eigen::Vector2d OutlineCrossing(const cv::Mat& signal, const Eigen::Vector2d& at
     const Eigen::Vector2d q = from + t * uphill;
     return static_cast<double>(Bilinear(signal, q.x(), q.y()));
   };
-  auto mean_root = [](double d) {
-    return (2.0 / 3.0) * (std::pow(d + 0.5, 1.5) - std::pow(std::max(0.0, d - 0.5), 1.5));
-  };
-  const double m1 = mean_root(1), m2 = mean_root(2), m_half = (2.0 / 3.0) * std::pow(0.5, 1.5);
+  auto power = [](double x) { return x * std::sqrt(x); };  // x^1.5
+  static const double m1 = (2.0 / 3.0) * (power(1.5) - power(0.5));
+  static const double m2 = (2.0 / 3.0) * (power(2.5) - power(1.5));
+  static const double m_half = (2.0 / 3.0) * power(0.5);
   Eigen::Vector2d edge = at;
   for (int pass = 0; pass < 2; ++pass) {
     const double s1 = value(edge, 1), s2 = value(edge, 2), outside = value(edge, -1.5);
     const double b = std::max(0.0, (s2 - s1) / (m2 - m1));
     const double limb = s1 - b * m1;
     const double level = 0.5 * outside + 0.5 * limb + b * m_half;
+    // The crossing nearest the start, in 0.25 px steps over [-1.5, 1] (the profile is nearly
+    // linear within a step), then within half a pixel of the first answer.
+    const double from = pass == 0 ? -1.5 : -0.5, to = pass == 0 ? 1.0 : 0.5;
     double best = 0, best_distance = 1e9;
-    double previous = value(edge, -1.5) - level;
-    for (int k = 1; k <= 25; ++k) {
-      const double t = -1.5 + 0.1 * k;
+    double previous = value(edge, from) - level;
+    for (double t = from + 0.25; t <= to + 1e-9; t += 0.25) {
       const double current = value(edge, t) - level;
       if ((previous <= 0 && current > 0) || (previous >= 0 && current < 0)) {
-        const double crossing = t - 0.1 * current / (current - previous);
+        const double crossing = t - 0.25 * current / (current - previous);
         if (std::abs(crossing) < best_distance) {
           best_distance = std::abs(crossing);
           best = crossing;
@@ -307,6 +309,26 @@ Eigen::Vector2d OutlineCrossing(const cv::Mat& signal, const Eigen::Vector2d& at
     edge += best * uphill;
   }
   return edge;
+}
+
+// The BGR pixel at (x, y), interpolated, in counts.
+Eigen::Vector3d BilinearBgr(const cv::Mat& bgr, double x, double y) {
+  x = std::clamp(x, 0.0, bgr.cols - 1.0);
+  y = std::clamp(y, 0.0, bgr.rows - 1.0);
+  const int x0 = std::min(static_cast<int>(x), std::max(0, bgr.cols - 2));
+  const int y0 = std::min(static_cast<int>(y), std::max(0, bgr.rows - 2));
+  const int x1 = std::min(x0 + 1, bgr.cols - 1), y1 = std::min(y0 + 1, bgr.rows - 1);
+  const double fx = x - x0, fy = y - y0;
+  auto at = [&](int row, int col) {
+    if (bgr.depth() == CV_16U) {
+      const cv::Vec3w v = bgr.at<cv::Vec3w>(row, col);
+      return Eigen::Vector3d(v[0], v[1], v[2]);
+    }
+    const cv::Vec3b v = bgr.at<cv::Vec3b>(row, col);
+    return Eigen::Vector3d(v[0], v[1], v[2]);
+  };
+  return (1 - fy) * ((1 - fx) * at(y0, x0) + fx * at(y0, x1)) +
+         fy * ((1 - fx) * at(y1, x0) + fx * at(y1, x1));
 }
 
 struct Circle {
@@ -365,6 +387,18 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
   std::vector<Circle> circles;
   std::vector<char> used(points.size(), 0);
   cv::RNG rng(seed);
+  // Each point's neighbours within a bead's diameter: samples are drawn among them (in a cluster
+  // of touching tracers three points drawn anywhere rarely share one outline), and a circle
+  // through a point has its outline points among them.
+  std::vector<std::vector<int>> neighbours(points.size());
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    for (std::size_t j = i + 1; j < points.size(); ++j) {
+      if ((points[i].at - points[j].at).squaredNorm() < 4 * r_hi * r_hi) {
+        neighbours[i].push_back(static_cast<int>(j));
+        neighbours[j].push_back(static_cast<int>(i));
+      }
+    }
+  }
   for (int round = 0; round < 8; ++round) {
     std::vector<int> free;
     for (std::size_t i = 0; i < points.size(); ++i) {
@@ -373,17 +407,15 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
     if (free.size() < 8) break;
     Circle best;
     std::vector<int> best_members;
-    // Samples of three points within a bead's diameter of each other: in a cluster of touching
-    // tracers, three points drawn anywhere rarely share one outline.
-    const int trials = std::clamp(3 * static_cast<int>(free.size()), 150, 1500);
-    std::vector<int> nearby;
+    // Trials until a sample of three outline points of the best circle so far would have been
+    // drawn with 99 % odds (at least 20, at most 600).
+    int trials = 600;
+    std::vector<int> nearby, inliers;
     for (int trial = 0; trial < trials; ++trial) {
       const int a = free[rng.uniform(0, static_cast<int>(free.size()))];
       nearby.clear();
-      for (const int i : free) {
-        if (i != a && (points[i].at - points[a].at).squaredNorm() < 4 * r_hi * r_hi) {
-          nearby.push_back(i);
-        }
+      for (const int i : neighbours[static_cast<std::size_t>(a)]) {
+        if (!used[static_cast<std::size_t>(i)]) nearby.push_back(i);
       }
       if (nearby.size() < 2) continue;
       const int b = nearby[rng.uniform(0, static_cast<int>(nearby.size()))];
@@ -397,15 +429,19 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
           !OnCircle(points[c], circle, options.inlier_px)) {
         continue;
       }
-      std::vector<int> inliers;
-      for (const int i : free) {
+      inliers.assign(1, a);
+      for (const int i : nearby) {
         if (OnCircle(points[static_cast<std::size_t>(i)], circle, options.inlier_px)) {
           inliers.push_back(i);
         }
       }
       if (inliers.size() > best_members.size()) {
         best = circle;
-        best_members = std::move(inliers);
+        best_members = inliers;
+        // Samples are local: the odds are those of the point's neighbourhood.
+        const double w = static_cast<double>(inliers.size()) / static_cast<double>(nearby.size() + 1);
+        trials = std::clamp(static_cast<int>(std::log(0.01) / std::log1p(-w * w * w)) + 1, 20,
+                            600);
       }
     }
     if (best_members.size() < 8) break;
@@ -461,15 +497,16 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
   if (!options.IsValid(&why)) throw InputError("tracer beads: " + why);
   if (bgr.empty()) throw InputError("tracer beads: empty image");
   const cv::Mat signal = TracerSignal(bgr, colours);
-  const cv::Mat bulk = Component(bgr, colours.bulk_axis, "tracer beads");
   BeadDetectionStats local;
   BeadDetectionStats& s = stats != nullptr ? *stats : local;
   s = BeadDetectionStats();
   // Noise: the robust spread of the signal over the frame, where bulk beads dominate; never
   // below a tenth of a count (a quantised, noise-free frame has a zero spread).
   std::vector<double> sample;
-  const std::size_t stride = std::max<std::size_t>(1, signal.total() / 200000);
-  for (std::size_t i = 0; i < signal.total(); i += stride) sample.push_back(signal.at<float>(static_cast<int>(i)));
+  const std::size_t stride = std::max<std::size_t>(1, signal.total() / 20000);
+  for (std::size_t i = 0; i < signal.total(); i += stride) {
+    sample.push_back(signal.at<float>(static_cast<int>(i)));
+  }
   s.noise = std::max(0.1, MedianAndSigma(std::move(sample)).second);
 
   cv::Mat blob_mask = signal > options.blob_snr * s.noise;
@@ -480,48 +517,56 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
   if (s.blobs == 0) return {};
 
   // Sub-pixel outline points: maxima of the gradient magnitude along the gradient (Devernay's
-  // parabola through the two neighbours on the dominant axis), near a blob.
-  cv::Mat gx, gy;
-  cv::Sobel(signal, gx, CV_32F, 1, 0, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
-  cv::Sobel(signal, gy, CV_32F, 0, 1, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
-  cv::Mat magnitude;
-  cv::magnitude(gx, gy, magnitude);
-  // Labels grown by 2 px (as float: OpenCV dilates no 32-bit integers; exact below 2^24).
-  cv::Mat near_label;
-  labels.convertTo(near_label, CV_32F);
-  cv::dilate(near_label, near_label, cv::getStructuringElement(cv::MORPH_RECT, {5, 5}));
-  near_label.convertTo(near_label, CV_32S);
+  // parabola through the two neighbours on the dominant axis) within 2 px of a blob, each moved
+  // onto the outline (OutlineCrossing). Computed in each blob's box only.
   const double edge_level = options.edge_snr * s.noise * std::sqrt(12.0 / 64);  // Sobel's gain
+  const cv::Mat grow = cv::getStructuringElement(cv::MORPH_RECT, {5, 5});
   std::vector<std::vector<EdgePoint>> edges(static_cast<std::size_t>(label_count));
-  for (int row = 1; row + 1 < signal.rows; ++row) {
-    const float* m = magnitude.ptr<float>(row);
-    const float* up = magnitude.ptr<float>(row - 1);
-    const float* down = magnitude.ptr<float>(row + 1);
-    const float* dx = gx.ptr<float>(row);
-    const float* dy = gy.ptr<float>(row);
-    const int* near = near_label.ptr<int>(row);
-    for (int col = 1; col + 1 < signal.cols; ++col) {
-      if (near[col] <= 0 || m[col] < edge_level) continue;
-      const bool horizontal = std::abs(dx[col]) >= std::abs(dy[col]);
-      const float before = horizontal ? m[col - 1] : up[col];
-      const float after = horizontal ? m[col + 1] : down[col];
-      if (!(m[col] > before && m[col] >= after)) continue;
-      const double curvature = before - 2.0 * m[col] + after;
-      const double offset = curvature < 0 ? 0.5 * (before - after) / curvature : 0;
-      EdgePoint p;
-      p.at = Eigen::Vector2d(col, row) +
-             (horizontal ? Eigen::Vector2d(offset, 0) : Eigen::Vector2d(0, offset));
-      p.uphill = Eigen::Vector2d(dx[col], dy[col]) / m[col];
-      p.at = OutlineCrossing(signal, p.at, p.uphill);
-      // An outline has no tracer outside it: dark (a gap) or bulk-coloured there. Inside a
-      // tracer, its shading (the terminator, the limb's darkening) makes edges with tracer on
-      // both sides.
-      const Eigen::Vector2d outside = p.at - 1.5 * p.uphill;
-      const double tracer_out = Bilinear(signal, outside.x(), outside.y()) / colours.contrast;
-      const double bulk_out = Bilinear(bulk, outside.x(), outside.y()) / colours.bulk_contrast;
-      if (tracer_out * colours.contrast > 3 * s.noise && bulk_out < tracer_out) continue;
-      edges[static_cast<std::size_t>(near[col])].push_back(p);
-      ++s.edge_points;
+  cv::Mat gx, gy, magnitude, near;
+  for (int label = 1; label < label_count; ++label) {
+    const cv::Rect box = cv::Rect(blob_stats.at<int>(label, cv::CC_STAT_LEFT) - 4,
+                                  blob_stats.at<int>(label, cv::CC_STAT_TOP) - 4,
+                                  blob_stats.at<int>(label, cv::CC_STAT_WIDTH) + 8,
+                                  blob_stats.at<int>(label, cv::CC_STAT_HEIGHT) + 8) &
+                         cv::Rect(0, 0, signal.cols, signal.rows);
+    const cv::Mat part = signal(box);
+    cv::Sobel(part, gx, CV_32F, 1, 0, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
+    cv::Sobel(part, gy, CV_32F, 0, 1, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
+    cv::magnitude(gx, gy, magnitude);
+    cv::dilate(labels(box) == label, near, grow);
+    for (int row = 1; row + 1 < box.height; ++row) {
+      const float* m = magnitude.ptr<float>(row);
+      const float* up = magnitude.ptr<float>(row - 1);
+      const float* down = magnitude.ptr<float>(row + 1);
+      const float* dx = gx.ptr<float>(row);
+      const float* dy = gy.ptr<float>(row);
+      const std::uint8_t* in_reach = near.ptr<std::uint8_t>(row);
+      for (int col = 1; col + 1 < box.width; ++col) {
+        if (in_reach[col] == 0 || m[col] < edge_level) continue;
+        const bool horizontal = std::abs(dx[col]) >= std::abs(dy[col]);
+        const float before = horizontal ? m[col - 1] : up[col];
+        const float after = horizontal ? m[col + 1] : down[col];
+        if (!(m[col] > before && m[col] >= after)) continue;
+        const double curvature = before - 2.0 * m[col] + after;
+        const double offset = curvature < 0 ? 0.5 * (before - after) / curvature : 0;
+        EdgePoint p;
+        p.at = Eigen::Vector2d(box.x + col, box.y + row) +
+               (horizontal ? Eigen::Vector2d(offset, 0) : Eigen::Vector2d(0, offset));
+        p.uphill = Eigen::Vector2d(dx[col], dy[col]) / m[col];
+        // An outline has no tracer outside it: dark (a gap) or bulk-coloured there. Inside a
+        // tracer, its shading (the terminator, the limb's darkening) makes edges with tracer on
+        // both sides.
+        const Eigen::Vector2d outside = p.at - 1.5 * p.uphill;
+        const double tracer_out = Bilinear(signal, outside.x(), outside.y());
+        const double bulk_out = BilinearBgr(bgr, outside.x(), outside.y()).dot(colours.bulk_axis);
+        if (tracer_out > 3 * s.noise &&
+            bulk_out / colours.bulk_contrast < tracer_out / colours.contrast) {
+          continue;
+        }
+        p.at = OutlineCrossing(signal, p.at, p.uphill);
+        edges[static_cast<std::size_t>(label)].push_back(p);
+        ++s.edge_points;
+      }
     }
   }
 
@@ -539,7 +584,7 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
     wide.min_arc_share = std::max(options.min_arc_share, 0.6);
     std::vector<BeadImage> trial;
     for (const int label : order) {
-      FindCircles(edges[static_cast<std::size_t>(label)], 2, 60, wide,
+      FindCircles(edges[static_cast<std::size_t>(label)], 2, 30, wide,
                   static_cast<std::uint64_t>(label), &trial);
     }
     std::vector<double> radii;

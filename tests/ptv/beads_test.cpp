@@ -7,6 +7,7 @@
 
 #include <cstdio>
 #include <algorithm>
+#include <limits>
 #include <map>
 #include <random>
 
@@ -14,61 +15,16 @@
 #include "chutelab/core/error.h"
 #include "chutelab/ptv/correspondence.h"
 #include "chutelab/synth/scene_renderer.h"
+#include "bead_scene.h"
 #include "ptv_test_util.h"
 
 namespace chutelab::ptv {
 namespace {
 
-constexpr double kDiameter = 3e-3;
+constexpr double kDiameter = testing::kBeadDiameter;
 constexpr double kRadius = 0.5 * kDiameter;
 
-// Close-packed layers (hexagonal, ABC stacking) of 3 mm beads over 56 x 56 mm, jittered; the top
-// layer keeps `top_fill` of its sites, so its beads stand free and hide the layer below in part.
-// Z up: the bed's surface normal.
-std::vector<synth::Sphere> PackedBed(double tracer_share, double top_fill, std::uint32_t seed,
-                                     double* top_z) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> unit(0, 1);
-  std::normal_distribution<double> jitter(0, 0.05e-3);
-  std::vector<synth::Sphere> beads;
-  const int layers = 4;
-  const double pitch = kDiameter * 1.02;
-  const double row_pitch = pitch * std::sqrt(3.0) / 2;
-  const double layer_pitch = pitch * std::sqrt(2.0 / 3.0);
-  for (int layer = 0; layer < layers; ++layer) {
-    const Eigen::Vector2d shift = (layer % 3) * Eigen::Vector2d(0.5 * pitch, row_pitch / 3);
-    for (int row = -20; row <= 20; ++row) {
-      for (int col = -20; col <= 20; ++col) {
-        const Eigen::Vector2d xy =
-            shift + Eigen::Vector2d(col * pitch + (row % 2 != 0 ? 0.5 * pitch : 0), row * row_pitch);
-        if (std::abs(xy.x()) > 0.028 || std::abs(xy.y()) > 0.028) continue;
-        if (layer == layers - 1 && unit(rng) > top_fill) continue;
-        synth::Sphere bead;
-        bead.centre = {xy.x() + jitter(rng), xy.y() + jitter(rng),
-                       kRadius + layer * layer_pitch + jitter(rng)};
-        bead.radius = kRadius;
-        bead.tracer = unit(rng) < tracer_share;
-        bead.id = static_cast<std::int64_t>(beads.size());
-        beads.push_back(bead);
-      }
-    }
-  }
-  *top_z = kRadius + (layers - 1) * layer_pitch;
-  return beads;
-}
-
-synth::SceneRenderOptions LabLook() {
-  synth::SceneRenderOptions look;
-  look.colour = true;
-  look.wall.enabled = false;
-  look.light_towards = Eigen::Vector3d(0.3, -0.2, 1.0);  // from above, Z up
-  look.bead_rgb = {0.7, 0.72, 0.75};                     // clear glass, a little cool
-  look.tracer_rgb = {0.15, 0.3, 0.9};                    // the paper's blue beads
-  look.supersample = 3;
-  look.noise_sigma = 0.01;
-  look.full_scale = 1.2;
-  return look;
-}
+synth::SceneRenderOptions LabLook() { return testing::LabLook(); }
 
 struct Scene {
   testing::Rig rig;
@@ -80,7 +36,7 @@ struct Scene {
 
 Scene MakeScene(const synth::SceneRenderOptions& look, std::uint32_t seed) {
   Scene scene;
-  scene.beads = PackedBed(0.1, 0.75, seed, &scene.top_z);
+  scene.beads = testing::PackedBed(0.1, 0.75, 0.028, 4, seed, &scene.top_z);
   const Eigen::Vector3d lo(-0.03, -0.03, 0), hi(0.03, 0.03, scene.top_z + kDiameter);
   scene.rig = testing::MakeRig(lo, hi, {360, 360}, 0.3, 1700);
   for (const synth::PinholeCamera& camera : scene.rig.truth) {
@@ -188,6 +144,7 @@ struct Score3D {
   int truth = 0, found = 0, points = 0, ghosts = 0;
   Eigen::Vector3d sphere_sum = Eigen::Vector3d::Zero(), centroid_sum = Eigen::Vector3d::Zero();
   double sphere_sq = 0, centroid_sq = 0;
+  double offset_px = 0;  // outline offset fitted on the tracers seen whole
 };
 
 Score3D Reconstruct(const Scene& scene, const BeadColours& colours) {
@@ -235,11 +192,16 @@ Score3D Reconstruct(const Scene& scene, const BeadColours& colours) {
       outlines[c] = bead.outline;
       whole &= bead.arc_share >= 0.7;
     }
-    if (whole) offsets.push_back(FitSphereCentre(cameras, outlines, kRadius, match.world).offset_px);
+    if (whole) {
+      offsets.push_back(FitSphereCentre(cameras, outlines, kRadius, match.world,
+                                        std::numeric_limits<double>::quiet_NaN())
+                            .offset_px);
+    }
   }
   std::sort(offsets.begin(), offsets.end());
-  const double offset = offsets.empty() ? 0.0 : offsets[offsets.size() / 2];
-  std::printf("outline offset %.3f px from %zu whole tracers\n", offset, offsets.size());
+  score.offset_px = offsets.empty() ? 1e9 : offsets[offsets.size() / 2];
+  std::printf("outline offset %.3f px (median of %zu whole tracers)\n", score.offset_px,
+              offsets.size());
   for (const Match3D& match : matches) {
     std::vector<std::vector<Eigen::Vector2d>> outlines(3);
     std::vector<Eigen::Vector2d> centroids;
@@ -251,7 +213,7 @@ Score3D Reconstruct(const Scene& scene, const BeadColours& colours) {
       centroids.push_back(bead.blob_centroid);
       used.push_back(cameras[c]);
     }
-    const SphereFit sphere = FitSphereCentre(cameras, outlines, kRadius, match.world, offset);
+    const SphereFit sphere = FitSphereCentre(cameras, outlines, kRadius, match.world);
     const calibration::TriangulatedPoint centroid = calibration::Triangulate(used, centroids);
     ++score.points;
     // The nearest tracer at all (a point on a poorly seen tracer is not a ghost), and whether it
@@ -300,6 +262,9 @@ TEST(TracerBeads, SphereCentresFromOutlinesMeetTheIssueBoundsAndRemoveTheCentroi
       centroid_rms / kDiameter, 1e3 * centroid_bias.x(), 1e3 * centroid_bias.y(),
       1e3 * centroid_bias.z());
   ASSERT_GT(s.truth, 30);
+  // The outlines lie on the silhouettes: a free offset fitted on whole tracers comes out ~0, so
+  // the fits hold it at 0.
+  EXPECT_LE(std::abs(s.offset_px), 0.1);
   EXPECT_GE(s.found, 0.95 * s.truth);
   EXPECT_LE(s.ghosts, 0.01 * s.points);
   EXPECT_LE(sphere_rms, 0.05 * kDiameter);

@@ -16,7 +16,6 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
-#include <limits>
 #include <span>
 #include <string>
 #include <vector>
@@ -113,22 +112,21 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
 // In each camera the sphere's silhouette is the ellipse {q : (q - p)^T (J J^T)^-1 (q - p) = r^2},
 // p the projected centre and J the projection's Jacobian there (the tangent cone to second order
 // in radius / distance); the centre minimises the outline points' distances to their ellipses
-// (Gauss-Newton from `start`), with one offset of the outline common to all views fitted beside
-// it: an edge detector puts the outline a fraction of a pixel inside or outside the silhouette,
-// which would otherwise read as a change of size, i.e. of depth.
+// (Gauss-Newton from `start`). An offset of the outline (px, outward positive) common to all
+// views is held at `offset_px`, or fitted beside the centre when it is NaN: an edge detector that
+// put the outline inside or outside the silhouette would read as a change of size, i.e. of
+// depth. DetectTracerBeads's outlines have none (the bead test measures it on whole tracers),
+// and with part of an outline hidden a free offset trades against the centre.
 struct SphereFit {
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
-  double offset_px = 0;  // fitted outline offset, outward positive
+  double offset_px = 0;  // the outline offset used (fitted or held)
   double rms_px = 0;  // outline points' RMS distance from the fitted silhouettes
   Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();  // from the residual scatter, m^2
   int points = 0;
   bool converged = false;
 };
-// `offset_px` NaN fits the offset per sphere; a number holds it (an offset measured once on the
-// spheres seen whole: with part of an outline hidden, a free offset trades against the centre).
 SphereFit FitSphereCentre(std::span<const calibration::CameraModel* const> cameras,
                           std::span<const std::vector<Eigen::Vector2d>> outlines, double radius_m,
-                          const Eigen::Vector3d& start,
-                          double offset_px = std::numeric_limits<double>::quiet_NaN());
+                          const Eigen::Vector3d& start, double offset_px = 0);
 
 }  // namespace chutelab::ptv
