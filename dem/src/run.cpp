@@ -135,6 +135,10 @@ std::string RunSummary::BriefReport() const {
                   Num(mass_rate_out) + " kg/s; " +
                   (steady ? "steady from t = " + Num(steady_time) + " s" : "not steady") +
                   "; stopped: " + stop_reason;
+  if (view_frames > 0) {
+    s += "; view: " + std::to_string(view_frames) + " frames, " + std::to_string(view_particles) +
+         " particle records (" + Num(56e-6 * static_cast<double>(view_particles), "%.3g") + " MB)";
+  }
   for (const auto& w : warnings) s += "\nwarning: " + w;
   return s;
 }
@@ -229,6 +233,27 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
     if (!root) return;
     WriteSnapshot(*out, name, SnapshotOf(state, engine.time()));
   };
+  // dem.run.view: frames of the particles in the box from the start of averaging.
+  const RunOptions::View& view = scene.run.view;
+  std::size_t view_frames = 0, view_particles = 0;
+  double view_until = -1;  // set when averaging starts
+  auto write_view = [&](double t) {
+    const ParticleArrays state = engine.Gather();
+    if (!root) return;
+    Snapshot frame;
+    frame.time_s = t;
+    for (std::size_t i = 0; i < state.size(); ++i) {
+      if (!view.Contains({state.x[i], state.y[i], state.z[i]})) continue;
+      frame.position.insert(frame.position.end(), {state.x[i], state.y[i], state.z[i]});
+      frame.velocity.insert(frame.velocity.end(), {state.vx[i], state.vy[i], state.vz[i]});
+      frame.radius.push_back(state.radius[i]);
+      frame.id.push_back(state.id[i]);
+    }
+    WriteSnapshot(*out, Num(static_cast<double>(view_frames), "%06.0f"), frame, "views",
+                  /*with_omega=*/false);
+    ++view_frames;
+    view_particles += frame.size();
+  };
   auto mass_out = [&] {
     double m = 0;
     for (const auto& s : engine.sink_counts()) m += s.mass;
@@ -267,6 +292,10 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
       run.snapshot_interval > 0 ? steps_of(run.snapshot_interval) : 0;
   const std::int64_t checkpoint_steps =
       run.checkpoint_interval > 0 ? steps_of(run.checkpoint_interval) : 0;
+  const std::int64_t view_steps = view.interval > 0 ? steps_of(view.interval) : 0;
+  auto view_due = [&](std::int64_t step, double t) {
+    return view_until >= 0 && step % view_steps == 0 && t <= view_until + 0.5 * dt;
+  };
   const std::int64_t window_samples =
       std::max<std::int64_t>(2, std::llround(run.steady_window / run.sample_interval));
   const std::int64_t end_step = steps_of(run.end_time);
@@ -334,7 +363,8 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
     const std::int64_t now = engine.step();
     std::int64_t stretch = std::min({end_step - now, to_next(now, sample_steps),
                                      to_next(now, tracer_steps), to_next(now, snapshot_steps),
-                                     to_next(now, checkpoint_steps), to_next(now, progress_steps)});
+                                     to_next(now, checkpoint_steps), to_next(now, progress_steps),
+                                     view_until >= 0 ? to_next(now, view_steps) : end_step - now});
     if (scene.feed.mass_rate > 0) {
       // The feed owes mass step by step; stop before the step whose feed inserts a slab.
       std::int64_t steps = 1;
@@ -408,6 +438,7 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
         averaging = true;
         mass_out_at_average = m_out;
         summary.average_from = t;
+        if (view_steps > 0) view_until = t + view.duration;
       }
       const bool sampled_tracers = tracers && tracer_steps == sample_steps;
       if (averaging || sampled_tracers) {
@@ -416,12 +447,14 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
         if (sampled_tracers) sample_tracers(state, step, t);
       }
       if (averaging && t >= average_to - 0.5 * dt) {
+        if (view_due(step, t)) write_view(t);  // the window's last frame, at the stop
         summary.average_to = t;
         if (t < run.end_time - 0.5 * dt) summary.stop_reason = "steady and averaged";
         break;
       }
     }
     if (snapshot_steps > 0 && step % snapshot_steps == 0) write_snapshot();
+    if (view_due(step, t)) write_view(t);
     // On SIGINT/SIGTERM: a checkpoint of this step, then stop (the product is not written).
     // Every rank stops at the same step, whichever received the signal.
     const bool stop = ranks.Any(StopRequested());
@@ -471,6 +504,8 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   const double span = summary.average_to - summary.average_from;
   summary.mass_rate_out = span > 0 ? (mass_out() - mass_out_at_average) / span : 0;
   summary.warnings = engine.stats().warnings;
+  summary.view_frames = static_cast<std::int64_t>(view_frames);
+  summary.view_particles = static_cast<std::int64_t>(view_particles);
   if (average.samples() == 0)
     summary.warnings.push_back("no averaging sample was taken: fields are empty");
   if (snaps.empty() || snaps.back().second < engine.time() - 0.5 * dt) write_snapshot();

@@ -33,6 +33,34 @@ void WriteScaled(H5File& file, const std::string& name, const std::vector<double
 
 }  // namespace
 
+namespace {
+// The particle frames under `root` (snapshots/ or views/), in time order.
+std::vector<SnapshotInfo> ListFrames(const H5File& file, const std::string& root) {
+  std::vector<SnapshotInfo> frames;
+  if (!file.Exists(root)) return frames;
+  for (const std::string& name : file.List(root)) {
+    const std::string group = root + "/" + name;
+    if (!file.HasAttribute(group, "time")) {
+      throw InputError(file.path() + ": " + group + " has no attribute time");
+    }
+    SnapshotInfo s;
+    s.name = name;
+    s.time_s = file.GetDoubleAttribute(group, "time");
+    if (!std::isfinite(s.time_s)) {
+      throw InputError(file.path() + ": " + group + ": time is not finite");
+    }
+    RequireDatasets(file, {group + "/radius"});
+    const auto shape = file.Shape(group + "/radius");
+    s.particles = shape.empty() ? 0 : static_cast<std::int64_t>(shape[0]);
+    frames.push_back(s);
+  }
+  std::stable_sort(frames.begin(), frames.end(), [](const SnapshotInfo& a, const SnapshotInfo& b) {
+    return a.time_s < b.time_s;
+  });
+  return frames;
+}
+}  // namespace
+
 RunInfo ReadRunInfo(const H5File& file) {
   RunInfo info;
   const std::string& path = file.path();
@@ -53,25 +81,8 @@ RunInfo ReadRunInfo(const H5File& file) {
     }
     info.scene_known = true;
   }
-  if (file.Exists("snapshots")) {
-    for (const std::string& name : file.List("snapshots")) {
-      const std::string group = "snapshots/" + name;
-      if (!file.HasAttribute(group, "time")) {
-        throw InputError(path + ": " + group + " has no attribute time");
-      }
-      SnapshotInfo s;
-      s.name = name;
-      s.time_s = file.GetDoubleAttribute(group, "time");
-      if (!std::isfinite(s.time_s)) throw InputError(path + ": " + group + ": time is not finite");
-      RequireDatasets(file, {group + "/radius"});
-      const auto shape = file.Shape(group + "/radius");
-      s.particles = shape.empty() ? 0 : static_cast<std::int64_t>(shape[0]);
-      info.snapshots.push_back(s);
-    }
-  }
-  std::stable_sort(
-      info.snapshots.begin(), info.snapshots.end(),
-      [](const SnapshotInfo& a, const SnapshotInfo& b) { return a.time_s < b.time_s; });
+  info.snapshots = ListFrames(file, "snapshots");
+  info.views = ListFrames(file, "views");
   return info;
 }
 
@@ -134,8 +145,8 @@ RunFields ReadRunFields(const H5File& file) {
   return f;
 }
 
-Snapshot ReadSnapshot(const H5File& file, const std::string& name) {
-  const std::string g = "snapshots/" + name;
+Snapshot ReadSnapshot(const H5File& file, const std::string& name, const std::string& root) {
+  const std::string g = root + "/" + name;
   RequireDatasets(file, {g + "/position", g + "/velocity", g + "/radius"});
   Snapshot s;
   s.time_s = file.HasAttribute(g, "time") ? file.GetDoubleAttribute(g, "time") : 0;
@@ -201,12 +212,13 @@ void WriteRunFields(H5File& file, const RunFields& f) {
   file.SetAttribute("fields", "average_to", f.average_to);
 }
 
-void WriteSnapshot(H5File& file, const std::string& name, const Snapshot& s) {
-  const std::string g = "snapshots/" + name;
+void WriteSnapshot(H5File& file, const std::string& name, const Snapshot& s,
+                   const std::string& root, bool with_omega) {
+  const std::string g = root + "/" + name;
   const std::uint64_t n = s.size();
   file.Write(g + "/position", s.position, {n, 3});
   file.Write(g + "/velocity", s.velocity, {n, 3});
-  file.Write(g + "/omega", s.omega, {n, 3});
+  if (with_omega) file.Write(g + "/omega", s.omega, {n, 3});
   file.Write(g + "/radius", s.radius, {n});
   file.Write(g + "/id", s.id, {n});
   file.SetAttribute(g, "time", s.time_s);

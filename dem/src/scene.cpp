@@ -126,6 +126,12 @@ bool RunOptions::IsValid(std::string* why) const {
   if (!(steady_window > 0) || !(steady_tolerance > 0)) {
     return Fail(why, "dem.run.steady_window and steady_tolerance must be positive");
   }
+  if (!(view.interval >= 0) || !(view.duration > 0)) {
+    return Fail(why, "dem.run.view: interval must be >= 0 and duration > 0");
+  }
+  if (view.interval > 0 && !(view.box_max.array() > view.box_min.array()).all()) {
+    return Fail(why, "dem.run.view: box_max must exceed box_min on every axis");
+  }
   if (snapshot_interval < 0 || checkpoint_interval < 0 || !(progress_interval > 0)) {
     return Fail(why, "dem.run: intervals must be >= 0 (progress_interval > 0)");
   }
@@ -136,6 +142,8 @@ bool RunOptions::IsValid(std::string* why) const {
                                    {"average_time", average_time},
                                    {"steady_window", steady_window},
                                    {"snapshot_interval", snapshot_interval},
+                                   {"view.interval", view.interval},
+                                   {"view.duration", view.duration},
                                    {"checkpoint_interval", checkpoint_interval},
                                    {"progress_interval", progress_interval}}) {
     if (const std::string problem = RangeProblem(value, 0, kMaxSimulatedTime); !problem.empty()) {
@@ -195,6 +203,11 @@ SceneOptions SceneOptions::FromConfig(const ConfigNode& dem) {
   run.Get("sample_interval", &s.run.sample_interval);
   run.Get("tracer_interval", &s.run.tracer_interval);
   run.Get("snapshot_interval", &s.run.snapshot_interval);
+  const ConfigNode view = run.Child("view");
+  view.Get("interval", &s.run.view.interval);
+  view.Get("duration", &s.run.view.duration);
+  view.Get("box_min", &s.run.view.box_min);
+  view.Get("box_max", &s.run.view.box_max);
   run.Get("checkpoint_interval", &s.run.checkpoint_interval);
   run.Get("progress_interval", &s.run.progress_interval);
   const ConfigNode fields = dem.Child("fields");

@@ -1,6 +1,7 @@
 // Scene files, feeding, outflow, run outputs, checkpoint/restart and the LAMMPS import.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -229,6 +230,64 @@ TEST(DemRun, FeedsOutflowsAndWritesTheRunFile) {
   EXPECT_GT(file.Shape("outflow/mass_rate")[0], 50u);
   EXPECT_FALSE(ReadRunTracers(file).id.empty());
   EXPECT_TRUE(std::filesystem::exists(path + ".xdmf"));
+}
+
+// dem.run.view: every particle in the box at the frame period from the start of averaging; with
+// snapshots at the same period, each frame is its snapshot's state restricted to the box.
+TEST(DemRun, ViewFramesHoldEveryParticleInTheBoxAtTheFramePeriod) {
+  const SceneOptions scene = Scene(
+      kShortScene, {"dem.run.view.interval=0.002", "dem.run.view.duration=0.02",
+                    "dem.run.view.box_min=[-0.02, 0, -0.03]",
+                    "dem.run.view.box_max=[0.02, 0.02, 0.01]", "dem.run.snapshot_interval=0.002"});
+  const std::string path = TempPath("view.h5");
+  const RunSummary summary = RunScene(scene, path);
+  const H5File file = H5File::OpenReadOnly(path);
+  const RunInfo info = ReadRunInfo(file);
+  const double dt = file.GetDoubleAttribute("/", "dt");
+  const double period = std::round(0.002 / dt) * dt;
+  // From the start of averaging, every period, for 0.02 s.
+  ASSERT_EQ(info.views.size(), static_cast<std::size_t>(std::floor(0.02 / period + 1e-9)) + 1);
+  EXPECT_NEAR(info.views.front().time_s, summary.average_from, 1e-12);
+  for (std::size_t k = 1; k < info.views.size(); ++k) {
+    EXPECT_NEAR(info.views[k].time_s - info.views[k - 1].time_s, period, 1e-9);
+  }
+  EXPECT_EQ(summary.view_frames, static_cast<std::int64_t>(info.views.size()));
+  std::int64_t records = 0;
+  for (const SnapshotInfo& v : info.views) records += v.particles;
+  EXPECT_EQ(summary.view_particles, records);
+  EXPECT_NE(summary.BriefReport().find("view: " + std::to_string(info.views.size()) + " frames"),
+            std::string::npos);
+  const SnapshotInfo& middle = info.views[info.views.size() / 2];
+  const Snapshot view = ReadSnapshot(file, middle.name, "views");
+  const auto same_time = std::find_if(
+      info.snapshots.begin(), info.snapshots.end(),
+      [&](const SnapshotInfo& s) { return std::abs(s.time_s - middle.time_s) < 0.5 * dt; });
+  ASSERT_NE(same_time, info.snapshots.end());
+  const Snapshot all = ReadSnapshot(file, same_time->name);
+  std::map<std::int64_t, std::size_t> in_view;
+  for (std::size_t i = 0; i < view.size(); ++i) in_view[view.id[i]] = i;
+  std::size_t inside = 0;
+  for (std::size_t i = 0; i < all.size(); ++i) {
+    const Eigen::Vector3d p(all.position[3 * i], all.position[3 * i + 1], all.position[3 * i + 2]);
+    if (!scene.run.view.Contains(p)) {
+      EXPECT_EQ(in_view.count(all.id[i]), 0u);
+      continue;
+    }
+    ++inside;
+    ASSERT_EQ(in_view.count(all.id[i]), 1u);
+    const std::size_t j = in_view[all.id[i]];
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_EQ(view.position[3 * j + k], all.position[3 * i + k]);
+      EXPECT_EQ(view.velocity[3 * j + k], all.velocity[3 * i + k]);
+    }
+  }
+  EXPECT_EQ(inside, view.size());
+  EXPECT_GT(inside, 20u);
+  EXPECT_FALSE(file.Exists("views/" + middle.name + "/omega"));
+  // A box inside out is refused by name.
+  EXPECT_THROW(Scene(kShortScene, {"dem.run.view.interval=0.002", "dem.run.view.box_min=[0, 0, 0]",
+                                   "dem.run.view.box_max=[0.01, -0.01, 0.01]"}),
+               InputError);
 }
 
 TEST(DemRun, RestartFromCheckpointContinuesBitForBit) {

@@ -84,17 +84,22 @@ struct RunInfo {
   bool scene_known = false;
   double rpm = 0, z_axis_m = 0, radius_m = 0.035;
   std::vector<SnapshotInfo> snapshots;  // in time order
+  std::vector<SnapshotInfo> views;      // frames of dem.run.view (under views/), in time order
 };
 
 // InputError naming the file (and the dataset or key) for anything missing or broken.
 RunInfo ReadRunInfo(const H5File& file);
 RunFields ReadRunFields(const H5File& file);
-Snapshot ReadSnapshot(const H5File& file, const std::string& name);
+// A snapshot, or with `root` "views" a view frame (no omega: read as zeros).
+Snapshot ReadSnapshot(const H5File& file, const std::string& name,
+                      const std::string& root = "snapshots");
 RunTracers ReadRunTracers(const H5File& file);  // empty without tracers/
 
 // Writers of the same layout. WriteRunFields leaves out the arrays that are empty.
 void WriteRunFields(H5File& file, const RunFields& fields);
-void WriteSnapshot(H5File& file, const std::string& name, const Snapshot& snapshot);
+// Under `root`/name (view frames: "views", without omega).
+void WriteSnapshot(H5File& file, const std::string& name, const Snapshot& snapshot,
+                   const std::string& root = "snapshots", bool with_omega = true);
 void WriteRunTracers(H5File& file, const RunTracers& tracers);
 
 }  // namespace chutelab::dem

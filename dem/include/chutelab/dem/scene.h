@@ -62,7 +62,20 @@ struct RunOptions {
   // s between tracer samples (the PTV cameras' frame period, e.g. 5e-4 for 2000 fps);
   // 0 = sample tracers with the fields every sample_interval.
   double tracer_interval = 0;
-  double snapshot_interval = 0.5;   // s; 0 = only the final state
+  double snapshot_interval = 0.5;  // s; 0 = only the final state
+  // Every particle whose centre lies in a box, at the cameras' frame period, over the first
+  // `duration` s of averaging: what a render of every bead needs (`render dem`'s bead
+  // recording), exact, not interpolated. views/NNNNNN/{position, velocity, radius, id}, 56 bytes a
+  // particle a frame (the paper's 2000 fps over a 60 mm station: ~3000 beads, 0.17 MB a frame).
+  struct View {
+    double interval = 0;  // s between frames; 0 = none
+    double duration = 0.1;
+    Eigen::Vector3d box_min = Eigen::Vector3d::Constant(-1e9);  // chute frame, m
+    Eigen::Vector3d box_max = Eigen::Vector3d::Constant(1e9);
+    bool Contains(const Eigen::Vector3d& p) const {
+      return (p.array() >= box_min.array()).all() && (p.array() <= box_max.array()).all();
+    }
+  } view;
   double checkpoint_interval = 0;   // s; 0 = none
   double progress_interval = 0.01;  // s of simulated time
   bool IsValid(std::string* why) const;
@@ -108,6 +121,7 @@ struct RunSummary {
   bool steady = false;
   double steady_time = -1;
   double average_from = 0, average_to = 0;
+  std::int64_t view_frames = 0, view_particles = 0;  // dem.run.view: frames, particle records
   std::string stop_reason;
   std::vector<std::string> warnings;
   std::string BriefReport() const;
