@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <map>
+#include <set>
 #include <sstream>
 
 #include "chutelab/core/error.h"
@@ -226,7 +227,120 @@ std::string RecordDemPtv(const dem::RunTracers& tr, const DemPtvRecordingOptions
                      frames.size(), rig.size(), truth_rows.size(), out);
 }
 
+// A camera of the rig (world = the rig's frame) as a camera of the chute frame, so that the
+// renderer's chute wall and light stay where they are: camera = R world + t with world =
+// A (chute - o) for the plate frame.
+PinholeCamera InChuteFrame(const PinholeCamera& camera, WorldFrame world, double plate_z_m) {
+  if (world == WorldFrame::kChute) return camera;
+  Eigen::Matrix3d plate_from_chute;
+  plate_from_chute << 1, 0, 0, 0, 0, -1, 0, 1, 0;
+  PinholeCamera chute = camera;
+  chute.rotation_camera_from_world = camera.rotation_camera_from_world * plate_from_chute;
+  chute.translation_camera_from_world =
+      camera.translation_camera_from_world -
+      chute.rotation_camera_from_world * Eigen::Vector3d(0, 0, plate_z_m);
+  return chute;
+}
+
+std::string RecordDemBeads(const H5File& file, const dem::RunInfo& run,
+                           const dem::RunTracers& tracers, const DemBeadRecordingOptions& options,
+                           const std::vector<std::vector<double>>& bed, const std::string& run_path,
+                           const std::string& out) {
+  if (run.views.empty()) {
+    throw InputError(run_path + ": no views/ to render every bead from (set dem.run.view)");
+  }
+  if (tracers.id.empty()) {
+    throw InputError(run_path + ": no tracers/ (set dem.feed.tracer_fraction > 0)");
+  }
+  if (static_cast<int>(run.views.size()) < options.frames) {
+    throw InputError(fmt::format("{}: {} view frames; render_dem.beads.frames = {}", run_path,
+                                 run.views.size(), options.frames));
+  }
+  const std::set<std::int64_t> tracer_ids(tracers.id.begin(), tracers.id.end());
+  const auto rig = LoadRig(options.rig);
+  std::vector<SceneRenderer> renderers;
+  for (const RigCamera& cam : rig) {
+    renderers.emplace_back(InChuteFrame(cam.camera, options.world, options.plate_z_m),
+                           options.render);
+    internal::MakeFolder(out + "/" + cam.camera.name);
+  }
+  std::vector<std::string> columns{"id", "frame", "X", "Y", "Z", "time"};
+  for (const RigCamera& cam : rig) columns.push_back("share_" + cam.camera.name);
+  std::vector<std::vector<double>> truth_rows;
+  const double t0 = run.views.front().time_s;
+  double diameter = 0;
+  for (int f = 0; f < options.frames; ++f) {
+    const dem::Snapshot view =
+        dem::ReadSnapshot(file, run.views[static_cast<std::size_t>(f)].name, "views");
+    std::vector<Sphere> beads = SpheresOf(view);
+    for (Sphere& bead : beads) bead.tracer = tracer_ids.count(bead.id) > 0;
+    if (!beads.empty()) diameter = 2 * beads.front().radius;
+    std::map<std::int64_t, std::vector<double>> share;  // per tracer, per camera
+    for (std::size_t c = 0; c < rig.size(); ++c) {
+      std::vector<VisibleSphere> visible;
+      const cv::Mat image = renderers[c].Render(
+          beads, &visible, options.render.seed + static_cast<std::uint64_t>(f * 7919 + c));
+      const std::string path = fmt::format("{}/{}/{:05d}.png", out, rig[c].camera.name, f);
+      if (image.channels() == 3) {
+        WriteColourImage(path, image);
+      } else {
+        WriteImage(path, image);  // a Bayer mosaic
+      }
+      for (const VisibleSphere& v : visible) {
+        if (!v.tracer) continue;
+        auto& row = share[v.id];
+        row.resize(rig.size(), 0.0);
+        row[c] = v.visible_share;
+      }
+    }
+    for (const Sphere& bead : beads) {
+      if (!bead.tracer) continue;
+      const auto it = share.find(bead.id);
+      std::vector<double> shares =
+          it == share.end() ? std::vector<double>(rig.size(), 0.0) : it->second;
+      if (std::all_of(shares.begin(), shares.end(), [](double s) { return s == 0; })) continue;
+      const Eigen::Vector3d w =
+          options.world == WorldFrame::kPlate
+              ? WorldFromChute(bead.centre - Eigen::Vector3d(0, 0, options.plate_z_m),
+                               options.world)
+              : bead.centre;
+      std::vector<double> row{
+          static_cast<double>(bead.id), static_cast<double>(f), w.x(), w.y(), w.z(), view.time_s};
+      row.insert(row.end(), shares.begin(), shares.end());
+      truth_rows.push_back(std::move(row));
+    }
+  }
+  WriteCsv(out + "/truth_tracks.csv", columns, truth_rows, 12);
+  WriteBedTruth(bed, out + "/truth_bed_height.csv");
+  SaveRig(rig, out + "/rig.yaml");
+  const double frame_dt = run.views.size() > 1 ? run.views[1].time_s - t0 : 0.0;
+  const Eigen::Vector3d& bulk = options.render.bead_rgb;
+  const Eigen::Vector3d& tracer = options.render.tracer_rgb;
+  std::ostringstream info;
+  info << "# Every bead of a DEM run's view frames, rendered in colour (chutelab render dem): "
+          "frame f of every\n# camera is view frame f. World frame of rig.yaml and "
+          "truth_tracks.csv (share_<camera>: the\n# share of the tracer's disc the camera sees):\n"
+       << (options.world == WorldFrame::kPlate
+               ? fmt::format("world: plate\nplate_z_m: {:.9g}\n", options.plate_z_m)
+               : "world: chute\n")
+       << fmt::format(
+              "frames: {}\nfirst_time_s: {:.9g}\nframe_dt_s: {:.9g}\nbead_diameter_m: {:.9g}\n"
+              "bead_rgb: [{:.6g}, {:.6g}, {:.6g}]\ntracer_rgb: [{:.6g}, {:.6g}, {:.6g}]\n"
+              "bayer: {}\n",
+              options.frames, t0, frame_dt, diameter, bulk.x(), bulk.y(), bulk.z(), tracer.x(),
+              tracer.y(), tracer.z(), EnumToString(kBayerPatternNames, options.render.bayer));
+  WriteFileAtomically(out + "/sequence.yaml", info.str());
+  return fmt::format("render dem: {} bead frames for {} cameras ({} tracer positions) to {}",
+                     options.frames, rig.size(), truth_rows.size(), out);
+}
+
 }  // namespace
+
+DemBeadRecordingOptions::DemBeadRecordingOptions() {
+  render.colour = true;
+  render.noise_sigma = 0.01;
+  render.supersample = 2;
+}
 
 DemPivRecordingOptions::DemPivRecordingOptions() {
   // 1 m above the chute's centreline at z = 0, looking straight down, image x downstream (+z)
@@ -267,6 +381,17 @@ DemRecordingOptions DemRecordingOptions::FromConfig(const ConfigNode& node) {
   t.Get("first_time_s", &ptv.first_time_s);
   t.Get("margin_px", &ptv.margin_px);
   ReadTracerImageOptions(t.Child("image"), &ptv.image);
+  DemBeadRecordingOptions& beads = o.beads;
+  const ConfigNode b = node.Child("beads");
+  b.Get("enabled", &beads.enabled);
+  b.Get("rig", &beads.rig);
+  b.GetEnum("world", &beads.world, kWorldFrameNames);
+  b.Get("plate_z_m", &beads.plate_z_m);
+  b.Get("frames", &beads.frames);
+  ReadSceneRenderOptions(b.Child("render"), &beads.render);
+  if (beads.frames < 1) b.Fail("frames", "must be >= 1");
+  if (!std::isfinite(beads.plate_z_m)) b.Fail("plate_z_m", "must be finite");
+  if (beads.enabled && beads.rig.empty()) b.Fail("rig", "the PTV camera rig YAML is required");
   if (!piv.rig.empty()) {
     const auto rig = LoadRig(piv.rig);
     if (rig.empty()) p.Fail("rig", piv.rig + ": no camera");
@@ -293,6 +418,10 @@ std::vector<std::string> RecordDem(const DemRecordingOptions& options, const std
   }
   if (options.ptv.enabled) {
     report.push_back(RecordDemPtv(tracers, options.ptv, bed, run_path, out + "/ptv"));
+  }
+  if (options.beads.enabled) {
+    report.push_back(
+        RecordDemBeads(file, run, tracers, options.beads, bed, run_path, out + "/beads"));
   }
   return report;
 }

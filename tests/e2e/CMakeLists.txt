@@ -3,6 +3,9 @@
 if(TARGET chutelab_ptv AND TARGET chutelab_synth AND TARGET chutelab_dem)
   chutelab_test(NAME e2e_frames_tests SOURCES bed_height_frames_test.cpp
                 DEPS chutelab_ptv chutelab_synth chutelab_dem)
+  # The paper's kind of PTV recording: every bead rendered from dem.run.view, tracers found.
+  chutelab_test(NAME e2e_bead_recording_tests SOURCES bead_recording_test.cpp
+                DEPS chutelab_ptv chutelab_synth chutelab_dem)
 endif()
 # The DEM's tracer rate (dem.run.tracer_interval) that `chutelab render dem` renders PTV from.
 if(TARGET chutelab_dem)

@@ -104,13 +104,25 @@ struct DemPtvRecordingOptions {
   double margin_px = 3;      // in_volume: seen by every camera this far inside the image
   TracerImageOptions image;
 };
+// Every bead as the paper's lab films it: the frames of dem.run.view rendered by the PTV cameras
+// as shaded spheres in colour, tracers in their own colour (SceneRenderer, colour on).
+struct DemBeadRecordingOptions {
+  bool enabled = false;  // needs a run with views/ (dem.run.view)
+  std::string rig;       // required when enabled: the PTV cameras
+  WorldFrame world = WorldFrame::kPlate;
+  double plate_z_m = 0;       // as in DemPtvRecordingOptions
+  int frames = 200;           // the first `frames` view frames
+  SceneRenderOptions render;  // light_towards and the wall in the chute frame
+  DemBeadRecordingOptions();
+};
 struct DemRecordingOptions {
   DemPivRecordingOptions piv;
   DemPtvRecordingOptions ptv;
+  DemBeadRecordingOptions beads;
   static DemRecordingOptions FromConfig(const ConfigNode& node);
 };
-// Writes <out>/piv and <out>/ptv from the run file `run_path`; returns a line per part for the
-// log.
+// Writes <out>/piv, <out>/ptv and <out>/beads from the run file `run_path`; returns a line per
+// part for the log.
 std::vector<std::string> RecordDem(const DemRecordingOptions& options, const std::string& run_path,
                                    const std::string& out);
 
