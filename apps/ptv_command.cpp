@@ -63,7 +63,8 @@ void Run(const chutelab::app::CommonOptions& common, const PtvArgs& args) {
   ProgressPrinter printer;
   const ptv::PtvSummary summary = ptv::RunPtv(cameras, options, &writer, printer.Callback());
   printer.Finish();
-  if (options.auto_settings) {
+  if (options.beads.enabled) spdlog::info("ptv: bead colours {}", summary.bead_colours);
+  if (options.auto_settings && !options.beads.enabled) {
     spdlog::info("ptv: measured {}", summary.measured.BriefReport());
     for (const ptv::ChosenSetting& s : summary.chosen) {
       spdlog::info("ptv: chose {} = {} ({})", s.key, s.value, s.why);

@@ -37,8 +37,7 @@ int main(int argc, char** argv) {
   constexpr double kRadius = 0.5 * ptv::testing::kBeadDiameter;
   double top_z = 0;
   // 1024 x 1024 px at 0.3 m with f = 1700 px sees about 180 mm; the bed fills it.
-  const std::vector<synth::Sphere> beads =
-      ptv::testing::PackedBed(0.08, 0.8, 0.095, 2, 11, &top_z);
+  const std::vector<synth::Sphere> beads = ptv::testing::PackedBed(0.08, 0.8, 0.095, 2, 11, &top_z);
   const Eigen::Vector3d lo(-0.1, -0.1, 0), hi(0.1, 0.1, top_z + 0.003);
   const ptv::testing::Rig rig = ptv::testing::MakeRig(lo, hi, {1024, 1024}, 0.3, 1700);
   const auto render_start = Clock::now();
@@ -56,8 +55,8 @@ int main(int argc, char** argv) {
 
   const auto fit_start = Clock::now();
   const ptv::BeadColours colours = ptv::FitBeadColours(frames, {});
-  std::printf("colours (once per recording, %.3f s): %s\n\n",
-              Seconds(fit_start, Clock::now()), colours.Describe().c_str());
+  std::printf("colours (once per recording, %.3f s): %s\n\n", Seconds(fit_start, Clock::now()),
+              colours.Describe().c_str());
 
   const ptv::Matcher matcher(rig.pointers(), [] {
     ptv::CorrespondenceOptions o;
@@ -141,10 +140,11 @@ int main(int argc, char** argv) {
       "| threads | detect ms (3 cameras) | match ms | sphere fits ms | frame ms | frames/s | 3-D "
       "points | ghosts | sphere RMS / bias z (mm) | centroid RMS / bias z (mm) |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|---|\n");
-  std::printf("| %d | %.1f | %.1f | %.1f | %.1f | %.1f | %zu | %d | %.3f / %+.3f | %.3f / %+.3f |\n",
-              omp_get_max_threads(), 1e3 * median(detect_s), 1e3 * median(match_s),
-              1e3 * median(fit_s), 1e3 * median(total_s), 1 / median(total_s),
-              result.spheres.size(), ghosts, 1e3 * std::sqrt(sq / n), 1e3 * bias / n,
-              1e3 * std::sqrt(centroid_sq / n), 1e3 * centroid_bias / n);
+  std::printf(
+      "| %d | %.1f | %.1f | %.1f | %.1f | %.1f | %zu | %d | %.3f / %+.3f | %.3f / %+.3f |\n",
+      omp_get_max_threads(), 1e3 * median(detect_s), 1e3 * median(match_s), 1e3 * median(fit_s),
+      1e3 * median(total_s), 1 / median(total_s), result.spheres.size(), ghosts,
+      1e3 * std::sqrt(sq / n), 1e3 * bias / n, 1e3 * std::sqrt(centroid_sq / n),
+      1e3 * centroid_bias / n);
   return 0;
 }

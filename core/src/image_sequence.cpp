@@ -192,15 +192,19 @@ ImageSequence ImageSequence::FromFiles(std::vector<std::string> files) {
   return sequence;
 }
 
-cv::Mat ImageSequence::Read(std::size_t index) const {
+cv::Mat ImageSequence::Read(std::size_t index, bool keep_colour) const {
   if (index >= files_.size()) {
     throw InputError(fmt::format("{}: frame {} requested, the sequence has {}",
                                  pattern_.empty() ? "sequence" : pattern_, index, files_.size()));
   }
-  cv::Mat image = ReadImage(files_[index]);
+  cv::Mat image = keep_colour ? ReadImageKeepingColour(files_[index]) : ReadImage(files_[index]);
   if (depth_ < 0) {
     size_ = image.size();
     depth_ = image.depth();
+    channels_ = image.channels();
+  } else if (image.channels() != channels_) {
+    throw InputError(fmt::format("{} (frame {}): {} channel(s), the sequence's first frame has {}",
+                                 files_[index], index, image.channels(), channels_));
   } else if (image.size() != size_ || image.depth() != depth_) {
     throw InputError(
         fmt::format("{} (frame {}): {}x{} {}-bit differs from the sequence's {}x{} {}-bit",

@@ -61,7 +61,8 @@ void Finish(BeadColours* colours) {
   }
   colours->axis = off.normalized();
   colours->contrast = colours->axis.dot(colours->tracer);
-  const Eigen::Vector3d bulk_off = colours->bulk - colours->bulk.dot(colours->tracer) * colours->tracer;
+  const Eigen::Vector3d bulk_off =
+      colours->bulk - colours->bulk.dot(colours->tracer) * colours->tracer;
   colours->bulk_axis = bulk_off.normalized();
   colours->bulk_contrast = colours->bulk_axis.dot(colours->bulk);
 }
@@ -342,7 +343,8 @@ bool CircleThrough(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eig
   const double d = 2 * (ab.x() * ac.y() - ab.y() * ac.x());
   if (std::abs(d) < 1e-9) return false;
   const double ab2 = ab.squaredNorm(), ac2 = ac.squaredNorm();
-  const Eigen::Vector2d offset((ac.y() * ab2 - ab.y() * ac2) / d, (ab.x() * ac2 - ac.x() * ab2) / d);
+  const Eigen::Vector2d offset((ac.y() * ab2 - ab.y() * ac2) / d,
+                               (ab.x() * ac2 - ac.x() * ab2) / d);
   circle->centre = a + offset;
   circle->radius = offset.norm();
   return true;
@@ -357,8 +359,10 @@ bool OnCircle(const EdgePoint& p, const Circle& circle, double tolerance) {
 }
 
 // Geometric least squares (Gauss-Newton on centre and radius), from `circle`.
+// `fixed_radius`: the centre only (a short arc fixes a centre well at a known radius, and a
+// radius poorly).
 void RefineCircle(const std::vector<EdgePoint>& points, const std::vector<int>& members,
-                  Circle* circle) {
+                  Circle* circle, bool fixed_radius = false) {
   for (int iteration = 0; iteration < 10; ++iteration) {
     Eigen::Matrix3d normal = Eigen::Matrix3d::Zero();
     Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
@@ -370,7 +374,12 @@ void RefineCircle(const std::vector<EdgePoint>& points, const std::vector<int>& 
       normal += row * row.transpose();
       rhs -= row * (distance - circle->radius);
     }
-    const Eigen::Vector3d step = normal.ldlt().solve(rhs);
+    Eigen::Vector3d step = Eigen::Vector3d::Zero();
+    if (fixed_radius) {
+      step.head<2>() = normal.topLeftCorner<2, 2>().ldlt().solve(rhs.head<2>());
+    } else {
+      step = normal.ldlt().solve(rhs);
+    }
     if (!step.allFinite()) return;
     circle->centre += step.head<2>();
     circle->radius += step.z();
@@ -384,6 +393,7 @@ void RefineCircle(const std::vector<EdgePoint>& points, const std::vector<int>& 
 std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_lo, double r_hi,
                                 const BeadDetectionOptions& options, std::uint64_t seed,
                                 std::vector<BeadImage>* found) {
+  const double typical_radius = 0.5 * (r_lo + r_hi);
   std::vector<Circle> circles;
   std::vector<char> used(points.size(), 0);
   cv::RNG rng(seed);
@@ -439,9 +449,9 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
         best = circle;
         best_members = inliers;
         // Samples are local: the odds are those of the point's neighbourhood.
-        const double w = static_cast<double>(inliers.size()) / static_cast<double>(nearby.size() + 1);
-        trials = std::clamp(static_cast<int>(std::log(0.01) / std::log1p(-w * w * w)) + 1, 20,
-                            600);
+        const double w =
+            static_cast<double>(inliers.size()) / static_cast<double>(nearby.size() + 1);
+        trials = std::clamp(static_cast<int>(std::log(0.01) / std::log1p(-w * w * w)) + 1, 20, 600);
       }
     }
     if (best_members.size() < 8) break;
@@ -456,15 +466,24 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
     }
     for (const int i : best_members) used[static_cast<std::size_t>(i)] = 1;
     // Perimeter covered: sectors of about 2 px that hold an outline point.
-    const int sectors = std::clamp(static_cast<int>(M_PI * best.radius), 8, 64);
-    std::vector<char> covered(static_cast<std::size_t>(sectors), 0);
-    for (const int i : best_members) {
-      const Eigen::Vector2d d = points[static_cast<std::size_t>(i)].at - best.centre;
-      const double turn = (std::atan2(d.y(), d.x()) + M_PI) / (2 * M_PI);
-      covered[static_cast<std::size_t>(std::min(sectors - 1, static_cast<int>(turn * sectors)))] =
-          1;
+    auto arc_share = [&](const Circle& circle) {
+      const int sectors = std::clamp(static_cast<int>(M_PI * circle.radius), 8, 64);
+      std::vector<char> covered(static_cast<std::size_t>(sectors), 0);
+      for (const int i : best_members) {
+        const Eigen::Vector2d d = points[static_cast<std::size_t>(i)].at - circle.centre;
+        const double turn = (std::atan2(d.y(), d.x()) + M_PI) / (2 * M_PI);
+        covered[static_cast<std::size_t>(std::min(sectors - 1, static_cast<int>(turn * sectors)))] =
+            1;
+      }
+      return std::accumulate(covered.begin(), covered.end(), 0.0) / sectors;
+    };
+    double share = arc_share(best);
+    if (share < 0.5) {
+      // Less than half the outline: the typical radius, the centre refitted to it.
+      best.radius = typical_radius;
+      RefineCircle(points, best_members, &best, /*fixed_radius=*/true);
+      share = arc_share(best);
     }
-    const double share = std::accumulate(covered.begin(), covered.end(), 0.0) / sectors;
     if (share < options.min_arc_share || best.radius < r_lo || best.radius > r_hi) continue;
     // The same bead again (outline points just outside the first circle's band).
     const bool repeat = std::any_of(circles.begin(), circles.end(), [&](const Circle& other) {
@@ -635,8 +654,8 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
     for (std::size_t k = 0; k < circles.size(); ++k) {
       BeadImage& bead = found[first + k];
       bead.peak = peaks[k];
-      bead.blob_centroid = moments[k].z() > 0 ? Eigen::Vector2d(moments[k].head<2>() / moments[k].z())
-                                              : bead.centre;
+      bead.blob_centroid =
+          moments[k].z() > 0 ? Eigen::Vector2d(moments[k].head<2>() / moments[k].z()) : bead.centre;
     }
   }
   return found;
@@ -663,7 +682,8 @@ bool SilhouetteResiduals(std::span<const calibration::CameraModel* const> camera
     for (const Eigen::Vector2d& q : outlines[c]) {
       const Eigen::Vector2d d = q - projected;
       const double distance = d.norm();
-      const Eigen::Vector2d u = distance > 0 ? Eigen::Vector2d(d / distance) : Eigen::Vector2d(1, 0);
+      const Eigen::Vector2d u =
+          distance > 0 ? Eigen::Vector2d(d / distance) : Eigen::Vector2d(1, 0);
       (*residuals)[at++] = distance - radius_m / std::sqrt(u.dot(inverse * u)) - parameters[3];
     }
   }
@@ -709,8 +729,7 @@ SphereFit FitSphereCentre(std::span<const calibration::CameraModel* const> camer
     }
     const Eigen::MatrixXd used = jacobian.leftCols(unknowns);
     Eigen::Vector4d step = Eigen::Vector4d::Zero();
-    step.head(unknowns) =
-        -(used.transpose() * used).ldlt().solve(used.transpose() * residuals);
+    step.head(unknowns) = -(used.transpose() * used).ldlt().solve(used.transpose() * residuals);
     if (!step.allFinite()) return fit;
     // Halve a step that does not lower the cost.
     double scale = 1;

@@ -19,6 +19,23 @@ bool BackgroundOptions::IsValid(std::string* why) const {
   return true;
 }
 
+bool BeadPtvOptions::IsValid(std::string* why) const {
+  std::string inner;
+  if (!(diameter_m > 0 && diameter_m < 1)) {
+    if (why) *why = fmt::format("diameter_m = {}: must be in (0, 1) m", diameter_m);
+    return false;
+  }
+  if ((bulk_rgb.minCoeff() < 0) != (tracer_rgb.minCoeff() < 0)) {
+    if (why) *why = "bulk_rgb and tracer_rgb: give both or neither (fitted to the frames)";
+    return false;
+  }
+  if (!colours.IsValid(&inner) || !detection.IsValid(&inner)) {
+    if (why) *why = inner;
+    return false;
+  }
+  return true;
+}
+
 bool PtvOptions::IsValid(std::string* why) const {
   std::string inner;
   auto fail = [&](const char* section) {
@@ -29,6 +46,12 @@ bool PtvOptions::IsValid(std::string* why) const {
   if (!background.IsValid(&inner)) return fail("background");
   if (!correspondence.IsValid(&inner)) return fail("correspondence");
   if (!tracking.IsValid(&inner)) return fail("tracking");
+  if (!beads.IsValid(&inner)) return fail("beads");
+  if (beads.enabled && correspondence.ipr_passes > 0) {
+    if (why)
+      *why = "correspondence.ipr_passes: iterative reconstruction is for grey frames (beads)";
+    return false;
+  }
   if (auto_sample_frames < 1 || auto_sample_frames > 100) {
     if (why) *why = fmt::format("auto_sample_frames = {}: must be in [1, 100]", auto_sample_frames);
     return false;
@@ -47,7 +70,8 @@ void ReadPtvOptions(const ConfigNode& node, PtvOptions* o) {
   };
   for (const char* key : {"threshold", "background_level"})
     note(node.Child("detection"), "detection", key);
-  for (const char* key : {"tolerance_px", "max_residual_px", "keep_pairs", "ipr_passes"}) {
+  for (const char* key :
+       {"tolerance_px", "max_residual_px", "keep_pairs", "ipr_passes", "hidden_radius_px"}) {
     note(node.Child("correspondence"), "correspondence", key);
   }
   o->auto_settings = true;
@@ -93,6 +117,30 @@ void ReadPtvOptions(const ConfigNode& node, PtvOptions* o) {
   t.Get("min_length_frames", &o->tracking.min_length_frames);
   t.Get("smoothing_half_window", &o->tracking.smoothing_half_window);
   node.Get("chunk_frames", &o->chunk_frames);
+  const ConfigNode beads = node.Child("beads");
+  beads.Get("enabled", &o->beads.enabled);
+  beads.Get("diameter_m", &o->beads.diameter_m);
+  beads.Get("bulk_rgb", &o->beads.bulk_rgb);
+  beads.Get("tracer_rgb", &o->beads.tracer_rgb);
+  beads.GetEnum("bayer", &o->beads.bayer, kBayerPatternNames);
+  beads.Get("min_brightness", &o->beads.colours.min_brightness);
+  beads.Get("min_angle_deg", &o->beads.colours.min_angle_deg);
+  const ConfigNode found = beads.Child("detection");
+  found.Get("edge_snr", &o->beads.detection.edge_snr);
+  found.Get("blob_snr", &o->beads.detection.blob_snr);
+  found.Get("min_radius_px", &o->beads.detection.min_radius_px);
+  found.Get("max_radius_px", &o->beads.detection.max_radius_px);
+  found.Get("min_arc_share", &o->beads.detection.min_arc_share);
+  found.Get("inlier_px", &o->beads.detection.inlier_px);
+  if (o->beads.enabled) {
+    // Circle centres triangulate within about a pixel, not the tenth of one of grey spots.
+    if (!o->given.count("correspondence.tolerance_px")) o->correspondence.tolerance_px = 1.5;
+    if (!o->given.count("correspondence.max_residual_px")) {
+      o->correspondence.max_residual_px = 1.5;
+    }
+    // A tracer half hidden in one camera behind a tracer in front is matched in the other two.
+    if (!o->given.count("correspondence.keep_pairs")) o->correspondence.keep_pairs = true;
+  }
   std::string why;
   if (!o->IsValid(&why)) node.Fail(why.substr(0, why.find(' ')), why.substr(why.find(' ') + 1));
 }
@@ -142,10 +190,19 @@ std::string SequenceName(const PtvCamera& cam) {
   return cam.images.empty() ? cam.frames.pattern() : cam.file + " frames";
 }
 
-cv::Mat ReadFrame(const PtvCamera& cam, int camera_index, std::size_t frame) {
+cv::Mat ReadFrame(const PtvCamera& cam, int camera_index, std::size_t frame,
+                  const BeadPtvOptions& beads) {
   cv::Mat image;
   try {
-    image = cam.images.empty() ? cam.frames.Read(frame) : cam.images.at(frame);
+    image = cam.images.empty() ? cam.frames.Read(frame, beads.enabled) : cam.images.at(frame);
+    if (beads.enabled && beads.bayer != BayerPattern::kNone) {
+      image = Demosaic(image, beads.bayer, FrameName(cam, frame));
+    }
+    if (beads.enabled && image.channels() != 3) {
+      throw InputError(FrameName(cam, frame) +
+                       ": a grey frame; ptv.beads needs colour frames (or ptv.beads.bayer for "
+                       "a mosaic)");
+    }
   } catch (const InputError& e) {
     throw InputError(fmt::format("camera {} frame {}: {}", camera_index + 1, frame, e.what()));
   }
@@ -169,7 +226,7 @@ void ChooseFromSample(std::span<const PtvCamera> cameras,
   ParallelFor(static_cast<int>(3 * count), [&](int task) {
     const int c = task % 3;
     const std::size_t k = static_cast<std::size_t>(task / 3);
-    frames[k][c] = ReadFrame(cameras[c], c, (2 * k + 1) * total / (2 * count));
+    frames[k][c] = ReadFrame(cameras[c], c, (2 * k + 1) * total / (2 * count), {});
   });
   SceneMeasurement m;
   std::vector<cv::Mat> all;
@@ -238,7 +295,18 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
   }
   std::vector<std::string> names;
   for (const PtvCamera& cam : cameras) names.push_back(cam.file);
-  CheckRig(models, names);
+  const calibration::CalibratedVolume volume = CheckRig(models, names);
+  if (options.beads.enabled && !options.given.count("correspondence.hidden_radius_px")) {
+    // A pair's missing third image is explained when a detected tracer image covers its
+    // projection: within a bead's image radius (at the volume's centre, largest camera).
+    double radius_px = 0;
+    for (const calibration::CameraModel* model : models) {
+      const Eigen::Matrix<double, 2, 3> j = model->ProjectJacobian(volume.Centre());
+      radius_px = std::max(
+          radius_px, 0.5 * options.beads.diameter_m * std::sqrt(0.5 * (j * j.transpose()).trace()));
+    }
+    options.correspondence.hidden_radius_px = radius_px;
+  }
   const std::size_t total = FrameCount(cameras[0]);
   // Backgrounds from frames sampled evenly over the sequence.
   std::array<cv::Mat, 3> background;
@@ -247,7 +315,7 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
     ParallelFor(3, [&](int c) {
       std::vector<cv::Mat> sample;
       for (std::size_t k = 0; k < count; ++k) {
-        sample.push_back(ReadFrame(cameras[c], c, k * total / count));
+        sample.push_back(ReadFrame(cameras[c], c, k * total / count, {}));
       }
       background[c] =
           EstimateBackground(sample, options.background.method, options.detection.polarity);
@@ -255,7 +323,24 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
   }
 
   PtvSummary summary;
-  if (options.auto_settings) {
+  const bool beads = options.beads.enabled;
+  BeadColours colours;
+  if (beads) {
+    const BeadPtvOptions& b = options.beads;
+    if (b.bulk_rgb.minCoeff() >= 0) {
+      colours = BeadColoursFromRgb(b.bulk_rgb, b.tracer_rgb);
+    } else {
+      // Fitted to frames spread over the sequence, every camera.
+      const std::size_t count = std::min<std::size_t>(options.auto_sample_frames, total);
+      std::vector<cv::Mat> sample(3 * count);
+      ParallelFor(static_cast<int>(3 * count), [&](int task) {
+        const std::size_t k = static_cast<std::size_t>(task / 3);
+        sample[task] = ReadFrame(cameras[task % 3], task % 3, (2 * k + 1) * total / (2 * count), b);
+      });
+      colours = FitBeadColours(sample, b.colours);
+    }
+    summary.bead_colours = colours.Describe();
+  } else if (options.auto_settings) {
     ChooseFromSample(cameras, models, background, &options, &summary);
     if (!options.IsValid(&why)) throw InputError("ptv (settings chosen from the data): " + why);
   }
@@ -264,10 +349,11 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
   Tracker tracker(options.tracking);
   const std::size_t chunk = static_cast<std::size_t>(options.chunk_frames);
   std::vector<std::array<std::vector<Particle2D>, 3>> detected(chunk);
+  std::vector<std::array<std::vector<BeadImage>, 3>> bead_images(beads ? chunk : 0);
   // Frames are kept for the chunk: the pair check looks at the third camera's pixels, and the
   // iterative reconstruction subtracts particle images from them.
   const bool keep_images =
-      options.correspondence.keep_pairs || options.correspondence.ipr_passes > 0;
+      !beads && (options.correspondence.keep_pairs || options.correspondence.ipr_passes > 0);
   std::vector<std::array<cv::Mat, 3>> images(keep_images ? chunk : 0);
   std::vector<std::vector<Match3D>> matched(chunk);
   std::vector<CorrespondenceStats> stats(chunk);
@@ -279,7 +365,23 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
     ParallelFor(3 * n, [&](int task) {
       const int c = task % 3;
       const std::size_t f = first + task / 3;
-      cv::Mat image = ReadFrame(cameras[c], c, f);
+      cv::Mat image = ReadFrame(cameras[c], c, f, options.beads);
+      if (beads) {
+        // Tracer images, as particles (circle centres) for the matcher.
+        auto& found = bead_images[task / 3][c];
+        found = DetectTracerBeads(image, colours, options.beads.detection);
+        auto& particles = detected[task / 3][c];
+        particles.clear();
+        for (const BeadImage& bead : found) {
+          Particle2D p;
+          p.x = static_cast<float>(bead.centre.x());
+          p.y = static_cast<float>(bead.centre.y());
+          p.peak = p.intensity = bead.peak;
+          p.area_px = static_cast<int>(M_PI * bead.radius_px * bead.radius_px);
+          particles.push_back(p);
+        }
+        return;
+      }
       DetectParticles(image, options.detection, background[c], cameras[c].mask,
                       &detected[task / 3][c]);
       if (keep_images) images[task / 3][c] = std::move(image);
@@ -293,6 +395,22 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
         matched[i] = matcher.Match(detected[i], &stats[i], views);
       } else {
         matched[i] = matcher.Match(detected[i], &stats[i]);
+      }
+      if (!beads) return;
+      // Each point the centre of the sphere whose outlines the matched images show.
+      for (Match3D& m : matched[i]) {
+        std::vector<std::vector<Eigen::Vector2d>> outlines(3);
+        for (int c = 0; c < 3; ++c) {
+          if (m.particle[c] >= 0) {
+            outlines[c] = bead_images[i][c][static_cast<std::size_t>(m.particle[c])].outline;
+          }
+        }
+        const SphereFit sphere =
+            FitSphereCentre(models, outlines, 0.5 * options.beads.diameter_m, m.world);
+        if (sphere.converged) {
+          m.world = sphere.centre;
+          m.residual_px = static_cast<float>(sphere.rms_px);
+        }
       }
     });
     const auto t2 = Clock::now();

@@ -6,6 +6,7 @@ if(TARGET chutelab_ptv AND TARGET chutelab_synth AND TARGET chutelab_dem)
   # The paper's kind of PTV recording: every bead rendered from dem.run.view, tracers found.
   chutelab_test(NAME e2e_bead_recording_tests SOURCES bead_recording_test.cpp
                 DEPS chutelab_ptv chutelab_synth chutelab_dem)
+  target_include_directories(e2e_bead_recording_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/ptv)
 endif()
 # The DEM's tracer rate (dem.run.tracer_interval) that `chutelab render dem` renders PTV from.
 if(TARGET chutelab_dem)

@@ -13,8 +13,10 @@
 #include "chutelab/core/text_table.h"
 #include "chutelab/dem/scene.h"
 #include "chutelab/ptv/beads.h"
+#include "chutelab/ptv/pipeline.h"
 #include "chutelab/synth/recordings.h"
 #include "chutelab/synth/rig.h"
+#include "ptv_test_util.h"
 
 namespace chutelab {
 namespace {
@@ -37,9 +39,10 @@ dem:
   const std::string run = (tmp / "run.h5").string();
   dem::RunScene(dem::SceneOptions::FromConfig(scene_config.Root().Child("dem")), run);
   const std::string rig = std::string(CHUTELAB_SOURCE_DIR) + "/data_samples/rigs/ptv_rig.yaml";
-  Config render = Config::FromString("render_dem:\n  piv: {enabled: false}\n  ptv: {enabled: "
-                                     "false}\n  beads: {enabled: true, frames: 3, rig: " +
-                                     rig + "}\n");
+  Config render = Config::FromString(
+      "render_dem:\n  piv: {enabled: false}\n  ptv: {enabled: "
+      "false}\n  beads: {enabled: true, frames: 3, rig: " +
+      rig + "}\n");
   const std::string out = (tmp / "out").string();
   synth::RecordDem(synth::DemRecordingOptions::FromConfig(render.Root().Child("render_dem")), run,
                    out);
@@ -53,9 +56,8 @@ dem:
   double error_sq = 0;
   for (int f = 0; f < 3; ++f) {
     for (std::size_t c = 0; c < 3; ++c) {
-      const cv::Mat image =
-          ReadImageKeepingColour(out + "/beads/" + cameras[c].camera.name + "/0000" +
-                                 std::to_string(f) + ".png");
+      const cv::Mat image = ReadImageKeepingColour(out + "/beads/" + cameras[c].camera.name +
+                                                   "/0000" + std::to_string(f) + ".png");
       ASSERT_EQ(image.type(), CV_8UC3);
       ASSERT_EQ(image.size(), cameras[c].camera.image_size);
       const auto beads = ptv::DetectTracerBeads(image, colours, {});
@@ -86,6 +88,83 @@ dem:
   EXPECT_GE(blue, 0.9 * well_seen);
   EXPECT_GE(found, 0.9 * well_seen);
   EXPECT_LE(std::sqrt(error_sq / found), 0.5);
+  // The PTV job in bead mode on the three frames: sphere centres of the tracers the truth says
+  // at least two cameras see half of, against the DEM's centres (plate frame, Z = chute y: the
+  // bed's normal). Cameras: Soloff models fitted to exact projections of the rig.
+  std::vector<std::unique_ptr<calibration::CameraModel>> models;
+  std::vector<ptv::PtvCamera> ptv_cameras(3);
+  for (std::size_t c = 0; c < 3; ++c) {
+    models.push_back(
+        ptv::testing::FitModel(cameras[c].camera, {-0.03, -0.03, -0.002}, {0.03, 0.03, 0.03}));
+    ptv_cameras[c].file = cameras[c].camera.name;
+    ptv_cameras[c].model = models.back().get();
+    ptv_cameras[c].frames =
+        ImageSequence::FromPattern(out + "/beads/" + cameras[c].camera.name + "/%05d.png");
+  }
+  ptv::PtvOptions options;
+  options.beads.enabled = true;
+  options.correspondence.tolerance_px = 1.5;
+  options.correspondence.max_residual_px = 1.5;
+  options.tracking.dt_s = 0.0005;
+  options.tracking.min_length_frames = 2;
+  options.correspondence.keep_pairs = true;
+  options.correspondence.hidden_radius_px = 12;
+  struct Collect : ptv::TrackSink {
+    std::vector<ptv::FrameParticle> particles;
+    void AddTrack(const ptv::Track&) override {}
+    void AddParticles(const std::vector<ptv::FrameParticle>& p) override {
+      particles.insert(particles.end(), p.begin(), p.end());
+    }
+  } sink;
+  const ptv::PtvSummary summary = ptv::RunPtv(ptv_cameras, options, &sink);
+  std::printf("ptv beads: %s\n  colours %s\n", summary.BriefReport().c_str(),
+              summary.bead_colours.c_str());
+  const double d = 3e-3;
+  int truth3d = 0, found3d = 0;
+  double sq = 0, bias_z = 0;
+  for (const auto& row : truth.rows) {
+    int seen = 0;
+    for (int c = 0; c < 3; ++c) seen += row[6 + c] >= 0.5 ? 1 : 0;
+    if (seen < 2) continue;
+    ++truth3d;
+    const Eigen::Vector3d centre(row[2], row[3], row[4]);
+    double nearest = 1e9;
+    Eigen::Vector3d error = Eigen::Vector3d::Zero();
+    for (const auto& p : sink.particles) {
+      if (p.frame != static_cast<std::int64_t>(row[1])) continue;
+      const double distance = (p.world - centre).norm();
+      if (distance < nearest) {
+        nearest = distance;
+        error = p.world - centre;
+      }
+    }
+    if (nearest > 0.5 * d) continue;
+    ++found3d;
+    sq += error.squaredNorm();
+    bias_z += error.z();
+  }
+  int ghosts = 0;
+  for (const auto& p : sink.particles) {
+    bool on_tracer = false;
+    for (const auto& row : truth.rows) {
+      on_tracer =
+          on_tracer || (static_cast<std::int64_t>(row[1]) == p.frame &&
+                        (p.world - Eigen::Vector3d(row[2], row[3], row[4])).norm() < 0.5 * d);
+    }
+    ghosts += on_tracer ? 0 : 1;
+  }
+  const double rms = std::sqrt(sq / std::max(found3d, 1));
+  std::printf(
+      "3-D: %d tracers half seen by two cameras or more, %d found, %zu points, %d ghosts; "
+      "RMS %.3f mm (%.3f d), bias along the bed normal %+.3f mm (%+.3f d)\n",
+      truth3d, found3d, sink.particles.size(), ghosts, 1e3 * rms, rms / d,
+      1e3 * bias_z / std::max(found3d, 1), bias_z / std::max(found3d, 1) / d);
+  ASSERT_GT(truth3d, 30);
+  EXPECT_GE(found3d, 0.95 * truth3d);
+  EXPECT_LE(ghosts, 0.01 * static_cast<double>(sink.particles.size()) + 1);
+  EXPECT_LE(rms, 0.05 * d);
+  EXPECT_LE(std::abs(bias_z / found3d), 0.02 * d);
+
   // A run without views/ is refused by name.
   const std::string plain = (tmp / "plain.h5").string();
   Config plain_config = Config::FromString(R"(

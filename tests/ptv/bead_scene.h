@@ -35,7 +35,8 @@ inline std::vector<synth::Sphere> PackedBed(double tracer_share, double top_fill
     for (int row = -sites; row <= sites; ++row) {
       for (int col = -sites; col <= sites; ++col) {
         const Eigen::Vector2d xy =
-            shift + Eigen::Vector2d(col * pitch + (row % 2 != 0 ? 0.5 * pitch : 0), row * row_pitch);
+            shift +
+            Eigen::Vector2d(col * pitch + (row % 2 != 0 ? 0.5 * pitch : 0), row * row_pitch);
         if (std::abs(xy.x()) > half_width_m || std::abs(xy.y()) > half_width_m) continue;
         if (layer == layers - 1 && unit(rng) > top_fill) continue;
         synth::Sphere bead;

@@ -5,17 +5,17 @@
 
 #include <gtest/gtest.h>
 
-#include <cstdio>
 #include <algorithm>
+#include <cstdio>
 #include <limits>
 #include <map>
 #include <random>
 
+#include "bead_scene.h"
 #include "chutelab/calibration/camera_model.h"
 #include "chutelab/core/error.h"
 #include "chutelab/ptv/correspondence.h"
 #include "chutelab/synth/scene_renderer.h"
-#include "bead_scene.h"
 #include "ptv_test_util.h"
 
 namespace chutelab::ptv {
@@ -29,7 +29,7 @@ synth::SceneRenderOptions LabLook() { return testing::LabLook(); }
 struct Scene {
   testing::Rig rig;
   std::vector<synth::Sphere> beads;
-  std::vector<cv::Mat> frames;                            // one per camera
+  std::vector<cv::Mat> frames;                                     // one per camera
   std::vector<std::map<std::int64_t, synth::VisibleSphere>> seen;  // per camera, by id
   double top_z = 0;
 };
@@ -113,14 +113,13 @@ TEST(TracerBeads, OutlinesFindTheWellSeenTracersAndCentreThemBetterThanBlobCentr
   for (int c = 0; c < 3; ++c) {
     BeadDetectionStats stats;
     const auto found =
-        DetectTracerBeads(scene.frames[static_cast<std::size_t>(c)], colours, {},
-                          &stats);
+        DetectTracerBeads(scene.frames[static_cast<std::size_t>(c)], colours, {}, &stats);
     const Score2D s = Score(scene, c, found);
     std::printf(
         "cam%d: noise %.2f, radius %.2f px, %d blobs, %d tracers well seen, %d found, %d "
         "detections, %d ghosts; centre RMS %.3f px (outline), %.3f px (blob centroid)\n",
-        c + 1, stats.noise, stats.radius_px, stats.blobs, s.truth, s.found, s.detections,
-        s.ghosts, std::sqrt(s.circle_sq / s.found), std::sqrt(s.centroid_sq / s.found));
+        c + 1, stats.noise, stats.radius_px, stats.blobs, s.truth, s.found, s.detections, s.ghosts,
+        std::sqrt(s.circle_sq / s.found), std::sqrt(s.centroid_sq / s.found));
     total.truth += s.truth;
     total.found += s.found;
     total.ghosts += s.ghosts;
@@ -130,8 +129,9 @@ TEST(TracerBeads, OutlinesFindTheWellSeenTracersAndCentreThemBetterThanBlobCentr
   }
   ASSERT_GT(total.truth, 40);
   EXPECT_GE(total.found, 0.95 * total.truth);
-  // In one camera a ghost is a circle on no tracer; the three-camera match removes most.
-  EXPECT_LE(total.ghosts, 0.05 * total.detections);
+  // In one camera a ghost is a circle on no tracer (short arcs, from 0.2 of the perimeter, are
+  // kept for the match); the three-camera match removes them (3-D ghosts: the next test).
+  EXPECT_LE(total.ghosts, 0.1 * total.detections);
   const double circle_rms = std::sqrt(total.circle_sq / total.found);
   const double centroid_rms = std::sqrt(total.centroid_sq / total.found);
   EXPECT_LT(circle_rms, 0.5 * centroid_rms);
@@ -283,12 +283,13 @@ struct ContrastCase {
 ContrastCase TouchingPair(double angle_deg) {
   synth::SceneRenderOptions look = LabLook();
   const Eigen::Vector3d bulk = look.bead_rgb;
-  const Eigen::Vector3d blue =
-      Eigen::Vector3d::UnitZ() - Eigen::Vector3d::UnitZ().dot(bulk.normalized()) * bulk.normalized();
+  const Eigen::Vector3d blue = Eigen::Vector3d::UnitZ() -
+                               Eigen::Vector3d::UnitZ().dot(bulk.normalized()) * bulk.normalized();
   const double angle = angle_deg * M_PI / 180;
-  look.tracer_rgb = bulk.norm() * (std::cos(angle) * bulk.normalized() + std::sin(angle) * blue.normalized());
-  const synth::PinholeCamera camera =
-      synth::PinholeCamera::LookAt({0, 0, 0.3}, {0, 0, 0}, Eigen::Vector3d::UnitY(), 1700, {120, 90});
+  look.tracer_rgb =
+      bulk.norm() * (std::cos(angle) * bulk.normalized() + std::sin(angle) * blue.normalized());
+  const synth::PinholeCamera camera = synth::PinholeCamera::LookAt(
+      {0, 0, 0.3}, {0, 0, 0}, Eigen::Vector3d::UnitY(), 1700, {120, 90});
   std::vector<synth::Sphere> beads;
   for (int i = -3; i <= 3; ++i) {  // the bed below
     for (int j = -2; j <= 2; ++j) {

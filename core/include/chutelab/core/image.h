@@ -66,14 +66,16 @@ class ImageSequence {
   const std::vector<std::string>& files() const { return files_; }
   const std::string& pattern() const { return pattern_; }
 
-  // Reads frame `index`; frames must all share the size and depth of the first one read.
-  cv::Mat Read(std::size_t index) const;
+  // Reads frame `index` (`keep_colour`: as ReadImageKeepingColour); frames must all share the
+  // size, depth and channels of the first one read.
+  cv::Mat Read(std::size_t index, bool keep_colour = false) const;
 
  private:
   std::string pattern_;
   std::vector<std::string> files_;
   mutable cv::Size size_;
   mutable int depth_ = -1;
+  mutable int channels_ = 1;
 };
 
 }  // namespace chutelab

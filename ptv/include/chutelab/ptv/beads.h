@@ -33,7 +33,7 @@ struct BeadColours {
   Eigen::Vector3d bulk = Eigen::Vector3d::Constant(1 / std::sqrt(3.0));
   Eigen::Vector3d tracer = Eigen::Vector3d::UnitX();
   Eigen::Vector3d axis = Eigen::Vector3d::UnitX();
-  double contrast = 0;             // axis . tracer: sine of the tracer's angle to bulk and white
+  double contrast = 0;  // axis . tracer: sine of the tracer's angle to bulk and white
   // The bulk's component orthogonal to the tracer colour: where it beats the tracer signal,
   // a pixel is more bulk than tracer (used to tell a tracer's outline from its shading).
   Eigen::Vector3d bulk_axis = Eigen::Vector3d::UnitY();
@@ -73,8 +73,9 @@ struct BeadDetectionOptions {
   // most of their outline in the largest blobs), then accepted within [0.85, 1.2] times it.
   double min_radius_px = 0;
   double max_radius_px = 0;
-  // A circle is a tracer image when edge points cover at least this share of its perimeter.
-  double min_arc_share = 0.3;
+  // A circle is a tracer image when edge points cover at least this share of its perimeter
+  // (below half, its centre is refitted at the frame's typical radius).
+  double min_arc_share = 0.2;
   // Edge points within this distance (px) of a circle belong to it.
   double inlier_px = 0.6;
   bool IsValid(std::string* why) const;
@@ -90,7 +91,7 @@ struct BeadImage {
   double rms_px = 0;     // outline points' RMS distance from the circle
   std::vector<Eigen::Vector2d> outline;
   Eigen::Vector2d blob_centroid = Eigen::Vector2d::Zero();  // signal-weighted, px
-  float peak = 0;  // brightest signal in the blob (counts)
+  float peak = 0;                                           // brightest signal in the blob (counts)
 };
 
 struct BeadDetectionStats {
@@ -120,7 +121,7 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
 struct SphereFit {
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
   double offset_px = 0;  // the outline offset used (fitted or held)
-  double rms_px = 0;  // outline points' RMS distance from the fitted silhouettes
+  double rms_px = 0;     // outline points' RMS distance from the fitted silhouettes
   Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();  // from the residual scatter, m^2
   int points = 0;
   bool converged = false;

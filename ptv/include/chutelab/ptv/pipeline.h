@@ -15,6 +15,7 @@
 #include "chutelab/core/config.h"
 #include "chutelab/core/image.h"
 #include "chutelab/core/progress.h"
+#include "chutelab/ptv/beads.h"
 #include "chutelab/ptv/correspondence.h"
 #include "chutelab/ptv/detection.h"
 #include "chutelab/ptv/settings.h"
@@ -29,8 +30,25 @@ struct BackgroundOptions {
   bool IsValid(std::string* why) const;
 };
 
+// The paper's kind of recording (issue 29): colour frames in which every bead shows and the
+// tracers differ from the bulk only by colour. Tracers are found by their outlines (beads.h) and
+// each 3-D point is the centre of a sphere of `diameter_m` fitted to them in every camera that
+// matched it; the grey detection, background and iterative reconstruction are not used.
+struct BeadPtvOptions {
+  bool enabled = false;
+  double diameter_m = 3e-3;
+  // The colours, RGB; unset (negative) ones are fitted to auto_sample_frames frames per camera.
+  Eigen::Vector3d bulk_rgb = Eigen::Vector3d::Constant(-1);
+  Eigen::Vector3d tracer_rgb = Eigen::Vector3d::Constant(-1);
+  BayerPattern bayer = BayerPattern::kNone;  // frames stored as this camera's mosaic
+  BeadColourOptions colours;
+  BeadDetectionOptions detection;
+  bool IsValid(std::string* why) const;
+};
+
 struct PtvOptions {
   DetectionOptions detection;
+  BeadPtvOptions beads;
   BackgroundOptions background;
   CorrespondenceOptions correspondence;
   TrackingOptions tracking;
@@ -69,6 +87,7 @@ struct PtvSummary {
   std::vector<ChosenSetting> chosen;
   PtvOptions used;  // the options the run used, chosen settings applied
   TrackingSummary tracking;
+  std::string bead_colours;  // bead mode: the colours used (BeadColours::Describe)
   double read_detect_s = 0, match_s = 0, track_s = 0, total_s = 0;
   std::string BriefReport() const;
 };
