@@ -123,6 +123,7 @@ void ReadPtvOptions(const ConfigNode& node, PtvOptions* o) {
   beads.Get("bulk_rgb", &o->beads.bulk_rgb);
   beads.Get("tracer_rgb", &o->beads.tracer_rgb);
   beads.GetEnum("bayer", &o->beads.bayer, kBayerPatternNames);
+  beads.Get("blob_centroids", &o->beads.blob_centroids);
   beads.Get("min_brightness", &o->beads.colours.min_brightness);
   beads.Get("min_angle_deg", &o->beads.colours.min_angle_deg);
   const ConfigNode found = beads.Child("detection");
@@ -373,9 +374,11 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
         auto& particles = detected[task / 3][c];
         particles.clear();
         for (const BeadImage& bead : found) {
+          const Eigen::Vector2d& at =
+              options.beads.blob_centroids ? bead.blob_centroid : bead.centre;
           Particle2D p;
-          p.x = static_cast<float>(bead.centre.x());
-          p.y = static_cast<float>(bead.centre.y());
+          p.x = static_cast<float>(at.x());
+          p.y = static_cast<float>(at.y());
           p.peak = p.intensity = bead.peak;
           p.area_px = static_cast<int>(M_PI * bead.radius_px * bead.radius_px);
           particles.push_back(p);
@@ -396,7 +399,7 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
       } else {
         matched[i] = matcher.Match(detected[i], &stats[i]);
       }
-      if (!beads) return;
+      if (!beads || options.beads.blob_centroids) return;
       // Each point the centre of the sphere whose outlines the matched images show.
       for (Match3D& m : matched[i]) {
         std::vector<std::vector<Eigen::Vector2d>> outlines(3);

@@ -13,6 +13,7 @@
 #include "chutelab/core/output.h"
 #include "chutelab/core/text_table.h"
 #include "chutelab/dem/run_file.h"
+#include "chutelab/dem/scene.h"
 #include "chutelab/synth/piv_geometry.h"
 #include "chutelab/synth/recordings.h"
 #include "recordings_internal.h"
@@ -249,14 +250,21 @@ std::string RecordDemBeads(const H5File& file, const dem::RunInfo& run,
   if (run.views.empty()) {
     throw InputError(run_path + ": no views/ to render every bead from (set dem.run.view)");
   }
-  if (tracers.id.empty()) {
-    throw InputError(run_path + ": no tracers/ (set dem.feed.tracer_fraction > 0)");
+  if (tracers.id.empty() && !(options.tracer_fraction > 0)) {
+    throw InputError(run_path +
+                     ": no tracers/ (set dem.feed.tracer_fraction > 0, or "
+                     "render_dem.beads.tracer_fraction)");
   }
   if (static_cast<int>(run.views.size()) < options.frames) {
     throw InputError(fmt::format("{}: {} view frames; render_dem.beads.frames = {}", run_path,
                                  run.views.size(), options.frames));
   }
   const std::set<std::int64_t> tracer_ids(tracers.id.begin(), tracers.id.end());
+  dem::FeedOptions every;
+  every.tracer_fraction = options.tracer_fraction;
+  auto is_tracer = [&](std::int64_t id) {
+    return options.tracer_fraction > 0 ? every.IsTracer(id) : tracer_ids.count(id) > 0;
+  };
   const auto rig = LoadRig(options.rig);
   std::vector<SceneRenderer> renderers;
   for (const RigCamera& cam : rig) {
@@ -273,7 +281,7 @@ std::string RecordDemBeads(const H5File& file, const dem::RunInfo& run,
     const dem::Snapshot view =
         dem::ReadSnapshot(file, run.views[static_cast<std::size_t>(f)].name, "views");
     std::vector<Sphere> beads = SpheresOf(view);
-    for (Sphere& bead : beads) bead.tracer = tracer_ids.count(bead.id) > 0;
+    for (Sphere& bead : beads) bead.tracer = is_tracer(bead.id);
     if (!beads.empty()) diameter = 2 * beads.front().radius;
     std::map<std::int64_t, std::vector<double>> share;  // per tracer, per camera
     for (std::size_t c = 0; c < rig.size(); ++c) {
@@ -388,6 +396,10 @@ DemRecordingOptions DemRecordingOptions::FromConfig(const ConfigNode& node) {
   b.GetEnum("world", &beads.world, kWorldFrameNames);
   b.Get("plate_z_m", &beads.plate_z_m);
   b.Get("frames", &beads.frames);
+  b.Get("tracer_fraction", &beads.tracer_fraction);
+  if (!(beads.tracer_fraction >= 0 && beads.tracer_fraction <= 1)) {
+    b.Fail("tracer_fraction", "must be in [0, 1]");
+  }
   ReadSceneRenderOptions(b.Child("render"), &beads.render);
   if (beads.frames < 1) b.Fail("frames", "must be >= 1");
   if (!std::isfinite(beads.plate_z_m)) b.Fail("plate_z_m", "must be finite");

@@ -41,6 +41,9 @@ struct BeadPtvOptions {
   Eigen::Vector3d bulk_rgb = Eigen::Vector3d::Constant(-1);
   Eigen::Vector3d tracer_rgb = Eigen::Vector3d::Constant(-1);
   BayerPattern bayer = BayerPattern::kNone;  // frames stored as this camera's mosaic
+  // The baseline blob-based trackers give, for comparison: the signal-weighted centroid of each
+  // tracer's blob matched and triangulated as it is, no sphere fit.
+  bool blob_centroids = false;
   BeadColourOptions colours;
   BeadDetectionOptions detection;
   bool IsValid(std::string* why) const;

@@ -110,8 +110,12 @@ struct DemBeadRecordingOptions {
   bool enabled = false;  // needs a run with views/ (dem.run.view)
   std::string rig;       // required when enabled: the PTV cameras
   WorldFrame world = WorldFrame::kPlate;
-  double plate_z_m = 0;       // as in DemPtvRecordingOptions
-  int frames = 200;           // the first `frames` view frames
+  double plate_z_m = 0;  // as in DemPtvRecordingOptions
+  int frames = 200;      // the first `frames` view frames
+  // Which beads are the coloured ones: 0 = the run's tracers (tracers/); else every
+  // round(1 / tracer_fraction)-th id, the DEM's own rule (tracers move as the bulk does, so the
+  // choice is the render's: a run made with few tracers can be filmed with more).
+  double tracer_fraction = 0;
   SceneRenderOptions render;  // light_towards and the wall in the chute frame
   DemBeadRecordingOptions();
 };
