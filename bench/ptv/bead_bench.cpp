@@ -11,6 +11,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 
 #include "bead_scene.h"
 #include "chutelab/ptv/beads.h"
@@ -65,13 +66,22 @@ int main(int argc, char** argv) {
     return o;
   }());
   const auto cameras = rig.pointers();
-  std::vector<double> detect_s, match_s, fit_s, total_s;
+  // As `chutelab ptv` does: the tracer images' radius measured once per camera.
+  std::vector<ptv::BeadDetectionOptions> detection(3);
+  for (int c = 0; c < 3; ++c) {
+    ptv::BeadDetectionStats stats;
+    ptv::DetectTracerBeads(frames[c], colours, {}, &stats);
+    detection[c].min_radius_px = 0.85 * stats.radius_px;
+    detection[c].max_radius_px = 1.15 * stats.radius_px;
+  }
+  std::vector<double> detect_s, match_s, fit_s, total_s, cpu_s;
   std::vector<std::vector<ptv::BeadImage>> found(3);
   Frame3D result;
   for (int r = 0; r < repeats; ++r) {
+    const std::clock_t cpu0 = std::clock();
     const auto t0 = Clock::now();
 #pragma omp parallel for schedule(dynamic, 1)
-    for (int c = 0; c < 3; ++c) found[c] = ptv::DetectTracerBeads(frames[c], colours, {});
+    for (int c = 0; c < 3; ++c) found[c] = ptv::DetectTracerBeads(frames[c], colours, detection[c]);
     const auto t1 = Clock::now();
     std::vector<std::vector<ptv::Particle2D>> particles(3);
     for (int c = 0; c < 3; ++c) {
@@ -108,6 +118,7 @@ int main(int argc, char** argv) {
     match_s.push_back(Seconds(t1, t2));
     fit_s.push_back(Seconds(t2, t3));
     total_s.push_back(Seconds(t0, t3));
+    cpu_s.push_back(static_cast<double>(std::clock() - cpu0) / CLOCKS_PER_SEC);
   }
   auto median = [](std::vector<double> v) {
     std::sort(v.begin(), v.end());
@@ -137,14 +148,16 @@ int main(int argc, char** argv) {
     centroid_bias += result.centroids[m].z() - on->centre.z();
   }
   std::printf(
-      "| threads | detect ms (3 cameras) | match ms | sphere fits ms | frame ms | frames/s | 3-D "
-      "points | ghosts | sphere RMS / bias z (mm) | centroid RMS / bias z (mm) |\n");
-  std::printf("|---|---|---|---|---|---|---|---|---|---|\n");
+      "| threads | detect ms (3 cameras) | match ms | sphere fits ms | frame ms | frames/s | CPU "
+      "ms a frame | 3-D points | ghosts | sphere RMS / bias z (mm) | centroid RMS / bias z (mm) "
+      "|\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|\n");
   std::printf(
-      "| %d | %.1f | %.1f | %.1f | %.1f | %.1f | %zu | %d | %.3f / %+.3f | %.3f / %+.3f |\n",
+      "| %d | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %zu | %d | %.3f / %+.3f | %.3f / %+.3f "
+      "|\n",
       omp_get_max_threads(), 1e3 * median(detect_s), 1e3 * median(match_s), 1e3 * median(fit_s),
-      1e3 * median(total_s), 1 / median(total_s), result.spheres.size(), ghosts,
-      1e3 * std::sqrt(sq / n), 1e3 * bias / n, 1e3 * std::sqrt(centroid_sq / n),
+      1e3 * median(total_s), 1 / median(total_s), 1e3 * median(cpu_s), result.spheres.size(),
+      ghosts, 1e3 * std::sqrt(sq / n), 1e3 * bias / n, 1e3 * std::sqrt(centroid_sq / n),
       1e3 * centroid_bias / n);
   return 0;
 }

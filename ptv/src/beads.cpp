@@ -409,18 +409,23 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
       }
     }
   }
+  // A circle needs outline points over min_arc_share of its perimeter, about one a pixel.
+  const std::size_t least_points = std::max<std::size_t>(
+      8, static_cast<std::size_t>(0.8 * options.min_arc_share * 2 * M_PI * r_lo));
+  std::vector<int> free, nearby, inliers, best_members;
   for (int round = 0; round < 8; ++round) {
-    std::vector<int> free;
+    free.clear();
     for (std::size_t i = 0; i < points.size(); ++i) {
       if (!used[i]) free.push_back(static_cast<int>(i));
     }
-    if (free.size() < 8) break;
+    if (free.size() < least_points) break;
     Circle best;
-    std::vector<int> best_members;
+    best_members.clear();
     // Trials until a sample of three outline points of the best circle so far would have been
-    // drawn with 99 % odds (at least 20, at most 600).
-    int trials = 600;
-    std::vector<int> nearby, inliers;
+    // drawn with 99 % odds (at least 20, at most 600 or five a free point: the last round of a
+    // blob, on points no circle takes, ends there).
+    const int most = std::min(600, 5 * static_cast<int>(free.size()));
+    int trials = most;
     for (int trial = 0; trial < trials; ++trial) {
       const int a = free[rng.uniform(0, static_cast<int>(free.size()))];
       nearby.clear();
@@ -451,10 +456,11 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
         // Samples are local: the odds are those of the point's neighbourhood.
         const double w =
             static_cast<double>(inliers.size()) / static_cast<double>(nearby.size() + 1);
-        trials = std::clamp(static_cast<int>(std::log(0.01) / std::log1p(-w * w * w)) + 1, 20, 600);
+        trials =
+            std::clamp(static_cast<int>(std::log(0.01) / std::log1p(-w * w * w)) + 1, 20, most);
       }
     }
-    if (best_members.size() < 8) break;
+    if (best_members.size() < least_points) break;
     for (int pass = 0; pass < 2; ++pass) {
       RefineCircle(points, best_members, &best);
       best_members.clear();
@@ -592,6 +598,7 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
   // Radius range: given, or from a first pass with a wide range over the largest blobs: the median
   // radius of the circles that show most of their outline.
   double r_lo = options.min_radius_px, r_hi = options.max_radius_px;
+  s.radius_px = 0.5 * (r_lo + r_hi);
   if (r_hi <= 0) {
     std::vector<int> order(static_cast<std::size_t>(label_count - 1));
     std::iota(order.begin(), order.end(), 1);
@@ -609,11 +616,10 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
     std::vector<double> radii;
     for (const BeadImage& bead : trial) radii.push_back(bead.radius_px);
     if (radii.empty()) return {};
-    const double typical = Median(std::move(radii));
-    r_lo = 0.85 * typical;
-    r_hi = 1.2 * typical;
+    s.radius_px = Median(std::move(radii));
+    r_lo = 0.85 * s.radius_px;
+    r_hi = 1.15 * s.radius_px;
   }
-  s.radius_px = 0.5 * (r_lo + r_hi);
 
   std::vector<BeadImage> found;
   for (int label = 1; label < label_count; ++label) {

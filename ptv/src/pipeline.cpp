@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <omp.h>
 
+#include <algorithm>
 #include <chrono>
 #include <exception>
 #include <filesystem>
@@ -326,21 +327,37 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
   PtvSummary summary;
   const bool beads = options.beads.enabled;
   BeadColours colours;
+  // Bead mode: per camera, the detection with the tracer images' radius range measured once.
+  std::array<BeadDetectionOptions, 3> bead_detection;
   if (beads) {
     const BeadPtvOptions& b = options.beads;
-    if (b.bulk_rgb.minCoeff() >= 0) {
-      colours = BeadColoursFromRgb(b.bulk_rgb, b.tracer_rgb);
-    } else {
-      // Fitted to frames spread over the sequence, every camera.
-      const std::size_t count = std::min<std::size_t>(options.auto_sample_frames, total);
-      std::vector<cv::Mat> sample(3 * count);
-      ParallelFor(static_cast<int>(3 * count), [&](int task) {
-        const std::size_t k = static_cast<std::size_t>(task / 3);
-        sample[task] = ReadFrame(cameras[task % 3], task % 3, (2 * k + 1) * total / (2 * count), b);
-      });
-      colours = FitBeadColours(sample, b.colours);
-    }
+    // Frames spread over the sequence, every camera.
+    const std::size_t count = std::min<std::size_t>(options.auto_sample_frames, total);
+    std::vector<cv::Mat> sample(3 * count);
+    ParallelFor(static_cast<int>(3 * count), [&](int task) {
+      const std::size_t k = static_cast<std::size_t>(task / 3);
+      sample[task] = ReadFrame(cameras[task % 3], task % 3, (2 * k + 1) * total / (2 * count), b);
+    });
+    colours = b.bulk_rgb.minCoeff() >= 0 ? BeadColoursFromRgb(b.bulk_rgb, b.tracer_rgb)
+                                         : FitBeadColours(sample, b.colours);
     summary.bead_colours = colours.Describe();
+    for (int c = 0; c < 3; ++c) {
+      bead_detection[c] = b.detection;
+      if (b.detection.max_radius_px > 0) continue;
+      std::vector<double> radii;
+      for (std::size_t k = 0; k < count; ++k) {
+        BeadDetectionStats stats;
+        DetectTracerBeads(sample[3 * k + c], colours, b.detection, &stats);
+        if (stats.radius_px > 0) radii.push_back(stats.radius_px);
+      }
+      if (radii.empty()) continue;  // no tracer in the sample: every frame estimates its own
+      std::sort(radii.begin(), radii.end());
+      const double typical = radii[radii.size() / 2];
+      bead_detection[c].min_radius_px = 0.85 * typical;
+      bead_detection[c].max_radius_px = 1.15 * typical;
+      summary.bead_colours +=
+          fmt::format("; camera {} tracer images {:.2f} px in radius", c + 1, typical);
+    }
   } else if (options.auto_settings) {
     ChooseFromSample(cameras, models, background, &options, &summary);
     if (!options.IsValid(&why)) throw InputError("ptv (settings chosen from the data): " + why);
@@ -370,7 +387,7 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
       if (beads) {
         // Tracer images, as particles (circle centres) for the matcher.
         auto& found = bead_images[task / 3][c];
-        found = DetectTracerBeads(image, colours, options.beads.detection);
+        found = DetectTracerBeads(image, colours, bead_detection[c]);
         auto& particles = detected[task / 3][c];
         particles.clear();
         for (const BeadImage& bead : found) {

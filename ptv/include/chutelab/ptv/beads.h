@@ -70,7 +70,7 @@ struct BeadDetectionOptions {
   // Blobs of tracer signal: pixels above this many noise sigmas.
   double blob_snr = 5;
   // Radius of a tracer image (px); 0: from the frame (the median radius of the circles that show
-  // most of their outline in the largest blobs), then accepted within [0.85, 1.2] times it.
+  // most of their outline in the largest blobs), then accepted within [0.85, 1.15] times it.
   double min_radius_px = 0;
   double max_radius_px = 0;
   // A circle is a tracer image when edge points cover at least this share of its perimeter
@@ -96,7 +96,7 @@ struct BeadImage {
 
 struct BeadDetectionStats {
   double noise = 0;        // robust sigma of the signal (counts)
-  double radius_px = 0;    // the radius range's centre, given or estimated
+  double radius_px = 0;    // typical tracer image radius (estimated), or the given range's centre
   int blobs = 0;           // connected regions of tracer signal
   int edge_points = 0;     // sub-pixel outline points in them
   int rejected_blobs = 0;  // blobs in which no circle met min_arc_share
