@@ -412,7 +412,7 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
   // A circle needs outline points over min_arc_share of its perimeter, about one a pixel.
   const std::size_t least_points = std::max<std::size_t>(
       8, static_cast<std::size_t>(0.8 * options.min_arc_share * 2 * M_PI * r_lo));
-  std::vector<int> free, nearby, inliers, best_members;
+  std::vector<int> free, inliers, best_members;
   for (int round = 0; round < 8; ++round) {
     free.clear();
     for (std::size_t i = 0; i < points.size(); ++i) {
@@ -428,14 +428,12 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
     int trials = most;
     for (int trial = 0; trial < trials; ++trial) {
       const int a = free[rng.uniform(0, static_cast<int>(free.size()))];
-      nearby.clear();
-      for (const int i : neighbours[static_cast<std::size_t>(a)]) {
-        if (!used[static_cast<std::size_t>(i)]) nearby.push_back(i);
-      }
-      if (nearby.size() < 2) continue;
-      const int b = nearby[rng.uniform(0, static_cast<int>(nearby.size()))];
-      const int c = nearby[rng.uniform(0, static_cast<int>(nearby.size()))];
-      if (b == c) continue;
+      const std::vector<int>& around = neighbours[static_cast<std::size_t>(a)];
+      if (around.size() < 2) continue;
+      const int b = around[rng.uniform(0, static_cast<int>(around.size()))];
+      const int c = around[rng.uniform(0, static_cast<int>(around.size()))];
+      if (b == c || used[static_cast<std::size_t>(b)] || used[static_cast<std::size_t>(c)])
+        continue;
       Circle circle;
       if (!CircleThrough(points[a].at, points[b].at, points[c].at, &circle)) continue;
       if (circle.radius < r_lo || circle.radius > r_hi) continue;
@@ -445,7 +443,10 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
         continue;
       }
       inliers.assign(1, a);
-      for (const int i : nearby) {
+      int free_around = 0;
+      for (const int i : around) {
+        if (used[static_cast<std::size_t>(i)]) continue;
+        ++free_around;
         if (OnCircle(points[static_cast<std::size_t>(i)], circle, options.inlier_px)) {
           inliers.push_back(i);
         }
@@ -454,8 +455,7 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
         best = circle;
         best_members = inliers;
         // Samples are local: the odds are those of the point's neighbourhood.
-        const double w =
-            static_cast<double>(inliers.size()) / static_cast<double>(nearby.size() + 1);
+        const double w = static_cast<double>(inliers.size()) / static_cast<double>(free_around + 1);
         trials =
             std::clamp(static_cast<int>(std::log(0.01) / std::log1p(-w * w * w)) + 1, 20, most);
       }
