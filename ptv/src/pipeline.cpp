@@ -255,6 +255,44 @@ void ChooseFromSample(std::span<const PtvCamera> cameras,
   summary->measured = m;
 }
 
+// Camera files given in another order than their frame folders match next to nothing and give
+// a run that looks normal (issue 31). On three frames spread over the sequence, the triplets
+// found with the files as given are set against every other order of them; an order that
+// matches more than twice as many (and at least 20) is a mistake named, not a run.
+template <class Detect>
+void CheckCameraOrder(std::span<const PtvCamera> cameras,
+                      const std::vector<const calibration::CameraModel*>& models,
+                      CorrespondenceOptions probe, Detect&& detect) {
+  const std::size_t total = FrameCount(cameras[0]);
+  const std::size_t count = std::min<std::size_t>(3, total);
+  std::vector<std::array<std::vector<Particle2D>, 3>> sample(count);
+  ParallelFor(static_cast<int>(3 * count), [&](int task) {
+    const std::size_t k = static_cast<std::size_t>(task / 3);
+    sample[k][task % 3] = detect(task % 3, (2 * k + 1) * total / (2 * count));
+  });
+  probe.keep_pairs = false;
+  probe.ipr_passes = 0;
+  std::array<int, 3> order{0, 1, 2}, best_order = order;
+  std::int64_t as_given = 0, best = -1;
+  do {
+    const Matcher matcher({models[order[0]], models[order[1]], models[order[2]]}, probe);
+    std::int64_t triplets = 0;
+    for (const auto& frame : sample) triplets += static_cast<std::int64_t>(matcher.Match(frame).size());
+    if (order == std::array<int, 3>{0, 1, 2}) as_given = triplets;
+    if (triplets > best) {
+      best = triplets;
+      best_order = order;
+    }
+  } while (std::next_permutation(order.begin(), order.end()));
+  if (best < 20 || 2 * as_given >= best) return;
+  throw InputError(fmt::format(
+      "ptv: the camera files do not pair with the frame folders as given: on {} sample frames, "
+      "{} triplets as given against {} with camera 1's frames on {}, camera 2's on {}, camera "
+      "3's on {}; put the --camera files in the order of their --frames",
+      count, as_given, best, cameras[best_order[0]].file, cameras[best_order[1]].file,
+      cameras[best_order[2]].file));
+}
+
 }  // namespace
 
 PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_in,
@@ -363,6 +401,32 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
     if (!options.IsValid(&why)) throw InputError("ptv (settings chosen from the data): " + why);
   }
   summary.used = options;
+  // One camera's frame: its particles (bead mode: circle centres, or blob centroids, of the
+  // tracer images, which `found` receives).
+  auto detect = [&](int c, const cv::Mat& image, std::vector<Particle2D>* particles,
+                    std::vector<BeadImage>* found) {
+    if (!beads) {
+      DetectParticles(image, options.detection, background[c], cameras[c].mask, particles);
+      return;
+    }
+    *found = DetectTracerBeads(image, colours, bead_detection[c]);
+    particles->clear();
+    for (const BeadImage& bead : *found) {
+      const Eigen::Vector2d& at = options.beads.blob_centroids ? bead.blob_centroid : bead.centre;
+      Particle2D p;
+      p.x = static_cast<float>(at.x());
+      p.y = static_cast<float>(at.y());
+      p.peak = p.intensity = bead.peak;
+      p.area_px = static_cast<int>(M_PI * bead.radius_px * bead.radius_px);
+      particles->push_back(p);
+    }
+  };
+  CheckCameraOrder(cameras, models, options.correspondence, [&](int c, std::size_t frame) {
+    std::vector<Particle2D> particles;
+    std::vector<BeadImage> found;
+    detect(c, ReadFrame(cameras[c], c, frame, options.beads), &particles, &found);
+    return particles;
+  });
   const Matcher matcher(models, options.correspondence, any_mask ? masks : std::vector<cv::Mat>{});
   Tracker tracker(options.tracking);
   const std::size_t chunk = static_cast<std::size_t>(options.chunk_frames);
@@ -382,28 +446,8 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
     const auto t0 = Clock::now();
     ParallelFor(3 * n, [&](int task) {
       const int c = task % 3;
-      const std::size_t f = first + task / 3;
-      cv::Mat image = ReadFrame(cameras[c], c, f, options.beads);
-      if (beads) {
-        // Tracer images, as particles (circle centres) for the matcher.
-        auto& found = bead_images[task / 3][c];
-        found = DetectTracerBeads(image, colours, bead_detection[c]);
-        auto& particles = detected[task / 3][c];
-        particles.clear();
-        for (const BeadImage& bead : found) {
-          const Eigen::Vector2d& at =
-              options.beads.blob_centroids ? bead.blob_centroid : bead.centre;
-          Particle2D p;
-          p.x = static_cast<float>(at.x());
-          p.y = static_cast<float>(at.y());
-          p.peak = p.intensity = bead.peak;
-          p.area_px = static_cast<int>(M_PI * bead.radius_px * bead.radius_px);
-          particles.push_back(p);
-        }
-        return;
-      }
-      DetectParticles(image, options.detection, background[c], cameras[c].mask,
-                      &detected[task / 3][c]);
+      cv::Mat image = ReadFrame(cameras[c], c, first + task / 3, options.beads);
+      detect(c, image, &detected[task / 3][c], beads ? &bead_images[task / 3][c] : nullptr);
       if (keep_images) images[task / 3][c] = std::move(image);
     });
     const auto t1 = Clock::now();

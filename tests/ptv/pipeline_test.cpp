@@ -206,6 +206,28 @@ TEST(Pipeline, MismatchedMissingAndCorruptFramesAreNamed) {
   fs::remove_all(dir);
 }
 
+// Issue 31, item 10: camera files in another order than their frame folders matched 77 of 2191
+// particles with exit 0. Now the order that pairs them is named; the right order runs.
+TEST(Pipeline, CameraFilesInAnotherOrderThanTheFramesAreNamed) {
+  const std::string dir = TempDir("order");
+  testing::WriteSample(dir, 6, 150);
+  Loaded in = Load(dir);
+  std::swap(in.cameras[1].model, in.cameras[2].model);
+  std::swap(in.cameras[1].file, in.cameras[2].file);
+  try {
+    RunPtv(in.cameras, SampleOptions(), nullptr);
+    FAIL() << "swapped cameras ran";
+  } catch (const InputError& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("do not pair with the frame folders"), std::string::npos) << what;
+    EXPECT_NE(what.find("camera 2's on " + dir + "/cam2.yaml"), std::string::npos) << what;
+  }
+  Loaded right = Load(dir);
+  const PtvSummary summary = RunPtv(right.cameras, SampleOptions(), nullptr);
+  EXPECT_GT(summary.particles_3d, 6 * 100);
+  fs::remove_all(dir);
+}
+
 TEST(Pipeline, ConfigReadsEveryOptionAndRejectsBadValues) {
   Config config = Config::FromString(
       "ptv:\n  correspondence: {tolerance_px: 0.7, keep_pairs: true, ipr_passes: 2,\n"
