@@ -255,17 +255,35 @@ struct EdgePoint {
   Eigen::Vector2d uphill;  // unit gradient: toward the brighter (tracer) side
 };
 
-float Bilinear(const cv::Mat& image, double x, double y) {
+// The four pixels around (x, y), clamped into the image, and the weights between them.
+struct Corners {
+  int x0, y0, x1, y1;
+  double fx, fy;
+  // `value(row, col)` returns a double or an Eigen vector (evaluated here, not an expression).
+  template <class Value>
+  auto Blend(const Value& value) const -> decltype(value(0, 0)) {
+    const decltype(value(0, 0)) top = (1 - fx) * value(y0, x0) + fx * value(y0, x1);
+    const decltype(value(0, 0)) bottom = (1 - fx) * value(y1, x0) + fx * value(y1, x1);
+    return (1 - fy) * top + fy * bottom;
+  }
+};
+Corners CornersOf(const cv::Mat& image, double x, double y) {
   x = std::clamp(x, 0.0, image.cols - 1.0);
   y = std::clamp(y, 0.0, image.rows - 1.0);
-  const int x0 = std::min(static_cast<int>(x), std::max(0, image.cols - 2));
-  const int y0 = std::min(static_cast<int>(y), std::max(0, image.rows - 2));
-  const int x1 = std::min(x0 + 1, image.cols - 1), y1 = std::min(y0 + 1, image.rows - 1);
-  const double fx = x - x0, fy = y - y0;
-  const float* r0 = image.ptr<float>(y0);
-  const float* r1 = image.ptr<float>(y1);
-  return static_cast<float>((1 - fy) * ((1 - fx) * r0[x0] + fx * r0[x1]) +
-                            fy * ((1 - fx) * r1[x0] + fx * r1[x1]));
+  Corners c;
+  c.x0 = std::min(static_cast<int>(x), std::max(0, image.cols - 2));
+  c.y0 = std::min(static_cast<int>(y), std::max(0, image.rows - 2));
+  c.x1 = std::min(c.x0 + 1, image.cols - 1);
+  c.y1 = std::min(c.y0 + 1, image.rows - 1);
+  c.fx = x - c.x0;
+  c.fy = y - c.y0;
+  return c;
+}
+
+float Bilinear(const cv::Mat& image, double x, double y) {
+  return static_cast<float>(CornersOf(image, x, y).Blend([&](int row, int col) {
+    return static_cast<double>(image.at<float>(row, col));
+  }));
 }
 
 // A lit sphere darkens steeply toward its limb: the surface turns away from the light as
@@ -314,22 +332,14 @@ Eigen::Vector2d OutlineCrossing(const cv::Mat& signal, const Eigen::Vector2d& at
 
 // The BGR pixel at (x, y), interpolated, in counts.
 Eigen::Vector3d BilinearBgr(const cv::Mat& bgr, double x, double y) {
-  x = std::clamp(x, 0.0, bgr.cols - 1.0);
-  y = std::clamp(y, 0.0, bgr.rows - 1.0);
-  const int x0 = std::min(static_cast<int>(x), std::max(0, bgr.cols - 2));
-  const int y0 = std::min(static_cast<int>(y), std::max(0, bgr.rows - 2));
-  const int x1 = std::min(x0 + 1, bgr.cols - 1), y1 = std::min(y0 + 1, bgr.rows - 1);
-  const double fx = x - x0, fy = y - y0;
-  auto at = [&](int row, int col) {
+  return CornersOf(bgr, x, y).Blend([&](int row, int col) {
     if (bgr.depth() == CV_16U) {
       const cv::Vec3w v = bgr.at<cv::Vec3w>(row, col);
       return Eigen::Vector3d(v[0], v[1], v[2]);
     }
     const cv::Vec3b v = bgr.at<cv::Vec3b>(row, col);
     return Eigen::Vector3d(v[0], v[1], v[2]);
-  };
-  return (1 - fy) * ((1 - fx) * at(y0, x0) + fx * at(y0, x1)) +
-         fy * ((1 - fx) * at(y1, x0) + fx * at(y1, x1));
+  });
 }
 
 struct Circle {

@@ -277,7 +277,8 @@ void CheckCameraOrder(std::span<const PtvCamera> cameras,
   do {
     const Matcher matcher({models[order[0]], models[order[1]], models[order[2]]}, probe);
     std::int64_t triplets = 0;
-    for (const auto& frame : sample) triplets += static_cast<std::int64_t>(matcher.Match(frame).size());
+    for (const auto& frame : sample)
+      triplets += static_cast<std::int64_t>(matcher.Match(frame).size());
     if (order == std::array<int, 3>{0, 1, 2}) as_given = triplets;
     if (triplets > best) {
       best = triplets;
