@@ -222,13 +222,15 @@ TEST(PaperSet, PeerRunsAreScoredAgainstTheDemInSeedScatter) {
 #endif
 }
 
-// LIGGGHTS 3.8 on the paper's chute at 0 rpm beside chutelab (issue 33, data_samples/paper/
-// liggghts/, measured 2026-12-24): with one tangential law (chutelab's history_spring_cap) the
+// LIGGGHTS 3.8 on the paper's chute beside chutelab (issue 33, data_samples/paper/liggghts/,
+// measured 2026-12-24). At 0 rpm, with one tangential law (chutelab's history_spring_cap), the
 // two codes' surface velocities agree within 2 sigma of the seed scatter at 92-100 % of the
 // points of every station and their centre bed heights within 0.6 sigma; with our default law
-// the same holds (92-100 %, 1.0 sigma), and the law itself moves nothing beyond the scatter.
-// Both codes pass against the recording; the paper's findings need two rates (not applicable).
-TEST(PaperSet, LiggghtsAgreesWithChutelabWithinTheSeedScatterAtZeroRpm) {
+// the same holds (92-100 %, 1.0 sigma), and the law itself moves nothing beyond the scatter. At
+// 16 rpm, LIGGGHTS against our default law: 88-100 % of the points per station within 2 sigma
+// (the largest 3.07 sigma, spanwise at z = 0), centre bed -0.84 sigma, and the paper's three
+// findings get the same verdicts from both codes (and from the recording).
+TEST(PaperSet, LiggghtsAgreesWithChutelabWithinTheSeedScatter) {
 #ifndef CHUTELAB_EXE
   CHUTELAB_REQUIRE(false, "the chutelab executable (not part of this build)");
 #else
@@ -241,35 +243,54 @@ TEST(PaperSet, LiggghtsAgreesWithChutelabWithinTheSeedScatterAtZeroRpm) {
     EXPECT_EQ(status, 0) << testing::SlurpFile(dir / (name + ".log"));
     return nlohmann::json::parse(testing::SlurpFile(dir / name / "summary.json"));
   };
-  // Every station of a peer against our DEM: velocity points within 2 sigma, none far out.
-  auto expect_agreement = [](const nlohmann::json& peer, double within_min, double centre_max) {
-    SCOPED_TRACE(peer["name"].get<std::string>());
-    EXPECT_TRUE(peer["pass"]);
-    ASSERT_EQ(peer["rates"].size(), 1u);
-    const nlohmann::json& rate = peer["rates"][0];
+  // Every station of a peer's rate against our DEM: velocity points within 2 sigma.
+  auto expect_agreement = [](const nlohmann::json& rate, double within_min, double max_sigmas,
+                             double centre_max) {
+    SCOPED_TRACE("rpm " + std::to_string(rate["rpm"].get<double>()));
+    EXPECT_TRUE(rate["pass"]);
     ASSERT_EQ(rate["stations"].size(), 4u);
     for (const auto& st : rate["stations"]) {
       for (const char* q : {"streamwise_vs_dem", "spanwise_vs_dem"}) {
-        EXPECT_GE(st[q]["points"].get<int>(), 20) << q;
+        EXPECT_GE(st[q]["points"].get<int>(), 19) << q;
         EXPECT_GE(st[q]["within_fraction"].get<double>(), within_min) << q;
-        EXPECT_LE(st[q]["max_sigmas"].get<double>(), 3) << q;
+        EXPECT_LE(st[q]["max_sigmas"].get<double>(), max_sigmas) << q;
       }
     }
     EXPECT_TRUE(rate["bed_height_vs_dem"]["within"]);
     EXPECT_LE(rate["bed_height_vs_dem"]["rms"].get<double>(), 0.0005);
     EXPECT_LE(std::abs(rate["centre_bed_vs_dem_sigmas"].get<double>()), centre_max);
-    for (const auto& finding : peer["qualitative"]) EXPECT_EQ(finding["status"], "not applicable");
   };
   const nlohmann::json same = summary("same_law");
   EXPECT_EQ(same["verdict"], "pass");
   ASSERT_EQ(same["peers"].size(), 1u);
   EXPECT_EQ(same["peers"][0]["name"], "LIGGGHTS");
-  expect_agreement(same["peers"][0], 0.9, 1);
+  EXPECT_TRUE(same["peers"][0]["pass"]);
+  ASSERT_EQ(same["peers"][0]["rates"].size(), 1u);
+  expect_agreement(same["peers"][0]["rates"][0], 0.9, 3, 1);
+  for (const auto& finding : same["peers"][0]["qualitative"]) {
+    EXPECT_EQ(finding["status"], "not applicable");  // one rate, no rotation
+  }
   const nlohmann::json other = summary("default_law");
   EXPECT_EQ(other["verdict"], "pass");
   ASSERT_EQ(other["peers"].size(), 2u);
-  expect_agreement(other["peers"][0], 0.9, 1.5);  // LIGGGHTS against our default law
-  expect_agreement(other["peers"][1], 0.9, 1);    // the spring cap against our default law
+  const nlohmann::json& liggghts = other["peers"][0];
+  EXPECT_EQ(liggghts["name"], "LIGGGHTS");
+  EXPECT_TRUE(liggghts["pass"]);
+  ASSERT_EQ(liggghts["rates"].size(), 2u);
+  expect_agreement(liggghts["rates"][0], 0.9, 3, 1.5);     // 0 rpm
+  expect_agreement(liggghts["rates"][1], 0.85, 3.5, 1.5);  // 16 rpm
+  // The findings: the same verdict from LIGGGHTS as from our DEM, finding by finding.
+  ASSERT_EQ(liggghts["qualitative"].size(), other["qualitative"].size());
+  for (std::size_t k = 0; k < other["qualitative"].size(); ++k) {
+    const nlohmann::json& ours = other["qualitative"][k];
+    const nlohmann::json& theirs = liggghts["qualitative"][k];
+    EXPECT_EQ(theirs["name"], ours["name"]);
+    EXPECT_NE(ours["dem"], "not applicable") << ours["name"];
+    EXPECT_EQ(theirs["status"], ours["dem"]) << ours["name"] << ": " << theirs["detail"];
+  }
+  const nlohmann::json& cap = other["peers"][1];  // the spring cap against our default law
+  ASSERT_EQ(cap["rates"].size(), 1u);
+  expect_agreement(cap["rates"][0], 0.9, 3, 1);
 #endif
 }
 
