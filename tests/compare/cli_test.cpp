@@ -227,9 +227,11 @@ TEST(PaperSet, PeerRunsAreScoredAgainstTheDemInSeedScatter) {
 // two codes' surface velocities agree within 2 sigma of the seed scatter at 92-100 % of the
 // points of every station and their centre bed heights within 0.6 sigma; with our default law
 // the same holds (92-100 %, 1.0 sigma), and the law itself moves nothing beyond the scatter. At
-// 16 rpm, LIGGGHTS against our default law: 88-100 % of the points per station within 2 sigma
-// (the largest 3.07 sigma, spanwise at z = 0), centre bed -0.84 sigma, and the paper's three
-// findings get the same verdicts from both codes (and from the recording).
+// 16 rpm with one law: 162 of 168 points within 2 sigma (84-100 % per station, the largest 2.56
+// sigma), centre bed -1.12 sigma; against our default law 163 of 168 (the largest 3.07 sigma),
+// -0.84 sigma; our two laws against each other 161 of 168, +0.28 sigma. The paper's three
+// findings get the same verdicts from every run (and from the recording). A normal scatter puts
+// 95.4 % of the points within 2 sigma.
 TEST(PaperSet, LiggghtsAgreesWithChutelabWithinTheSeedScatter) {
 #ifndef CHUTELAB_EXE
   CHUTELAB_REQUIRE(false, "the chutelab executable (not part of this build)");
@@ -243,19 +245,24 @@ TEST(PaperSet, LiggghtsAgreesWithChutelabWithinTheSeedScatter) {
     EXPECT_EQ(status, 0) << testing::SlurpFile(dir / (name + ".log"));
     return nlohmann::json::parse(testing::SlurpFile(dir / name / "summary.json"));
   };
-  // Every station of a peer's rate against our DEM: velocity points within 2 sigma.
+  // Every station of a peer's rate against our DEM: velocity points within 2 sigma, per
+  // station and over the rate's eight profiles (>= 93 %: a normal scatter gives 95.4 %).
   auto expect_agreement = [](const nlohmann::json& rate, double within_min, double max_sigmas,
                              double centre_max) {
     SCOPED_TRACE("rpm " + std::to_string(rate["rpm"].get<double>()));
     EXPECT_TRUE(rate["pass"]);
     ASSERT_EQ(rate["stations"].size(), 4u);
+    double points = 0, within = 0;
     for (const auto& st : rate["stations"]) {
       for (const char* q : {"streamwise_vs_dem", "spanwise_vs_dem"}) {
         EXPECT_GE(st[q]["points"].get<int>(), 19) << q;
         EXPECT_GE(st[q]["within_fraction"].get<double>(), within_min) << q;
         EXPECT_LE(st[q]["max_sigmas"].get<double>(), max_sigmas) << q;
+        points += st[q]["points"].get<int>();
+        within += st[q]["within_fraction"].get<double>() * st[q]["points"].get<int>();
       }
     }
+    EXPECT_GE(within / points, 0.93);
     EXPECT_TRUE(rate["bed_height_vs_dem"]["within"]);
     EXPECT_LE(rate["bed_height_vs_dem"]["rms"].get<double>(), 0.0005);
     EXPECT_LE(std::abs(rate["centre_bed_vs_dem_sigmas"].get<double>()), centre_max);
@@ -265,11 +272,21 @@ TEST(PaperSet, LiggghtsAgreesWithChutelabWithinTheSeedScatter) {
   ASSERT_EQ(same["peers"].size(), 1u);
   EXPECT_EQ(same["peers"][0]["name"], "LIGGGHTS");
   EXPECT_TRUE(same["peers"][0]["pass"]);
-  ASSERT_EQ(same["peers"][0]["rates"].size(), 1u);
-  expect_agreement(same["peers"][0]["rates"][0], 0.9, 3, 1);
-  for (const auto& finding : same["peers"][0]["qualitative"]) {
-    EXPECT_EQ(finding["status"], "not applicable");  // one rate, no rotation
-  }
+  ASSERT_EQ(same["peers"][0]["rates"].size(), 2u);
+  expect_agreement(same["peers"][0]["rates"][0], 0.9, 3, 1);    // 0 rpm
+  expect_agreement(same["peers"][0]["rates"][1], 0.8, 3, 1.5);  // 16 rpm
+  // The findings: the same verdict from LIGGGHTS as from our DEM, finding by finding.
+  auto expect_same_findings = [](const nlohmann::json& report, const nlohmann::json& peer) {
+    ASSERT_EQ(peer["qualitative"].size(), report["qualitative"].size());
+    for (std::size_t k = 0; k < report["qualitative"].size(); ++k) {
+      const nlohmann::json& ours = report["qualitative"][k];
+      const nlohmann::json& theirs = peer["qualitative"][k];
+      EXPECT_EQ(theirs["name"], ours["name"]);
+      EXPECT_NE(ours["dem"], "not applicable") << ours["name"];
+      EXPECT_EQ(theirs["status"], ours["dem"]) << ours["name"] << ": " << theirs["detail"];
+    }
+  };
+  expect_same_findings(same, same["peers"][0]);
   const nlohmann::json other = summary("default_law");
   EXPECT_EQ(other["verdict"], "pass");
   ASSERT_EQ(other["peers"].size(), 2u);
@@ -279,18 +296,13 @@ TEST(PaperSet, LiggghtsAgreesWithChutelabWithinTheSeedScatter) {
   ASSERT_EQ(liggghts["rates"].size(), 2u);
   expect_agreement(liggghts["rates"][0], 0.9, 3, 1.5);     // 0 rpm
   expect_agreement(liggghts["rates"][1], 0.85, 3.5, 1.5);  // 16 rpm
-  // The findings: the same verdict from LIGGGHTS as from our DEM, finding by finding.
-  ASSERT_EQ(liggghts["qualitative"].size(), other["qualitative"].size());
-  for (std::size_t k = 0; k < other["qualitative"].size(); ++k) {
-    const nlohmann::json& ours = other["qualitative"][k];
-    const nlohmann::json& theirs = liggghts["qualitative"][k];
-    EXPECT_EQ(theirs["name"], ours["name"]);
-    EXPECT_NE(ours["dem"], "not applicable") << ours["name"];
-    EXPECT_EQ(theirs["status"], ours["dem"]) << ours["name"] << ": " << theirs["detail"];
-  }
-  const nlohmann::json& cap = other["peers"][1];  // the spring cap against our default law
-  ASSERT_EQ(cap["rates"].size(), 1u);
+  expect_same_findings(other, liggghts);
+  // Our two tangential laws against each other: 198 of 200 and 161 of 168 points within 2 sigma.
+  const nlohmann::json& cap = other["peers"][1];
+  ASSERT_EQ(cap["rates"].size(), 2u);
   expect_agreement(cap["rates"][0], 0.9, 3, 1);
+  expect_agreement(cap["rates"][1], 0.85, 3, 1);
+  expect_same_findings(other, cap);
 #endif
 }
 

@@ -10,7 +10,9 @@ compare:
        peers: [{name: LIGGGHTS, dem: liggghts_rpm0.h5},
                {name: chutelab history_spring_cap, dem: chutelab_spring_cap_rpm0.h5}]}
     - {rpm: 16, piv: ../rpm16/piv.h5, piv_geometry: ../rpm16/geometry.yaml, bed: ../rpm16/bed.h5,
-       dem: ../rpm16/dem.h5, peers: [{name: LIGGGHTS, dem: liggghts_rpm16.h5}]}
+       dem: ../rpm16/dem.h5,
+       peers: [{name: LIGGGHTS, dem: liggghts_rpm16.h5},
+               {name: chutelab history_spring_cap, dem: chutelab_spring_cap_rpm16.h5}]}
   stations: [0, 0.2, 0.4, 0.6]
   profile: {half_width: 0.035, spacing: 0.0025}
   bed: {band_centre: 0, band_width: 0.005, spacing: 0.005}

@@ -3,11 +3,13 @@
 # PIV and PTV, ../rpmN) against chutelab with that law (seed 1), and LIGGGHTS as a peer, scored
 # against the experiment and against chutelab in sigma of the seed-to-seed scatter.
 #   chutelab compare --config data_samples/paper/liggghts/validation_same_law.yaml --out report/
-# Rates that ./make has run so far: 0 rpm (docs/validation.md, "LIGGGHTS beside chutelab").
+# Rates that ./make has run so far: 0 and 16 rpm (docs/validation.md, "LIGGGHTS beside chutelab").
 compare:
   runs:
     - {rpm: 0, piv: ../rpm0/piv.h5, piv_geometry: ../rpm0/geometry.yaml, bed: ../rpm0/bed.h5,
        dem: chutelab_spring_cap_rpm0.h5, peers: [{name: LIGGGHTS, dem: liggghts_rpm0.h5}]}
+    - {rpm: 16, piv: ../rpm16/piv.h5, piv_geometry: ../rpm16/geometry.yaml, bed: ../rpm16/bed.h5,
+       dem: chutelab_spring_cap_rpm16.h5, peers: [{name: LIGGGHTS, dem: liggghts_rpm16.h5}]}
   stations: [0, 0.2, 0.4, 0.6]
   profile: {half_width: 0.035, spacing: 0.0025}
   bed: {band_centre: 0, band_width: 0.005, spacing: 0.005}
