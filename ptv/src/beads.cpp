@@ -211,23 +211,18 @@ BeadColours FitBeadColours(std::span<const cv::Mat> frames, const BeadColourOpti
   return fit;
 }
 
-namespace {
-cv::Mat Component(const cv::Mat& bgr, const Eigen::Vector3d& axis, const char* what) {
+cv::Mat TracerSignal(const cv::Mat& bgr, const BeadColours& colours) {
   if (bgr.channels() != 3 || (bgr.depth() != CV_8U && bgr.depth() != CV_16U)) {
-    throw InputError(fmt::format("{}: an 8- or 16-bit colour image is needed", what));
+    throw InputError("tracer signal: an 8- or 16-bit colour image is needed");
   }
   cv::Mat as_float;
   bgr.convertTo(as_float, CV_32FC3);
-  const cv::Matx13f weights(static_cast<float>(axis.x()), static_cast<float>(axis.y()),
-                            static_cast<float>(axis.z()));
-  cv::Mat component;
-  cv::transform(as_float, component, weights);
-  return component;
-}
-}  // namespace
-
-cv::Mat TracerSignal(const cv::Mat& bgr, const BeadColours& colours) {
-  return Component(bgr, colours.axis, "tracer signal");
+  const Eigen::Vector3d& w = colours.axis;
+  const cv::Matx13f weights(static_cast<float>(w.x()), static_cast<float>(w.y()),
+                            static_cast<float>(w.z()));
+  cv::Mat signal;
+  cv::transform(as_float, signal, weights);
+  return signal;
 }
 
 // ---------------------------------------------------------------------------------------------
