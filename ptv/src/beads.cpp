@@ -5,6 +5,7 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <numeric>
 #include <opencv2/imgproc.hpp>
@@ -215,13 +216,29 @@ cv::Mat TracerSignal(const cv::Mat& bgr, const BeadColours& colours) {
   if (bgr.channels() != 3 || (bgr.depth() != CV_8U && bgr.depth() != CV_16U)) {
     throw InputError("tracer signal: an 8- or 16-bit colour image is needed");
   }
-  cv::Mat as_float;
-  bgr.convertTo(as_float, CV_32FC3);
   const Eigen::Vector3d& w = colours.axis;
-  const cv::Matx13f weights(static_cast<float>(w.x()), static_cast<float>(w.y()),
-                            static_cast<float>(w.z()));
   cv::Mat signal;
-  cv::transform(as_float, signal, weights);
+  if (bgr.depth() == CV_16U) {
+    const cv::Matx13f weights(static_cast<float>(w.x()), static_cast<float>(w.y()),
+                              static_cast<float>(w.z()));
+    cv::Mat as_float;
+    bgr.convertTo(as_float, CV_32FC3);
+    cv::transform(as_float, signal, weights);
+    return signal;
+  }
+  // 8-bit: a table per channel (a third of the time of converting to float and transforming).
+  std::array<std::array<float, 256>, 3> table;
+  for (int c = 0; c < 3; ++c) {
+    for (int v = 0; v < 256; ++v) table[c][v] = static_cast<float>(w[c] * v);
+  }
+  signal.create(bgr.size(), CV_32F);
+  for (int row = 0; row < bgr.rows; ++row) {
+    const std::uint8_t* in = bgr.ptr<std::uint8_t>(row);
+    float* out = signal.ptr<float>(row);
+    for (int col = 0; col < bgr.cols; ++col, in += 3) {
+      out[col] = table[0][in[0]] + table[1][in[1]] + table[2][in[2]];
+    }
+  }
   return signal;
 }
 
@@ -276,6 +293,14 @@ Corners CornersOf(const cv::Mat& image, double x, double y) {
 }
 
 float Bilinear(const cv::Mat& image, double x, double y) {
+  if (x >= 0 && y >= 0 && x < image.cols - 1 && y < image.rows - 1) {  // inside: no clamping
+    const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
+    const double fx = x - x0, fy = y - y0;
+    const float* top = image.ptr<float>(y0) + x0;
+    const float* bottom = image.ptr<float>(y0 + 1) + x0;
+    return static_cast<float>((1 - fy) * ((1 - fx) * top[0] + fx * top[1]) +
+                              fy * ((1 - fx) * bottom[0] + fx * bottom[1]));
+  }
   return static_cast<float>(CornersOf(image, x, y).Blend([&](int row, int col) {
     return static_cast<double>(image.at<float>(row, col));
   }));
@@ -336,6 +361,76 @@ Eigen::Vector3d BilinearBgr(const cv::Mat& bgr, double x, double y) {
     return Eigen::Vector3d(v[0], v[1], v[2]);
   });
 }
+
+// The signal's gradient (Sobel / 8; pixels outside the box are used, the image's border
+// replicated) and its magnitude over a blob's box, and the box's pixels within 2 px of the blob.
+// Written out rather than through cv::Sobel and cv::dilate: a frame has hundreds of small boxes,
+// and the calls' own cost (allocation, dispatch) was most of this step's.
+struct BoxGradient {
+  int width = 0;
+  std::vector<float> gx, gy, magnitude;
+  std::vector<std::uint8_t> near, in_blob, across;
+  std::vector<int> columns;
+
+  template <class T>
+  const T* Row(const std::vector<T>& plane, int row) const {
+    return plane.data() + static_cast<std::size_t>(row) * static_cast<std::size_t>(width);
+  }
+
+  void Compute(const cv::Mat& signal, const cv::Mat& labels, int label, const cv::Rect& box) {
+    width = box.width;
+    const std::size_t size = static_cast<std::size_t>(box.width) * box.height;
+    gx.resize(size);
+    gy.resize(size);
+    magnitude.resize(size);
+    near.assign(size, 0);
+    in_blob.resize(size);
+    columns.resize(static_cast<std::size_t>(box.width) + 2);
+    for (int col = -1; col <= box.width; ++col) {
+      columns[static_cast<std::size_t>(col + 1)] = std::clamp(box.x + col, 0, signal.cols - 1);
+    }
+    for (int row = 0; row < box.height; ++row) {
+      const int y = box.y + row;
+      const float* r0 = signal.ptr<float>(std::max(y - 1, 0));
+      const float* r1 = signal.ptr<float>(y);
+      const float* r2 = signal.ptr<float>(std::min(y + 1, signal.rows - 1));
+      const int* l = labels.ptr<int>(y);
+      const std::size_t at = static_cast<std::size_t>(row) * box.width;
+      for (int col = 0; col < box.width; ++col) {
+        const int left = columns[static_cast<std::size_t>(col)];
+        const int centre = columns[static_cast<std::size_t>(col + 1)];
+        const int right = columns[static_cast<std::size_t>(col + 2)];
+        const float dx =
+            0.125f * ((r0[right] - r0[left]) + 2 * (r1[right] - r1[left]) + (r2[right] - r2[left]));
+        const float dy = 0.125f * ((r2[left] - r0[left]) + 2 * (r2[centre] - r0[centre]) +
+                                   (r2[right] - r0[right]));
+        gx[at + col] = dx;
+        gy[at + col] = dy;
+        magnitude[at + col] = std::sqrt(dx * dx + dy * dy);
+        in_blob[at + col] = l[centre] == label ? 1 : 0;
+      }
+    }
+    // Within 2 px (a 5 x 5 square): a running maximum along rows, then along columns.
+    across.assign(size, 0);
+    for (int row = 0; row < box.height; ++row) {
+      const std::size_t at = static_cast<std::size_t>(row) * box.width;
+      for (int col = 0; col < box.width; ++col) {
+        if (in_blob[at + col] == 0) continue;
+        for (int c = std::max(0, col - 2); c <= std::min(box.width - 1, col + 2); ++c) {
+          across[at + c] = 1;
+        }
+      }
+    }
+    for (int row = 0; row < box.height; ++row) {
+      for (int col = 0; col < box.width; ++col) {
+        if (across[static_cast<std::size_t>(row) * box.width + col] == 0) continue;
+        for (int r = std::max(0, row - 2); r <= std::min(box.height - 1, row + 2); ++r) {
+          near[static_cast<std::size_t>(r) * box.width + col] = 1;
+        }
+      }
+    }
+  }
+};
 
 struct Circle {
   Eigen::Vector2d centre = Eigen::Vector2d::Zero();
@@ -402,21 +497,28 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
   std::vector<Circle> circles;
   std::vector<char> used(points.size(), 0);
   cv::RNG rng(seed);
-  // Each point's neighbours within a bead's diameter: samples are drawn among them (in a cluster
-  // of touching tracers three points drawn anywhere rarely share one outline), and a circle
-  // through a point has its outline points among them.
-  std::vector<std::vector<int>> neighbours(points.size());
-  for (std::size_t i = 0; i < points.size(); ++i) {
-    for (std::size_t j = i + 1; j < points.size(); ++j) {
-      if ((points[i].at - points[j].at).squaredNorm() < 4 * r_hi * r_hi) {
-        neighbours[i].push_back(static_cast<int>(j));
-        neighbours[j].push_back(static_cast<int>(i));
-      }
-    }
-  }
   // A circle needs outline points over min_arc_share of its perimeter, about one a pixel.
   const std::size_t least_points = std::max<std::size_t>(
       8, static_cast<std::size_t>(0.8 * options.min_arc_share * 2 * M_PI * r_lo));
+  if (points.size() < least_points) return circles;
+  // Each point's neighbours within a bead's diameter (neighbours[first[i]] to
+  // neighbours[first[i + 1]]): samples are drawn among them (in a cluster of touching tracers
+  // three points drawn anywhere rarely share one outline), and a circle through a point has its
+  // outline points among them.
+  std::vector<int> first(points.size() + 1, 0), neighbours;
+  neighbours.reserve(points.size() * std::min<std::size_t>(points.size(), 64));
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    for (std::size_t j = 0; j < points.size(); ++j) {
+      if (j != i && (points[i].at - points[j].at).squaredNorm() < 4 * r_hi * r_hi) {
+        neighbours.push_back(static_cast<int>(j));
+      }
+    }
+    first[i + 1] = static_cast<int>(neighbours.size());
+  }
+  auto around_of = [&](int i) {
+    return std::span<const int>(neighbours.data() + first[static_cast<std::size_t>(i)],
+                                neighbours.data() + first[static_cast<std::size_t>(i) + 1]);
+  };
   std::vector<int> free, inliers, best_members;
   for (int round = 0; round < 8; ++round) {
     free.clear();
@@ -433,7 +535,7 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
     int trials = most;
     for (int trial = 0; trial < trials; ++trial) {
       const int a = free[rng.uniform(0, static_cast<int>(free.size()))];
-      const std::vector<int>& around = neighbours[static_cast<std::size_t>(a)];
+      const std::span<const int> around = around_of(a);
       if (around.size() < 2) continue;
       const int b = around[rng.uniform(0, static_cast<int>(around.size()))];
       const int c = around[rng.uniform(0, static_cast<int>(around.size()))];
@@ -550,27 +652,22 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
   // parabola through the two neighbours on the dominant axis) within 2 px of a blob, each moved
   // onto the outline (OutlineCrossing). Computed in each blob's box only.
   const double edge_level = options.edge_snr * s.noise * std::sqrt(12.0 / 64);  // Sobel's gain
-  const cv::Mat grow = cv::getStructuringElement(cv::MORPH_RECT, {5, 5});
   std::vector<std::vector<EdgePoint>> edges(static_cast<std::size_t>(label_count));
-  cv::Mat gx, gy, magnitude, near;
+  BoxGradient box_gradient;
   for (int label = 1; label < label_count; ++label) {
     const cv::Rect box = cv::Rect(blob_stats.at<int>(label, cv::CC_STAT_LEFT) - 4,
                                   blob_stats.at<int>(label, cv::CC_STAT_TOP) - 4,
                                   blob_stats.at<int>(label, cv::CC_STAT_WIDTH) + 8,
                                   blob_stats.at<int>(label, cv::CC_STAT_HEIGHT) + 8) &
                          cv::Rect(0, 0, signal.cols, signal.rows);
-    const cv::Mat part = signal(box);
-    cv::Sobel(part, gx, CV_32F, 1, 0, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
-    cv::Sobel(part, gy, CV_32F, 0, 1, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
-    cv::magnitude(gx, gy, magnitude);
-    cv::dilate(labels(box) == label, near, grow);
+    box_gradient.Compute(signal, labels, label, box);
     for (int row = 1; row + 1 < box.height; ++row) {
-      const float* m = magnitude.ptr<float>(row);
-      const float* up = magnitude.ptr<float>(row - 1);
-      const float* down = magnitude.ptr<float>(row + 1);
-      const float* dx = gx.ptr<float>(row);
-      const float* dy = gy.ptr<float>(row);
-      const std::uint8_t* in_reach = near.ptr<std::uint8_t>(row);
+      const float* m = box_gradient.Row(box_gradient.magnitude, row);
+      const float* up = box_gradient.Row(box_gradient.magnitude, row - 1);
+      const float* down = box_gradient.Row(box_gradient.magnitude, row + 1);
+      const float* dx = box_gradient.Row(box_gradient.gx, row);
+      const float* dy = box_gradient.Row(box_gradient.gy, row);
+      const std::uint8_t* in_reach = box_gradient.Row(box_gradient.near, row);
       for (int col = 1; col + 1 < box.width; ++col) {
         if (in_reach[col] == 0 || m[col] < edge_level) continue;
         const bool horizontal = std::abs(dx[col]) >= std::abs(dy[col]);
@@ -650,7 +747,7 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
         if (l[col] != label) continue;
         std::size_t nearest = 0;
         double depth = -1e300;
-        for (std::size_t k = 0; k < circles.size(); ++k) {
+        for (std::size_t k = 0; k < circles.size() && circles.size() > 1; ++k) {
           const double inside =
               circles[k].radius - (Eigen::Vector2d(col, row) - circles[k].centre).norm();
           if (inside > depth) {
@@ -723,20 +820,18 @@ SphereFit FitSphereCentre(std::span<const calibration::CameraModel* const> camer
   const int unknowns = fit_offset ? 4 : 3;
   Eigen::Vector4d parameters(start.x(), start.y(), start.z(), fit_offset ? 0 : offset_px);
   const Eigen::Vector4d steps(1e-6, 1e-6, 1e-6, 1e-3);
-  Eigen::VectorXd residuals(fit.points), trial(fit.points), plus(fit.points), minus(fit.points);
+  Eigen::VectorXd residuals(fit.points), trial(fit.points), plus(fit.points);
   if (!SilhouetteResiduals(cameras, outlines, radius_m, parameters, &residuals)) return fit;
   double cost = residuals.squaredNorm();
   Eigen::MatrixXd jacobian = Eigen::MatrixXd::Zero(fit.points, 4);
   for (int iteration = 0; iteration < 20; ++iteration) {
+    // Forward differences: at 1 um on a point 0.3 m away their error is a millionth of the
+    // derivative, and they halve the cost of a fit.
     for (int k = 0; k < unknowns; ++k) {
-      Eigen::Vector4d up = parameters, down = parameters;
+      Eigen::Vector4d up = parameters;
       up[k] += steps[k];
-      down[k] -= steps[k];
-      if (!SilhouetteResiduals(cameras, outlines, radius_m, up, &plus) ||
-          !SilhouetteResiduals(cameras, outlines, radius_m, down, &minus)) {
-        return fit;
-      }
-      jacobian.col(k) = (plus - minus) / (2 * steps[k]);
+      if (!SilhouetteResiduals(cameras, outlines, radius_m, up, &plus)) return fit;
+      jacobian.col(k) = (plus - residuals) / steps[k];
     }
     const Eigen::MatrixXd used = jacobian.leftCols(unknowns);
     Eigen::Vector4d step = Eigen::Vector4d::Zero();
