@@ -352,6 +352,18 @@ Eigen::Vector2d OutlineCrossing(const cv::Mat& signal, const Eigen::Vector2d& at
 
 // The BGR pixel at (x, y), interpolated, in counts.
 Eigen::Vector3d BilinearBgr(const cv::Mat& bgr, double x, double y) {
+  if (bgr.depth() == CV_8U && x >= 0 && y >= 0 && x < bgr.cols - 1 && y < bgr.rows - 1) {
+    const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
+    const double fx = x - x0, fy = y - y0;
+    const std::uint8_t* top = bgr.ptr<std::uint8_t>(y0) + 3 * x0;
+    const std::uint8_t* bottom = bgr.ptr<std::uint8_t>(y0 + 1) + 3 * x0;
+    Eigen::Vector3d v;
+    for (int c = 0; c < 3; ++c) {
+      v[c] = (1 - fy) * ((1 - fx) * top[c] + fx * top[c + 3]) +
+             fy * ((1 - fx) * bottom[c] + fx * bottom[c + 3]);
+    }
+    return v;
+  }
   return CornersOf(bgr, x, y).Blend([&](int row, int col) {
     if (bgr.depth() == CV_16U) {
       const cv::Vec3w v = bgr.at<cv::Vec3w>(row, col);
@@ -505,15 +517,22 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
   // neighbours[first[i + 1]]): samples are drawn among them (in a cluster of touching tracers
   // three points drawn anywhere rarely share one outline), and a circle through a point has its
   // outline points among them.
-  std::vector<int> first(points.size() + 1, 0), neighbours;
-  neighbours.reserve(points.size() * std::min<std::size_t>(points.size(), 64));
+  std::vector<std::pair<int, int>> pairs;  // i < j, in order
+  std::vector<int> first(points.size() + 1, 0);
   for (std::size_t i = 0; i < points.size(); ++i) {
-    for (std::size_t j = 0; j < points.size(); ++j) {
-      if (j != i && (points[i].at - points[j].at).squaredNorm() < 4 * r_hi * r_hi) {
-        neighbours.push_back(static_cast<int>(j));
+    for (std::size_t j = i + 1; j < points.size(); ++j) {
+      if ((points[i].at - points[j].at).squaredNorm() < 4 * r_hi * r_hi) {
+        pairs.emplace_back(static_cast<int>(i), static_cast<int>(j));
+        ++first[i + 1];
+        ++first[j + 1];
       }
     }
-    first[i + 1] = static_cast<int>(neighbours.size());
+  }
+  std::partial_sum(first.begin(), first.end(), first.begin());
+  std::vector<int> neighbours(2 * pairs.size()), next(first.begin(), first.end() - 1);
+  for (const auto& [i, j] : pairs) {  // each point's neighbours in increasing order
+    neighbours[static_cast<std::size_t>(next[static_cast<std::size_t>(i)]++)] = j;
+    neighbours[static_cast<std::size_t>(next[static_cast<std::size_t>(j)]++)] = i;
   }
   auto around_of = [&](int i) {
     return std::span<const int>(neighbours.data() + first[static_cast<std::size_t>(i)],
@@ -685,9 +704,10 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
         // both sides.
         const Eigen::Vector2d outside = p.at - 1.5 * p.uphill;
         const double tracer_out = Bilinear(signal, outside.x(), outside.y());
-        const double bulk_out = BilinearBgr(bgr, outside.x(), outside.y()).dot(colours.bulk_axis);
         if (tracer_out > 3 * s.noise &&
-            bulk_out / colours.bulk_contrast < tracer_out / colours.contrast) {
+            BilinearBgr(bgr, outside.x(), outside.y()).dot(colours.bulk_axis) /
+                    colours.bulk_contrast <
+                tracer_out / colours.contrast) {
           continue;
         }
         p.at = OutlineCrossing(signal, p.at, p.uphill);
