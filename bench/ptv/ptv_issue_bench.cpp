@@ -2,9 +2,10 @@
 // from the data) on the synth recording of issue_scene.h (three distorted cameras 1024 x 768,
 // 800 tracers, 30 frames), unclipped and with every true peak at 2x full scale, scored against
 // the exact truth (issue_score.h). Prints the table of bench/RESULTS.md; the suite runs a
-// 12-frame cut with the bounds (tests/ptv/defaults_test.cpp).
+// 12-frame cut with the bounds (tests/ptv/defaults_test.cpp). focal_px 2600 confines the box to
+// about 350 x 310 px of each frame: issue 35's sequence, 0.008 particles/px where they are.
 //
-//   ptv_issue_bench [frames=30] [tracers=800]
+//   ptv_issue_bench [frames=30] [tracers=800] [focal_px=5200]
 #include <cstdio>
 #include <cstdlib>
 
@@ -15,17 +16,19 @@ int main(int argc, char** argv) {
   IssueSceneOptions o;
   if (argc > 1) o.frames = std::atoi(argv[1]);
   if (argc > 2) o.tracers = std::atoi(argv[2]);
+  if (argc > 3) o.focal_px = std::atof(argv[3]);
   const Figures plain = RunDefaults(o, "unclipped");
   o.peak = 510;
   const Figures clipped = RunDefaults(o, "clipped");
   std::printf(
-      "\n| peaks | yield | ghosts | position RMS | propagated centroid noise | ratio | true tracks "
-      ">= 90 %% complete |\n|---|---|---|---|---|---|---|\n");
+      "\n| peaks | IPR passes chosen | yield | ghosts | position RMS | propagated centroid noise | "
+      "ratio | true tracks >= 90 %% complete | wrong links "
+      "|\n|---|---|---|---|---|---|---|---|---|\n");
   for (const Figures* f : {&plain, &clipped}) {
-    std::printf("| %s | %.4f | %.4f | %.2f um | %.2f um | %.2f | %.3f |\n",
-                f == &plain ? "~210 counts, unclipped" : "true peak 2x full scale", f->yield,
-                f->ghosts, 1e6 * f->rms_m, 1e6 * f->expected_m, f->rms_m / f->expected_m,
-                f->complete);
+    std::printf("| %s | %d | %.4f | %.4f | %.2f um | %.2f um | %.2f | %.3f | %.4f |\n",
+                f == &plain ? "~210 counts, unclipped" : "true peak 2x full scale",
+                f->summary.used.correspondence.ipr_passes, f->yield, f->ghosts, 1e6 * f->rms_m,
+                1e6 * f->expected_m, f->rms_m / f->expected_m, f->complete, f->wrong_links);
   }
   std::printf(
       "\nbounds: yield >= 0.97 (%s), ghosts <= 0.005 (%s), RMS <= 1.5 x propagated (%s), tracks "

@@ -12,9 +12,17 @@ namespace chutelab::ptv {
 
 namespace {
 
-// Seeding above which one matching pass loses too many overlapping images: bench/RESULTS.md
-// (issue 14) measures the one-pass and the iterative yields at 0.005 and 0.02 ppp.
-constexpr double kDensePpp = 0.01;
+// Share of particles with an overlapping image (another within 2 px in some camera) above which
+// one matching pass loses too many of them and the iterative reconstruction is chosen. At 0.005
+// ppp (17 % overlapping) bench/RESULTS.md (issue 14) measures the reconstruction at 0.993-0.997
+// yield against 0.992 for one pass; at 0.008 ppp where the particles are (26 %, issue 35's
+// sequence) 0.989 against 0.952; a sparse 0.001 ppp (4 %) keeps one pass and its speed.
+constexpr double kOverlapShareForIpr = 0.1;
+// Above this share of clipped peaks the reconstruction is not chosen: it subtracts unclipped
+// particle models, and on clipped images that leaves rings that become ghosts (issue 35:
+// yield 0.609 against 0.883 for one pass).
+constexpr double kClippedShareForIpr = 0.2;
+constexpr int kDensityTilePx = 32;
 // A band is widened to 1 px when it would admit a false candidate in fewer than one band in
 // four: the wider band then costs almost no ambiguity and holds imperfect calibrations
 // (MyPTV's real frames need 1 px).
@@ -34,13 +42,14 @@ double SceneMeasurement::FalseCandidatesPerPx() const {
 
 std::string SceneMeasurement::BriefReport() const {
   return fmt::format(
-      "{} sample frames: background {:.1f} counts, noise {:.2f}, {:.5f} particles/px, "
-      "{:.1f} % clipped peaks, median peak {:.0f}; probe band {:.1f} px: {:.2f} candidates per "
-      "band ({:.3f} false per px of band), triplet residual median {:.3f} px; calibration RMS "
-      "{:.3f} px",
-      frames, background_counts, noise_counts, ppp, 100 * clipped_share, median_peak_counts,
-      probe_band_px, band_candidates, FalseCandidatesPerPx(), residual_median_px,
-      calibration_rms_px);
+      "{} sample frames: background {:.1f} counts, noise {:.2f}, {:.5f} particles/px over the "
+      "frame, {:.5f} where the particles are ({:.1f} % with an overlapping image), {:.1f} % "
+      "clipped peaks, median peak {:.0f}; probe band {:.1f} px: {:.2f} candidates per band "
+      "({:.3f} false per px of band), triplet residual median {:.3f} px; calibration RMS {:.3f} "
+      "px",
+      frames, background_counts, noise_counts, ppp, local_ppp, 100 * overlap_share,
+      100 * clipped_share, median_peak_counts, probe_band_px, band_candidates,
+      FalseCandidatesPerPx(), residual_median_px, calibration_rms_px);
 }
 
 void MeasureLevels(std::span<const cv::Mat> frames, Polarity polarity, SceneMeasurement* m) {
@@ -99,6 +108,35 @@ void MeasureDetections(std::span<const std::array<std::vector<Particle2D>, 3>> d
   m->frames = static_cast<int>(detected.size());
   const double pixels = 3.0 * static_cast<double>(detected.size()) * size.area();
   m->ppp = pixels > 0 ? static_cast<double>(count) / pixels : 0;
+  // Where the particles are: a particle's tile mates, n (n - 1) over n (a Poisson tile of mean
+  // lambda gives lambda), per tile area. Edge tiles are cut by the image: their true area.
+  const int tiles_x = (size.width + kDensityTilePx - 1) / kDensityTilePx;
+  const int tiles_y = (size.height + kDensityTilePx - 1) / kDensityTilePx;
+  double mates = 0, weight = 0;
+  std::vector<int> tiles;
+  for (const auto& frame : detected) {
+    for (const auto& camera : frame) {
+      tiles.assign(static_cast<std::size_t>(tiles_x) * tiles_y, 0);
+      for (const Particle2D& p : camera) {
+        const int tx = std::clamp(static_cast<int>(p.x) / kDensityTilePx, 0, tiles_x - 1);
+        const int ty = std::clamp(static_cast<int>(p.y) / kDensityTilePx, 0, tiles_y - 1);
+        ++tiles[static_cast<std::size_t>(ty) * tiles_x + tx];
+      }
+      for (int ty = 0; ty < tiles_y; ++ty) {
+        for (int tx = 0; tx < tiles_x; ++tx) {
+          const double n = tiles[static_cast<std::size_t>(ty) * tiles_x + tx];
+          if (n == 0) continue;
+          const double area =
+              static_cast<double>(std::min(kDensityTilePx, size.width - tx * kDensityTilePx)) *
+              std::min(kDensityTilePx, size.height - ty * kDensityTilePx);
+          mates += n * (n - 1) / area;
+          weight += n;
+        }
+      }
+    }
+  }
+  m->local_ppp = weight > 0 ? mates / weight : 0;
+  m->overlap_share = 1 - std::exp(-3 * M_PI * 4 * m->local_ppp);
   m->clipped_share = count > 0 ? static_cast<double>(clipped) / count : 0;
   if (!peaks.empty()) {
     std::nth_element(peaks.begin(), peaks.begin() + peaks.size() / 2, peaks.end());
@@ -192,10 +230,20 @@ void ChooseMatching(const SceneMeasurement& m, const std::set<std::string>& give
     }
   }
   if (!given.count("correspondence.ipr_passes")) {
-    o->ipr_passes = m.ppp >= kDensePpp ? 4 : 0;
-    log->push_back({"correspondence.ipr_passes", std::to_string(o->ipr_passes),
-                    fmt::format("{:.4f} particles/px {} {} (overlapping images)", m.ppp,
-                                m.ppp >= kDensePpp ? ">=" : "<", kDensePpp)});
+    const bool dense = m.overlap_share >= kOverlapShareForIpr;
+    const bool clipped = m.clipped_share > kClippedShareForIpr;
+    o->ipr_passes = dense && !clipped ? 4 : 0;
+    std::string why = fmt::format(
+        "{:.1f} % of the particles with an overlapping image {} {:.0f} % ({:.4f} particles/px "
+        "where they are, {:.4f} over the frame)",
+        100 * m.overlap_share, dense ? ">=" : "<", 100 * kOverlapShareForIpr, m.local_ppp, m.ppp);
+    if (dense && clipped) {
+      why += fmt::format(
+          "; not with {:.0f} % clipped peaks (the reconstruction's particle models "
+          "are unclipped)",
+          100 * m.clipped_share);
+    }
+    log->push_back({"correspondence.ipr_passes", std::to_string(o->ipr_passes), why});
   }
   if (!given.count("correspondence.keep_pairs")) {
     o->keep_pairs = true;

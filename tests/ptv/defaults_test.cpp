@@ -32,5 +32,27 @@ TEST(Defaults, IssueSequenceUnclippedAndClipped) {
   EXPECT_GE(clipped.complete, 0.90) << "measured " << clipped.complete;
 }
 
+// Issue 35: the same 800 tracers with the box confined to about 350 x 310 px of each frame, so
+// the seeding is 0.001 particles/px over the frame but about 0.008 where the particles are. The
+// density is read where the particles are, the iterative reconstruction chosen from it, and the
+// issue's bounds hold: yield >= 0.985, ghosts <= 0.5 %, >= 98 % of true tracks >= 90 % complete,
+// wrong links <= 1 %. With clipped peaks the reconstruction is not chosen (its particle models
+// are unclipped; the issue's clipped bound needs them clipped, not built yet).
+TEST(Defaults, DenseWhereTheParticlesAreChoosesTheReconstruction) {
+  testing::IssueSceneOptions o;
+  o.frames = 12;
+  o.focal_px = 2600;
+  const testing::Figures plain = testing::RunDefaults(o, "confined");
+  EXPECT_GE(plain.summary.measured.local_ppp, 5 * plain.summary.measured.ppp);
+  EXPECT_GT(plain.summary.used.correspondence.ipr_passes, 0);
+  EXPECT_GE(plain.yield, 0.985) << "measured " << plain.yield;
+  EXPECT_LE(plain.ghosts, 0.005) << "measured " << plain.ghosts;
+  EXPECT_GE(plain.complete, 0.98) << "measured " << plain.complete;
+  EXPECT_LE(plain.wrong_links, 0.01) << "measured " << plain.wrong_links;
+  o.peak = 510;
+  const testing::Figures clipped = testing::RunDefaults(o, "confined_clipped");
+  EXPECT_EQ(clipped.summary.used.correspondence.ipr_passes, 0);
+}
+
 }  // namespace
 }  // namespace chutelab::ptv

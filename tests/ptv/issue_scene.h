@@ -37,6 +37,9 @@ struct IssueSceneOptions {
   double peak = 210;
   double drift_m_s = 0.2;
   std::uint64_t seed = 3;
+  // Focal length at 1024 px wide: 5200 fills most of the frame with the box (issue 14); 2600
+  // confines it to about 350 x 310 px, eight times denser there (issue 35).
+  double focal_px = 5200;
 };
 
 inline IssueScene WriteIssueScene(const std::string& dir, const IssueSceneOptions& o) {
@@ -51,7 +54,7 @@ inline IssueScene WriteIssueScene(const std::string& dir, const IssueSceneOption
   s.hi = Eigen::Vector3d(0.020, 0.041, 0.013);
   const Eigen::Vector3d centre = 0.5 * (s.lo + s.hi);
   // Cameras look down -Z at the box (the stream comes towards them, sheared in y, drifting in x).
-  s.truth = synth::MakeThreeCameraRig(centre, 0.3, 5200 * o.size.width / 1024.0, o.size);
+  s.truth = synth::MakeThreeCameraRig(centre, 0.3, o.focal_px * o.size.width / 1024.0, o.size);
   const double k1[3] = {-0.12, 0.08, -0.05}, k2[3] = {0.05, -0.03, 0.02};
   const double p1[3] = {4e-4, -3e-4, 2e-4}, p2[3] = {-2e-4, 3e-4, 5e-4};
   for (int c = 0; c < 3; ++c) {

@@ -25,6 +25,8 @@ inline constexpr double kMatchM = 1.5e-4;  // the issue's association radius (ab
 
 struct Figures {
   double yield = 0, ghosts = 0, rms_m = 0, expected_m = 0, complete = 0;
+  double wrong_links = 0;  // of the links between two points that both match a tracer, the
+                           // share joining two different tracers
   double centre_noise_px = 0;
   std::int64_t pairs = 0, particles = 0;
   PtvSummary summary;
@@ -162,8 +164,10 @@ inline Figures RunDefaults(const IssueSceneOptions& scene_options, const std::st
   // length by one measured track (points associated to the truth within kMatchM).
   const TrackSet set = ReadTracks(dir + "/tracks.h5");
   std::map<std::int64_t, int> best_cover;
+  std::int64_t links = 0, wrong = 0;
   for (const auto& [begin, end] : set.ranges) {
     std::map<std::int64_t, int> count;
+    std::int64_t previous = -1;
     for (std::size_t i = begin; i < end; ++i) {
       const synth::FrameTruth now = synth::TruthAtFrame(scene.tracks, set.frame[i]);
       std::int64_t id = -1;
@@ -176,6 +180,11 @@ inline Figures RunDefaults(const IssueSceneOptions& scene_options, const std::st
         }
       }
       if (id >= 0) ++count[id];
+      if (id >= 0 && previous >= 0) {
+        ++links;
+        wrong += id != previous;
+      }
+      previous = id;
     }
     for (const auto& [id, n] : count) best_cover[id] = std::max(best_cover[id], n);
   }
@@ -186,12 +195,15 @@ inline Figures RunDefaults(const IssueSceneOptions& scene_options, const std::st
     recovered += best_cover[t.id] >= 0.9 * static_cast<double>(t.positions.size());
   }
   fig.complete = static_cast<double>(recovered) / std::max(long_truth, 1);
+  fig.wrong_links =
+      static_cast<double>(wrong) / static_cast<double>(std::max<std::int64_t>(links, 1));
   std::printf(
       "  %s: yield %.4f, ghosts %.4f, position RMS %.1f um (propagated centroid noise %.1f um: "
-      "2-D %.4f px; ratio %.2f), %lld pairs, true tracks >= 90 %% complete %.3f of %d\n",
+      "2-D %.4f px; ratio %.2f), %lld pairs, true tracks >= 90 %% complete %.3f of %d, wrong "
+      "links %.4f\n",
       name.c_str(), fig.yield, fig.ghosts, 1e6 * fig.rms_m, 1e6 * fig.expected_m,
       fig.centre_noise_px, fig.rms_m / fig.expected_m, static_cast<long long>(fig.pairs),
-      fig.complete, long_truth);
+      fig.complete, long_truth, fig.wrong_links);
   fs::remove_all(dir);
   return fig;
 }

@@ -30,8 +30,14 @@ struct SceneMeasurement {
   double background_counts = -1;  // median pixel; -1 = not measured
   double noise_counts = 0;        // from the dark side of the pixel histogram (median - 15.9 %)
   // Detections (MeasureDetections).
-  int frames = 0;                 // sample frames per camera
-  double ppp = 0;                 // detected particles per pixel, mean over cameras and frames
+  int frames = 0;  // sample frames per camera
+  double ppp = 0;  // detected particles per pixel, mean over cameras and frames
+  // The density a particle sees around it (where the particles are, not over the whole frame):
+  // per 32 x 32 px tile, sum n (n - 1) / (tile area x sum n), unbiased for a Poisson seeding.
+  double local_ppp = 0;
+  // Particles expected to have another image within 2 px in at least one of the three cameras
+  // at that density (Poisson): 1 - exp(-3 pi 2^2 local_ppp).
+  double overlap_share = 0;
   double clipped_share = 0;       // detected peaks that are clipped
   double median_peak_counts = 0;  // of the detected peaks
   // Probe matching (MeasureMatching): a wide band, triplets only.
