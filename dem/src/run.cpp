@@ -126,15 +126,17 @@ void CheckRestartScene(const std::string& checkpoint_yaml, const std::string& co
 }  // namespace
 
 std::string RunSummary::BriefReport() const {
-  std::string s = "dem: " + Num(simulated_time) + " s simulated in " + std::to_string(steps) +
-                  " steps, " + Num(wall_seconds) + " s wall (" +
-                  Num(particle_steps_per_second, "%.3g") + " particle-steps/s); inserted " +
-                  std::to_string(inserted) + ", out " + std::to_string(out_outlet) +
-                  " (outlet) + " + std::to_string(out_rim) + " (rim) + " + std::to_string(escaped) +
-                  " (escaped), " + std::to_string(in_chute) + " in the chute; outflow " +
-                  Num(mass_rate_out) + " kg/s; " +
-                  (steady ? "steady from t = " + Num(steady_time) + " s" : "not steady") +
-                  "; stopped: " + stop_reason;
+  std::string s =
+      "dem: " + Num(simulated_time) + " s simulated in " + std::to_string(steps) + " steps, " +
+      Num(wall_seconds) + " s wall (" + Num(particle_steps_per_second, "%.3g") +
+      " particle-steps/s); inserted " + std::to_string(inserted) +
+      (feed_blocked > 0 ? " (" + std::to_string(feed_blocked) + " feed sites blocked)"
+                        : std::string()) +
+      ", out " + std::to_string(out_outlet) + " (outlet) + " + std::to_string(out_rim) +
+      " (rim) + " + std::to_string(escaped) + " (escaped), " + std::to_string(in_chute) +
+      " in the chute; outflow " + Num(mass_rate_out) + " kg/s; " +
+      (steady ? "steady from t = " + Num(steady_time) + " s" : "not steady") +
+      "; stopped: " + stop_reason;
   if (view_frames > 0) {
     s += "; view: " + std::to_string(view_frames) + " frames, " + std::to_string(view_particles) +
          " particle records (" + Num(56e-6 * static_cast<double>(view_particles), "%.3g") + " MB)";
@@ -187,7 +189,7 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
     }
   }
   double owed_mass = 0;
-  std::int64_t next_id = 1, inserted = 0;
+  std::int64_t next_id = 1, inserted = 0, feed_blocked = 0;
   // A slab that could not be placed whole (the bed backs up to the feed) is tried again one
   // slab period later, not every step; the owed mass is kept, so the mean rate holds.
   std::int64_t next_feed_step = 0;
@@ -204,6 +206,9 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
     inserted = checkpoint.GetIntAttribute("state", "inserted");
     if (checkpoint.HasAttribute("state", "next_feed_step")) {
       next_feed_step = checkpoint.GetIntAttribute("state", "next_feed_step");
+    }
+    if (checkpoint.HasAttribute("state", "feed_blocked")) {
+      feed_blocked = checkpoint.GetIntAttribute("state", "feed_blocked");
     }
   }
 
@@ -349,11 +354,16 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
           s.tracer = scene.feed.IsTracer(s.id);
           batch.push_back(s);
         }
-        owed_mass -= m_particle * static_cast<double>(batch.size());
         inserted += static_cast<std::int64_t>(batch.size());
-        if (batch.size() < slab.size()) {
-          next_feed_step =
-              engine.step() + std::max<std::int64_t>(1, std::llround(slab_mass / owed_per_step));
+        feed_blocked += static_cast<std::int64_t>(slab.size() - batch.size());
+        if (scene.feed.blocked == BlockedFeed::kDrop) {
+          owed_mass -= slab_mass;
+        } else {
+          owed_mass -= m_particle * static_cast<double>(batch.size());
+          if (batch.size() < slab.size()) {
+            next_feed_step =
+                engine.step() + std::max<std::int64_t>(1, std::llround(slab_mass / owed_per_step));
+          }
         }
         engine.AddParticles(batch, /*check_overlap=*/false);
       }
@@ -474,6 +484,7 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
         checkpoint->SetAttribute("state", "next_id", next_id);
         checkpoint->SetAttribute("state", "inserted", inserted);
         checkpoint->SetAttribute("state", "next_feed_step", next_feed_step);
+        checkpoint->SetAttribute("state", "feed_blocked", feed_blocked);
         checkpoint->Close();
         target->Commit();
       }
@@ -497,6 +508,7 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   summary.wall_seconds = wall;
   summary.particle_steps_per_second = particle_steps / std::max(wall, 1e-9);
   summary.inserted = inserted;
+  summary.feed_blocked = feed_blocked;
   summary.out_outlet = engine.sink_counts()[0].particles;
   summary.out_rim = engine.sink_counts()[1].particles + engine.sink_counts()[2].particles;
   summary.escaped = engine.stats().escaped;

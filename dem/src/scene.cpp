@@ -115,6 +115,7 @@ void FeedOptions::Read(const ConfigNode& node) {
   node.Get("lattice_gap", &lattice_gap);
   node.Get("tracer_fraction", &tracer_fraction);
   node.Get("seed", &seed);
+  node.GetEnum("blocked", &blocked, kBlockedFeedNames);
 }
 
 bool RunOptions::IsValid(std::string* why) const {

@@ -170,6 +170,38 @@ TEST(DemRun, AnotherFeedSeedGivesOtherPathsOfTheSameFlow) {
   EXPECT_NEAR(vz_b, vz_a, 0.05 * std::abs(vz_a));  // ...of the same flow
 }
 
+// A level chute fed slowly: the first slabs come to rest under the feed and block the next
+// ones. `drop` (LIGGGHTS's feed) tries every slab on schedule and loses its blocked sites;
+// `defer` owes them and never inserts more than the feed rate owes.
+TEST(DemRun, ABlockedFeedDropsOrDefersItsSpheres) {
+  const char* level = R"(
+dem:
+  rpm: 0
+  chute: {z_start: -0.05, z_outlet: 0.03, inclination_deg: 0}
+  stiffness: {max_overlap: 0.02, impact_speed: 2.0, steps_per_contact: 20}
+  feed: {mass_rate: 0.02, x_min: -0.01, x_max: 0.01, y_min: 0.002, y_max: 0.012, z: -0.045,
+         velocity: [0, 0, 0.1]}
+  run: {end_time: 0.4, average_time: 0.1, sample_interval: 0.002, snapshot_interval: 0}
+  fields: {nx: 28, ny: 20, nz: 20}
+)";
+  const SceneOptions drop = Scene(level, {"dem.feed.blocked=drop"});
+  double depth = 0;
+  const double sites = static_cast<double>(FeedSlab(drop, &depth).size());
+  const double m =
+      drop.particle_density * std::numbers::pi / 6 * std::pow(drop.particle_diameter, 3);
+  const RunSummary dropped = RunScene(drop, TempPath("drop.h5"));
+  const double owed = 0.02 * dropped.simulated_time;  // kg over the run
+  const double slabs = std::floor(owed / (sites * m) + 1e-9);
+  EXPECT_GT(dropped.feed_blocked, 0);
+  EXPECT_EQ(static_cast<double>(dropped.inserted + dropped.feed_blocked), slabs * sites);
+  EXPECT_NE(dropped.BriefReport().find("feed sites blocked"), std::string::npos);
+
+  const RunSummary deferred = RunScene(Scene(level), TempPath("defer.h5"));
+  EXPECT_GT(deferred.feed_blocked, 0);
+  EXPECT_LE(static_cast<double>(deferred.inserted) * m, owed + 1e-12);
+  EXPECT_THROW(Scene(level, {"dem.feed.blocked=delete"}), InputError);
+}
+
 TEST(DemRun, FeedsOutflowsAndWritesTheRunFile) {
   const SceneOptions scene = Scene(kShortScene);
   const std::string path = TempPath("run.h5");

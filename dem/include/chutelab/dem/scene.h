@@ -30,6 +30,14 @@ struct ChuteOptions {
   bool IsValid(std::string* why) const;
 };
 
+// A slab's sphere that the bed still covers: `defer` places the slab's free spheres, keeps the
+// blocked mass owed and tries again one slab period later; `drop` places the free ones on
+// schedule and forgets the rest, as LIGGGHTS's `delete_atoms overlap` does (a slightly lower
+// mass flow, ~1.5 % on the paper's chute).
+enum class BlockedFeed { kDefer, kDrop };
+inline constexpr EnumNames<BlockedFeed, 2> kBlockedFeedNames{
+    {{"defer", BlockedFeed::kDefer}, {"drop", BlockedFeed::kDrop}}};
+
 // bcc-lattice insertion of whole slabs in a rectangle near the top at a mass flow rate.
 struct FeedOptions {
   double mass_rate = 2.9;                                 // kg/s; 0 = no feeding
@@ -44,6 +52,7 @@ struct FeedOptions {
   // +-0.45 gap d, a hash of (seed, id): another seed gives the same flow with other particle
   // paths (run-to-run scatter), and a restart repeats it without a generator state.
   std::int64_t seed = 0;
+  BlockedFeed blocked = BlockedFeed::kDefer;
   bool IsValid(std::string* why) const;
   void Read(const ConfigNode& node);  // the `dem.feed` keys over these values
   // Particle `id` (1, 2, ... in insertion order) is a tracer: every round(1 / tracer_fraction)-th.
@@ -113,6 +122,7 @@ struct RunSummary {
   double wall_seconds = 0;
   double particle_steps_per_second = 0;
   std::int64_t inserted = 0;
+  std::int64_t feed_blocked = 0;  // slab sites the bed covered when their slab came
   std::int64_t out_outlet = 0;
   std::int64_t out_rim = 0;
   std::int64_t escaped = 0;
