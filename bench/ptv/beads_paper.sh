@@ -7,8 +7,9 @@
 #   bench/ptv/beads_paper.sh CHECKPOINT [DIR]
 #
 # CHECKPOINT: a `chutelab dem` checkpoint of a steady 16 rpm run of scenes/shirsath2015.yaml; the
-# run continues from it with its own configuration for 0.1 s, writing dem.run.view frames of
-# the station and averaging its fields over the same 0.1 s (the bed-height truth). Each step is
+# run continues from it with its own configuration for 0.104 s, writing dem.run.view frames of
+# the station over 0.1 s from the first field sample (201 frames) and averaging its fields over
+# the same span (the bed-height truth). Each step is
 # skipped when its output exists. Time (2026-12-24, 2 cores): see bench/RESULTS.md.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/../.." && pwd)
@@ -28,7 +29,7 @@ timed() {  # NAME COMMAND...: the command's wall time into $out/NAME.seconds
   echo "$((SECONDS - start))" >"$out/$name.seconds"
 }
 
-# 1. The DEM: 0.1 s more from the checkpoint, view frames of the station every 0.5 ms.
+# 1. The DEM: 0.104 s more from the checkpoint, view frames of the station every 0.5 ms.
 if [ ! -f "$out/run.h5" ]; then
   "$python" - "$checkpoint" "$out/scene.yaml" <<'EOF'
 import sys, h5py
@@ -38,9 +39,9 @@ open(sys.argv[2], "w").write(config.decode() if isinstance(config, bytes) else c
 print(f["state"].attrs["time"], file=open(sys.argv[2] + ".time", "w"))
 EOF
   t0=$(cat "$out/scene.yaml.time")
-  end=$("$python" -c "print($t0 + 0.1)")
+  end=$("$python" -c "print($t0 + 0.104)")
   timed dem "$chutelab" -q dem --config "$out/scene.yaml" --restart "$checkpoint" \
-    --out "$out/run.part.h5" --set "dem.run.end_time=$end" --set dem.run.average_time=0.1 \
+    --out "$out/run.part.h5" --set "dem.run.end_time=$end" --set dem.run.average_time=0.102 \
     --set dem.run.stop_when_steady=false --set dem.run.snapshot_interval=0 \
     --set dem.run.checkpoint_interval=0 --set dem.run.view.interval=0.0005 \
     --set dem.run.view.duration=0.1 --set "dem.run.view.box_min=[-0.04, 0, 0.35]" \
@@ -71,21 +72,28 @@ if [ ! -f "$out/cameras/cam3.yaml" ]; then
   done
 fi
 
-# 4. PTV in bead mode, and the blob-centroid baseline on the same frames.
+# 4. PTV in bead mode, and the blob-centroid baseline on the same frames. The plates stand at 0
+# to 30 mm and the 16 rpm bed heaps to the rim (35 mm): a 6 mm volume margin. The bed height on
+# the DEM's columns (28 across the chute's 70 mm): the surface slopes 0.6 across at 16 rpm, and
+# a column's half-maximum height depends on its width (bench/RESULTS.md).
 for mode in sphere blob; do
-  [ -f "$out/tracks_$mode.h5" ] && continue
-  cat >"$out/ptv_$mode.yaml" <<EOF
+  if [ ! -f "$out/tracks_$mode.h5" ]; then
+    cat >"$out/ptv_$mode.yaml" <<EOF
 ptv:
   beads: {enabled: true, diameter_m: 0.003, blob_centroids: $([ $mode = blob ] && echo true || echo false)}
+  correspondence: {volume_margin_m: 0.006}
   tracking: {dt_s: 0.0005, min_length_frames: 5}
 EOF
-  frames=()
-  for cam in cam1 cam2 cam3; do
-    frames+=(--camera "$out/cameras/$cam.yaml" --frames "$out/render/beads/$cam/%05d.png")
-  done
-  timed "ptv_$mode" "$chutelab" ptv --config "$out/ptv_$mode.yaml" "${frames[@]}" \
-    --out "$out/tracks_$mode.h5" 2>&1 | grep -v "^\[" | tail -4
-  "$chutelab" -q bedheight --config paper/bedheight.yaml --tracks "$out/tracks_$mode.h5" \
+    frames=()
+    for cam in cam1 cam2 cam3; do
+      frames+=(--camera "$out/cameras/$cam.yaml" --frames "$out/render/beads/$cam/%05d.png")
+    done
+    timed "ptv_$mode" "$chutelab" ptv --config "$out/ptv_$mode.yaml" "${frames[@]}" \
+      --out "$out/tracks_$mode.h5" 2>"$out/ptv_$mode.log"
+    tail -2 "$out/ptv_$mode.log"
+  fi
+  "$chutelab" -q bedheight --config paper/bedheight.yaml --set bedheight.x_cells=28 \
+    --set "bedheight.y_range_m=[0, 0.035]" --tracks "$out/tracks_$mode.h5" \
     --out "$out/bed_$mode.h5"
 done
 

@@ -123,8 +123,9 @@ LineOfSight ComputeLineOfSight(const CameraModel& model, const Eigen::Vector2d& 
 }
 
 LineOfSight ComputeLineOfSight(const CameraModel& model, const Eigen::Vector2d& pixel,
-                               int sample_count) {
+                               int sample_count, double margin_m) {
   CHUTELAB_CHECK(sample_count >= 2, "line of sight needs at least two depths");
+  CHUTELAB_CHECK(margin_m >= 0, "line of sight margin must be >= 0");
   const CalibratedVolume& volume = model.volume();
   const double scale = VolumeScale(volume);
   const double tolerance_m = 1e-13 * scale;
@@ -139,7 +140,7 @@ LineOfSight ComputeLineOfSight(const CameraModel& model, const Eigen::Vector2d& 
   Eigen::Vector3d start =
       centre + jacobian.completeOrthogonalDecomposition().solve(pixel - centre_pixel);
 
-  double lo = volume.min[depth_axis], hi = volume.max[depth_axis];
+  double lo = volume.min[depth_axis] - margin_m, hi = volume.max[depth_axis] + margin_m;
   if (hi - lo <= 1e-9 * scale) {  // flat volume: sample a band around it
     lo -= 0.5 * scale;
     hi += 0.5 * scale;

@@ -95,8 +95,29 @@ std::string FirstDifference(const YAML::Node& a, const YAML::Node& b, const std:
   return path;
 }
 
+// Fills the keys `into` lacks from `from`, recursively.
+void AddMissingKeys(YAML::Node into, const YAML::Node& from) {
+  if (!into.IsMap() || !from.IsMap()) return;
+  for (const auto& item : from) {
+    const std::string key = item.first.as<std::string>();
+    if (!into[key]) {
+      into[key] = YAML::Clone(item.second);
+    } else {
+      AddMissingKeys(into[key], item.second);
+    }
+  }
+}
+
+// Every `dem` key with its built-in default, as a run writes them.
+YAML::Node DefaultScene() {
+  Config config = Config::FromString("dem: {}", "built-in defaults");
+  SceneOptions::FromConfig(config.Root().Child("dem"));
+  return YAML::Load(config.EffectiveYaml())["dem"];
+}
+
 // A restart continues the same physics: every `dem` setting but the run's length and outputs
-// (dem.run, dem.fields) must equal the checkpoint's.
+// (dem.run, dem.fields) must equal the checkpoint's. A key the checkpoint lacks (written before
+// the key existed) ran with its built-in default.
 void CheckRestartScene(const std::string& checkpoint_yaml, const std::string& config_yaml,
                        const std::string& restart_path) {
   if (checkpoint_yaml.empty() || config_yaml.empty()) return;  // library use without a config
@@ -110,6 +131,7 @@ void CheckRestartScene(const std::string& checkpoint_yaml, const std::string& co
   if (!then || !now || !then.IsMap() || !now.IsMap()) {
     throw InputError(restart_path + ": the checkpoint holds no dem configuration to check");
   }
+  AddMissingKeys(then, DefaultScene());
   for (const char* free : {"run", "fields"}) {
     then.remove(free);
     now.remove(free);

@@ -339,8 +339,8 @@ class FrameSearch {
 
 bool FrameSearch::MakeCurve(int from, const Eigen::Vector2d& px, int to,
                             EpipolarCurve* curve) const {
-  const calibration::LineOfSight los =
-      calibration::ComputeLineOfSight(*cameras_[from], px, options_.line_samples);
+  const calibration::LineOfSight los = calibration::ComputeLineOfSight(
+      *cameras_[from], px, options_.line_samples, options_.volume_margin_m);
   curve->world.clear();
   curve->image.clear();
   if (!los.converged || los.samples.size() < 2) return false;

@@ -343,6 +343,42 @@ TEST(DemRun, RestartFromCheckpointContinuesBitForBit) {
   EXPECT_EQ(last_a.omega, last_b.omega);
 }
 
+// A checkpoint written before a key existed (here: dem.feed.blocked) ran with the key's
+// default: a restart with the default continues, one with another value is refused by name.
+TEST(DemRun, RestartTakesAKeyTheCheckpointLacksAsItsDefault) {
+  auto effective = [](const std::vector<std::string>& overrides, SceneOptions* scene) {
+    Config config = Config::FromString(kShortScene, "scene.yaml");
+    config.ApplyOverrides(overrides);
+    *scene = SceneOptions::FromConfig(config.Root().Child("dem"));
+    config.CheckUnknownKeys();
+    return config.EffectiveYaml();
+  };
+  const std::vector<std::string> common = {"dem.run.snapshot_interval=0",
+                                           "dem.run.checkpoint_interval=0.03"};
+  SceneOptions first, longer, other;
+  std::vector<std::string> first_set = common, longer_set = common;
+  first_set.push_back("dem.run.end_time=0.03");
+  longer_set.push_back("dem.run.end_time=0.04");
+  std::string older = effective(first_set, &first);
+  const std::size_t at = older.find("blocked: defer\n");
+  ASSERT_NE(at, std::string::npos) << older;
+  older.erase(older.rfind('\n', at) + 1, older.find('\n', at) - older.rfind('\n', at));
+  ASSERT_EQ(older.find("blocked"), std::string::npos) << older;
+  const std::string part = TempPath("older.h5");
+  RunScene(first, part, {}, older);
+  const std::string checkpoint = part + ".checkpoint.h5";
+  const std::string now = effective(longer_set, &longer);
+  EXPECT_NO_THROW(RunScene(longer, TempPath("newer.h5"), {}, now, checkpoint));
+  longer_set.push_back("dem.feed.blocked=drop");
+  const std::string dropped = effective(longer_set, &other);
+  try {
+    RunScene(other, TempPath("dropped.h5"), {}, dropped, checkpoint);
+    ADD_FAILURE() << "a restart with another feed rule was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("dem.feed.blocked"), std::string::npos) << e.what();
+  }
+}
+
 TEST(DemLammps, ImportedBenchStateMatchesLammpsAfter1000Steps) {
   const std::string gz = std::string(CHUTELAB_SHARED_DIR) + "/dem_bench/chute_init.data.gz";
   CHUTELAB_REQUIRE(std::filesystem::exists(gz), gz);

@@ -353,6 +353,28 @@ TEST(Correspondence, OccludedAndMaskedParticlesNeedPairs) {
   EXPECT_EQ(CountNear(unexplained, c), 0);
 }
 
+// Particles above the highest plate (a bed heaped to the rim of the chute): the volume margin
+// takes them in, lines of sight included, not only the acceptance of their triangulations.
+TEST(Correspondence, AVolumeMarginReachesParticlesBeyondThePlates) {
+  const cv::Size size(256, 256);
+  const Rig rig = MakeRig(kLo, kHi, size);  // calibrated up to z = 10 mm
+  const std::vector<Eigen::Vector3d> positions{{0.005, 0.004, 0.014},
+                                               {-0.006, 0.002, 0.014},
+                                               {0.002, -0.007, 0.0135},
+                                               {-0.004, -0.005, 0.0145}};
+  auto v = RenderAndDetect(rig.truth, positions);
+  const CorrespondenceOptions plain;
+  const auto without = Matcher(rig.pointers(), plain).Match(v->detected, nullptr, v->views);
+  CorrespondenceOptions grown;
+  grown.volume_margin_m = 0.006;
+  const auto with = Matcher(rig.pointers(), grown).Match(v->detected, nullptr, v->views);
+  for (const Eigen::Vector3d& p : positions) {
+    EXPECT_EQ(CountNear(without, p, 5e-4), 0);
+    EXPECT_EQ(CountNear(with, p, 5e-4), 1) << p.transpose();
+  }
+  EXPECT_EQ(with.size(), positions.size());
+}
+
 TEST(Correspondence, NearParallelLinesOfSightAndForeignRigs) {
   const cv::Size size(256, 256);
   const Eigen::Vector3d centre = 0.5 * (kLo + kHi);

@@ -106,9 +106,10 @@ struct LineOfSight {
 // Newton-solved points at several depths through the calibrated volume, and the fitted line.
 // The depth axis is the world axis most nearly along the viewing ray.
 LineOfSight ComputeLineOfSight(const CameraModel& model, const Eigen::Vector2d& pixel);
-// As above with `sample_count` depths (>= 2).
+// As above with `sample_count` depths (>= 2), over the depth range grown by `margin_m` at
+// each end (particles beyond the heights the plate was imaged at, as PTV's volume margin).
 LineOfSight ComputeLineOfSight(const CameraModel& model, const Eigen::Vector2d& pixel,
-                               int sample_count);
+                               int sample_count, double margin_m = 0);
 
 struct TriangulatedPoint {
   Eigen::Vector3d world = Eigen::Vector3d::Zero();
