@@ -889,4 +889,26 @@ SphereFit FitSphereCentre(std::span<const calibration::CameraModel* const> camer
   return fit;
 }
 
+// ---------------------------------------------------------------------------------------------
+// The bed's surface
+
+BedSurface::BedSurface(double cell_m) : cell_m_(cell_m) {
+  CHUTELAB_CHECK(cell_m > 0, "bed surface cells must have a positive size");
+}
+
+std::pair<long, long> BedSurface::Cell(double x, double y) const {
+  return {std::lround(std::floor(x / cell_m_)), std::lround(std::floor(y / cell_m_))};
+}
+
+void BedSurface::Add(const Eigen::Vector3d& world) {
+  if (world.allFinite()) heights_[Cell(world.x(), world.y())].push_back(world.z());
+}
+
+double BedSurface::HeightAt(double x, double y) const {
+  if (!std::isfinite(x) || !std::isfinite(y)) return std::nan("");
+  const auto it = heights_.find(Cell(x, y));
+  if (it == heights_.end() || it->second.size() < 3) return std::nan("");
+  return Median(it->second);
+}
+
 }  // namespace chutelab::ptv

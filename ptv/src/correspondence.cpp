@@ -99,6 +99,7 @@ struct Candidate {
   double cost;
   std::array<int, 3> particle;
   Eigen::Vector3d world;
+  bool behind_bead = false;  // a pair whose third image is explained only as behind a bead
   bool operator<(const Candidate& o) const {
     if (cost != o.cost) return cost < o.cost;
     return particle < o.particle;
@@ -273,7 +274,8 @@ std::int64_t AcceptGreedy(std::vector<Candidate>* candidates, int camera_count,
     for (int c = 0; c < 3; ++c) {
       if (p[c] >= 0) take(c, p[c]);
     }
-    matches->push_back({cand.world, static_cast<float>(cand.cost), p, camera_count});
+    matches->push_back(
+        {cand.world, static_cast<float>(cand.cost), p, camera_count, 0, cand.behind_bead});
     ++accepted;
   }
   return accepted;
@@ -304,7 +306,7 @@ class FrameSearch {
 
   // Triplets within `max_residual_px`.
   std::vector<Candidate> Triplets(double max_residual_px);
-  // Pairs of two cameras whose absence from the third is explained (see PairExplained), among
+  // Pairs of two cameras whose absence from the third is explained (see PairAbsence), among
   // the detections not `used`.
   std::vector<Candidate> Pairs(const std::array<std::vector<char>, 3>& used,
                                std::span<const ForegroundView> images);
@@ -320,9 +322,11 @@ class FrameSearch {
            volume_.Contains(tp.world, options_.volume_margin_m);
   }
   // Why is a pair missing from the third camera? Outside its image or mask, or hidden under
-  // another particle image; otherwise it is most likely a ghost.
-  bool PairExplained(int third, const Eigen::Vector3d& world,
-                     std::span<const ForegroundView> images) const;
+  // another particle image; or, in a bed, behind a bead (which the caller checks against the
+  // bed); otherwise it is most likely a ghost.
+  enum class Absence { kUnexplained, kExplained, kBehindBead };
+  Absence PairAbsence(int third, const Eigen::Vector3d& world,
+                      std::span<const ForegroundView> images) const;
 
   const std::vector<const CameraModel*>& cameras_;
   const std::array<const CameraModel*, 3> all_;
@@ -377,22 +381,30 @@ std::vector<Candidate> FrameSearch::Triplets(double max_residual_px) {
   return candidates;
 }
 
-bool FrameSearch::PairExplained(int third, const Eigen::Vector3d& world,
-                                std::span<const ForegroundView> images) const {
+FrameSearch::Absence FrameSearch::PairAbsence(int third, const Eigen::Vector3d& world,
+                                              std::span<const ForegroundView> images) const {
   const Eigen::Vector2d q = cameras_[third]->Project(world);
-  if (!q.allFinite() || !InsideImage(*cameras_[third], q, 1.0)) return true;
-  if (!masks_.empty() && !masks_[third].empty()) {
-    const int qx = static_cast<int>(std::lround(q.x()));
-    const int qy = static_cast<int>(std::lround(q.y()));
-    if (masks_[third].at<std::uint8_t>(qy, qx) == 0) return true;
+  if (!q.allFinite() || !InsideImage(*cameras_[third], q, 1.0)) return Absence::kExplained;
+  const int qx = static_cast<int>(std::lround(q.x())), qy = static_cast<int>(std::lround(q.y()));
+  if (!masks_.empty() && !masks_[third].empty() && masks_[third].at<std::uint8_t>(qy, qx) == 0) {
+    return Absence::kExplained;
   }
-  if (!images.empty() && images[third].image) {
-    const ForegroundView& v = images[third];
+  const ForegroundView* v = images.empty() ? nullptr : &images[third];
+  if (v != nullptr && v->image) {
     const cv::Mat none;
-    return SignalAt(*v.image, v.background ? *v.background : none, *v.detection, q.x(), q.y()) >
-           v.detection->threshold;
+    return SignalAt(*v->image, v->background ? *v->background : none, *v->detection, q.x(), q.y()) >
+                   v->detection->threshold
+               ? Absence::kExplained
+               : Absence::kUnexplained;
   }
-  return grids_[third].Nearest(q, options_.hidden_radius_px) >= 0;
+  if (grids_[third].Nearest(q, options_.hidden_radius_px) >= 0) return Absence::kExplained;
+  if (v != nullptr && v->opaque != nullptr && qx < v->opaque->cols && qy < v->opaque->rows) {
+    const cv::Mat& bgr = *v->opaque;
+    const cv::Scalar pixel = bgr.depth() == CV_16U ? cv::Scalar(bgr.at<cv::Vec3w>(qy, qx))
+                                                   : cv::Scalar(bgr.at<cv::Vec3b>(qy, qx));
+    if ((pixel[0] + pixel[1] + pixel[2]) / 3 >= v->opaque_level) return Absence::kBehindBead;
+  }
+  return Absence::kUnexplained;
 }
 
 std::vector<Candidate> FrameSearch::Pairs(const std::array<std::vector<char>, 3>& used,
@@ -416,7 +428,8 @@ std::vector<Candidate> FrameSearch::Pairs(const std::array<std::vector<char>, 3>
             options_.min_pair_angle_deg) {
           continue;
         }
-        if (!PairExplained(third, tp.world, images)) continue;
+        const Absence absence = PairAbsence(third, tp.world, images);
+        if (absence == Absence::kUnexplained) continue;
         if (options_.pairs_unique_in_band) {
           // And the other way: i must be the only free candidate in the band of j.
           if (!MakeCurve(b, pts_[b][j], a, &back_)) continue;
@@ -426,7 +439,7 @@ std::vector<Candidate> FrameSearch::Pairs(const std::array<std::vector<char>, 3>
         std::array<int, 3> p{-1, -1, -1};
         p[a] = static_cast<int>(i);
         p[b] = j;
-        candidates.push_back({tp.rms_residual_px, p, tp.world});
+        candidates.push_back({tp.rms_residual_px, p, tp.world, absence == Absence::kBehindBead});
       }
     }
   }

@@ -26,6 +26,10 @@ bool BeadPtvOptions::IsValid(std::string* why) const {
     if (why) *why = fmt::format("diameter_m = {}: must be in (0, 1) m", diameter_m);
     return false;
   }
+  if (!(max_pair_depth_d >= 0)) {
+    if (why) *why = fmt::format("max_pair_depth_d = {}: must be >= 0 (0 = off)", max_pair_depth_d);
+    return false;
+  }
   if ((bulk_rgb.minCoeff() < 0) != (tracer_rgb.minCoeff() < 0)) {
     if (why) *why = "bulk_rgb and tracer_rgb: give both or neither (fitted to the frames)";
     return false;
@@ -125,6 +129,7 @@ void ReadPtvOptions(const ConfigNode& node, PtvOptions* o) {
   beads.Get("tracer_rgb", &o->beads.tracer_rgb);
   beads.GetEnum("bayer", &o->beads.bayer, kBayerPatternNames);
   beads.Get("blob_centroids", &o->beads.blob_centroids);
+  beads.Get("max_pair_depth_d", &o->beads.max_pair_depth_d);
   beads.Get("min_brightness", &o->beads.colours.min_brightness);
   beads.Get("min_angle_deg", &o->beads.colours.min_angle_deg);
   const ConfigNode found = beads.Child("detection");
@@ -142,18 +147,27 @@ void ReadPtvOptions(const ConfigNode& node, PtvOptions* o) {
     }
     // A tracer half hidden in one camera behind a tracer in front is matched in the other two.
     if (!o->given.count("correspondence.keep_pairs")) o->correspondence.keep_pairs = true;
+    // In a bed a pair's third image is nearly always behind a bead, so the pair check explains
+    // almost every pair: a pair only when unambiguous (paper chute: ghosts 0.91 -> 0.76 %).
+    if (!o->given.count("correspondence.pairs_unique_in_band")) {
+      o->correspondence.pairs_unique_in_band = true;
+    }
   }
   std::string why;
   if (!o->IsValid(&why)) node.Fail(why.substr(0, why.find(' ')), why.substr(why.find(' ') + 1));
 }
 
 std::string PtvSummary::BriefReport() const {
+  const std::string dropped =
+      pairs_below_surface > 0
+          ? fmt::format(", {} more pairs off the bed surface dropped", pairs_below_surface)
+          : std::string();
   return fmt::format(
       "{} frames; 2-D particles per camera {} / {} / {}; {} 3-D particles ({} triplets, {} "
-      "pairs); {}; time {:.2f} s (read+detect {:.2f}, match {:.2f}, track {:.2f})",
+      "pairs{}); {}; time {:.2f} s (read+detect {:.2f}, match {:.2f}, track {:.2f})",
       frames, particles_2d[0], particles_2d[1], particles_2d[2], particles_3d,
-      correspondence.triplets, correspondence.pairs, tracking.BriefReport(), total_s, read_detect_s,
-      match_s, track_s);
+      correspondence.triplets, correspondence.pairs - pairs_below_surface, dropped,
+      tracking.BriefReport(), total_s, read_detect_s, match_s, track_s);
 }
 
 namespace {
@@ -436,10 +450,11 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
   // Frames are kept for the chunk: the pair check looks at the third camera's pixels, and the
   // iterative reconstruction subtracts particle images from them.
   const bool keep_images =
-      !beads && (options.correspondence.keep_pairs || options.correspondence.ipr_passes > 0);
+      options.correspondence.keep_pairs || (!beads && options.correspondence.ipr_passes > 0);
   std::vector<std::array<cv::Mat, 3>> images(keep_images ? chunk : 0);
   std::vector<std::vector<Match3D>> matched(chunk);
   std::vector<CorrespondenceStats> stats(chunk);
+  BedSurface surface(2 * options.beads.diameter_m);
   std::vector<Particle3D> frame_particles;
   std::vector<FrameParticle> out_particles;
   for (std::size_t first = 0; first < total; first += chunk) {
@@ -456,7 +471,15 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
       stats[i] = {};
       if (keep_images) {
         std::array<ForegroundView, 3> views;
-        for (int c = 0; c < 3; ++c) views[c] = {&images[i][c], &background[c], &options.detection};
+        for (int c = 0; c < 3; ++c) {
+          if (beads) {  // a pair's third image may lie behind a bead of the bed
+            views[c].opaque = &images[i][c];
+            views[c].opaque_level = options.beads.colours.min_brightness *
+                                    (images[i][c].depth() == CV_16U ? 65535.0 : 255.0);
+          } else {
+            views[c] = {&images[i][c], &background[c], &options.detection};
+          }
+        }
         matched[i] = matcher.Match(detected[i], &stats[i], views);
       } else {
         matched[i] = matcher.Match(detected[i], &stats[i]);
@@ -478,6 +501,26 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
         }
       }
     });
+    if (beads && options.correspondence.keep_pairs && options.beads.max_pair_depth_d > 0) {
+      // This chunk's triplets extend the bed surface; its pairs far below it are ghosts.
+      for (int i = 0; i < n; ++i) {
+        for (const Match3D& m : matched[i]) {
+          if (m.camera_count == 3) surface.Add(m.world);
+        }
+      }
+      const double depth = options.beads.max_pair_depth_d * options.beads.diameter_m;
+      for (int i = 0; i < n; ++i) {
+        // A pair explained only by a bead in the third camera needs the bed known there.
+        const auto below = [&](const Match3D& m) {
+          if (m.camera_count != 2) return false;
+          const double height = surface.HeightAt(m.world.x(), m.world.y());
+          return m.world.z() < height - depth || (m.behind_bead && !std::isfinite(height));
+        };
+        const auto end = std::remove_if(matched[i].begin(), matched[i].end(), below);
+        summary.pairs_below_surface += matched[i].end() - end;
+        matched[i].erase(end, matched[i].end());
+      }
+    }
     const auto t2 = Clock::now();
     for (int i = 0; i < n; ++i) {
       const std::int64_t frame = static_cast<std::int64_t>(first) + i;

@@ -16,8 +16,10 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
+#include <map>
 #include <span>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "chutelab/calibration/camera_model.h"
@@ -129,5 +131,23 @@ struct SphereFit {
 SphereFit FitSphereCentre(std::span<const calibration::CameraModel* const> cameras,
                           std::span<const std::vector<Eigen::Vector2d>> outlines, double radius_m,
                           const Eigen::Vector3d& start, double offset_px = 0);
+
+// The bed's surface as its triplets show it: tracers that all three cameras above a bed see lie
+// in its top layer. The median world Z (the plate normal, toward the cameras) of the triplets in
+// square cells across X, Y, accumulated over the frames. A tracer that two cameras see lies in
+// that layer too; a pair's point far below the surface around it would be under beads that hide
+// it from every camera: two images that do not belong together (a ghost).
+class BedSurface {
+ public:
+  explicit BedSurface(double cell_m);
+  void Add(const Eigen::Vector3d& world);
+  // The median Z of the triplets in the cell holding (x, y); NaN with fewer than three.
+  double HeightAt(double x, double y) const;
+
+ private:
+  std::pair<long, long> Cell(double x, double y) const;
+  double cell_m_;
+  std::map<std::pair<long, long>, std::vector<double>> heights_;
+};
 
 }  // namespace chutelab::ptv

@@ -7,7 +7,8 @@
 // cost. Candidates are accepted globally in order of cost with each image particle used at most
 // once. Optionally, particles left over are matched in pairs seen by two cameras only; a pair is
 // kept only if its absence from the third camera is explained (outside that image or its ROI
-// mask, or hidden under a particle image there), which keeps pair ghosts rare.
+// mask, or hidden under a particle image there, or in a bed of beads behind a bead there), which
+// keeps pair ghosts rare.
 #pragma once
 
 #include <Eigen/Core>
@@ -79,6 +80,11 @@ struct ForegroundView {
   const cv::Mat* image = nullptr;       // CV_8UC1 or CV_16UC1
   const cv::Mat* background = nullptr;  // same type, or null / empty
   const DetectionOptions* detection = nullptr;
+  // A bed of beads (colour frames, CV_8UC3 or CV_16UC3): a pixel whose mean channel reaches
+  // `opaque_level` (counts) shows a bead, which may hide a tracer behind it; a darker one is a
+  // gap that hides nothing.
+  const cv::Mat* opaque = nullptr;
+  double opaque_level = 0;
 };
 
 struct Match3D {
@@ -89,6 +95,10 @@ struct Match3D {
   std::array<int, 3> particle{-1, -1, -1};
   int camera_count = 0;  // 3 for triplets, 2 for pairs
   int pass = 0;          // iterative-reconstruction pass that found it (0: the first matching)
+  // A pair whose absence from the third camera is explained only by a bead there
+  // (ForegroundView::opaque), which may lie behind the point as well as in front: the caller
+  // checks it against the bed.
+  bool behind_bead = false;
 };
 
 struct CorrespondenceStats {

@@ -44,6 +44,10 @@ struct BeadPtvOptions {
   // The baseline blob-based trackers give, for comparison: the signal-weighted centroid of each
   // tracer's blob matched and triangulated as it is, no sphere fit.
   bool blob_centroids = false;
+  // Pairs (tracers two cameras see) more than this many diameters below the bed surface that
+  // the triplets around them give (BedSurface, cells of two diameters) are dropped as ghosts:
+  // two layers of beads hide a tracer from every camera. 0 = keep them.
+  double max_pair_depth_d = 2;
   BeadColourOptions colours;
   BeadDetectionOptions detection;
   bool IsValid(std::string* why) const;
@@ -90,7 +94,9 @@ struct PtvSummary {
   std::vector<ChosenSetting> chosen;
   PtvOptions used;  // the options the run used, chosen settings applied
   TrackingSummary tracking;
-  std::string bead_colours;  // bead mode: the colours used (BeadColours::Describe)
+  std::string bead_colours;              // bead mode: the colours used (BeadColours::Describe)
+  // bead mode: pairs dropped by max_pair_depth_d, or behind a bead where the bed is not known
+  std::int64_t pairs_below_surface = 0;
   double read_detect_s = 0, match_s = 0, track_s = 0, total_s = 0;
   std::string BriefReport() const;
 };
