@@ -306,5 +306,45 @@ TEST(PaperSet, LiggghtsAgreesWithChutelabWithinTheSeedScatter) {
 #endif
 }
 
+// The feed station at 4 rpm (docs/validation.md, "What the feed station shows"): LIGGGHTS
+// against chutelab runs that remove one difference at a time (law; law and feed; law, feed and
+// integrator) and against our default law. Downstream of the feed every run agrees point by point
+// (94-100 % per station); at z = 0 the streamwise points agree 15-24 of 26 (our own runs among
+// themselves 20-22), their mean within 0.4 % of the 1.29 m/s there: no removed difference
+// brings the feed station closer, and our runs differ there by as much among themselves.
+TEST(PaperSet, FeedStationRunsAgreeWithLiggghtsDownstreamAndWithinAFractionOfAPercentAtTheFeed) {
+#ifndef CHUTELAB_EXE
+  CHUTELAB_REQUIRE(false, "the chutelab executable (not part of this build)");
+#else
+  const fs::path dir = FreshDir("chutelab_paper_feed_station");
+  const std::string config =
+      std::string(CHUTELAB_SOURCE_DIR) + "/data_samples/paper/liggghts/feed_station_rpm4.yaml";
+  const int status =
+      RunCli("--config " + config + " --no-figures --check --out " + (dir / "report").string(),
+             dir / "compare.log");
+  ASSERT_EQ(status, 0) << testing::SlurpFile(dir / "compare.log");
+  const auto summary = nlohmann::json::parse(testing::SlurpFile(dir / "report" / "summary.json"));
+  ASSERT_EQ(summary["peers"].size(), 4u);
+  for (const auto& peer : summary["peers"]) {
+    SCOPED_TRACE(peer["name"].get<std::string>());
+    ASSERT_EQ(peer["rates"].size(), 1u);
+    const auto& stations = peer["rates"][0]["stations"];
+    ASSERT_EQ(stations.size(), 4u);
+    for (std::size_t k = 0; k < stations.size(); ++k) {
+      for (const char* q : {"streamwise_vs_dem", "spanwise_vs_dem"}) {
+        const auto& a = stations[k][q];
+        const bool feed_streamwise = k == 0 && std::string(q) == "streamwise_vs_dem";
+        EXPECT_GE(a["within_fraction"].get<double>(), feed_streamwise ? 0.55 : 0.9)
+            << q << " at station " << k;
+      }
+    }
+    const auto& feed = stations[0]["streamwise_vs_dem"];
+    EXPECT_LE(std::abs(feed["bias"].get<double>()), 0.005);
+    EXPECT_LE(feed["rms"].get<double>(), 0.006);
+    EXPECT_TRUE(peer["rates"][0]["bed_height_vs_dem"]["within"]);
+  }
+#endif
+}
+
 }  // namespace
 }  // namespace chutelab::compare
