@@ -94,7 +94,7 @@ struct PtvSummary {
   std::vector<ChosenSetting> chosen;
   PtvOptions used;  // the options the run used, chosen settings applied
   TrackingSummary tracking;
-  std::string bead_colours;              // bead mode: the colours used (BeadColours::Describe)
+  std::string bead_colours;  // bead mode: the colours used (BeadColours::Describe)
   // bead mode: pairs dropped by max_pair_depth_d, or behind a bead where the bed is not known
   std::int64_t pairs_below_surface = 0;
   double read_detect_s = 0, match_s = 0, track_s = 0, total_s = 0;
