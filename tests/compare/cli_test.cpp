@@ -247,16 +247,20 @@ TEST(PaperSet, LiggghtsAgreesWithChutelabWithinTheSeedScatter) {
   };
   // Every station of a peer's rate against our DEM: velocity points within 2 sigma, per
   // station and over the rate's eight profiles (>= 93 %: a normal scatter gives 95.4 %).
+  // The feed station's streamwise points may hold fewer (`feed_min`): there the codes agree to
+  // 0.2 % in speed, which the details of insertion move by more than its sigma (feed test below).
   auto expect_agreement = [](const nlohmann::json& rate, double within_min, double max_sigmas,
-                             double centre_max) {
+                             double centre_max, double feed_min = 1) {
     SCOPED_TRACE("rpm " + std::to_string(rate["rpm"].get<double>()));
     EXPECT_TRUE(rate["pass"]);
     ASSERT_EQ(rate["stations"].size(), 4u);
     double points = 0, within = 0;
     for (const auto& st : rate["stations"]) {
       for (const char* q : {"streamwise_vs_dem", "spanwise_vs_dem"}) {
+        const bool feed = &st == &rate["stations"][0] && std::string(q) == "streamwise_vs_dem";
         EXPECT_GE(st[q]["points"].get<int>(), 19) << q;
-        EXPECT_GE(st[q]["within_fraction"].get<double>(), within_min) << q;
+        EXPECT_GE(st[q]["within_fraction"].get<double>(), std::min(within_min, feed ? feed_min : 1))
+            << q;
         EXPECT_LE(st[q]["max_sigmas"].get<double>(), max_sigmas) << q;
         points += st[q]["points"].get<int>();
         within += st[q]["within_fraction"].get<double>() * st[q]["points"].get<int>();
@@ -303,6 +307,20 @@ TEST(PaperSet, LiggghtsAgreesWithChutelabWithinTheSeedScatter) {
   expect_agreement(cap["rates"][0], 0.9, 3, 1);
   expect_agreement(cap["rates"][1], 0.85, 3, 1);
   expect_same_findings(other, cap);
+  // All four rates with one law (4 and 8 rpm: 192/200 and 183/192 points within 2 sigma; the
+  // 4 rpm feed station 18/26 streamwise) and with our default law (195/200, 190/192).
+  for (const char* name : {"same_law_four_rates", "default_law_four_rates"}) {
+    SCOPED_TRACE(name);
+    const nlohmann::json four = summary(name);
+    EXPECT_EQ(four["verdict"], "pass");
+    const nlohmann::json& peer = four["peers"][0];
+    EXPECT_EQ(peer["name"], "LIGGGHTS");
+    ASSERT_EQ(peer["rates"].size(), 4u);
+    expect_agreement(peer["rates"][0], 0.9, 3, 1.5);
+    expect_agreement(peer["rates"][1], 0.85, 3.5, 1.5, 0.6);
+    expect_agreement(peer["rates"][2], 0.85, 3.5, 1.5);
+    expect_agreement(peer["rates"][3], 0.8, 3.5, 1.5);
+  }
 #endif
 }
 
