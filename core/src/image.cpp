@@ -14,6 +14,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <limits>
 #include <memory>
 #include <mutex>
@@ -130,7 +131,7 @@ File OpenForReading(const std::string& path) {
   return file;
 }
 
-enum class Format { kPng, kTiff, kBmp, kUnknown };
+enum class Format { kPng, kTiff, kBmp, kNetpbm, kUnknown };
 
 Format Sniff(const unsigned char* magic, std::size_t n) {
   static const unsigned char kPng[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
@@ -143,7 +144,30 @@ Format Sniff(const unsigned char* magic, std::size_t n) {
     return Format::kTiff;
   }
   if (n >= 2 && magic[0] == 'B' && magic[1] == 'M') return Format::kBmp;
+  // Netpbm: P2/P5 grey, P3/P6 RGB, followed by whitespace.
+  if (n >= 3 && magic[0] == 'P' &&
+      (magic[1] == '2' || magic[1] == '3' || magic[1] == '5' || magic[1] == '6') &&
+      std::isspace(magic[2])) {
+    return Format::kNetpbm;
+  }
   return Format::kUnknown;
+}
+
+// What an unknown file is, from its first bytes, for the refusal.
+std::string Detected(const unsigned char* magic, std::size_t n) {
+  auto starts = [&](const char* text) {
+    const std::size_t k = std::strlen(text);
+    return n >= k && std::memcmp(magic, text, k) == 0;
+  };
+  if (n >= 3 && magic[0] == 0xff && magic[1] == 0xd8 && magic[2] == 0xff) return "JPEG";
+  if (starts("GIF8")) return "GIF";
+  if (starts("\x89HDF")) return "HDF5";
+  if (starts("CI")) return "Phantom .cine (not read yet)";
+  if (starts("RIFF")) return "RIFF (AVI or WebP)";
+  if (n >= 2 && magic[0] == 'P' && magic[1] >= '1' && magic[1] <= '7') {
+    return fmt::format("Netpbm P{} (only P2, P3, P5, P6 are read)", static_cast<char>(magic[1]));
+  }
+  return "unknown";
 }
 
 Format SniffFile(const std::string& path) {
@@ -801,6 +825,106 @@ void WriteBmp(const std::string& path, const std::string& temp_path, const cv::M
   if (!ok || std::fflush(file.get()) != 0) throw IoError(path + ": cannot write image");
 }
 
+// ---------------------------------------------------------------------------------------------
+// Netpbm (PGM, PPM)
+
+// P5 / P6: binary samples, one byte each up to maxval 255, else two, big-endian; P2 / P3: the
+// same as decimal text. Samples are kept as stored (a 12-bit camera's maxval 4095 stays 0-4095
+// in a 16-bit image, as its PNG would). Every size is checked against the file before use.
+cv::Mat ReadNetpbm(const std::string& path, const std::string& name, bool keep_colour) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path + ": cannot open image file");
+  const auto file_bytes = static_cast<double>(std::filesystem::file_size(path));
+  auto fail = [&](const std::string& why) {
+    return InputError(fmt::format("{}: cannot decode image (Netpbm: {})", path, why));
+  };
+  char kind[2] = {};
+  in.read(kind, 2);
+  const bool plain = kind[1] == '2' || kind[1] == '3';
+  const int channels = kind[1] == '3' || kind[1] == '6' ? 3 : 1;
+  // Header fields: decimal numbers between whitespace and '#' comments (to the end of a line).
+  auto field = [&](const char* what) {
+    int c = in.get();
+    while (c != EOF && (std::isspace(c) || c == '#')) {
+      if (c == '#') {
+        while (c != EOF && c != '\n' && c != '\r') c = in.get();
+      }
+      c = in.get();
+    }
+    std::uint64_t value = 0;
+    int digits = 0;
+    while (c != EOF && std::isdigit(c) && digits < 12) {
+      value = 10 * value + static_cast<std::uint64_t>(c - '0');
+      ++digits;
+      c = in.get();
+    }
+    if (digits == 0 || digits == 12 || (c != EOF && !std::isspace(c) && c != '#')) {
+      throw fail(fmt::format("no valid {} in the header", what));
+    }
+    if (c == '#') in.unget();
+    return value;
+  };
+  const std::uint64_t cols = field("width"), rows = field("height"), maxval = field("maxval");
+  if (cols == 0 || rows == 0 || cols > (1u << 30) || rows > (1u << 30)) {
+    throw fail(fmt::format("size {}x{} px", cols, rows));
+  }
+  if (maxval == 0 || maxval > 65535) throw fail(fmt::format("maxval {} (1 to 65535)", maxval));
+  const int bytes = maxval > 255 ? 2 : 1;
+  const double samples = static_cast<double>(cols) * static_cast<double>(rows) * channels;
+  // A binary file holds every sample; a plain one at least two characters a sample.
+  if (samples * (plain ? 2 : bytes) > file_bytes) {
+    throw fail(fmt::format("a {}x{} px image needs more than the file's {} bytes (truncated)", cols,
+                           rows, file_bytes));
+  }
+  CheckAllocatable(path, static_cast<int>(cols), static_cast<int>(rows), channels,
+                   static_cast<std::size_t>(bytes));
+  cv::Mat pixels(static_cast<int>(rows), static_cast<int>(cols),
+                 CV_MAKETYPE(bytes == 2 ? CV_16U : CV_8U, channels));
+  const std::size_t count = static_cast<std::size_t>(samples);
+  if (plain) {
+    for (std::size_t i = 0; i < count; ++i) {
+      std::uint64_t v = 0;
+      if (!(in >> v) || v > maxval) {
+        throw fail(fmt::format("sample {} of {} missing or above maxval {}", i, count, maxval));
+      }
+      if (bytes == 2) {
+        pixels.ptr<std::uint16_t>()[i] = static_cast<std::uint16_t>(v);
+      } else {
+        pixels.ptr<std::uint8_t>()[i] = static_cast<std::uint8_t>(v);
+      }
+    }
+  } else {
+    in.read(reinterpret_cast<char*>(pixels.data), static_cast<std::streamsize>(count * bytes));
+    if (static_cast<std::size_t>(in.gcount()) != count * bytes) {
+      throw fail(
+          fmt::format("{} of {} pixel bytes present (truncated)", in.gcount(), count * bytes));
+    }
+    if (bytes == 2) {  // big-endian on disk
+      std::uint16_t* p = pixels.ptr<std::uint16_t>();
+      for (std::size_t i = 0; i < count; ++i)
+        p[i] = static_cast<std::uint16_t>((p[i] >> 8) | (p[i] << 8));
+    }
+    const std::uint16_t top = static_cast<std::uint16_t>(maxval);
+    bool above = false;
+    if (bytes == 2) {
+      const std::uint16_t* p = pixels.ptr<std::uint16_t>();
+      for (std::size_t i = 0; i < count && !above; ++i) above = p[i] > top;
+    } else if (maxval < 255) {
+      const std::uint8_t* p = pixels.ptr<std::uint8_t>();
+      for (std::size_t i = 0; i < count && !above; ++i) above = p[i] > top;
+    }
+    if (above) throw fail(fmt::format("a sample above maxval {}", maxval));
+  }
+  if (channels == 1) return pixels;
+  const int r = pixels.rows, c = pixels.cols;
+  if (keep_colour) {
+    return bytes == 2 ? BgrFromInterleaved(pixels.ptr<std::uint16_t>(), r, c, 3)
+                      : BgrFromInterleaved(pixels.ptr<std::uint8_t>(), r, c, 3);
+  }
+  return bytes == 2 ? GreyFromInterleaved(pixels.ptr<std::uint16_t>(), r, c, 3, true, name)
+                    : GreyFromInterleaved(pixels.ptr<std::uint8_t>(), r, c, 3, true, name);
+}
+
 std::vector<cv::Mat> Decode(const std::string& path, bool all_pages, bool keep_colour = false) {
   CheckReadable(path);
   const std::string page_name = all_pages ? path + " (page 0)" : path;
@@ -811,10 +935,25 @@ std::vector<cv::Mat> Decode(const std::string& path, bool all_pages, bool keep_c
       return ReadTiff(path, all_pages, keep_colour);
     case Format::kBmp:
       return {ReadBmp(path, page_name)};
+    case Format::kNetpbm:
+      return {ReadNetpbm(path, page_name, keep_colour)};
     case Format::kUnknown:
       break;
   }
-  throw InputError(path + ": cannot decode image (corrupt or unknown format)");
+  const File file = OpenForReading(path);
+  unsigned char magic[8] = {};
+  const std::size_t n = std::fread(magic, 1, sizeof magic, file.get());
+  std::string what = n == 0 ? "an empty file" : Detected(magic, n);
+  if (what == "unknown") {
+    what = "unknown format, first bytes";
+    for (std::size_t i = 0; i < n; ++i) what += fmt::format(" {:02x}", magic[i]);
+  } else if (n > 0) {
+    what = "a " + what + " file";
+  }
+  throw InputError(fmt::format(
+      "{}: cannot decode image ({}); chutelab reads PNG, TIFF (also multi-page), BMP and Netpbm "
+      "PGM/PPM (P2, P3, P5, P6), 8 or 16 bit",
+      path, what));
 }
 
 std::string LowerExtension(const std::string& path) {

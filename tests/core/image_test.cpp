@@ -6,6 +6,7 @@
 #include <fstream>
 #include <future>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "chutelab/core/config.h"
 #include "chutelab/core/error.h"
@@ -261,6 +262,140 @@ TEST_F(ImageTest, MissingCorruptAndFolderAreInputErrors) {
   std::ofstream(Path("corrupt.png")) << "not a png at all";
   EXPECT_THROW(ReadImage(Path("corrupt.png")), InputError);
   EXPECT_THROW(ReadImage(dir_.string()), InputError);
+}
+
+// Netpbm written here byte by byte to the format's layout (netpbm.sourceforge.net: pgm, ppm),
+// independently of the reader: the same pixels as the PNG of the same frame, bit for bit.
+std::string Netpbm(const std::string& magic, const cv::Mat& image, int maxval,
+                   const std::string& comment = "") {
+  std::string out = magic + "\n" + (comment.empty() ? "" : "# " + comment + "\n") +
+                    std::to_string(image.cols) + " " + std::to_string(image.rows) + "\n" +
+                    std::to_string(maxval) + "\n";
+  const bool plain = magic == "P2" || magic == "P3";
+  const int channels = image.channels();
+  for (int r = 0; r < image.rows; ++r) {
+    for (int c = 0; c < image.cols; ++c) {
+      for (int k = 0; k < channels; ++k) {
+        // RGB on disk, BGR in OpenCV.
+        const int ch = channels == 3 ? 2 - k : 0;
+        const unsigned v = image.depth() == CV_16U ? image.ptr<std::uint16_t>(r)[c * channels + ch]
+                                                   : image.ptr<std::uint8_t>(r)[c * channels + ch];
+        if (plain) {
+          out += std::to_string(v) + ((c + 1 == image.cols && k + 1 == channels) ? "\n" : " ");
+        } else if (maxval > 255) {
+          out += static_cast<char>(v >> 8);
+          out += static_cast<char>(v & 0xff);
+        } else {
+          out += static_cast<char>(v);
+        }
+      }
+    }
+  }
+  return out;
+}
+
+TEST_F(ImageTest, NetpbmGreyAndColourReadAsTheirPngBitForBit) {
+  cv::Mat grey8(12, 17, CV_8UC1);
+  cv::randu(grey8, 0, 256);
+  cv::Mat grey12(9, 13, CV_16UC1);
+  cv::randu(grey12, 0, 4096);  // a 12-bit camera: maxval 4095
+  cv::Mat grey16 = Ramp16(7, 11);
+  cv::Mat colour8(6, 5, CV_8UC3);
+  cv::randu(colour8, 0, 256);
+  cv::Mat colour16(4, 6, CV_16UC3);
+  cv::randu(colour16, 0, 65536);
+  struct Case {
+    std::string name, magic;
+    cv::Mat image;
+    int maxval;
+  };
+  const std::vector<Case> cases = {
+      {"p5_8.pgm", "P5", grey8, 255},     {"p2_8.pgm", "P2", grey8, 255},
+      {"p5_12.pgm", "P5", grey12, 4095},  {"p2_12.pgm", "P2", grey12, 4095},
+      {"p5_16.pgm", "P5", grey16, 65535}, {"p6_8.ppm", "P6", colour8, 255},
+      {"p3_8.ppm", "P3", colour8, 255},   {"p6_16.ppm", "P6", colour16, 65535}};
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    std::ofstream(Path(c.name), std::ios::binary)
+        << Netpbm(c.magic, c.image, c.maxval, "made by a test");
+    const std::string png = Path(c.name + ".png");
+    if (c.image.channels() == 1) {
+      WriteImage(png, c.image);
+      const cv::Mat back = ReadImage(Path(c.name));
+      ASSERT_EQ(back.type(), c.image.type());
+      EXPECT_EQ(cv::countNonZero(back != ReadImage(png)), 0);
+    } else {
+      WriteColourImage(png, c.image);
+      const cv::Mat back = ReadImageKeepingColour(Path(c.name));
+      ASSERT_EQ(back.type(), c.image.type());
+      const cv::Mat png_back = ReadImageKeepingColour(png);
+      EXPECT_EQ(cv::norm(back, png_back, cv::NORM_INF), 0);
+      EXPECT_THROW(ReadImage(Path(c.name)), InputError);  // colour is not averaged into grey
+    }
+  }
+  // Grey stored as PPM (three equal channels) is grey.
+  cv::Mat grey3;
+  cv::cvtColor(grey8, grey3, cv::COLOR_GRAY2BGR);
+  std::ofstream(Path("grey.ppm"), std::ios::binary) << Netpbm("P6", grey3, 255);
+  EXPECT_EQ(cv::countNonZero(ReadImage(Path("grey.ppm")) != grey8), 0);
+}
+
+// Headers that lie, truncated pixels, samples above maxval: one InputError naming the file, and
+// nothing allocated beyond what the file can hold.
+TEST_F(ImageTest, DamagedNetpbmIsACleanErrorAndUnknownFormatsAreNamed) {
+  cv::Mat grey(8, 8, CV_8UC1, cv::Scalar(9));
+  const std::string good = Netpbm("P5", grey, 255);
+  const std::vector<std::pair<std::string, std::string>> bad = {
+      {"zero.pgm", "P5\n0 8\n255\n" + good.substr(good.size() - 64)},
+      {"huge.pgm", "P5\n2147483648 2147483648\n255\n" + good.substr(good.size() - 64)},
+      {"claims.pgm", "P5\n100000 100000\n255\n" + good.substr(good.size() - 64)},
+      {"maxval0.pgm", "P5\n8 8\n0\n" + good.substr(good.size() - 64)},
+      {"maxval.pgm", "P5\n8 8\n70000\n" + good.substr(good.size() - 64)},
+      {"negative.pgm", "P5\n-8 8\n255\n" + good.substr(good.size() - 64)},
+      {"truncated.pgm", good.substr(0, good.size() - 10)},
+      {"above.pgm", Netpbm("P2", grey, 8)},
+      {"text.pgm", "P2\n2 2\n255\n1 2 x 4\n"},
+      {"header.pgm", "P5\n8"}};
+  for (const auto& [name, bytes] : bad) {
+    SCOPED_TRACE(name);
+    std::ofstream(Path(name), std::ios::binary) << bytes;
+    try {
+      ReadImage(Path(name));
+      ADD_FAILURE() << "accepted";
+    } catch (const InputError& e) {
+      EXPECT_EQ(std::string(e.what()).rfind(Path(name) + ": ", 0), 0u) << e.what();
+      EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << e.what();
+    }
+  }
+  const std::vector<std::pair<std::string, std::string>> unknown = {
+      {"photo.jpg", std::string("\xff\xd8\xff\xe0", 4) + "JFIF"},
+      {"movie.cine", "CI\x2c\x00\x00\x00"},
+      {"empty.png", ""},
+      {"bitmap.pbm", "P4\n8 8\n"}};
+  for (const auto& [name, bytes] : unknown) {
+    SCOPED_TRACE(name);
+    std::ofstream(Path(name), std::ios::binary) << bytes;
+    try {
+      ReadImage(Path(name));
+      ADD_FAILURE() << "accepted";
+    } catch (const InputError& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find("PNG, TIFF"), std::string::npos) << what;
+      EXPECT_NE(what.find("Netpbm"), std::string::npos) << what;
+    }
+  }
+  auto message = [&](const std::string& name) {
+    try {
+      ReadImage(Path(name));
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(message("photo.jpg").find("JPEG"), std::string::npos);
+  EXPECT_NE(message("movie.cine").find("Phantom"), std::string::npos);
+  EXPECT_NE(message("empty.png").find("empty"), std::string::npos);
+  EXPECT_NE(message("bitmap.pbm").find("P4"), std::string::npos);
 }
 
 TEST_F(ImageTest, MismatchedGeometryIsNamed) {

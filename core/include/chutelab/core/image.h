@@ -1,5 +1,5 @@
-// Single-channel image I/O that keeps the bit depth (8- or 16-bit PNG, TIFF, BMP), multipage
-// TIFF, and image sequences from a frame-number pattern or a glob, sorted naturally. Colour
+// Single-channel image I/O that keeps the bit depth (8- or 16-bit PNG, TIFF, BMP, Netpbm PGM),
+// multipage TIFF, and image sequences from a frame-number pattern or a glob, sorted naturally. Colour
 // (RGB PNG and TIFF, and the Bayer mosaic a colour high-speed camera stores) is read only where
 // asked for, kept as channels; PIV and grey PTV refuse it rather than average it.
 #pragma once
@@ -14,8 +14,9 @@
 
 namespace chutelab {
 
-// Reads an 8- or 16-bit single-channel image (CV_8UC1 or CV_16UC1). A grey image stored with
-// three equal channels or a grey palette is accepted; a real colour image, a float image, a
+// Reads an 8- or 16-bit single-channel image (CV_8UC1 or CV_16UC1): PNG, TIFF, BMP, or Netpbm
+// PGM/PPM (P2, P3, P5, P6; samples as stored, so maxval 4095 stays 0-4095). A grey image stored
+// with three equal channels or a grey palette is accepted; a real colour image, a float image, a
 // missing or unreadable file throws InputError naming the file.
 cv::Mat ReadImage(const std::string& path);
 // Every page of a (multipage) TIFF, each checked as ReadImage does.
