@@ -1,7 +1,7 @@
 // Single-channel image I/O that keeps the bit depth (8- or 16-bit PNG, TIFF, BMP, Netpbm PGM),
-// multipage TIFF, and image sequences from a frame-number pattern or a glob, sorted naturally. Colour
-// (RGB PNG and TIFF, and the Bayer mosaic a colour high-speed camera stores) is read only where
-// asked for, kept as channels; PIV and grey PTV refuse it rather than average it.
+// multipage TIFF, and image sequences from a frame-number pattern or a glob, sorted naturally.
+// Colour (RGB PNG and TIFF, and the Bayer mosaic a colour high-speed camera stores) is read only
+// where asked for, kept as channels; PIV and grey PTV refuse it rather than average it.
 #pragma once
 
 #include <opencv2/core.hpp>
