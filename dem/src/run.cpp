@@ -95,6 +95,26 @@ std::string FirstDifference(const YAML::Node& a, const YAML::Node& b, const std:
   return path;
 }
 
+// Every rank must simulate what rank 0 records: an MPMD launch (`mpirun -n 1 chutelab dem
+// --set a : -n 1 chutelab dem --set b`) would otherwise write rank 0's configuration for a run
+// made with both. The configurations' FNV-1a hashes are compared (two 32-bit halves, exact in
+// the doubles the broadcast carries).
+void CheckSameConfiguration(const Ranks& ranks, const std::string& config_yaml) {
+  if (ranks.size() < 2) return;
+  std::uint64_t hash = 1469598103934665603ull;
+  for (const unsigned char c : config_yaml) hash = (hash ^ c) * 1099511628211ull;
+  std::vector<double> mine = {static_cast<double>(hash >> 32),
+                              static_cast<double>(hash & 0xffffffffu)};
+  std::vector<double> root = mine;
+  ranks.Broadcast(root);
+  if (ranks.Any(root != mine)) {
+    throw InputError(fmt::format(
+        "dem: the {} ranks were not given the same configuration (an MPMD launch with other "
+        "--set or --config per rank?); every rank must run the one scene rank 0 records",
+        ranks.size()));
+  }
+}
+
 // Fills the keys `into` lacks from `from`, recursively.
 void AddMissingKeys(YAML::Node into, const YAML::Node& from) {
   if (!into.IsMap() || !from.IsMap()) return;
@@ -194,6 +214,7 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
   Engine engine(scene.engine, {chute, top_end}, {outlet, rim_right, rim_left});
   const Ranks ranks = engine.ranks();  // a copy: Load replaces the engine's state
   const bool root = ranks.root();
+  CheckSameConfiguration(ranks, config_yaml);
 
   // Feeding: whole slabs once enough mass is owed.
   double slab_depth = 0;

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # `mpirun -np 2 chutelab dem` writes the bits of one process: the small rotating scene (feed,
 # outlet, 16 rpm) on 1 process and on 2 ranks (1 and 2 threads each) gives the same run file,
-# every dataset; a checkpoint written by 2 ranks restarts on 1 and ends in the same state.
+# every dataset; a checkpoint written by 2 ranks restarts on 1 and ends in the same state; ranks
+# given different settings are refused.
 #   ranks_cli_test.sh CHUTELAB MPIEXEC SCENE WORK_DIR
 set -euo pipefail
 chutelab=$1; mpiexec=$2; scene=$3; work=$4
@@ -14,6 +15,14 @@ run=(dem --config "$scene" --set dem.run.snapshot_interval=0.05)
 "$mpiexec" -n 2 --oversubscribe "$chutelab" -q "${run[@]}" --threads 1 --out half.h5 \
   --set dem.run.end_time=0.15 --set dem.run.checkpoint_interval=0.15
 "$chutelab" -q "${run[@]}" --threads 1 --out restarted.h5 --restart half.h5.checkpoint.h5
+# An MPMD launch whose ranks were given different settings is refused by every rank, and
+# writes nothing (rank 0 would record its own physics for a run made with both).
+if "$mpiexec" --oversubscribe -n 1 "$chutelab" -q "${run[@]}" --threads 1 --out mpmd.h5 : \
+    -n 1 "$chutelab" -q "${run[@]}" --threads 1 --set dem.rpm=8 --out mpmd.h5 2>mpmd.log; then
+  echo "an MPMD launch with two configurations was accepted"; exit 1
+fi
+grep -q "not given the same configuration" mpmd.log || { cat mpmd.log; exit 1; }
+[ ! -e mpmd.h5 ] || { echo "the refused MPMD launch wrote mpmd.h5"; exit 1; }
 /usr/bin/python3 - <<'PY'
 import sys
 import h5py
