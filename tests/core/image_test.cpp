@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 #include <future>
+#include <map>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -356,35 +357,9 @@ TEST_F(ImageTest, DamagedNetpbmIsACleanErrorAndUnknownFormatsAreNamed) {
       {"above.pgm", Netpbm("P2", grey, 8)},
       {"text.pgm", "P2\n2 2\n255\n1 2 x 4\n"},
       {"header.pgm", "P5\n8"}};
-  for (const auto& [name, bytes] : bad) {
-    SCOPED_TRACE(name);
+  // The message of reading `bytes` as a file `name`; empty if it was accepted.
+  auto refusal = [&](const std::string& name, const std::string& bytes) {
     std::ofstream(Path(name), std::ios::binary) << bytes;
-    try {
-      ReadImage(Path(name));
-      ADD_FAILURE() << "accepted";
-    } catch (const InputError& e) {
-      EXPECT_EQ(std::string(e.what()).rfind(Path(name) + ": ", 0), 0u) << e.what();
-      EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << e.what();
-    }
-  }
-  const std::vector<std::pair<std::string, std::string>> unknown = {
-      {"photo.jpg", std::string("\xff\xd8\xff\xe0", 4) + "JFIF"},
-      {"movie.cine", "CI\x2c\x00\x00\x00"},
-      {"empty.png", ""},
-      {"bitmap.pbm", "P4\n8 8\n"}};
-  for (const auto& [name, bytes] : unknown) {
-    SCOPED_TRACE(name);
-    std::ofstream(Path(name), std::ios::binary) << bytes;
-    try {
-      ReadImage(Path(name));
-      ADD_FAILURE() << "accepted";
-    } catch (const InputError& e) {
-      const std::string what = e.what();
-      EXPECT_NE(what.find("PNG, TIFF"), std::string::npos) << what;
-      EXPECT_NE(what.find("Netpbm"), std::string::npos) << what;
-    }
-  }
-  auto message = [&](const std::string& name) {
     try {
       ReadImage(Path(name));
     } catch (const InputError& e) {
@@ -392,10 +367,26 @@ TEST_F(ImageTest, DamagedNetpbmIsACleanErrorAndUnknownFormatsAreNamed) {
     }
     return std::string();
   };
-  EXPECT_NE(message("photo.jpg").find("JPEG"), std::string::npos);
-  EXPECT_NE(message("movie.cine").find("Phantom"), std::string::npos);
-  EXPECT_NE(message("empty.png").find("empty"), std::string::npos);
-  EXPECT_NE(message("bitmap.pbm").find("P4"), std::string::npos);
+  for (const auto& [name, bytes] : bad) {
+    const std::string what = refusal(name, bytes);
+    EXPECT_EQ(what.rfind(Path(name) + ": ", 0), 0u) << name << ": " << what;
+    EXPECT_EQ(what.find('\n'), std::string::npos) << what;
+  }
+  const std::vector<std::pair<std::string, std::string>> unknown = {
+      {"photo.jpg", std::string("\xff\xd8\xff\xe0", 4) + "JFIF"},
+      {"movie.cine", "CI\x2c"},
+      {"empty.png", ""},
+      {"bitmap.pbm", "P4\n8 8\n"}};
+  std::map<std::string, std::string> message;
+  for (const auto& [name, bytes] : unknown) {
+    message[name] = refusal(name, bytes);
+    EXPECT_NE(message[name].find("PNG, TIFF"), std::string::npos) << name << ": " << message[name];
+    EXPECT_NE(message[name].find("Netpbm"), std::string::npos) << message[name];
+  }
+  EXPECT_NE(message["photo.jpg"].find("JPEG"), std::string::npos);
+  EXPECT_NE(message["movie.cine"].find("Phantom"), std::string::npos);
+  EXPECT_NE(message["empty.png"].find("empty"), std::string::npos);
+  EXPECT_NE(message["bitmap.pbm"].find("P4"), std::string::npos);
 }
 
 TEST_F(ImageTest, MismatchedGeometryIsNamed) {
