@@ -112,7 +112,7 @@ std::shared_ptr<Tracks> MakeTracks(std::vector<std::int64_t> id, std::vector<std
   if (frame.size() != n || x.size() != n || y.size() != n || z.size() != n) {
     throw InputError("Tracks: id, frame, x, y, z differ in length");
   }
-  if (!(dt_s >= 0)) throw InputError(fmt::format("Tracks: dt_s = {} is negative", dt_s));
+  if (!(dt_s >= 0)) throw InputError(fmt::format("Tracks: dt_s = {}: must be >= 0 s", dt_s));
   auto t = std::make_shared<Tracks>();
   for (std::size_t i = 0; i < n; ++i) {
     if (!std::isfinite(x[i]) || !std::isfinite(y[i]) || !std::isfinite(z[i])) {

@@ -14,6 +14,12 @@ namespace {
 
 std::atomic<bool> interrupted{false};
 
+// A value echoed in a message: its first 60 characters and how many more there were.
+std::string Cut(const std::string& text) {
+  if (text.size() <= 80) return text;
+  return fmt::format("{}... ({} characters)", text.substr(0, 60), text.size());
+}
+
 // Python values as YAML: strings quoted (so "true" stays a string), floats in the shortest
 // text that reads back to the same double.
 void Emit(YAML::Emitter& out, py::handle value, const std::string& path) {
@@ -22,7 +28,14 @@ void Emit(YAML::Emitter& out, py::handle value, const std::string& path) {
   } else if (py::isinstance<py::bool_>(value)) {
     out << value.cast<bool>();
   } else if (py::isinstance<py::int_>(value)) {
-    out << value.cast<long long>();
+    // Python's ints have no bound; an option's do (the key's range check says which).
+    int overflow = 0;
+    const long long n = PyLong_AsLongLongAndOverflow(value.ptr(), &overflow);
+    if (overflow != 0) {
+      throw InputError(fmt::format("keyword arguments: {}: {} is out of any option's range", path,
+                                   Cut(py::str(value).cast<std::string>())));
+    }
+    out << n;
   } else if (py::isinstance<py::float_>(value)) {
     const double x = value.cast<double>();
     // YAML's spellings, so a NaN reaches the option's own range check (and its message).
@@ -59,6 +72,10 @@ cv::Mat ImageView(const py::array& array, const std::string& name) {
     throw InputError(
         fmt::format("{}: a 2-D array is needed, this one has {} dimensions", name, array.ndim()));
   }
+  if (array.shape(0) == 0 || array.shape(1) == 0) {
+    throw InputError(
+        fmt::format("{}: empty image ({} x {} pixels)", name, array.shape(0), array.shape(1)));
+  }
   int type = -1;
   if (array.dtype().is(py::dtype::of<std::uint8_t>())) type = CV_8UC1;
   if (array.dtype().is(py::dtype::of<std::uint16_t>())) type = CV_16UC1;
@@ -73,7 +90,6 @@ cv::Mat ImageView(const py::array& array, const std::string& name) {
         "{}: pixels of a row must be adjacent in memory (pass numpy.ascontiguousarray(...))",
         name));
   }
-  if (array.shape(0) == 0 || array.shape(1) == 0) throw InputError(name + ": empty image");
   return cv::Mat(static_cast<int>(array.shape(0)), static_cast<int>(array.shape(1)), type,
                  const_cast<void*>(array.data()), static_cast<std::size_t>(array.strides(0)));
 }

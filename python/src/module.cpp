@@ -1,4 +1,5 @@
 // The extension module chutelab._chutelab; the package chutelab (python/chutelab) re-exports it.
+#include <fmt/format.h>
 #include <pybind11/pybind11.h>
 
 #include <cstdint>
@@ -19,15 +20,22 @@ PYBIND11_MODULE(_chutelab, m) {
   m.doc() = "chutelab: PIV, camera calibration, 3D-PTV and DEM for granular chute flows";
   m.attr("__version__") = Version();
 
-  // The library's errors as Python's, with the same one-line messages as the command.
+  // The library's errors as Python's, with the same one-line messages as the command, cut
+  // where a message echoes a huge value (a 10 MB string given as an option).
   static py::exception<Cancelled> cancelled(m, "Cancelled", PyExc_RuntimeError);
   py::register_exception_translator([](std::exception_ptr error) {
+    auto cut = [](const char* what) {
+      const std::string text = what;
+      return text.size() <= 2000
+                 ? text
+                 : text.substr(0, 1000) + fmt::format("... ({} characters)", text.size());
+    };
     try {
       if (error) std::rethrow_exception(error);
     } catch (const InputError& e) {
-      PyErr_SetString(PyExc_ValueError, e.what());
+      PyErr_SetString(PyExc_ValueError, cut(e.what()).c_str());
     } catch (const IoError& e) {
-      PyErr_SetString(PyExc_OSError, e.what());
+      PyErr_SetString(PyExc_OSError, cut(e.what()).c_str());
     } catch (const Cancelled& e) {
       if (python::TakeInterrupted()) {
         PyErr_SetNone(PyExc_KeyboardInterrupt);

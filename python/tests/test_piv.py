@@ -95,6 +95,14 @@ def test_bad_input_gives_the_commands_message(exe, frames, tmp_path):
         chutelab.piv(a.astype(np.int32), b)
     with pytest.raises(ValueError, match="pairing"):
         chutelab.piv_sequence([a, b], pairing="abc")
+    # Values no option can take are ValueErrors naming the key, and the message stays short.
+    with pytest.raises(ValueError, match=r"passes.*out of any option's range"):
+        chutelab.piv(a, b, passes=[{"window": 2**63}])
+    with pytest.raises(ValueError) as error:
+        chutelab.piv(a, b, subpixel="x" * 10_000_000)
+    assert "subpixel" in str(error.value) and len(str(error.value)) < 3000
+    with pytest.raises(ValueError, match=r"empty image \(0 x 64 pixels\)"):
+        chutelab.piv(np.zeros((0, 64), np.float64), b)
 
 
 def test_progress_can_stop_the_work(frames):

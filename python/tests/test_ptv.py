@@ -165,5 +165,7 @@ def test_bad_inputs_raise_the_commands_messages(products, tmp_path):
         chutelab.bed_height(chutelab.Tracks([0], [0], [0.0], [0.0], [0.0]), z_cell=3)
     with pytest.raises(ValueError, match="not sorted by frame"):
         chutelab.Tracks([0, 0], [1, 0], [0.0] * 2, [0.0] * 2, [0.0] * 2)
+    with pytest.raises(ValueError, match=r"dt_s = nan: must be >= 0"):
+        chutelab.Tracks([0], [0], [0.0], [0.0], [0.0], float("nan"))
     with pytest.raises(ValueError, match="no such file"):
         chutelab.bed_height(str(tmp_path / "missing.h5"))
