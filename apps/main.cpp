@@ -135,6 +135,9 @@ int main(int argc, char** argv) {
   } catch (const InputError& e) {
     std::fprintf(stderr, "chutelab: error: %s\n", e.what());
     return Exit(2);
+  } catch (const IoError& e) {  // a file could not be read or written: a full disk, a quota
+    std::fprintf(stderr, "chutelab: error: %s\n", e.what());
+    return Exit(2);
   } catch (const app::CheckFailed& e) {
     std::fprintf(stderr, "chutelab: check failed: %s\n", e.what());
     return Exit(3);

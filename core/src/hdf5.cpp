@@ -4,12 +4,18 @@
 #include <fmt/format.h>
 #include <hdf5_hl.h>
 
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <cstring>
 #include <ctime>
 #include <filesystem>
 #include <sstream>
+#include <vector>
 
 #include "chutelab/core/error.h"
 #include "chutelab/core/limits.h"
@@ -20,6 +26,13 @@ namespace chutelab {
 struct H5File::Impl {
   std::string path;
   H5::H5File file;
+  // Created files are built in memory (HDF5's core driver) and written to `path` by Close or
+  // the destructor with plain writes: a full disk or a quota is then an errno in one message,
+  // not a half-closed HDF5 file, which HDF5 1.10 crashes on at exit (SIGSEGV in H5F__close_cb).
+  bool in_memory = false;
+  ~Impl();
+  // Writes the file's bytes to `path` and closes it; "" or what went wrong (the file removed).
+  std::string Save();
 };
 
 namespace {
@@ -116,19 +129,66 @@ void WriteScalarAttribute(hid_t object, const std::string& name, hid_t type, con
 
 }  // namespace
 
+std::string H5File::Impl::Save() {
+  in_memory = false;
+  std::vector<char> bytes;
+  try {
+    file.flush(H5F_SCOPE_GLOBAL);
+    const ssize_t size = H5Fget_file_image(file.getId(), nullptr, 0);
+    if (size < 0) return path + ": write failed (HDF5 could not give the file's image)";
+    bytes.resize(static_cast<std::size_t>(size));
+    if (H5Fget_file_image(file.getId(), bytes.data(), bytes.size()) != size) {
+      return path + ": write failed (HDF5 could not give the file's image)";
+    }
+    file.close();
+  } catch (const H5::Exception&) {
+    return path + ": write failed (HDF5 could not finish the file)";
+  }
+  std::FILE* out = std::fopen(path.c_str(), "wb");
+  if (out == nullptr) return fmt::format("{}: cannot write ({})", path, std::strerror(errno));
+  bool ok = std::fwrite(bytes.data(), 1, bytes.size(), out) == bytes.size();
+  int error = ok ? 0 : errno;
+  if (ok && (std::fflush(out) != 0 || ::fsync(::fileno(out)) != 0)) {
+    ok = false;
+    error = errno;
+  }
+  if (std::fclose(out) != 0 && ok) {
+    ok = false;
+    error = errno;
+  }
+  if (ok) return "";
+  std::remove(path.c_str());
+  return fmt::format("{}: write failed ({}; {} bytes)", path,
+                     error == ENOSPC ? "disk full" : std::strerror(error), bytes.size());
+}
+
+H5File::Impl::~Impl() {
+  if (in_memory) Save();  // a failure leaves no file, which the commit that follows reports
+}
+
 H5File::H5File(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 H5File::H5File(H5File&&) noexcept = default;
 H5File& H5File::operator=(H5File&&) noexcept = default;
 H5File::~H5File() = default;
 
 H5File H5File::Create(const std::string& path) {
+  // The file is made now, empty, so that a folder that is missing or not writable is an error
+  // before any work, and the name is taken while the run builds the data in memory.
+  if (std::FILE* touch = std::fopen(path.c_str(), "wb"); touch != nullptr) {
+    std::fclose(touch);
+  } else {
+    throw IoError(fmt::format("{}: cannot create HDF5 file ({})", path, std::strerror(errno)));
+  }
   auto impl = std::make_unique<Impl>();
   impl->path = path;
   try {
-    impl->file = H5::H5File(path, H5F_ACC_TRUNC);
+    H5::FileAccPropList access;
+    H5Pset_fapl_core(access.getId(), 4 << 20, /*backing_store=*/0);
+    impl->file = H5::H5File(path, H5F_ACC_TRUNC, H5::FileCreatPropList::DEFAULT, access);
   } catch (const H5::Exception&) {
-    throw IoError(path + ": cannot create HDF5 file (folder missing or not writable?)");
+    throw IoError(path + ": cannot create HDF5 file");
   }
+  impl->in_memory = true;
   return H5File(std::move(impl));
 }
 
@@ -158,11 +218,15 @@ H5File H5File::OpenReadWrite(const std::string& path) {
 const std::string& H5File::path() const { return impl_->path; }
 
 void H5File::Close() {
+  if (impl_->in_memory) {
+    if (const std::string problem = impl_->Save(); !problem.empty()) throw IoError(problem);
+    return;
+  }
   try {
     impl_->file.flush(H5F_SCOPE_GLOBAL);
     impl_->file.close();
   } catch (const H5::Exception&) {
-    throw IoError(impl_->path + ": write failed (disk full?)");
+    throw IoError(impl_->path + ": write failed");
   }
 }
 

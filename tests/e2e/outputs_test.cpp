@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <spawn.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -445,6 +446,55 @@ TEST(Restart, AnotherSceneOrAnEarlierEndIsRefusedByKey) {
              dir / "longer.log");
   EXPECT_EQ(longer.code, 0) << longer.log;
   EXPECT_TRUE(Slurp(out) == product) << "out was changed";
+}
+
+// ---- a full disk (row 5) ----------------------------------------------------------------------
+
+// Runs `args` with files limited to `bytes` (RLIMIT_FSIZE, SIGXFSZ ignored: a write past it
+// fails with EFBIG, as on a full disk it fails with ENOSPC), quiet.
+Result RunWithFileLimit(std::vector<std::string> args, const fs::path& log, rlim_t bytes) {
+  args.insert(args.begin(), "-q");
+  rlimit old{};
+  ::getrlimit(RLIMIT_FSIZE, &old);
+  rlimit limited = old;
+  limited.rlim_cur = bytes;
+  struct sigaction ignore {
+  }, previous{};
+  ignore.sa_handler = SIG_IGN;
+  ::sigaction(SIGXFSZ, &ignore, &previous);
+  ::setrlimit(RLIMIT_FSIZE, &limited);
+  const pid_t pid = Start(args, log);
+  ::setrlimit(RLIMIT_FSIZE, &old);
+  ::sigaction(SIGXFSZ, &previous, nullptr);
+  const int code = Wait(pid);
+  return {code, Slurp(log)};
+}
+
+TEST(DiskFull, EveryWritingCommandFailsWithOneLineAndKeepsTheOldProduct) {
+  const fs::path dir = Folder("disk_full");
+  const fs::path tracks = dir / "tracks.h5";
+  ASSERT_EQ(RunCli(PtvArgs(tracks), dir / "tracks.log").code, 0) << Slurp(dir / "tracks.log");
+  struct Job {
+    std::string name;
+    std::vector<std::string> args;
+  };
+  const std::vector<Job> jobs = {
+      {"field.h5", PivArgs(dir / "field.h5", 1)},
+      {"ptv.h5", PtvArgs(dir / "ptv.h5")},
+      {"bed.h5", {"bedheight", "--tracks", tracks.string(), "--out", (dir / "bed.h5").string()}},
+      {"run.h5", DemArgs(dir / "run.h5", {"--set", "dem.run.checkpoint_interval=0"})}};
+  for (const Job& job : jobs) {
+    SCOPED_TRACE(job.name);
+    ASSERT_EQ(RunCli(job.args, dir / "old.log").code, 0) << Slurp(dir / "old.log");
+    const std::string old = Slurp(dir / job.name);
+    ASSERT_GT(old.size(), 8192u);
+    const Result full = RunWithFileLimit(job.args, dir / "full.log", 8192);
+    EXPECT_EQ(full.code, 2) << full.log;
+    EXPECT_EQ(Lines(full.log), 1) << full.log;
+    EXPECT_NE(full.log.find("write failed"), std::string::npos) << full.log;
+    EXPECT_TRUE(Slurp(dir / job.name) == old) << "the old product was changed";
+    EXPECT_FALSE(HasTemporary(dir, job.name));
+  }
 }
 
 // ---- SIGTERM (row 15) --------------------------------------------------------------------------
