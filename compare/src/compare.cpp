@@ -363,7 +363,11 @@ CompareResult Compare(const CompareOptions& options, const ProgressCallback& pro
     }
   }
   for (const auto& p : options.extra_inputs) {
-    if (!std::filesystem::exists(p)) missing.push_back(p + " (compare.extra_inputs) not found");
+    if (!std::filesystem::exists(p)) {
+      missing.push_back(p + " (compare.extra_inputs) not found");
+    } else if (!std::filesystem::is_regular_file(p)) {
+      missing.push_back(p + " (compare.extra_inputs) is not a regular file");
+    }
   }
   if (!missing.empty()) {
     std::string text;

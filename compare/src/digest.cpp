@@ -3,6 +3,7 @@
 
 #include <array>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <memory>
 
@@ -51,6 +52,11 @@ std::string Sha256Hex(const std::string& bytes) {
 }
 
 std::string Sha256OfFile(const std::string& path) {
+  // /dev/zero would be an endless hash, a FIFO a wait for a writer.
+  std::error_code error;
+  if (!std::filesystem::is_regular_file(path, error)) {
+    throw InputError(path + ": not a regular file, cannot be hashed as an input");
+  }
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path + ": cannot open to hash");
   Sha256 sha;

@@ -267,16 +267,30 @@ Config::Config()
                       std::make_shared<ConfigOverrides>())) {}
 
 Config Config::Load(const std::string& path) {
-  if (!std::filesystem::exists(path)) throw InputError(path + ": config file not found");
+  std::error_code error;
+  if (!std::filesystem::exists(path, error)) throw InputError(path + ": config file not found");
+  // A FIFO or a device (/dev/zero) would block or never end; a settings file is a few kB.
+  if (!std::filesystem::is_regular_file(path, error)) {
+    throw InputError(path + ": not a regular file (a config file is a YAML text file)");
+  }
+  constexpr std::uintmax_t kMaxBytes = 4u << 20;
+  if (const std::uintmax_t size = std::filesystem::file_size(path, error);
+      !error && size > kMaxBytes) {
+    throw InputError(
+        fmt::format("{}: {} bytes; a config file holds at most {} (4 MiB)", path, size, kMaxBytes));
+  }
   std::string text;
   {
     std::FILE* file = std::fopen(path.c_str(), "rb");
     if (file == nullptr) throw InputError(path + ": cannot open config file");
     char buffer[4096];
     std::size_t n;
-    while ((n = std::fread(buffer, 1, sizeof buffer, file)) > 0) text.append(buffer, n);
+    while ((n = std::fread(buffer, 1, sizeof buffer, file)) > 0 && text.size() <= kMaxBytes) {
+      text.append(buffer, n);
+    }
     std::fclose(file);
   }
+  if (text.size() > kMaxBytes) throw InputError(path + ": grew past 4 MiB while being read");
   return FromString(text, path);
 }
 

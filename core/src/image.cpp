@@ -107,6 +107,10 @@ cv::Mat GreyFromInterleaved(const T* data, int rows, int cols, int channels, boo
 void CheckReadable(const std::string& path) {
   if (!std::filesystem::exists(path)) throw InputError(path + ": image file not found");
   if (std::filesystem::is_directory(path)) throw InputError(path + ": is a folder, not an image");
+  // A FIFO would block the read forever, a device never end it.
+  if (!std::filesystem::is_regular_file(path)) {
+    throw InputError(path + ": not a regular file (a FIFO or a device), not an image");
+  }
 }
 
 void CheckAllocatable(const std::string& path, int cols, int rows, int channels,

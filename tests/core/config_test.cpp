@@ -1,6 +1,13 @@
 #include "chutelab/core/config.h"
 
 #include <gtest/gtest.h>
+#include <sys/stat.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "chutelab/core/error.h"
 
 namespace chutelab {
 namespace {
@@ -39,6 +46,36 @@ Options ReadOptions(const Config& config) {
   }
   config.CheckUnknownKeys();
   return options;
+}
+
+// A FIFO would block the read, /dev/zero never end it; a 5 MiB file is no settings file.
+TEST(Config, OnlyRegularFilesOfAFewMegabytesAreRead) {
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / "chutelab_config_io";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const std::string fifo = (dir / "fifo.yaml").string();
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  for (const std::string& path : {fifo, std::string("/dev/zero"), dir.string()}) {
+    try {
+      Config::Load(path);
+      ADD_FAILURE() << path << " was read";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("not a regular file"), std::string::npos) << e.what();
+    }
+  }
+  const std::string big = (dir / "big.yaml").string();
+  {
+    std::ofstream out(big);
+    const std::string line = "- 1\n";
+    for (int i = 0; i < (5 << 20) / 4; ++i) out << line;
+  }
+  try {
+    Config::Load(big);
+    ADD_FAILURE() << "a 5 MiB config was read";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("at most"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove_all(dir);
 }
 
 TEST(Config, DefaultsStayWhenKeysAreAbsent) {

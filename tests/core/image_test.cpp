@@ -1,6 +1,7 @@
 #include "chutelab/core/image.h"
 
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 
 #include <filesystem>
 #include <fstream>
@@ -260,6 +261,10 @@ TEST_F(ImageTest, ImagesDecodeInParallelThreads) {
 
 TEST_F(ImageTest, MissingCorruptAndFolderAreInputErrors) {
   EXPECT_THROW(ReadImage(Path("none.png")), InputError);
+  // A FIFO would block the read forever, a device never end it.
+  ASSERT_EQ(::mkfifo(Path("fifo.png").c_str(), 0600), 0);
+  EXPECT_THROW(ReadImage(Path("fifo.png")), InputError);
+  EXPECT_THROW(ReadImage("/dev/zero"), InputError);
   std::ofstream(Path("corrupt.png")) << "not a png at all";
   EXPECT_THROW(ReadImage(Path("corrupt.png")), InputError);
   EXPECT_THROW(ReadImage(dir_.string()), InputError);
