@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <ctime>
+#include <optional>
 
 #include "chutelab/calibration/camera_model.h"
 #include "chutelab/calibration/pinhole.h"
@@ -153,6 +154,23 @@ void SaveCameraModel(const CameraModel& model, const std::string& yaml_path,
   WriteText(CameraModelToYaml(model, &provenance), yaml_path);
 }
 
+namespace {
+
+// A camera file's `provenance` block (program, version and time are those of its writing).
+std::optional<Provenance> ReadProvenance(const ConfigNode& root) {
+  if (!root.Has("provenance")) return std::nullopt;
+  const ConfigNode node = root.Child("provenance");
+  Provenance provenance;
+  std::string text;
+  for (const char* key : {"program", "program_version", "created"}) node.Get(key, &text);
+  node.Get("kind", &provenance.kind);
+  node.Get("config", &provenance.config_yaml);
+  node.Get("inputs", &provenance.inputs);
+  return provenance;
+}
+
+}  // namespace
+
 std::unique_ptr<CameraModel> LoadCameraModel(const std::string& yaml_path) {
   const Config config = Config::Load(yaml_path);
   const ConfigNode root = config.Root();
@@ -260,17 +278,14 @@ std::unique_ptr<CameraModel> LoadCameraModel(const std::string& yaml_path) {
     statistics.planes.push_back(plane);
   }
   model->set_statistics(statistics);
-  if (root.Has("provenance")) {  // informative only
-    const ConfigNode provenance = root.Child("provenance");
-    std::string text;
-    std::vector<std::string> inputs;
-    for (const char* key : {"kind", "program", "program_version", "created", "config"}) {
-      provenance.Get(key, &text);
-    }
-    provenance.Get("inputs", &inputs);
-  }
+  ReadProvenance(root);  // informative only
   config.CheckUnknownKeys();
   return model;
+}
+
+std::optional<Provenance> LoadCameraProvenance(const std::string& yaml_path) {
+  const Config config = Config::Load(yaml_path);
+  return ReadProvenance(config.Root());
 }
 
 }  // namespace chutelab::calibration

@@ -289,7 +289,7 @@ std::vector<Camera> CamerasFrom(const py::list& cameras, const std::string& name
   std::vector<Camera> out;
   for (std::size_t c = 0; c < cameras.size(); ++c) {
     if (py::isinstance<py::str>(cameras[c])) {
-      out.push_back({calibration::LoadCameraModel(cameras[c].cast<std::string>()), nullptr});
+      out.push_back({calibration::LoadCameraModel(cameras[c].cast<std::string>()), nullptr, {}});
     } else if (py::isinstance<Camera>(cameras[c])) {
       out.push_back(cameras[c].cast<Camera>());
     } else {
@@ -306,16 +306,22 @@ void BindCalibration(py::module_& m) {
       .def_static(
           "load",
           [](const std::string& path) {
-            return Camera{calibration::LoadCameraModel(path), nullptr};
+            return Camera{calibration::LoadCameraModel(path), nullptr,
+                          calibration::LoadCameraProvenance(path)};
           },
           py::arg("path"), "Reads a camera file (YAML), checked as every command reads it.")
       .def(
           "save",
           [](const Camera& c, const std::string& path) {
-            calibration::SaveCameraModel(*c.model, path);
+            if (c.provenance) {
+              calibration::SaveCameraModel(*c.model, path, *c.provenance);
+            } else {
+              calibration::SaveCameraModel(*c.model, path);
+            }
           },
           py::arg("path"),
-          "Writes the camera file (YAML, as `chutelab calibrate` without provenance).")
+          "Writes the camera file (YAML, as `chutelab calibrate`); a loaded file keeps its "
+          "provenance (kind, inputs, config), a fitted camera has none.")
       .def("to_yaml", [](const Camera& c) { return calibration::CameraModelToYaml(*c.model); })
       .def("project", &Project, py::arg("xyz"), "World points (N, 3) in m -> pixels (N, 2).")
       .def("line_of_sight", &LineOfSight, py::arg("uv"),

@@ -4,6 +4,7 @@
 #include <pybind11/pybind11.h>
 
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -16,6 +17,7 @@ namespace chutelab::python {
 struct Camera {
   std::shared_ptr<calibration::CameraModel> model;
   std::shared_ptr<const calibration::PipelineResult> fit;  // null for a camera file
+  std::optional<Provenance> provenance;  // a loaded file's, kept when it is saved again
 };
 
 // Each item a chutelab.Camera or a camera file path (read by LoadCameraModel).

@@ -117,6 +117,16 @@ def test_project_and_line_of_sight_round_trip_on_a_synthetic_camera(tmp_path):
     assert distance.max() < 1e-7  # metres: the world point lies on its line of sight
     camera.save(str(tmp_path / "again.yaml"))
     assert chutelab.Camera.load(str(tmp_path / "again.yaml")).to_yaml() == camera.to_yaml()
+    # A file's provenance survives a load and a save.
+    made = tmp_path / "made.yaml"
+    made.write_text(SEED_CAMERA.read_text() + "provenance:\n  kind: camera_model\n"
+                    "  program: chutelab\n  program_version: 0.0.9\n  created: 2026-01-01T00:00:00Z\n"
+                    "  inputs:\n    - plates/plate_0.png\n  config: |\n    calibration:\n"
+                    "      model: pinhole\n")
+    chutelab.Camera.load(str(made)).save(str(tmp_path / "resaved.yaml"))
+    resaved = (tmp_path / "resaved.yaml").read_text()
+    assert "provenance:" in resaved and "plates/plate_0.png" in resaved
+    assert "model: pinhole" in resaved and "kind: camera_model" in resaved
 
 
 def test_bad_inputs_raise_the_commands_messages(tmp_path):

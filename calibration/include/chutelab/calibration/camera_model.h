@@ -13,6 +13,7 @@
 #include <opencv2/core.hpp>
 
 #include <memory>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -87,6 +88,9 @@ class CameraModel {
 
 // Reads a camera file (docs/formats.md). InputError names the file and the key.
 std::unique_ptr<CameraModel> LoadCameraModel(const std::string& yaml_path);
+// The provenance block of a camera file (kind, inputs, config), if it has one: what a re-save
+// keeps.
+std::optional<Provenance> LoadCameraProvenance(const std::string& yaml_path);
 // Writes a camera file; IoError if it cannot be written.
 void SaveCameraModel(const CameraModel& model, const std::string& yaml_path);
 // Also writes a `provenance` map (program, version, UTC time, effective config, inputs), as
