@@ -378,5 +378,20 @@ TEST(TracerBeads, EmptySaturatedAndWrongFramesGiveNothingOrAClearError) {
   EXPECT_EQ(fit.centre, Eigen::Vector3d(0, 0, 0.005));
 }
 
+// The bed's surface from its triplets: the median height of a cell's points, none with fewer
+// than three; cells are squares of the given size, so points a cell apart do not mix.
+TEST(BedSurface, MedianHeightPerCellAndNoneWithoutEvidence) {
+  BedSurface surface(0.006);
+  EXPECT_TRUE(std::isnan(surface.HeightAt(0.001, 0.001)));
+  for (const double z : {0.020, 0.021, 0.022, 0.025}) surface.Add({0.001, 0.002, z});
+  surface.Add({0.004, 0.005, 0.1});  // same cell: the median is robust to it
+  EXPECT_DOUBLE_EQ(surface.HeightAt(0.005, 0.0001), 0.022);
+  surface.Add({0.007, 0.001, 0.03});  // the next cell along x: two points only
+  surface.Add({0.008, 0.002, 0.03});
+  EXPECT_TRUE(std::isnan(surface.HeightAt(0.0075, 0.001)));
+  surface.Add({std::nan(""), 0.0, 0.0});  // ignored
+  EXPECT_TRUE(std::isnan(surface.HeightAt(std::nan(""), 0.0)));
+}
+
 }  // namespace
 }  // namespace chutelab::ptv
