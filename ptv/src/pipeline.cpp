@@ -148,7 +148,8 @@ void ReadPtvOptions(const ConfigNode& node, PtvOptions* o) {
     // A tracer half hidden in one camera behind a tracer in front is matched in the other two.
     if (!o->given.count("correspondence.keep_pairs")) o->correspondence.keep_pairs = true;
     // In a bed a pair's third image is nearly always behind a bead, so the pair check explains
-    // almost every pair: a pair only when unambiguous (paper chute: ghosts 0.91 -> 0.76 %).
+    // almost every pair: a pair only when unambiguous (issue 29's bound case in
+    // bench/RESULTS.md: fewer ghosts, as many tracers found).
     if (!o->given.count("correspondence.pairs_unique_in_band")) {
       o->correspondence.pairs_unique_in_band = true;
     }
