@@ -108,6 +108,7 @@ dem:
   options.tracking.dt_s = 0.0005;
   options.tracking.min_length_frames = 2;
   options.correspondence.keep_pairs = true;
+  options.correspondence.pairs_unique_in_band = true;  // the bead defaults of `chutelab ptv`
   options.correspondence.hidden_radius_px = 12;
   struct Collect : ptv::TrackSink {
     std::vector<ptv::FrameParticle> particles;
