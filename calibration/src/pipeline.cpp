@@ -3,8 +3,12 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <exception>
+#include <map>
+#include <utility>
+#include <vector>
 
 #include "chutelab/core/error.h"
 #include "chutelab/core/image.h"
@@ -170,6 +174,30 @@ PipelineResult RunCalibration(const PipelineInput& input, const PipelineOptions&
       result.log.insert(result.log.end(), plates[i].log.begin(), plates[i].log.end());
     }
     ReportProgress(progress, {"calibration dots", count, count, input.plate_path});
+    // A plate moved along Z shows its dots elsewhere (perspective, or the stage's tilt); the same
+    // image given for two heights would fit a degenerate model with a fine RMS.
+    for (int i = 0; i < count; ++i) {
+      for (int j = i + 1; j < count; ++j) {
+        std::map<std::pair<double, double>, Eigen::Vector2d> at;
+        for (const CalibrationPoint& p : plates[i].points) at[{p.world.x(), p.world.y()}] = p.pixel;
+        std::vector<double> shifts;
+        for (const CalibrationPoint& p : plates[j].points) {
+          const auto it = at.find({p.world.x(), p.world.y()});
+          if (it != at.end()) shifts.push_back((it->second - p.pixel).norm());
+        }
+        if (shifts.size() < 10) continue;
+        std::nth_element(shifts.begin(), shifts.begin() + shifts.size() / 2, shifts.end());
+        const double median = shifts[shifts.size() / 2];
+        if (median < 0.05) {
+          throw InputError(fmt::format(
+              "{} (Z = {} m) and {} (Z = {} m) show the plate's dots at the same pixels (median "
+              "shift {:.3f} px over {} dots): the same image twice? A plate moved along Z shows "
+              "them elsewhere",
+              input.plate_images[i].path, input.plate_images[i].z_m, input.plate_images[j].path,
+              input.plate_images[j].z_m, median, shifts.size()));
+        }
+      }
+    }
     if (image_size.width == 0 || image_size.height == 0) image_size = first_size;
   } else if (!input.target_path.empty()) {
     const NumericTable table = ReadNumericTable(input.target_path, 3);

@@ -132,6 +132,22 @@ TEST(IllConditioned, TooFewPlanesDotsOrALine) {
 
 // Plates 1 mm apart: the fit is accurate inside its thin volume, and the volume says how thin
 // it is (so triangulation flags anything beyond it).
+// One image given for two heights fits a degenerate model with a fine RMS: refused, both named.
+TEST(IllConditioned, TheSameImageAtTwoHeights) {
+  const auto camera = testing::DistortedRig()[1];
+  const std::string dir = TempDir("same_image");
+  PipelineInput input = WritePlateSet(camera, dir, {});
+  input.plate_images[2].path = input.plate_images[1].path;
+  try {
+    RunCalibration(input, PipelineOptions{});
+    ADD_FAILURE() << "the same image at two heights was calibrated";
+  } catch (const InputError& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("same pixels"), std::string::npos) << what;
+    EXPECT_NE(what.find(input.plate_images[1].path), std::string::npos) << what;
+  }
+}
+
 TEST(IllConditioned, PlatesOneMillimetreApart) {
   const auto camera = testing::DistortedRig()[0];
   const auto points = Points(camera, {0, 0.001, 0.002, 0.003}, -0.05, 0.05, -0.05, 0.05, 0.005);
