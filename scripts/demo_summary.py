@@ -35,6 +35,13 @@ BOUNDS = {
     # the solid fraction): the samples' bedheight config uses the solid_fraction estimator, the
     # same definition applied to the tracks (the density estimators sit a bead radius lower).
     "bed_dem_max_error_cells": ("<=", 1.0),
+    # Coloured tracer beads (issue 29), the tracers at least half seen by two or more cameras.
+    # Measured on the bundled 10 frames: 96.0 % found, 1.7 % ghosts, centre RMS 0.008 d, bias
+    # along the bed normal -0.001 d (d = 3 mm).
+    "beads_found": (">=", 0.90),
+    "beads_ghosts": ("<=", 0.05),
+    "beads_rms_d": ("<=", 0.05),
+    "beads_abs_bias_d": ("<=", 0.02),
 }
 MATCH_M = 0.5e-3  # a measured point within 0.5 mm of a true tracer position is that tracer
 measured = {}
@@ -137,6 +144,45 @@ def ptv(samples, out):
             f"({100.0 * measured['ptv_ghosts']:.2f} %), RMS position error {rms_um:.1f} um",
             f"  completeness: a true track (>= 10 in-volume frames, {len(completeness)} of them) lies "
             f"{100.0 * measured['ptv_completeness']:.1f} % in one measured track on average"]
+
+
+def beads(samples, out):
+    """Sphere centres of the coloured-bead recording against the DEM's tracers (truth_tracks.csv:
+    share_<camera> is the share of a tracer's disc that camera sees)."""
+    diameter = read_yaml_scalars(samples / "beads" / "sequence.yaml")["bead_diameter_m"]
+    truth = np.loadtxt(samples / "beads" / "truth_tracks.csv", delimiter=",", skiprows=1, ndmin=2)
+    with h5py.File(out / "tracks_beads.h5", "r") as f:
+        p = f["particles"]
+        frame = p["frame"][...]
+        pos = np.column_stack([p["X"][...], p["Y"][...], p["Z"][...]])
+    seen = truth[(truth[:, 6:9] >= 0.5).sum(axis=1) >= 2]
+    errors, ghosts = [], 0
+    for row in seen:
+        here = pos[frame == int(row[1])]
+        if len(here):
+            distance = np.linalg.norm(here - row[2:5], axis=1)
+            if distance.min() <= 0.5 * diameter:
+                errors.append(here[distance.argmin()] - row[2:5])
+    for k in np.unique(frame):
+        tracers = truth[truth[:, 1] == k][:, 2:5]
+        for q in pos[frame == k]:
+            if len(tracers) == 0 or np.linalg.norm(tracers - q, axis=1).min() > 0.5 * diameter:
+                ghosts += 1
+    errors = np.array(errors).reshape(-1, 3)
+    if len(errors) == 0:
+        raise RuntimeError("no tracer bead found")
+    rms_d = float(np.sqrt(np.mean(np.sum(errors**2, axis=1)))) / diameter
+    bias_d = float(np.mean(errors[:, 2])) / diameter  # plate Z: the bed's normal
+    measured["beads_found"] = len(errors) / max(len(seen), 1)
+    measured["beads_ghosts"] = ghosts / max(len(pos), 1)
+    measured["beads_rms_d"] = rms_d
+    measured["beads_abs_bias_d"] = abs(bias_d)
+    return ["3D-PTV of the coloured tracer beads vs the DEM's tracers (plate frame; d = "
+            f"{1e3 * diameter:.1f} mm, matched within d/2):",
+            f"  {len(errors)}/{len(seen)} tracer images at least half seen by two or more cameras "
+            f"found ({100 * measured['beads_found']:.1f} %), {len(pos)} points, ghosts {ghosts} "
+            f"({100 * measured['beads_ghosts']:.2f} %), centre RMS {rms_d:.4f} d, bias along the "
+            f"bed normal {bias_d:+.4f} d"]
 
 
 def piv(samples, out):
@@ -263,7 +309,7 @@ def main():
     chutelab = os.environ.get("CHUTELAB", str(Path("build/apps/chutelab").resolve()))
     report = []
     for part in (lambda: calibration(samples, out, chutelab), lambda: ptv(samples, out),
-                 lambda: bed(samples, out, chutelab), lambda: piv(samples, out), lambda: dem(out)):
+                 lambda: beads(samples, out), lambda: bed(samples, out, chutelab), lambda: piv(samples, out), lambda: dem(out)):
         try:
             report += part()
         except Exception as error:  # a missing product should not hide the others

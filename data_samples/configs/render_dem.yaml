@@ -1,5 +1,7 @@
 # The synthetic lab: data_samples/scenes/lab.yaml seen by the PIV camera (rigs/piv_rig.yaml,
-# straight down over the chute) and the three PTV cameras (rigs/ptv_rig.yaml, plate frame).
+# straight down over the chute) and the three PTV cameras (rigs/ptv_rig.yaml, plate frame): the
+# tracers as point-like spots (ptv/, the fluid-PTV kind of recording) and every bead in colour,
+# the run's tracers blue (beads/, the paper's kind: 10 frames, 15 MB).
 render_dem:
   piv:
     rig: rigs/piv_rig.yaml
@@ -13,3 +15,8 @@ render_dem:
     world: plate
     frames: 300
     image: {noise_std: 0.2}
+  beads:
+    enabled: true
+    rig: rigs/ptv_rig.yaml
+    world: plate
+    frames: 10

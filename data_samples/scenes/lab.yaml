@@ -1,7 +1,8 @@
 # The synthetic lab's scene (data_samples/make renders it): the small scene's chute lengthened
 # to 0.3 m (z from -0.15 to 0.15) so that the PTV section (chute z in [-0.03, 0.03], the plate
 # frame's origin) lies in developed flow, 16 rpm; every 5th particle is a tracer, sampled at the
-# PTV cameras' 2000 fps; snapshots every 4 ms for the PIV pairs.
+# PTV cameras' 2000 fps; snapshots every 4 ms for the PIV pairs; every particle of the PTV section
+# for 5 ms at 2000 fps (run.view) for the coloured-bead recording.
 # Run: chutelab dem --config data_samples/scenes/lab.yaml --out lab.h5
 dem:
   rpm: 16
@@ -37,4 +38,6 @@ dem:
     sample_interval: 0.002
     tracer_interval: 0.0005
     snapshot_interval: 0.004
+    view: {interval: 0.0005, duration: 0.005, box_min: [-0.035, 0, -0.03],
+           box_max: [0.035, 0.035, 0.03]}
   fields: {nx: 28, ny: 20, nz: 60}
