@@ -18,7 +18,7 @@ target_link_libraries(chutelab_hdf5 INTERFACE ${HDF5_CXX_LIBRARIES} ${HDF5_HL_LI
                                               ${HDF5_C_LIBRARIES})
 target_compile_definitions(chutelab_hdf5 INTERFACE ${HDF5_DEFINITIONS})
 chutelab_module(NAME core
-  SOURCES src/error.cpp src/columns.cpp src/config.cpp src/image.cpp src/image_sequence.cpp
+  SOURCES src/error.cpp src/camera_files.cpp src/columns.cpp src/config.cpp src/image.cpp src/image_sequence.cpp
           src/hdf5.cpp src/limits.cpp src/output.cpp src/product_checks.cpp src/progress.cpp
           src/runtime.cpp src/text_table.cpp
   DEPS opencv_core opencv_imgproc yaml-cpp fmt::fmt spdlog::spdlog

@@ -166,7 +166,7 @@ std::string Detected(const unsigned char* magic, std::size_t n) {
   if (n >= 3 && magic[0] == 0xff && magic[1] == 0xd8 && magic[2] == 0xff) return "JPEG";
   if (starts("GIF8")) return "GIF";
   if (starts("\x89HDF")) return "HDF5";
-  if (starts("CI")) return "Phantom .cine (not read yet)";
+  if (starts("CI")) return "Phantom .cine: give it as a sequence (--frames, --sequence)";
   if (starts("RIFF")) return "RIFF (AVI or WebP)";
   if (n >= 2 && magic[0] == 'P' && magic[1] >= '1' && magic[1] <= '7') {
     return fmt::format("Netpbm P{} (only P2, P3, P5, P6 are read)", static_cast<char>(magic[1]));
@@ -972,6 +972,27 @@ std::string LowerExtension(const std::string& path) {
 cv::Mat ReadImage(const std::string& path) { return Decode(path, false).front(); }
 
 std::vector<cv::Mat> ReadImagePages(const std::string& path) { return Decode(path, true); }
+
+int CountTiffPages(const std::string& path) {
+  std::error_code error;
+  if (!std::filesystem::is_regular_file(path, error) || SniffFile(path) != Format::kTiff) return 0;
+  TiffCall call;
+  const Tiff tiff = OpenTiff(path, "r", &call);
+  if (!tiff) throw InputError(DecodeFailure(path, call.message, "cannot decode image"));
+  return static_cast<int>(TIFFNumberOfDirectories(tiff.get()));
+}
+
+cv::Mat ReadImagePage(const std::string& path, int page, bool keep_colour) {
+  CheckReadable(path);
+  TiffCall call;
+  const Tiff tiff = OpenTiff(path, "r", &call);
+  if (!tiff) throw InputError(DecodeFailure(path, call.message, "cannot decode image"));
+  const std::string name = fmt::format("{} (page {})", path, page);
+  if (page < 0 || TIFFSetDirectory(tiff.get(), static_cast<tdir_t>(page)) != 1) {
+    throw InputError(DecodeFailure(name, call.message, "cannot read this page"));
+  }
+  return ReadTiffDirectory(tiff.get(), name, path, &call, keep_colour);
+}
 
 cv::Mat ReadImageKeepingColour(const std::string& path) {
   return Decode(path, false, true).front();

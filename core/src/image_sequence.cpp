@@ -5,9 +5,12 @@
 #include <algorithm>
 #include <cctype>
 #include <filesystem>
+#include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "chutelab/core/camera_files.h"
 #include "chutelab/core/error.h"
 #include "chutelab/core/image.h"
 
@@ -153,6 +156,15 @@ void CheckNoLaterFrames(const std::string& pattern, const FramePattern& frame_pa
 ImageSequence ImageSequence::FromPattern(const std::string& pattern) {
   ImageSequence sequence;
   sequence.pattern_ = pattern;
+  // One recording file: its frames, named for messages ("rec.cine[frame 3]").
+  if (std::optional<ContainerInfo> container = OpenContainer(pattern)) {
+    sequence.files_.reserve(container->frames);
+    for (std::size_t i = 0; i < container->frames; ++i) {
+      sequence.files_.push_back(container->FrameName(i));
+    }
+    sequence.container_ = std::make_shared<const ContainerInfo>(std::move(*container));
+    return sequence;
+  }
   FramePattern frame_pattern;
   if (ParseFramePattern(pattern, &frame_pattern)) {
     // Start at 0 or 1 (whichever exists; else the lowest of the first 10000) and stop at the
@@ -197,7 +209,9 @@ cv::Mat ImageSequence::Read(std::size_t index, bool keep_colour) const {
     throw InputError(fmt::format("{}: frame {} requested, the sequence has {}",
                                  pattern_.empty() ? "sequence" : pattern_, index, files_.size()));
   }
-  cv::Mat image = keep_colour ? ReadImageKeepingColour(files_[index]) : ReadImage(files_[index]);
+  cv::Mat image = container_    ? ReadContainerFrame(*container_, index, keep_colour)
+                  : keep_colour ? ReadImageKeepingColour(files_[index])
+                                : ReadImage(files_[index]);
   if (depth_ < 0) {
     size_ = image.size();
     depth_ = image.depth();
@@ -212,6 +226,16 @@ cv::Mat ImageSequence::Read(std::size_t index, bool keep_colour) const {
                     size_.width, size_.height, depth_ == CV_8U ? 8 : 16));
   }
   return image;
+}
+
+double ImageSequence::frame_rate_hz() const { return container_ ? container_->frame_rate_hz : 0.0; }
+
+std::optional<double> ImageSequence::frame_time_s(std::size_t index) const {
+  if (!container_ || container_->frame_rate_hz <= 0 || index >= container_->frames) {
+    return std::nullopt;
+  }
+  return static_cast<double>(container_->first_frame_number + static_cast<long long>(index)) /
+         container_->frame_rate_hz;
 }
 
 }  // namespace chutelab

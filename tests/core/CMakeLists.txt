@@ -1,5 +1,5 @@
 chutelab_test(NAME core_tests
-  SOURCES columns_test.cpp config_test.cpp image_test.cpp hdf5_test.cpp input_checks_test.cpp
+  SOURCES camera_files_test.cpp columns_test.cpp config_test.cpp image_test.cpp hdf5_test.cpp input_checks_test.cpp
           output_test.cpp progress_test.cpp text_table_test.cpp
   # fixtures are written with OpenCV; HDF5 directly for a link the API never writes
   DEPS chutelab_core opencv_imgcodecs chutelab_hdf5)

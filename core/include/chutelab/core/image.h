@@ -7,6 +7,8 @@
 #include <opencv2/core.hpp>
 
 #include <array>
+#include <memory>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -21,6 +23,9 @@ namespace chutelab {
 cv::Mat ReadImage(const std::string& path);
 // Every page of a (multipage) TIFF, each checked as ReadImage does.
 std::vector<cv::Mat> ReadImagePages(const std::string& path);
+// How many pages a TIFF holds (0 when `path` is no TIFF), and page `page` alone (0-based).
+int CountTiffPages(const std::string& path);
+cv::Mat ReadImagePage(const std::string& path, int page, bool keep_colour = false);
 // Writes CV_8UC1 or CV_16UC1 (PNG, TIFF, BMP by extension; 16-bit BMP is refused).
 void WriteImage(const std::string& path, const cv::Mat& image);
 void WriteMultipageTiff(const std::string& path, const std::vector<cv::Mat>& pages);
@@ -53,9 +58,13 @@ void CheckSameGeometry(const cv::Mat& a, const std::string& a_name, const cv::Ma
 // "img10.png" sorts after "img9.png".
 bool NaturalLess(const std::string& a, const std::string& b);
 
+struct ContainerInfo;  // camera_files.h
+
 // An ordered list of frames named by a frame-number pattern ("cam1/%05d.tif", numbered from the
 // first existing index, 0 or 1, until the first gap) or a glob ("cam1/*.tif"). The pattern is
 // never a printf format: one %d, %5d or %05d field, "%%" a literal %, any other % is a name's.
+// A single existing file that is a camera container (.cine, .mraw, multi-page TIFF; see
+// camera_files.h) gives its frames, read one at a time; path(i) is then "rec.cine[frame i]".
 class ImageSequence {
  public:
   static ImageSequence FromPattern(const std::string& pattern);
@@ -71,9 +80,17 @@ class ImageSequence {
   // size, depth and channels of the first one read.
   cv::Mat Read(std::size_t index, bool keep_colour = false) const;
 
+  // The container the frames come from, or nullptr for image files.
+  const ContainerInfo* container() const { return container_.get(); }
+  // The recording's frame rate from the container's header; 0 when unknown.
+  double frame_rate_hz() const;
+  // Frame `index`'s time from the trigger, when the header gives a rate.
+  std::optional<double> frame_time_s(std::size_t index) const;
+
  private:
   std::string pattern_;
   std::vector<std::string> files_;
+  std::shared_ptr<const ContainerInfo> container_;
   mutable cv::Size size_;
   mutable int depth_ = -1;
   mutable int channels_ = 1;

@@ -1,0 +1,593 @@
+// Camera containers: the real files of ../shared/camera_files decode as their headers state, and
+// files this test writes by the same layouts (Phantom .cine, Photron .mraw with .cihx or .cih)
+// round-trip bit for bit; damaged or truncated ones are InputError.
+#include "chutelab/core/camera_files.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdint>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "chutelab/core/error.h"
+#include "chutelab/core/image.h"
+#include "require.h"
+
+namespace chutelab {
+namespace {
+
+namespace fs = std::filesystem;
+
+const std::string kCameraFiles = std::string(CHUTELAB_SHARED_DIR) + "/camera_files/";
+
+fs::path TempDir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / ("chutelab_camera_files_" + name);
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+using Bytes = std::vector<std::uint8_t>;
+
+void Put16(Bytes* b, std::size_t at, std::uint32_t v) {
+  (*b)[at] = static_cast<std::uint8_t>(v);
+  (*b)[at + 1] = static_cast<std::uint8_t>(v >> 8);
+}
+void Put32(Bytes* b, std::size_t at, std::uint32_t v) {
+  for (int i = 0; i < 4; ++i) (*b)[at + i] = static_cast<std::uint8_t>(v >> (8 * i));
+}
+void Put64(Bytes* b, std::size_t at, std::uint64_t v) {
+  for (int i = 0; i < 8; ++i) (*b)[at + i] = static_cast<std::uint8_t>(v >> (8 * i));
+}
+void WriteBytes(const fs::path& path, const Bytes& bytes) {
+  std::ofstream out(path, std::ios::binary);
+  out.write(reinterpret_cast<const char*>(bytes.data()),
+            static_cast<std::streamsize>(bytes.size()));
+}
+
+// Values as a big-endian bit stream, high bit first, appended from bit `*bit` of `out`.
+void PackBits(const cv::Mat& image, int bits, Bytes* out, std::uint64_t* bit) {
+  for (int y = 0; y < image.rows; ++y) {
+    for (int x = 0; x < image.cols; ++x) {
+      const std::uint32_t v = image.at<std::uint16_t>(y, x);
+      for (int k = bits - 1; k >= 0; --k, ++*bit) {
+        if (out->size() <= *bit / 8) out->push_back(0);
+        if ((v >> k) & 1u) (*out)[*bit / 8] |= static_cast<std::uint8_t>(0x80u >> (*bit % 8));
+      }
+    }
+  }
+}
+
+// Random frames whose values fit `bits`.
+std::vector<cv::Mat> RandomFrames(int count, int width, int height, int bits, unsigned seed) {
+  std::mt19937 random(seed);
+  std::vector<cv::Mat> frames;
+  for (int i = 0; i < count; ++i) {
+    cv::Mat frame(height, width, bits <= 8 ? CV_8UC1 : CV_16UC1);
+    for (int y = 0; y < height; ++y) {
+      for (int x = 0; x < width; ++x) {
+        const std::uint32_t v = random() & ((1u << bits) - 1u);
+        if (bits <= 8) {
+          frame.at<std::uint8_t>(y, x) = static_cast<std::uint8_t>(v);
+        } else {
+          frame.at<std::uint16_t>(y, x) = static_cast<std::uint16_t>(v);
+        }
+      }
+    }
+    // The extremes at the corners, where rows and frames meet.
+    if (bits > 8) {
+      frame.at<std::uint16_t>(0, 0) = static_cast<std::uint16_t>((1u << bits) - 1u);
+      frame.at<std::uint16_t>(height - 1, width - 1) =
+          static_cast<std::uint16_t>((1u << bits) - 1u);
+    }
+    frames.push_back(frame);
+  }
+  return frames;
+}
+
+bool Identical(const cv::Mat& a, const cv::Mat& b) {
+  return a.size() == b.size() && a.type() == b.type() && cv::countNonZero(a != b) == 0;
+}
+
+// A .cine by the manual's layout: CINEFILEHEADER (44), BITMAPINFOHEADER (40), SETUP (1000 bytes
+// up to RealBPP), the offsets table, then each image after an 8-byte annotation block. Unpacked
+// rows bottom-up, packed (10, 12 bits) top-down in a big-endian bit stream.
+struct CineLayout {
+  std::size_t off_image_header = 44, off_setup = 84, off_offsets = 0, first_image = 0;
+  std::vector<std::size_t> image_at;
+};
+
+Bytes MakeCine(const std::vector<cv::Mat>& frames, int bits, std::uint32_t rate,
+               std::uint32_t cfa = 0, int first_image_no = 0, CineLayout* layout = nullptr) {
+  const int width = frames[0].cols, height = frames[0].rows;
+  const std::size_t setup_size = 1000;
+  Bytes file(44 + 40 + setup_size, 0);
+  file[0] = 'C';
+  file[1] = 'I';
+  Put16(&file, 2, 44);
+  Put16(&file, 4, 2);  // raw, uninterpolated
+  Put16(&file, 6, 1);
+  Put32(&file, 12, static_cast<std::uint32_t>(frames.size()));
+  Put32(&file, 16, static_cast<std::uint32_t>(first_image_no));
+  Put32(&file, 20, static_cast<std::uint32_t>(frames.size()));
+  Put32(&file, 24, 44);
+  Put32(&file, 28, 84);
+  const std::size_t off_offsets = file.size();
+  Put32(&file, 32, static_cast<std::uint32_t>(off_offsets));
+  // BITMAPINFOHEADER
+  Put32(&file, 44, 40);
+  Put32(&file, 48, static_cast<std::uint32_t>(width));
+  Put32(&file, 52, static_cast<std::uint32_t>(height));
+  Put16(&file, 56, 1);
+  Put16(&file, 58, bits == 8 ? 8 : 16);
+  Put32(&file, 60, bits == 10 ? 256 : bits == 12 ? 1024 : 0);
+  const std::uint64_t frame_bytes =
+      (static_cast<std::uint64_t>(width) * height * (bits == 16 ? 16 : bits) + 7) / 8;
+  Put32(&file, 64, static_cast<std::uint32_t>(frame_bytes));
+  // SETUP
+  file[84 + 140] = 'S';
+  file[84 + 141] = 'T';
+  Put16(&file, 84 + 142, static_cast<std::uint32_t>(setup_size));
+  Put32(&file, 84 + 768, rate);
+  Put32(&file, 84 + 808, cfa);
+  Put32(&file, 84 + 896, static_cast<std::uint32_t>(bits));
+  file.resize(file.size() + 8 * frames.size(), 0);
+  std::vector<std::size_t> image_at;
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    const std::size_t at = file.size();
+    image_at.push_back(at);
+    Put64(&file, off_offsets + 8 * i, at);
+    file.resize(at + 8, 0);
+    Put32(&file, at, 8);
+    Put32(&file, at + 4, static_cast<std::uint32_t>(frame_bytes));
+    if (bits == 10 || bits == 12) {
+      Bytes packed;
+      std::uint64_t bit = 0;
+      PackBits(frames[i], bits, &packed, &bit);
+      file.insert(file.end(), packed.begin(), packed.end());
+    } else {
+      for (int y = height - 1; y >= 0; --y) {
+        for (int x = 0; x < width; ++x) {
+          if (bits == 8) {
+            file.push_back(frames[i].at<std::uint8_t>(y, x));
+          } else {
+            const std::uint16_t v = frames[i].at<std::uint16_t>(y, x);
+            file.push_back(static_cast<std::uint8_t>(v));
+            file.push_back(static_cast<std::uint8_t>(v >> 8));
+          }
+        }
+      }
+    }
+  }
+  if (layout) {
+    layout->off_offsets = off_offsets;
+    layout->image_at = image_at;
+  }
+  return file;
+}
+
+// A .mraw (frames one after another from byte 0: 8-bit, little-endian 16-bit, or one 12-bit
+// big-endian stream across frames) with its .cihx (XML after a binary prefix) or .cih.
+struct MrawHeader {
+  std::string frames, width, height, bit, effective = "12", rate = "5000", start = "-2";
+};
+
+std::string CihxText(const MrawHeader& h) {
+  return "<?xml version='1.0' encoding='UTF-8'?>\n<cih>\n"
+         "  <fileInfo><version>1.0</version></fileInfo>\n"
+         "  <imageFileInfo><fileFormat>Mraw</fileFormat>\n"
+         "    <resolution><width>" +
+         h.width + "</width><height>" + h.height +
+         "</height></resolution></imageFileInfo>\n"
+         "  <imageDataInfo>\n    <resolution>\n      <width>" +
+         h.width + "</width>\n      <height>" + h.height +
+         "</height>\n    </resolution>\n"
+         "    <colorInfo><type>Mono</type><bit>" +
+         h.bit +
+         "</bit></colorInfo>\n"
+         "    <effectiveBit><depth>" +
+         h.effective +
+         "</depth><side>Lower</side></effectiveBit>\n"
+         "  </imageDataInfo>\n"
+         "  <frameInfo><recordedFrame>100</recordedFrame><totalFrame>" +
+         h.frames + "</totalFrame><startFrame>" + h.start +
+         "</startFrame></frameInfo>\n"
+         "  <recordInfo><recordRate>" +
+         h.rate + "</recordRate></recordInfo>\n</cih>\n";
+}
+
+std::string CihText(const MrawHeader& h) {
+  return "#Camera Information Header\nDate : 2026/12/24\nRecord Rate(fps) : " + h.rate +
+         "\nOriginal Total Frame : 100\nTotal Frame : " + h.frames + "\nStart Frame : " + h.start +
+         "\nImage Width : " + h.width + "\nImage Height : " + h.height +
+         "\nColor Type : Mono\nColor Bit : " + h.bit +
+         "\nFile Format : MRaw\nEffectiveBit Depth : " + h.effective +
+         "\nEffectiveBit Side : Lower\n";
+}
+
+void WriteHeader(const fs::path& path, const MrawHeader& h, bool cihx) {
+  std::ofstream out(path, std::ios::binary);
+  if (cihx) {
+    out << "!!! This file can not be edited. !!!";
+    out.write("\0\0\0\0CIHX\0\0\0\0", 12);
+    out << CihxText(h);
+  } else {
+    out << CihText(h);
+  }
+}
+
+Bytes MakeMraw(const std::vector<cv::Mat>& frames, int bits) {
+  Bytes file;
+  std::uint64_t bit = 0;
+  for (const cv::Mat& frame : frames) {
+    if (bits == 12) {
+      PackBits(frame, 12, &file, &bit);
+      continue;
+    }
+    for (int y = 0; y < frame.rows; ++y) {
+      for (int x = 0; x < frame.cols; ++x) {
+        if (bits == 8) {
+          file.push_back(frame.at<std::uint8_t>(y, x));
+        } else {
+          const std::uint16_t v = frame.at<std::uint16_t>(y, x);
+          file.push_back(static_cast<std::uint8_t>(v));
+          file.push_back(static_cast<std::uint8_t>(v >> 8));
+        }
+      }
+    }
+  }
+  return file;
+}
+
+// Opens `path` as a sequence and reads every frame: what a damaged file must survive.
+void OpenAndReadAll(const std::string& path) {
+  const ImageSequence sequence = ImageSequence::FromPattern(path);
+  for (std::size_t i = 0; i < sequence.size(); ++i) sequence.Read(i);
+}
+
+// The InputError message OpenAndReadAll gives, or "" when it read everything.
+std::string ErrorOf(const std::string& path) {
+  try {
+    OpenAndReadAll(path);
+  } catch (const InputError& error) {
+    return error.what();
+  }
+  return "";
+}
+
+// ---------------------------------------------------------------------------------------------
+
+TEST(UnpackBigEndianBitsTest, ValuesAcrossByteRowAndFrameBoundaries) {
+  for (const int bits : {10, 12}) {
+    // 7 values a "row", 3 rows, packed as one stream starting at every bit of a byte.
+    const cv::Mat values = RandomFrames(1, 7, 3, bits, 11 + bits)[0];
+    for (std::uint64_t first = 0; first < 8; ++first) {
+      Bytes packed;
+      std::uint64_t bit = first;
+      PackBits(values, bits, &packed, &bit);
+      std::vector<std::uint16_t> out(values.total());
+      UnpackBigEndianBits(packed.data(), packed.size(), first, bits, out.size(), out.data());
+      const cv::Mat got(values.rows, values.cols, CV_16UC1, out.data());
+      EXPECT_TRUE(Identical(got, values)) << bits << " bits from bit " << first;
+    }
+  }
+  // The peers' layouts, by hand: 12-bit 0xABC 0xDEF is AB CD EF; 10-bit 0x3FF 0 0 0x155 is
+  // FF C0 00 01 55.
+  const Bytes twelve = {0xab, 0xcd, 0xef};
+  std::uint16_t out[4];
+  UnpackBigEndianBits(twelve.data(), twelve.size(), 0, 12, 2, out);
+  EXPECT_EQ(out[0], 0xabc);
+  EXPECT_EQ(out[1], 0xdef);
+  const Bytes ten = {0xff, 0xc0, 0x00, 0x01, 0x55};
+  UnpackBigEndianBits(ten.data(), ten.size(), 0, 10, 4, out);
+  EXPECT_EQ(out[0], 0x3ff);
+  EXPECT_EQ(out[1], 0);
+  EXPECT_EQ(out[2], 0);
+  EXPECT_EQ(out[3], 0x155);
+}
+
+TEST(CineTest, WrittenFilesRoundTripBitForBit) {
+  const fs::path dir = TempDir("cine_round_trip");
+  struct Case {
+    int bits, width, height;
+  };
+  // Odd widths where the packing lets a row end inside a byte.
+  for (const Case c : {Case{8, 8, 5}, Case{16, 6, 4}, Case{10, 7, 3}, Case{12, 5, 3},
+                       Case{10, 8, 2}, Case{12, 16, 4}}) {
+    const auto frames = RandomFrames(3, c.width, c.height, c.bits, 100 + c.bits + c.width);
+    const fs::path path =
+        dir / ("rec" + std::to_string(c.bits) + "_" + std::to_string(c.width) + ".cine");
+    WriteBytes(path, MakeCine(frames, c.bits, 2000, 0, -10));
+    const ImageSequence sequence = ImageSequence::FromPattern(path.string());
+    ASSERT_NE(sequence.container(), nullptr);
+    const ContainerInfo& info = *sequence.container();
+    EXPECT_EQ(info.format, ContainerFormat::kCine);
+    ASSERT_EQ(sequence.size(), 3u);
+    EXPECT_EQ(info.width, c.width);
+    EXPECT_EQ(info.height, c.height);
+    EXPECT_EQ(info.effective_bits, c.bits);
+    EXPECT_EQ(info.packed, c.bits == 10 || c.bits == 12);
+    EXPECT_DOUBLE_EQ(sequence.frame_rate_hz(), 2000);
+    ASSERT_TRUE(sequence.frame_time_s(1).has_value());
+    EXPECT_DOUBLE_EQ(*sequence.frame_time_s(1), -9.0 / 2000);
+    EXPECT_EQ(sequence.path(2), path.string() + "[frame 2]");
+    for (std::size_t i = 0; i < 3; ++i) {
+      EXPECT_TRUE(Identical(sequence.Read(i), frames[i])) << path << " frame " << i;
+    }
+  }
+}
+
+TEST(CineTest, BayerFilterIsNamed) {
+  const fs::path dir = TempDir("cine_bayer");
+  const auto frames = RandomFrames(1, 4, 4, 12, 3);
+  WriteBytes(dir / "bayer.cine", MakeCine(frames, 12, 100, 3));
+  const auto info = OpenContainer((dir / "bayer.cine").string());
+  ASSERT_TRUE(info.has_value());
+  EXPECT_EQ(info->bayer, BayerPattern::kGbrg);
+  EXPECT_EQ(ReadContainerFrame(*info, 0).channels(), 1);
+}
+
+TEST(CineTest, DamagedHeadersAndTruncatedFilesAreInputErrors) {
+  const fs::path dir = TempDir("cine_damaged");
+  const auto frames = RandomFrames(2, 7, 3, 10, 5);
+  CineLayout layout;
+  const Bytes good = MakeCine(frames, 10, 1000, 0, 0, &layout);
+  const fs::path path = dir / "damaged.cine";
+  WriteBytes(path, good);
+  ASSERT_EQ(ErrorOf(path.string()), "");
+  const std::uint32_t past_end = static_cast<std::uint32_t>(good.size() + 1);
+  struct Field {
+    const char* name;
+    std::size_t at;
+  };
+  const std::vector<Field> fields = {{"ImageCount", 20},
+                                     {"OffImageHeader", 24},
+                                     {"OffSetup", 28},
+                                     {"OffImageOffsets", 32},
+                                     {"biSize", 44},
+                                     {"biWidth", 48},
+                                     {"biHeight", 52},
+                                     {"biCompression", 60},
+                                     {"offset of image 1", layout.off_offsets + 8},
+                                     {"annotation size of image 0", layout.image_at[0]},
+                                     {"image size of image 1", layout.image_at[1] + 4}};
+  for (const Field& field : fields) {
+    for (const std::uint32_t value : {0u, 0xffffffffu, 0x80000000u, past_end}) {
+      Bytes bad = good;
+      Put32(&bad, field.at, value);
+      if (field.name == std::string("offset of image 1")) Put64(&bad, field.at, value);
+      WriteBytes(path, bad);
+      const std::string error = ErrorOf(path.string());
+      EXPECT_NE(error, "") << field.name << " = " << value << " read without complaint";
+      EXPECT_NE(error.find(path.string()), std::string::npos) << error;
+      EXPECT_EQ(error.find('\n'), std::string::npos) << error;
+    }
+  }
+  // biBitCount of an unpacked cine.
+  const Bytes good16 = MakeCine(RandomFrames(1, 4, 2, 16, 6), 16, 1000);
+  for (const std::uint32_t value : {0u, 0xffffu, 24u, 12u}) {
+    Bytes bad = good16;
+    Put16(&bad, 58, value);
+    WriteBytes(path, bad);
+    EXPECT_NE(ErrorOf(path.string()), "") << "biBitCount " << value;
+  }
+  // Cut anywhere: the header, the setup, the table, an annotation, the pixels.
+  for (std::size_t size = 0; size < good.size(); size += size < 200 ? 7 : 61) {
+    WriteBytes(path, Bytes(good.begin(), good.begin() + static_cast<long>(size)));
+    EXPECT_NE(ErrorOf(path.string()), "") << "cut at " << size << " of " << good.size();
+  }
+  // The last frame's final byte names the frame.
+  WriteBytes(path, Bytes(good.begin(), good.end() - 1));
+  EXPECT_NE(ErrorOf(path.string()).find("frame 1"), std::string::npos) << ErrorOf(path.string());
+}
+
+TEST(MrawTest, WrittenFilesRoundTripBitForBitWithCihxAndCih) {
+  const fs::path dir = TempDir("mraw_round_trip");
+  for (const int bits : {8, 12, 16}) {
+    for (const bool cihx : {true, false}) {
+      // 5 x 3: an odd pixel count, so 12-bit frames start and end inside a byte.
+      const auto frames = RandomFrames(4, 5, 3, bits, 200 + bits + cihx);
+      const std::string stem = (dir / ("rec" + std::to_string(bits) + (cihx ? "x" : ""))).string();
+      WriteBytes(stem + ".mraw", MakeMraw(frames, bits));
+      MrawHeader header{"4", "5", "3", std::to_string(bits)};
+      header.effective = std::to_string(bits);
+      WriteHeader(stem + (cihx ? ".cihx" : ".cih"), header, cihx);
+      for (const std::string& given : {stem + ".mraw", stem + (cihx ? ".cihx" : ".cih")}) {
+        const ImageSequence sequence = ImageSequence::FromPattern(given);
+        ASSERT_NE(sequence.container(), nullptr) << given;
+        EXPECT_EQ(sequence.container()->format, ContainerFormat::kMraw);
+        EXPECT_EQ(sequence.container()->path, stem + ".mraw");
+        ASSERT_EQ(sequence.size(), 4u);
+        EXPECT_EQ(sequence.container()->effective_bits, bits);
+        EXPECT_DOUBLE_EQ(sequence.frame_rate_hz(), 5000);
+        EXPECT_DOUBLE_EQ(*sequence.frame_time_s(0), -2.0 / 5000);
+        for (std::size_t i = 0; i < 4; ++i) {
+          EXPECT_TRUE(Identical(sequence.Read(i), frames[i])) << given << " frame " << i;
+        }
+      }
+    }
+  }
+}
+
+TEST(MrawTest, DamagedHeadersTruncatedAndMissingFilesAreInputErrors) {
+  const fs::path dir = TempDir("mraw_damaged");
+  const std::string stem = (dir / "rec").string();
+  const auto frames = RandomFrames(3, 5, 3, 12, 9);
+  const Bytes good = MakeMraw(frames, 12);
+  WriteBytes(stem + ".mraw", good);
+  const MrawHeader base{"3", "5", "3", "12"};
+  for (const bool cihx : {true, false}) {
+    const std::string header_path = stem + (cihx ? ".cihx" : ".cih");
+    WriteHeader(header_path, base, cihx);
+    EXPECT_EQ(ErrorOf(stem + ".mraw"), "");
+    const std::vector<std::pair<std::string, std::function<void(MrawHeader*, std::string)>>>
+        fields = {{"frames", [](MrawHeader* h, std::string v) { h->frames = v; }},
+                  {"width", [](MrawHeader* h, std::string v) { h->width = v; }},
+                  {"height", [](MrawHeader* h, std::string v) { h->height = v; }},
+                  {"bit", [](MrawHeader* h, std::string v) { h->bit = v; }},
+                  {"rate", [](MrawHeader* h, std::string v) { h->rate = v; }}};
+    for (const auto& [name, set] : fields) {
+      for (const std::string value : {"0", "-1", "2147483648", "4", "x"}) {
+        // Any rate of 0 or more is one; only a negative or malformed one is refused.
+        if (name == "rate" && value != "-1" && value != "x") continue;
+        MrawHeader header = base;
+        set(&header, value);
+        WriteHeader(header_path, header, cihx);
+        const std::string error = ErrorOf(stem + ".mraw");
+        EXPECT_NE(error, "") << (cihx ? "cihx " : "cih ") << name << " = " << value;
+        EXPECT_EQ(error.find('\n'), std::string::npos) << error;
+      }
+    }
+    WriteHeader(header_path, base, cihx);
+    // Truncated pixels: every cut shorter than the header's frames.
+    for (std::size_t size = 0; size < good.size(); size += 5) {
+      WriteBytes(stem + ".mraw", Bytes(good.begin(), good.begin() + static_cast<long>(size)));
+      EXPECT_NE(ErrorOf(stem + ".mraw"), "") << "cut at " << size;
+    }
+    WriteBytes(stem + ".mraw", good);
+    fs::remove(header_path);
+  }
+  // No header beside the .mraw, no .mraw beside the header.
+  EXPECT_NE(ErrorOf(stem + ".mraw").find("no header"), std::string::npos);
+  WriteHeader(stem + ".cih", base, false);
+  fs::remove(stem + ".mraw");
+  EXPECT_NE(ErrorOf(stem + ".cih").find("missing"), std::string::npos);
+  // Not a cihx at all.
+  WriteBytes(stem + ".mraw", good);
+  fs::remove(stem + ".cih");
+  WriteBytes(stem + ".cihx", Bytes(100, 0xff));
+  EXPECT_NE(ErrorOf(stem + ".mraw").find("<cih>"), std::string::npos);
+}
+
+TEST(ContainerSequenceTest, MultipageTiffIsAContainerASinglePageIsNot) {
+  const fs::path dir = TempDir("tiff_pages");
+  const auto frames = RandomFrames(3, 6, 4, 16, 21);
+  WriteMultipageTiff((dir / "stack.tif").string(), frames);
+  const ImageSequence stack = ImageSequence::FromPattern((dir / "stack.tif").string());
+  ASSERT_NE(stack.container(), nullptr);
+  EXPECT_EQ(stack.container()->format, ContainerFormat::kTiffPages);
+  ASSERT_EQ(stack.size(), 3u);
+  EXPECT_DOUBLE_EQ(stack.frame_rate_hz(), 0);
+  EXPECT_FALSE(stack.frame_time_s(0).has_value());
+  for (std::size_t i = 0; i < 3; ++i) EXPECT_TRUE(Identical(stack.Read(i), frames[i]));
+
+  WriteImage((dir / "one.tif").string(), frames[0]);
+  const ImageSequence one = ImageSequence::FromPattern((dir / "one.tif").string());
+  EXPECT_EQ(one.container(), nullptr);
+  EXPECT_EQ(one.files(), std::vector<std::string>{(dir / "one.tif").string()});
+}
+
+// ---------------------------------------------------------------------------------------------
+// The real files
+
+bool HaveCameraFiles() { return fs::exists(kCameraFiles + "README.md"); }
+
+// The largest value of a frame.
+double MaxOf(const cv::Mat& frame) {
+  double max = 0;
+  cv::minMaxLoc(frame, nullptr, &max);
+  return max;
+}
+
+TEST(RealCameraFilesTest, PhantomFlex4kCine) {
+  CHUTELAB_REQUIRE(HaveCameraFiles(), kCameraFiles);
+  const ImageSequence sequence = ImageSequence::FromPattern(kCameraFiles + "chart1.cine");
+  ASSERT_NE(sequence.container(), nullptr);
+  const ContainerInfo& info = *sequence.container();
+  EXPECT_EQ(sequence.size(), 1u);
+  EXPECT_EQ(info.width, 2048);
+  EXPECT_EQ(info.height, 1080);
+  EXPECT_EQ(info.stored_bits, 10);
+  EXPECT_TRUE(info.packed);
+  EXPECT_EQ(info.effective_bits, 10);
+  EXPECT_EQ(info.cine_cfa, 3);
+  EXPECT_EQ(info.bayer, BayerPattern::kGbrg);
+  EXPECT_DOUBLE_EQ(sequence.frame_rate_hz(), 25);
+  const cv::Mat frame = sequence.Read(0);
+  EXPECT_EQ(frame.type(), CV_16UC1);
+  EXPECT_EQ(frame.size(), cv::Size(2048, 1080));
+  EXPECT_LE(MaxOf(frame), 1023);
+  EXPECT_GT(cv::mean(frame)[0], 10);  // an exposed chart, not zeros
+  // The mosaic demosaics as the camera's filter says.
+  EXPECT_EQ(Demosaic(frame, info.bayer).type(), CV_16UC3);
+}
+
+TEST(RealCameraFilesTest, PhotronBeam16BitMraw) {
+  CHUTELAB_REQUIRE(HaveCameraFiles(), kCameraFiles);
+  const ImageSequence sequence = ImageSequence::FromPattern(kCameraFiles + "beam.mraw");
+  ASSERT_NE(sequence.container(), nullptr);
+  const ContainerInfo& info = *sequence.container();
+  EXPECT_EQ(info.header_path, kCameraFiles + "beam.cihx");
+  EXPECT_EQ(sequence.size(), 4u);
+  EXPECT_EQ(info.width, 1024);
+  EXPECT_EQ(info.height, 80);
+  EXPECT_EQ(info.stored_bits, 16);
+  EXPECT_EQ(info.effective_bits, 12);
+  EXPECT_DOUBLE_EQ(sequence.frame_rate_hz(), 50000);
+  for (std::size_t i = 0; i < sequence.size(); ++i) {
+    const cv::Mat frame = sequence.Read(i);
+    EXPECT_EQ(frame.type(), CV_16UC1);
+    EXPECT_LE(MaxOf(frame), 4095) << "frame " << i;  // little-endian words, 12 bits
+    EXPECT_GT(MaxOf(frame), 255) << "frame " << i;
+  }
+}
+
+TEST(RealCameraFilesTest, PhotronBall12BitPackedMrawHasItsFloorAtTheBottom) {
+  CHUTELAB_REQUIRE(HaveCameraFiles(), kCameraFiles);
+  const ImageSequence sequence = ImageSequence::FromPattern(kCameraFiles + "ball_12bit.mraw");
+  ASSERT_NE(sequence.container(), nullptr);
+  const ContainerInfo& info = *sequence.container();
+  EXPECT_EQ(sequence.size(), 15u);
+  EXPECT_EQ(info.width, 384);
+  EXPECT_EQ(info.height, 384);
+  EXPECT_EQ(info.stored_bits, 12);
+  EXPECT_TRUE(info.packed);
+  EXPECT_EQ(info.effective_bits, 12);
+  EXPECT_DOUBLE_EQ(sequence.frame_rate_hz(), 30000);
+  for (std::size_t i = 0; i < sequence.size(); ++i) {
+    EXPECT_LE(MaxOf(sequence.Read(i)), 4095) << "frame " << i;
+  }
+  // Row means of the first frame: the backdrop is bright (saturated, 4095), the floor a dark
+  // band in the bottom tenth when rows are read top-down (measured: 4095, 4093, 1555).
+  const cv::Mat frame = sequence.Read(0);
+  cv::Mat rows;
+  cv::reduce(frame, rows, 1, cv::REDUCE_AVG, CV_64F);
+  const double top = cv::mean(rows.rowRange(0, 38))[0];
+  const double middle = cv::mean(rows.rowRange(173, 211))[0];
+  const double bottom = cv::mean(rows.rowRange(346, 384))[0];
+  std::printf("ball_12bit frame 0 row means: top tenth %.1f, middle %.1f, bottom tenth %.1f\n", top,
+              middle, bottom);
+  EXPECT_GT(top, 4000);
+  EXPECT_GT(middle, 4000);
+  EXPECT_LT(bottom, 0.6 * top);
+}
+
+TEST(RealCameraFilesTest, PhotronCihTextHeader) {
+  CHUTELAB_REQUIRE(HaveCameraFiles(), kCameraFiles);
+  // The header comes alone; pixels of the size it states (zeros) make it a recording.
+  const fs::path dir = TempDir("cih_alone");
+  fs::copy_file(kCameraFiles + "sample_60k_16bit.cih", dir / "sample.cih");
+  EXPECT_NE(ErrorOf((dir / "sample.cih").string()).find("missing"), std::string::npos);
+  { std::ofstream((dir / "sample.mraw").string(), std::ios::binary); }
+  fs::resize_file(dir / "sample.mraw", 12ull * 896 * 368 * 2);
+  const auto info = OpenContainer((dir / "sample.mraw").string());
+  ASSERT_TRUE(info.has_value());
+  EXPECT_EQ(info->frames, 12u);
+  EXPECT_EQ(info->width, 896);
+  EXPECT_EQ(info->height, 368);
+  EXPECT_EQ(info->stored_bits, 16);
+  EXPECT_EQ(info->effective_bits, 12);
+  EXPECT_DOUBLE_EQ(info->frame_rate_hz, 60000);
+  EXPECT_EQ(info->first_frame_number, 49300);
+  // One byte short is a truncated recording.
+  fs::resize_file(dir / "sample.mraw", 12ull * 896 * 368 * 2 - 1);
+  EXPECT_THROW(OpenContainer((dir / "sample.mraw").string()), InputError);
+}
+
+}  // namespace
+}  // namespace chutelab
