@@ -85,6 +85,7 @@ void Run(PivArgs& args) {
   if (!mask_path.empty()) inputs.push_back(mask_path);
   std::vector<std::string> claimed = inputs;
   claimed.push_back(common.config_path);
+  claimed.push_back(pattern);  // a container file, whose frames are named "rec.cine[frame i]"
   const OutputClaim claim({args.out, args.csv, args.openpiv}, claimed);
   const cv::Mat mask = mask_path.empty() ? cv::Mat() : ReadImage(mask_path);
   const piv::PairLoader read = piv::ReadPairFiles(pairs, mask, mask_path, options);

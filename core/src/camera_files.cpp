@@ -39,6 +39,18 @@ std::string ContainerInfo::FrameName(std::size_t index) const {
   return fmt::format("{}[frame {}]", path, index);
 }
 
+std::optional<std::pair<std::string, std::size_t>> ParseFrameName(const std::string& name) {
+  static const std::string kOpen = "[frame ";
+  const std::size_t open = name.rfind(kOpen);
+  if (open == std::string::npos || open == 0 || name.back() != ']') return std::nullopt;
+  const char* begin = name.data() + open + kOpen.size();
+  const char* end = name.data() + name.size() - 1;
+  std::size_t index = 0;
+  const auto [ptr, ec] = std::from_chars(begin, end, index);
+  if (ec != std::errc() || ptr != end || begin == end) return std::nullopt;
+  return std::make_pair(name.substr(0, open), index);
+}
+
 void UnpackBigEndianBits(const std::uint8_t* bytes, std::size_t byte_count, std::uint64_t first_bit,
                          int bits, std::size_t count, std::uint16_t* out) {
   CHUTELAB_CHECK(bits >= 1 && bits <= 16, "packed bits");
@@ -606,9 +618,13 @@ std::string DescribeContainer(const ContainerInfo& info) {
   out += "\n";
   if (info.frame_rate_hz > 0) {
     out += fmt::format("  frame rate  {:g} fps\n", info.frame_rate_hz);
-    out += fmt::format("  time span   {:g} s ({:g} s from the trigger to the first frame)\n",
-                       static_cast<double>(info.frames - 1) / info.frame_rate_hz,
-                       static_cast<double>(info.first_frame_number) / info.frame_rate_hz);
+    // Milliseconds for the short recordings high-speed cameras make.
+    auto duration = [](double s) {
+      return std::abs(s) < 1 ? fmt::format("{:.4g} ms", 1e3 * s) : fmt::format("{:.4g} s", s);
+    };
+    out += fmt::format("  time span   {} (first frame {} from the trigger)\n",
+                       duration(static_cast<double>(info.frames - 1) / info.frame_rate_hz),
+                       duration(static_cast<double>(info.first_frame_number) / info.frame_rate_hz));
   } else {
     out += "  frame rate  unknown\n";
   }

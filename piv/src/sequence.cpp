@@ -6,9 +6,13 @@
 #include <algorithm>
 #include <condition_variable>
 #include <exception>
+#include <filesystem>
+#include <map>
+#include <memory>
 #include <mutex>
 #include <thread>
 
+#include "chutelab/core/camera_files.h"
 #include "chutelab/core/error.h"
 #include "chutelab/core/image.h"
 
@@ -55,11 +59,37 @@ std::vector<std::pair<std::string, std::string>> PairFiles(const std::vector<std
 PairLoader ReadPairFiles(std::vector<std::pair<std::string, std::string>> files, cv::Mat mask,
                          std::string mask_name, const PivOptions& options) {
   const int window = options.passes.empty() ? 0 : options.passes.front().window;
+  // Frames of a container ("rec.cine[frame 3]", from PairFiles) are read from it, its header
+  // read once here; the map is only read by the loader's threads.
+  using Containers = std::map<std::string, std::shared_ptr<const ContainerInfo>>;
+  auto containers = std::make_shared<Containers>();
+  for (const auto& pair : files) {
+    for (const std::string* name : {&pair.first, &pair.second}) {
+      std::error_code error;
+      const auto frame = ParseFrameName(*name);
+      if (!frame || std::filesystem::exists(*name, error) || containers->count(frame->first)) {
+        continue;
+      }
+      if (auto info = OpenContainer(frame->first)) {
+        (*containers)[frame->first] = std::make_shared<const ContainerInfo>(std::move(*info));
+      }
+    }
+  }
+  auto read = [containers](const std::string& name) {
+    if (!containers->empty()) {
+      if (const auto frame = ParseFrameName(name)) {
+        if (const auto it = containers->find(frame->first); it != containers->end()) {
+          return ReadContainerFrame(*it->second, frame->second);
+        }
+      }
+    }
+    return ReadImage(name);
+  };
   return [files = std::move(files), mask = std::move(mask), mask_name = std::move(mask_name),
-          window](std::size_t k, cv::Mat* a, cv::Mat* b) {
+          window, read](std::size_t k, cv::Mat* a, cv::Mat* b) {
     const auto& [a_name, b_name] = files.at(k);
-    *a = ReadImage(a_name);
-    *b = ReadImage(b_name);
+    *a = read(a_name);
+    *b = read(b_name);
     CheckPairInput(*a, a_name, *b, b_name, mask, mask_name);
     // The engine refuses an image smaller than its first window without knowing the file.
     if (a->cols < window || a->rows < window) {

@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "chutelab/core/image.h"
@@ -55,6 +56,10 @@ std::optional<ContainerInfo> OpenContainer(const std::string& path);
 // Frame `index` (0-based) as CV_8UC1 or CV_16UC1, values as stored (10/12-bit in the low bits);
 // `keep_colour` matters only for TIFF pages. Reads that frame only; safe from several threads.
 cv::Mat ReadContainerFrame(const ContainerInfo& info, std::size_t index, bool keep_colour = false);
+
+// "rec.cine[frame 3]" (FrameName's form) as the container's path and the frame's index; nullopt
+// for any other name. Lets code that passes frames around by name read a container's frames.
+std::optional<std::pair<std::string, std::size_t>> ParseFrameName(const std::string& name);
 
 // A few lines for `chutelab info`: format, frames, size, bit depth, frame rate, time span.
 std::string DescribeContainer(const ContainerInfo& info);
