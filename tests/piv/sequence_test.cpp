@@ -12,6 +12,7 @@
 #include <string>
 
 #include "chutelab/core/error.h"
+#include "chutelab/core/image.h"
 #include "chutelab/piv/average.h"
 #include "chutelab/piv/sequence.h"
 #include "chutelab/synth/particle_images.h"
@@ -143,6 +144,25 @@ TEST(ReadPairFilesTest, NamesTheFileThatIsSmallerThanTheFirstWindow) {
   EXPECT_EQ(a.size(), cv::Size(128, 96));
   EXPECT_EQ(InputErrorOf([&] { load(1, &a, &b); }),
             small + ": image 24x20 px is smaller than the window of piv.passes[0].window = 32");
+  std::filesystem::remove_all(dir);
+}
+
+// --sequence of one container file (here a multi-page TIFF; .cine and .mraw go the same way):
+// pairs of its frames, named "stack.tif[frame i]", read from it.
+TEST(ReadPairFilesTest, ReadsTheFramesOfAContainerSequence) {
+  const auto dir = std::filesystem::temp_directory_path() / "chutelab_piv_container";
+  std::filesystem::create_directories(dir);
+  const std::string stack = (dir / "stack.tif").string();
+  const std::vector<cv::Mat> frames = {Pair(1).a, Pair(1).b, Pair(2).a, Pair(2).b};
+  WriteMultipageTiff(stack, frames);
+  const auto pairs = PairFiles({}, stack, Pairing::kAb);
+  ASSERT_EQ(pairs.size(), 2u);
+  EXPECT_EQ(pairs[1].first, stack + "[frame 2]");
+  const PairLoader load = ReadPairFiles(pairs, {}, "mask", PivOptions{});
+  cv::Mat a, b;
+  load(1, &a, &b);
+  EXPECT_EQ(cv::countNonZero(a != frames[2]), 0);
+  EXPECT_EQ(cv::countNonZero(b != frames[3]), 0);
   std::filesystem::remove_all(dir);
 }
 
