@@ -15,3 +15,11 @@ if(SYSTEM_PYTHON3)
                    -DOUT=${CMAKE_CURRENT_BINARY_DIR}/sample_field.h5
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/run_h5py_check.cmake)
 endif()
+
+# chutelab info on a real camera recording (../shared/camera_files): what its header states.
+if(TARGET chutelab)
+  add_test(NAME core_info_camera_recording
+           COMMAND chutelab info ${PROJECT_SOURCE_DIR}/../shared/camera_files/ball_12bit.mraw)
+  set_tests_properties(core_info_camera_recording PROPERTIES PASS_REGULAR_EXPRESSION
+    "Photron mraw.*frames +15 .*384 x 384 px.*bit depth +12 \\(stored packed 12-bit\\).*30000 fps")
+endif()
