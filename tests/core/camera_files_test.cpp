@@ -12,6 +12,7 @@
 #include <functional>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "chutelab/core/error.h"
@@ -513,8 +514,25 @@ TEST(RealCameraFilesTest, PhantomFlex4kCine) {
   EXPECT_EQ(frame.size(), cv::Size(2048, 1080));
   EXPECT_LE(MaxOf(frame), 1023);
   EXPECT_GT(cv::mean(frame)[0], 10);  // an exposed chart, not zeros
-  // The mosaic demosaics as the camera's filter says.
-  EXPECT_EQ(Demosaic(frame, info.bayer).type(), CV_16UC3);
+  // Demosaiced by the filter the header names, the colour chart is upright with its colours:
+  // the third row's blue patch is blue and its yellow one yellow; the bottom row's white patch
+  // is far brighter than the top-left dark-skin one (read upside down, it would be grey rows at
+  // the top). Patch centres measured on the decoded frame; measured (B, G, R): blue 533 437 337,
+  // yellow 572 982 980, white 1007 1006 1007, dark skin 348 462 507.
+  const cv::Mat bgr = Demosaic(frame, info.bayer);
+  ASSERT_EQ(bgr.type(), CV_16UC3);
+  auto patch = [&](int x, int y) { return cv::mean(bgr(cv::Rect(x - 30, y - 30, 60, 60))); };
+  const cv::Scalar blue = patch(260, 660), yellow = patch(1260, 660);
+  const cv::Scalar white = patch(280, 960), dark_skin = patch(200, 120);
+  std::printf(
+      "chart1 patches (B, G, R): blue %.0f %.0f %.0f, yellow %.0f %.0f %.0f, white %.0f "
+      "%.0f %.0f, dark skin %.0f %.0f %.0f\n",
+      blue[0], blue[1], blue[2], yellow[0], yellow[1], yellow[2], white[0], white[1], white[2],
+      dark_skin[0], dark_skin[1], dark_skin[2]);
+  EXPECT_GT(blue[0], 1.2 * blue[2]);
+  EXPECT_GT(yellow[2], 1.2 * yellow[0]);
+  EXPECT_GT(yellow[1], 1.2 * yellow[0]);
+  EXPECT_GT(white[1], 1.5 * dark_skin[1]);
 }
 
 TEST(RealCameraFilesTest, PhotronBeam16BitMraw) {
@@ -565,6 +583,27 @@ TEST(RealCameraFilesTest, PhotronBall12BitPackedMrawHasItsFloorAtTheBottom) {
   EXPECT_GT(top, 4000);
   EXPECT_GT(middle, 4000);
   EXPECT_LT(bottom, 0.6 * top);
+}
+
+// Read from several threads at once (as PIV's and PTV's workers do): each read opens its own
+// stream, so every frame is what a read alone gives.
+TEST(RealCameraFilesTest, ReadsFromSeveralThreadsGiveTheFramesReadAlone) {
+  CHUTELAB_REQUIRE(HaveCameraFiles(), kCameraFiles);
+  const ImageSequence sequence = ImageSequence::FromPattern(kCameraFiles + "ball_12bit.mraw");
+  std::vector<cv::Mat> alone(sequence.size()), together(sequence.size());
+  for (std::size_t i = 0; i < sequence.size(); ++i) alone[i] = sequence.Read(i);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 4; ++t) {
+    threads.emplace_back([&, t] {
+      for (std::size_t i = static_cast<std::size_t>(t); i < sequence.size(); i += 4) {
+        together[i] = sequence.Read(i);
+      }
+    });
+  }
+  for (auto& thread : threads) thread.join();
+  for (std::size_t i = 0; i < sequence.size(); ++i) {
+    EXPECT_TRUE(Identical(alone[i], together[i])) << "frame " << i;
+  }
 }
 
 TEST(RealCameraFilesTest, PhotronCihTextHeader) {
