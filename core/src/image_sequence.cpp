@@ -158,10 +158,6 @@ ImageSequence ImageSequence::FromPattern(const std::string& pattern) {
   sequence.pattern_ = pattern;
   // One recording file: its frames, named for messages ("rec.cine[frame 3]").
   if (std::optional<ContainerInfo> container = OpenContainer(pattern)) {
-    sequence.files_.reserve(container->frames);
-    for (std::size_t i = 0; i < container->frames; ++i) {
-      sequence.files_.push_back(container->FrameName(i));
-    }
     sequence.container_ = std::make_shared<const ContainerInfo>(std::move(*container));
     return sequence;
   }
@@ -204,10 +200,18 @@ ImageSequence ImageSequence::FromFiles(std::vector<std::string> files) {
   return sequence;
 }
 
+std::size_t ImageSequence::size() const { return container_ ? container_->frames : files_.size(); }
+
+std::string ImageSequence::path(std::size_t index) const {
+  if (!container_) return files_.at(index);
+  CHUTELAB_CHECK(index < container_->frames, "frame index within the recording");
+  return container_->FrameName(index);
+}
+
 cv::Mat ImageSequence::Read(std::size_t index, bool keep_colour) const {
-  if (index >= files_.size()) {
+  if (index >= size()) {
     throw InputError(fmt::format("{}: frame {} requested, the sequence has {}",
-                                 pattern_.empty() ? "sequence" : pattern_, index, files_.size()));
+                                 pattern_.empty() ? "sequence" : pattern_, index, size()));
   }
   cv::Mat image = container_    ? ReadContainerFrame(*container_, index, keep_colour)
                   : keep_colour ? ReadImageKeepingColour(files_[index])
@@ -218,11 +222,11 @@ cv::Mat ImageSequence::Read(std::size_t index, bool keep_colour) const {
     channels_ = image.channels();
   } else if (image.channels() != channels_) {
     throw InputError(fmt::format("{} (frame {}): {} channel(s), the sequence's first frame has {}",
-                                 files_[index], index, image.channels(), channels_));
+                                 path(index), index, image.channels(), channels_));
   } else if (image.size() != size_ || image.depth() != depth_) {
     throw InputError(
         fmt::format("{} (frame {}): {}x{} {}-bit differs from the sequence's {}x{} {}-bit",
-                    files_[index], index, image.cols, image.rows, image.depth() == CV_8U ? 8 : 16,
+                    path(index), index, image.cols, image.rows, image.depth() == CV_8U ? 8 : 16,
                     size_.width, size_.height, depth_ == CV_8U ? 8 : 16));
   }
   return image;

@@ -64,15 +64,17 @@ struct ContainerInfo;  // camera_files.h
 // first existing index, 0 or 1, until the first gap) or a glob ("cam1/*.tif"). The pattern is
 // never a printf format: one %d, %5d or %05d field, "%%" a literal %, any other % is a name's.
 // A single existing file that is a camera container (.cine, .mraw, multi-page TIFF; see
-// camera_files.h) gives its frames, read one at a time; path(i) is then "rec.cine[frame i]".
+// camera_files.h) gives its frames, read one at a time.
 class ImageSequence {
  public:
   static ImageSequence FromPattern(const std::string& pattern);
   static ImageSequence FromFiles(std::vector<std::string> files);
 
-  std::size_t size() const { return files_.size(); }
-  bool empty() const { return files_.empty(); }
-  const std::string& path(std::size_t index) const { return files_.at(index); }
+  std::size_t size() const;
+  bool empty() const { return size() == 0; }
+  // Frame `index`'s file, or for a container its name in messages ("rec.cine[frame 3]").
+  std::string path(std::size_t index) const;
+  // The image files; empty for a container (a name per frame could outweigh the file itself).
   const std::vector<std::string>& files() const { return files_; }
   const std::string& pattern() const { return pattern_; }
 
