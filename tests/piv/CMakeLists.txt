@@ -13,4 +13,10 @@ if(TARGET chutelab)
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/run_cli_contract.cmake)
   # The script prints this line and returns when the reference pair is missing outside CI.
   set_tests_properties(piv_cli_contract PROPERTIES SKIP_REGULAR_EXPRESSION "skipped: no ")
+  # --sequence of one real recording (../shared/camera_files/beam.mraw, 4 frames): two pairs.
+  add_test(NAME piv_cli_container_sequence
+           COMMAND chutelab piv --sequence ${PROJECT_SOURCE_DIR}/../shared/camera_files/beam.mraw
+                   --out ${CMAKE_CURRENT_BINARY_DIR}/cli_beam_mraw.h5 --threads 1)
+  set_tests_properties(piv_cli_container_sequence PROPERTIES PASS_REGULAR_EXPRESSION
+                       "pass 2: 64x5 windows")
 endif()
