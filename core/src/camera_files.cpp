@@ -531,13 +531,14 @@ cv::Mat ReadMrawFrame(const ContainerInfo& info, std::size_t index) {
 // ---------------------------------------------------------------------------------------------
 // Multi-page TIFF
 
-ContainerInfo OpenTiffPages(const std::string& path, int pages) {
+ContainerInfo OpenTiffPages(const std::string& path, std::vector<std::uint64_t> pages) {
   ContainerInfo info;
   info.format = ContainerFormat::kTiffPages;
   info.path = info.header_path = path;
   info.file_size = FileSize(path);
-  info.frames = static_cast<std::size_t>(pages);
-  const cv::Mat first = ReadImagePage(path, 0);
+  info.frames = pages.size();
+  info.image_offsets = std::move(pages);
+  const cv::Mat first = ReadTiffPageAt(path, info.image_offsets[0], path + " (page 0)");
   info.width = first.cols;
   info.height = first.rows;
   info.stored_bits = info.effective_bits = first.depth() == CV_8U ? 8 : 16;
@@ -566,14 +567,8 @@ std::optional<ContainerInfo> OpenContainer(const std::string& path) {
       }
     }
   }
-  // A TIFF libtiff cannot open is left to ReadImage, whose message it was before.
-  int pages = 0;
-  try {
-    pages = CountTiffPages(path);
-  } catch (const InputError&) {
-    return std::nullopt;
-  }
-  if (pages > 1) return OpenTiffPages(path, pages);
+  std::vector<std::uint64_t> pages = TiffPageOffsets(path);
+  if (pages.size() > 1) return OpenTiffPages(path, std::move(pages));
   return std::nullopt;
 }
 
@@ -588,7 +583,8 @@ cv::Mat ReadContainerFrame(const ContainerInfo& info, std::size_t index, bool ke
     case ContainerFormat::kMraw:
       return ReadMrawFrame(info, index);
     case ContainerFormat::kTiffPages:
-      return ReadImagePage(info.path, static_cast<int>(index), keep_colour);
+      return ReadTiffPageAt(info.path, info.image_offsets[index],
+                            fmt::format("{} (page {})", info.path, index), keep_colour);
   }
   CHUTELAB_CHECK(false, "container format");
 }

@@ -973,22 +973,32 @@ cv::Mat ReadImage(const std::string& path) { return Decode(path, false).front();
 
 std::vector<cv::Mat> ReadImagePages(const std::string& path) { return Decode(path, true); }
 
-int CountTiffPages(const std::string& path) {
+std::vector<std::uint64_t> TiffPageOffsets(const std::string& path) {
   std::error_code error;
-  if (!std::filesystem::is_regular_file(path, error) || SniffFile(path) != Format::kTiff) return 0;
+  if (!std::filesystem::is_regular_file(path, error) || SniffFile(path) != Format::kTiff) return {};
   TiffCall call;
   const Tiff tiff = OpenTiff(path, "r", &call);
-  if (!tiff) throw InputError(DecodeFailure(path, call.message, "cannot decode image"));
-  return static_cast<int>(TIFFNumberOfDirectories(tiff.get()));
+  if (!tiff) return {};  // ReadImage says why, as it did before stacks were sequences
+  // Reading a directory reads its tags only, not the pixels; libtiff refuses IFD loops.
+  std::vector<std::uint64_t> offsets;
+  do {
+    offsets.push_back(TIFFCurrentDirOffset(tiff.get()));
+  } while (TIFFReadDirectory(tiff.get()) == 1);
+  // A next page named but unreadable is a damaged stack, not its end.
+  if (TIFFLastDirectory(tiff.get()) != 1 || !call.message.empty()) {
+    throw InputError(DecodeFailure(fmt::format("{} (page {})", path, offsets.size()), call.message,
+                                   "cannot read this page's directory"));
+  }
+  return offsets;
 }
 
-cv::Mat ReadImagePage(const std::string& path, int page, bool keep_colour) {
+cv::Mat ReadTiffPageAt(const std::string& path, std::uint64_t directory_offset,
+                       const std::string& name, bool keep_colour) {
   CheckReadable(path);
   TiffCall call;
   const Tiff tiff = OpenTiff(path, "r", &call);
   if (!tiff) throw InputError(DecodeFailure(path, call.message, "cannot decode image"));
-  const std::string name = fmt::format("{} (page {})", path, page);
-  if (page < 0 || TIFFSetDirectory(tiff.get(), static_cast<tdir_t>(page)) != 1) {
+  if (TIFFSetSubDirectory(tiff.get(), directory_offset) != 1) {
     throw InputError(DecodeFailure(name, call.message, "cannot read this page"));
   }
   return ReadTiffDirectory(tiff.get(), name, path, &call, keep_colour);

@@ -475,7 +475,17 @@ TEST(ContainerSequenceTest, MultipageTiffIsAContainerASinglePageIsNot) {
   ASSERT_EQ(stack.size(), 3u);
   EXPECT_DOUBLE_EQ(stack.frame_rate_hz(), 0);
   EXPECT_FALSE(stack.frame_time_s(0).has_value());
-  for (std::size_t i = 0; i < 3; ++i) EXPECT_TRUE(Identical(stack.Read(i), frames[i]));
+  // Any order: each page is found by its directory's offset, not by walking from the first.
+  for (std::size_t i : {2, 0, 1}) EXPECT_TRUE(Identical(stack.Read(i), frames[i])) << i;
+
+  // Cut short, the stack is refused rather than read as fewer frames.
+  const auto size = fs::file_size(dir / "stack.tif");
+  for (const double part : {0.3, 0.6, 0.9}) {
+    fs::copy_file(dir / "stack.tif", dir / "cut.tif", fs::copy_options::overwrite_existing);
+    fs::resize_file(dir / "cut.tif", static_cast<std::uintmax_t>(part * size));
+    const std::string error = ErrorOf((dir / "cut.tif").string());
+    EXPECT_NE(error, "") << "cut at " << part;
+  }
 
   WriteImage((dir / "one.tif").string(), frames[0]);
   const ImageSequence one = ImageSequence::FromPattern((dir / "one.tif").string());

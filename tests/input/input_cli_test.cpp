@@ -15,6 +15,7 @@
 
 #include "../compare/test_products.h"
 #include "chutelab/core/hdf5.h"
+#include "require.h"
 
 namespace chutelab {
 namespace {
@@ -288,6 +289,28 @@ TEST_F(InputCli, BadInputsGiveOneLineNamingTheCulprit) {
   std::ofstream(Path("dup.yaml")) << "piv:\n  dt_s: 0.001\n  dt_s: 0.002\n";
   ExpectRefused("piv " + Pair() + " --out " + Q(Path("x.h5")) + " --config " + Q(Path("dup.yaml")),
                 {Path("dup.yaml") + ":3: duplicate key 'piv.dt_s' (first given on line 2)"});
+}
+
+}  // namespace
+}  // namespace chutelab
+
+namespace chutelab {
+namespace {
+
+// Issue 32: a damaged camera recording (the real chart1.cine cut short, or with its image count
+// past the file's end) is exit 2 with one line naming the file, from every command taking one.
+TEST_F(InputCli, DamagedCameraRecordingsAreOneLineNamingTheFile) {
+  const std::string cine = std::string(CHUTELAB_SHARED_DIR) + "/camera_files/chart1.cine";
+  CHUTELAB_REQUIRE(fs::exists(cine), cine);
+  std::string bytes = Slurp(cine);
+  ASSERT_EQ(bytes.size(), 2775328u);
+  std::ofstream(Path("cut.cine"), std::ios::binary) << bytes.substr(0, 100000);
+  bytes[20] = bytes[21] = bytes[22] = static_cast<char>(0xff);  // ImageCount 2^24 - 1
+  std::ofstream(Path("count.cine"), std::ios::binary) << bytes;
+  for (const std::string name : {"cut.cine", "count.cine"}) {
+    ExpectRefused("info " + Q(Path(name)), {Path(name)});
+    ExpectRefused("piv --sequence " + Q(Path(name)) + " --out " + Q(Path("x.h5")), {Path(name)});
+  }
 }
 
 }  // namespace

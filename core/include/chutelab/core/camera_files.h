@@ -34,7 +34,8 @@ struct ContainerInfo {
   int cine_cfa = 0;                          // the cine's CFA code as stored
 
   // Layout. cine: each image's offset (its annotation block comes first); rows bottom-up when
-  // unpacked. mraw: frames follow each other from byte 0, packed frames as one bit stream.
+  // unpacked. TIFF: each page's directory offset. mraw: frames follow each other from byte 0,
+  // packed frames as one bit stream.
   std::vector<std::uint64_t> image_offsets;
   bool bottom_up = false;
   std::uint64_t file_size = 0;

@@ -7,6 +7,7 @@
 #include <opencv2/core.hpp>
 
 #include <array>
+#include <cstdint>
 #include <memory>
 #include <optional>
 #include <string>
@@ -23,9 +24,13 @@ namespace chutelab {
 cv::Mat ReadImage(const std::string& path);
 // Every page of a (multipage) TIFF, each checked as ReadImage does.
 std::vector<cv::Mat> ReadImagePages(const std::string& path);
-// How many pages a TIFF holds (0 when `path` is no TIFF), and page `page` alone (0-based).
-int CountTiffPages(const std::string& path);
-cv::Mat ReadImagePage(const std::string& path, int page, bool keep_colour = false);
+// Where each page's directory of a TIFF starts (empty when `path` is no TIFF or libtiff cannot
+// open it; a page after the first that cannot be read throws InputError), and the page
+// whose directory starts at `directory_offset`, read without walking the pages before it;
+// `name` is what an error names ("stack.tif (page 7)").
+std::vector<std::uint64_t> TiffPageOffsets(const std::string& path);
+cv::Mat ReadTiffPageAt(const std::string& path, std::uint64_t directory_offset,
+                       const std::string& name, bool keep_colour = false);
 // Writes CV_8UC1 or CV_16UC1 (PNG, TIFF, BMP by extension; 16-bit BMP is refused).
 void WriteImage(const std::string& path, const cv::Mat& image);
 void WriteMultipageTiff(const std::string& path, const std::vector<cv::Mat>& pages);
