@@ -3,6 +3,10 @@
 
     bench/piv/independent_check.py build/apps/chutelab OUTDIR
     bench/piv/independent_check.py build/apps/chutelab OUTDIR noise [PEER_DIR]
+    bench/piv/independent_check.py build/apps/chutelab OUTDIR clipped
+
+The `clipped` mode renders the same pairs with the brightest particle's peak at 3 x full scale
+(issue 34: the sheet's intensity spread kept, the brighter particles' tops flat at 255).
 
 The `noise` mode renders the two noise rows of the side-by-side (bench/piv/piv_side_by_side.cpp)
 the same independent way: 5 % Gaussian pixel noise (of full scale) and out-of-plane motion of
@@ -51,7 +55,9 @@ def render(points, peaks, size):
     return image
 
 
-def pair(u, v, seed):
+def pair(u, v, seed, full_scales=0.8):
+    """full_scales: the brightest particle's peak pixel in units of full scale (above 1: the
+    brighter particles' tops clip at 255)."""
     rng = np.random.default_rng(seed)
     margin = 12.0
     area = (SIZE + 2 * margin) ** 2
@@ -63,7 +69,7 @@ def pair(u, v, seed):
     ia, ib = render(a, peaks, SIZE), render(b, peaks, SIZE)
     # The brightest particle's peak pixel: render one particle at a pixel centre.
     brightest = render(np.array([[5.0, 5.0]]), np.array([1.0]), 11).max()
-    scale = 0.8 * 255 / brightest
+    scale = full_scales * 255 / brightest
     to8 = lambda image: np.clip(np.round(image * scale), 0, 255).astype(np.uint8)
     return to8(ia), to8(ib)
 
@@ -166,11 +172,17 @@ def main():
     if len(sys.argv) > 3 and sys.argv[3] == "noise":
         noise_main(chutelab, out, sys.argv[4] if len(sys.argv) > 4 else None)
         return
+    full_scales = 0.8
+    if len(sys.argv) > 3 and sys.argv[3] == "clipped":
+        full_scales = 3.0
     shifts = [(0.25 * k, -0.15 * k) for k in range(9)] + [(0.0, 0.11), (7.6, -3.2)]
+    if full_scales > 1:
+        a, _ = pair(*shifts[0], 40, full_scales)
+        print(f"clipped tops: {100 * np.mean(a == 255):.1f} % of the pixels at full scale\n")
     total2, total_n = 0.0, 0
     print("| shift (u, v) px | RMS px | bias u px | bias v px |\n|---|---|---|---|")
     for k, (u, v) in enumerate(shifts):
-        a, b = pair(u, v, 40 + k)
+        a, b = pair(u, v, 40 + k, full_scales)
         pa, pb, field = out / f"ind{k:02d}_a.tif", out / f"ind{k:02d}_b.tif", out / f"ind{k:02d}"
         write_tiff(pa, a)
         write_tiff(pb, b)
