@@ -74,7 +74,25 @@ void Run(PivArgs& args) {
   long first = 0, last = -1;
   seq.Get("first", &first);
   seq.Get("last", &last);
+  bool dt_force = false;  // a dt_s that disagrees with the recording's frame rate
+  node.Get("dt_force", &dt_force);
   config.CheckUnknownKeys();
+  // A recording that states its frame rate (.cine, .mraw) gives dt: consecutive frames pair.
+  std::string dt_source;
+  if (!pattern.empty()) {
+    const ImageSequence frames = ImageSequence::FromPattern(pattern);
+    const ImageSequence* sequences[] = {&frames};
+    const bool given = units.dt_s != 0;
+    const FrameInterval interval =
+        ChooseFrameInterval(sequences, units.dt_s, given, "piv.dt_s", dt_force);
+    if (!given && interval.seconds > 0) {
+      spdlog::info("piv: dt_s = {:g} s from {}", interval.seconds, interval.source);
+    }
+    units.dt_s = interval.seconds;
+    dt_source = interval.source;
+  } else if (units.dt_s != 0) {
+    dt_source = "piv.dt_s";
+  }
 
   const auto pairs = piv::PairFiles(args.images, pattern, pairing, first, last);
   std::vector<std::string> inputs;
@@ -94,6 +112,7 @@ void Run(PivArgs& args) {
   const ProgressCallback progress = printer.Callback();
   piv::PivProduct product;
   product.units = units;
+  product.dt_source = dt_source;
   product.ensemble = ensemble;
   for (const auto& [a, b] : pairs) product.pair_names.push_back(a + " " + b);
   int image_height = 0;

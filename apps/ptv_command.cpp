@@ -1,6 +1,7 @@
 // chutelab ptv: three camera files and three frame sequences -> 3-D tracks (HDF5, optional CSV).
 #include <spdlog/spdlog.h>
 
+#include <array>
 #include <memory>
 
 #include "chutelab/calibration/camera_model.h"
@@ -23,6 +24,10 @@ void Run(const chutelab::app::CommonOptions& common, const PtvArgs& args) {
   Config config = app::LoadConfig(common);
   ptv::PtvOptions options;
   ptv::ReadPtvOptions(config.Root().Child("ptv"), &options);
+  const ConfigNode tracking = config.Root().Child("ptv").Child("tracking");
+  const bool dt_given = tracking.Has("dt_s");
+  bool dt_force = false;  // a dt_s that disagrees with the recordings' frame rate
+  tracking.Get("dt_force", &dt_force);
   config.CheckUnknownKeys();
   if (args.cameras.size() != 3 || args.frames.size() != 3) {
     throw InputError(fmt::format("ptv: give --camera and --frames three times each (got {} and {})",
@@ -53,6 +58,21 @@ void Run(const chutelab::app::CommonOptions& common, const PtvArgs& args) {
     provenance.inputs.push_back(args.frames[c]);
     if (!args.masks.empty()) provenance.inputs.push_back(args.masks[c]);
   }
+  // Recordings that state their frame rate (.cine, .mraw) give the tracking's dt.
+  const std::array<const ImageSequence*, 3> sequences{&cameras[0].frames, &cameras[1].frames,
+                                                      &cameras[2].frames};
+  FrameInterval interval = ChooseFrameInterval(sequences, options.tracking.dt_s, dt_given,
+                                               "ptv.tracking.dt_s", dt_force);
+  if (interval.seconds == 0) {
+    interval = {options.tracking.dt_s, "ptv.tracking.dt_s (default)"};
+  } else if (!dt_given) {
+    spdlog::info("ptv: tracking dt_s = {:g} s from {}", interval.seconds, interval.source);
+    // The effective configuration records the value used (a re-read takes it as the default).
+    options.tracking.dt_s = interval.seconds;
+    ptv::ReadPtvOptions(config.Root().Child("ptv"), &options);
+    provenance.config_yaml = config.EffectiveYaml();
+  }
+  options.tracking.dt_s = interval.seconds;
   std::vector<std::string> inputs = provenance.inputs;
   inputs.push_back(common.config_path);
   for (const auto& camera : cameras) {
@@ -74,7 +94,7 @@ void Run(const chutelab::app::CommonOptions& common, const PtvArgs& args) {
     ptv::ReadPtvOptions(config.Root().Child("ptv"), &used);
     provenance.config_yaml = config.EffectiveYaml();
   }
-  writer.Finish(provenance, options.tracking.dt_s);
+  writer.Finish(provenance, options.tracking.dt_s, interval.source);
   app::WriteEffectiveConfig(config, args.out);
   spdlog::info("ptv: {}", summary.BriefReport());
   spdlog::info("ptv: wrote {} tracks ({} points) to {}", writer.track_count(), writer.point_count(),

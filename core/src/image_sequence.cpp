@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cmath>
 #include <filesystem>
 #include <memory>
 #include <optional>
@@ -240,6 +241,43 @@ std::optional<double> ImageSequence::frame_time_s(std::size_t index) const {
   }
   return static_cast<double>(container_->first_frame_number + static_cast<long long>(index)) /
          container_->frame_rate_hz;
+}
+
+FrameInterval ChooseFrameInterval(std::span<const ImageSequence* const> sequences,
+                                  double configured_s, bool given, const std::string& key,
+                                  bool force) {
+  const ImageSequence* stating = nullptr;
+  for (const ImageSequence* sequence : sequences) {
+    if (sequence->frame_rate_hz() <= 0) continue;
+    if (stating == nullptr) {
+      stating = sequence;
+    } else if (std::abs(sequence->frame_rate_hz() / stating->frame_rate_hz() - 1) > 1e-3) {
+      throw InputError(
+          fmt::format("{} is recorded at {:g} fps and {} at {:g} fps: the cameras "
+                      "must share one frame rate",
+                      stating->pattern(), stating->frame_rate_hz(), sequence->pattern(),
+                      sequence->frame_rate_hz()));
+    }
+  }
+  FrameInterval interval;
+  if (stating == nullptr) {
+    interval.seconds = given ? configured_s : 0;
+    if (given) interval.source = key;
+    return interval;
+  }
+  const double file_s = 1 / stating->frame_rate_hz();
+  const std::string from_file =
+      fmt::format("the frame rate of {} ({:g} fps)", stating->pattern(), stating->frame_rate_hz());
+  if (!given) return {file_s, from_file};
+  if (std::abs(configured_s / file_s - 1) > 1e-3 && !force) {
+    throw InputError(
+        fmt::format("{} = {:g} s disagrees with {}, 1/rate = {:g} s (by more than "
+                    "0.1 %); leave {} unset to take the recording's, or force it",
+                    key, configured_s, from_file, file_s, key));
+  }
+  return {configured_s, key + (std::abs(configured_s / file_s - 1) > 1e-3
+                                   ? fmt::format(" (forced; {} gives {:g} s)", from_file, file_s)
+                                   : fmt::format(" (agrees with {})", from_file))};
 }
 
 }  // namespace chutelab

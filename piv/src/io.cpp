@@ -81,6 +81,7 @@ void WritePivH5(const std::string& path, const PivProduct& product, const Proven
     }
   }
   file.SetAttribute("/", "dt", product.units.dt_s);
+  if (!product.dt_source.empty()) file.SetAttribute("/", "dt_source", product.dt_source);
   file.SetAttribute("/", "px_per_m", product.units.px_per_m);
   file.SetAttribute("/", "window", static_cast<std::int64_t>(first.window));
   file.SetAttribute("/", "step", static_cast<std::int64_t>(first.step));

@@ -85,7 +85,7 @@ void TrackWriter::AddParticles(const std::vector<FrameParticle>& particles) {
   }
 }
 
-void TrackWriter::Finish(const Provenance& provenance, double dt_s) {
+void TrackWriter::Finish(const Provenance& provenance, double dt_s, const std::string& dt_source) {
   std::fflush(track_file_);
   std::fflush(particle_file_);
   AtomicFile target(h5_path_);
@@ -121,6 +121,7 @@ void TrackWriter::Finish(const Provenance& provenance, double dt_s) {
                  f, points_, [](const PointRecord& r) { return r.residual_px; }, float{}, sp),
              {n});
   file.SetAttribute("tracks", "dt_s", dt_s);
+  if (!dt_source.empty()) file.SetAttribute("tracks", "dt_source", dt_source);
   file.SetAttribute("tracks", "track_count", tracks_);
   std::FILE* g = particle_file_;
   const std::string& pp = particle_spool_;

@@ -638,5 +638,51 @@ TEST(RealCameraFilesTest, PhotronCihTextHeader) {
   EXPECT_THROW(OpenContainer((dir / "sample.mraw").string()), InputError);
 }
 
+// The frame interval a recording states (issue 32, timing from the file): taken when dt is not
+// set, a set one within 0.1 % kept, one further off refused naming both unless forced; image
+// files state none; cameras at different rates are refused.
+TEST(FrameIntervalTest, ARecordingsRateGivesDtAndADisagreeingSettingIsRefused) {
+  const fs::path dir = TempDir("chutelab_frame_interval");
+  const std::vector<cv::Mat> frames = RandomFrames(2, 6, 4, 16, 7);
+  auto write = [&](const std::string& stem, const std::string& rate) {
+    MrawHeader h{"2", "6", "4", "16"};
+    h.rate = rate;
+    WriteBytes(dir / (stem + ".mraw"), MakeMraw(frames, 16));
+    WriteHeader(dir / (stem + ".cihx"), h, true);
+    return ImageSequence::FromPattern((dir / (stem + ".mraw")).string());
+  };
+  const ImageSequence at2000 = write("a", "2000"), also2000 = write("b", "2000");
+  const ImageSequence at5000 = write("c", "5000");
+  const ImageSequence* one[] = {&at2000};
+  FrameInterval taken = ChooseFrameInterval(one, 0, false, "ptv.tracking.dt_s", false);
+  EXPECT_DOUBLE_EQ(taken.seconds, 1.0 / 2000);
+  EXPECT_NE(taken.source.find("a.mraw (2000 fps)"), std::string::npos) << taken.source;
+  const FrameInterval close = ChooseFrameInterval(one, 0.0005002, true, "piv.dt_s", false);
+  EXPECT_DOUBLE_EQ(close.seconds, 0.0005002);
+  EXPECT_NE(close.source.find("agrees"), std::string::npos) << close.source;
+  try {
+    ChooseFrameInterval(one, 0.001, true, "piv.dt_s", false);
+    ADD_FAILURE() << "a dt twice the recording's was taken";
+  } catch (const InputError& error) {
+    const std::string message = error.what();
+    EXPECT_NE(message.find("piv.dt_s = 0.001 s"), std::string::npos) << message;
+    EXPECT_NE(message.find("0.0005 s"), std::string::npos) << message;
+  }
+  const FrameInterval forced = ChooseFrameInterval(one, 0.001, true, "piv.dt_s", true);
+  EXPECT_DOUBLE_EQ(forced.seconds, 0.001);
+  EXPECT_NE(forced.source.find("forced"), std::string::npos) << forced.source;
+  const ImageSequence* same[] = {&at2000, &also2000};
+  EXPECT_DOUBLE_EQ(ChooseFrameInterval(same, 0, false, "k", false).seconds, 1.0 / 2000);
+  const ImageSequence* mixed[] = {&at2000, &at5000};
+  EXPECT_THROW(ChooseFrameInterval(mixed, 0, false, "k", false), InputError);
+  // Image files state no rate: the setting as it is, or none.
+  WriteImage((dir / "f0.png").string(), frames[0]);
+  WriteImage((dir / "f1.png").string(), frames[1]);
+  const ImageSequence files = ImageSequence::FromPattern((dir / "f%d.png").string());
+  const ImageSequence* pngs[] = {&files};
+  EXPECT_DOUBLE_EQ(ChooseFrameInterval(pngs, 0.001, true, "piv.dt_s", false).seconds, 0.001);
+  EXPECT_EQ(ChooseFrameInterval(pngs, 0, false, "piv.dt_s", false).seconds, 0);
+}
+
 }  // namespace
 }  // namespace chutelab

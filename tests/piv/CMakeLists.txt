@@ -19,4 +19,16 @@ if(TARGET chutelab)
                    --out ${CMAKE_CURRENT_BINARY_DIR}/cli_beam_mraw.h5 --threads 1)
   set_tests_properties(piv_cli_container_sequence PROPERTIES PASS_REGULAR_EXPRESSION
                        "pass 2: 64x5 windows")
+  # The recording states 50 000 fps: dt is taken from it, and a dt_s that disagrees is refused.
+  add_test(NAME piv_cli_container_dt
+           COMMAND chutelab piv --sequence ${PROJECT_SOURCE_DIR}/../shared/camera_files/beam.mraw
+                   --out ${CMAKE_CURRENT_BINARY_DIR}/cli_beam_dt.h5 --threads 1)
+  set_tests_properties(piv_cli_container_dt PROPERTIES PASS_REGULAR_EXPRESSION
+                       "dt_s = 2e-05 s from the frame rate of .*beam.mraw \\(50000 fps\\)")
+  add_test(NAME piv_cli_container_dt_disagrees
+           COMMAND chutelab piv --sequence ${PROJECT_SOURCE_DIR}/../shared/camera_files/beam.mraw
+                   --out ${CMAKE_CURRENT_BINARY_DIR}/cli_beam_dt2.h5 --threads 1
+                   --set piv.dt_s=0.001)
+  set_tests_properties(piv_cli_container_dt_disagrees PROPERTIES PASS_REGULAR_EXPRESSION
+                       "piv.dt_s = 0.001 s disagrees with the frame rate of")
 endif()

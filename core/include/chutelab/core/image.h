@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <memory>
 #include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -102,5 +103,18 @@ class ImageSequence {
   mutable int depth_ = -1;
   mutable int channels_ = 1;
 };
+
+// The time between consecutive frames to use, and where it came from. A recording that states
+// its frame rate gives 1 / rate; `configured_s` (the setting `key`, 0 or `given` false when not
+// set) is taken as it is when the frames state none, and refused when it differs from the
+// recording's by more than 0.1 % (a wrong rate is a silent error in every velocity) unless
+// `force`. Every sequence that states a rate must state the same one.
+struct FrameInterval {
+  double seconds = 0;  // 0: neither the setting nor the frames give one
+  std::string source;  // "piv.dt_s", "the frame rate of rec.cine (2000 fps)", ...
+};
+FrameInterval ChooseFrameInterval(std::span<const ImageSequence* const> sequences,
+                                  double configured_s, bool given, const std::string& key,
+                                  bool force);
 
 }  // namespace chutelab

@@ -24,6 +24,7 @@ struct Units {
 struct PivProduct {
   std::vector<PivField> pairs;
   std::vector<std::string> pair_names;  // "a.png b.png" per pair
+  std::string dt_source;  // where units.dt_s came from (the setting, a recording's frame rate)
   FieldAverage average;
   bool ensemble = false;
   Units units;

@@ -44,7 +44,8 @@ class TrackWriter : public TrackSink {
   void AddTrack(const Track& track) override;  // ids must increase
   void AddParticles(const std::vector<FrameParticle>& particles) override;
   // Writes everything; `attributes` are set on the `tracks` group (dt_s, px-free numbers).
-  void Finish(const Provenance& provenance, double dt_s);
+  // `dt_source`: where dt_s came from (tracks/dt_source; "" writes none).
+  void Finish(const Provenance& provenance, double dt_s, const std::string& dt_source = "");
 
   std::int64_t track_count() const { return tracks_; }
   std::int64_t point_count() const { return points_; }
