@@ -2,6 +2,9 @@
 """Scores bench/ptv/beads_paper.sh's outputs against the truth (issue 29's bounds).
 
     beads_paper_score.py DIR
+    beads_paper_score.py --rates SCRATCH [PRODUCTS]   data_samples/paper/make_beads's four rates
+                                                      (SCRATCH/rpmN/beads/, PRODUCTS/rpmN/bed_beads.h5;
+                                                      PRODUCTS defaults to data_samples/paper)
 
 3-D points (tracks_<mode>.h5 particles/) against render/beads/truth_tracks.csv: of the tracers
 whose disc is at least half visible in two or more cameras, the share found within d/2, ghosts
@@ -23,8 +26,8 @@ def points(path):
         return np.asarray(p["frame"]), np.stack([p["X"], p["Y"], p["Z"]], axis=1)
 
 
-def score_points(directory, mode, truth):
-    frame, world = points(f"{directory}/tracks_{mode}.h5")
+def score_points(directory, mode, truth, tracks=None):
+    frame, world = points(tracks or f"{directory}/tracks_{mode}.h5")
     shares = truth[:, 6:9]
     selected = truth[(shares >= 0.5).sum(axis=1) >= 2]
     errors = []
@@ -54,8 +57,8 @@ def score_points(directory, mode, truth):
     }
 
 
-def score_bed(directory, mode):
-    with h5py.File(f"{directory}/bed_{mode}.h5", "r") as f:
+def score_bed(directory, mode, bed=None):
+    with h5py.File(bed or f"{directory}/bed_{mode}.h5", "r") as f:
         z = np.asarray(f["z"])
         profile = np.asarray(f["profile"])
         valid = np.asarray(f["profile_valid"]).astype(bool)
@@ -75,7 +78,32 @@ def score_bed(directory, mode):
             "rms_mm": 1e3 * np.sqrt(np.mean(error**2))}
 
 
+def rates_main(scratch, products):
+    print("| rpm | tracers (half seen by >= 2 cameras) | found | 3-D points | ghosts | RMS (d) | "
+          "bias along the normal (d) | bed mean error (mm) | bed RMS (mm) | tracks |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for rpm in (0, 4, 8, 16):
+        work, bed = f"{scratch}/rpm{rpm}/beads", f"{products}/rpm{rpm}/bed_beads.h5"
+        try:
+            truth = np.loadtxt(f"{work}/render/beads/truth_tracks.csv", delimiter=",", skiprows=1)
+            p = score_points(work, None, truth, tracks=f"{work}/tracks.h5")
+            b = score_bed(work, None, bed=bed)
+        except OSError as error:
+            print(f"| {rpm} | not made: {error} |")
+            continue
+        with h5py.File(bed, "r") as f:
+            tracks = f.attrs["track_count"]
+        print(f"| {rpm} | {p['truth']} | {p['found']} ({100 * p['found'] / p['truth']:.1f} %) | "
+              f"{p['points']} | {p['ghosts']} ({100 * p['ghosts'] / max(p['points'], 1):.2f} %) | "
+              f"{p['rms_d']:.4f} | {p['bias_normal_d']:+.4f} | {b['mean_mm']:+.3f} | "
+              f"{b['rms_mm']:.3f} | {tracks} |")
+
+
 def main():
+    if sys.argv[1] == "--rates":
+        here = __file__.rsplit("/", 3)[0]
+        rates_main(sys.argv[2], sys.argv[3] if len(sys.argv) > 3 else f"{here}/data_samples/paper")
+        return
     directory = sys.argv[1]
     truth = np.loadtxt(f"{directory}/render/beads/truth_tracks.csv", delimiter=",", skiprows=1)
     print("| centres | tracers (half seen by >= 2 cameras) | found | 3-D points | ghosts | "

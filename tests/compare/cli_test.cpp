@@ -143,6 +143,39 @@ TEST(PaperSet, FourRateReportPassesInUnderAMinuteWithEveryFigure) {
 #endif
 }
 
+// The report with its PTV bed height measured on the paper's kind of recording (issue 29,
+// paper/make_beads: every bead in view, 5 % blue, 600 frames of a seed-0 run at each rate):
+// the verdict still passes at every rate. Measured 2026-12-24 (bed RMS, DEM - PTV bias): 0 rpm
+// 0.79 mm (-0.78), 4 rpm 0.25 mm (-0.23), 8 rpm 0.27 mm (+0.18), 16 rpm 1.57 mm (-1.35): in
+// 0.3 s the 16 rpm heap leaves the column at x = +1.25 mm with fewer than 3 tracks at half the
+// station, so the report's 5 mm band holds only the high side of the 0.6 slope
+// (docs/validation.md).
+TEST(PaperSet, BeadRecordingsGiveTheBedHeightAndTheVerdictStillPasses) {
+#ifndef CHUTELAB_EXE
+  CHUTELAB_REQUIRE(false, "the chutelab executable (not part of this build)");
+#else
+  const fs::path dir = FreshDir("chutelab_paper_beads");
+  const std::string config =
+      std::string(CHUTELAB_SOURCE_DIR) + "/data_samples/paper/validation_beads.yaml";
+  const int status =
+      RunCli("--config " + config + " --check --no-figures --out " + (dir / "report").string(),
+             dir / "report.log");
+  ASSERT_EQ(status, 0) << testing::SlurpFile(dir / "report.log");
+  const nlohmann::json j = nlohmann::json::parse(testing::SlurpFile(dir / "report/summary.json"));
+  EXPECT_EQ(j["verdict"], "pass");
+  EXPECT_LE(std::abs(j["alignment"]["shift_m"].get<double>()), 0.002);
+  ASSERT_EQ(j["rates"].size(), 4u);
+  for (const auto& rate : j["rates"]) {
+    SCOPED_TRACE("rpm " + std::to_string(rate["rpm"].get<double>()));
+    EXPECT_TRUE(rate["pass"]);
+    const auto& bed = rate["bed_height_metrics"];
+    EXPECT_GE(bed["points"].get<int>(), 10);
+    // Within the point-spot recording's largest RMS (0.84 mm) but at 16 rpm (above).
+    EXPECT_LE(bed["rms"].get<double>(), rate["rpm"].get<double>() < 16 ? 0.001 : 0.002);
+  }
+#endif
+}
+
 // The report tells a different physics apart (issue 20): with the 16 rpm simulation replaced by
 // a run with the particle friction x0.5 or x1.5 the verdict fails at 16 rpm; with a 7x softer
 // spring it passes.
