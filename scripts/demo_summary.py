@@ -146,15 +146,11 @@ def ptv(samples, out):
             f"{100.0 * measured['ptv_completeness']:.1f} % in one measured track on average"]
 
 
-def beads(samples, out):
-    """Sphere centres of the coloured-bead recording against the DEM's tracers (truth_tracks.csv:
-    share_<camera> is the share of a tracer's disc that camera sees)."""
-    diameter = read_yaml_scalars(samples / "beads" / "sequence.yaml")["bead_diameter_m"]
-    truth = np.loadtxt(samples / "beads" / "truth_tracks.csv", delimiter=",", skiprows=1, ndmin=2)
-    with h5py.File(out / "tracks_beads.h5", "r") as f:
-        p = f["particles"]
-        frame = p["frame"][...]
-        pos = np.column_stack([p["X"][...], p["Y"][...], p["Z"][...]])
+def bead_scores(truth, frame, pos, diameter):
+    """3-D sphere centres (frame, plate-frame position) against render dem's truth_tracks.csv rows
+    (id, frame, X, Y, Z, time, share_<camera> x 3): of the tracers at least half seen by two or
+    more cameras, those with a point within d/2; ghosts, points within d/2 of no tracer; the
+    centre RMS and the bias along the bed normal (plate Z) in diameters. bench/ptv uses it too."""
     seen = truth[(truth[:, 6:9] >= 0.5).sum(axis=1) >= 2]
     errors, ghosts = [], 0
     for row in seen:
@@ -171,18 +167,30 @@ def beads(samples, out):
     errors = np.array(errors).reshape(-1, 3)
     if len(errors) == 0:
         raise RuntimeError("no tracer bead found")
-    rms_d = float(np.sqrt(np.mean(np.sum(errors**2, axis=1)))) / diameter
-    bias_d = float(np.mean(errors[:, 2])) / diameter  # plate Z: the bed's normal
-    measured["beads_found"] = len(errors) / max(len(seen), 1)
-    measured["beads_ghosts"] = ghosts / max(len(pos), 1)
-    measured["beads_rms_d"] = rms_d
-    measured["beads_abs_bias_d"] = abs(bias_d)
+    return {"truth": len(seen), "found": len(errors), "points": len(pos), "ghosts": ghosts,
+            "rms_d": float(np.sqrt(np.mean(np.sum(errors**2, axis=1)))) / diameter,
+            "bias_normal_d": float(np.mean(errors[:, 2])) / diameter}
+
+
+def beads(samples, out):
+    """Sphere centres of the coloured-bead recording against the DEM's tracers."""
+    diameter = read_yaml_scalars(samples / "beads" / "sequence.yaml")["bead_diameter_m"]
+    truth = np.loadtxt(samples / "beads" / "truth_tracks.csv", delimiter=",", skiprows=1, ndmin=2)
+    with h5py.File(out / "tracks_beads.h5", "r") as f:
+        p = f["particles"]
+        frame = p["frame"][...]
+        pos = np.column_stack([p["X"][...], p["Y"][...], p["Z"][...]])
+    s = bead_scores(truth, frame, pos, diameter)
+    measured["beads_found"] = s["found"] / max(s["truth"], 1)
+    measured["beads_ghosts"] = s["ghosts"] / max(s["points"], 1)
+    measured["beads_rms_d"] = s["rms_d"]
+    measured["beads_abs_bias_d"] = abs(s["bias_normal_d"])
     return ["3D-PTV of the coloured tracer beads vs the DEM's tracers (plate frame; d = "
             f"{1e3 * diameter:.1f} mm, matched within d/2):",
-            f"  {len(errors)}/{len(seen)} tracer images at least half seen by two or more cameras "
-            f"found ({100 * measured['beads_found']:.1f} %), {len(pos)} points, ghosts {ghosts} "
-            f"({100 * measured['beads_ghosts']:.2f} %), centre RMS {rms_d:.4f} d, bias along the "
-            f"bed normal {bias_d:+.4f} d"]
+            f"  {s['found']}/{s['truth']} tracer images at least half seen by two or more cameras "
+            f"found ({100 * measured['beads_found']:.1f} %), {s['points']} points, ghosts "
+            f"{s['ghosts']} ({100 * measured['beads_ghosts']:.2f} %), centre RMS "
+            f"{s['rms_d']:.4f} d, bias along the bed normal {s['bias_normal_d']:+.4f} d"]
 
 
 def piv(samples, out):

@@ -3,10 +3,11 @@
 
     bench/piv/independent_check.py build/apps/chutelab OUTDIR
     bench/piv/independent_check.py build/apps/chutelab OUTDIR noise [PEER_DIR]
-    bench/piv/independent_check.py build/apps/chutelab OUTDIR clipped
+    bench/piv/independent_check.py build/apps/chutelab OUTDIR clipped [PEER_DIR]
 
 The `clipped` mode renders the same pairs with the brightest particle's peak at 3 x full scale
-(issue 34: the sheet's intensity spread kept, the brighter particles' tops flat at 255).
+(issue 34: the sheet's intensity spread kept, the brighter particles' tops flat at 255); with
+PEER_DIR openpiv-python's windef runs on the same files, as in the noise mode.
 
 The `noise` mode renders the two noise rows of the side-by-side (bench/piv/piv_side_by_side.cpp)
 the same independent way: 5 % Gaussian pixel noise (of full scale) and out-of-plane motion of
@@ -172,15 +173,17 @@ def main():
     if len(sys.argv) > 3 and sys.argv[3] == "noise":
         noise_main(chutelab, out, sys.argv[4] if len(sys.argv) > 4 else None)
         return
-    full_scales = 0.8
+    full_scales, peer = 0.8, None
     if len(sys.argv) > 3 and sys.argv[3] == "clipped":
         full_scales = 3.0
+        peer = sys.argv[4] if len(sys.argv) > 4 else None
     shifts = [(0.25 * k, -0.15 * k) for k in range(9)] + [(0.0, 0.11), (7.6, -3.2)]
     if full_scales > 1:
         a, _ = pair(*shifts[0], 40, full_scales)
         print(f"clipped tops: {100 * np.mean(a == 255):.1f} % of the pixels at full scale\n")
-    total2, total_n = 0.0, 0
-    print("| shift (u, v) px | RMS px | bias u px | bias v px |\n|---|---|---|---|")
+    total2, total_n, peer2, peer_n = 0.0, 0, 0.0, 0
+    print("| shift (u, v) px | RMS px | bias u px | bias v px | openpiv-python RMS px |\n"
+          "|---|---|---|---|---|")
     for k, (u, v) in enumerate(shifts):
         a, b = pair(u, v, 40 + k, full_scales)
         pa, pb, field = out / f"ind{k:02d}_a.tif", out / f"ind{k:02d}_b.tif", out / f"ind{k:02d}"
@@ -196,11 +199,28 @@ def main():
                     errors.append((float(row["u"]) - u, float(row["v"]) - v))
         e = np.array(errors)
         rms = np.sqrt((e**2).sum(axis=1).mean())
+        theirs = ""
+        if peer:
+            import os
+            stem = f"ind{k:02d}"
+            env = dict(os.environ, OPENPIV_SRC=peer, OMP_NUM_THREADS="1")
+            subprocess.run(["/usr/bin/python3", f"{peer}/run_windef.py", str(out), pa.name, pb.name,
+                            str(out), stem, "32,16", "16,0"], check=True, env=env,
+                           capture_output=True)
+            uniform = lambda x, y: np.stack([np.full_like(x, u), np.full_like(x, v)], axis=-1)
+            p = field_errors(out / f"OpenPIV_results_16_{stem}" / "field_A0000.txt", uniform,
+                             peer=True)
+            theirs = f"{np.sqrt((p**2).sum(axis=1).mean()):.4f}"
+            if k < 9:
+                peer2 += (p**2).sum()
+                peer_n += len(p)
         if k < 9:
             total2 += (e**2).sum()
             total_n += len(e)
-        print(f"| ({u:.2f}, {v:.2f}) | {rms:.4f} | {e[:, 0].mean():+.4f} | {e[:, 1].mean():+.4f} |")
-    print(f"\nsweep (first 9 rows) RMS {np.sqrt(total2 / total_n):.4f} px")
+        print(f"| ({u:.2f}, {v:.2f}) | {rms:.4f} | {e[:, 0].mean():+.4f} | {e[:, 1].mean():+.4f} | "
+              f"{theirs} |")
+    print(f"\nsweep (first 9 rows) RMS {np.sqrt(total2 / total_n):.4f} px" +
+          (f", openpiv-python {np.sqrt(peer2 / peer_n):.4f} px" if peer_n else ""))
 
 
 if __name__ == "__main__":

@@ -13,9 +13,13 @@ y). Bed height (bed_<mode>.h5 profile) against the DEM's fields/bed_height of ru
 over the same 0.1 s, in the same centreline band, over the station. Prints Markdown.
 """
 import sys
+from pathlib import Path
 
 import h5py
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts"))
+import demo_summary  # noqa: E402  (the demo's bead scores: one definition of found and ghosts)
 
 D = 3e-3
 
@@ -28,33 +32,7 @@ def points(path):
 
 def score_points(directory, mode, truth, tracks=None):
     frame, world = points(tracks or f"{directory}/tracks_{mode}.h5")
-    shares = truth[:, 6:9]
-    selected = truth[(shares >= 0.5).sum(axis=1) >= 2]
-    errors = []
-    for row in selected:
-        here = world[frame == int(row[1])]
-        if len(here) == 0:
-            continue
-        distance = np.linalg.norm(here - row[2:5], axis=1)
-        k = np.argmin(distance)
-        if distance[k] <= 0.5 * D:
-            errors.append(here[k] - row[2:5])
-    ghosts = 0
-    for f in np.unique(frame):
-        tracers = truth[truth[:, 1] == f][:, 2:5]
-        for p in world[frame == f]:
-            if len(tracers) == 0 or np.min(np.linalg.norm(tracers - p, axis=1)) > 0.5 * D:
-                ghosts += 1
-    errors = np.array(errors)
-    rms = np.sqrt(np.mean(np.sum(errors**2, axis=1)))
-    return {
-        "truth": len(selected),
-        "found": len(errors),
-        "points": len(world),
-        "ghosts": ghosts,
-        "rms_d": rms / D,
-        "bias_normal_d": np.mean(errors[:, 2]) / D,
-    }
+    return demo_summary.bead_scores(truth, frame, world, D)
 
 
 def score_bed(directory, mode, bed=None):
@@ -101,8 +79,8 @@ def rates_main(scratch, products):
 
 def main():
     if sys.argv[1] == "--rates":
-        here = __file__.rsplit("/", 3)[0]
-        rates_main(sys.argv[2], sys.argv[3] if len(sys.argv) > 3 else f"{here}/data_samples/paper")
+        root = Path(__file__).resolve().parents[2]
+        rates_main(sys.argv[2], sys.argv[3] if len(sys.argv) > 3 else f"{root}/data_samples/paper")
         return
     directory = sys.argv[1]
     truth = np.loadtxt(f"{directory}/render/beads/truth_tracks.csv", delimiter=",", skiprows=1)
