@@ -10,7 +10,8 @@
 whose disc is at least half visible in two or more cameras, the share found within d/2, ghosts
 (points within d/2 of no tracer), centre RMS and the bias along the bed normal (plate Z = chute
 y). Bed height (bed_<mode>.h5 profile) against the DEM's fields/bed_height of run.h5 averaged
-over the same 0.1 s, in the same centreline band, over the station. Prints Markdown.
+over the same window, in the same centreline band (the columns whose centres lie in it, on both
+sides, as `compare` takes them), over the station. Prints Markdown.
 """
 import sys
 from pathlib import Path
@@ -35,22 +36,37 @@ def score_points(directory, mode, truth, tracks=None):
     return demo_summary.bead_scores(truth, frame, world, D)
 
 
+def band_columns(x, centre, width):
+    """core/columns.h BandColumns: the columns whose centres lie in the band, else the nearest."""
+    distance = np.abs(np.asarray(x) - centre)
+    inside = np.nonzero(distance <= width / 2 + 1e-12)[0]
+    return inside if len(inside) else np.nonzero(distance <= distance.min() + 1e-12)[0]
+
+
+def band_profile(x, height, valid, centre, width):
+    columns = band_columns(x, centre, width)
+    h = np.where(valid[:, columns], height[:, columns], np.nan)
+    n = np.sum(np.isfinite(h), axis=1)
+    return np.where(n > 0, np.nansum(np.nan_to_num(h), axis=1) / np.maximum(n, 1), np.nan)
+
+
 def score_bed(directory, mode, bed=None):
+    """The bed product's band profile against the DEM's, the same columns on both sides (as
+    `compare` takes them)."""
     with h5py.File(bed or f"{directory}/bed_{mode}.h5", "r") as f:
-        z = np.asarray(f["z"])
-        profile = np.asarray(f["profile"])
-        valid = np.asarray(f["profile_valid"]).astype(bool)
+        z, x = np.asarray(f["z"]), np.asarray(f["x"])
+        height = np.asarray(f["height"])
+        valid = np.asarray(f["valid"]).astype(bool) & np.isfinite(height)
         centre, width = f.attrs["band_centre_m"], f.attrs["band_width_m"]
     with h5py.File(f"{directory}/run.h5", "r") as f:
         fz, fx = np.asarray(f["fields/z"]), np.asarray(f["fields/x"])
-        height = np.asarray(f["fields/bed_height"])
+        dem_height = np.asarray(f["fields/bed_height"])
         ok = np.asarray(f["fields/bed_height_valid"]).astype(bool)
-    band = np.abs(fx - centre) <= 0.5 * width
-    dem = np.array([np.mean(height[i, band & ok[i]]) if np.any(band & ok[i]) else np.nan
-                    for i in range(len(fz))])
+    profile = band_profile(x, height, valid, centre, width)
+    dem = band_profile(fx, dem_height, ok, centre, width)
     # The DEM's profile at the bed cells' z (linear), over the station where both are valid.
     at = np.interp(z, fz, dem)
-    use = valid & np.isfinite(at)
+    use = np.isfinite(profile) & np.isfinite(at)
     error = profile[use] - at[use]
     return {"cells": int(use.sum()), "mean_mm": 1e3 * np.mean(error),
             "rms_mm": 1e3 * np.sqrt(np.mean(error**2))}

@@ -140,17 +140,7 @@ double Profile1::Max() const {
 Profile1 BandProfile(const std::vector<double>& z, const std::vector<double>& x,
                      const std::vector<double>& values, const std::vector<double>& se,
                      const std::vector<std::uint8_t>& valid, double centre, double width) {
-  std::vector<std::size_t> columns;
-  for (std::size_t j = 0; j < x.size(); ++j) {
-    if (std::abs(x[j] - centre) <= width / 2 + 1e-12) columns.push_back(j);
-  }
-  if (columns.empty() && !x.empty()) {
-    std::size_t best = 0;
-    for (std::size_t j = 1; j < x.size(); ++j) {
-      if (std::abs(x[j] - centre) < std::abs(x[best] - centre)) best = j;
-    }
-    columns.push_back(best);
-  }
+  const std::vector<std::size_t> columns = BandColumns(x, centre, width);
   Profile1 p;
   p.a = z;
   p.value.assign(z.size(), 0);

@@ -116,4 +116,18 @@ ColumnHeights HalfMaximumHeights(const ColumnGrid& grid, const std::vector<doubl
   return h;
 }
 
+std::vector<std::size_t> BandColumns(std::span<const double> x, double centre, double width) {
+  std::vector<std::size_t> columns;
+  for (std::size_t j = 0; j < x.size(); ++j) {
+    if (std::abs(x[j] - centre) <= width / 2 + 1e-12) columns.push_back(j);
+  }
+  if (!columns.empty() || x.empty()) return columns;
+  double nearest = std::abs(x[0] - centre);
+  for (double v : x) nearest = std::min(nearest, std::abs(v - centre));
+  for (std::size_t j = 0; j < x.size(); ++j) {
+    if (std::abs(x[j] - centre) <= nearest + 1e-12) columns.push_back(j);
+  }
+  return columns;
+}
+
 }  // namespace chutelab

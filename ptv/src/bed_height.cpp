@@ -205,15 +205,13 @@ BedHeightMap TrackDensity::Compute() const {
       map.height[iz * nx + ix] = sum / weight;
     }
   }
-  const double dx = (o.x_range_m[1] - o.x_range_m[0]) / o.x_cells;
+  const std::vector<std::size_t> band = BandColumns(map.x, o.band_centre_m, o.band_width_m);
   map.profile.assign(nz, nan);
   map.profile_valid.assign(nz, 0);
   for (std::size_t iz = 0; iz < nz; ++iz) {
     double sum = 0;
     int count = 0;
-    for (std::size_t ix = 0; ix < nx; ++ix) {
-      // Columns whose cell overlaps the band.
-      if (std::abs(map.x[ix] - o.band_centre_m) >= 0.5 * (o.band_width_m + dx)) continue;
+    for (std::size_t ix : band) {
       if (!map.valid[iz * nx + ix]) continue;
       sum += map.height[iz * nx + ix];
       ++count;

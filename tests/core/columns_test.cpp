@@ -1,4 +1,4 @@
-// Column coarse-graining (core/columns.h): exact slice volumes, and spheres far outside.
+// Column coarse-graining (core/columns.h): exact slice volumes, spheres far outside, the band.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -30,6 +30,19 @@ TEST(Columns, SpheresFarOutsideTheColumnAddNothing) {
     AddSphereSlices(y, 1.5e-3, 0, 1e-3, 10, column.data(), 1);
     for (double v : column) EXPECT_EQ(v, 0) << "y = " << y;
   }
+}
+
+TEST(Columns, BandColumnsAreThoseWhoseCentresLieInTheBandElseTheNearest) {
+  // The paper's 0.5 cm centreline band on 2.5 mm columns: the two centres at +-1.25 mm, not
+  // the neighbours at +-3.75 mm whose cells only overlap it.
+  std::vector<double> x;
+  for (int k = 0; k < 28; ++k) x.push_back(-0.035 + (k + 0.5) * 0.0025);
+  EXPECT_EQ(BandColumns(x, 0.0, 0.005), (std::vector<std::size_t>{13, 14}));
+  EXPECT_EQ(BandColumns(x, 0.0, 0.01), (std::vector<std::size_t>{12, 13, 14, 15}));
+  // A band narrower than a column, between two centres: both nearest; beside one: that one.
+  EXPECT_EQ(BandColumns(x, 0.0, 0.001), (std::vector<std::size_t>{13, 14}));
+  EXPECT_EQ(BandColumns(x, 0.001, 0.001), (std::vector<std::size_t>{14}));
+  EXPECT_TRUE(BandColumns({}, 0.0, 0.005).empty());
 }
 
 }  // namespace

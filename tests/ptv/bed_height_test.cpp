@@ -141,7 +141,8 @@ TEST(BedHeight, DistinctTracksPerCellAndGrid) {
   EXPECT_EQ(bed.valid[0 * 2 + 0], 0);  // no tracks in the x < 0 half
   EXPECT_TRUE(std::isnan(bed.raw_height[0]));
   EXPECT_EQ(bed.tracks, 4);
-  // The centreline band (0.5 cm) overlaps both x cells here.
+  // No column centre lies in the centreline band (0.5 cm): the two nearest, equally near, are
+  // taken, and the valid one gives the profile.
   EXPECT_TRUE(bed.profile_valid[3]);
   EXPECT_NEAR(bed.profile[3], 0.55, 1e-12);
 }

@@ -77,4 +77,9 @@ struct ColumnHeights {
 };
 ColumnHeights HalfMaximumHeights(const ColumnGrid& grid, const std::vector<double>& profile);
 
+// The columns of a width band: indices of the column centres `x` within width / 2 of `centre`
+// (the nearest columns, ties included, if none is), the one rule of a band for the bed-height
+// product's profile, the comparison and the scores.
+std::vector<std::size_t> BandColumns(std::span<const double> x, double centre, double width);
+
 }  // namespace chutelab
