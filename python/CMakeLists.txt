@@ -2,7 +2,7 @@
 # <build>/python/chutelab, importable with PYTHONPATH=<build>/python, and installed by
 # `cmake --install` into the system Python's path (CHUTELAB_PYTHON_INSTALL_DIR).
 pybind11_add_module(_chutelab MODULE
-  src/module.cpp src/convert.cpp src/bind_piv.cpp src/bind_calibration.cpp src/bind_ptv.cpp
+  src/module.cpp src/convert.cpp src/bind_frames.cpp src/bind_piv.cpp src/bind_calibration.cpp src/bind_ptv.cpp
   src/bind_dem.cpp src/bind_products.cpp)
 target_link_libraries(_chutelab PRIVATE chutelab_piv chutelab_calibration chutelab_ptv
                                         chutelab_dem Python3::NumPy)
@@ -23,7 +23,7 @@ install(FILES ${python_sources} DESTINATION ${CHUTELAB_PYTHON_INSTALL_DIR}/chute
 
 # One ctest per test file (pytest), so ctest -j runs them side by side.
 if(CHUTELAB_BUILD_TESTS)
-  set(python_tests piv calibration ptv dem products)
+  set(python_tests frames piv calibration ptv dem products)
   foreach(name ${python_tests})
     add_test(NAME python_${name}
              COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider

@@ -31,6 +31,8 @@ std::string ToString(ContainerFormat format) {
       return "Photron mraw";
     case ContainerFormat::kTiffPages:
       return "multi-page TIFF";
+    case ContainerFormat::kImageJStack:
+      return "ImageJ TIFF stack (one directory)";
   }
   return "unknown";
 }
@@ -531,7 +533,8 @@ cv::Mat ReadMrawFrame(const ContainerInfo& info, std::size_t index) {
 // ---------------------------------------------------------------------------------------------
 // Multi-page TIFF
 
-ContainerInfo OpenTiffPages(const std::string& path, std::vector<std::uint64_t> pages) {
+ContainerInfo OpenTiffPages(const std::string& path, std::vector<std::uint64_t> pages,
+                            const std::optional<ImageJStack>& imagej) {
   ContainerInfo info;
   info.format = ContainerFormat::kTiffPages;
   info.path = info.header_path = path;
@@ -542,7 +545,39 @@ ContainerInfo OpenTiffPages(const std::string& path, std::vector<std::uint64_t> 
   info.width = first.cols;
   info.height = first.rows;
   info.stored_bits = info.effective_bits = first.depth() == CV_8U ? 8 : 16;
+  if (imagej && imagej->frame_interval_s > 0) info.frame_rate_hz = 1 / imagej->frame_interval_s;
   return info;
+}
+
+ContainerInfo OpenImageJStack(const std::string& path, const ImageJStack& stack) {
+  ContainerInfo info;
+  info.format = ContainerFormat::kImageJStack;
+  info.path = info.header_path = path;
+  info.file_size = FileSize(path);
+  info.frames = stack.images;
+  info.width = stack.width;
+  info.height = stack.height;
+  info.stored_bits = info.effective_bits = stack.bits;
+  info.big_endian = stack.big_endian;
+  info.image_offsets = {stack.first_offset};
+  if (stack.frame_interval_s > 0) info.frame_rate_hz = 1 / stack.frame_interval_s;
+  return info;
+}
+
+cv::Mat ReadImageJFrame(const ContainerInfo& info, std::size_t index) {
+  const std::uint64_t bytes = info.frame_bits() / 8;
+  cv::Mat image(info.height, info.width, info.cv_depth());
+  Reader file(info.path);
+  file.Read(info.image_offsets[0] + index * bytes, bytes, image.data, info.FrameName(index));
+  if (info.stored_bits == 16) {
+    std::uint16_t* p = image.ptr<std::uint16_t>();
+    const std::uint8_t* b = image.data;
+    for (std::size_t i = 0; i < image.total(); ++i) {
+      p[i] = info.big_endian ? static_cast<std::uint16_t>((b[2 * i] << 8) | b[2 * i + 1])
+                             : U16(b + 2 * i);
+    }
+  }
+  return image;
 }
 
 }  // namespace
@@ -568,7 +603,10 @@ std::optional<ContainerInfo> OpenContainer(const std::string& path) {
     }
   }
   std::vector<std::uint64_t> pages = TiffPageOffsets(path);
-  if (pages.size() > 1) return OpenTiffPages(path, std::move(pages));
+  if (pages.empty()) return std::nullopt;
+  const std::optional<ImageJStack> imagej = ReadImageJStack(path);
+  if (pages.size() > 1) return OpenTiffPages(path, std::move(pages), imagej);
+  if (imagej && imagej->contiguous) return OpenImageJStack(path, *imagej);
   return std::nullopt;
 }
 
@@ -585,6 +623,8 @@ cv::Mat ReadContainerFrame(const ContainerInfo& info, std::size_t index, bool ke
     case ContainerFormat::kTiffPages:
       return ReadTiffPageAt(info.path, info.image_offsets[index],
                             fmt::format("{} (page {})", info.path, index), keep_colour);
+    case ContainerFormat::kImageJStack:
+      return ReadImageJFrame(info, index);
   }
   CHUTELAB_CHECK(false, "container format");
 }
@@ -594,7 +634,7 @@ std::string DescribeContainer(const ContainerInfo& info) {
   if (info.header_path != info.path) out += fmt::format(" (header {})", info.header_path);
   out += "\n";
   out += fmt::format("  frames      {}", info.frames);
-  if (info.format != ContainerFormat::kTiffPages) {
+  if (info.format == ContainerFormat::kCine || info.format == ContainerFormat::kMraw) {
     out += fmt::format(" (numbers {} to {} from the trigger)", info.first_frame_number,
                        info.first_frame_number + static_cast<long long>(info.frames) - 1);
   }
@@ -618,9 +658,16 @@ std::string DescribeContainer(const ContainerInfo& info) {
     auto duration = [](double s) {
       return std::abs(s) < 1 ? fmt::format("{:.4g} ms", 1e3 * s) : fmt::format("{:.4g} s", s);
     };
-    out += fmt::format("  time span   {} (first frame {} from the trigger)\n",
-                       duration(static_cast<double>(info.frames - 1) / info.frame_rate_hz),
-                       duration(static_cast<double>(info.first_frame_number) / info.frame_rate_hz));
+    out += fmt::format("  time span   {}",
+                       duration(static_cast<double>(info.frames - 1) / info.frame_rate_hz));
+    if (info.format == ContainerFormat::kCine || info.format == ContainerFormat::kMraw) {
+      out +=
+          fmt::format(" (first frame {} from the trigger)",
+                      duration(static_cast<double>(info.first_frame_number) / info.frame_rate_hz));
+    } else {
+      out += " (ImageJ's frame interval)";
+    }
+    out += "\n";
   } else {
     out += "  frame rate  unknown\n";
   }

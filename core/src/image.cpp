@@ -16,9 +16,11 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <opencv2/imgproc.hpp>
+#include <sstream>
 
 #include "chutelab/core/error.h"
 #include "chutelab/core/limits.h"
@@ -1002,6 +1004,102 @@ cv::Mat ReadTiffPageAt(const std::string& path, std::uint64_t directory_offset,
     throw InputError(DecodeFailure(name, call.message, "cannot read this page"));
   }
   return ReadTiffDirectory(tiff.get(), name, path, &call, keep_colour);
+}
+
+std::optional<ImageJStack> ReadImageJStack(const std::string& path) {
+  std::error_code error;
+  if (!std::filesystem::is_regular_file(path, error) || SniffFile(path) != Format::kTiff) {
+    return std::nullopt;
+  }
+  TiffCall call;
+  const Tiff tiff = OpenTiff(path, "r", &call);
+  if (!tiff) return std::nullopt;
+  char* text = nullptr;
+  if (TIFFGetField(tiff.get(), TIFFTAG_IMAGEDESCRIPTION, &text) != 1 || text == nullptr ||
+      std::string_view(text).substr(0, 7) != "ImageJ=") {
+    return std::nullopt;
+  }
+  // "key=value" lines.
+  std::map<std::string, std::string> keys;
+  std::istringstream lines{std::string(text)};
+  for (std::string line; std::getline(lines, line);) {
+    const std::size_t equals = line.find('=');
+    if (equals != std::string::npos) keys[line.substr(0, equals)] = line.substr(equals + 1);
+  }
+  auto number = [&](const std::string& key) {
+    const auto found = keys.find(key);
+    if (found == keys.end()) return 0.0;
+    char* end = nullptr;
+    const double v = std::strtod(found->second.c_str(), &end);
+    return end != found->second.c_str() && std::isfinite(v) && v > 0 ? v : 0.0;
+  };
+  ImageJStack stack;
+  const double images = number("images");
+  stack.images = images >= 1 && images < 1e9 ? static_cast<std::size_t>(images) : 1;
+  // ImageJ's time unit is "sec" unless a tunit says otherwise.
+  const auto unit = keys.find("tunit");
+  const std::string tunit = unit == keys.end() ? "sec" : unit->second;
+  const double scale = tunit == "sec" || tunit == "s" || tunit == "second"        ? 1.0
+                       : tunit == "ms" || tunit == "msec"                         ? 1e-3
+                       : tunit == "us" || tunit == "usec" || tunit == "\xC2\xB5s" ? 1e-6
+                                                                                  : 0.0;
+  // A hyperstack's pages run through channels and slices before time: the interval is then
+  // not the pages'.
+  const bool time_series = number("channels") <= 1 && number("slices") <= 1;
+  stack.frame_interval_s = time_series ? number("finterval") * scale : 0.0;
+  if (stack.images < 2 || TIFFLastDirectory(tiff.get()) != 1) return stack;
+  // One directory for several images: ImageJ's contiguous layout.
+  const std::string name = path + " (ImageJ stack of " + std::to_string(stack.images) + ")";
+  const int bits = TiffField<std::uint16_t>(tiff.get(), TIFFTAG_BITSPERSAMPLE, 1);
+  const int spp = TiffField<std::uint16_t>(tiff.get(), TIFFTAG_SAMPLESPERPIXEL, 1);
+  const int compression = TiffField<std::uint16_t>(tiff.get(), TIFFTAG_COMPRESSION, 1);
+  const int format = TiffField<std::uint16_t>(tiff.get(), TIFFTAG_SAMPLEFORMAT, SAMPLEFORMAT_UINT);
+  if ((bits != 8 && bits != 16) || spp != 1 || compression != COMPRESSION_NONE ||
+      format != SAMPLEFORMAT_UINT || TIFFIsTiled(tiff.get())) {
+    throw InputError(fmt::format(
+        "{}: only uncompressed 8- or 16-bit grey images are read from a stack in one directory "
+        "({}-bit, {} samples, compression {})",
+        name, bits, spp, compression));
+  }
+  stack.width = static_cast<int>(TiffField<std::uint32_t>(tiff.get(), TIFFTAG_IMAGEWIDTH, 0));
+  stack.height = static_cast<int>(TiffField<std::uint32_t>(tiff.get(), TIFFTAG_IMAGELENGTH, 0));
+  stack.bits = bits;
+  stack.big_endian = TIFFIsBigEndian(tiff.get()) != 0;
+  stack.image_bytes = static_cast<std::uint64_t>(stack.width) *
+                      static_cast<std::uint64_t>(stack.height) *
+                      static_cast<std::uint64_t>(bits / 8);
+  // The first image's strips must follow each other: the rest are laid out the same way.
+  const tstrip_t strips = TIFFNumberOfStrips(tiff.get());
+  toff_t* offsets = nullptr;
+  toff_t* counts = nullptr;
+  if (stack.image_bytes == 0 || strips == 0 ||
+      TIFFGetField(tiff.get(), TIFFTAG_STRIPOFFSETS, &offsets) != 1 ||
+      TIFFGetField(tiff.get(), TIFFTAG_STRIPBYTECOUNTS, &counts) != 1 || !offsets || !counts) {
+    throw InputError(name + ": cannot read the first image's strips");
+  }
+  std::uint64_t total = 0;
+  for (tstrip_t i = 0; i < strips; ++i) {
+    if (offsets[i] != offsets[0] + total) {
+      throw InputError(name + ": the first image's strips are not contiguous");
+    }
+    total += counts[i];
+  }
+  if (total != stack.image_bytes) {
+    throw InputError(fmt::format("{}: the first image holds {} bytes, {} x {} at {} bits needs {}",
+                                 name, total, stack.width, stack.height, bits, stack.image_bytes));
+  }
+  stack.first_offset = offsets[0];
+  const auto size = std::filesystem::file_size(path, error);
+  const double needed = static_cast<double>(stack.first_offset) +
+                        static_cast<double>(stack.images) * static_cast<double>(stack.image_bytes);
+  if (error || needed > static_cast<double>(size)) {
+    throw InputError(fmt::format(
+        "{}: {} images of {} bytes from offset {} run past the end of the file ({} bytes); the "
+        "file is truncated or its description damaged",
+        name, stack.images, stack.image_bytes, stack.first_offset, error ? 0 : size));
+  }
+  stack.contiguous = true;
+  return stack;
 }
 
 cv::Mat ReadImageKeepingColour(const std::string& path) {

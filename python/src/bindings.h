@@ -5,6 +5,7 @@
 
 namespace chutelab::python {
 
+void BindFrames(pybind11::module_& m);
 void BindPiv(pybind11::module_& m);
 void BindCalibration(pybind11::module_& m);
 void BindPtv(pybind11::module_& m);

@@ -4,11 +4,9 @@
 
 #include <cstdint>
 #include <string>
-#include <vector>
 
 #include "bindings.h"
 #include "chutelab/core/error.h"
-#include "chutelab/core/image.h"
 #include "chutelab/core/runtime.h"
 #include "chutelab/core/version.h"
 #include "convert.h"
@@ -52,28 +50,12 @@ PYBIND11_MODULE(_chutelab, m) {
         "Threads for every parallel stage (0 = all cores, the default).");
   m.def("threads", &ThreadCount, "The thread count in use.");
 
-  m.def(
-      "read_image",
-      [](const std::string& path) {
-        const cv::Mat image = ReadImage(path);  // CV_8UC1 or CV_16UC1
-        const std::vector<py::ssize_t> shape = {image.rows, image.cols};
-        const std::vector<py::ssize_t> strides = {static_cast<py::ssize_t>(image.step[0]),
-                                                  static_cast<py::ssize_t>(image.elemSize())};
-        // The array keeps the Mat's buffer alive (no copy).
-        auto* owner = new cv::Mat(image);
-        py::capsule free(owner, [](void* p) { delete static_cast<cv::Mat*>(p); });
-        if (image.depth() == CV_8U)
-          return py::array(py::dtype::of<std::uint8_t>(), shape, strides, image.data, free);
-        return py::array(py::dtype::of<std::uint16_t>(), shape, strides, image.data, free);
-      },
-      py::arg("path"),
-      "An 8- or 16-bit grey image (PNG, TIFF, BMP) as a 2-D uint8 or uint16 array.");
-
   // For the tests: where the engines see a 2-D image array's pixels (its own address: no copy).
   m.def("_image_address", [](const py::array& image) {
     return reinterpret_cast<std::uintptr_t>(python::ImageView(image, "image").data);
   });
 
+  python::BindFrames(m);
   python::BindPiv(m);
   python::BindCalibration(m);
   python::BindPtv(m);

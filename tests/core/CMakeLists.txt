@@ -22,4 +22,14 @@ if(TARGET chutelab)
            COMMAND chutelab info ${PROJECT_SOURCE_DIR}/../shared/camera_files/ball_12bit.mraw)
   set_tests_properties(core_info_camera_recording PROPERTIES PASS_REGULAR_EXPRESSION
     "Photron mraw.*frames +15 .*384 x 384 px.*bit depth +12 \\(stored packed 12-bit\\).*30000 fps")
+  # One image is described as one; a file that is none of a product, a recording or an image is
+  # exit 2 saying so.
+  add_test(NAME core_info_one_image
+           COMMAND chutelab info ${PROJECT_SOURCE_DIR}/data_samples/beads/cam1/00000.png)
+  set_tests_properties(core_info_one_image PROPERTIES PASS_REGULAR_EXPRESSION
+    "00000.png: one image, 512 x 512 px, 8-bit, colour")
+  add_test(NAME core_info_neither
+           COMMAND sh -c "'$<TARGET_FILE:chutelab>' info '${CMAKE_CURRENT_SOURCE_DIR}/CMakeLists.txt'; echo \"exit $?\"")
+  set_tests_properties(core_info_neither PROPERTIES PASS_REGULAR_EXPRESSION
+    "not a chutelab product \\(HDF5\\), a camera recording or an image.*exit 2")
 endif()

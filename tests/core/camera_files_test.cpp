@@ -493,6 +493,125 @@ TEST(ContainerSequenceTest, MultipageTiffIsAContainerASinglePageIsNot) {
   EXPECT_EQ(one.files(), std::vector<std::string>{(dir / "one.tif").string()});
 }
 
+// A TIFF as ImageJ lays one out: the 8-byte header, the directories, the description, then the
+// images one after another. `all_directories` false: the first directory only, as ImageJ writes
+// a stack past 4 GB (other readers see one image). Byte order little- or big-endian.
+void WriteImageJTiff(const fs::path& path, const std::vector<cv::Mat>& frames,
+                     const std::string& description, bool all_directories, bool big_endian) {
+  const int bits = frames[0].depth() == CV_8U ? 8 : 16;
+  const std::uint32_t width = static_cast<std::uint32_t>(frames[0].cols);
+  const std::uint32_t height = static_cast<std::uint32_t>(frames[0].rows);
+  const std::uint32_t image_bytes = width * height * static_cast<std::uint32_t>(bits / 8);
+  const std::size_t directories = all_directories ? frames.size() : 1;
+  constexpr int kEntries = 10;
+  const std::size_t directory_bytes = 2 + 12 * kEntries + 4;
+  const std::size_t text_at = 8 + directories * directory_bytes;
+  const std::size_t data_at = text_at + description.size() + 1;
+  Bytes b(data_at + frames.size() * image_bytes, 0);
+  auto put = [&](std::size_t at, std::uint32_t v, int size) {
+    for (int i = 0; i < size; ++i) {
+      const int shift = 8 * (big_endian ? size - 1 - i : i);
+      b[at + static_cast<std::size_t>(i)] = static_cast<std::uint8_t>(v >> shift);
+    }
+  };
+  b[0] = b[1] = big_endian ? 'M' : 'I';
+  put(2, 42, 2);
+  put(4, 8, 4);
+  for (std::size_t d = 0; d < directories; ++d) {
+    const std::size_t at = 8 + d * directory_bytes;
+    put(at, kEntries, 2);
+    int k = 0;
+    // A SHORT's value sits in the first two bytes of the entry's value field.
+    auto entry = [&](std::uint32_t tag, std::uint32_t type, std::uint32_t count,
+                     std::uint32_t value) {
+      const std::size_t e = at + 2 + 12 * static_cast<std::size_t>(k++);
+      put(e, tag, 2);
+      put(e + 2, type, 2);
+      put(e + 4, count, 4);
+      put(e + 8, value, type == 3 ? 2 : 4);
+    };
+    entry(256, 4, 1, width);
+    entry(257, 4, 1, height);
+    entry(258, 3, 1, static_cast<std::uint32_t>(bits));
+    entry(259, 3, 1, 1);  // no compression
+    entry(262, 3, 1, 1);  // min-is-black
+    entry(270, 2, static_cast<std::uint32_t>(description.size() + 1),
+          static_cast<std::uint32_t>(text_at));
+    entry(273, 4, 1, static_cast<std::uint32_t>(data_at + d * image_bytes));
+    entry(277, 3, 1, 1);
+    entry(278, 4, 1, height);
+    entry(279, 4, 1, image_bytes);
+    put(at + 2 + 12 * kEntries,
+        d + 1 < directories ? static_cast<std::uint32_t>(at + directory_bytes) : 0, 4);
+  }
+  std::memcpy(b.data() + text_at, description.data(), description.size());
+  for (std::size_t f = 0; f < frames.size(); ++f) {
+    const std::size_t at = data_at + f * image_bytes;
+    for (std::size_t i = 0; i < frames[f].total(); ++i) {
+      if (bits == 8) {
+        b[at + i] = frames[f].data[i];
+      } else {
+        put(at + 2 * i, reinterpret_cast<const std::uint16_t*>(frames[f].data)[i], 2);
+      }
+    }
+  }
+  WriteBytes(path, b);
+}
+
+TEST(ContainerSequenceTest, ImageJStacksInOneDirectoryAndImageJsFrameInterval) {
+  const fs::path dir = TempDir("imagej");
+  for (const int bits : {8, 16}) {
+    for (const bool big_endian : {false, true}) {
+      const auto frames = RandomFrames(5, 7, 3, bits, 40 + bits + big_endian);
+      const fs::path path = dir / "contiguous.tif";
+      WriteImageJTiff(path, frames, "ImageJ=1.54f\nimages=5\nframes=5\nfinterval=5.0E-4\n", false,
+                      big_endian);
+      const ImageSequence stack = ImageSequence::FromPattern(path.string());
+      ASSERT_NE(stack.container(), nullptr) << bits << " " << big_endian;
+      EXPECT_EQ(stack.container()->format, ContainerFormat::kImageJStack);
+      ASSERT_EQ(stack.size(), 5u);
+      EXPECT_DOUBLE_EQ(stack.frame_rate_hz(), 2000);
+      for (std::size_t i : {4, 0, 2, 1, 3}) {
+        EXPECT_TRUE(Identical(stack.Read(i), frames[i])) << bits << " " << big_endian << " " << i;
+      }
+      // Other readers see the first image.
+      EXPECT_TRUE(Identical(ReadImage(path.string()), frames[0]));
+    }
+  }
+  const auto frames = RandomFrames(4, 6, 5, 16, 7);
+  // Every directory written (ImageJ below 4 GB): pages as always, the rate from finterval, its
+  // unit from tunit.
+  WriteImageJTiff(dir / "pages.tif", frames, "ImageJ=1.54f\nimages=4\nfinterval=0.25\ntunit=ms\n",
+                  true, false);
+  const ImageSequence pages = ImageSequence::FromPattern((dir / "pages.tif").string());
+  ASSERT_NE(pages.container(), nullptr);
+  EXPECT_EQ(pages.container()->format, ContainerFormat::kTiffPages);
+  EXPECT_DOUBLE_EQ(pages.frame_rate_hz(), 4000);
+  EXPECT_TRUE(Identical(pages.Read(3), frames[3]));
+  // A hyperstack's pages step through slices before time, and an unknown unit: no rate.
+  for (const std::string& text :
+       {std::string("ImageJ=1.54f\nimages=4\nslices=2\nframes=2\n"
+                    "finterval=0.001\n"),
+        std::string("ImageJ=1.54f\nimages=4\nfinterval=2\ntunit=min\n")}) {
+    WriteImageJTiff(dir / "hyper.tif", frames, text, true, false);
+    EXPECT_DOUBLE_EQ(ImageSequence::FromPattern((dir / "hyper.tif").string()).frame_rate_hz(), 0)
+        << text;
+  }
+  // A contiguous stack that claims more images than the file holds, or is cut short: refused
+  // with one line naming the file, never read short.
+  WriteImageJTiff(dir / "claims.tif", frames, "ImageJ=1.54f\nimages=9\n", false, false);
+  std::string error = ErrorOf((dir / "claims.tif").string());
+  EXPECT_NE(error.find("claims.tif"), std::string::npos) << error;
+  EXPECT_NE(error.find("past the end"), std::string::npos) << error;
+  EXPECT_EQ(error.find('\n'), std::string::npos) << error;
+  WriteImageJTiff(dir / "cut.tif", frames, "ImageJ=1.54f\nimages=4\n", false, false);
+  fs::resize_file(dir / "cut.tif", fs::file_size(dir / "cut.tif") - 1);
+  EXPECT_NE(ErrorOf((dir / "cut.tif").string()), "");
+  // An ImageJ description on a single image: one image, no container.
+  WriteImageJTiff(dir / "one.tif", {frames[0]}, "ImageJ=1.54f\n", false, false);
+  EXPECT_EQ(ImageSequence::FromPattern((dir / "one.tif").string()).container(), nullptr);
+}
+
 // ---------------------------------------------------------------------------------------------
 // The real files
 

@@ -29,3 +29,8 @@ chutelab_fuzz_target(config
 chutelab_fuzz_target(camera DEPS chutelab_calibration SEEDS ${seeds}/camera)
 chutelab_fuzz_target(products DEPS chutelab_compare chutelab_ptv chutelab_hdf5
   SEEDS ${seeds}/products)
+# The camera containers, one target each (seeds: small files from the writers of
+# tests/core/camera_files_test.cpp).
+chutelab_fuzz_target(cine DEPS chutelab_core SEEDS ${seeds}/cine)
+chutelab_fuzz_target(mraw DEPS chutelab_core SEEDS ${seeds}/mraw)
+chutelab_fuzz_target(tiff_stack DEPS chutelab_core SEEDS ${seeds}/tiff_stack)

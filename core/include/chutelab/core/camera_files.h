@@ -1,6 +1,8 @@
 // Recordings as high-speed cameras write them: a Phantom .cine, a Photron .mraw beside its
-// .cihx or .cih header, or a multi-page TIFF. Opening one reads and checks its header only; a
-// frame is read from disk when asked for, so a recording larger than memory can be used.
+// .cihx or .cih header, or a multi-page TIFF (also an ImageJ stack in one directory, as ImageJ
+// writes one past 4 GB; ImageJ's frame interval is its rate). Opening one reads and checks its
+// header only; a frame is read from disk when asked for, so a recording larger than memory can be
+// used.
 #pragma once
 
 #include <opencv2/core.hpp>
@@ -15,7 +17,7 @@
 
 namespace chutelab {
 
-enum class ContainerFormat { kCine, kMraw, kTiffPages };
+enum class ContainerFormat { kCine, kMraw, kTiffPages, kImageJStack };
 std::string ToString(ContainerFormat format);
 
 // What a container's header says, checked against the file's length, and where its frames are.
@@ -35,9 +37,11 @@ struct ContainerInfo {
 
   // Layout. cine: each image's offset (its annotation block comes first); rows bottom-up when
   // unpacked. TIFF: each page's directory offset. mraw: frames follow each other from byte 0,
-  // packed frames as one bit stream.
+  // packed frames as one bit stream. ImageJ stack in one directory: one offset, the first
+  // image's pixels; the others follow it, big-endian when `big_endian`.
   std::vector<std::uint64_t> image_offsets;
   bool bottom_up = false;
+  bool big_endian = false;
   std::uint64_t file_size = 0;
 
   int cv_depth() const { return stored_bits <= 8 ? CV_8U : CV_16U; }

@@ -32,6 +32,23 @@ std::vector<cv::Mat> ReadImagePages(const std::string& path);
 std::vector<std::uint64_t> TiffPageOffsets(const std::string& path);
 cv::Mat ReadTiffPageAt(const std::string& path, std::uint64_t directory_offset,
                        const std::string& name, bool keep_colour = false);
+// What ImageJ (and Fiji) state in a TIFF's first image description ("ImageJ=1.54f\nimages=2000
+// \n...finterval=5.0E-4\n"): the image count, the frame interval (s; 0 when none is given, its
+// unit is not one of s, ms, us, or the pages also run through channels or slices), and, for a stack
+// ImageJ wrote with its first directory only (as it does past 4 GB), where the images lie, one
+// after another from the first one's pixels.
+struct ImageJStack {
+  std::size_t images = 0;
+  double frame_interval_s = 0;
+  bool contiguous = false;  // one directory for all images; the layout below is set
+  std::uint64_t first_offset = 0, image_bytes = 0;
+  int width = 0, height = 0, bits = 0;  // 8 or 16, one uncompressed grey sample
+  bool big_endian = false;
+};
+// nullopt when `path` is no TIFF or its first description is not ImageJ's. A contiguous stack
+// whose images run past the end of the file, or that is compressed, colour or not 8/16-bit, is
+// an InputError naming the file.
+std::optional<ImageJStack> ReadImageJStack(const std::string& path);
 // Writes CV_8UC1 or CV_16UC1 (PNG, TIFF, BMP by extension; 16-bit BMP is refused).
 void WriteImage(const std::string& path, const cv::Mat& image);
 void WriteMultipageTiff(const std::string& path, const std::vector<cv::Mat>& pages);

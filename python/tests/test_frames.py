@@ -1,0 +1,101 @@
+"""chutelab.open_frames: recordings as lazy arrays, checked against files another writer made
+(tifffile: BigTIFF, ImageJ stacks with every directory or the first only) and against the real
+camera files in ../shared/camera_files."""
+import os
+import pathlib
+
+import numpy as np
+import pytest
+import tifffile
+
+import chutelab
+
+
+def require(path):
+    """Reference data outside the repository: missing, a failure under CI, else a skip."""
+    if not path.exists():
+        if os.environ.get("CI"):
+            pytest.fail(f"CI: {path} missing")
+        pytest.skip(f"{path} missing")
+    return path
+
+
+@pytest.fixture(scope="module")
+def camera_files():
+    root = pathlib.Path(os.environ["CHUTELAB_SOURCE_DIR"]).parent / "shared" / "camera_files"
+    return require(root)
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+def test_bigtiff_stack_reads_bit_for_bit_and_lazily(tmp_path, dtype):
+    frames = np.random.default_rng(3).integers(0, np.iinfo(dtype).max, (6, 17, 23), dtype=dtype)
+    path = tmp_path / "big.tif"
+    tifffile.imwrite(path, frames, bigtiff=True, photometric="minisblack")
+    f = chutelab.open_frames(str(path))
+    assert len(f) == 6 and f.shape == (6, 17, 23) and f.source == "multi-page TIFF"
+    assert f.frame_rate_hz is None and f.time(0) is None
+    for k in (5, 0, 3, -1):
+        assert f[k].dtype == dtype and np.array_equal(f[k], frames[k])
+    assert np.array_equal(f[1:5:2], frames[1:5:2])
+    assert f.path(2) == f"{path}[frame 2]"
+    with pytest.raises(IndexError):
+        f[6]
+
+
+@pytest.mark.parametrize("truncate", [False, True])
+def test_imagej_stack_gives_its_frames_and_rate(tmp_path, truncate):
+    # truncate: the first directory only, as ImageJ writes a stack past 4 GB.
+    frames = np.random.default_rng(4).integers(0, 4096, (9, 12, 8), dtype=np.uint16)
+    path = tmp_path / "ij.tif"
+    tifffile.imwrite(path, frames, imagej=True, truncate=truncate,
+                     metadata={"axes": "TYX", "finterval": 5e-4})
+    assert len(tifffile.TiffFile(path).pages) == (1 if truncate else 9)
+    f = chutelab.open_frames(str(path))
+    assert len(f) == 9
+    assert f.source == ("ImageJ TIFF stack (one directory)" if truncate else "multi-page TIFF")
+    assert f.frame_rate_hz == pytest.approx(2000)
+    assert f.time(4) == pytest.approx(4 * 5e-4)
+    assert np.array_equal(f[0:9], frames)
+
+
+def test_imagej_hyperstack_pages_have_no_frame_rate(tmp_path):
+    frames = np.zeros((3, 2, 5, 4), dtype=np.uint16)  # 3 times x 2 slices
+    tifffile.imwrite(tmp_path / "hyper.tif", frames, imagej=True,
+                     metadata={"axes": "TZYX", "finterval": 1e-3})
+    f = chutelab.open_frames(str(tmp_path / "hyper.tif"))
+    assert len(f) == 6 and f.frame_rate_hz is None
+
+
+def test_image_files_by_pattern_and_by_list(samples):
+    pattern = str(samples / "piv" / "frame_%05d.png")
+    f = chutelab.open_frames(pattern)
+    assert len(f) == len(list((samples / "piv").glob("frame_*.png"))) and f.source == "image files"
+    assert np.array_equal(f[3], chutelab.read_image(str(samples / "piv" / "frame_00003.png")))
+    files = [str(samples / "piv" / f"frame_{k:05d}.png") for k in (4, 2)]
+    listed = chutelab.open_frames(files)
+    assert np.array_equal(listed[0], f[4]) and listed.path(1) == files[1]
+    colour = chutelab.open_frames(str(samples / "beads" / "cam1" / "%05d.png"), colour=True)
+    assert colour.shape[1:] == (512, 512, 3)
+
+
+def test_missing_or_damaged_sources_are_value_errors(tmp_path):
+    with pytest.raises(ValueError, match="nope_%05d.png"):
+        chutelab.open_frames(str(tmp_path / "nope_%05d.png"))
+    frames = np.zeros((4, 6, 6), dtype=np.uint16)
+    path = tmp_path / "cut.tif"
+    tifffile.imwrite(path, frames, imagej=True, truncate=True, metadata={"axes": "TYX"})
+    path.write_bytes(path.read_bytes()[:-10])
+    with pytest.raises(ValueError, match="cut.tif"):
+        chutelab.open_frames(str(path))
+
+
+def test_real_camera_files(camera_files):
+    beam = chutelab.open_frames(str(camera_files / "beam.mraw"))
+    assert beam.shape == (4, 80, 1024) and beam.source == "Photron mraw"
+    assert beam.frame_rate_hz == pytest.approx(50000)
+    assert beam[0].dtype == np.uint16 and beam[0].max() < 4096  # 12 bits in 16-bit storage
+    ball = chutelab.open_frames(str(camera_files / "ball_12bit.mraw"))
+    assert ball.shape == (15, 384, 384)
+    chart = chutelab.open_frames(str(camera_files / "chart1.cine"))
+    assert chart.shape == (1, 1080, 2048) and chart.source == "Phantom cine"
+    assert "25 fps" in chart.describe()
