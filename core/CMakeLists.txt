@@ -3,6 +3,7 @@ find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc)
 # imgcodecs links GDAL, whose ~100 libraries add over 100 ms to every command's start-up.
 find_package(PNG REQUIRED)
 find_package(TIFF 4.5 REQUIRED)
+find_package(JPEG REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(HDF5 REQUIRED COMPONENTS C CXX HL)
 find_package(yaml-cpp REQUIRED)
@@ -23,5 +24,5 @@ chutelab_module(NAME core
           src/runtime.cpp src/text_table.cpp
   DEPS opencv_core opencv_imgproc yaml-cpp fmt::fmt spdlog::spdlog
        OpenMP::OpenMP_CXX Eigen3::Eigen
-  PRIVATE_DEPS chutelab_hdf5 PNG::PNG TIFF::TIFF)
+  PRIVATE_DEPS chutelab_hdf5 PNG::PNG TIFF::TIFF JPEG::JPEG)
 target_compile_definitions(chutelab_core PRIVATE CHUTELAB_VERSION="${PROJECT_VERSION}")

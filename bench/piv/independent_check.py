@@ -4,6 +4,11 @@
     bench/piv/independent_check.py build/apps/chutelab OUTDIR
     bench/piv/independent_check.py build/apps/chutelab OUTDIR noise [PEER_DIR]
     bench/piv/independent_check.py build/apps/chutelab OUTDIR clipped [PEER_DIR]
+    bench/piv/independent_check.py build/apps/chutelab OUTDIR jpeg
+
+The `jpeg` mode writes the sweep's pairs as grey JPEG (Pillow) at qualities 95, 85 and 75 beside
+the lossless TIFF, and gives the RMS error and bias of each (issue 32: what JPEG's compression
+costs sub-pixel displacements).
 
 The `clipped` mode renders the same pairs with the brightest particle's peak at 3 x full scale
 (issue 34: the sheet's intensity spread kept, the brighter particles' tops flat at 255); with
@@ -167,9 +172,51 @@ def write_tiff(path, image):
     Path(path).write_bytes(bytes(out))
 
 
+def sweep_errors(chutelab, out, stem, u, v, a, b, write):
+    pa, pb = out / f"{stem}_a", out / f"{stem}_b"
+    pa, pb = write(pa, a), write(pb, b)
+    subprocess.run([chutelab, "-q", "piv", str(pa), str(pb), "--out", str(out / f"{stem}.h5"),
+                    "--csv", str(out / f"{stem}.csv"), "--threads", "1"], check=True,
+                   capture_output=True)
+    uniform = lambda x, y: np.stack([np.full_like(x, u), np.full_like(x, v)], axis=-1)
+    return field_errors(out / f"{stem}.csv", uniform)
+
+
+def jpeg_main(chutelab, out):
+    from PIL import Image
+
+    def tiff(path, image):
+        write_tiff(path.with_suffix(".tif"), image)
+        return path.with_suffix(".tif")
+
+    def jpeg(quality):
+        def write(path, image):
+            Image.fromarray(image).save(path.with_suffix(".jpg"), quality=quality)
+            return path.with_suffix(".jpg")
+        return write
+
+    shifts = [(0.25 * k, -0.15 * k) for k in range(9)]
+    print("| images | sweep 0-2 px RMS | bias u px | bias v px | (7.6, -3.2) px RMS |\n"
+          "|---|---|---|---|---|")
+    for name, write in [("TIFF (lossless)", tiff), ("JPEG quality 95", jpeg(95)),
+                        ("JPEG quality 85", jpeg(85)), ("JPEG quality 75", jpeg(75))]:
+        errors = []
+        for k, (u, v) in enumerate(shifts):
+            a, b = pair(u, v, 40 + k)
+            errors.append(sweep_errors(chutelab, out, f"jpeg{k:02d}", u, v, a, b, write))
+        e = np.concatenate(errors)
+        a, b = pair(7.6, -3.2, 50)
+        big = sweep_errors(chutelab, out, "jpeg_big", 7.6, -3.2, a, b, write)
+        print(f"| {name} | {np.sqrt((e**2).sum(axis=1).mean()):.4f} | {e[:, 0].mean():+.4f} | "
+              f"{e[:, 1].mean():+.4f} | {np.sqrt((big**2).sum(axis=1).mean()):.4f} |")
+
+
 def main():
     chutelab, out = sys.argv[1], Path(sys.argv[2])
     out.mkdir(parents=True, exist_ok=True)
+    if len(sys.argv) > 3 and sys.argv[3] == "jpeg":
+        jpeg_main(chutelab, out)
+        return
     if len(sys.argv) > 3 and sys.argv[3] == "noise":
         noise_main(chutelab, out, sys.argv[4] if len(sys.argv) > 4 else None)
         return

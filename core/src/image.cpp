@@ -1,7 +1,9 @@
 #include "chutelab/core/image.h"
 
 #include <fmt/format.h>
+#include <jpeglib.h>
 #include <png.h>
+#include <spdlog/spdlog.h>
 #include <tiffio.h>
 
 #include <algorithm>
@@ -137,7 +139,7 @@ File OpenForReading(const std::string& path) {
   return file;
 }
 
-enum class Format { kPng, kTiff, kBmp, kNetpbm, kUnknown };
+enum class Format { kPng, kTiff, kBmp, kNetpbm, kJpeg, kUnknown };
 
 Format Sniff(const unsigned char* magic, std::size_t n) {
   static const unsigned char kPng[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
@@ -150,6 +152,7 @@ Format Sniff(const unsigned char* magic, std::size_t n) {
     return Format::kTiff;
   }
   if (n >= 2 && magic[0] == 'B' && magic[1] == 'M') return Format::kBmp;
+  if (n >= 3 && magic[0] == 0xff && magic[1] == 0xd8 && magic[2] == 0xff) return Format::kJpeg;
   // Netpbm: P2/P5 grey, P3/P6 RGB, followed by whitespace.
   if (n >= 3 && magic[0] == 'P' &&
       (magic[1] == '2' || magic[1] == '3' || magic[1] == '5' || magic[1] == '6') &&
@@ -931,6 +934,101 @@ cv::Mat ReadNetpbm(const std::string& path, const std::string& name, bool keep_c
                     : GreyFromInterleaved(pixels.ptr<std::uint8_t>(), r, c, 3, true, name);
 }
 
+// ---------------------------------------------------------------------------------------------
+// JPEG (libjpeg): read, with one warning a process, since its compression moves sub-pixel
+// positions (bench/RESULTS.md measures by how much).
+
+// libjpeg's error_exit must not return: it longjmps back to the decoding function, past nothing
+// with a destructor (the Mat is created before the setjmp and filled after it).
+struct JpegError {
+  jpeg_error_mgr manager;
+  std::jmp_buf jump;
+  char message[JMSG_LENGTH_MAX] = {};
+};
+
+void JpegErrorExit(j_common_ptr info) {
+  auto* error = reinterpret_cast<JpegError*>(info->err);
+  (*info->err->format_message)(info, error->message);
+  std::longjmp(error->jump, 1);
+}
+
+void JpegSilent(j_common_ptr, int) {}
+
+void WarnJpegOnce(const std::string& path) {
+  static std::once_flag once;
+  std::call_once(once, [&] {
+    spdlog::warn(
+        "{}: JPEG is lossy, and its 8 x 8 block compression moves particle images: sub-pixel "
+        "displacements lose accuracy (measured on a 0-2 px PIV sweep: RMS error 0.009 px "
+        "lossless, 0.011 px at quality 95, 0.017 at 85, 0.025 at 75; bench/RESULTS.md). Record "
+        "or export lossless (TIFF, PNG) where it matters",
+        path);
+  });
+}
+
+// The decoding, apart so that nothing between the setjmp and a longjmp lives on this frame:
+// everything it fills is in `state`, owned by the caller.
+struct JpegDecode {
+  jpeg_decompress_struct info{};
+  JpegError error;
+  bool created = false;
+  double max_pixels = 0;  // more is refused before any pixel is decoded
+  std::string refusal;
+  cv::Mat pixels;
+  ~JpegDecode() {
+    if (created) jpeg_destroy_decompress(&info);
+  }
+};
+
+bool DecodeJpegPixels(std::FILE* file, JpegDecode* state) {
+  state->info.err = jpeg_std_error(&state->error.manager);
+  state->error.manager.error_exit = JpegErrorExit;
+  state->error.manager.emit_message = JpegSilent;
+  if (setjmp(state->error.jump)) return false;
+  jpeg_create_decompress(&state->info);
+  state->created = true;
+  jpeg_stdio_src(&state->info, file);
+  jpeg_read_header(&state->info, TRUE);
+  state->info.out_color_space = state->info.num_components == 1 ? JCS_GRAYSCALE : JCS_RGB;
+  if (static_cast<double>(state->info.image_width) * state->info.image_height > state->max_pixels) {
+    state->refusal = fmt::format("the JPEG header claims {}x{} px, more than the file can hold",
+                                 state->info.image_width, state->info.image_height);
+    return false;
+  }
+  jpeg_start_decompress(&state->info);
+  const int components = state->info.output_components;
+  if (components != 1 && components != 3) {
+    state->refusal = fmt::format("JPEG with {} components", components);
+    return false;
+  }
+  state->pixels.create(static_cast<int>(state->info.output_height),
+                       static_cast<int>(state->info.output_width),
+                       components == 1 ? CV_8UC1 : CV_8UC3);
+  while (state->info.output_scanline < state->info.output_height) {
+    JSAMPROW row = state->pixels.ptr<JSAMPLE>(static_cast<int>(state->info.output_scanline));
+    jpeg_read_scanlines(&state->info, &row, 1);
+  }
+  jpeg_finish_decompress(&state->info);
+  return true;
+}
+
+cv::Mat ReadJpeg(const std::string& path, const std::string& name, bool keep_colour) {
+  const File file = OpenForReading(path);
+  JpegDecode state;
+  // 2000 pixels a byte is more than any JPEG's compression (as for PNG).
+  state.max_pixels = 2000 * static_cast<double>(std::filesystem::file_size(path));
+  if (!DecodeJpegPixels(file.get(), &state)) {
+    throw InputError(fmt::format("{}: cannot decode image (JPEG: {})", name,
+                                 state.refusal.empty() ? state.error.message : state.refusal));
+  }
+  WarnJpegOnce(name);
+  const cv::Mat& pixels = state.pixels;
+  if (pixels.channels() == 1) return pixels;
+  if (keep_colour)
+    return BgrFromInterleaved(pixels.ptr<std::uint8_t>(), pixels.rows, pixels.cols, 3);
+  return GreyFromInterleaved(pixels.ptr<std::uint8_t>(), pixels.rows, pixels.cols, 3, true, name);
+}
+
 std::vector<cv::Mat> Decode(const std::string& path, bool all_pages, bool keep_colour = false) {
   CheckReadable(path);
   const std::string page_name = all_pages ? path + " (page 0)" : path;
@@ -943,6 +1041,8 @@ std::vector<cv::Mat> Decode(const std::string& path, bool all_pages, bool keep_c
       return {ReadBmp(path, page_name)};
     case Format::kNetpbm:
       return {ReadNetpbm(path, page_name, keep_colour)};
+    case Format::kJpeg:
+      return {ReadJpeg(path, page_name, keep_colour)};
     case Format::kUnknown:
       break;
   }
@@ -957,8 +1057,8 @@ std::vector<cv::Mat> Decode(const std::string& path, bool all_pages, bool keep_c
     what = "a " + what + " file";
   }
   throw InputError(fmt::format(
-      "{}: cannot decode image ({}); chutelab reads PNG, TIFF (also multi-page), BMP and Netpbm "
-      "PGM/PPM (P2, P3, P5, P6), 8 or 16 bit",
+      "{}: cannot decode image ({}); chutelab reads PNG, TIFF (also multi-page), BMP, Netpbm "
+      "PGM/PPM (P2, P3, P5, P6), 8 or 16 bit, and JPEG (with a warning)",
       path, what));
 }
 

@@ -99,3 +99,34 @@ def test_real_camera_files(camera_files):
     chart = chutelab.open_frames(str(camera_files / "chart1.cine"))
     assert chart.shape == (1, 1080, 2048) and chart.source == "Phantom cine"
     assert "25 fps" in chart.describe()
+
+
+def test_jpeg_is_read_with_its_warning(tmp_path, exe):
+    """JPEG (Pillow's encoder): grey and colour, within the compression's few counts of the
+    original, and the command warns once what its compression costs."""
+    from PIL import Image
+
+    from conftest import run
+
+    rng = np.random.default_rng(5)
+    smooth = np.kron(rng.integers(40, 200, (8, 8)), np.ones((8, 8))).astype(np.uint8)
+    Image.fromarray(smooth).save(tmp_path / "grey.jpg", quality=95)
+    grey = chutelab.read_image(str(tmp_path / "grey.jpg"))
+    assert grey.dtype == np.uint8 and grey.shape == (64, 64)
+    assert np.abs(grey.astype(int) - smooth).mean() < 2
+    # Pillow's own decoding of the same file: the same libjpeg, within a count.
+    assert np.abs(grey.astype(int) - np.asarray(Image.open(tmp_path / "grey.jpg"))).max() <= 1
+    rgb = np.stack([smooth, 255 - smooth, smooth // 2], axis=-1)
+    Image.fromarray(rgb).save(tmp_path / "colour.jpg", quality=95)
+    colour = chutelab.open_frames(str(tmp_path / "colour.jpg"), colour=True)[0]
+    assert colour.shape == (64, 64, 3)
+    decoded = np.asarray(Image.open(tmp_path / "colour.jpg").convert("RGB")).astype(int)
+    assert np.abs(colour.astype(int) - decoded).max() <= 1
+    with pytest.raises(ValueError, match="colour"):  # a colour JPEG is not a grey image
+        chutelab.read_image(str(tmp_path / "colour.jpg"))
+    cut = tmp_path / "cut.jpg"
+    cut.write_bytes((tmp_path / "grey.jpg").read_bytes()[:40])
+    with pytest.raises(ValueError, match="cut.jpg: cannot decode image \\(JPEG"):
+        chutelab.read_image(str(cut))
+    stderr = run("piv", tmp_path / "grey.jpg", tmp_path / "grey.jpg", "--out", tmp_path / "j.h5")
+    assert stderr.count("JPEG is lossy") == 1, stderr

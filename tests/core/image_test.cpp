@@ -377,18 +377,18 @@ TEST_F(ImageTest, DamagedNetpbmIsACleanErrorAndUnknownFormatsAreNamed) {
     EXPECT_EQ(what.rfind(Path(name) + ": ", 0), 0u) << name << ": " << what;
     EXPECT_EQ(what.find('\n'), std::string::npos) << what;
   }
+  // A JPEG is read (with a warning); a damaged one is a clean error naming JPEG.
+  const std::string jpeg = refusal("photo.jpg", std::string("\xff\xd8\xff\xe0", 4) + "JFIF");
+  EXPECT_EQ(jpeg.rfind(Path("photo.jpg") + ": cannot decode image (JPEG", 0), 0u) << jpeg;
+  EXPECT_EQ(jpeg.find('\n'), std::string::npos) << jpeg;
   const std::vector<std::pair<std::string, std::string>> unknown = {
-      {"photo.jpg", std::string("\xff\xd8\xff\xe0", 4) + "JFIF"},
-      {"movie.cine", "CI\x2c"},
-      {"empty.png", ""},
-      {"bitmap.pbm", "P4\n8 8\n"}};
+      {"movie.cine", "CI\x2c"}, {"empty.png", ""}, {"bitmap.pbm", "P4\n8 8\n"}};
   std::map<std::string, std::string> message;
   for (const auto& [name, bytes] : unknown) {
     message[name] = refusal(name, bytes);
     EXPECT_NE(message[name].find("PNG, TIFF"), std::string::npos) << name << ": " << message[name];
     EXPECT_NE(message[name].find("Netpbm"), std::string::npos) << message[name];
   }
-  EXPECT_NE(message["photo.jpg"].find("JPEG"), std::string::npos);
   EXPECT_NE(message["movie.cine"].find("Phantom"), std::string::npos);
   EXPECT_NE(message["empty.png"].find("empty"), std::string::npos);
   EXPECT_NE(message["bitmap.pbm"].find("P4"), std::string::npos);
