@@ -25,7 +25,7 @@ using namespace chutelab;
 struct PivArgs {
   app::CommonOptions* common = nullptr;
   std::vector<std::string> images;
-  std::string out, csv, openpiv, sequence, pairing, mask;
+  std::string out, csv, openpiv, sequence, pairing, mask, frame_split;
   long first = -2, last = -2;  // -2: not given on the command line
   bool ensemble = false;
 };
@@ -48,6 +48,7 @@ void Run(PivArgs& args) {
   if (args.last != -2) common.overrides.push_back("piv.sequence.last=" + std::to_string(args.last));
   if (!args.mask.empty()) common.overrides.push_back("piv.mask=" + Quoted(args.mask));
   if (args.ensemble) common.overrides.push_back("piv.ensemble=true");
+  if (!args.frame_split.empty()) common.overrides.push_back("piv.frame_split=" + args.frame_split);
   Config config = app::LoadConfig(common);
   const ConfigNode node = config.Root().Child("piv");
   piv::PivOptions options;
@@ -76,10 +77,13 @@ void Run(PivArgs& args) {
   seq.Get("last", &last);
   bool dt_force = false;  // a dt_s that disagrees with the recording's frame rate
   node.Get("dt_force", &dt_force);
+  piv::FrameSplit split = piv::FrameSplit::kNone;
+  node.GetEnum("frame_split", &split, piv::kFrameSplitNames);
   config.CheckUnknownKeys();
   // A recording that states its frame rate (.cine, .mraw) gives dt: consecutive frames pair.
+  // Not so for double frames: the rate is the pairs', A to B is the pulse separation.
   std::string dt_source;
-  if (!pattern.empty()) {
+  if (!pattern.empty() && split == piv::FrameSplit::kNone) {
     const ImageSequence frames = ImageSequence::FromPattern(pattern);
     const ImageSequence* sequences[] = {&frames};
     const bool given = units.dt_s != 0;
@@ -94,9 +98,13 @@ void Run(PivArgs& args) {
     dt_source = "piv.dt_s";
   }
 
-  const auto pairs = piv::PairFiles(args.images, pattern, pairing, first, last);
+  const auto pairs = piv::PairFiles(args.images, pattern, pairing, first, last, split);
   std::vector<std::string> inputs;
   for (const auto& [a, b] : pairs) {
+    if (split != piv::FrameSplit::kNone) {  // the image itself, "x.tif" of "x.tif[A]"
+      inputs.push_back(a.substr(0, a.size() - 3));
+      continue;
+    }
     inputs.push_back(a);
     inputs.push_back(b);
   }
@@ -106,7 +114,7 @@ void Run(PivArgs& args) {
   claimed.push_back(pattern);  // a container file, whose frames are named "rec.cine[frame i]"
   const OutputClaim claim({args.out, args.csv, args.openpiv}, claimed);
   const cv::Mat mask = mask_path.empty() ? cv::Mat() : ReadImage(mask_path);
-  const piv::PairLoader read = piv::ReadPairFiles(pairs, mask, mask_path, options);
+  const piv::PairLoader read = piv::ReadPairFiles(pairs, mask, mask_path, options, split);
 
   ProgressPrinter printer;
   const ProgressCallback progress = printer.Callback();
@@ -173,7 +181,8 @@ void Run(PivArgs& args) {
 void Setup(CLI::App* command) {
   static PivArgs args;
   args.common = &app::AddCommonOptions(command);
-  command->add_option("images", args.images, "image pair(s): A B [A2 B2 ...]");
+  command->add_option("images", args.images,
+                      "image pair(s): A B [A2 B2 ...]; with --frame-split, double-frame images");
   command->add_option("--out", args.out, "HDF5 field to write")->required();
   command->add_option("--csv", args.csv, "also write x,y,u,v,flag (one pair, or the mean)");
   command->add_option("--openpiv", args.openpiv, "also write OpenPIV's text format");
@@ -184,6 +193,9 @@ void Setup(CLI::App* command) {
   command->add_option("--last", args.last, "last frame, 0-based inclusive (piv.sequence.last)");
   command->add_option("--mask", args.mask, "mask image, non-zero = flow (piv.mask)");
   command->add_flag("--ensemble", args.ensemble, "ensemble correlation over all pairs");
+  command->add_option("--frame-split", args.frame_split,
+                      "double-frame images, A above B (vertical) or A left of B (horizontal): "
+                      "each image one pair (piv.frame_split)");
   command->callback([] { Run(args); });
 }
 

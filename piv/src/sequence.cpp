@@ -37,8 +37,36 @@ std::vector<std::pair<std::size_t, std::size_t>> MakePairs(std::size_t frames, P
 
 std::vector<std::pair<std::string, std::string>> PairFiles(const std::vector<std::string>& images,
                                                            const std::string& pattern,
-                                                           Pairing pairing, long first, long last) {
+                                                           Pairing pairing, long first, long last,
+                                                           FrameSplit split) {
   std::vector<std::pair<std::string, std::string>> pairs;
+  if (split != FrameSplit::kNone) {
+    if (pairing == Pairing::kSliding) {
+      throw InputError(
+          "piv: sliding pairs (piv.sequence.pairing) do not apply to double-frame images "
+          "(piv.frame_split): each image is one pair");
+    }
+    std::vector<std::string> names = images;
+    if (!pattern.empty()) {
+      if (!images.empty()) {
+        throw InputError("piv: give either image files or --sequence, not both");
+      }
+      const ImageSequence sequence = ImageSequence::FromPattern(pattern);
+      const long count = static_cast<long>(sequence.size());
+      if (last < 0) last = count - 1;
+      if (first < 0 || first > last || last >= count) {
+        throw InputError(fmt::format(
+            "frame range [{}, {}] must hold at least one of the sequence's {} double frames "
+            "(0-based)",
+            first, last, count));
+      }
+      for (long f = first; f <= last; ++f)
+        names.push_back(sequence.path(static_cast<std::size_t>(f)));
+    }
+    if (names.empty()) throw InputError("piv: give double-frame images, or --sequence");
+    for (const std::string& name : names) pairs.emplace_back(name + "[A]", name + "[B]");
+    return pairs;
+  }
   if (!pattern.empty()) {
     if (!images.empty()) throw InputError("piv: give either image files or --sequence, not both");
     const ImageSequence sequence = ImageSequence::FromPattern(pattern);
@@ -56,15 +84,51 @@ std::vector<std::pair<std::string, std::string>> PairFiles(const std::vector<std
   return pairs;
 }
 
+namespace {
+
+// "NAME[A]" -> NAME and 0, "NAME[B]" -> NAME and 1.
+std::pair<std::string, int> HalfOf(const std::string& name) {
+  CHUTELAB_CHECK(name.size() > 3 && (name.ends_with("[A]") || name.ends_with("[B]")),
+                 "a double-frame half's name");
+  return {name.substr(0, name.size() - 3), name.ends_with("[B]") ? 1 : 0};
+}
+
+cv::Mat Half(const cv::Mat& image, int half, FrameSplit split, const std::string& name) {
+  const bool vertical = split == FrameSplit::kVertical;
+  const int across = vertical ? image.rows : image.cols;
+  if (across % 2 != 0 || across < 2) {
+    throw InputError(fmt::format(
+        "{}: a double-frame image split {} must have an even {} ({} px): frames A and B are "
+        "its halves",
+        name, vertical ? "vertically" : "horizontally", vertical ? "height" : "width", across));
+  }
+  const int size = across / 2;
+  const cv::Rect box = vertical ? cv::Rect(0, half * size, image.cols, size)
+                                : cv::Rect(half * size, 0, size, image.rows);
+  return image(box).clone();
+}
+
+}  // namespace
+
 PairLoader ReadPairFiles(std::vector<std::pair<std::string, std::string>> files, cv::Mat mask,
-                         std::string mask_name, const PivOptions& options) {
+                         std::string mask_name, const PivOptions& options, FrameSplit split) {
   const int window = options.passes.empty() ? 0 : options.passes.front().window;
+  if (split != FrameSplit::kNone) {
+    for (auto& [a, b] : files) {
+      // Each image's halves: the names as PairFiles wrote them.
+      if (HalfOf(a).first != HalfOf(b).first) {
+        throw InputError("piv: the two halves of a double-frame pair name different images");
+      }
+    }
+  }
   // Frames of a container ("rec.cine[frame 3]", from PairFiles) are read from it, its header
   // read once here; the map is only read by the loader's threads.
   using Containers = std::map<std::string, std::shared_ptr<const ContainerInfo>>;
   auto containers = std::make_shared<Containers>();
   for (const auto& pair : files) {
-    for (const std::string* name : {&pair.first, &pair.second}) {
+    for (const std::string* named : {&pair.first, &pair.second}) {
+      const std::string base = split != FrameSplit::kNone ? HalfOf(*named).first : *named;
+      const std::string* name = &base;
       std::error_code error;
       const auto frame = ParseFrameName(*name);
       if (!frame || std::filesystem::exists(*name, error) || containers->count(frame->first)) {
@@ -86,10 +150,17 @@ PairLoader ReadPairFiles(std::vector<std::pair<std::string, std::string>> files,
     return ReadImage(name);
   };
   return [files = std::move(files), mask = std::move(mask), mask_name = std::move(mask_name),
-          window, read](std::size_t k, cv::Mat* a, cv::Mat* b) {
+          window, read, split](std::size_t k, cv::Mat* a, cv::Mat* b) {
     const auto& [a_name, b_name] = files.at(k);
-    *a = read(a_name);
-    *b = read(b_name);
+    if (split != FrameSplit::kNone) {
+      const std::string image_name = HalfOf(a_name).first;
+      const cv::Mat both = read(image_name);  // read once, split in two
+      *a = Half(both, 0, split, image_name);
+      *b = Half(both, 1, split, image_name);
+    } else {
+      *a = read(a_name);
+      *b = read(b_name);
+    }
     CheckPairInput(*a, a_name, *b, b_name, mask, mask_name);
     // The engine refuses an image smaller than its first window without knowing the file.
     if (a->cols < window || a->rows < window) {

@@ -3,6 +3,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <optional>
 #include <string>
 #include <utility>
@@ -111,11 +112,17 @@ Field Pair(const py::array& a, const py::array& b, const std::optional<py::array
 // Frames as a pattern or glob (str), a list of paths, a list of 2-D arrays or a 3-D array.
 Sequence RunSequence(const py::object& frames, const std::string& pairing_name, long first,
                      long last, const std::optional<py::array>& mask, bool ensemble,
-                     bool include_replaced, const py::object& progress, const py::kwargs& kwargs) {
+                     bool include_replaced, const std::string& frame_split,
+                     const py::object& progress, const py::kwargs& kwargs) {
   const piv::PivOptions options = OptionsFrom(kwargs);
   piv::Pairing pairing = piv::Pairing::kAb;
   if (!EnumFromString(piv::kPairingNames, pairing_name, &pairing)) {
     throw InputError(fmt::format("pairing = '{}': must be 'ab' or 'sliding'", pairing_name));
+  }
+  piv::FrameSplit split = piv::FrameSplit::kNone;
+  if (!EnumFromString(piv::kFrameSplitNames, frame_split, &split)) {
+    throw InputError(
+        fmt::format("frame_split = '{}': must be 'none', 'vertical' or 'horizontal'", frame_split));
   }
   const cv::Mat mask_image = MaskView(mask);
   Sequence out;
@@ -134,14 +141,24 @@ Sequence RunSequence(const py::object& frames, const std::string& pairing_name, 
       files = ImageSequence::FromFiles(frames.cast<std::vector<std::string>>()).files();
     }
     if (!pattern.empty()) {
-      out.pair_names = piv::PairFiles({}, pattern, pairing, first, last);
+      out.pair_names = piv::PairFiles({}, pattern, pairing, first, last, split);
+    } else if (split != piv::FrameSplit::kNone) {
+      const long n = static_cast<long>(files.size());
+      const long end = last < 0 ? n - 1 : std::min(last, n - 1);
+      const std::vector<std::string> chosen(files.begin() + std::clamp(first, 0L, n),
+                                            files.begin() + std::clamp(end + 1, 0L, n));
+      out.pair_names = piv::PairFiles(chosen, "", pairing, 0, -1, split);
     } else {
       for (const auto& [i, j] : piv::MakePairs(files.size(), pairing, first, last)) {
         out.pair_names.emplace_back(files[i], files[j]);
       }
     }
-    load = piv::ReadPairFiles(out.pair_names, mask_image, "mask", options);
+    load = piv::ReadPairFiles(out.pair_names, mask_image, "mask", options, split);
   } else {
+    if (split != piv::FrameSplit::kNone) {
+      throw InputError(
+          "frame_split applies to frames given as files; split arrays as a[:h // 2], a[h // 2:]");
+    }
     const py::array stack =
         py::isinstance<py::array>(frames) ? frames.cast<py::array>() : py::array();
     if (stack && stack.ndim() == 3) {
@@ -265,10 +282,11 @@ void BindPiv(py::module_& m) {
   m.def("piv_sequence", &RunSequence, py::arg("frames"), py::kw_only(), py::arg("pairing") = "ab",
         py::arg("first") = 0, py::arg("last") = -1, py::arg("mask") = py::none(),
         py::arg("ensemble") = false, py::arg("include_replaced") = false,
-        py::arg("progress") = py::none(),
+        py::arg("frame_split") = "none", py::arg("progress") = py::none(),
         "PIV of a sequence: `frames` a frame-number pattern or glob, a list of paths, a list of "
         "arrays or a 3-D array; pairs 'ab' (1-2, 3-4, ...) or 'sliding' (1-2, 2-3, ...) within "
-        "[first, last]. Pairs are processed as `chutelab piv --sequence` does (bit for bit). "
+        "[first, last]; frame_split 'vertical' or 'horizontal': each file a double-frame image, "
+        "one pair. Pairs are processed as `chutelab piv --sequence` does (bit for bit). "
         "Other keyword arguments as for piv().");
 }
 

@@ -130,3 +130,39 @@ def test_jpeg_is_read_with_its_warning(tmp_path, exe):
         chutelab.read_image(str(cut))
     stderr = run("piv", tmp_path / "grey.jpg", tmp_path / "grey.jpg", "--out", tmp_path / "j.h5")
     assert stderr.count("JPEG is lossy") == 1, stderr
+
+
+def test_double_frame_stack_pairs_its_halves_and_keeps_dt_apart(tmp_path, samples):
+    """piv --frame-split on a stack of double frames (A above B) gives each frame's pair, the
+    same field as the two halves given apart; the stack's frame rate is the pairs', so dt is
+    not taken from it."""
+    import h5py
+
+    from conftest import run
+
+    a = chutelab.read_image(str(samples / "piv" / "frame_00000.png"))
+    b = chutelab.read_image(str(samples / "piv" / "frame_00001.png"))
+    tifffile.imwrite(tmp_path / "a.tif", a)
+    tifffile.imwrite(tmp_path / "b.tif", b)
+    tifffile.imwrite(tmp_path / "double.tif", np.stack([np.vstack([a, b])] * 2), imagej=True,
+                     metadata={"axes": "TYX", "finterval": 0.1})
+    run("piv", tmp_path / "a.tif", tmp_path / "b.tif", "--out", tmp_path / "apart.h5")
+    stderr = run("piv", "--sequence", tmp_path / "double.tif", "--frame-split", "vertical",
+                 "--set", "piv.dt_s=1e-4", "--out", tmp_path / "split.h5")
+    with h5py.File(tmp_path / "apart.h5") as apart, h5py.File(tmp_path / "split.h5") as split:
+        assert split["u"].shape[0] == 2  # two pairs
+        assert np.array_equal(split["u"][0], apart["u"][0])
+        assert np.array_equal(split["v"][1], apart["v"][0])
+        assert split.attrs["dt_source"] == "piv.dt_s"
+    assert "frame rate" not in stderr
+
+
+def test_piv_sequence_splits_double_frames_in_python(tmp_path, samples):
+    a = chutelab.read_image(str(samples / "piv" / "frame_00000.png"))
+    b = chutelab.read_image(str(samples / "piv" / "frame_00001.png"))
+    tifffile.imwrite(tmp_path / "d0.tif", np.hstack([a, b]))
+    split = chutelab.piv_sequence([str(tmp_path / "d0.tif")], frame_split="horizontal")
+    apart = chutelab.piv(a, b)
+    assert np.array_equal(split.fields[0].u, apart.u)
+    with pytest.raises(ValueError, match="frame_split"):
+        chutelab.piv_sequence(np.stack([a, b]), frame_split="vertical")

@@ -166,6 +166,59 @@ TEST(ReadPairFilesTest, ReadsTheFramesOfAContainerSequence) {
   std::filesystem::remove_all(dir);
 }
 
+// Double-frame images (A above B, or A left of B): each image is one pair, its halves the same
+// pixels as the two frames written apart, from files and from a stack's frames; a split with
+// sliding pairs, or across an odd size, is refused.
+TEST(ReadPairFilesTest, DoubleFrameImagesSplitIntoTheirPair) {
+  const auto dir = std::filesystem::temp_directory_path() / "chutelab_piv_double_frame";
+  std::filesystem::create_directories(dir);
+  const synth::ImagePair one = Pair(1), two = Pair(2);
+  cv::Mat vertical, horizontal, vertical2;
+  cv::vconcat(one.a, one.b, vertical);
+  cv::hconcat(one.a, one.b, horizontal);
+  cv::vconcat(two.a, two.b, vertical2);
+  const std::string v = (dir / "v.png").string(), h = (dir / "h.png").string();
+  ASSERT_TRUE(cv::imwrite(v, vertical));
+  ASSERT_TRUE(cv::imwrite(h, horizontal));
+  using Files = std::vector<std::pair<std::string, std::string>>;
+  const Files pairs = PairFiles({v}, "", Pairing::kAb, 0, -1, FrameSplit::kVertical);
+  EXPECT_EQ(pairs, (Files{{v + "[A]", v + "[B]"}}));
+  cv::Mat a, b;
+  ReadPairFiles(pairs, {}, "mask", PivOptions{}, FrameSplit::kVertical)(0, &a, &b);
+  EXPECT_EQ(cv::countNonZero(a != one.a), 0);
+  EXPECT_EQ(cv::countNonZero(b != one.b), 0);
+  ReadPairFiles(PairFiles({h}, "", Pairing::kAb, 0, -1, FrameSplit::kHorizontal), {}, "mask",
+                PivOptions{}, FrameSplit::kHorizontal)(0, &a, &b);
+  EXPECT_EQ(cv::countNonZero(a != one.a), 0);
+  EXPECT_EQ(cv::countNonZero(b != one.b), 0);
+
+  // A stack of double frames: every frame in [first, last] one pair.
+  const std::string stack = (dir / "stack.tif").string();
+  WriteMultipageTiff(stack, {vertical, vertical2, vertical});
+  const Files from_stack = PairFiles({}, stack, Pairing::kAb, 1, 1, FrameSplit::kVertical);
+  ASSERT_EQ(from_stack.size(), 1u);
+  EXPECT_EQ(from_stack[0].second, stack + "[frame 1][B]");
+  ReadPairFiles(from_stack, {}, "mask", PivOptions{}, FrameSplit::kVertical)(0, &a, &b);
+  EXPECT_EQ(cv::countNonZero(a != two.a), 0);
+  EXPECT_EQ(cv::countNonZero(b != two.b), 0);
+  EXPECT_EQ(PairFiles({}, stack, Pairing::kAb, 0, -1, FrameSplit::kVertical).size(), 3u);
+
+  EXPECT_NE(InputErrorOf([&] {
+              PairFiles({v}, "", Pairing::kSliding, 0, -1, FrameSplit::kVertical);
+            }).find("sliding pairs"),
+            std::string::npos);
+  const std::string odd = (dir / "odd.png").string();
+  ASSERT_TRUE(cv::imwrite(odd, vertical(cv::Rect(0, 0, vertical.cols, vertical.rows - 1))));
+  EXPECT_EQ(InputErrorOf([&] {
+              ReadPairFiles(PairFiles({odd}, "", Pairing::kAb, 0, -1, FrameSplit::kVertical), {},
+                            "mask", PivOptions{}, FrameSplit::kVertical)(0, &a, &b);
+            }),
+            odd +
+                ": a double-frame image split vertically must have an even height (191 px): "
+                "frames A and B are its halves");
+  std::filesystem::remove_all(dir);
+}
+
 TEST(EnsembleAverageTest, MeanIsTheFieldCountedWhereValid) {
   PivField field;
   field.nx = 2;

@@ -24,19 +24,32 @@ inline constexpr EnumNames<Pairing, 2> kPairingNames{
 std::vector<std::pair<std::size_t, std::size_t>> MakePairs(std::size_t frames, Pairing pairing,
                                                            long first = 0, long last = -1);
 
+// Double-frame images, as PIV cameras export them: one image holds frame A and frame B, A above
+// B (kVertical) or A left of B (kHorizontal), each half the image.
+enum class FrameSplit { kNone, kVertical, kHorizontal };
+inline constexpr EnumNames<FrameSplit, 3> kFrameSplitNames{
+    {{"none", FrameSplit::kNone},
+     {"vertical", FrameSplit::kVertical},
+     {"horizontal", FrameSplit::kHorizontal}}};
+
 // The image files of each pair: `images` as A1 B1 [A2 B2 ...], or, with a `pattern` (a
 // frame-number pattern or glob, ImageSequence::FromPattern), the pairs MakePairs forms from its
-// frames. Throws InputError when both or neither are given, or for an odd number of files.
+// frames. With a `split`, each image (or frame in [first, last]) is one pair, named
+// "NAME[A]" and "NAME[B]". Throws InputError when both or neither are given, for an odd number
+// of files, or for a split with sliding pairs.
 std::vector<std::pair<std::string, std::string>> PairFiles(const std::vector<std::string>& images,
                                                            const std::string& pattern,
                                                            Pairing pairing = Pairing::kAb,
-                                                           long first = 0, long last = -1);
+                                                           long first = 0, long last = -1,
+                                                           FrameSplit split = FrameSplit::kNone);
 
 // A loader that reads pair k's files and checks them, naming the files: as CheckPairInput does
-// (with `mask`, named `mask_name`), and at least as large as `options`' first window. It may be
-// called from several threads at once.
+// (with `mask`, named `mask_name`), and at least as large as `options`' first window. With a
+// `split`, "NAME[A]" and "NAME[B]" are the halves of NAME (an odd size across the split is an
+// InputError). It may be called from several threads at once.
 PairLoader ReadPairFiles(std::vector<std::pair<std::string, std::string>> files, cv::Mat mask,
-                         std::string mask_name, const PivOptions& options);
+                         std::string mask_name, const PivOptions& options,
+                         FrameSplit split = FrameSplit::kNone);
 
 // Receives pair `index`'s field (as ProcessPair gives it) and its summary.
 using FieldSink =
