@@ -170,6 +170,42 @@ BayerPattern CineBayer(std::uint32_t cfa) {
   }
 }
 
+// The frames' times from the trigger, from the tagged information blocks between the setup and
+// the offsets table: a TIME_ONLY_BLOCK (type 1002) holds a TIME64 (32-bit fractions of a second,
+// then seconds) per image. Only their differences are used, the first frame put at
+// FirstImageNo / rate: the absolute stamps need not share TriggerTime's clock (the Flex4K file
+// in ../shared/camera_files has them 5114 days apart). Empty when no block holds every image's
+// time, the blocks' sizes do not fit, or the times go backwards: optional metadata, so a
+// damaged block costs the stamps, not the recording.
+std::vector<double> CineFrameTimes(Reader& file, double first_time_s, std::uint64_t blocks_begin,
+                                   std::uint64_t blocks_end, std::uint32_t image_count) {
+  // As a 32.32 fixed-point count, so differences keep the stamps' 0.23 ns resolution.
+  auto time64 = [](const std::uint8_t* p) {
+    return (static_cast<std::int64_t>(U32(p + 4)) << 32) | static_cast<std::int64_t>(U32(p));
+  };
+  std::uint64_t at = blocks_begin;
+  while (blocks_end <= file.size() && at + 8 <= blocks_end) {
+    std::uint8_t block[8];
+    file.Read(at, 8, block, "a tagged information block");
+    const std::uint64_t size = U32(block);
+    if (size < 8 || size > blocks_end - at) return {};
+    if (U16(block + 4) == 1002 && size >= 8 + 8 * static_cast<std::uint64_t>(image_count)) {
+      std::vector<std::uint8_t> stamps(8 * static_cast<std::size_t>(image_count));
+      file.Read(at + 8, stamps.size(), stamps.data(), "the frames' time stamps");
+      std::vector<double> times(image_count);
+      const std::int64_t t0 = time64(stamps.data());
+      for (std::uint32_t i = 0; i < image_count; ++i) {
+        const std::int64_t since = time64(&stamps[8 * static_cast<std::size_t>(i)]) - t0;
+        times[i] = first_time_s + static_cast<double>(since) / 4294967296.0;
+        if (i > 0 && !(times[i] >= times[i - 1])) return {};
+      }
+      return times;
+    }
+    at += size;
+  }
+  return {};
+}
+
 ContainerInfo OpenCine(const std::string& path) {
   Reader file(path);
   ContainerInfo info;
@@ -275,6 +311,11 @@ ContainerInfo OpenCine(const std::string& path) {
     info.image_offsets[i] = offset;
   }
   info.frames = image_count;
+  const double first_time_s =
+      info.frame_rate_hz > 0 ? static_cast<double>(info.first_frame_number) / info.frame_rate_hz
+                             : 0.0;
+  info.frame_times_s =
+      CineFrameTimes(file, first_time_s, off_setup + setup_length, off_image_offsets, image_count);
   return info;
 }
 
@@ -629,6 +670,21 @@ cv::Mat ReadContainerFrame(const ContainerInfo& info, std::size_t index, bool ke
   CHUTELAB_CHECK(false, "container format");
 }
 
+std::string IrregularIntervals(const ContainerInfo& info) {
+  const std::vector<double>& t = info.frame_times_s;
+  if (t.size() < 2 || info.frame_rate_hz <= 0) return "";
+  const double period = 1 / info.frame_rate_hz;
+  std::size_t off = 0, first = 0;
+  for (std::size_t i = 1; i < t.size(); ++i) {
+    if (std::abs((t[i] - t[i - 1]) / period - 1) > 0.01 && off++ == 0) first = i;
+  }
+  if (off == 0) return "";
+  return fmt::format(
+      "{} of {} intervals more than 1 % off 1 / rate (first: frames {} and {}, {:.6g} s apart "
+      "where the rate gives {:.6g} s)",
+      off, t.size() - 1, first - 1, first, t[first] - t[first - 1], period);
+}
+
 std::string DescribeContainer(const ContainerInfo& info) {
   std::string out = fmt::format("{}: {}", info.path, ToString(info.format));
   if (info.header_path != info.path) out += fmt::format(" (header {})", info.header_path);
@@ -658,16 +714,24 @@ std::string DescribeContainer(const ContainerInfo& info) {
     auto duration = [](double s) {
       return std::abs(s) < 1 ? fmt::format("{:.4g} ms", 1e3 * s) : fmt::format("{:.4g} s", s);
     };
-    out += fmt::format("  time span   {}",
-                       duration(static_cast<double>(info.frames - 1) / info.frame_rate_hz));
+    const bool stamped = !info.frame_times_s.empty();
+    const double span = stamped ? info.frame_times_s.back() - info.frame_times_s.front()
+                                : static_cast<double>(info.frames - 1) / info.frame_rate_hz;
+    out += fmt::format("  time span   {}", duration(span));
     if (info.format == ContainerFormat::kCine || info.format == ContainerFormat::kMraw) {
-      out +=
-          fmt::format(" (first frame {} from the trigger)",
-                      duration(static_cast<double>(info.first_frame_number) / info.frame_rate_hz));
+      const double first = stamped
+                               ? info.frame_times_s.front()
+                               : static_cast<double>(info.first_frame_number) / info.frame_rate_hz;
+      out += fmt::format(" (first frame {} from the trigger)", duration(first));
     } else {
       out += " (ImageJ's frame interval)";
     }
     out += "\n";
+    if (stamped) {
+      const std::string irregular = IrregularIntervals(info);
+      out += fmt::format("  time stamps every frame's, {}\n",
+                         irregular.empty() ? "intervals within 1 % of 1 / rate" : irregular);
+    }
   } else {
     out += "  frame rate  unknown\n";
   }

@@ -1,6 +1,7 @@
 // Frame sequences: a frame-number pattern or a glob, sorted naturally (see image.h).
 #include <fmt/format.h>
 #include <glob.h>
+#include <spdlog/spdlog.h>
 
 #include <algorithm>
 #include <cctype>
@@ -236,9 +237,9 @@ cv::Mat ImageSequence::Read(std::size_t index, bool keep_colour) const {
 double ImageSequence::frame_rate_hz() const { return container_ ? container_->frame_rate_hz : 0.0; }
 
 std::optional<double> ImageSequence::frame_time_s(std::size_t index) const {
-  if (!container_ || container_->frame_rate_hz <= 0 || index >= container_->frames) {
-    return std::nullopt;
-  }
+  if (!container_ || index >= container_->frames) return std::nullopt;
+  if (!container_->frame_times_s.empty()) return container_->frame_times_s[index];
+  if (container_->frame_rate_hz <= 0) return std::nullopt;
   return static_cast<double>(container_->first_frame_number + static_cast<long long>(index)) /
          container_->frame_rate_hz;
 }
@@ -268,6 +269,12 @@ FrameInterval ChooseFrameInterval(std::span<const ImageSequence* const> sequence
   const double file_s = 1 / stating->frame_rate_hz();
   const std::string from_file =
       fmt::format("the frame rate of {} ({:g} fps)", stating->pattern(), stating->frame_rate_hz());
+  // A dropped frame puts one pair twice as far apart as dt says.
+  for (const ImageSequence* sequence : sequences) {
+    if (sequence->container() == nullptr) continue;
+    const std::string irregular = IrregularIntervals(*sequence->container());
+    if (!irregular.empty()) spdlog::warn("{}: {}", sequence->pattern(), irregular);
+  }
   if (!given) return {file_s, from_file};
   if (std::abs(configured_s / file_s - 1) > 1e-3 && !force) {
     throw InputError(

@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <filesystem>
@@ -103,8 +104,10 @@ struct CineLayout {
   std::vector<std::size_t> image_at;
 };
 
+// `stamps` (s, one a frame): a TIME_ONLY_BLOCK (type 1002) of TIME64s after the setup.
 Bytes MakeCine(const std::vector<cv::Mat>& frames, int bits, std::uint32_t rate,
-               std::uint32_t cfa = 0, int first_image_no = 0, CineLayout* layout = nullptr) {
+               std::uint32_t cfa = 0, int first_image_no = 0, CineLayout* layout = nullptr,
+               const std::vector<double>& stamps = {}) {
   const int width = frames[0].cols, height = frames[0].rows;
   const std::size_t setup_size = 1000;
   Bytes file(44 + 40 + setup_size, 0);
@@ -118,8 +121,6 @@ Bytes MakeCine(const std::vector<cv::Mat>& frames, int bits, std::uint32_t rate,
   Put32(&file, 20, static_cast<std::uint32_t>(frames.size()));
   Put32(&file, 24, 44);
   Put32(&file, 28, 84);
-  const std::size_t off_offsets = file.size();
-  Put32(&file, 32, static_cast<std::uint32_t>(off_offsets));
   // BITMAPINFOHEADER
   Put32(&file, 44, 40);
   Put32(&file, 48, static_cast<std::uint32_t>(width));
@@ -137,6 +138,20 @@ Bytes MakeCine(const std::vector<cv::Mat>& frames, int bits, std::uint32_t rate,
   Put32(&file, 84 + 768, rate);
   Put32(&file, 84 + 808, cfa);
   Put32(&file, 84 + 896, static_cast<std::uint32_t>(bits));
+  if (!stamps.empty()) {  // tagged information after the setup, before the offsets table
+    const std::size_t at = file.size();
+    file.resize(at + 8 + 8 * stamps.size(), 0);
+    Put32(&file, at, static_cast<std::uint32_t>(8 + 8 * stamps.size()));
+    Put16(&file, at + 4, 1002);
+    for (std::size_t i = 0; i < stamps.size(); ++i) {
+      const double whole = std::floor(stamps[i]);  // seconds on a 2014 clock, as the camera's
+      Put32(&file, at + 8 + 8 * i,
+            static_cast<std::uint32_t>(std::llround((stamps[i] - whole) * 4294967296.0)));
+      Put32(&file, at + 12 + 8 * i, static_cast<std::uint32_t>(1400000000 + whole));
+    }
+  }
+  const std::size_t off_offsets = file.size();
+  Put32(&file, 32, static_cast<std::uint32_t>(off_offsets));
   file.resize(file.size() + 8 * frames.size(), 0);
   std::vector<std::size_t> image_at;
   for (std::size_t i = 0; i < frames.size(); ++i) {
@@ -556,6 +571,47 @@ void WriteImageJTiff(const fs::path& path, const std::vector<cv::Mat>& frames,
     }
   }
   WriteBytes(path, b);
+}
+
+// A cine that stamps every frame: the stamps' intervals give each frame's time (the first at
+// its number / rate), a dropped frame is told, and a damaged or backwards block is ignored.
+TEST(CineTest, FrameTimeStampsGiveEachFramesTimeAndTellADroppedFrame) {
+  const fs::path dir = TempDir("cine_stamps");
+  const auto frames = RandomFrames(4, 6, 4, 8, 9);
+  // 1000 fps, frame 2 dropped by the camera: 3 ms between the second and third images.
+  const std::vector<double> stamps = {0.25, 0.251, 0.253, 0.254};
+  WriteBytes(dir / "stamped.cine", MakeCine(frames, 8, 1000, 0, -5, nullptr, stamps));
+  const ImageSequence sequence = ImageSequence::FromPattern((dir / "stamped.cine").string());
+  ASSERT_NE(sequence.container(), nullptr);
+  const ContainerInfo& info = *sequence.container();
+  ASSERT_EQ(info.frame_times_s.size(), 4u);
+  EXPECT_NEAR(*sequence.frame_time_s(0), -0.005, 1e-9);
+  EXPECT_NEAR(*sequence.frame_time_s(2), -0.005 + 0.003, 1e-8);
+  const std::string irregular = IrregularIntervals(info);
+  EXPECT_NE(irregular.find("1 of 3 intervals"), std::string::npos) << irregular;
+  EXPECT_NE(irregular.find("frames 1 and 2"), std::string::npos) << irregular;
+  EXPECT_NE(DescribeContainer(info).find("time stamps"), std::string::npos);
+  EXPECT_TRUE(Identical(sequence.Read(3), frames[3]));
+
+  // Regular stamps: nothing to tell.
+  WriteBytes(dir / "regular.cine",
+             MakeCine(frames, 8, 1000, 0, 0, nullptr, {0.1, 0.101, 0.102, 0.103}));
+  const ImageSequence regular = ImageSequence::FromPattern((dir / "regular.cine").string());
+  EXPECT_EQ(IrregularIntervals(*regular.container()), "");
+  EXPECT_NEAR(*regular.frame_time_s(3), 0.003, 1e-8);
+
+  // Backwards stamps, or a block whose size does not fit: no stamps, frames by number / rate.
+  WriteBytes(dir / "backwards.cine",
+             MakeCine(frames, 8, 1000, 0, 0, nullptr, {0.1, 0.099, 0.102, 0.103}));
+  const ImageSequence backwards = ImageSequence::FromPattern((dir / "backwards.cine").string());
+  EXPECT_TRUE(backwards.container()->frame_times_s.empty());
+  EXPECT_NEAR(*backwards.frame_time_s(3), 0.003, 1e-12);
+  Bytes damaged = MakeCine(frames, 8, 1000, 0, 0, nullptr, {0.1, 0.101, 0.102, 0.103});
+  Put32(&damaged, 84 + 1000, 3);  // the block's size
+  WriteBytes(dir / "damaged.cine", damaged);
+  const ImageSequence cut = ImageSequence::FromPattern((dir / "damaged.cine").string());
+  EXPECT_TRUE(cut.container()->frame_times_s.empty());
+  EXPECT_TRUE(Identical(cut.Read(1), frames[1]));
 }
 
 TEST(ContainerSequenceTest, ImageJStacksInOneDirectoryAndImageJsFrameInterval) {

@@ -30,7 +30,11 @@ struct ContainerInfo {
   int stored_bits = 0;     // bits a pixel takes in the file: 8, 10 or 12 (packed), 16
   int effective_bits = 0;  // bits the camera recorded (cine RealBPP, Photron EffectiveBit)
   bool packed = false;
-  double frame_rate_hz = 0;          // 0 when the header gives none
+  double frame_rate_hz = 0;  // 0 when the header gives none
+  // Each frame's time from the trigger (s), where the file stamps every frame (a cine's
+  // TIME_ONLY_BLOCK: the stamps' differences, the first frame at its number / rate); empty
+  // otherwise (then frame number / rate).
+  std::vector<double> frame_times_s;
   long long first_frame_number = 0;  // cine FirstImageNo, Photron Start Frame: 0 is the trigger
   BayerPattern bayer = BayerPattern::kNone;  // a one-channel mosaic when not kNone
   int cine_cfa = 0;                          // the cine's CFA code as stored
@@ -68,6 +72,9 @@ std::optional<std::pair<std::string, std::size_t>> ParseFrameName(const std::str
 
 // A few lines for `chutelab info`: format, frames, size, bit depth, frame rate, time span.
 std::string DescribeContainer(const ContainerInfo& info);
+// "" when every interval between the frames' time stamps is within 1 % of 1 / rate (or there are
+// no stamps); else how many are not and the first (a dropped or doubled frame).
+std::string IrregularIntervals(const ContainerInfo& info);
 
 // The layouts' pixel packing, public for tests: `count` values of `bits` bits (10, 12) from a
 // big-endian bit stream starting `first_bit` bits into `bytes` (each value's high bit first).
