@@ -168,7 +168,6 @@ std::string Detected(const unsigned char* magic, std::size_t n) {
     const std::size_t k = std::strlen(text);
     return n >= k && std::memcmp(magic, text, k) == 0;
   };
-  if (n >= 3 && magic[0] == 0xff && magic[1] == 0xd8 && magic[2] == 0xff) return "JPEG";
   if (starts("GIF8")) return "GIF";
   if (starts("\x89HDF")) return "HDF5";
   if (starts("CI")) return "Phantom .cine: give it as a sequence (--frames, --sequence)";
@@ -938,8 +937,8 @@ cv::Mat ReadNetpbm(const std::string& path, const std::string& name, bool keep_c
 // JPEG (libjpeg): read, with one warning a process, since its compression moves sub-pixel
 // positions (bench/RESULTS.md measures by how much).
 
-// libjpeg's error_exit must not return: it longjmps back to the decoding function, past nothing
-// with a destructor (the Mat is created before the setjmp and filled after it).
+// libjpeg's error_exit must not return: it longjmps back to DecodeJpegPixels, whose frame holds
+// nothing with a destructor (what it fills lives in the caller's JpegDecode).
 struct JpegError {
   jpeg_error_mgr manager;
   std::jmp_buf jump;
@@ -966,8 +965,6 @@ void WarnJpegOnce(const std::string& path) {
   });
 }
 
-// The decoding, apart so that nothing between the setjmp and a longjmp lives on this frame:
-// everything it fills is in `state`, owned by the caller.
 struct JpegDecode {
   jpeg_decompress_struct info{};
   JpegError error;
