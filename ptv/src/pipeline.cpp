@@ -7,6 +7,7 @@
 #include <chrono>
 #include <exception>
 #include <filesystem>
+#include <limits>
 
 #include "chutelab/core/error.h"
 
@@ -163,6 +164,7 @@ std::string PtvSummary::BriefReport() const {
       pairs_below_surface > 0
           ? fmt::format(", {} more pairs off the bed surface dropped", pairs_below_surface)
           : std::string();
+
   return fmt::format(
       "{} frames; 2-D particles per camera {} / {} / {}; {} 3-D particles ({} triplets, {} "
       "pairs{}); {}; time {:.2f} s (read+detect {:.2f}, match {:.2f}, track {:.2f})",
@@ -309,6 +311,29 @@ void CheckCameraOrder(std::span<const PtvCamera> cameras,
       cameras[best_order[2]].file));
 }
 
+// The image radius (px) of a sphere of `radius_m` nearest the camera and farthest from it within
+// the volume grown by `margin_m`, at its eight corners and centre: sqrt(tr(J J^T) / 2) x radius,
+// J the projection's Jacobian there.
+std::pair<double, double> BeadImageRadii(const calibration::CameraModel& model,
+                                         const calibration::CalibratedVolume& volume,
+                                         double margin_m, double radius_m) {
+  const Eigen::Vector3d lo = volume.min.array() - margin_m, hi = volume.max.array() + margin_m;
+  double largest = 0, smallest = std::numeric_limits<double>::infinity();
+  for (int corner = 0; corner <= 8; ++corner) {
+    Eigen::Vector3d p = 0.5 * (lo + hi);
+    if (corner < 8) {
+      for (int axis = 0; axis < 3; ++axis) p[axis] = (corner >> axis) & 1 ? hi[axis] : lo[axis];
+    }
+    const Eigen::Matrix<double, 2, 3> j = model.ProjectJacobian(p);
+    const double r = radius_m * std::sqrt(0.5 * (j * j.transpose()).trace());
+    if (!std::isfinite(r)) continue;
+    largest = std::max(largest, r);
+    smallest = std::min(smallest, r);
+  }
+  if (!(largest > 0)) return {0.0, 0.0};
+  return {largest, smallest};
+}
+
 }  // namespace
 
 PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_in,
@@ -407,10 +432,20 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
       if (radii.empty()) continue;  // no tracer in the sample: every frame estimates its own
       std::sort(radii.begin(), radii.end());
       const double typical = radii[radii.size() / 2];
+      // The sample's typical image within 15 %, and up to what a bead's image is nearest the
+      // camera in the reconstruction volume: a heap against the chute's wall stands nearer the
+      // cameras than the bed's middle, by more than 15 % of scale. (The far side is not widened:
+      // beads there lie under others, and a smaller bound finds more false circles.)
+      const auto [nearest, farthest] =
+          BeadImageRadii(*models[static_cast<std::size_t>(c)], volume,
+                         options.correspondence.volume_margin_m, 0.5 * b.diameter_m);
       bead_detection[c].min_radius_px = 0.85 * typical;
-      bead_detection[c].max_radius_px = 1.15 * typical;
-      summary.bead_colours +=
-          fmt::format("; camera {} tracer images {:.2f} px in radius", c + 1, typical);
+      bead_detection[c].max_radius_px = std::max(1.15 * typical, 1.1 * nearest);
+      summary.bead_colours += fmt::format(
+          "; camera {} tracer images {:.2f} px in radius ({:.2f}-{:.2f} over the volume), "
+          "searched {:.2f}-{:.2f}",
+          c + 1, typical, farthest, nearest, bead_detection[c].min_radius_px,
+          bead_detection[c].max_radius_px);
     }
   } else if (options.auto_settings) {
     ChooseFromSample(cameras, models, background, &options, &summary);
