@@ -456,6 +456,7 @@ bool ReadTiffSamples(TIFF* tiff, int cols, int rows, int spp, int bytes_each, cv
   const int chunk_spp = planar ? 1 : spp;
   const std::size_t pixel_bytes = static_cast<std::size_t>(spp) * bytes_each;
   const std::size_t chunk_pixel_bytes = static_cast<std::size_t>(chunk_spp) * bytes_each;
+  CHUTELAB_CHECK(spp >= 1 && spp <= CV_CN_MAX, "TIFF samples per pixel");
   out->create(rows, cols, CV_MAKETYPE(bytes_each == 2 ? CV_16U : CV_8U, spp));
   // Copies a decoded block (x0, y0, w x h px, `stride` bytes a row) of plane `plane`.
   auto place = [&](const std::uint8_t* block, std::size_t stride, int x0, int y0, int w, int h,
@@ -541,6 +542,13 @@ cv::Mat ReadTiffDirectory(TIFF* tiff, const std::string& name, const std::string
       rows_u > static_cast<std::uint32_t>(std::numeric_limits<int>::max()) || spp < 1) {
     throw InputError(fmt::format("{}: cannot decode image (size {}x{} px, {} samples)", name,
                                  cols_u, rows_u, spp));
+  }
+  // Grey or RGB with a few extra samples (alpha); more than a Mat's channels can hold is a
+  // damaged header (found by fuzz_image: 46766 planar samples a pixel).
+  if (spp > 16) {
+    throw InputError(fmt::format(
+        "{}: cannot decode image ({} samples a pixel; grey or RGB(A), at most 16, are read)", name,
+        spp));
   }
   const int cols = static_cast<int>(cols_u), rows = static_cast<int>(rows_u);
   CheckAllocatable(name, cols, rows, std::max(spp, 4), bits == 16 ? 2 : 1);

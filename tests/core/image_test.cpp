@@ -228,6 +228,19 @@ TEST_F(ImageTest, MinIsWhiteTiffIsInvertedAndAGreyBmpIsAccepted) {
   EXPECT_EQ(grey.at<std::uint8_t>(0, 1), 200);
 }
 
+// fuzz_image's finding (a planar TIFF claiming 46766 samples a pixel overran the buffer that
+// a Mat of wrapped-around channel count gave): a one-line refusal.
+TEST_F(ImageTest, TiffWithMoreSamplesAPixelThanAMatHoldsIsRefused) {
+  const std::string path =
+      std::string(CHUTELAB_SOURCE_DIR) + "/tests/fuzz/seeds/image/finding_46766_samples.tif";
+  try {
+    ReadImage(path);
+    ADD_FAILURE() << "read";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("46766 samples a pixel"), std::string::npos) << e.what();
+  }
+}
+
 TEST_F(ImageTest, TiffHeaderClaimingTenToTheTwelvePixelsIsACleanError) {
   const std::string path = Path("huge.tif");
   std::ofstream(path, std::ios::binary) << MinimalTiff(1000000, 1000000, 1, "abcd");
