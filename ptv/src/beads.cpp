@@ -911,4 +911,11 @@ double BedSurface::HeightAt(double x, double y) const {
   return Median(it->second);
 }
 
+bool BedSurface::RefusesPair(const Eigen::Vector3d& world, bool behind_bead, double max_depth_m,
+                             double diameter_m) const {
+  const double height = HeightAt(world.x(), world.y());
+  if (!std::isfinite(height)) return behind_bead;
+  return world.z() < height - max_depth_m || (behind_bead && world.z() > height + diameter_m);
+}
+
 }  // namespace chutelab::ptv

@@ -548,9 +548,8 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
       for (int i = 0; i < n; ++i) {
         // A pair explained only by a bead in the third camera needs the bed known there.
         const auto below = [&](const Match3D& m) {
-          if (m.camera_count != 2) return false;
-          const double height = surface.HeightAt(m.world.x(), m.world.y());
-          return m.world.z() < height - depth || (m.behind_bead && !std::isfinite(height));
+          return m.camera_count == 2 &&
+                 surface.RefusesPair(m.world, m.behind_bead, depth, options.beads.diameter_m);
         };
         const auto end = std::remove_if(matched[i].begin(), matched[i].end(), below);
         summary.pairs_below_surface += matched[i].end() - end;

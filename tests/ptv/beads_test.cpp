@@ -393,5 +393,26 @@ TEST(BedSurface, MedianHeightPerCellAndNoneWithoutEvidence) {
   EXPECT_TRUE(std::isnan(surface.HeightAt(std::nan(""), 0.0)));
 }
 
+// A pair is refused more than 2 d under the surface, behind a bead where the bed is unknown, and
+// behind a bead more than 1 d above the surface (nothing there hides a tracer); kept otherwise.
+TEST(BedSurface, RefusesPairsUnderTheBedAndBehindBeadsAboveIt) {
+  constexpr double d = 0.003;
+  BedSurface surface(0.006);
+  for (const double z : {0.020, 0.021, 0.022}) surface.Add({0.001, 0.002, z});  // surface 21 mm
+  const auto refused = [&](double z, bool behind) {
+    return surface.RefusesPair({0.002, 0.003, z}, behind, 2 * d, d);
+  };
+  EXPECT_FALSE(refused(0.021, false));
+  EXPECT_FALSE(refused(0.021, true));
+  EXPECT_FALSE(refused(0.016, true));    // 1.7 d under: a tracer in the second layer
+  EXPECT_TRUE(refused(0.014, false));    // 2.3 d under: hidden from every camera
+  EXPECT_FALSE(refused(0.0235, true));   // 0.8 d above: the top layer's own roughness
+  EXPECT_TRUE(refused(0.0245, true));    // 1.2 d above, "behind a bead": no bead is there
+  EXPECT_FALSE(refused(0.0245, false));  // out of the third camera's view: kept
+  // Where no triplet tells the bed, only the behind-a-bead explanation is refused.
+  EXPECT_FALSE(surface.RefusesPair({0.05, 0.05, 0.0}, false, 2 * d, d));
+  EXPECT_TRUE(surface.RefusesPair({0.05, 0.05, 0.0}, true, 2 * d, d));
+}
+
 }  // namespace
 }  // namespace chutelab::ptv

@@ -143,6 +143,12 @@ class BedSurface {
   void Add(const Eigen::Vector3d& world);
   // The median Z of the triplets in the cell holding (x, y); NaN with fewer than three.
   double HeightAt(double x, double y) const;
+  // Whether a pair's point at `world` (two cameras see it) is two images that do not belong
+  // together, given the bed around it: more than `max_depth_m` below the surface (beads hide it
+  // from every camera), or missing from the third camera only `behind_bead` where the bed is
+  // unknown, or more than `diameter_m` above it (nothing lies above the top layer to hide it).
+  bool RefusesPair(const Eigen::Vector3d& world, bool behind_bead, double max_depth_m,
+                   double diameter_m) const;
 
  private:
   std::pair<long, long> Cell(double x, double y) const;
