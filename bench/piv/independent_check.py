@@ -5,6 +5,16 @@
     bench/piv/independent_check.py build/apps/chutelab OUTDIR noise [PEER_DIR]
     bench/piv/independent_check.py build/apps/chutelab OUTDIR clipped [PEER_DIR]
     bench/piv/independent_check.py build/apps/chutelab OUTDIR jpeg
+    bench/piv/independent_check.py build/apps/chutelab OUTDIR large [PEER_DIR]
+
+The `large` mode (issue 34's large displacements; 800 x 400 px) renders three flows, each clean
+(1 % noise) and with 20 % noise (of the brightest particle's peak) and 20 % of image A's
+particles lost out of the sheet: a Lamb-Oseen vortex (peak 12 px at r = 80 px) in a 15 px
+stream (peak 27 px, mean 16 px); a uniform (35, -6) px shift; potential flow past a staggered
+pair of cylinders (radius 40 px, centres (200, 110) and (300, 290) px, free stream 13.5 px:
+mean 13.4 px, peak 27.3 px at the flanks, gradients to 0.3 px/px within a window of the walls),
+no particles inside them, scored on the nodes farther than 12 px from a wall (their final
+window wholly in the flow). Nodes one final window inside the image.
 
 The `jpeg` mode writes the sweep's pairs as grey JPEG (Pillow) at qualities 95, 85 and 75 beside
 the lossless TIFF, and gives the RMS error and bias of each (issue 32: what JPEG's compression
@@ -42,7 +52,9 @@ SIZE, D, PPP, SS = 256, 2.5, 0.05, 8
 
 
 def render(points, peaks, size):
-    image = np.zeros((size, size))
+    """size: side of a square image, or (height, width)."""
+    h, w = (size, size) if np.isscalar(size) else size
+    image = np.zeros((h, w))
     offsets = (np.arange(SS) + 0.5) / SS - 0.5  # sub-sample positions inside a pixel
     reach = 3
     for (x, y), peak in zip(points, peaks):
@@ -54,8 +66,8 @@ def render(points, peaks, size):
         gx = np.exp(-8 * sx**2 / D**2).reshape(len(cols), SS).mean(axis=1)
         gy = np.exp(-8 * sy**2 / D**2).reshape(len(rows), SS).mean(axis=1)
         spot = peak * np.outer(gy, gx)
-        inside_r = (rows >= 0) & (rows < size)
-        inside_c = (cols >= 0) & (cols < size)
+        inside_r = (rows >= 0) & (rows < h)
+        inside_c = (cols >= 0) & (cols < w)
         if inside_r.any() and inside_c.any():
             image[np.ix_(rows[inside_r], cols[inside_c])] += spot[np.ix_(inside_r, inside_c)]
     return image
@@ -211,11 +223,133 @@ def jpeg_main(chutelab, out):
               f"{e[:, 1].mean():+.4f} | {np.sqrt((big**2).sum(axis=1).mean()):.4f} |")
 
 
+# Two cylinders across the stream: each a doublet in the free stream U (the superposition is not
+# the exact two-cylinder flow, but an analytic field with the same speeds and gradients).
+CYLINDERS, RADIUS, STREAM, WIDE = ((200.0, 110.0), (300.0, 290.0)), 40.0, 13.5, (400, 800)
+
+
+def cylinders_flow(x, y):
+    u = np.full_like(x, STREAM, dtype=float)
+    v = np.zeros_like(u)
+    for cx, cy in CYLINDERS:
+        dx, dy = x - cx, y - cy
+        r4 = np.maximum((dx**2 + dy**2) ** 2, 1e-9)
+        u -= STREAM * RADIUS**2 * (dx**2 - dy**2) / r4
+        v -= STREAM * RADIUS**2 * 2 * dx * dy / r4
+    return np.stack([u, v], axis=-1)
+
+
+def outside_cylinders(x, y, clearance):
+    return np.all([np.hypot(x - cx, y - cy) > RADIUS + clearance for cx, cy in CYLINDERS], axis=0)
+
+
+def vortex_flow(x, y):
+    """A Lamb-Oseen vortex (peak 12 px at r = 80 px) in a 15 px stream: peak 27 px, no walls."""
+    a, peak, r0 = 1.25643, 12.0, 80.0
+    dx, dy = x - 400.0, y - 200.0
+    r2 = np.maximum(dx**2 + dy**2, 1e-12)
+    omega = peak * (1 + 0.5 / a) * r0 * -np.expm1(-a * r2 / r0**2) / r2
+    return np.stack([15.0 - omega * dy, omega * dx], axis=-1)
+
+
+def shift_flow(x, y):
+    return np.stack([np.full_like(x, 35.0), np.full_like(x, -6.0)], axis=-1)
+
+
+def wide_pair(seed, noise, loss, flow, walls):
+    """walls: no particles inside the cylinders."""
+    rng = np.random.default_rng(seed)
+    h, w = WIDE
+    margin = 45.0
+    inside = lambda p: outside_cylinders(p[:, 0], p[:, 1], 0.0) if walls else np.ones(len(p), bool)
+    spread = lambda n: np.stack([rng.uniform(-margin, w + margin, n),
+                                 rng.uniform(-margin, h + margin, n)], 1)
+    mid = spread(rng.poisson(PPP * (w + 2 * margin) * (h + 2 * margin)))
+    mid = mid[inside(mid)]
+    disp = flow(mid[:, 0], mid[:, 1])
+    a, b = mid - 0.5 * disp, mid + 0.5 * disp
+    # Loss: that share of A's particles is not in B; as many new ones appear in B elsewhere.
+    lost = rng.uniform(size=len(mid)) < loss
+    fresh = spread(lost.sum())
+    fresh = fresh[inside(fresh)]
+    fresh = fresh + 0.5 * flow(fresh[:, 0], fresh[:, 1])
+    peaks = np.exp(-2 * rng.uniform(-1, 1, len(mid)) ** 2)
+    ia = render(a, peaks, WIDE)
+    ib = render(np.concatenate([b[~lost], fresh]),
+                np.concatenate([peaks[~lost], np.exp(-2 * rng.uniform(-1, 1, len(fresh)) ** 2)]),
+                WIDE)
+    brightest = render(np.array([[5.0, 5.0]]), np.array([1.0]), 11).max()
+    scale = 0.8 * 255 / brightest
+    to8 = lambda image: np.clip(np.round(image * scale + rng.normal(0, noise * 0.8 * 255,
+                                                                    image.shape)),
+                                0, 255).astype(np.uint8)
+    return to8(ia), to8(ib)
+
+
+def wide_errors(path, flow, walls, peer=False):
+    h, w = WIDE
+    rows = np.loadtxt(path, comments="#", delimiter=None if peer else ",",
+                      skiprows=0 if peer else 1)
+    x, y, u, v = rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3]
+    candidates = [(x, y, u, v)]
+    if peer:  # y up from the bottom row, v negated, labels at w/2 or w/2 - 1/2
+        y = y.min() + y.max() - y
+        candidates = [(x - o, y - o, u, -v) for o in (0.0, 0.5)]
+    best = None
+    for x, y, u, v in candidates:
+        keep = (x >= 16) & (x <= w - 17) & (y >= 16) & (y <= h - 17)
+        if walls:
+            keep &= outside_cylinders(x, y, 12)
+        t = flow(x[keep], y[keep])
+        e = np.stack([u[keep] - t[:, 0], v[keep] - t[:, 1]], axis=1)
+        if best is None or (e**2).sum(axis=1).mean() < (best**2).sum(axis=1).mean():
+            best = e
+    return best
+
+
+def large_main(chutelab, out, peer):
+    import os
+    print("| case (3 pairs, 800 x 400 px) | chutelab RMS px | off > 1 px | "
+          "openpiv-python RMS px | off > 1 px |\n|---|---|---|---|---|")
+    cases = [("vortex in a stream, peak 27 px, 1 % noise", vortex_flow, False, 0.01, 0.0),
+             ("vortex in a stream, 20 % noise, 20 % loss", vortex_flow, False, 0.2, 0.2),
+             ("uniform (35, -6) px, 1 % noise", shift_flow, False, 0.01, 0.0),
+             ("uniform (35, -6) px, 20 % noise, 20 % loss", shift_flow, False, 0.2, 0.2),
+             ("two cylinders, peak 27 px, 1 % noise", cylinders_flow, True, 0.01, 0.0),
+             ("two cylinders, 20 % noise, 20 % loss", cylinders_flow, True, 0.2, 0.2)]
+    for c, (name, flow, walls, noise, loss) in enumerate(cases):
+        ours, theirs = [], []
+        for seed in range(3):
+            a, b = wide_pair(80 + 10 * c + seed, noise, loss, flow, walls)
+            stem = f"large{c}{seed}"
+            write_tiff(out / f"{stem}_a.tif", a)
+            write_tiff(out / f"{stem}_b.tif", b)
+            subprocess.run([chutelab, "-q", "piv", str(out / f"{stem}_a.tif"),
+                            str(out / f"{stem}_b.tif"), "--out", str(out / f"{stem}.h5"),
+                            "--csv", str(out / f"{stem}.csv"), "--threads", "1"], check=True)
+            ours.append(wide_errors(out / f"{stem}.csv", flow, walls))
+            if peer:
+                env = dict(os.environ, OPENPIV_SRC=peer, OMP_NUM_THREADS="1")
+                subprocess.run(["/usr/bin/python3", f"{peer}/run_windef.py", str(out),
+                                f"{stem}_a.tif", f"{stem}_b.tif", str(out), stem, "32,16",
+                                "16,0"], check=True, env=env, capture_output=True)
+                theirs.append(wide_errors(out / f"OpenPIV_results_16_{stem}" /
+                                          "field_A0000.txt", flow, walls, peer=True))
+        stat = lambda es: (np.sqrt((np.concatenate(es) ** 2).sum(axis=1).mean()),
+                           100 * np.mean(np.hypot(*np.concatenate(es).T) > 1.0))
+        o = stat(ours)
+        t = f"{stat(theirs)[0]:.4f} | {stat(theirs)[1]:.2f} %" if peer else " | "
+        print(f"| {name} | {o[0]:.4f} | {o[1]:.2f} % | {t} |")
+
+
 def main():
     chutelab, out = sys.argv[1], Path(sys.argv[2])
     out.mkdir(parents=True, exist_ok=True)
     if len(sys.argv) > 3 and sys.argv[3] == "jpeg":
         jpeg_main(chutelab, out)
+        return
+    if len(sys.argv) > 3 and sys.argv[3] == "large":
+        large_main(chutelab, out, sys.argv[4] if len(sys.argv) > 4 else None)
         return
     if len(sys.argv) > 3 and sys.argv[3] == "noise":
         noise_main(chutelab, out, sys.argv[4] if len(sys.argv) > 4 else None)

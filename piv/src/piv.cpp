@@ -561,7 +561,9 @@ class Processor {
     const auto start = Clock::now();
     PivOptions coarse = options_;
     coarse.passes = {{first.window, 0.0, 1}};
-    coarse.initial_search = false;
+    // The coarse level runs its own search on images halved again, and so on while the images
+    // hold a window: each level holds about twice the displacement of the one above it
+    // (a 35 px shift with 32 px windows needs two) at a quarter of its cost.
     cv::Mat small_mask;
     if (!mask_.empty()) {  // a half-resolution pixel is flow if all four of its pixels are
       small_mask = cv::Mat(height_ / 2, width_ / 2, CV_8UC1);
@@ -581,7 +583,9 @@ class Processor {
       *a = Downsample(fa);
       *b = Downsample(fb);
     };
-    const PivField field = Processor(source_.count(), load, coarse, small_mask, nullptr, {}).Run();
+    PivSummary coarse_summary;
+    const PivField field =
+        Processor(source_.count(), load, coarse, small_mask, &coarse_summary, {}).Run();
     // Back to full-resolution pixels: a half-resolution window starting at s covers pixels
     // [2 s, 2 s + 2 w), centred at 2 s + w - 1/2; displacements double.
     Grid grid;
@@ -618,6 +622,7 @@ class Processor {
     if (summary_) {
       summary_->search_run = true;
       summary_->search_used = predictor.has_value();
+      summary_->search_levels = predictor ? 1 + coarse_summary.search_levels : 0;
       summary_->search_max_px = largest;
       summary_->search_share = share;
     }
@@ -821,7 +826,10 @@ std::string PivSummary::BriefReport() const {
         "initial search: largest displacement {:.1f} px, {:.1f} % beyond a third of the first "
         "window: {}\n",
         search_max_px, 100.0 * search_share,
-        search_used ? "used as the first pass's predictor" : "not needed");
+        search_used ? fmt::format("used as the first pass's predictor ({} level{}, images "
+                                  "downsampled {}x)",
+                                  search_levels, search_levels > 1 ? "s" : "", 1 << search_levels)
+                    : "not needed");
   }
   text += fmt::format(
       "{}; {:.3f} s (search {:.3f}, prepare {:.3f}, predictor {:.3f}, deform {:.3f}, correlate "

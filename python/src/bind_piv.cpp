@@ -81,6 +81,7 @@ py::dict SummaryDict(const piv::PivSummary& summary) {
   d["converged"] = summary.converged;
   d["search_run"] = summary.search_run;
   d["search_used"] = summary.search_used;
+  d["search_levels"] = summary.search_levels;
   d["search_max_px"] = summary.search_max_px;
   d["search_share"] = summary.search_share;
   d["seconds"] = seconds;

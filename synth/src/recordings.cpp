@@ -80,6 +80,8 @@ AnalyticPivOptions AnalyticPivOptions::FromConfig(const ConfigNode& node) {
   image.Get("bead_diameter_max_px", &o.granular.diameter_max_px);
   image.Get("particle_diameter_px", &o.particles.diameter_px);
   image.Get("particle_density_ppp", &o.particles.density_ppp);
+  image.Get("out_of_plane_loss", &o.particles.out_of_plane_loss);
+  image.GetEnum("sheet", &o.particles.sheet, kSheetProfileNames);
   o.granular.width = o.particles.width;
   o.granular.height = o.particles.height;
   o.granular.bit_depth = o.particles.bit_depth;

@@ -228,6 +228,54 @@ TEST(HardCasesTest, LargeUniformShiftsWithTheDefaultScheme) {
   }
 }
 
+// Beyond what one search level holds (a third of twice the 32 px window): the search runs its
+// own search on images halved again (issue 34, item 2).
+TEST(HardCasesTest, ShiftBeyondOneSearchLevelUsesTwo) {
+  synth::ParticleImageOptions options;
+  options.width = 512;
+  options.seed = 47;
+  const auto flow = synth::AnalyticFlow::Uniform(35.0, -6.0);
+  const auto pair = synth::RenderParticlePair(options, flow);
+  PivSummary summary;
+  const PivField field = ProcessPair(pair.a, pair.b, PivOptions{}, {}, &summary);
+  const auto e = ErrorAgainst(field, flow, 512, 256, 32);
+  EXPECT_EQ(summary.search_levels, 2);
+  EXPECT_LE(e.rms, 0.02);
+  EXPECT_EQ(e.beyond_1px, 0);
+}
+
+// Issue 34's large displacements with the defaults: a Lamb-Oseen vortex (peak 12 px at 80 px) in
+// a 15 px stream, 27 px at its peak, on 800 x 400 px; clean, and with 20 % noise and 20 % of the
+// particles lost out of the sheet (three pairs: the bound is a share of about 3300 vectors). The
+// sheet is a top hat, so loss is particles leaving; in a Gaussian sheet every particle's
+// brightness also changes between the images (bench/RESULTS.md: 0.33 px there).
+TEST(HardCasesTest, VortexInAStreamWithA27PixelPeak) {
+  auto flow = synth::AnalyticFlow::LambOseen(400.0, 200.0, 12.0, 80.0);
+  flow.u_px = 15.0;
+  for (const bool noisy : {false, true}) {
+    double sum2 = 0.0;
+    int nodes = 0, beyond = 0;
+    for (int k = 0; k < (noisy ? 3 : 1); ++k) {
+      synth::ParticleImageOptions options;
+      options.width = 800;
+      options.height = 400;
+      options.noise_std = noisy ? 0.2 : 0.01;
+      options.out_of_plane_loss = noisy ? 0.2 : 0.0;
+      options.seed = 60 + k + (noisy ? 10 : 0);
+      const auto pair = synth::RenderParticlePair(options, flow);
+      const auto e = ErrorAgainst(ProcessPair(pair.a, pair.b, PivOptions{}), flow, 800, 400, 16);
+      sum2 += e.rms * e.rms * e.nodes;
+      nodes += e.nodes;
+      beyond += e.beyond_1px;
+    }
+    const double rms = std::sqrt(sum2 / nodes);
+    const double share = static_cast<double>(beyond) / nodes;
+    RecordProperty(noisy ? "noisy_rms_px" : "clean_rms_px", std::to_string(rms));
+    EXPECT_LE(rms, noisy ? 0.3 : 0.2) << (noisy ? "20 % noise and loss" : "clean");
+    EXPECT_LE(share, noisy ? 0.005 : 0.002) << (noisy ? "20 % noise and loss" : "clean");
+  }
+}
+
 // A flow reversing sign with displacements beyond a quarter of the first window: linear shear
 // u = 0.1 (y - 127.5), from -12.8 px at the top to +12.8 px at the bottom, with the default
 // options (initial search on): the search's field, if used, must not confuse the two signs.

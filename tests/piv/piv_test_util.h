@@ -15,6 +15,7 @@ struct FieldError {
   double bias_v = 0.0;
   double max_error = 0.0;
   double outlier_fraction = 0.0;  // |e| > 0.5 px
+  int beyond_1px = 0;             // nodes with |e| > 1 px
   int nodes = 0;
 };
 
@@ -38,6 +39,7 @@ inline FieldError ErrorAgainst(const PivField& field, const synth::AnalyticFlow&
       sv += dv;
       e.max_error = std::max(e.max_error, norm);
       outliers += norm > 0.5;
+      e.beyond_1px += norm > 1.0;
       ++e.nodes;
     }
   }

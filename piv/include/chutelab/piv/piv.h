@@ -59,9 +59,11 @@ struct PivOptions {
   // downsampled 2x2, so it spans twice the pixels and sees half the displacement. When at least
   // 5 % of its valid vectors exceed a third of the first window, its field is the first pass's
   // predictor; otherwise it is dropped (nothing changes; the first pass alone is accurate up to
-  // about a third of its window). Finds displacements up to about a third of twice
-  // the first window (20 px with the default 32 px); costs about a sixteenth of the first
-  // pass's correlations.
+  // about a third of its window). The search runs the same search before itself, on images
+  // halved again, as long as they hold the window: a pyramid that holds about a third of the
+  // window times 2^levels (the default 32 px: 21 px with one level, 43 px with two, ...; a
+  // 1-MP pair has four), each level used only when the one below needs it. Costs about a
+  // twelfth of the first pass's correlations.
   bool initial_search = true;
   ValidationOptions validation;
   // Windows whose share of flow pixels (mask != 0) is below this are kInvalid.
@@ -109,6 +111,7 @@ struct PivSummary {
   bool converged = false;    // the last pass met tolerance_px
   bool search_run = false;   // the initial search ran (enabled and the images large enough)
   bool search_used = false;  // its field was the first pass's predictor
+  int search_levels = 0;     // levels used (1: half resolution; 2: that level had its own, ...)
   double search_max_px = 0;  // the largest displacement among its valid vectors
   double search_share = 0;   // share of its valid vectors beyond a third of the first window
   StageSeconds seconds;
