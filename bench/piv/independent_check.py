@@ -14,7 +14,8 @@ stream (peak 27 px, mean 16 px); a uniform (35, -6) px shift; potential flow pas
 pair of cylinders (radius 40 px, centres (200, 110) and (300, 290) px, free stream 13.5 px:
 mean 13.4 px, peak 27.3 px at the flanks, gradients to 0.3 px/px within a window of the walls),
 no particles inside them, scored on the nodes farther than 12 px from a wall (their final
-window wholly in the flow). Nodes one final window inside the image.
+window wholly in the flow), and again with chutelab given the cylinders' mask. Nodes one final
+window inside the image.
 
 The `jpeg` mode writes the sweep's pairs as grey JPEG (Pillow) at qualities 95, 85 and 75 beside
 the lossless TIFF, and gives the RMS error and bias of each (issue 32: what JPEG's compression
@@ -317,7 +318,14 @@ def large_main(chutelab, out, peer):
              ("uniform (35, -6) px, 20 % noise, 20 % loss", shift_flow, False, 0.2, 0.2),
              ("two cylinders, peak 27 px, 1 % noise", cylinders_flow, True, 0.01, 0.0),
              ("two cylinders, 20 % noise, 20 % loss", cylinders_flow, True, 0.2, 0.2)]
+    # The cylinders again with chutelab given their mask (openpiv-python's rows unchanged).
+    y, x = np.mgrid[0:WIDE[0], 0:WIDE[1]].astype(float)
+    write_tiff(out / "cylinders_mask.tif", (255 * outside_cylinders(x, y, 0.0)).astype(np.uint8))
+    cases += [(name + ", chutelab masked", flow, "masked", noise, loss)
+              for name, flow, _, noise, loss in cases[4:]]
     for c, (name, flow, walls, noise, loss) in enumerate(cases):
+        mask = ["--mask", str(out / "cylinders_mask.tif")] if walls == "masked" else []
+        c = c if walls != "masked" else c - 2  # the same images as the unmasked rows
         ours, theirs = [], []
         for seed in range(3):
             a, b = wide_pair(80 + 10 * c + seed, noise, loss, flow, walls)
@@ -326,15 +334,16 @@ def large_main(chutelab, out, peer):
             write_tiff(out / f"{stem}_b.tif", b)
             subprocess.run([chutelab, "-q", "piv", str(out / f"{stem}_a.tif"),
                             str(out / f"{stem}_b.tif"), "--out", str(out / f"{stem}.h5"),
-                            "--csv", str(out / f"{stem}.csv"), "--threads", "1"], check=True)
-            ours.append(wide_errors(out / f"{stem}.csv", flow, walls))
+                            "--csv", str(out / f"{stem}.csv"), "--threads", "1"] + mask,
+                           check=True)
+            ours.append(wide_errors(out / f"{stem}.csv", flow, bool(walls)))
             if peer:
                 env = dict(os.environ, OPENPIV_SRC=peer, OMP_NUM_THREADS="1")
                 subprocess.run(["/usr/bin/python3", f"{peer}/run_windef.py", str(out),
                                 f"{stem}_a.tif", f"{stem}_b.tif", str(out), stem, "32,16",
                                 "16,0"], check=True, env=env, capture_output=True)
                 theirs.append(wide_errors(out / f"OpenPIV_results_16_{stem}" /
-                                          "field_A0000.txt", flow, walls, peer=True))
+                                          "field_A0000.txt", flow, bool(walls), peer=True))
         stat = lambda es: (np.sqrt((np.concatenate(es) ** 2).sum(axis=1).mean()),
                            100 * np.mean(np.hypot(*np.concatenate(es).T) > 1.0))
         o = stat(ours)

@@ -175,8 +175,16 @@ GridField PredictorFrom(const NodeField& nodes, const Grid& grid, bool smooth) {
             if (ii < 0 || jj < 0 || ii >= nodes.nx || jj >= nodes.ny) continue;
             const std::size_t q = static_cast<std::size_t>(jj) * nodes.nx + ii;
             if (!known[q]) continue;
-            su += field.u[q];
-            sv += field.v[q];
+            // Continued linearly from the next known node beyond q, where there is one.
+            const int i2 = ii + di, j2 = jj + dj;
+            const std::size_t q2 = static_cast<std::size_t>(j2) * nodes.nx + i2;
+            if (i2 >= 0 && j2 >= 0 && i2 < nodes.nx && j2 < nodes.ny && known[q2]) {
+              su += 2.0 * field.u[q] - field.u[q2];
+              sv += 2.0 * field.v[q] - field.v[q2];
+            } else {
+              su += field.u[q];
+              sv += field.v[q];
+            }
             ++m;
           }
         }
