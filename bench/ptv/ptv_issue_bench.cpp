@@ -5,9 +5,13 @@
 // 12-frame cut with the bounds (tests/ptv/defaults_test.cpp). focal_px 2600 confines the box to
 // about 350 x 310 px of each frame: issue 35's sequence, 0.008 particles/px where they are.
 //
-//   ptv_issue_bench [frames=30] [tracers=800] [focal_px=5200]
+//   ptv_issue_bench [frames=30] [tracers=800] [focal_px=5200] [keep]
+//
+// `keep` leaves each recording (cam1..3/%05d.tif, cam1..3.yaml) in the temporary folder printed,
+// for timing the whole `chutelab ptv` command on it.
 #include <cstdio>
 #include <cstdlib>
+#include <string>
 
 #include "issue_score.h"
 
@@ -17,6 +21,7 @@ int main(int argc, char** argv) {
   if (argc > 1) o.frames = std::atoi(argv[1]);
   if (argc > 2) o.tracers = std::atoi(argv[2]);
   if (argc > 3) o.focal_px = std::atof(argv[3]);
+  o.keep_files = argc > 4 && std::string(argv[4]) == "keep";
   const Figures plain = RunDefaults(o, "unclipped");
   o.peak = 510;
   const Figures clipped = RunDefaults(o, "clipped");

@@ -528,59 +528,149 @@ std::vector<Match3D> Matcher::MatchOnce(std::span<const std::vector<Particle2D>>
 namespace {
 
 // Median Gaussian radius of the detected peaks: ln(signal) across a sampled Gaussian peak has
-// second difference -1 / sigma^2 per axis. 0 if too few peaks can tell.
+// second difference -1 / sigma^2 per axis. Clipped peaks tell it from their flanks instead: two
+// unclipped pixels on one side of the centre x0, at d1 and d2, differ in ln(signal) by
+// ((d2 - x0)^2 - (d1 - x0)^2) / (2 sigma^2). 0 if too few peaks can tell.
 double EstimateSigma(const ForegroundView& view, std::span<const Particle2D> particles) {
   const cv::Mat none;
   const cv::Mat& background = view.background ? *view.background : none;
   auto at = [&](int c, int r) { return SignalAt(*view.image, background, *view.detection, c, r); };
-  std::vector<double> sigmas;
+  auto clipped = [&](int c, int r) { return IsClipped(*view.image, *view.detection, c, r); };
+  std::vector<double> sigmas, flanks;
   for (const Particle2D& p : particles) {
     const int c = static_cast<int>(std::lround(p.x)), r = static_cast<int>(std::lround(p.y));
-    const float b = at(c, r), a = at(c - 1, r), e = at(c + 1, r), u = at(c, r - 1),
-                d = at(c, r + 1);
-    if (!(a > 0 && b > 0 && e > 0 && u > 0 && d > 0)) continue;
-    const double dx = std::log(a) - 2.0 * std::log(b) + std::log(e);
-    const double dy = std::log(u) - 2.0 * std::log(b) + std::log(d);
-    if (dx < 0 && dy < 0) sigmas.push_back(std::sqrt(-2.0 / (dx + dy)));
+    if (!clipped(c, r) && !clipped(c - 1, r) && !clipped(c + 1, r) && !clipped(c, r - 1) &&
+        !clipped(c, r + 1)) {
+      const float b = at(c, r), a = at(c - 1, r), e = at(c + 1, r), u = at(c, r - 1),
+                  d = at(c, r + 1);
+      if (!(a > 0 && b > 0 && e > 0 && u > 0 && d > 0)) continue;
+      const double dx = std::log(a) - 2.0 * std::log(b) + std::log(e);
+      const double dy = std::log(u) - 2.0 * std::log(b) + std::log(d);
+      if (dx < 0 && dy < 0) sigmas.push_back(std::sqrt(-2.0 / (dx + dy)));
+      continue;
+    }
+    if (sigmas.size() >= 5) continue;  // the unclipped estimate will do
+    for (int axis = 0; axis < 2; ++axis) {
+      const double x0 = axis == 0 ? p.x - c : p.y - r;
+      for (int side : {-1, 1}) {
+        const int c1 = axis == 0 ? c + side : c, r1 = axis == 0 ? r : r + side;
+        const int c2 = axis == 0 ? c + 2 * side : c, r2 = axis == 0 ? r : r + 2 * side;
+        if (clipped(c1, r1) || clipped(c2, r2)) continue;
+        const float s1 = at(c1, r1), s2 = at(c2, r2);
+        if (!(s2 > 0 && s1 > s2)) continue;
+        const double d1 = side - x0, d2 = 2 * side - x0;
+        const double sq = (d2 * d2 - d1 * d1) / (2 * (std::log(s1) - std::log(s2)));
+        if (sq > 0) flanks.push_back(std::sqrt(sq));
+      }
+    }
   }
-  if (sigmas.size() < 5) return 0;
-  auto middle = sigmas.begin() + sigmas.size() / 2;
-  std::nth_element(sigmas.begin(), middle, sigmas.end());
-  return *middle;
+  std::vector<double>& use = sigmas.size() >= 5 ? sigmas : flanks;
+  if (use.size() < 5) return 0;
+  auto middle = use.begin() + use.size() / 2;
+  std::nth_element(use.begin(), middle, use.end());
+  // The samples are pixel integrals: a Gaussian of radius s sampled so has about s^2 + 1/12 px^2,
+  // and the models are pixel-integrated (issue 35's clipped sequence: ghosts 0.57 -> 0.47 %).
+  return std::sqrt(std::max(0.09, *middle * *middle - 1.0 / 12));
+}
+
+// Pixel-integrated unit Gaussian of radius sigma centred at x0, over pixels x0 - kReach ... at
+// integer positions first, first + 1, ...: e[k], and its derivative in x0.
+template <int kSide>
+void PixelProfile(int first, double x0, double sigma, double* e, double* de) {
+  const double s = std::sqrt(2.0) * sigma;
+  for (int k = 0; k < kSide; ++k) {
+    const double up = (first + k - x0 + 0.5) / s, um = (first + k - x0 - 0.5) / s;
+    e[k] = 0.5 * (std::erf(up) - std::erf(um));
+    de[k] = -(std::exp(-up * up) - std::exp(-um * um)) / (std::sqrt(std::numbers::pi) * s);
+  }
 }
 
 // Removes from `residual` (a copy of the view's frame) a pixel-integrated Gaussian image of
 // radius sigma centred at `at`, its amplitude the least-squares fit to the frame's signal over
 // the 3x3 pixels around the centre. The residual keeps the frame's type and polarity, so
-// detection reads it as it read the frame.
+// detection reads it as it read the frame. Where the frame is clipped around the centre, those
+// pixels say nothing of the amplitude: amplitude and centre are fitted to the unclipped pixels
+// within 2 px (a projected centre off by 0.1 px leaves a dipole on a peak twice full scale that
+// detection takes for particles), and the subtracted model clears the clipped pixels it covers.
+// A true particle's projection lies within the accepted triplet residual (about 0.1 px) of its
+// image; a fit that moves it further is pulled by a neighbour's image (or fits a ghost onto a
+// real particle), and the projected centre is kept. Issue 35's clipped sequence: 1 px loses
+// 0.3 % of the unclipped run's yield, 0.1 px 0.25 % of the clipped one's, 0.25 px neither.
+constexpr double kMaxRefitShiftPx = 0.25;
+
 template <class T>
 void SubtractParticle(const ForegroundView& view, const Eigen::Vector2d& at, double sigma,
                       cv::Mat* residual) {
   const int cx = static_cast<int>(std::lround(at.x())), cy = static_cast<int>(std::lround(at.y()));
-  constexpr int kReach = 3;
+  constexpr int kReach = 3, kSide = 2 * kReach + 1;
   const cv::Mat& image = *view.image;
   if (!(cx >= -kReach && cy >= -kReach && cx < image.cols + kReach && cy < image.rows + kReach)) {
     return;
   }
   const cv::Mat none;
   const cv::Mat& background = view.background ? *view.background : none;
-  const double s = std::sqrt(2.0) * sigma;
-  double gx[2 * kReach + 1], gy[2 * kReach + 1];
-  for (int k = -kReach; k <= kReach; ++k) {
-    const double ox = cx + k - at.x(), oy = cy + k - at.y();
-    gx[k + kReach] = 0.5 * (std::erf((ox + 0.5) / s) - std::erf((ox - 0.5) / s));
-    gy[k + kReach] = 0.5 * (std::erf((oy + 0.5) / s) - std::erf((oy - 0.5) / s));
-  }
+  auto signal = [&](int c, int r) { return SignalAt(image, background, *view.detection, c, r); };
+  auto clipped = [&](int c, int r) { return IsClipped(image, *view.detection, c, r); };
+  double gx[kSide], gy[kSide], dgx[kSide], dgy[kSide];
+  Eigen::Vector2d centre = at;
+  PixelProfile<kSide>(cx - kReach, centre.x(), sigma, gx, dgx);
+  PixelProfile<kSide>(cy - kReach, centre.y(), sigma, gy, dgy);
+  bool any_clipped = false;
   double sg = 0, gg = 0;
   for (int dr = -1; dr <= 1; ++dr) {
     for (int dc = -1; dc <= 1; ++dc) {
       const double g = gx[dc + kReach] * gy[dr + kReach];
-      sg += SignalAt(image, background, *view.detection, cx + dc, cy + dr) * g;
+      sg += signal(cx + dc, cy + dr) * g;
       gg += g * g;
+      any_clipped = any_clipped || clipped(cx + dc, cy + dr);
     }
   }
-  if (!(gg > 0) || !(sg > 0)) return;
-  const double amplitude = sg / gg;
+  double amplitude = gg > 0 ? sg / gg : 0;
+  if (any_clipped) {
+    // The amplitude on the unclipped pixels within 2 px at the projected centre, then
+    // Gauss-Newton in (amplitude, x0, y0) over the same pixels.
+    constexpr int kFit = 2;
+    bool use[2 * kFit + 1][2 * kFit + 1];
+    double s0 = 0, g0 = 0;
+    for (int dr = -kFit; dr <= kFit; ++dr) {
+      for (int dc = -kFit; dc <= kFit; ++dc) {
+        use[dr + kFit][dc + kFit] = !clipped(cx + dc, cy + dr);
+        if (!use[dr + kFit][dc + kFit]) continue;
+        const double g = gx[dc + kReach] * gy[dr + kReach];
+        s0 += signal(cx + dc, cy + dr) * g;
+        g0 += g * g;
+      }
+    }
+    Eigen::Vector3d p(g0 > 0 ? s0 / g0 : 0, centre.x(), centre.y());
+    for (int iter = 0; iter < 6 && p[0] > 0; ++iter) {
+      PixelProfile<kSide>(cx - kReach, p[1], sigma, gx, dgx);
+      PixelProfile<kSide>(cy - kReach, p[2], sigma, gy, dgy);
+      Eigen::Matrix3d jtj = Eigen::Matrix3d::Zero();
+      Eigen::Vector3d jtr = Eigen::Vector3d::Zero();
+      for (int dr = -kFit; dr <= kFit; ++dr) {
+        for (int dc = -kFit; dc <= kFit; ++dc) {
+          if (!use[dr + kFit][dc + kFit]) continue;
+          const int i = dc + kReach, j = dr + kReach;
+          const Eigen::Vector3d d(gx[i] * gy[j], p[0] * dgx[i] * gy[j], p[0] * gx[i] * dgy[j]);
+          jtj += d * d.transpose();
+          jtr += d * (signal(cx + dc, cy + dr) - p[0] * gx[i] * gy[j]);
+        }
+      }
+      const Eigen::Vector3d step = jtj.ldlt().solve(jtr);
+      if (!step.allFinite()) break;
+      p += step;
+      if (step.tail<2>().norm() < 1e-3) break;
+    }
+    // A fit that fails or moves too far keeps the 3x3 amplitude: a subtraction in doubt removes
+    // too little rather than a neighbour (the flank amplitude there: ghosts 0.47 -> 0.60 %).
+    if (p.allFinite() && p[0] > 0 && (p.tail<2>() - at).norm() <= kMaxRefitShiftPx) {
+      amplitude = p[0];
+      centre = p.tail<2>();
+    }
+    PixelProfile<kSide>(cx - kReach, centre.x(), sigma, gx, dgx);
+    PixelProfile<kSide>(cy - kReach, centre.y(), sigma, gy, dgy);
+  }
+  if (!(amplitude > 0)) return;
   const double sign = view.detection->polarity == Polarity::kDark ? 1.0 : -1.0;
   constexpr double kMax = std::numeric_limits<T>::max();
   for (int dr = -kReach; dr <= kReach; ++dr) {
@@ -598,8 +688,8 @@ void SubtractParticle(const ForegroundView& view, const Eigen::Vector2d& at, dou
 
 // Joint intensity fit in one camera: the frame's signal around the particles is modelled as the
 // sum of pixel-integrated Gaussians of radius sigma centred at `at`, with non-negative integrated
-// intensities, found by projected coordinate descent (a fixed number of sweeps). Particles with
-// use[m] == 0, or whose centre falls outside the image, get 0.
+// intensities, found by projected coordinate descent (a fixed number of sweeps) over the
+// unclipped pixels. Particles with use[m] == 0, or whose centre falls outside the image, get 0.
 void FitIntensities(const ForegroundView& view, std::span<const Eigen::Vector2d> at,
                     std::span<const char> use, double sigma, std::vector<float>* intensity) {
   constexpr int kReach = 3, kSide = 2 * kReach + 1, kArea = kSide * kSide;
@@ -630,7 +720,9 @@ void FitIntensities(const ForegroundView& view, std::span<const Eigen::Vector2d>
     for (int r = 0; r < kSide; ++r) {
       for (int c = 0; c < kSide; ++c) {
         const int x = f.x0 + c, y = f.y0 + r;
-        const bool in = x >= 0 && y >= 0 && x < image.cols && y < image.rows;
+        // A clipped pixel says nothing of the intensity.
+        const bool in = x >= 0 && y >= 0 && x < image.cols && y < image.rows &&
+                        !IsClipped(image, *view.detection, x, y);
         const double g = in ? gx[c] * gy[r] : 0.0;
         f.g[r * kSide + c] = static_cast<float>(g);
         gg += g * g;

@@ -730,6 +730,17 @@ float SignalAt(const cv::Mat& image, const cv::Mat& background, const DetectionO
   return s > 0.f ? s : 0.f;
 }
 
+bool IsClipped(const cv::Mat& image, const DetectionOptions& options, int x, int y) {
+  if (y < 0 || x < 0 || y >= image.rows || x >= image.cols) return false;
+  const bool eight = image.depth() == CV_8U;
+  const double v = eight ? image.ptr<std::uint8_t>(y)[x] : image.ptr<std::uint16_t>(y)[x];
+  if (options.polarity == Polarity::kDark) return v <= 0;
+  const double full_scale = eight ? 255 : 65535;
+  const double saturation =
+      options.saturation_level > 0 ? std::min(full_scale, options.saturation_level) : full_scale;
+  return v >= saturation;
+}
+
 cv::Mat EstimateBackground(const std::vector<cv::Mat>& frames, BackgroundMethod method,
                            Polarity polarity) {
   if (method == BackgroundMethod::kNone) return {};

@@ -18,10 +18,6 @@ namespace {
 // yield against 0.992 for one pass; at 0.008 ppp where the particles are (26 %, issue 35's
 // sequence) 0.989 against 0.952; a sparse 0.001 ppp (4 %) keeps one pass and its speed.
 constexpr double kOverlapShareForIpr = 0.1;
-// Above this share of clipped peaks the reconstruction is not chosen: it subtracts unclipped
-// particle models, and on clipped images that leaves rings that become ghosts (issue 35:
-// yield 0.609 against 0.883 for one pass).
-constexpr double kClippedShareForIpr = 0.2;
 constexpr int kDensityTilePx = 32;
 // A band is widened to 1 px when it would admit a false candidate in fewer than one band in
 // four: the wider band then costs almost no ambiguity and holds imperfect calibrations
@@ -230,20 +226,15 @@ void ChooseMatching(const SceneMeasurement& m, const std::set<std::string>& give
     }
   }
   if (!given.count("correspondence.ipr_passes")) {
+    // Clipped peaks do not refuse it: its particle models are fitted on the unclipped flanks.
     const bool dense = m.overlap_share >= kOverlapShareForIpr;
-    const bool clipped = m.clipped_share > kClippedShareForIpr;
-    o->ipr_passes = dense && !clipped ? 4 : 0;
-    std::string why = fmt::format(
-        "{:.1f} % of the particles with an overlapping image {} {:.0f} % ({:.4f} particles/px "
-        "where they are, {:.4f} over the frame)",
-        100 * m.overlap_share, dense ? ">=" : "<", 100 * kOverlapShareForIpr, m.local_ppp, m.ppp);
-    if (dense && clipped) {
-      why += fmt::format(
-          "; not with {:.0f} % clipped peaks (the reconstruction's particle models "
-          "are unclipped)",
-          100 * m.clipped_share);
-    }
-    log->push_back({"correspondence.ipr_passes", std::to_string(o->ipr_passes), why});
+    o->ipr_passes = dense ? 4 : 0;
+    log->push_back(
+        {"correspondence.ipr_passes", std::to_string(o->ipr_passes),
+         fmt::format("{:.1f} % of the particles with an overlapping image {} {:.0f} % ({:.4f} "
+                     "particles/px where they are, {:.4f} over the frame)",
+                     100 * m.overlap_share, dense ? ">=" : "<", 100 * kOverlapShareForIpr,
+                     m.local_ppp, m.ppp)});
   }
   if (!given.count("correspondence.keep_pairs")) {
     o->keep_pairs = true;

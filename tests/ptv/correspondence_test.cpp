@@ -306,6 +306,37 @@ TEST(Correspondence, IterativeGhostControlOptionsAreChecked) {
   EXPECT_FALSE(o.IsValid(&why));
 }
 
+// Hard case: the reconstruction on frames saturated over half their width (a lamp's reflection)
+// and on frames saturated everywhere: finite particles, the unsaturated half's found, and at
+// most a few from a white frame.
+TEST(Correspondence, IterativeReconstructionOnSaturatedFrames) {
+  const cv::Size size(256, 256);
+  const Rig rig = MakeRig(kLo, kHi, size);
+  Scene scene = MakeScene(rig, static_cast<int>(0.01 * size.area()), 21);
+  CorrespondenceOptions options;
+  options.keep_pairs = true;
+  options.ipr_passes = 4;
+  const Matcher matcher(rig.pointers(), options);
+  const std::vector<Match3D> clean = matcher.Match(scene.detected, nullptr, scene.views);
+  for (int c = 0; c < 3; ++c) {
+    scene.frames[c].image.colRange(size.width / 2, size.width).setTo(255);
+    scene.detected[c] = DetectParticles(scene.frames[c].image, scene.detection);
+  }
+  const std::vector<Match3D> half = matcher.Match(scene.detected, nullptr, scene.views);
+  EXPECT_GT(half.size(), clean.size() / 4) << half.size() << " of " << clean.size();
+  EXPECT_LT(half.size(), clean.size());
+  for (const Match3D& m : half) EXPECT_TRUE(m.world.allFinite());
+  for (int c = 0; c < 3; ++c) {
+    scene.frames[c].image.setTo(255);
+    scene.detected[c] = DetectParticles(scene.frames[c].image, scene.detection);
+  }
+  const std::vector<Match3D> white = matcher.Match(scene.detected, nullptr, scene.views);
+  std::printf("particles: clean %zu, half saturated %zu, white %zu\n", clean.size(), half.size(),
+              white.size());
+  for (const Match3D& m : white) EXPECT_TRUE(m.world.allFinite());
+  EXPECT_LE(white.size(), 4u) << white.size();
+}
+
 TEST(Correspondence, OccludedAndMaskedParticlesNeedPairs) {
   const cv::Size size(256, 256);
   const Rig rig = MakeRig(kLo, kHi, size);

@@ -36,8 +36,9 @@ TEST(Defaults, IssueSequenceUnclippedAndClipped) {
 // the seeding is 0.001 particles/px over the frame but about 0.008 where the particles are. The
 // density is read where the particles are, the iterative reconstruction chosen from it, and the
 // issue's bounds hold: yield >= 0.985, ghosts <= 0.5 %, >= 98 % of true tracks >= 90 % complete,
-// wrong links <= 1 %. With clipped peaks the reconstruction is not chosen (its particle models
-// are unclipped; the issue's clipped bound needs them clipped, not built yet).
+// wrong links <= 1 %. With every peak clipped (2 x full scale) the reconstruction is chosen too,
+// its particle models fitted on the unclipped flanks: yield within 0.01 of the unclipped run and
+// >= 95 % of the true tracks >= 90 % complete.
 TEST(Defaults, DenseWhereTheParticlesAreChoosesTheReconstruction) {
   testing::IssueSceneOptions o;
   o.frames = 12;
@@ -51,7 +52,12 @@ TEST(Defaults, DenseWhereTheParticlesAreChoosesTheReconstruction) {
   EXPECT_LE(plain.wrong_links, 0.01) << "measured " << plain.wrong_links;
   o.peak = 510;
   const testing::Figures clipped = testing::RunDefaults(o, "confined_clipped");
-  EXPECT_EQ(clipped.summary.used.correspondence.ipr_passes, 0);
+  EXPECT_GE(clipped.summary.measured.clipped_share, 0.9);
+  EXPECT_GT(clipped.summary.used.correspondence.ipr_passes, 0);
+  EXPECT_GE(clipped.yield, plain.yield - 0.01)
+      << "measured " << clipped.yield << ", unclipped " << plain.yield;
+  EXPECT_GE(clipped.complete, 0.95) << "measured " << clipped.complete;
+  EXPECT_LE(clipped.wrong_links, 0.01) << "measured " << clipped.wrong_links;
 }
 
 }  // namespace

@@ -40,6 +40,7 @@ struct IssueSceneOptions {
   // Focal length at 1024 px wide: 5200 fills most of the frame with the box (issue 14); 2600
   // confines it to about 350 x 310 px, eight times denser there (issue 35).
   double focal_px = 5200;
+  bool keep_files = false;  // RunDefaults leaves the frames and cameras for a command to time
 };
 
 inline IssueScene WriteIssueScene(const std::string& dir, const IssueSceneOptions& o) {

@@ -73,7 +73,7 @@ inline Figures RunDefaults(const IssueSceneOptions& scene_options, const std::st
     measured[frame[i]].emplace_back(x[i], y[i], z[i]);
     cameras_of[frame[i]].push_back(seen_by[i]);
   }
-  std::array<double, 4> sq_by{}, n_by{};
+  std::array<double, 4> sq_by{}, n_by{}, ghosts_by{};
   std::vector<double> errors;
   std::vector<const calibration::CameraModel*> models;
   for (const auto& m : scene.models) models.push_back(m.get());
@@ -118,6 +118,7 @@ inline Figures RunDefaults(const IssueSceneOptions& scene_options, const std::st
         }
       }
     }
+    for (std::size_t i = 0; i < ours.size(); ++i) ghosts_by[cameras_of[f][i]] += !used_ours[i];
     truth_n += static_cast<std::int64_t>(now.positions.size());
     all += static_cast<std::int64_t>(ours.size());
   }
@@ -129,11 +130,11 @@ inline Figures RunDefaults(const IssueSceneOptions& scene_options, const std::st
   if (!errors.empty()) {
     std::printf(
         "  position error: triplets rms %.1f um (%g), pairs rms %.1f um (%g); p50 %.1f, "
-        "p95 %.1f, p99 %.1f, max %.1f um\n",
+        "p95 %.1f, p99 %.1f, max %.1f um; ghosts %g triplets, %g pairs\n",
         1e6 * std::sqrt(sq_by[3] / std::max(n_by[3], 1.0)), n_by[3],
         1e6 * std::sqrt(sq_by[2] / std::max(n_by[2], 1.0)), n_by[2],
         1e6 * errors[errors.size() / 2], 1e6 * errors[errors.size() * 95 / 100],
-        1e6 * errors[errors.size() * 99 / 100], 1e6 * errors.back());
+        1e6 * errors[errors.size() * 99 / 100], 1e6 * errors.back(), ghosts_by[3], ghosts_by[2]);
   }
   // Centroid noise: RMS per axis of the 2-D centres (every detection within 0.5 px of a true
   // image, as in correspondence_test) against the exact projections, with the detection
@@ -204,7 +205,11 @@ inline Figures RunDefaults(const IssueSceneOptions& scene_options, const std::st
       name.c_str(), fig.yield, fig.ghosts, 1e6 * fig.rms_m, 1e6 * fig.expected_m,
       fig.centre_noise_px, fig.rms_m / fig.expected_m, static_cast<long long>(fig.pairs),
       fig.complete, long_truth, fig.wrong_links);
-  fs::remove_all(dir);
+  if (scene_options.keep_files) {
+    std::printf("  frames and cameras kept in %s\n", dir.c_str());
+  } else {
+    fs::remove_all(dir);
+  }
   return fig;
 }
 

@@ -99,6 +99,10 @@ void DetectParticles(const cv::Mat& image, const DetectionOptions& options,
 float SignalAt(const cv::Mat& image, const cv::Mat& background, const DetectionOptions& options,
                double x, double y);
 
+// Whether the pixel at (x, y) of a CV_8UC1 or CV_16UC1 frame is clipped: at the saturation level
+// (or full scale) for bright particles, at 0 for dark ones. False outside the image.
+bool IsClipped(const cv::Mat& image, const DetectionOptions& options, int x, int y);
+
 // Per-pixel minimum (bright particles) / maximum (dark particles) or median over `frames`, all of
 // the same size and type; the result has their type. kNone returns an empty Mat.
 cv::Mat EstimateBackground(const std::vector<cv::Mat>& frames, BackgroundMethod method,
