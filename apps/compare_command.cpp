@@ -47,13 +47,16 @@ void Run(const chutelab::app::CommonOptions& common, const CompareArgs& args) {
           "--no-figures)");
     }
   }
-  std::filesystem::create_directories(args.out);
-  app::WriteEffectiveConfig(config, (std::filesystem::path(args.out) / "validation").string());
-  const compare::ReportFiles files = compare::WriteReport(result, args.out, report);
+  // The report, its figures, summary.json and the config are one set: staged, then put in place.
+  StagedFolder staged(args.out);
+  app::WriteEffectiveConfig(config, (std::filesystem::path(staged.path()) / "validation").string());
+  const compare::ReportFiles files = compare::WriteReport(result, staged.path(), report);
+  staged.Commit(files.members);
+  const std::filesystem::path out(args.out);
   spdlog::info("compare: {} rate(s), shift {:.4g} m; verdict {}", result.rates.size(),
                result.shift_m, result.verdict);
-  spdlog::info("compare: report {} ({} figures), numbers {}", files.html, files.figures.size(),
-               files.summary);
+  spdlog::info("compare: report {} ({} figures), numbers {}", (out / "report.html").string(),
+               files.figures.size(), (out / "summary.json").string());
   if (args.check && !result.pass) throw app::CheckFailed("compare: verdict " + result.verdict);
 }
 

@@ -1,4 +1,5 @@
-// chutelab render: synthetic recordings with exact truth (synth/recordings.h).
+// chutelab render: synthetic recordings with exact truth (synth/recordings.h). Each is written
+// as one set: staged inside --out and moved into place when whole (core StagedFolder).
 //   chutelab render piv --out DIR [--config render.yaml]      PIV image pairs + truth.csv
 //   chutelab render tracers --rig rig.yaml --out DIR          3-camera tracer frames + truth
 //   chutelab render plates --rig rig.yaml --out DIR           dot plates at several heights
@@ -24,8 +25,10 @@ void RenderPiv(const RenderArgs& args) {
   const auto options = synth::AnalyticPivOptions::FromConfig(config.Root().Child("render_piv"));
   config.CheckUnknownKeys();
   const OutputFolderClaim claim(args.out, {args.common->config_path});
-  synth::RecordAnalyticPiv(options, args.out);
-  WriteEffectiveConfig(config, args.out + "/render_piv");
+  StagedFolder staged(args.out);
+  synth::RecordAnalyticPiv(options, staged.path());
+  WriteEffectiveConfig(config, staged.path() + "/render_piv");
+  staged.Commit();
   spdlog::info("wrote {} {} image pairs and truth.csv to {}", options.pairs,
                EnumToString(synth::kSurfaceKindNames, options.kind), args.out);
 }
@@ -37,8 +40,10 @@ void RenderTracers(const RenderArgs& args) {
       synth::TracerRecordingOptions::FromConfig(config.Root().Child("render_tracers"));
   config.CheckUnknownKeys();
   const OutputFolderClaim claim(args.out, {args.common->config_path, args.rig});
-  synth::RecordTracers(options, rig, args.out);
-  WriteEffectiveConfig(config, args.out + "/render_tracers");
+  StagedFolder staged(args.out);
+  synth::RecordTracers(options, rig, staged.path());
+  WriteEffectiveConfig(config, staged.path() + "/render_tracers");
+  staged.Commit();
   spdlog::info("wrote {} frames for {} cameras to {}", options.set.frames, rig.size(), args.out);
 }
 
@@ -51,8 +56,10 @@ void RenderPlates(const RenderArgs& args) {
       synth::PlateRecordingOptions::FromConfig(config.Root().Child("render_plates"));
   config.CheckUnknownKeys();
   const OutputFolderClaim claim(args.out, {args.common->config_path, args.rig});
-  synth::RecordPlates(options, rig, args.out);
-  WriteEffectiveConfig(config, args.out + "/render_plates");
+  StagedFolder staged(args.out);
+  synth::RecordPlates(options, rig, staged.path());
+  WriteEffectiveConfig(config, staged.path() + "/render_plates");
+  staged.Commit();
   spdlog::info("wrote {} plate images for {} cameras to {}", options.heights_m.size() * rig.size(),
                rig.size(), args.out);
 }
@@ -63,10 +70,16 @@ void RenderDem(const RenderArgs& args) {
   config.CheckUnknownKeys();
   const OutputFolderClaim claim(
       args.out, {args.common->config_path, args.run, options.piv.rig, options.ptv.rig});
-  for (const std::string& line : synth::RecordDem(options, args.run, args.out)) {
+  StagedFolder staged(args.out);
+  const std::vector<std::string> lines = synth::RecordDem(options, args.run, staged.path());
+  WriteEffectiveConfig(config, staged.path() + "/render_dem");
+  staged.Commit();
+  for (std::string line : lines) {  // they name the staging folder
+    for (std::size_t at; (at = line.find(staged.path())) != std::string::npos;) {
+      line.replace(at, staged.path().size(), args.out);
+    }
     spdlog::info("{}", line);
   }
-  WriteEffectiveConfig(config, args.out + "/render_dem");
 }
 
 // A subcommand with --out, and --rig or --run when `input` names one.

@@ -422,7 +422,11 @@ ReportFiles WriteReport(const CompareResult& r, const std::string& out_dir,
   // Only figures this run drew are embedded: the folder may hold an earlier run's, or files
   // someone put there, under the same names.
   const fs::path figure_dir = fs::path(out_dir) / "figures";
-  for (const Figure& f : figures) fs::remove(figure_dir / f.file);
+  files.members = {"summary.json", "report.html"};
+  for (const Figure& f : figures) {
+    fs::remove(figure_dir / f.file);
+    files.members.push_back(std::string("figures/") + f.file);
+  }
   std::string figure_note;
   if (options.script.empty()) {
     figure_note = "Figures not drawn (--no-figures, or report_figures.py not found).";

@@ -5,6 +5,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <chrono>
@@ -13,6 +14,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <thread>
 
 #include "chutelab/core/error.h"
@@ -321,6 +323,52 @@ OutputFolderClaim::OutputFolderClaim(const std::string& folder,
 }
 
 OutputFolderClaim::~OutputFolderClaim() = default;
+
+StagedFolder::StagedFolder(const std::string& folder)
+    : folder_(folder), staging_((fs::path(folder) / ".staging").string()) {
+  std::error_code ec;
+  fs::remove_all(staging_, ec);  // a killed run's
+  if (ec) throw IoError(fmt::format("{}: cannot remove: {}", staging_, ec.message()));
+  fs::create_directories(staging_, ec);
+  if (ec) throw IoError(fmt::format("{}: cannot create folder: {}", staging_, ec.message()));
+}
+
+StagedFolder::~StagedFolder() {
+  std::error_code ec;
+  fs::remove_all(staging_, ec);
+}
+
+void StagedFolder::Commit(const std::vector<std::string>& members) {
+  if (StopRequested()) throw Cancelled();  // a stop during the last steps is not swallowed
+  std::vector<fs::path> images, others;
+  std::error_code ec;
+  for (auto it = fs::recursive_directory_iterator(staging_, ec);
+       !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
+    if (!it->is_regular_file()) continue;
+    const std::string ext = it->path().extension().string();
+    const bool image = ext == ".png" || ext == ".tif" || ext == ".tiff" || ext == ".bmp";
+    (image ? images : others).push_back(it->path());
+  }
+  if (ec) throw IoError(fmt::format("{}: cannot list: {}", staging_, ec.message()));
+  std::sort(images.begin(), images.end());
+  std::sort(others.begin(), others.end());
+  images.insert(images.end(), others.begin(), others.end());
+  std::set<std::string> folders, moved;
+  for (const fs::path& from : images) {
+    const fs::path relative = fs::relative(from, staging_);
+    moved.insert(relative.lexically_normal().string());
+    const fs::path to = fs::path(folder_) / relative;
+    fs::create_directories(to.parent_path(), ec);
+    if (!ec) fs::rename(from, to, ec);
+    if (ec) throw IoError(fmt::format("{}: cannot put in place: {}", to.string(), ec.message()));
+    folders.insert(to.parent_path().string());
+  }
+  for (const std::string& member : members) {
+    if (moved.count(fs::path(member).lexically_normal().string())) continue;
+    fs::remove(fs::path(folder_) / member, ec);
+  }
+  for (const std::string& f : folders) SyncPath(f, true);
+}
 
 void InstallStopHandlers() {
   struct sigaction action {};

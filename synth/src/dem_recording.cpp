@@ -11,6 +11,7 @@
 #include "chutelab/core/error.h"
 #include "chutelab/core/image.h"
 #include "chutelab/core/output.h"
+#include "chutelab/core/progress.h"
 #include "chutelab/core/text_table.h"
 #include "chutelab/dem/run_file.h"
 #include "chutelab/dem/scene.h"
@@ -78,6 +79,8 @@ std::string RecordDemPiv(const H5File& file, const dem::RunInfo& run, const dem:
   internal::MakeFolder(out);
   std::vector<std::vector<double>> visible_rows;
   for (std::size_t k = 0; k < chosen.size(); ++k) {
+    ReportProgress({}, {"render dem: piv pairs", static_cast<std::int64_t>(k),
+                        static_cast<std::int64_t>(chosen.size()), ""});
     const std::vector<Sphere> beads = SpheresOf(dem::ReadSnapshot(file, chosen[k].name));
     const PivPair pair = RenderPivPair(renderer, beads, piv.dt_s, piv.render.seed + 2 * k);
     WriteImage(fmt::format("{}/frame_{:05d}.png", out, 2 * k), pair.a);
@@ -278,6 +281,7 @@ std::string RecordDemBeads(const H5File& file, const dem::RunInfo& run,
   const double t0 = run.views.front().time_s;
   double diameter = 0;
   for (int f = 0; f < options.frames; ++f) {
+    ReportProgress({}, {"render dem: bead frames", f, options.frames, ""});
     const dem::Snapshot view =
         dem::ReadSnapshot(file, run.views[static_cast<std::size_t>(f)].name, "views");
     std::vector<Sphere> beads = SpheresOf(view);

@@ -11,6 +11,7 @@
 #include "chutelab/core/frames.h"
 #include "chutelab/core/image.h"
 #include "chutelab/core/output.h"
+#include "chutelab/core/progress.h"
 #include "chutelab/core/text_table.h"
 
 namespace chutelab::synth {
@@ -93,6 +94,7 @@ void RecordAnalyticPiv(const AnalyticPivOptions& options, const std::string& out
   ParticleImageOptions particles = options.particles;
   GranularSurfaceOptions granular = options.granular;
   for (int pair = 0; pair < options.pairs; ++pair) {
+    ReportProgress({}, {"render piv", pair, options.pairs, ""});  // stops at SIGINT/SIGTERM
     particles.seed = granular.seed = static_cast<std::uint64_t>(options.seed + pair);
     const ImagePair images = options.kind == SurfaceKind::kGranular
                                  ? RenderGranularSurfacePair(granular, options.flow)
@@ -143,6 +145,8 @@ void WriteTracerSequence(const std::vector<RigCamera>& rig, const std::vector<Fr
     internal::MakeFolder(folder);
     std::vector<std::vector<double>> pixel_rows;
     for (std::size_t f = 0; f < frames.size(); ++f) {
+      ReportProgress({}, {"render tracers", static_cast<std::int64_t>(f),
+                          static_cast<std::int64_t>(frames.size()), ""});
       const FrameTruth& now = frames[f];
       const RenderedFrame rendered = RenderTracerFrame(camera, now.positions, now.ids, image,
                                                        static_cast<std::uint64_t>(f * 7919 + c));
@@ -236,6 +240,8 @@ void RecordPlates(const PlateRecordingOptions& options, const std::vector<RigCam
     const PinholeCamera& camera = rig[c].camera;
     internal::MakeFolder(out + "/" + camera.name);
     for (std::size_t h = 0; h < heights.size(); ++h) {
+      ReportProgress({}, {"render plates", static_cast<std::int64_t>(h),
+                          static_cast<std::int64_t>(heights.size()), ""});
       render.seed = static_cast<unsigned>(101 * c + h + 1);
       const DotPlateImage image = RenderDotPlate(camera, options.plate, heights[h], render);
       WriteImage(fmt::format("{}/{}/plate_{}.png", out, camera.name, h), image.image);

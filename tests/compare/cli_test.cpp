@@ -117,6 +117,43 @@ TEST(CompareCli, NeitherTheConfigNorTheOldFolderChoosesWhatTheReportRunsOrShows)
 #endif
 }
 
+// Issue 31 row 6: a report whose HTML cannot be written (a file-size limit between the sizes
+// of summary.json and of the HTML with its figures) leaves the old report and the old
+// summary.json together, not a new summary beside the old report, and nothing staged.
+TEST(CompareCli, AReportThatCannotBeWrittenLeavesTheOldSetTogether) {
+#ifndef CHUTELAB_EXE
+  CHUTELAB_REQUIRE(false, "the chutelab executable (not part of this build)");
+#else
+  const fs::path dir = FreshDir("chutelab_compare_set");
+  testing::WriteRate((dir / "products").string(), 0);
+  std::ofstream(dir / "a.yaml") << kOneRateConfig;
+  std::string other = kOneRateConfig;  // another station: another summary
+  other.replace(other.find("0.1025"), 6, "0.0775");
+  std::ofstream(dir / "b.yaml") << other;
+  const std::string inputs =
+      " --inputs " + (dir / "products").string() + " --out " + (dir / "report").string();
+  ASSERT_EQ(RunCli("--config " + (dir / "a.yaml").string() + inputs, dir / "a.log"), 0)
+      << testing::SlurpFile(dir / "a.log");
+  const std::string summary = testing::SlurpFile(dir / "report/summary.json");
+  const std::string html = testing::SlurpFile(dir / "report/report.html");
+  const std::size_t limit = 96 * 1024;
+  ASSERT_LT(summary.size() + 4096, limit);
+  ASSERT_GT(html.size(), limit) << "the figures are needed to make the HTML the larger file";
+  // dash's ulimit -f counts 512-byte blocks; SIGXFSZ ignored, so the write fails with EFBIG.
+  const std::string command = "trap '' XFSZ; ulimit -f " + std::to_string(limit / 512) + "; " +
+                              std::string(CHUTELAB_EXE) + " -q compare --config " +
+                              (dir / "b.yaml").string() + inputs + " > " +
+                              (dir / "b.log").string() + " 2>&1";
+  const int status = std::system(command.c_str());
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 2) << testing::SlurpFile(dir / "b.log");
+  EXPECT_TRUE(testing::SlurpFile(dir / "report/summary.json") == summary)
+      << "a new summary.json beside the old report";
+  EXPECT_TRUE(testing::SlurpFile(dir / "report/report.html") == html);
+  EXPECT_FALSE(fs::exists(dir / "report/.staging"));
+#endif
+}
+
 // The paper's four-rate set, committed in data_samples/paper/ (issue 20): its report
 // regenerates in under a minute, passes, finds the streamwise shift within 2 mm of the truth
 // (0: both sides are the same chute frame) and opens in Chromium with every figure.

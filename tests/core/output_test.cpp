@@ -273,6 +273,38 @@ TEST(OutputFolderClaim, AFileOrAnInputIsRefusedAndANewFolderIsCreatedAndLocked) 
   EXPECT_FALSE(fs::exists(dir / "new" / ".deeper.lock"));
 }
 
+// Issue 31 row 6: a folder's set staged and put in place whole, or not at all.
+TEST(StagedFolder, CommitPutsTheSetInPlaceAndAnUncommittedOneLeavesTheOldSet) {
+  const fs::path dir = Folder("staged");
+  WriteFileAtomically((dir / "truth.csv").string(), "old truth");
+  WriteFileAtomically((dir / "frame_0.png").string(), "old frame");
+  WriteFileAtomically((dir / "fig.png").string(), "old figure");
+  {  // failed or stopped: nothing of the new set appears
+    const StagedFolder staged(dir.string());
+    WriteFileAtomically(staged.path() + "/truth.csv", "new truth");
+    WriteFileAtomically(staged.path() + "/frame_1.png", "new frame");
+  }
+  EXPECT_EQ(Names(dir), (std::vector<std::string>{"fig.png", "frame_0.png", "truth.csv"}));
+  EXPECT_EQ(Slurp(dir / "truth.csv"), "old truth");
+  {  // a stop before the commit moves nothing
+    StagedFolder staged(dir.string());
+    WriteFileAtomically(staged.path() + "/truth.csv", "new truth");
+    RequestStopForTesting(SIGTERM);
+    EXPECT_THROW(staged.Commit(), Cancelled);
+    RequestStopForTesting(0);
+  }
+  EXPECT_EQ(Slurp(dir / "truth.csv"), "old truth");
+  StagedFolder staged(dir.string());
+  fs::create_directories(staged.path() + "/cam1");
+  WriteFileAtomically(staged.path() + "/cam1/00000.png", "new cam1 frame");
+  WriteFileAtomically(staged.path() + "/truth.csv", "new truth");
+  staged.Commit({"fig.png", "truth.csv"});  // fig.png belongs to the set but was not drawn
+  EXPECT_EQ(Slurp(dir / "truth.csv"), "new truth");
+  EXPECT_EQ(Slurp(dir / "cam1" / "00000.png"), "new cam1 frame");
+  EXPECT_FALSE(fs::exists(dir / "fig.png"));
+  EXPECT_EQ(Slurp(dir / "frame_0.png"), "old frame");  // not a member: left
+}
+
 TEST(StopFlag, ReportProgressStopsOnceASignalWasCaught) {
   RequestStopForTesting(SIGTERM);
   EXPECT_TRUE(StopRequested());

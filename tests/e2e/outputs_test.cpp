@@ -495,6 +495,29 @@ TEST(DiskFull, EveryWritingCommandFailsWithOneLineAndKeepsTheOldProduct) {
     EXPECT_TRUE(Slurp(dir / job.name) == old) << "the old product was changed";
     EXPECT_FALSE(HasTemporary(dir, job.name));
   }
+  // A render set (issue 31 row 6): small frames that fit under the limit and a truth table that
+  // does not. The old frames and truth stay as they were, no new frame beside them (before:
+  // three new pairs beside the old truth), nothing staged left.
+  const fs::path pairs = dir / "pairs";
+  std::vector<std::string> render = {"render", "piv", "--out", pairs.string()};
+  for (const char* set : {"render_piv.image.width=64", "render_piv.image.height=64",
+                          "render_piv.truth_step_px=0.5", "render_piv.pairs=2"}) {
+    render.insert(render.end(), {"--set", set});
+  }
+  ASSERT_EQ(RunCli(render, dir / "old.log").code, 0) << Slurp(dir / "old.log");
+  const std::string truth = Slurp(pairs / "truth.csv"), frame = Slurp(pairs / "frame_00000.png");
+  ASSERT_GT(truth.size(), 32768u);
+  ASSERT_LT(frame.size(), 32768u);
+  std::vector<std::string> bigger = render;
+  bigger.back() = "render_piv.pairs=3";
+  const Result full = RunWithFileLimit(bigger, dir / "full.log", 32768);
+  EXPECT_EQ(full.code, 2) << full.log;
+  EXPECT_EQ(Lines(full.log), 1) << full.log;
+  EXPECT_NE(full.log.find("truth.csv"), std::string::npos) << full.log;
+  EXPECT_TRUE(Slurp(pairs / "truth.csv") == truth);
+  EXPECT_TRUE(Slurp(pairs / "frame_00000.png") == frame);
+  EXPECT_FALSE(fs::exists(pairs / "frame_00005.png"));
+  EXPECT_FALSE(fs::exists(pairs / ".staging"));
 }
 
 // ---- SIGTERM (row 15) --------------------------------------------------------------------------
@@ -518,6 +541,43 @@ TEST(Sigterm, PivStopsWithoutTouchingTheOldProduct) {
     EXPECT_TRUE(Slurp(out) == old) << "out was changed";
   }
   EXPECT_FALSE(HasTemporary(dir, "field.h5")) << "a temporary left behind";
+}
+
+// Issue 31 rows 6 and 12e: render stops at SIGTERM at the next frame (it ran to the end), and
+// its set is staged, so the folder keeps the old frames and truth, not new frames beside them.
+TEST(Sigterm, RenderStopsAndLeavesTheOldSetWhole) {
+  const fs::path dir = Folder("term_render");
+  const fs::path out = dir / "pairs";
+  auto args = [&](int pairs, const std::string& seed) {
+    return std::vector<std::string>{"render", "piv",
+                                    "--out",  out.string(),
+                                    "--set",  "render_piv.pairs=" + std::to_string(pairs),
+                                    "--set",  "render_piv.image.seed=" + seed};
+  };
+  ASSERT_EQ(RunCli(args(2, "1"), dir / "old.log").code, 0) << Slurp(dir / "old.log");
+  const std::string truth = Slurp(out / "truth.csv"), frame = Slurp(out / "frame_00000.png");
+  const pid_t pid = Start(args(400, "7"), dir / "term.log");
+  ASSERT_TRUE(WaitFor(pid, [&] { return fs::exists(out / ".staging" / "frame_00003.png"); }))
+      << Slurp(dir / "term.log");
+  ::kill(pid, SIGTERM);
+  const int code = Wait(pid);
+  const std::string log = Slurp(dir / "term.log");
+  EXPECT_EQ(code, 128 + SIGTERM) << log;
+  EXPECT_NE(log.find("stopped by SIGTERM"), std::string::npos) << log;
+  EXPECT_TRUE(Slurp(out / "truth.csv") == truth) << "the old truth was changed";
+  EXPECT_NE(Slurp(out / "render_piv.config.yaml").find("pairs: 2"), std::string::npos);
+  EXPECT_TRUE(Slurp(out / "frame_00000.png") == frame) << "an old frame was changed";
+  EXPECT_FALSE(fs::exists(out / "frame_00004.png")) << "a new frame beside the old set";
+  EXPECT_FALSE(fs::exists(out / ".staging")) << "the staging folder was left";
+  // A killed run's staging folder is removed by the next run, and the new set replaces the old.
+  fs::create_directories(out / ".staging");
+  std::ofstream(out / ".staging" / "frame_00009.png") << "left by a killed run";
+  ASSERT_EQ(RunCli(args(3, "7"), dir / "new.log").code, 0) << Slurp(dir / "new.log");
+  EXPECT_NE(Slurp(out / "render_piv.config.yaml").find("pairs: 3"), std::string::npos);
+  EXPECT_FALSE(Slurp(out / "frame_00000.png") == frame);
+  EXPECT_TRUE(fs::exists(out / "frame_00005.png"));
+  EXPECT_FALSE(fs::exists(out / "frame_00009.png"));
+  EXPECT_FALSE(fs::exists(out / ".staging"));
 }
 
 TEST(Sigterm, DemWritesACheckpointAndLeavesTheOldProduct) {

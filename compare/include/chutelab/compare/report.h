@@ -29,6 +29,9 @@ struct ReportOptions {
 struct ReportFiles {
   std::string html, summary;
   std::vector<std::string> figures;
+  // Every file a report can hold, relative to out_dir, whether or not this run wrote it: an
+  // earlier run's files by these names are not part of this report.
+  std::vector<std::string> members;
 };
 
 // Writes summary.json, runs the figure script, and writes report.html with the figures

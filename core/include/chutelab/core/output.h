@@ -99,6 +99,30 @@ class OutputFolderClaim {
   std::unique_ptr<OutputLock> lock_;
 };
 
+// A folder's new set of files (render's frames and truth, compare's report), written under
+// `<folder>/.staging` and moved into the folder only by Commit(): a run that fails, is stopped or
+// fills the disk leaves the old set as it was and removes its staging folder (a killed run's is
+// removed by the next run, which holds the folder's claim). Commit moves images first and every
+// other file (truth tables, configs, summaries) after them, so a reader who sees the new truth
+// sees the new frames; only the renames themselves (milliseconds) can be cut by SIGKILL. Files
+// of the old set that the new one does not have are left, unless named in Commit's `members`.
+class StagedFolder {
+ public:
+  explicit StagedFolder(const std::string& folder);  // once the folder is claimed
+  ~StagedFolder();
+  StagedFolder(const StagedFolder&) = delete;
+  StagedFolder& operator=(const StagedFolder&) = delete;
+
+  const std::string& path() const { return staging_; }  // write the new set here
+  // Throws Cancelled if SIGINT/SIGTERM came (nothing is moved), IoError naming the file that
+  // could not be moved. `members` (paths relative to the
+  // folder) are the set's possible files: those this run did not stage are removed.
+  void Commit(const std::vector<std::string>& members = {});
+
+ private:
+  std::string folder_, staging_;
+};
+
 // SIGINT and SIGTERM set a stop flag (a second signal ends the process at once). Long loops
 // poll StopRequested() or go through ReportProgress, which throws Cancelled once it is set.
 void InstallStopHandlers();
