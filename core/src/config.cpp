@@ -72,6 +72,39 @@ std::string SourceOf(const ConfigState& state, const std::string& path) {
   return state.source;
 }
 
+// Aliases let a few lines name a tree of billions of nodes (each level of "&a [*b, *b, ...]"
+// multiplies it), which every walk of the settings would expand. A config is a few hundred
+// nodes; more than this many, counted as the walks see them, is refused before any walk.
+constexpr long kMaxConfigNodes = 1'000'000;
+
+// Counts the nodes under `node` as a walk expands them, stopping once past `*budget`.
+void CountNodes(const YAML::Node& node, long* budget) {
+  if (--*budget < 0) return;
+  if (node.IsMap()) {
+    for (const auto& entry : node) {
+      CountNodes(entry.first, budget);
+      CountNodes(entry.second, budget);
+      if (*budget < 0) return;
+    }
+  } else if (node.IsSequence()) {
+    for (const auto& item : node) {
+      CountNodes(item, budget);
+      if (*budget < 0) return;
+    }
+  }
+}
+
+void CheckNodeCount(const YAML::Node& node, const std::string& source) {
+  long budget = kMaxConfigNodes;
+  CountNodes(node, &budget);
+  if (budget < 0) {
+    throw InputError(fmt::format(
+        "{}: more than {} settings once its aliases are expanded (a config is a few hundred; "
+        "nested aliases?)",
+        source, kMaxConfigNodes));
+  }
+}
+
 // yaml-cpp keeps both entries of a repeated key and reads the first: refuse the file instead.
 void CheckDuplicateKeys(const YAML::Node& node, const std::string& source,
                         const std::string& path) {
@@ -304,6 +337,7 @@ Config Config::FromString(const std::string& yaml_text, const std::string& sourc
   }
   if (node.IsNull() || !node.IsDefined()) node = YAML::Node(YAML::NodeType::Map);
   if (!node.IsMap()) throw InputError(source + ": a config file must be a map of sections");
+  CheckNodeCount(node, source);
   CheckDuplicateKeys(node, source, "");
   Config config;
   config.root_ = MakeState(node, "", source, std::make_shared<ConfigOverrides>());
@@ -322,6 +356,7 @@ void Config::ApplyOverride(std::string_view assignment) {
   } catch (const YAML::Exception& e) {
     throw InputError(fmt::format("--set '{}': cannot parse the value: {}", assignment, e.msg));
   }
+  CheckNodeCount(value, fmt::format("--set '{}'", assignment));
   CheckDuplicateKeys(value, fmt::format("--set '{}'", assignment), "");
   if (parts.empty() || parts.front().front() == '[') {
     throw InputError(fmt::format("--set '{}': expected section.key=value", assignment));

@@ -1,8 +1,10 @@
 #include "chutelab/core/config.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <sys/stat.h>
 
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -76,6 +78,35 @@ TEST(Config, OnlyRegularFilesOfAFewMegabytesAreRead) {
     EXPECT_NE(std::string(e.what()).find("at most"), std::string::npos) << e.what();
   }
   std::filesystem::remove_all(dir);
+}
+
+// Issue 31 row 15: nine levels of ten aliases name 10^9 nodes in 400 bytes ("billion laughs");
+// the duplicate-key walk expanded them for minutes. Refused at once, in a file and in --set.
+TEST(Config, NestedAliasesThatExpandBeyondAnySettingsAreRefused) {
+  std::string yaml = "a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n", flow = "{a0: &a0 [x, x, x]";
+  for (int level = 1; level <= 8; ++level) {
+    yaml += fmt::format("a{}: &a{} [", level, level);
+    flow += fmt::format(", a{}: &a{} [", level, level);
+    for (int k = 0; k < 10; ++k) {
+      yaml += fmt::format("{}*a{}", k ? ", " : "", level - 1);
+      flow += fmt::format("{}*a{}", k ? ", " : "", level - 1);
+    }
+    yaml += "]\n";
+    flow += "]";
+  }
+  const auto start = std::chrono::steady_clock::now();
+  try {
+    Config::FromString(yaml + "piv: {bomb: *a8}\n", "laughs.yaml");
+    ADD_FAILURE() << "the alias bomb was read";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("aliases"), std::string::npos) << e.what();
+  }
+  Config config;
+  EXPECT_THROW(config.ApplyOverride("piv.x=" + flow + "}"), InputError);
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), 5);
+  // A config with aliases that stay small reads as before.
+  const Config small = Config::FromString("base: &b {window: 32}\npiv: {first: *b}\n", "ok.yaml");
+  EXPECT_TRUE(small.Root().Child("piv").Child("first").Has("window"));
 }
 
 TEST(Config, DefaultsStayWhenKeysAreAbsent) {
