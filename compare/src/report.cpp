@@ -18,6 +18,7 @@
 
 #include "chutelab/core/error.h"
 #include "chutelab/core/output.h"
+#include "chutelab/core/text_table.h"
 #include "chutelab/core/version.h"
 
 namespace chutelab::compare {
@@ -515,7 +516,7 @@ ReportFiles WriteReport(const CompareResult& r, const std::string& out_dir,
     h += fmt::format(
         "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td><code>{}"
         "</code></td></tr>\n",
-        Html(f.role), f.rpm >= 0 ? Fmt(f.rpm) : "", Html(f.path), f.bytes,
+        Html(f.role), f.rpm >= 0 ? Fmt(f.rpm) : "", Html(EscapeLine(f.path)), f.bytes,
         Html(f.kind + (f.program_version.empty() ? "" : " " + f.program_version)), f.sha256);
   }
   h += "</table>\n<h3>Configuration</h3>\n<pre>" + Html(o.config_yaml) + "</pre>\n</body></html>\n";

@@ -19,6 +19,7 @@
 
 #include "chutelab/core/error.h"
 #include "chutelab/core/limits.h"
+#include "chutelab/core/text_table.h"
 #include "chutelab/core/version.h"
 
 namespace chutelab {
@@ -495,7 +496,7 @@ void WriteProvenance(H5File& file, const Provenance& provenance) {
   char stamp[32];
   std::strftime(stamp, sizeof stamp, "%Y-%m-%dT%H:%M:%SZ", &utc);
   std::string inputs;
-  for (const auto& input : provenance.inputs) inputs += input + "\n";
+  for (const auto& input : provenance.inputs) inputs += EscapeLine(input) + "\n";
   file.SetAttribute("/", "kind", provenance.kind);
   file.SetAttribute("/", "program", "chutelab");
   file.SetAttribute("/", "program_version", Version());

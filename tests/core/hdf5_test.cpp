@@ -62,14 +62,18 @@ TEST(Hdf5, AttributesAndProvenance) {
     file.SetAttribute("/", "dt", 2.5e-3);
     file.SetAttribute("/", "pairs", std::int64_t{12});
     file.SetAttribute("u", "units", "px");
-    WriteProvenance(file, {"piv_field", "piv:\n  dt_s: 0.0025\n", {"a.png", "b.png"}});
+    WriteProvenance(file, {"piv_field",
+                           "piv:\n  dt_s: 0.0025\n",
+                           {"a.png", "b.png", "two\nlines.png", "a b\\c.png"}});
   }
   auto file = H5File::OpenReadOnly(path);
   EXPECT_DOUBLE_EQ(file.GetDoubleAttribute("/", "dt"), 2.5e-3);
   EXPECT_EQ(file.GetIntAttribute("/", "pairs"), 12);
   EXPECT_EQ(file.GetStringAttribute("u", "units"), "px");
   EXPECT_EQ(file.GetStringAttribute("/", "kind"), "piv_field");
-  EXPECT_EQ(file.GetStringAttribute("/", "inputs"), "a.png\nb.png\n");
+  // One line per input (issue 31 row 17): a newline or backslash in a name is escaped.
+  EXPECT_EQ(file.GetStringAttribute("/", "inputs"),
+            "a.png\nb.png\ntwo\\nlines.png\na b\\\\c.png\n");
   EXPECT_FALSE(file.HasAttribute("/", "nope"));
   EXPECT_THROW(file.GetDoubleAttribute("/", "nope"), InputError);
   const std::string text = DescribeH5(path);

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace chutelab {
@@ -26,5 +27,11 @@ NumericTable ReadNumericTable(const std::string& path, std::size_t min_columns =
 // Writes `header` (comma-separated) then one line per row with `precision` significant digits.
 void WriteCsv(const std::string& path, const std::vector<std::string>& header,
               const std::vector<std::vector<double>>& rows, int precision = 9);
+
+// `text` as one line of a list (the inputs of a product's provenance, a report's table): a
+// backslash, a line break or another control character written as a C escape ("\\", "\n",
+// "\x1b"), so a file name holding a newline cannot pass for two names. Printable text, spaces
+// and UTF-8 are kept.
+std::string EscapeLine(std::string_view text);
 
 }  // namespace chutelab
