@@ -23,9 +23,11 @@ void Run(const chutelab::app::CommonOptions& common, const BedArgs& args) {
   const ptv::TrackSet tracks = ptv::ReadTracks(args.tracks);
   const ptv::BedHeightMap map =
       ptv::BedHeightOfTracks(options, tracks.x, tracks.y, tracks.z, tracks.ranges);
+  CommitGroup set;  // the product, its CSV and config as one set
   ptv::WriteBedHeight(map, args.out, args.csv,
                       Provenance{"bed_height", config.EffectiveYaml(), {args.tracks}});
   app::WriteEffectiveConfig(config, args.out);
+  set.Commit();
   std::size_t valid = 0;
   for (auto v : map.profile_valid) valid += v;
   spdlog::info("bedheight: {} tracks; centreline profile valid in {} of {} z cells; wrote {}",

@@ -161,6 +161,7 @@ void Run(PivArgs& args) {
   printer.Finish();
   spdlog::info("piv: {} pair(s); last pair:\n{}", pairs.size(), summary.BriefReport());
 
+  CommitGroup set;  // the product, its config and the CSV / OpenPIV text as one set
   piv::WritePivH5(args.out, product, {"piv_field", config.EffectiveYaml(), inputs});
   app::WriteEffectiveConfig(config, args.out);
   if (!args.csv.empty()) {
@@ -176,6 +177,7 @@ void Run(PivArgs& args) {
                                     : product.pairs.front();
     piv::WriteOpenPivText(args.openpiv, shown, image_height, openpiv_coordinates, units);
   }
+  set.Commit();
 }
 
 void Setup(CLI::App* command) {

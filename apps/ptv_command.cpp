@@ -94,8 +94,10 @@ void Run(const chutelab::app::CommonOptions& common, const PtvArgs& args) {
     ptv::ReadPtvOptions(config.Root().Child("ptv"), &used);
     provenance.config_yaml = config.EffectiveYaml();
   }
+  CommitGroup set;  // the tracks, their CSV and config as one set
   writer.Finish(provenance, options.tracking.dt_s, interval.source);
   app::WriteEffectiveConfig(config, args.out);
+  set.Commit();
   spdlog::info("ptv: {}", summary.BriefReport());
   spdlog::info("ptv: wrote {} tracks ({} points) to {}", writer.track_count(), writer.point_count(),
                args.out);

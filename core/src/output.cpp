@@ -109,9 +109,18 @@ AtomicFile::~AtomicFile() {
   if (!committed_) ::unlink(temp_path_.c_str());
 }
 
+namespace {
+CommitGroup* g_commit_group = nullptr;  // the set being written, if any
+}  // namespace
+
 void AtomicFile::Commit() {
   CHUTELAB_CHECK(!committed_, "an AtomicFile is committed once");
   SyncPath(temp_path_, false);
+  if (g_commit_group != nullptr) {  // renamed with the rest of the set
+    g_commit_group->pending_.emplace_back(temp_path_, path_);
+    committed_ = true;
+    return;
+  }
   if (CommitDelayMs() > 0) {
     std::fprintf(stderr, "chutelab test hook: committing %s\n", path_.c_str());
     std::this_thread::sleep_for(std::chrono::milliseconds(CommitDelayMs()));
@@ -121,6 +130,35 @@ void AtomicFile::Commit() {
   }
   committed_ = true;
   SyncPath(FolderOf(path_), true);
+}
+
+CommitGroup::CommitGroup() {
+  CHUTELAB_CHECK(g_commit_group == nullptr, "one CommitGroup at a time");
+  g_commit_group = this;
+}
+
+CommitGroup::~CommitGroup() {
+  g_commit_group = nullptr;
+  for (const auto& [temp, final_name] : pending_) ::unlink(temp.c_str());
+}
+
+void CommitGroup::Commit() {
+  g_commit_group = nullptr;  // what follows commits on its own
+  if (StopRequested()) throw Cancelled();
+  if (CommitDelayMs() > 0 && !pending_.empty()) {
+    std::fprintf(stderr, "chutelab test hook: committing %s\n", pending_.front().second.c_str());
+    std::this_thread::sleep_for(std::chrono::milliseconds(CommitDelayMs()));
+  }
+  std::set<std::string> folders;
+  while (!pending_.empty()) {
+    const auto [temp, final_name] = pending_.front();
+    if (std::rename(temp.c_str(), final_name.c_str()) != 0) {
+      throw IoError(fmt::format("{}: cannot write ({})", final_name, std::strerror(errno)));
+    }
+    pending_.erase(pending_.begin());
+    folders.insert(FolderOf(final_name));
+  }
+  for (const std::string& folder : folders) SyncPath(folder, true);
 }
 
 void WriteFileAtomically(const std::string& path, const std::string& text) {
@@ -340,6 +378,10 @@ StagedFolder::~StagedFolder() {
 
 void StagedFolder::Commit(const std::vector<std::string>& members) {
   if (StopRequested()) throw Cancelled();  // a stop during the last steps is not swallowed
+  if (CommitDelayMs() > 0) {
+    std::fprintf(stderr, "chutelab test hook: committing %s\n", folder_.c_str());
+    std::this_thread::sleep_for(std::chrono::milliseconds(CommitDelayMs()));
+  }
   std::vector<fs::path> images, others;
   std::error_code ec;
   for (auto it = fs::recursive_directory_iterator(staging_, ec);

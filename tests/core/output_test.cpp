@@ -273,6 +273,31 @@ TEST(OutputFolderClaim, AFileOrAnInputIsRefusedAndANewFolderIsCreatedAndLocked) 
   EXPECT_FALSE(fs::exists(dir / "new" / ".deeper.lock"));
 }
 
+// Issue 31 row 6: a product and its sidecar renamed together, or neither.
+TEST(CommitGroup, RenamesTheSetTogetherOrLeavesTheOldOne) {
+  const fs::path dir = Folder("group");
+  WriteFileAtomically((dir / "p.h5").string(), "old product");
+  WriteFileAtomically((dir / "p.csv").string(), "old csv");
+  {
+    CommitGroup set;
+    WriteFileAtomically((dir / "p.h5").string(), "new product");
+    EXPECT_EQ(Slurp(dir / "p.h5"), "old product") << "renamed before the set was complete";
+    // The sidecar fails: the set is dropped.
+  }
+  EXPECT_EQ(Names(dir), (std::vector<std::string>{"p.csv", "p.h5"})) << "a temporary left";
+  EXPECT_EQ(Slurp(dir / "p.h5"), "old product");
+  {
+    CommitGroup set;
+    WriteFileAtomically((dir / "p.h5").string(), "new product");
+    WriteFileAtomically((dir / "p.csv").string(), "new csv");
+    set.Commit();
+    WriteFileAtomically((dir / "later.txt").string(), "after the group: on its own");
+  }
+  EXPECT_EQ(Slurp(dir / "p.h5"), "new product");
+  EXPECT_EQ(Slurp(dir / "p.csv"), "new csv");
+  EXPECT_EQ(Names(dir), (std::vector<std::string>{"later.txt", "p.csv", "p.h5"}));
+}
+
 // Issue 31 row 6: a folder's set staged and put in place whole, or not at all.
 TEST(StagedFolder, CommitPutsTheSetInPlaceAndAnUncommittedOneLeavesTheOldSet) {
   const fs::path dir = Folder("staged");

@@ -618,7 +618,9 @@ unsigned Seed() {
   return seed;
 }
 
-enum class Moment { kRandom, kTemporaryAppears, kCommit, kCheckpointCommit };
+// kSidecarCommit: the commit of a sidecar (`sidecar` of KillAt) once announced on its own, after
+// the product's (a set committed as one has no such moment, and the run ends).
+enum class Moment { kRandom, kTemporaryAppears, kCommit, kCheckpointCommit, kSidecarCommit };
 const char* Name(Moment m) {
   switch (m) {
     case Moment::kRandom:
@@ -629,17 +631,20 @@ const char* Name(Moment m) {
       return "product complete, before its rename";
     case Moment::kCheckpointCommit:
       return "second checkpoint complete, before its rename";
+    case Moment::kSidecarCommit:
+      return "sidecar complete, before its rename";
   }
   return "?";
 }
 
 // Starts `args`, kills it with SIGKILL at `moment`; returns what was hit.
 std::string KillAt(const std::vector<std::string>& args, const fs::path& out, Moment moment,
-                   double run_seconds, std::mt19937& random) {
+                   double run_seconds, std::mt19937& random, const fs::path& sidecar = {}) {
   const fs::path dir = out.parent_path(), log = dir / "kill.log";
   const std::string name = out.filename().string();
   std::vector<std::string> env;
-  if (moment == Moment::kCommit || moment == Moment::kCheckpointCommit) {
+  if (moment == Moment::kCommit || moment == Moment::kCheckpointCommit ||
+      moment == Moment::kSidecarCommit) {
     env.push_back("CHUTELAB_TEST_COMMIT_DELAY_MS=400");
   }
   const pid_t pid = Start(args, log, env);
@@ -665,10 +670,16 @@ std::string KillAt(const std::vector<std::string>& args, const fs::path& out, Mo
         return first != std::string::npos && text.find(mark, first + 1) != std::string::npos;
       });
       break;
+    case Moment::kSidecarCommit:
+      hit = WaitFor(pid, [&] {
+        return Slurp(log).find("committing " + sidecar.string() + "\n") != std::string::npos;
+      });
+      break;
   }
   ::kill(pid, SIGKILL);
   const int code = Wait(pid);
-  EXPECT_TRUE(hit) << Name(moment) << " was not reached: " << Slurp(log);
+  EXPECT_TRUE(hit || moment == Moment::kSidecarCommit)
+      << Name(moment) << " was not reached: " << Slurp(log);
   return std::string(Name(moment)) +
          (moment == Moment::kRandom ? " at " + std::to_string(at) + " s" : "") +
          (code == 128 + SIGKILL ? "" : " (had ended, status " + std::to_string(code) + ")");
@@ -730,29 +741,84 @@ TEST(Sigkill, DemLeavesOldOrNewAndARestartReproducesTheRunBitForBit) {
   }
 }
 
+// With --csv the product, its CSV and its config are one set (issue 31 row 6): after a kill the
+// three are all old or all new.
 TEST(Sigkill, PivSequenceLeavesOldOrNew) {
   std::mt19937 random(Seed() + 1);
   const fs::path dir = Folder("kill_piv");
+  auto with_csv = [](const fs::path& out, int last) {
+    std::vector<std::string> args = PivArgs(out, last);
+    args.insert(args.end(), {"--csv", fs::path(out).replace_extension(".csv").string()});
+    return args;
+  };
   const fs::path reference = dir / "reference.h5";
   const double seconds = Timed([&] {
-    ASSERT_EQ(RunCli(PivArgs(reference, 7), dir / "reference.log").code, 0)
+    ASSERT_EQ(RunCli(with_csv(reference, 7), dir / "reference.log").code, 0)
         << Slurp(dir / "reference.log");
   });
   const auto truth = H5File::OpenReadOnly(reference.string()).Read<float>("u").data;
-  const fs::path out = dir / "k.h5";
-  ASSERT_EQ(RunCli(PivArgs(out, 1), dir / "old.log").code, 0);
-  const std::string old = Slurp(out);
-  for (const Moment moment : Moments(false)) {
+  const std::string truth_csv = Slurp(dir / "reference.csv");
+  const fs::path out = dir / "k.h5", csv = dir / "k.csv", config = dir / "k.h5.config.yaml";
+  ASSERT_EQ(RunCli(with_csv(out, 1), dir / "old.log").code, 0);
+  const std::string old = Slurp(out), old_csv = Slurp(csv), old_config = Slurp(config);
+  ASSERT_NE(old_csv, truth_csv);
+  std::vector<Moment> moments = Moments(false);
+  moments.push_back(Moment::kSidecarCommit);
+  for (const Moment moment : moments) {
     { std::ofstream(out, std::ios::binary) << old; }
-    const std::string what = KillAt(PivArgs(out, 7), out, moment, seconds, random);
+    { std::ofstream(csv, std::ios::binary) << old_csv; }
+    { std::ofstream(config, std::ios::binary) << old_config; }
+    const std::string what = KillAt(with_csv(out, 7), out, moment, seconds, random, csv);
     SCOPED_TRACE(what);
     if (Slurp(out) != old) {
       EXPECT_EQ(H5File::OpenReadOnly(out.string()).Read<float>("u").data, truth);
+      EXPECT_TRUE(Slurp(csv) == truth_csv) << "a new product beside the old CSV";
+    } else {
+      EXPECT_TRUE(Slurp(csv) == old_csv) << "a new CSV beside the old product";
+      EXPECT_TRUE(Slurp(config) == old_config) << "a new config beside the old product";
     }
   }
   // The next run on that output cleans what a kill left, and no lock outlives its run.
   ASSERT_EQ(RunCli(PivArgs(out, 7), dir / "last.log").code, 0) << Slurp(dir / "last.log");
   EXPECT_FALSE(HasTemporary(dir, "k.h5"));
+}
+
+// A render set (issue 31 row 6): after a kill at any moment the folder holds the old frames,
+// truth and config, or the new ones, and the next run clears what the kill left.
+TEST(Sigkill, RenderLeavesTheOldSetOrTheNew) {
+  std::mt19937 random(Seed() + 3);
+  const fs::path dir = Folder("kill_render");
+  const fs::path out = dir / "pairs";
+  auto args = [&](int pairs, const std::string& seed) {
+    return std::vector<std::string>{"render", "piv",
+                                    "--out",  out.string(),
+                                    "--set",  "render_piv.pairs=" + std::to_string(pairs),
+                                    "--set",  "render_piv.image.seed=" + seed};
+  };
+  const double seconds = Timed([&] { ASSERT_EQ(RunCli(args(6, "7"), dir / "new.log").code, 0); });
+  const std::string new_frame = Slurp(out / "frame_00000.png");
+  fs::remove_all(out);
+  ASSERT_EQ(RunCli(args(2, "1"), dir / "old.log").code, 0) << Slurp(dir / "old.log");
+  const std::string old_frame = Slurp(out / "frame_00000.png");
+  ASSERT_NE(old_frame, new_frame);
+  for (const Moment moment : {Moment::kRandom, Moment::kRandom, Moment::kRandom, Moment::kCommit}) {
+    const std::string what = KillAt(args(6, "7"), out, moment, seconds, random);
+    SCOPED_TRACE(what);
+    const std::string config = Slurp(out / "render_piv.config.yaml");
+    if (Slurp(out / "frame_00000.png") == old_frame) {
+      EXPECT_NE(config.find("pairs: 2"), std::string::npos) << config;
+      EXPECT_FALSE(fs::exists(out / "frame_00004.png")) << "a new frame beside the old set";
+    } else {
+      EXPECT_TRUE(Slurp(out / "frame_00000.png") == new_frame);
+      EXPECT_NE(config.find("pairs: 6"), std::string::npos) << "new frames beside the old config";
+      EXPECT_TRUE(fs::exists(out / "frame_00011.png"));
+    }
+    // Back to the old set for the next kill.
+    fs::remove_all(out);
+    ASSERT_EQ(RunCli(args(2, "1"), dir / "old.log").code, 0) << Slurp(dir / "old.log");
+  }
+  ASSERT_EQ(RunCli(args(2, "1"), dir / "last.log").code, 0);
+  EXPECT_FALSE(fs::exists(out / ".staging"));
 }
 
 TEST(Sigkill, PtvLeavesOldOrNewAndNoSpoolFiles) {

@@ -12,6 +12,7 @@
 #include <memory>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 namespace chutelab {
@@ -35,6 +36,26 @@ class AtomicFile {
  private:
   std::string path_, temp_path_;
   bool committed_ = false;
+};
+
+// A product and its sidecars (`.config.yaml`, CSV) committed as one set: while a CommitGroup
+// is alive, AtomicFile::Commit() flushes its temporary and leaves the rename to the group, whose
+// Commit() renames them back to back once every file is complete (not at all after SIGINT or
+// SIGTERM: Cancelled). A group destroyed uncommitted removes the temporaries: a run that fails
+// or is stopped while writing its set leaves the old set whole, never a new product beside the
+// old CSV. Only the renames themselves (microseconds) can be cut by SIGKILL. One group at a
+// time per process, on the thread that commits.
+class CommitGroup {
+ public:
+  CommitGroup();
+  ~CommitGroup();
+  CommitGroup(const CommitGroup&) = delete;
+  CommitGroup& operator=(const CommitGroup&) = delete;
+  void Commit();  // throws IoError naming the file that could not be renamed
+
+ private:
+  friend class AtomicFile;
+  std::vector<std::pair<std::string, std::string>> pending_;  // temporary, final name
 };
 
 // Writes `text` to `path` through an AtomicFile.
