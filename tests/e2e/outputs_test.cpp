@@ -543,17 +543,20 @@ TEST(Sigterm, PivStopsWithoutTouchingTheOldProduct) {
   EXPECT_FALSE(HasTemporary(dir, "field.h5")) << "a temporary left behind";
 }
 
+// `render piv` of `pairs` pairs with image seed `seed` into the folder `out`.
+std::vector<std::string> RenderPivArgs(const fs::path& out, int pairs, const std::string& seed) {
+  return {"render", "piv",
+          "--out",  out.string(),
+          "--set",  "render_piv.pairs=" + std::to_string(pairs),
+          "--set",  "render_piv.image.seed=" + seed};
+}
+
 // Issue 31 rows 6 and 12e: render stops at SIGTERM at the next frame (it ran to the end), and
 // its set is staged, so the folder keeps the old frames and truth, not new frames beside them.
 TEST(Sigterm, RenderStopsAndLeavesTheOldSetWhole) {
   const fs::path dir = Folder("term_render");
   const fs::path out = dir / "pairs";
-  auto args = [&](int pairs, const std::string& seed) {
-    return std::vector<std::string>{"render", "piv",
-                                    "--out",  out.string(),
-                                    "--set",  "render_piv.pairs=" + std::to_string(pairs),
-                                    "--set",  "render_piv.image.seed=" + seed};
-  };
+  auto args = [&](int pairs, const std::string& seed) { return RenderPivArgs(out, pairs, seed); };
   ASSERT_EQ(RunCli(args(2, "1"), dir / "old.log").code, 0) << Slurp(dir / "old.log");
   const std::string truth = Slurp(out / "truth.csv"), frame = Slurp(out / "frame_00000.png");
   const pid_t pid = Start(args(400, "7"), dir / "term.log");
@@ -789,12 +792,7 @@ TEST(Sigkill, RenderLeavesTheOldSetOrTheNew) {
   std::mt19937 random(Seed() + 3);
   const fs::path dir = Folder("kill_render");
   const fs::path out = dir / "pairs";
-  auto args = [&](int pairs, const std::string& seed) {
-    return std::vector<std::string>{"render", "piv",
-                                    "--out",  out.string(),
-                                    "--set",  "render_piv.pairs=" + std::to_string(pairs),
-                                    "--set",  "render_piv.image.seed=" + seed};
-  };
+  auto args = [&](int pairs, const std::string& seed) { return RenderPivArgs(out, pairs, seed); };
   const double seconds = Timed([&] { ASSERT_EQ(RunCli(args(6, "7"), dir / "new.log").code, 0); });
   const std::string new_frame = Slurp(out / "frame_00000.png");
   fs::remove_all(out);
