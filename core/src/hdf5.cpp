@@ -103,9 +103,27 @@ std::vector<hsize_t> ChunkShape(const std::vector<std::uint64_t>& shape, std::si
   return chunk;
 }
 
+// Throws InputError if a link on the way to `absolute` leads to another file (an external
+// link): it would read a file the user never named. Missing links are left to the caller.
+void RefuseExternalLinks(hid_t file, const std::string& path, const std::string& absolute) {
+  std::size_t position = 0;
+  while (position != std::string::npos) {
+    position = absolute.find('/', position + 1);
+    const std::string prefix = absolute.substr(0, position);
+    if (prefix.size() <= 1 || H5Lexists(file, prefix.c_str(), H5P_DEFAULT) <= 0) return;
+    H5L_info_t info{};
+    if (H5Lget_info(file, prefix.c_str(), &info, H5P_DEFAULT) >= 0 &&
+        info.type == H5L_TYPE_EXTERNAL) {
+      throw InputError(fmt::format(
+          "{}: {} is an external link to another file; only the file given is read", path, prefix));
+    }
+  }
+}
+
 class ObjectHandle {
  public:
   ObjectHandle(hid_t file, const std::string& path, const std::string& object) {
+    RefuseExternalLinks(file, path, Absolute(object));
     id_ = H5Oopen(file, Absolute(object).c_str(), H5P_DEFAULT);
     if (id_ < 0) throw InputError(fmt::format("{}: no object '{}'", path, object));
   }
@@ -236,23 +254,13 @@ bool H5File::Exists(const std::string& name) const {
   // way is refused: it would read a file the user never named.
   const std::string absolute = Absolute(name);
   if (absolute == "/") return true;
-  auto present = [&](const std::string& prefix) {
-    const hid_t file = impl_->file.getId();
-    if (H5Lexists(file, prefix.c_str(), H5P_DEFAULT) <= 0) return false;
-    H5L_info_t info{};
-    if (H5Lget_info(file, prefix.c_str(), &info, H5P_DEFAULT) >= 0 &&
-        info.type == H5L_TYPE_EXTERNAL) {
-      throw InputError(
-          fmt::format("{}: {} is an external link to another file; only the file given is read",
-                      impl_->path, prefix));
-    }
-    return true;
-  };
+  const hid_t file = impl_->file.getId();
+  RefuseExternalLinks(file, impl_->path, absolute);
   std::size_t position = 0;
   while ((position = absolute.find('/', position + 1)) != std::string::npos) {
-    if (!present(absolute.substr(0, position))) return false;
+    if (H5Lexists(file, absolute.substr(0, position).c_str(), H5P_DEFAULT) <= 0) return false;
   }
-  return present(absolute);
+  return H5Lexists(file, absolute.c_str(), H5P_DEFAULT) > 0;
 }
 
 void H5File::CreateGroup(const std::string& name) {
@@ -688,6 +696,21 @@ std::vector<H5Object> H5File::Objects(const std::string& group) const {
   state.prefix = state.group.empty() ? "" : state.group + "/";
   state.objects = &objects;
   const ObjectHandle handle(impl_->file.getId(), impl_->path, absolute);
+  // H5Ovisit passes over links to other files without a word: name the first, read nothing.
+  std::string external;
+  H5Lvisit(
+      handle.id(), H5_INDEX_NAME, H5_ITER_INC,
+      [](hid_t, const char* name, const H5L_info_t* info, void* data) -> herr_t {
+        if (info->type != H5L_TYPE_EXTERNAL) return 0;
+        *static_cast<std::string*>(data) = name;
+        return 1;  // stop
+      },
+      &external);
+  if (!external.empty()) {
+    throw InputError(
+        fmt::format("{}: {}{} is an external link to another file; only the file given is read",
+                    impl_->path, state.prefix.empty() ? "/" : "/" + state.prefix, external));
+  }
   const herr_t status =
       H5Ovisit2(handle.id(), H5_INDEX_NAME, H5_ITER_INC, CollectObject, &state, H5O_INFO_BASIC);
   if (status < 0 || !state.ok) {

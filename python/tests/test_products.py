@@ -287,3 +287,13 @@ def test_bad_files(products, tmp_path):
     with pytest.raises(ValueError) as error:
         chutelab.open(plate)
     assert str(plate) in one_line(error)
+
+    # A product with an external link (issue 31 row 14): refused by name, not read without it.
+    linked = tmp_path / "linked.h5"
+    shutil.copy(products / "piv.h5", linked)
+    with h5py.File(linked, "a") as f:
+        f["borrowed"] = h5py.ExternalLink(str(foreign), "/data")
+    with pytest.raises(ValueError) as error:
+        chutelab.open(linked)
+    assert one_line(error) == (f"{linked}: /borrowed is an external link to another file; "
+                               "only the file given is read")

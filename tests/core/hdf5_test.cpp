@@ -100,7 +100,11 @@ TEST(Hdf5, DimensionScalesAttach) {
 // file) is refused by name, never followed to a file the user did not give.
 TEST(Hdf5, ExternalLinksAreRefusedNotFollowed) {
   const std::string other = TempPath("other.h5"), product = TempPath("linked.h5");
-  H5File::Create(other).Write("fields/x", std::vector<double>{1, 2, 3});
+  {
+    auto file = H5File::Create(other);
+    file.Write("fields/x", std::vector<double>{1, 2, 3});
+    file.SetAttribute("fields/x", "units", "px");
+  }
   {
     auto file = H5File::Create(product);
     file.Write("own", std::vector<double>{4});
@@ -120,6 +124,16 @@ TEST(Hdf5, ExternalLinksAreRefusedNotFollowed) {
     } catch (const InputError& e) {
       EXPECT_NE(std::string(e.what()).find("is an external link"), std::string::npos) << e.what();
     }
+  }
+  // Nor their attributes, nor a listing of the file that would leave them out (issue 31 row 14:
+  // chutelab.open() dropped them silently).
+  EXPECT_THROW(file.GetStringAttribute("fields/x", "units"), InputError);
+  EXPECT_THROW(file.HasAttribute("fields/x", "units"), InputError);
+  try {
+    file.Objects();
+    ADD_FAILURE() << "the file was listed without its external links";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("is an external link"), std::string::npos) << e.what();
   }
   std::filesystem::remove(other);
   std::filesystem::remove(product);
