@@ -95,10 +95,12 @@ void Run(const app::CommonOptions& common, const CalibrateArgs& args) {
   printer.Finish();
   result.calibration.model->set_name(name);
   Provenance provenance{"camera_model", config.EffectiveYaml(), inputs};
+  CommitGroup set;  // the camera, its config, report and residual plot as one set
   SaveCameraModel(*result.calibration.model, args.out, provenance);
   app::WriteEffectiveConfig(config, args.out);
   const auto report = WriteCalibrationReport(result.calibration, result.points, StemOf(args.out),
                                              result.target_rejected);
+  set.Commit();
   for (const auto& line : result.log) spdlog::info("{}", line);
   spdlog::info("{}", result.calibration.summary.BriefReport());
   spdlog::info("{}", result.calibration.selection_reason);

@@ -495,6 +495,33 @@ TEST(DiskFull, EveryWritingCommandFailsWithOneLineAndKeepsTheOldProduct) {
     EXPECT_TRUE(Slurp(dir / job.name) == old) << "the old product was changed";
     EXPECT_FALSE(HasTemporary(dir, job.name));
   }
+  // calibrate's set (issue 31 row 6): the camera, its config and report fit under 16 KiB, the
+  // residual plot does not. Before: the new camera beside the old report and plot.
+  std::vector<std::string> calibrate = {"calibrate", "--plate", kSamples + "/plates/plate.yaml",
+                                        "--out", (dir / "cam1.yaml").string()};
+  {
+    std::ifstream heights(kSamples + "/plates/heights.txt");
+    std::string z, file;
+    while (heights >> z >> file) {
+      calibrate.insert(calibrate.end(), {"--image", z + "=" + kSamples + "/plates/cam1/" + file});
+    }
+  }
+  ASSERT_EQ(RunCli(calibrate, dir / "old.log").code, 0) << Slurp(dir / "old.log");
+  const std::vector<fs::path> camera_set = {dir / "cam1.yaml", dir / "cam1.yaml.config.yaml",
+                                            dir / "cam1_report.md", dir / "cam1_residuals.png"};
+  std::vector<std::string> old_camera_set;
+  for (const fs::path& f : camera_set) {
+    { std::ofstream(f, std::ios::app) << "# old\n"; }
+    old_camera_set.push_back(Slurp(f));
+  }
+  ASSERT_GT(old_camera_set[3].size(), 16384u);
+  const Result calibrate_full = RunWithFileLimit(calibrate, dir / "full.log", 16384);
+  EXPECT_EQ(calibrate_full.code, 2) << calibrate_full.log;
+  EXPECT_EQ(Lines(calibrate_full.log), 1) << calibrate_full.log;
+  for (std::size_t k = 0; k < camera_set.size(); ++k) {
+    EXPECT_TRUE(Slurp(camera_set[k]) == old_camera_set[k]) << camera_set[k] << " was replaced";
+    EXPECT_FALSE(HasTemporary(dir, camera_set[k].filename().string()));
+  }
   // A render set (issue 31 row 6): small frames that fit under the limit and a truth table that
   // does not. The old frames and truth stay as they were, no new frame beside them (before:
   // three new pairs beside the old truth), nothing staged left.
