@@ -4,6 +4,7 @@
 #include <Eigen/Geometry>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -573,34 +574,122 @@ double EstimateSigma(const ForegroundView& view, std::span<const Particle2D> par
   return std::sqrt(std::max(0.09, *middle * *middle - 1.0 / 12));
 }
 
-// Pixel-integrated unit Gaussian of radius sigma centred at x0, over pixels x0 - kReach ... at
-// integer positions first, first + 1, ...: e[k], and its derivative in x0.
+// Pixel-integrated unit Gaussian of radius sigma centred at x0, over the kSide pixels at
+// integer positions first, first + 1, ...: e[k], and its derivatives in x0 and in sigma.
 template <int kSide>
-void PixelProfile(int first, double x0, double sigma, double* e, double* de) {
-  const double s = std::sqrt(2.0) * sigma;
+void PixelProfile(int first, double x0, double sigma, double* e, double* de_dx0, double* de_ds) {
+  const double s = std::sqrt(2.0) * sigma, norm = std::sqrt(std::numbers::pi);
   for (int k = 0; k < kSide; ++k) {
     const double up = (first + k - x0 + 0.5) / s, um = (first + k - x0 - 0.5) / s;
+    const double gp = std::exp(-up * up), gm = std::exp(-um * um);
     e[k] = 0.5 * (std::erf(up) - std::erf(um));
-    de[k] = -(std::exp(-up * up) - std::exp(-um * um)) / (std::sqrt(std::numbers::pi) * s);
+    de_dx0[k] = -(gp - gm) / (norm * s);
+    de_ds[k] = -(up * gp - um * gm) / (norm * sigma);
   }
 }
 
-// Removes from `residual` (a copy of the view's frame) a pixel-integrated Gaussian image of
-// radius sigma centred at `at`, its amplitude the least-squares fit to the frame's signal over
-// the 3x3 pixels around the centre. The residual keeps the frame's type and polarity, so
-// detection reads it as it read the frame. Where the frame is clipped around the centre, those
-// pixels say nothing of the amplitude: amplitude and centre are fitted to the unclipped pixels
-// within 2 px (a projected centre off by 0.1 px leaves a dipole on a peak twice full scale that
-// detection takes for particles), and the subtracted model clears the clipped pixels it covers.
 // A true particle's projection lies within the accepted triplet residual (about 0.1 px) of its
 // image; a fit that moves it further is pulled by a neighbour's image (or fits a ghost onto a
 // real particle), and the projected centre is kept. Issue 35's clipped sequence: 1 px loses
 // 0.3 % of the unclipped run's yield, 0.1 px 0.25 % of the clipped one's, 0.25 px neither.
 constexpr double kMaxRefitShiftPx = 0.25;
+// The radius fitted per particle stays within this factor of the frame's median either way.
+constexpr double kRadiusRange = 1.6;
+// Another detection within this of a particle's image: its radius is not fitted.
+constexpr double kCrowdedPx = 3.0;
 
+// The model of one particle image fitted to the frame around (cx, cy): amplitude and radius on
+// the pixels within 2 px, and the centre too where the 3x3 around it holds clipped pixels (they
+// carry no information and are left out). Pixels brighter than their neighbour towards the
+// centre (by half the detection threshold) belong to another image and are left out as well.
+// Starts from `*amplitude` at `at` with `*sigma`; keeps them if the fit fails.
+struct ParticleFit {
+  double amplitude = 0, sigma = 0;
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();
+};
+
+template <class Signal, class Clipped>
+ParticleFit FitParticleImage(const Signal& signal, const Clipped& clipped, int cx, int cy,
+                             const Eigen::Vector2d& at, double sigma, double amplitude,
+                             bool fit_centre, bool fit_radius, double rise_margin) {
+  constexpr int kFit = 2, kSide = 2 * kFit + 1;
+  ParticleFit start{amplitude, sigma, at};
+  double v[kSide][kSide];
+  bool use[kSide][kSide];
+  for (int i = 0; i < kSide; ++i) {
+    for (int j = 0; j < kSide; ++j) v[i][j] = signal(cx + j - kFit, cy + i - kFit);
+  }
+  int n_use = 0;
+  for (int i = 0; i < kSide; ++i) {
+    for (int j = 0; j < kSide; ++j) {
+      const int ii = i - (i > kFit) + (i < kFit), jj = j - (j > kFit) + (j < kFit);
+      use[i][j] = !clipped(cx + j - kFit, cy + i - kFit) &&
+                  ((i == kFit && j == kFit) || v[i][j] <= v[ii][jj] + rise_margin);
+      n_use += use[i][j];
+    }
+  }
+  if (n_use < 6) return start;
+  // Parameters: amplitude, radius, then the centre's x and y; those not fitted keep their start.
+  if (!fit_centre && !fit_radius) return start;
+  const std::array<bool, 4> free = {true, fit_radius, fit_centre, fit_centre};
+  Eigen::Vector4d p(amplitude, sigma, at.x(), at.y());
+  if (!(p[0] > 0)) {  // a clipped core: the linear amplitude on the flanks first
+    double sg = 0, gg = 0, e[kSide], ex[kSide], es[kSide], f[kSide], fx[kSide], fs[kSide];
+    PixelProfile<kSide>(cx - kFit, at.x(), sigma, e, ex, es);
+    PixelProfile<kSide>(cy - kFit, at.y(), sigma, f, fx, fs);
+    for (int i = 0; i < kSide; ++i) {
+      for (int j = 0; j < kSide; ++j) {
+        if (!use[i][j]) continue;
+        sg += v[i][j] * e[j] * f[i];
+        gg += e[j] * f[i] * e[j] * f[i];
+      }
+    }
+    if (!(gg > 0 && sg > 0)) return start;
+    p[0] = sg / gg;
+  }
+  for (int iter = 0; iter < 6; ++iter) {
+    double ex[kSide], dex[kSide], dsx[kSide], ey[kSide], dey[kSide], dsy[kSide];
+    PixelProfile<kSide>(cx - kFit, p[2], p[1], ex, dex, dsx);
+    PixelProfile<kSide>(cy - kFit, p[3], p[1], ey, dey, dsy);
+    Eigen::Matrix4d jtj = Eigen::Matrix4d::Zero();
+    Eigen::Vector4d jtr = Eigen::Vector4d::Zero();
+    for (int i = 0; i < kSide; ++i) {
+      for (int j = 0; j < kSide; ++j) {
+        if (!use[i][j]) continue;
+        const Eigen::Vector4d d(ex[j] * ey[i], p[0] * (dsx[j] * ey[i] + ex[j] * dsy[i]),
+                                p[0] * dex[j] * ey[i], p[0] * ex[j] * dey[i]);
+        jtj += d * d.transpose();
+        jtr += d * (v[i][j] - p[0] * ex[j] * ey[i]);
+      }
+    }
+    Eigen::Vector4d step = Eigen::Vector4d::Zero();
+    for (int k = 0; k < 4; ++k) {  // a fixed parameter: its row and column out of the system
+      if (free[k]) continue;
+      jtj.row(k).setZero();
+      jtj.col(k).setZero();
+      jtj(k, k) = 1;
+      jtr[k] = 0;
+    }
+    step = jtj.ldlt().solve(jtr);
+    if (!step.allFinite()) return start;
+    p += step;
+    p[1] = std::clamp(p[1], sigma / kRadiusRange, sigma * kRadiusRange);
+    if (step.norm() < 1e-3 * std::max(1.0, std::abs(p[0])) + 1e-4) break;
+  }
+  const Eigen::Vector2d centre = p.tail<2>();
+  if (!(p.allFinite() && p[0] > 0 && (centre - at).norm() <= kMaxRefitShiftPx)) return start;
+  return {p[0], p[1], centre};
+}
+
+// Removes from `residual` (a copy of the view's frame) the model of one particle image at `at`
+// (FitParticleImage, from the median radius sigma and the least-squares amplitude over the 3x3
+// pixels around the centre). The residual keeps the frame's type and polarity, so detection
+// reads it as it read the frame; the model clears the clipped pixels it covers. Fitting the
+// radius per particle takes issue 35's independently rendered sequence (radii 0.6-0.95 px) from
+// 6.1 to 0.7 % ghosts: a median radius leaves rings that detection finds in every camera.
 template <class T>
 void SubtractParticle(const ForegroundView& view, const Eigen::Vector2d& at, double sigma,
-                      cv::Mat* residual) {
+                      bool fit_radius, cv::Mat* residual) {
   const int cx = static_cast<int>(std::lround(at.x())), cy = static_cast<int>(std::lround(at.y()));
   constexpr int kReach = 3, kSide = 2 * kReach + 1;
   const cv::Mat& image = *view.image;
@@ -611,10 +700,9 @@ void SubtractParticle(const ForegroundView& view, const Eigen::Vector2d& at, dou
   const cv::Mat& background = view.background ? *view.background : none;
   auto signal = [&](int c, int r) { return SignalAt(image, background, *view.detection, c, r); };
   auto clipped = [&](int c, int r) { return IsClipped(image, *view.detection, c, r); };
-  double gx[kSide], gy[kSide], dgx[kSide], dgy[kSide];
-  Eigen::Vector2d centre = at;
-  PixelProfile<kSide>(cx - kReach, centre.x(), sigma, gx, dgx);
-  PixelProfile<kSide>(cy - kReach, centre.y(), sigma, gy, dgy);
+  double gx[kSide], gy[kSide], unused[kSide];
+  PixelProfile<kSide>(cx - kReach, at.x(), sigma, gx, unused, unused);
+  PixelProfile<kSide>(cy - kReach, at.y(), sigma, gy, unused, unused);
   bool any_clipped = false;
   double sg = 0, gg = 0;
   for (int dr = -1; dr <= 1; ++dr) {
@@ -625,52 +713,16 @@ void SubtractParticle(const ForegroundView& view, const Eigen::Vector2d& at, dou
       any_clipped = any_clipped || clipped(cx + dc, cy + dr);
     }
   }
-  double amplitude = gg > 0 ? sg / gg : 0;
-  if (any_clipped) {
-    // The amplitude on the unclipped pixels within 2 px at the projected centre, then
-    // Gauss-Newton in (amplitude, x0, y0) over the same pixels.
-    constexpr int kFit = 2;
-    bool use[2 * kFit + 1][2 * kFit + 1];
-    double s0 = 0, g0 = 0;
-    for (int dr = -kFit; dr <= kFit; ++dr) {
-      for (int dc = -kFit; dc <= kFit; ++dc) {
-        use[dr + kFit][dc + kFit] = !clipped(cx + dc, cy + dr);
-        if (!use[dr + kFit][dc + kFit]) continue;
-        const double g = gx[dc + kReach] * gy[dr + kReach];
-        s0 += signal(cx + dc, cy + dr) * g;
-        g0 += g * g;
-      }
-    }
-    Eigen::Vector3d p(g0 > 0 ? s0 / g0 : 0, centre.x(), centre.y());
-    for (int iter = 0; iter < 6 && p[0] > 0; ++iter) {
-      PixelProfile<kSide>(cx - kReach, p[1], sigma, gx, dgx);
-      PixelProfile<kSide>(cy - kReach, p[2], sigma, gy, dgy);
-      Eigen::Matrix3d jtj = Eigen::Matrix3d::Zero();
-      Eigen::Vector3d jtr = Eigen::Vector3d::Zero();
-      for (int dr = -kFit; dr <= kFit; ++dr) {
-        for (int dc = -kFit; dc <= kFit; ++dc) {
-          if (!use[dr + kFit][dc + kFit]) continue;
-          const int i = dc + kReach, j = dr + kReach;
-          const Eigen::Vector3d d(gx[i] * gy[j], p[0] * dgx[i] * gy[j], p[0] * gx[i] * dgy[j]);
-          jtj += d * d.transpose();
-          jtr += d * (signal(cx + dc, cy + dr) - p[0] * gx[i] * gy[j]);
-        }
-      }
-      const Eigen::Vector3d step = jtj.ldlt().solve(jtr);
-      if (!step.allFinite()) break;
-      p += step;
-      if (step.tail<2>().norm() < 1e-3) break;
-    }
-    // A fit that fails or moves too far keeps the 3x3 amplitude: a subtraction in doubt removes
-    // too little rather than a neighbour (the flank amplitude there: ghosts 0.47 -> 0.60 %).
-    if (p.allFinite() && p[0] > 0 && (p.tail<2>() - at).norm() <= kMaxRefitShiftPx) {
-      amplitude = p[0];
-      centre = p.tail<2>();
-    }
-    PixelProfile<kSide>(cx - kReach, centre.x(), sigma, gx, dgx);
-    PixelProfile<kSide>(cy - kReach, centre.y(), sigma, gy, dgy);
-  }
+  const double linear = gg > 0 ? std::max(0.0, sg / gg) : 0;
+  const ParticleFit fit =
+      FitParticleImage(signal, clipped, cx, cy, at, sigma, any_clipped ? 0.0 : linear, any_clipped,
+                       fit_radius, 0.5 * view.detection->threshold);
+  // A clipped core whose fit failed keeps the 3x3 amplitude: a subtraction in doubt removes too
+  // little rather than a neighbour (the flank amplitude there: ghosts 0.47 -> 0.60 %).
+  const double amplitude = fit.amplitude > 0 ? fit.amplitude : linear;
   if (!(amplitude > 0)) return;
+  PixelProfile<kSide>(cx - kReach, fit.centre.x(), fit.sigma, gx, unused, unused);
+  PixelProfile<kSide>(cy - kReach, fit.centre.y(), fit.sigma, gy, unused, unused);
   const double sign = view.detection->polarity == Polarity::kDark ? 1.0 : -1.0;
   constexpr double kMax = std::numeric_limits<T>::max();
   for (int dr = -kReach; dr <= kReach; ++dr) {
@@ -830,13 +882,15 @@ void Matcher::Prune(std::span<const ForegroundView> images, const std::array<dou
       ghost[m] = covered;
     }
   }
-  // Faint pairs from the residuals: intensities fitted jointly with every particle whose image
-  // is near (kNear px), against the typical intensity of isolated particles (no other image
-  // within kNear px; a sample of at most about 100 per camera).
+  // Faint particles from the residuals, pairs and triplets: intensities fitted jointly with every
+  // particle whose image is near (kNear px), against the typical intensity of isolated particles
+  // (no other image within kNear px; a sample of at most about 100 per camera). Triplets too:
+  // the fragments of an imperfect subtraction around a bright image meet in all three cameras
+  // (issue 35's independently rendered sequence: triplet ghosts 20 -> 6 in 12 frames).
   const double low = options_.ipr_min_pair_intensity;
   std::vector<std::size_t> faint_candidates;
   for (std::size_t m = 0; m < n; ++m) {
-    if (low > 0 && (*matches)[m].pass > 0 && (*matches)[m].camera_count == 2 && !ghost[m]) {
+    if (low > 0 && (*matches)[m].pass > 0 && !ghost[m]) {
       faint_candidates.push_back(m);
     }
   }
@@ -926,14 +980,26 @@ std::vector<Match3D> Matcher::Match(std::span<const std::vector<Particle2D>> par
   // residual detections; then one more pass for shared images, if asked. Stops early when a pass
   // that may match pairs finds nothing new.
   const int last = options_.ipr_passes + (options_.share_merged_images ? 1 : 0);
+  // The frame's detections per camera: a particle with another within kCrowdedPx keeps the
+  // median radius (its own fit would take in the neighbour's light).
+  std::array<std::vector<Eigen::Vector2d>, 3> detected_at;  // the grids point into these
+  std::array<internal::PointGrid<2>, 3> detected;
+  for (int c = 0; c < 3; ++c) {
+    detected_at[c].reserve(particles[c].size());
+    for (const Particle2D& p : particles[c]) detected_at[c].emplace_back(p.x, p.y);
+    detected[c].Build(detected_at[c], 4.0);
+  }
   for (int pass = 1; pass <= last; ++pass) {
     for (int c = 0; c < 3; ++c) {
       for (std::size_t m = subtracted; m < matches.size(); ++m) {
         const Eigen::Vector2d q = cameras_[c]->Project(matches[m].world);
+        int near = 0;
+        if (q.allFinite()) detected[c].ForEachWithin(q, kCrowdedPx, [&](int, double) { ++near; });
+        const bool fit_radius = near <= 1;
         if (residual[c].depth() == CV_8U) {
-          SubtractParticle<std::uint8_t>(images[c], q, sigma[c], &residual[c]);
+          SubtractParticle<std::uint8_t>(images[c], q, sigma[c], fit_radius, &residual[c]);
         } else {
-          SubtractParticle<std::uint16_t>(images[c], q, sigma[c], &residual[c]);
+          SubtractParticle<std::uint16_t>(images[c], q, sigma[c], fit_radius, &residual[c]);
         }
       }
       const cv::Mat none;

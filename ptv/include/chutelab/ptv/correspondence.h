@@ -66,8 +66,9 @@ struct CorrespondenceOptions {
   //   lies within this distance of another reconstructed particle's image is removed: its
   //   images are explained by the others (px; 0 = off);
   double ipr_prune_overlap_px = 1.0;
-  // - after the last pass, a pair found in a residual is removed if its intensity in one of its
-  //   two cameras is below this fraction of the median intensity of isolated particles there
+  // - after the last pass, a particle found in a residual (a pair or a triplet) is removed if its
+  //   intensity in one of its cameras is below this fraction of the median intensity of isolated
+  //   particles there
   //   (intensities: integrated counts from a joint non-negative fit of the particles' images,
   //   Gaussians at their reprojections, to the original frame; 0 = off).
   double ipr_min_pair_intensity = 0.25;
