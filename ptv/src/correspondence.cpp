@@ -685,8 +685,9 @@ ParticleFit FitParticleImage(const Signal& signal, const Clipped& clipped, int c
 // (FitParticleImage, from the median radius sigma and the least-squares amplitude over the 3x3
 // pixels around the centre). The residual keeps the frame's type and polarity, so detection
 // reads it as it read the frame; the model clears the clipped pixels it covers. Fitting the
-// radius per particle takes issue 35's independently rendered sequence (radii 0.6-0.95 px) from
-// 6.1 to 0.7 % ghosts: a median radius leaves rings that detection finds in every camera.
+// radius per particle (with the faint check on triplets) takes issue 35's independently rendered
+// sequence (radii 0.6-0.95 px) from 6.3 to 0.9 % ghosts: a median radius leaves rings that
+// detection finds in every camera.
 template <class T>
 void SubtractParticle(const ForegroundView& view, const Eigen::Vector2d& at, double sigma,
                       bool fit_radius, cv::Mat* residual) {
@@ -885,8 +886,7 @@ void Matcher::Prune(std::span<const ForegroundView> images, const std::array<dou
   // Faint particles from the residuals, pairs and triplets: intensities fitted jointly with every
   // particle whose image is near (kNear px), against the typical intensity of isolated particles
   // (no other image within kNear px; a sample of at most about 100 per camera). Triplets too:
-  // the fragments of an imperfect subtraction around a bright image meet in all three cameras
-  // (issue 35's independently rendered sequence: triplet ghosts 20 -> 6 in 12 frames).
+  // the fragments of an imperfect subtraction around a bright image meet in all three cameras.
   const double low = options_.ipr_min_pair_intensity;
   std::vector<std::size_t> faint_candidates;
   for (std::size_t m = 0; m < n; ++m) {
