@@ -382,21 +382,21 @@ void StagedFolder::Commit(const std::vector<std::string>& members) {
     std::fprintf(stderr, "chutelab test hook: committing %s\n", folder_.c_str());
     std::this_thread::sleep_for(std::chrono::milliseconds(CommitDelayMs()));
   }
-  std::vector<fs::path> images, others;
+  std::vector<fs::path> files, others;  // images first, then the rest
   std::error_code ec;
   for (auto it = fs::recursive_directory_iterator(staging_, ec);
        !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
     if (!it->is_regular_file()) continue;
     const std::string ext = it->path().extension().string();
     const bool image = ext == ".png" || ext == ".tif" || ext == ".tiff" || ext == ".bmp";
-    (image ? images : others).push_back(it->path());
+    (image ? files : others).push_back(it->path());
   }
   if (ec) throw IoError(fmt::format("{}: cannot list: {}", staging_, ec.message()));
-  std::sort(images.begin(), images.end());
+  std::sort(files.begin(), files.end());
   std::sort(others.begin(), others.end());
-  images.insert(images.end(), others.begin(), others.end());
+  files.insert(files.end(), others.begin(), others.end());
   std::set<std::string> folders, moved;
-  for (const fs::path& from : images) {
+  for (const fs::path& from : files) {
     const fs::path relative = fs::relative(from, staging_);
     moved.insert(relative.lexically_normal().string());
     const fs::path to = fs::path(folder_) / relative;
