@@ -77,26 +77,40 @@ std::string SourceOf(const ConfigState& state, const std::string& path) {
 // nodes; more than this many, counted as the walks see them, is refused before any walk.
 constexpr long kMaxConfigNodes = 1'000'000;
 
-// Counts the nodes under `node` as a walk expands them, stopping once past `*budget`.
-void CountNodes(const YAML::Node& node, long* budget) {
-  if (--*budget < 0) return;
+// Nesting deeper than this is no settings file (an alias inside its own anchor nests forever).
+constexpr int kMaxConfigDepth = 64;
+
+// Counts the nodes under `node` as a walk expands them, stopping once past `*budget` or
+// kMaxConfigDepth levels (then `*too_deep`).
+void CountNodes(const YAML::Node& node, int depth, long* budget, bool* too_deep) {
+  if (--*budget < 0 || *too_deep) return;
+  if (depth > kMaxConfigDepth) {
+    *too_deep = true;
+    return;
+  }
   if (node.IsMap()) {
     for (const auto& entry : node) {
-      CountNodes(entry.first, budget);
-      CountNodes(entry.second, budget);
-      if (*budget < 0) return;
+      CountNodes(entry.first, depth + 1, budget, too_deep);
+      CountNodes(entry.second, depth + 1, budget, too_deep);
+      if (*budget < 0 || *too_deep) return;
     }
   } else if (node.IsSequence()) {
     for (const auto& item : node) {
-      CountNodes(item, budget);
-      if (*budget < 0) return;
+      CountNodes(item, depth + 1, budget, too_deep);
+      if (*budget < 0 || *too_deep) return;
     }
   }
 }
 
 void CheckNodeCount(const YAML::Node& node, const std::string& source) {
   long budget = kMaxConfigNodes;
-  CountNodes(node, &budget);
+  bool too_deep = false;
+  CountNodes(node, 0, &budget, &too_deep);
+  if (too_deep) {
+    throw InputError(fmt::format(
+        "{}: settings nested deeper than {} levels (an alias used inside its own anchor?)", source,
+        kMaxConfigDepth));
+  }
   if (budget < 0) {
     throw InputError(fmt::format(
         "{}: more than {} settings once its aliases are expanded (a config is a few hundred; "

@@ -14,6 +14,7 @@
 #include <cstdarg>
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -117,6 +118,24 @@ void CheckReadable(const std::string& path) {
   }
 }
 
+// The most a decoded image may take: a few kilobytes of compressed PNG or TIFF can claim
+// gigapixels, and the decoder would allocate them before it finds the data missing. 512 MiB is
+// a 256-MP 16-bit grey or an 85-MP 16-bit RGB frame; CHUTELAB_MAX_IMAGE_BYTES raises it.
+double MaxImageBytes() {
+  static const double bytes = [] {
+    const char* text = std::getenv("CHUTELAB_MAX_IMAGE_BYTES");
+    if (text == nullptr || *text == '\0') return 512.0 * (1 << 20);
+    char* end = nullptr;
+    const double value = std::strtod(text, &end);
+    if (*end != '\0' || !(value > 0)) {
+      throw InputError(
+          fmt::format("CHUTELAB_MAX_IMAGE_BYTES = '{}': must be a number of bytes > 0", text));
+    }
+    return value;
+  }();
+  return bytes;
+}
+
 void CheckAllocatable(const std::string& path, int cols, int rows, int channels,
                       std::size_t bytes_each) {
   if (cols <= 0 || rows <= 0) {
@@ -125,6 +144,13 @@ void CheckAllocatable(const std::string& path, int cols, int rows, int channels,
   const double count = static_cast<double>(cols) * rows * channels;
   if (const std::string problem = SizeProblem(count, bytes_each); !problem.empty()) {
     throw InputError(fmt::format("{}: a {}x{} px image: {}", path, cols, rows, problem));
+  }
+  const double bytes = count * static_cast<double>(bytes_each);
+  if (bytes > MaxImageBytes()) {
+    throw InputError(fmt::format(
+        "{}: a {}x{} px image of {} channels would take {:.3g} MB decoded, more than the {:.3g} "
+        "MB an image may (CHUTELAB_MAX_IMAGE_BYTES)",
+        path, cols, rows, channels, bytes / 1e6, MaxImageBytes() / 1e6));
   }
 }
 

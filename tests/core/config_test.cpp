@@ -104,6 +104,14 @@ TEST(Config, NestedAliasesThatExpandBeyondAnySettingsAreRefused) {
   Config config;
   EXPECT_THROW(config.ApplyOverride("piv.x=" + flow + "}"), InputError);
   EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), 5);
+  // An alias used inside its own anchor nests forever (found by bench/fuzz/run: a stack
+  // overflow in the count): refused by its depth.
+  try {
+    Config::FromString("a: &a [x, *a]\npiv: {b: *a}\n", "cycle.yaml");
+    ADD_FAILURE() << "the recursive alias was read";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("nested deeper"), std::string::npos) << e.what();
+  }
   // A config with aliases that stay small reads as before.
   const Config small = Config::FromString("base: &b {window: 32}\npiv: {first: *b}\n", "ok.yaml");
   EXPECT_TRUE(small.Root().Child("piv").Child("first").Has("window"));

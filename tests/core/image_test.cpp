@@ -241,6 +241,20 @@ TEST_F(ImageTest, TiffWithMoreSamplesAPixelThanAMatHoldsIsRefused) {
   }
 }
 
+// Issue 31 row 15: a 572-byte TIFF whose header claims 1.18 GB of pixels (found by
+// bench/fuzz/run under its 1 GiB memory bound) is refused before the allocation.
+TEST_F(ImageTest, AnImageClaimingMoreThanTheDecodedLimitIsRefusedBeforeAllocating) {
+  const std::string path =
+      std::string(CHUTELAB_SOURCE_DIR) + "/tests/fuzz/seeds/image/finding_tiff_claiming_1gb.tif";
+  try {
+    ReadImage(path);
+    ADD_FAILURE() << "read";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("CHUTELAB_MAX_IMAGE_BYTES"), std::string::npos)
+        << e.what();
+  }
+}
+
 TEST_F(ImageTest, TiffHeaderClaimingTenToTheTwelvePixelsIsACleanError) {
   const std::string path = Path("huge.tif");
   std::ofstream(path, std::ios::binary) << MinimalTiff(1000000, 1000000, 1, "abcd");
