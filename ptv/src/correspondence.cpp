@@ -598,11 +598,12 @@ constexpr double kRadiusRange = 1.6;
 // Another detection within this of a particle's image: its radius is not fitted.
 constexpr double kCrowdedPx = 3.0;
 
-// The model of one particle image fitted to the frame around (cx, cy): amplitude and radius on
-// the pixels within 2 px, and the centre too where the 3x3 around it holds clipped pixels (they
-// carry no information and are left out). Pixels brighter than their neighbour towards the
-// centre (by half the detection threshold) belong to another image and are left out as well.
-// Starts from `*amplitude` at `at` with `*sigma`; keeps them if the fit fails.
+// The model of one particle image fitted to the frame around (cx, cy) on the pixels within 2 px:
+// its amplitude, its radius if `fit_radius`, and its centre if `fit_centre` (where the 3x3 around
+// it holds clipped pixels; those carry no information and are left out). Pixels brighter than
+// their neighbour towards the centre (by `rise_margin`) belong to another image and are left
+// out as well. Starts from `amplitude` (0: the linear fit on the flanks) at `at` with radius
+// `sigma`, and returns that start if the fit fails.
 struct ParticleFit {
   double amplitude = 0, sigma = 0;
   Eigen::Vector2d centre = Eigen::Vector2d::Zero();
@@ -662,7 +663,6 @@ ParticleFit FitParticleImage(const Signal& signal, const Clipped& clipped, int c
         jtr += d * (v[i][j] - p[0] * ex[j] * ey[i]);
       }
     }
-    Eigen::Vector4d step = Eigen::Vector4d::Zero();
     for (int k = 0; k < 4; ++k) {  // a fixed parameter: its row and column out of the system
       if (free[k]) continue;
       jtj.row(k).setZero();
@@ -670,7 +670,7 @@ ParticleFit FitParticleImage(const Signal& signal, const Clipped& clipped, int c
       jtj(k, k) = 1;
       jtr[k] = 0;
     }
-    step = jtj.ldlt().solve(jtr);
+    const Eigen::Vector4d step = jtj.ldlt().solve(jtr);
     if (!step.allFinite()) return start;
     p += step;
     p[1] = std::clamp(p[1], sigma / kRadiusRange, sigma * kRadiusRange);
