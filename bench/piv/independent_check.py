@@ -136,7 +136,6 @@ def field_errors(path, flow, peer=False):
 
 
 def noise_main(chutelab, out, peer):
-    import os
     k = 2 * np.pi / 160
     cases = [("uniform (1.3, -0.7) px, d = 2.5 px",
               lambda x, y: np.stack([np.full_like(x, 1.3), np.full_like(x, -0.7)], axis=-1), 2.5),
@@ -156,10 +155,7 @@ def noise_main(chutelab, out, peer):
                             "--csv", str(out / f"{stem}.csv"), "--threads", "1"], check=True)
             ours.append(field_errors(out / f"{stem}.csv", flow))
             if peer:
-                env = dict(os.environ, OPENPIV_SRC=peer, OMP_NUM_THREADS="1")
-                subprocess.run(["/usr/bin/python3", f"{peer}/run_windef.py", str(out),
-                                f"{stem}_a.tif", f"{stem}_b.tif", str(out), stem, "32,16",
-                                "16,0"], check=True, env=env, capture_output=True)
+                run_openpiv(peer, out, stem)
                 theirs.append(field_errors(out / f"OpenPIV_results_16_{stem}" /
                                            "field_A0000.txt", flow, peer=True))
         stat = lambda es: (np.sqrt((np.concatenate(es) ** 2).sum(axis=1).mean()),
@@ -167,6 +163,16 @@ def noise_main(chutelab, out, peer):
         o = stat(ours)
         t = stat(theirs) if peer else (float("nan"), 0)
         print(f"| {name} | {o[0]:.4f} | {o[1]} | {t[0]:.4f} | {t[1] if peer else ''} |")
+
+
+def run_openpiv(peer, out, stem, a=None, b=None):
+    """openpiv-python windef 32 -> 16 px on out/a and out/b (default <stem>_a.tif, _b.tif), one
+    thread; its field lands in out/OpenPIV_results_16_<stem>/field_A0000.txt."""
+    import os
+    env = dict(os.environ, OPENPIV_SRC=peer, OMP_NUM_THREADS="1")
+    subprocess.run(["/usr/bin/python3", f"{peer}/run_windef.py", str(out), a or f"{stem}_a.tif",
+                    b or f"{stem}_b.tif", str(out), stem, "32,16", "16,0"], check=True, env=env,
+                   capture_output=True)
 
 
 def write_tiff(path, image):
@@ -309,7 +315,6 @@ def wide_errors(path, flow, walls, peer=False):
 
 
 def large_main(chutelab, out, peer):
-    import os
     print("| case (3 pairs, 800 x 400 px) | chutelab RMS px | off > 1 px | "
           "openpiv-python RMS px | off > 1 px |\n|---|---|---|---|---|")
     cases = [("vortex in a stream, peak 27 px, 1 % noise", vortex_flow, False, 0.01, 0.0),
@@ -338,10 +343,7 @@ def large_main(chutelab, out, peer):
                            check=True)
             ours.append(wide_errors(out / f"{stem}.csv", flow, bool(walls)))
             if peer:
-                env = dict(os.environ, OPENPIV_SRC=peer, OMP_NUM_THREADS="1")
-                subprocess.run(["/usr/bin/python3", f"{peer}/run_windef.py", str(out),
-                                f"{stem}_a.tif", f"{stem}_b.tif", str(out), stem, "32,16",
-                                "16,0"], check=True, env=env, capture_output=True)
+                run_openpiv(peer, out, stem)
                 theirs.append(wide_errors(out / f"OpenPIV_results_16_{stem}" /
                                           "field_A0000.txt", flow, bool(walls), peer=True))
         stat = lambda es: (np.sqrt((np.concatenate(es) ** 2).sum(axis=1).mean()),
@@ -391,12 +393,8 @@ def main():
         rms = np.sqrt((e**2).sum(axis=1).mean())
         theirs = ""
         if peer:
-            import os
             stem = f"ind{k:02d}"
-            env = dict(os.environ, OPENPIV_SRC=peer, OMP_NUM_THREADS="1")
-            subprocess.run(["/usr/bin/python3", f"{peer}/run_windef.py", str(out), pa.name, pb.name,
-                            str(out), stem, "32,16", "16,0"], check=True, env=env,
-                           capture_output=True)
+            run_openpiv(peer, out, stem, pa.name, pb.name)
             uniform = lambda x, y: np.stack([np.full_like(x, u), np.full_like(x, v)], axis=-1)
             p = field_errors(out / f"OpenPIV_results_16_{stem}" / "field_A0000.txt", uniform,
                              peer=True)

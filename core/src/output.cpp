@@ -42,6 +42,13 @@ int CommitDelayMs() {
   return ms;
 }
 
+// The hook itself: announces the commit of `what` and waits, if asked.
+void TestHookBeforeCommit(const std::string& what) {
+  if (CommitDelayMs() <= 0) return;
+  std::fprintf(stderr, "chutelab test hook: committing %s\n", what.c_str());
+  std::this_thread::sleep_for(std::chrono::milliseconds(CommitDelayMs()));
+}
+
 void SyncPath(const std::string& path, bool folder) {
   const int fd = ::open(path.c_str(), (folder ? O_DIRECTORY : 0) | O_RDONLY | O_CLOEXEC);
   if (fd < 0) return;  // a folder that cannot be opened read-only: the rename still stands
@@ -121,10 +128,7 @@ void AtomicFile::Commit() {
     committed_ = true;
     return;
   }
-  if (CommitDelayMs() > 0) {
-    std::fprintf(stderr, "chutelab test hook: committing %s\n", path_.c_str());
-    std::this_thread::sleep_for(std::chrono::milliseconds(CommitDelayMs()));
-  }
+  TestHookBeforeCommit(path_);
   if (std::rename(temp_path_.c_str(), path_.c_str()) != 0) {
     throw IoError(fmt::format("{}: cannot write ({})", path_, std::strerror(errno)));
   }
@@ -145,10 +149,7 @@ CommitGroup::~CommitGroup() {
 void CommitGroup::Commit() {
   g_commit_group = nullptr;  // what follows commits on its own
   if (StopRequested()) throw Cancelled();
-  if (CommitDelayMs() > 0 && !pending_.empty()) {
-    std::fprintf(stderr, "chutelab test hook: committing %s\n", pending_.front().second.c_str());
-    std::this_thread::sleep_for(std::chrono::milliseconds(CommitDelayMs()));
-  }
+  if (!pending_.empty()) TestHookBeforeCommit(pending_.front().second);
   std::set<std::string> folders;
   while (!pending_.empty()) {
     const auto [temp, final_name] = pending_.front();
@@ -378,10 +379,7 @@ StagedFolder::~StagedFolder() {
 
 void StagedFolder::Commit(const std::vector<std::string>& members) {
   if (StopRequested()) throw Cancelled();  // a stop during the last steps is not swallowed
-  if (CommitDelayMs() > 0) {
-    std::fprintf(stderr, "chutelab test hook: committing %s\n", folder_.c_str());
-    std::this_thread::sleep_for(std::chrono::milliseconds(CommitDelayMs()));
-  }
+  TestHookBeforeCommit(folder_);
   std::vector<fs::path> files, others;  // images first, then the rest
   std::error_code ec;
   for (auto it = fs::recursive_directory_iterator(staging_, ec);
