@@ -46,10 +46,12 @@ void SetupImport(CLI::App* command) {
     inputs.push_back(common.config_path);
     const OutputClaim claim({out_path}, inputs);
     ProgressPrinter printer(isatty(fileno(stderr)) != 0);
+    CommitGroup set;  // the run file and its config as one set
     const auto summary = dem::ImportDumps(scene, dumps, options, out_path, printer.Callback(),
                                           config.EffectiveYaml());
     printer.Finish();
     app::WriteEffectiveConfig(config, out_path);
+    set.Commit();
     for (const auto& warning : summary.warnings) spdlog::warn("{}", warning);
     spdlog::info("{}", summary.BriefReport());
   });
@@ -166,11 +168,15 @@ void Setup(CLI::App* command) {
       claim.emplace(std::vector<std::string>{out_path},
                     std::vector<std::string>{common.config_path, restart_path});
     ProgressPrinter printer(root && isatty(fileno(stderr)) != 0);
+    // The run file, its .xdmf and config as one set (checkpoints are committed as they come).
+    std::optional<CommitGroup> set;
+    if (root) set.emplace();
     const auto summary =
         dem::RunScene(scene, out_path, printer.Callback(), config.EffectiveYaml(), restart_path);
     printer.Finish();
     if (!root) return;
     app::WriteEffectiveConfig(config, out_path);
+    set->Commit();
     spdlog::info("{}", summary.BriefReport());
   });
 }

@@ -104,7 +104,7 @@ void CheckNotInput(const std::string& output, const std::vector<std::string>& in
 
 }  // namespace
 
-AtomicFile::AtomicFile(std::string path) : path_(std::move(path)) {
+AtomicFile::AtomicFile(std::string path, Join join) : path_(std::move(path)), join_(join) {
   static std::atomic<int> counter{0};
   const fs::path p(path_);
   temp_path_ =
@@ -123,7 +123,7 @@ CommitGroup* g_commit_group = nullptr;  // the set being written, if any
 void AtomicFile::Commit() {
   CHUTELAB_CHECK(!committed_, "an AtomicFile is committed once");
   SyncPath(temp_path_, false);
-  if (g_commit_group != nullptr) {  // renamed with the rest of the set
+  if (g_commit_group != nullptr && join_ == Join::kGroup) {  // renamed with the rest of the set
     g_commit_group->pending_.emplace_back(temp_path_, path_);
     committed_ = true;
     return;
@@ -363,6 +363,29 @@ OutputFolderClaim::OutputFolderClaim(const std::string& folder,
 
 OutputFolderClaim::~OutputFolderClaim() = default;
 
+namespace {
+
+bool IsImageName(const std::string& name) {
+  const std::string ext = fs::path(name).extension().string();
+  return ext == ".png" || ext == ".tif" || ext == ".tiff" || ext == ".bmp";
+}
+
+// "cam1/00012.png" -> "cam#/#.png": names of one numbered sequence share it.
+std::string NumberingOf(const std::string& name) {
+  std::string out;
+  for (std::size_t i = 0; i < name.size(); ++i) {
+    const bool digit = name[i] >= '0' && name[i] <= '9';
+    if (!digit) {
+      out += name[i];
+    } else if (i == 0 || !(name[i - 1] >= '0' && name[i - 1] <= '9')) {
+      out += '#';
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
 StagedFolder::StagedFolder(const std::string& folder)
     : folder_(folder), staging_((fs::path(folder) / ".staging").string()) {
   std::error_code ec;
@@ -385,9 +408,7 @@ void StagedFolder::Commit(const std::vector<std::string>& members) {
   for (auto it = fs::recursive_directory_iterator(staging_, ec);
        !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
     if (!it->is_regular_file()) continue;
-    const std::string ext = it->path().extension().string();
-    const bool image = ext == ".png" || ext == ".tif" || ext == ".tiff" || ext == ".bmp";
-    (image ? files : others).push_back(it->path());
+    (IsImageName(it->path().string()) ? files : others).push_back(it->path());
   }
   if (ec) throw IoError(fmt::format("{}: cannot list: {}", staging_, ec.message()));
   std::sort(files.begin(), files.end());
@@ -406,6 +427,20 @@ void StagedFolder::Commit(const std::vector<std::string>& members) {
   for (const std::string& member : members) {
     if (moved.count(fs::path(member).lexically_normal().string())) continue;
     fs::remove(fs::path(folder_) / member, ec);
+  }
+  // Older frames beside the new ones: images in a folder this set wrote images to, numbered
+  // the way its images are, that it did not write.
+  std::set<std::string> numbering;  // folder/name with every run of digits as '#'
+  for (const std::string& name : moved) {
+    if (IsImageName(name)) numbering.insert(NumberingOf(name));
+  }
+  for (const std::string& f : folders) {
+    for (auto it = fs::directory_iterator(f, ec); !ec && it != fs::directory_iterator();
+         it.increment(ec)) {
+      const std::string relative = fs::relative(it->path(), folder_).lexically_normal().string();
+      if (!it->is_regular_file() || !IsImageName(relative) || moved.count(relative)) continue;
+      if (numbering.count(NumberingOf(relative))) fs::remove(it->path(), ec);
+    }
   }
   for (const std::string& f : folders) SyncPath(f, true);
 }

@@ -517,7 +517,7 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
       std::optional<AtomicFile> target;
       std::optional<H5File> checkpoint;
       if (root) {
-        target.emplace(out_path + ".checkpoint.h5");
+        target.emplace(out_path + ".checkpoint.h5", AtomicFile::Join::kAlone);
         checkpoint.emplace(H5File::Create(target->temp_path()));
         WriteProvenance(*checkpoint, Provenance{"dem_checkpoint", config_yaml, {}});
       }

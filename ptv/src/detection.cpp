@@ -667,6 +667,17 @@ void DetectImpl(const cv::Mat& image, const cv::Mat& background, const cv::Mat& 
   }
 }
 
+float PixelAt(const cv::Mat& m, int r, int c) {
+  switch (m.depth()) {
+    case CV_8U:
+      return m.ptr<std::uint8_t>(r)[c];
+    case CV_16U:
+      return m.ptr<std::uint16_t>(r)[c];
+    default:
+      return m.ptr<float>(r)[c];
+  }
+}
+
 template <class T>
 void Dispatch(const cv::Mat& image, const cv::Mat& background, const cv::Mat& mask,
               const DetectionOptions& options, std::vector<Particle2D>* found) {
@@ -686,8 +697,13 @@ void DetectParticles(const cv::Mat& image, const DetectionOptions& options,
   std::string why;
   if (!options.IsValid(&why)) throw InputError("ptv.detection." + why);
   if (image.empty()) throw InputError("particle detection: empty image");
-  if (image.type() != CV_8UC1 && image.type() != CV_16UC1) {
-    throw InputError("particle detection: image must be 8- or 16-bit single channel");
+  if (image.type() != CV_8UC1 && image.type() != CV_16UC1 && image.type() != CV_32FC1) {
+    throw InputError("particle detection: image must be 8-bit, 16-bit or float single channel");
+  }
+  for (const cv::Mat* m : {&image, &background}) {
+    if (m->depth() == CV_32F && !m->empty() && !cv::checkRange(*m)) {
+      throw InputError("particle detection: a float image must be finite (NaN or infinity found)");
+    }
   }
   if (!background.empty() &&
       (background.size() != image.size() || background.type() != image.type())) {
@@ -703,8 +719,10 @@ void DetectParticles(const cv::Mat& image, const DetectionOptions& options,
   found->clear();
   if (image.depth() == CV_8U) {
     Dispatch<std::uint8_t>(image, background, mask, options, found);
-  } else {
+  } else if (image.depth() == CV_16U) {
     Dispatch<std::uint16_t>(image, background, mask, options, found);
+  } else {
+    Dispatch<float>(image, background, mask, options, found);
   }
 }
 
@@ -719,10 +737,7 @@ float SignalAt(const cv::Mat& image, const cv::Mat& background, const DetectionO
                double x, double y) {
   const int c = static_cast<int>(std::lround(x)), r = static_cast<int>(std::lround(y));
   if (r < 0 || c < 0 || r >= image.rows || c >= image.cols) return 0.f;
-  auto at = [r, c](const cv::Mat& m) {
-    return m.depth() == CV_8U ? static_cast<float>(m.ptr<std::uint8_t>(r)[c])
-                              : static_cast<float>(m.ptr<std::uint16_t>(r)[c]);
-  };
+  auto at = [r, c](const cv::Mat& m) { return PixelAt(m, r, c); };
   const float v = at(image);
   const float b =
       background.empty() ? static_cast<float>(options.background_level) : at(background);
@@ -732,10 +747,12 @@ float SignalAt(const cv::Mat& image, const cv::Mat& background, const DetectionO
 
 bool IsClipped(const cv::Mat& image, const DetectionOptions& options, int x, int y) {
   if (y < 0 || x < 0 || y >= image.rows || x >= image.cols) return false;
-  const bool eight = image.depth() == CV_8U;
-  const double v = eight ? image.ptr<std::uint8_t>(y)[x] : image.ptr<std::uint16_t>(y)[x];
+  const double v = PixelAt(image, y, x);
   if (options.polarity == Polarity::kDark) return v <= 0;
-  const double full_scale = eight ? 255 : 65535;
+  // A float image has no full scale: it clips only at a stated saturation_level.
+  const double full_scale = image.depth() == CV_8U    ? 255
+                            : image.depth() == CV_16U ? 65535
+                                                      : std::numeric_limits<float>::max();
   const double saturation =
       options.saturation_level > 0 ? std::min(full_scale, options.saturation_level) : full_scale;
   return v >= saturation;

@@ -115,6 +115,15 @@ def test_detect_reads_views_without_copying():
         chutelab.detect(big[::2, ::2])
     as16 = chutelab.detect(image.astype(np.uint16), threshold=20)
     assert np.array_equal(as16["x"], found["x"])
+    # Float images, as `piv` takes them (issue 31, row 16): the same particles. A float image
+    # has no full scale: it clips at the saturation level it is given.
+    as32 = chutelab.detect(image.astype(np.float32), threshold=20, saturation_level=255)
+    for key in found:
+        assert np.array_equal(as32[key], found[key]), key
+    nan = image.astype(np.float32)
+    nan[3, 4] = np.nan
+    with pytest.raises(ValueError, match="must be finite"):
+        chutelab.detect(nan, threshold=20)
 
 
 def test_bad_inputs_raise_the_commands_messages(products, tmp_path):

@@ -319,6 +319,11 @@ TEST(StagedFolder, CommitPutsTheSetInPlaceAndAnUncommittedOneLeavesTheOldSet) {
     RequestStopForTesting(0);
   }
   EXPECT_EQ(Slurp(dir / "truth.csv"), "old truth");
+  // An older, longer render's frames 1 and 2 beside the new set's frame 0.
+  fs::create_directories(dir / "cam1");
+  for (const char* name : {"00000.png", "00001.png", "00002.png", "sketch.png"}) {
+    WriteFileAtomically((dir / "cam1" / name).string(), "old");
+  }
   StagedFolder staged(dir.string());
   fs::create_directories(staged.path() + "/cam1");
   WriteFileAtomically(staged.path() + "/cam1/00000.png", "new cam1 frame");
@@ -328,6 +333,8 @@ TEST(StagedFolder, CommitPutsTheSetInPlaceAndAnUncommittedOneLeavesTheOldSet) {
   EXPECT_EQ(Slurp(dir / "cam1" / "00000.png"), "new cam1 frame");
   EXPECT_FALSE(fs::exists(dir / "fig.png"));
   EXPECT_EQ(Slurp(dir / "frame_0.png"), "old frame");  // not a member: left
+  // The old set's frames numbered as the new ones are gone; an image named otherwise stays.
+  EXPECT_EQ(Names(dir / "cam1"), (std::vector<std::string>{"00000.png", "sketch.png"}));
 }
 
 TEST(StopFlag, ReportProgressStopsOnceASignalWasCaught) {

@@ -747,14 +747,25 @@ TEST(Sigkill, DemLeavesOldOrNewAndARestartReproducesTheRunBitForBit) {
                 .code,
             0);
   const std::string old = Slurp(out);
-  for (const Moment moment : Moments(true)) {
+  // The run file and its config are one set (issue 31 row 6).
+  const fs::path config = out.string() + ".config.yaml";
+  const std::string old_config = Slurp(config),
+                    new_config = Slurp(reference.string() + ".config.yaml");
+  ASSERT_NE(old_config, new_config);
+  std::vector<Moment> moments = Moments(true);
+  moments.push_back(Moment::kSidecarCommit);
+  for (const Moment moment : moments) {
     fs::remove(out.string() + ".checkpoint.h5");
     { std::ofstream(out, std::ios::binary) << old; }
-    const std::string what = KillAt(DemArgs(out), out, moment, seconds, random);
+    { std::ofstream(config, std::ios::binary) << old_config; }
+    const std::string what = KillAt(DemArgs(out), out, moment, seconds, random, config);
     SCOPED_TRACE(what);
-    // The final path: the old bytes or a whole new run.
+    // The final path: the old bytes or a whole new run, with its own config.
     if (Slurp(out) != old) {
       EXPECT_EQ(FinalState(out), truth);
+      EXPECT_EQ(Slurp(config), new_config) << "a new run file beside the old config";
+    } else {
+      EXPECT_EQ(Slurp(config), old_config) << "the old run file beside a new config";
     }
     const std::string checkpoint = out.string() + ".checkpoint.h5";
     std::vector<std::string> extra;

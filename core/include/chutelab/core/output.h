@@ -22,7 +22,10 @@ namespace chutelab {
 // A kill at any moment leaves the old file or the new one at the final name, never a part.
 class AtomicFile {
  public:
-  explicit AtomicFile(std::string path);
+  // kAlone: Commit() renames at once even while a CommitGroup is alive (a checkpoint written
+  // during the work whose product and sidecars the group commits).
+  enum class Join { kGroup, kAlone };
+  explicit AtomicFile(std::string path, Join join = Join::kGroup);
   ~AtomicFile();  // removes the temporary if it was not committed
   AtomicFile(const AtomicFile&) = delete;
   AtomicFile& operator=(const AtomicFile&) = delete;
@@ -35,6 +38,7 @@ class AtomicFile {
 
  private:
   std::string path_, temp_path_;
+  Join join_;
   bool committed_ = false;
 };
 
@@ -125,8 +129,10 @@ class OutputFolderClaim {
 // fills the disk leaves the old set as it was and removes its staging folder (a killed run's is
 // removed by the next run, which holds the folder's claim). Commit moves images first and every
 // other file (truth tables, configs, summaries) after them, so a reader who sees the new truth
-// sees the new frames; only the renames themselves (milliseconds) can be cut by SIGKILL. Files
-// of the old set that the new one does not have are left, unless named in Commit's `members`.
+// sees the new frames; only the renames themselves (milliseconds) can be cut by SIGKILL. Images
+// of the old set numbered as the new set's are (frames 30-47 of an older, longer render in a
+// folder where this one wrote 00000.png-00029.png) are removed once the new set is in place;
+// other files the new set does not have are left, unless named in Commit's `members`.
 class StagedFolder {
  public:
   explicit StagedFolder(const std::string& folder);  // once the folder is claimed

@@ -83,8 +83,8 @@ struct Particle2D {
   bool split = false;    // one of two images split from a merged blob (`split_merged`)
 };
 
-// Detects particles in a CV_8UC1 or CV_16UC1 image. `background` (same size and type) is
-// subtracted if not empty; `mask` (CV_8UC1, same size) keeps peaks where it is non-zero.
+// Detects particles in a CV_8UC1, CV_16UC1 or finite CV_32FC1 image. `background` (same size and
+// type) is subtracted if not empty; `mask` (CV_8UC1, same size) keeps peaks where it is non-zero.
 // Throws InputError for a wrong type or size. Results are in raster order of their peaks (the
 // second image split from a merged blob follows the first).
 std::vector<Particle2D> DetectParticles(const cv::Mat& image, const DetectionOptions& options,
