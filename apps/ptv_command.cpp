@@ -83,6 +83,7 @@ void Run(const chutelab::app::CommonOptions& common, const PtvArgs& args) {
   ProgressPrinter printer;
   const ptv::PtvSummary summary = ptv::RunPtv(cameras, options, &writer, printer.Callback());
   printer.Finish();
+  for (const std::string& warning : summary.warnings) spdlog::warn("{}", warning);
   if (options.beads.enabled) spdlog::info("ptv: bead colours {}", summary.bead_colours);
   if (options.auto_settings && !options.beads.enabled) {
     spdlog::info("ptv: measured {}", summary.measured.BriefReport());

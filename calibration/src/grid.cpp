@@ -31,7 +31,7 @@ bool PlateDescription::IsValid(std::string* why) const {
   if (!(dot_diameter_m > 0 && dot_diameter_m < pitch_m)) {
     return fail("dot_diameter_m: must be > 0 and smaller than pitch_m");
   }
-  if (markers.empty() || markers.size() > 2) return fail("markers: give one or two marker dots");
+  if (markers.empty() || markers.size() > 4) return fail("markers: give one to four marker dots");
   for (std::size_t i = 0; i < markers.size(); ++i) {
     const auto& m = markers[i];
     if (m.row < 0 || m.row >= rows || m.col < 0 || m.col >= cols) {
@@ -300,7 +300,8 @@ std::vector<GridMatch> MatchPlateGrid(const std::vector<Dot>& dots, const PlateD
   if (best.score < 0) {
     throw InputError(
         "grid matching: no lattice orientation puts the plate's marker dots on the detected "
-        "markers; check markers, rows/cols and viewed_from_positive_z in the plate file");
+        "markers; check markers, rows/cols and viewed_from_positive_z in the plate file, and "
+        "whether the image is mirrored (a camera's flip setting, a mirror in the light path)");
   }
   std::vector<GridMatch> matches;
   for (const auto& [node, dot] : best.growth.assigned)

@@ -275,11 +275,14 @@ void ChooseFromSample(std::span<const PtvCamera> cameras,
 // Camera files given in another order than their frame folders match next to nothing and give
 // a run that looks normal (issue 31). On three frames spread over the sequence, the triplets
 // found with the files as given are set against every other order of them; an order that
-// matches more than twice as many (and at least 20) is a mistake named, not a run.
+// matches more than twice as many (and at least 20) is a mistake named, not a run. When no order
+// matches a tenth of the particles, the calibrations do not fit the frames: a warning (returned),
+// since a camera calibrated from a mirrored plate image cannot be told by `calibrate` from a
+// plate whose markers are mirror-symmetric (issue 31, row 11).
 template <class Detect>
-void CheckCameraOrder(std::span<const PtvCamera> cameras,
-                      const std::vector<const calibration::CameraModel*>& models,
-                      CorrespondenceOptions probe, Detect&& detect) {
+std::string CheckCameraOrder(std::span<const PtvCamera> cameras,
+                             const std::vector<const calibration::CameraModel*>& models,
+                             CorrespondenceOptions probe, Detect&& detect) {
   const std::size_t total = FrameCount(cameras[0]);
   const std::size_t count = std::min<std::size_t>(3, total);
   std::vector<std::array<std::vector<Particle2D>, 3>> sample(count);
@@ -302,7 +305,21 @@ void CheckCameraOrder(std::span<const PtvCamera> cameras,
       best_order = order;
     }
   } while (std::next_permutation(order.begin(), order.end()));
-  if (best < 20 || 2 * as_given >= best) return;
+  std::int64_t detected = std::numeric_limits<std::int64_t>::max();  // the fewest of a camera
+  for (int c = 0; c < 3; ++c) {
+    std::int64_t n = 0;
+    for (const auto& frame : sample) n += static_cast<std::int64_t>(frame[c].size());
+    detected = std::min(detected, n);
+  }
+  if (best < 20 || 2 * as_given >= best) {
+    if (detected < 60 || 10 * as_given >= detected) return {};
+    return fmt::format(
+        "on {} sample frames the cameras match {} triplets of the {} or more particles each "
+        "detects: the camera files do not fit these frames (another rig, a camera moved since "
+        "its calibration, or a plate image mirrored by a flip setting or a mirror in the light "
+        "path; docs/formats.md, plate file)",
+        count, as_given, detected);
+  }
   throw InputError(fmt::format(
       "ptv: the camera files do not pair with the frame folders as given: on {} sample frames, "
       "{} triplets as given against {} with camera 1's frames on {}, camera 2's on {}, camera "
@@ -472,12 +489,14 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
       particles->push_back(p);
     }
   };
-  CheckCameraOrder(cameras, models, options.correspondence, [&](int c, std::size_t frame) {
-    std::vector<Particle2D> particles;
-    std::vector<BeadImage> found;
-    detect(c, ReadFrame(cameras[c], c, frame, options.beads), &particles, &found);
-    return particles;
-  });
+  const std::string cameras_warning =
+      CheckCameraOrder(cameras, models, options.correspondence, [&](int c, std::size_t frame) {
+        std::vector<Particle2D> particles;
+        std::vector<BeadImage> found;
+        detect(c, ReadFrame(cameras[c], c, frame, options.beads), &particles, &found);
+        return particles;
+      });
+  if (!cameras_warning.empty()) summary.warnings.push_back("ptv: " + cameras_warning);
   const Matcher matcher(models, options.correspondence, any_mask ? masks : std::vector<cv::Mat>{});
   Tracker tracker(options.tracking);
   const std::size_t chunk = static_cast<std::size_t>(options.chunk_frames);

@@ -301,6 +301,7 @@ py::dict SummaryDict(const ptv::PtvSummary& s) {
   d["measured"] = s.used.auto_settings ? py::object(py::str(s.measured.BriefReport())) : py::none();
   d["chosen"] = chosen;
   d["seconds"] = s.total_s;
+  d["warnings"] = s.warnings;
   return d;
 }
 

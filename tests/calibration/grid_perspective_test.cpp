@@ -4,8 +4,11 @@
 
 #include <cstdio>
 
+#include <opencv2/core.hpp>
+
 #include "chutelab/calibration/dots.h"
 #include "chutelab/calibration/grid.h"
+#include "chutelab/core/error.h"
 #include "chutelab/synth/dot_plate.h"
 
 namespace chutelab::calibration {
@@ -100,6 +103,36 @@ TEST(GridMatchingPerspective, PlateEdgeDecidesAgainstTheConvention) {
   EXPECT_EQ(wrong, 0);
   EXPECT_EQ(static_cast<int>(matches.size()), visible);
   EXPECT_FALSE(summary.orientation_by_convention);
+}
+
+// Issue 31, row 11: a plate image flipped top to bottom (a camera's flip setting, a mirror in
+// the light path). Two markers, or any marker set with a mirror axis, match it as well as the
+// true image, and the camera comes out mirrored in Y with the same residuals (the PTV run warns
+// of that camera). Three markers with no mirror axis match only the true image: the flipped one
+// is refused, naming the mirror.
+TEST(GridMatchingPerspective, AMirroredImageOfAChiralMarkerSetIsRefused) {
+  synth::DotPlateGeometry geometry;
+  geometry.markers = {{10, 10, 0.0024}, {10, 12, 0.0024}, {13, 10, 0.0024}};  // sides 2, 3, 3.6
+  const auto rendered = synth::RenderDotPlate(ObliqueCamera(), geometry, 0.01, {});
+  const auto dots = DetectDots(rendered.image, {});
+  GridMatchSummary summary;
+  const auto matches = MatchPlateGrid(dots, Describe(geometry), {}, &summary);
+  EXPECT_EQ(WrongMatches(rendered, dots, matches, true), 0);
+  EXPECT_FALSE(summary.orientation_by_convention);
+  cv::Mat flipped;
+  cv::flip(rendered.image, flipped, 0);
+  try {
+    MatchPlateGrid(DetectDots(flipped, {}), Describe(geometry), {}, nullptr);
+    FAIL() << "the mirrored image was matched";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("mirrored"), std::string::npos) << e.what();
+  }
+  // The bundled plate's two markers: the flipped image matches every dot, with rows reversed.
+  const synth::DotPlateGeometry two;
+  const cv::Mat image = synth::RenderDotPlate(ObliqueCamera(), two, 0.01, {}).image;
+  cv::flip(image, flipped, 0);
+  EXPECT_EQ(MatchPlateGrid(DetectDots(flipped, {}), Describe(two), {}, nullptr).size(),
+            MatchPlateGrid(DetectDots(image, {}), Describe(two), {}, nullptr).size());
 }
 
 }  // namespace

@@ -228,6 +228,36 @@ TEST(Pipeline, CameraFilesInAnotherOrderThanTheFramesAreNamed) {
   fs::remove_all(dir);
 }
 
+// Issue 31, row 11: a plate image flipped top to bottom (a camera's flip setting, a mirror in the
+// light path) calibrates to a camera mirrored in Y with the same residuals, and a plate whose
+// markers are mirror-symmetric (the bundled one) cannot tell. The frames can: the run warns.
+TEST(Pipeline, ACameraCalibratedFromAMirroredPlateImageIsWarnedOf) {
+  const std::string dir = TempDir("mirrored");
+  const testing::Sample sample = testing::WriteSample(dir, 6, 150);
+  Loaded in = Load(dir);
+  const synth::PinholeCamera& truth = sample.rig.truth[1];
+  const Eigen::Vector3d margin = Eigen::Vector3d::Constant(0.002);
+  std::vector<calibration::CalibrationPoint> points =
+      testing::GridPoints(truth, testing::kSampleLo - margin, testing::kSampleHi + margin);
+  for (auto& p : points) {  // the flipped image's dots, labelled with the plate's rows reversed
+    p.pixel.y() = truth.image_size.height - 1 - p.pixel.y();
+    p.world.y() = -p.world.y();
+  }
+  calibration::SoloffFitOptions fit;
+  fit.robust.loss = calibration::RobustLoss::kNone;
+  in.models[1] = calibration::FitSoloff(points, truth.image_size, fit);
+  in.cameras[1].model = in.models[1].get();
+  EXPECT_LE(in.cameras[1].model->statistics().rms_px, 0.01);  // as good a fit as the true one
+  const PtvSummary mirrored = RunPtv(in.cameras, SampleOptions(), nullptr);
+  ASSERT_EQ(mirrored.warnings.size(), 1u) << mirrored.particles_3d;
+  EXPECT_NE(mirrored.warnings[0].find("do not fit these frames"), std::string::npos)
+      << mirrored.warnings[0];
+  EXPECT_NE(mirrored.warnings[0].find("mirrored"), std::string::npos) << mirrored.warnings[0];
+  const Loaded right = Load(dir);
+  EXPECT_TRUE(RunPtv(right.cameras, SampleOptions(), nullptr).warnings.empty());
+  fs::remove_all(dir);
+}
+
 TEST(Pipeline, ConfigReadsEveryOptionAndRejectsBadValues) {
   Config config = Config::FromString(
       "ptv:\n  correspondence: {tolerance_px: 0.7, keep_pairs: true, ipr_passes: 2,\n"

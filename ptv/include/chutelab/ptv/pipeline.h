@@ -98,6 +98,7 @@ struct PtvSummary {
   // bead mode: pairs dropped by max_pair_depth_d, or behind a bead where the bed is not known
   std::int64_t pairs_below_surface = 0;
   double read_detect_s = 0, match_s = 0, track_s = 0, total_s = 0;
+  std::vector<std::string> warnings;  // what the run found implausible (each one line)
   std::string BriefReport() const;
 };
 
