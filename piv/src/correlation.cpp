@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <map>
 #include <mutex>
 
@@ -80,44 +81,73 @@ namespace {
 // not depend on the thread).
 constexpr int kParts = 8;
 
-double Total(const float (&part)[kParts]) {
+template <class Parts>
+double Total(const Parts& part) {
   double total = 0.0;
-  for (float p : part) total += p;
+  for (int l = 0; l < kParts; ++l) total += part[l];
   return total;
 }
 
+// Four floats: one SSE register, as the baseline build has (GCC keeps wider generic vectors on
+// the stack there). Partial sums 0-3 and 4-7 are two of them.
+using Quad = float __attribute__((vector_size(16)));
+
 // Removes the (weighted) mean, zeroes masked pixels; returns the sum of squares left. Element i
-// goes to partial sum i % kParts.
+// goes to partial sum i % kParts (whole groups of kParts as two Quads, the rest one by one).
 double Centre(float* w, std::size_t n, const float* weights) {
-  float sum[kParts] = {}, count[kParts] = {};
-  for (std::size_t i = 0; i < n; i += kParts) {
-    const std::size_t lanes = std::min<std::size_t>(kParts, n - i);
-    if (lanes == kParts) {  // the common case, vectorised
-      for (int l = 0; l < kParts; ++l) {
-        const float m = weights ? weights[i + l] : 1.0f;
-        sum[l] += m * w[i + l];
-        count[l] += m;
-      }
-    } else {
-      for (std::size_t l = 0; l < lanes; ++l) {
-        const float m = weights ? weights[i + l] : 1.0f;
-        sum[l] += m * w[i + l];
-        count[l] += m;
-      }
+  const std::size_t whole = n - n % kParts;
+  Quad sum_lo = {}, sum_hi = {}, count_lo = {}, count_hi = {};
+  Quad m_lo = Quad{} + 1.0f, m_hi = m_lo, lo, hi;
+  for (std::size_t i = 0; i < whole; i += kParts) {
+    if (weights) {
+      std::memcpy(&m_lo, weights + i, sizeof m_lo);
+      std::memcpy(&m_hi, weights + i + 4, sizeof m_hi);
     }
+    std::memcpy(&lo, w + i, sizeof lo);
+    std::memcpy(&hi, w + i + 4, sizeof hi);
+    sum_lo += m_lo * lo;
+    sum_hi += m_hi * hi;
+    count_lo += m_lo;
+    count_hi += m_hi;
+  }
+  float sum[kParts], count[kParts];
+  std::memcpy(sum, &sum_lo, sizeof sum_lo);
+  std::memcpy(sum + 4, &sum_hi, sizeof sum_hi);
+  std::memcpy(count, &count_lo, sizeof count_lo);
+  std::memcpy(count + 4, &count_hi, sizeof count_hi);
+  for (std::size_t i = whole; i < n; ++i) {
+    const float weight = weights ? weights[i] : 1.0f;
+    sum[i - whole] += weight * w[i];
+    count[i - whole] += weight;
   }
   const double total_count = Total(count);
   if (total_count <= 0.0) return 0.0;
   const float mean = static_cast<float>(Total(sum) / total_count);
-  float energy[kParts] = {};
-  for (std::size_t i = 0; i < n; i += kParts) {
-    const std::size_t lanes = std::min<std::size_t>(kParts, n - i);
-    for (std::size_t l = 0; l < lanes; ++l) {
-      float value = w[i + l] - mean;
-      if (weights) value *= weights[i + l];
-      w[i + l] = value;
-      energy[l] += value * value;
+  Quad energy_lo = {}, energy_hi = {};
+  for (std::size_t i = 0; i < whole; i += kParts) {
+    std::memcpy(&lo, w + i, sizeof lo);
+    std::memcpy(&hi, w + i + 4, sizeof hi);
+    lo -= mean;
+    hi -= mean;
+    if (weights) {
+      std::memcpy(&m_lo, weights + i, sizeof m_lo);
+      std::memcpy(&m_hi, weights + i + 4, sizeof m_hi);
+      lo *= m_lo;
+      hi *= m_hi;
     }
+    std::memcpy(w + i, &lo, sizeof lo);
+    std::memcpy(w + i + 4, &hi, sizeof hi);
+    energy_lo += lo * lo;
+    energy_hi += hi * hi;
+  }
+  float energy[kParts];
+  std::memcpy(energy, &energy_lo, sizeof energy_lo);
+  std::memcpy(energy + 4, &energy_hi, sizeof energy_hi);
+  for (std::size_t i = whole; i < n; ++i) {
+    float centred = w[i] - mean;
+    if (weights) centred *= weights[i];
+    w[i] = centred;
+    energy[i - whole] += centred * centred;
   }
   return Total(energy);
 }

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <future>
 #include <mutex>
 #include <optional>
@@ -408,6 +409,41 @@ class PairSource {
   std::size_t ahead_index_ = 0;
 };
 
+// One row of a window pair: a and b where a was recorded (not NaN), else 0, and the weights
+// (the mask's, or 1; 0 where not recorded). True if a weight is 0. Four pixels at a time.
+bool CopyWindowRow(const float* ra, const float* rb, const float* rm, int w, float* wa, float* wb,
+                   float* ww) {
+  using Quad = float __attribute__((vector_size(16)));
+  using Mask = int __attribute__((vector_size(16)));
+  const Quad zero = {}, one = zero + 1.0f;
+  Mask any_zero = {};
+  int c = 0;
+  for (; c + 4 <= w; c += 4) {
+    Quad a, b, m = one;
+    std::memcpy(&a, ra + c, sizeof a);
+    std::memcpy(&b, rb + c, sizeof b);
+    if (rm) std::memcpy(&m, rm + c, sizeof m);
+    const Mask recorded = a == a;  // not NaN
+    const Quad weight = recorded ? m : zero;
+    a = recorded ? a : zero;
+    b = recorded ? b : zero;
+    std::memcpy(wa + c, &a, sizeof a);
+    std::memcpy(wb + c, &b, sizeof b);
+    std::memcpy(ww + c, &weight, sizeof weight);
+    any_zero |= weight == zero;
+  }
+  bool partial = any_zero[0] || any_zero[1] || any_zero[2] || any_zero[3];
+  for (; c < w; ++c) {
+    const bool recorded = ra[c] == ra[c];
+    const float weight = recorded ? (rm ? rm[c] : 1.0f) : 0.0f;
+    wa[c] = recorded ? ra[c] : 0.0f;
+    wb[c] = recorded ? rb[c] : 0.0f;
+    ww[c] = weight;
+    partial = partial || weight == 0.0f;
+  }
+  return partial;
+}
+
 class Processor {
  public:
   Processor(std::size_t pair_count, const PairLoader& load, const PivOptions& options,
@@ -733,14 +769,7 @@ class Processor {
             float* wa = workspace.window_a() + static_cast<std::size_t>(r) * w;
             float* wb = workspace.window_b() + static_cast<std::size_t>(r) * w;
             float* ww = weights.data() + static_cast<std::size_t>(r) * w;
-            for (int c = 0; c < w; ++c) {
-              const bool recorded = !std::isnan(ra[c]);
-              const float weight = recorded ? (rm ? rm[c] : 1.0f) : 0.0f;
-              wa[c] = recorded ? ra[c] : 0.0f;
-              wb[c] = recorded ? rb[c] : 0.0f;
-              ww[c] = weight;
-              partial = partial || weight == 0.0f;
-            }
+            partial |= CopyWindowRow(ra, rb, rm, w, wa, wb, ww);
           }
           if (!workspace.Correlate(options_.normalised, partial ? weights.data() : nullptr)) {
             continue;
