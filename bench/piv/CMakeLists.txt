@@ -4,7 +4,8 @@ target_link_libraries(piv_error_table PRIVATE chutelab_piv chutelab_synth)
 chutelab_target_defaults(piv_error_table)
 
 add_executable(piv_speed piv_speed.cpp)
-target_link_libraries(piv_speed PRIVATE chutelab_piv chutelab_synth benchmark::benchmark)
+target_link_libraries(piv_speed PRIVATE chutelab_piv chutelab_synth PkgConfig::FFTW3F
+                                        benchmark::benchmark)
 target_compile_definitions(piv_speed PRIVATE CHUTELAB_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
 chutelab_target_defaults(piv_speed)
 

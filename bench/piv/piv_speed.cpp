@@ -1,17 +1,28 @@
 // Speed of the PIV engine on the 1008x1012 OpenPIV pair (CHUTELAB_SHARED_DIR/piv_ref) with the
 // paper's window scheme, per preset, with the time split by stage (counters, wall seconds per
 // pair; search_s = the initial search, which on this pair finds it does not need to be used).
+// The Floor* benchmarks time what bounds each stage on this CPU, one thread (issue 34 item 3):
+// the memory bandwidth, FFTW's own time for one window's three transforms, one window's whole
+// correlation and peak search, and the deformation per pixel on a tile that stays in cache
+// against the whole image.
 //
 //   piv_speed --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 //   piv_speed --benchmark_filter='preset:0/threads:2'   # the issue's figure
+//   piv_speed --benchmark_filter=Floor
 #include <benchmark/benchmark.h>
+#include <fftw3.h>
 #include <omp.h>
 
+#include <cstring>
 #include <ctime>
 #include <filesystem>
+#include <random>
 #include <string>
+#include <vector>
 
 #include "chutelab/core/image.h"
+#include "chutelab/piv/correlation.h"
+#include "chutelab/piv/interpolation.h"
 #include "chutelab/piv/piv.h"
 #include "chutelab/synth/particle_images.h"
 
@@ -68,6 +79,93 @@ void BM_PivPair(benchmark::State& state, const cv::Mat& a, const cv::Mat& b) {
   state.SetLabel(kPresetNames[state.range(0)]);
 }
 
+// Read and write bandwidth: one pass over two 1-MP float images (what a stage that streams
+// them once must move), bytes_per_second = bytes read + written.
+void BM_FloorStreamCopy(benchmark::State& state) {
+  const std::size_t n = 2 * 1008 * 1012;
+  std::vector<float> from(n, 1.0f), to(n);
+  for (auto _ : state) {
+    std::memcpy(to.data(), from.data(), n * sizeof(float));
+    benchmark::ClobberMemory();
+  }
+  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * 2 * n * sizeof(float)));
+}
+
+// FFTW alone: two r2c and one c2r of one window (the transforms Correlate runs), the planner's
+// FFTW_ESTIMATE plans as the engine makes them; FFTW_MEASURE for what a timed plan would give.
+void BM_FloorFftOfOneWindow(benchmark::State& state) {
+  const int size = static_cast<int>(state.range(0));
+  const unsigned flags = state.range(1) ? FFTW_MEASURE : FFTW_ESTIMATE;
+  const std::size_t n = static_cast<std::size_t>(size) * size;
+  const std::size_t nc = static_cast<std::size_t>(size) * (size / 2 + 1);
+  float* a = fftwf_alloc_real(n);
+  float* plane = fftwf_alloc_real(n);
+  fftwf_complex* fa = fftwf_alloc_complex(nc);
+  fftwf_complex* fb = fftwf_alloc_complex(nc);
+  const fftwf_plan forward = fftwf_plan_dft_r2c_2d(size, size, a, fa, flags);
+  const fftwf_plan inverse = fftwf_plan_dft_c2r_2d(size, size, fb, plane, flags);
+  std::mt19937 random(1);
+  for (std::size_t i = 0; i < n; ++i) a[i] = std::uniform_real_distribution<float>()(random);
+  for (auto _ : state) {
+    fftwf_execute_dft_r2c(forward, a, fa);
+    fftwf_execute_dft_r2c(forward, a, fb);
+    fftwf_execute_dft_c2r(inverse, fb, plane);
+    benchmark::DoNotOptimize(plane[0]);
+  }
+  fftwf_destroy_plan(forward);
+  fftwf_destroy_plan(inverse);
+  fftwf_free(a);
+  fftwf_free(plane);
+  fftwf_free(fa);
+  fftwf_free(fb);
+  state.SetLabel(state.range(1) ? "FFTW_MEASURE" : "FFTW_ESTIMATE (the engine's)");
+}
+
+// One window's whole correlation as the engine runs it: means removed, three transforms, the
+// spectrum product, the peak and its ratio.
+void BM_FloorCorrelateOneWindow(benchmark::State& state) {
+  const int size = static_cast<int>(state.range(0));
+  piv::CorrelationWorkspace workspace(size);
+  std::mt19937 random(1);
+  std::vector<float> a(static_cast<std::size_t>(size) * size), b(a.size());
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    a[i] = std::uniform_real_distribution<float>(0, 255)(random);
+    b[i] = a[(i + 1) % a.size()];
+  }
+  for (auto _ : state) {
+    std::memcpy(workspace.window_a(), a.data(), a.size() * sizeof(float));
+    std::memcpy(workspace.window_b(), b.data(), b.size() * sizeof(float));
+    workspace.Correlate(true);
+    benchmark::DoNotOptimize(piv::FindPeak(workspace.plane(), size, piv::Subpixel::kGaussian));
+  }
+}
+
+// The deformation of both images by a smooth field (displacements up to 4 px), per pixel: on a
+// 128 x 128 tile (its images stay in L2: the arithmetic's own speed) and on the 1-MP pair.
+void BM_FloorDeformPerPixel(benchmark::State& state, const cv::Mat& a, const cv::Mat& b) {
+  omp_set_num_threads(1);
+  const int side = static_cast<int>(state.range(0));
+  const cv::Rect tile(0, 0, std::min(side, a.cols), std::min(side, a.rows));
+  cv::Mat fa, fb;
+  a(tile).convertTo(fa, CV_32F);
+  b(tile).convertTo(fb, CV_32F);
+  const piv::InterpolatedImage ia(fa, piv::Interpolation::kBspline7);
+  const piv::InterpolatedImage ib(fb, piv::Interpolation::kBspline7);
+  cv::Mat du(fa.size(), CV_32F), dv(fa.size(), CV_32F), out_a, out_b;
+  for (int r = 0; r < du.rows; ++r) {
+    for (int c = 0; c < du.cols; ++c) {
+      du.at<float>(r, c) = 4.0f * std::sin(0.01f * static_cast<float>(r));
+      dv.at<float>(r, c) = 2.0f * std::cos(0.013f * static_cast<float>(c));
+    }
+  }
+  for (auto _ : state) {
+    piv::DeformPair(ia, ib, du, dv, 0, du.rows, &out_a, &out_b);
+    benchmark::DoNotOptimize(out_a.ptr<float>(0));
+  }
+  state.counters["pixels_per_s"] = benchmark::Counter(
+      static_cast<double>(du.total()), benchmark::Counter::kIsIterationInvariantRate);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -89,6 +187,19 @@ int main(int argc, char** argv) {
       ->ArgNames({"preset", "threads"})
       ->Unit(benchmark::kMillisecond)
       ->UseRealTime();
+  benchmark::RegisterBenchmark("FloorStreamCopy2x1MP", BM_FloorStreamCopy);
+  benchmark::RegisterBenchmark("FloorFftOfOneWindow", BM_FloorFftOfOneWindow)
+      ->ArgsProduct({{16, 32}, {0, 1}})
+      ->ArgNames({"size", "measure"});
+  benchmark::RegisterBenchmark("FloorCorrelateOneWindow", BM_FloorCorrelateOneWindow)
+      ->Arg(16)
+      ->Arg(32)
+      ->ArgName("size");
+  benchmark::RegisterBenchmark("FloorDeformPerPixel", BM_FloorDeformPerPixel, a, b)
+      ->Arg(128)
+      ->Arg(2048)
+      ->ArgName("side")
+      ->Unit(benchmark::kMillisecond);
   benchmark::Initialize(&argc, argv);
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();

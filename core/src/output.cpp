@@ -434,14 +434,16 @@ void StagedFolder::Commit(const std::vector<std::string>& members) {
   for (const std::string& name : moved) {
     if (IsImageName(name)) numbering.insert(NumberingOf(name));
   }
+  std::vector<fs::path> older;
   for (const std::string& f : folders) {
     for (auto it = fs::directory_iterator(f, ec); !ec && it != fs::directory_iterator();
          it.increment(ec)) {
       const std::string relative = fs::relative(it->path(), folder_).lexically_normal().string();
       if (!it->is_regular_file() || !IsImageName(relative) || moved.count(relative)) continue;
-      if (numbering.count(NumberingOf(relative))) fs::remove(it->path(), ec);
+      if (numbering.count(NumberingOf(relative))) older.push_back(it->path());
     }
   }
+  for (const fs::path& file : older) fs::remove(file, ec);
   for (const std::string& f : folders) SyncPath(f, true);
 }
 

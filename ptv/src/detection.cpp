@@ -737,10 +737,9 @@ float SignalAt(const cv::Mat& image, const cv::Mat& background, const DetectionO
                double x, double y) {
   const int c = static_cast<int>(std::lround(x)), r = static_cast<int>(std::lround(y));
   if (r < 0 || c < 0 || r >= image.rows || c >= image.cols) return 0.f;
-  auto at = [r, c](const cv::Mat& m) { return PixelAt(m, r, c); };
-  const float v = at(image);
+  const float v = PixelAt(image, r, c);
   const float b =
-      background.empty() ? static_cast<float>(options.background_level) : at(background);
+      background.empty() ? static_cast<float>(options.background_level) : PixelAt(background, r, c);
   const float s = options.polarity == Polarity::kDark ? b - v : v - b;
   return s > 0.f ? s : 0.f;
 }
