@@ -467,91 +467,44 @@ struct WeightPolynomial<8> {
   static constexpr const float (&kC)[8][8] = kBspline7Polynomial;
 };
 
-// The weights of the kTaps taps along x and y for the offset (ox, oy) from pixel (c, r), by
-// Horner's rule on 8 lanes, and the first tap (x0, y0): the fraction is taken from the offset
-// alone, so no precision is lost to the pixel index.
+// The coefficient image at pixel (c, r) shifted by the small offset (ox, oy): the fraction is
+// taken from the offset alone, so no precision is lost to the pixel index. Inside the image
+// each of the kTaps rows is one 8-lane load (lanes beyond kTaps weigh 0); near the border the
+// indices are mirrored.
 template <int kTaps>
-inline void Weights(int c, int r, float ox, float oy, Lanes* wx, Lanes* wy, int* x0, int* y0) {
+inline float Sample(const float* coefficients, int w, int h, std::size_t stride, int c, int r,
+                    float ox, float oy) {
   using P = WeightPolynomial<kTaps>;
   constexpr int kBefore = (kTaps - 1) / 2;
   const float fx = std::floor(ox), fy = std::floor(oy);
   const float tx = ox - fx, ty = oy - fy;
-  std::memcpy(wx, P::kC[P::kDegree], sizeof *wx);
-  *wy = *wx;
+  Lanes wx, wy;
+  std::memcpy(&wx, P::kC[P::kDegree], sizeof wx);
+  wy = wx;
   for (int p = P::kDegree - 1; p >= 0; --p) {
     Lanes coefficient;
     std::memcpy(&coefficient, P::kC[p], sizeof coefficient);
-    *wx = *wx * tx + coefficient;
-    *wy = *wy * ty + coefficient;
+    wx = wx * tx + coefficient;
+    wy = wy * ty + coefficient;
   }
-  *x0 = c + static_cast<int>(fx) - kBefore;
-  *y0 = r + static_cast<int>(fy) - kBefore;
-}
-
-// Inside the image: the sample's products summed over the kTaps rows, lane i holding column i's
-// share (each row one 8-lane load; lanes beyond kTaps weigh 0). False where the taps leave the
-// image (Sample mirrors the indices there).
-template <int kTaps>
-inline bool InsideSample(const float* coefficients, int w, int h, std::size_t stride, int c, int r,
-                         float ox, float oy, Lanes* columns) {
-  Lanes wx, wy;
-  int x0, y0;
-  Weights<kTaps>(c, r, ox, oy, &wx, &wy, &x0, &y0);
-  if (!(x0 >= 0 && y0 >= 0 && x0 + 8 <= w && y0 + kTaps <= h)) return false;
-  const float* base = coefficients + static_cast<std::size_t>(y0) * stride + x0;
-  // Two partial sums keep the dependency chains short.
-  Lanes even = {0, 0, 0, 0, 0, 0, 0, 0}, odd = even;
-  for (int j = 0; j < kTaps; j += 2) {
-    Lanes row0, row1;
-    std::memcpy(&row0, base + j * stride, sizeof row0);
-    std::memcpy(&row1, base + (j + 1) * stride, sizeof row1);
-    even += wy[j] * row0;
-    odd += wy[j + 1] * row1;
+  const int x0 = c + static_cast<int>(fx) - kBefore, y0 = r + static_cast<int>(fy) - kBefore;
+  if (x0 >= 0 && y0 >= 0 && x0 + 8 <= w && y0 + kTaps <= h) {
+    const float* base = coefficients + static_cast<std::size_t>(y0) * stride + x0;
+    // Two partial sums and a tree reduction keep the dependency chains short.
+    Lanes even = {0, 0, 0, 0, 0, 0, 0, 0}, odd = even;
+    for (int j = 0; j < kTaps; j += 2) {
+      Lanes row0, row1;
+      std::memcpy(&row0, base + j * stride, sizeof row0);
+      std::memcpy(&row1, base + (j + 1) * stride, sizeof row1);
+      even += wy[j] * row0;
+      odd += wy[j + 1] * row1;
+    }
+    const Lanes sum = (even + odd) * wx;  // lanes beyond kTaps are 0
+    const Quad quad = __builtin_shufflevector(sum, sum, 0, 1, 2, 3) +
+                      __builtin_shufflevector(sum, sum, 4, 5, 6, 7);
+    const Quad pair = quad + __builtin_shufflevector(quad, quad, 2, 3, 0, 1);
+    return pair[0] + pair[1];
   }
-  *columns = (even + odd) * wx;
-  return true;
-}
-
-// The sum of a sample's 8 lanes as a tree: (0 + 4) + (2 + 6) + ((1 + 5) + (3 + 7)).
-inline float SumLanes(const Lanes& sum) {
-  const Quad quad =
-      __builtin_shufflevector(sum, sum, 0, 1, 2, 3) + __builtin_shufflevector(sum, sum, 4, 5, 6, 7);
-  const Quad pair = quad + __builtin_shufflevector(quad, quad, 2, 3, 0, 1);
-  return pair[0] + pair[1];
-}
-
-// SumLanes of 8 samples at once, the same tree for each (so the same bits), with a third of the
-// shuffles: out[k] = SumLanes(v[k]).
-inline void SumLanes8(const Lanes (&v)[8], float* out) {
-  Lanes half[4];  // [v[k] low + high | v[k + 4] low + high]
-  for (int k = 0; k < 4; ++k) {
-    half[k] = __builtin_shufflevector(v[k], v[k + 4], 0, 1, 2, 3, 8, 9, 10, 11) +
-              __builtin_shufflevector(v[k], v[k + 4], 4, 5, 6, 7, 12, 13, 14, 15);
-  }
-  Lanes pairs[2];  // [pairs of k, k + 1 | of k + 4, k + 5] for k = 0, 2
-  for (int k = 0; k < 2; ++k) {
-    const Lanes& x = half[2 * k];
-    const Lanes& y = half[2 * k + 1];
-    pairs[k] = __builtin_shufflevector(x, y, 0, 1, 8, 9, 4, 5, 12, 13) +
-               __builtin_shufflevector(x, y, 2, 3, 10, 11, 6, 7, 14, 15);
-  }
-  const Lanes sums = __builtin_shufflevector(pairs[0], pairs[1], 0, 2, 8, 10, 4, 6, 12, 14) +
-                     __builtin_shufflevector(pairs[0], pairs[1], 1, 3, 9, 11, 5, 7, 13, 15);
-  std::memcpy(out, &sums, sizeof sums);
-}
-
-// The coefficient image at pixel (c, r) shifted by the small offset (ox, oy); near the border
-// the indices are mirrored.
-template <int kTaps>
-inline float Sample(const float* coefficients, int w, int h, std::size_t stride, int c, int r,
-                    float ox, float oy) {
-  Lanes columns;
-  if (InsideSample<kTaps>(coefficients, w, h, stride, c, r, ox, oy, &columns)) {
-    return SumLanes(columns);
-  }
-  Lanes wx, wy;
-  int x0, y0;
-  Weights<kTaps>(c, r, ox, oy, &wx, &wy, &x0, &y0);
   int cols[kTaps];
   for (int i = 0; i < kTaps; ++i) cols[i] = Mirror(x0 + i, w);
   float total = 0.0f;
@@ -565,8 +518,7 @@ inline float Sample(const float* coefficients, int w, int h, std::size_t stride,
 }
 
 // B-splines: the weights of each sample by Horner's rule on 8 lanes, then one separable 8-lane
-// evaluation; no per-pixel memory traffic besides the taps. Eight pixels whose taps all lie
-// inside the images share one reduction of their lanes.
+// evaluation; no per-pixel memory traffic besides the taps.
 template <int kTaps>
 __attribute__((target_clones("arch=x86-64-v3", "default"))) void DeformRowsBspline(
     const cv::Mat& ca, const cv::Mat& cb, const cv::Mat& du, const cv::Mat& dv, int row0, int row1,
@@ -584,40 +536,18 @@ __attribute__((target_clones("arch=x86-64-v3", "default"))) void DeformRowsBspli
     float* pa = a_out->ptr<float>(r);
     float* pb = b_out->ptr<float>(r);
     const float fr = static_cast<float>(r);
-    auto recorded = [&](int c) {
+    for (int c = 0; c < width; ++c) {
       const float hx = 0.5f * pu[c], hy = 0.5f * pv[c];
       const float fc = static_cast<float>(c);
       const float ax = fc - hx, ay = fr - hy, bx = fc + hx, by = fr + hy;
-      return ax >= 0 && ay >= 0 && bx >= 0 && by >= 0 && ax <= max_x && bx <= max_x &&
-             ay <= max_y && by <= max_y;
-    };
-    auto one = [&](int c) {
-      if (!recorded(c)) {
+      if (!(ax >= 0 && ay >= 0 && bx >= 0 && by >= 0 && ax <= max_x && bx <= max_x && ay <= max_y &&
+            by <= max_y)) {
         pa[c] = pb[c] = std::numeric_limits<float>::quiet_NaN();  // nothing recorded there
-        return;
+        continue;
       }
-      const float hx = 0.5f * pu[c], hy = 0.5f * pv[c];
       pa[c] = Sample<kTaps>(data_a, width, height, stride, c, r, -hx, -hy);
       pb[c] = Sample<kTaps>(data_b, width, height, stride, c, r, hx, hy);
-    };
-    int c = 0;
-    for (; c + 8 <= width; c += 8) {
-      Lanes sa[8], sb[8];
-      bool inside = true;
-      for (int k = 0; k < 8 && inside; ++k) {
-        const float hx = 0.5f * pu[c + k], hy = 0.5f * pv[c + k];
-        inside = recorded(c + k) &&
-                 InsideSample<kTaps>(data_a, width, height, stride, c + k, r, -hx, -hy, &sa[k]) &&
-                 InsideSample<kTaps>(data_b, width, height, stride, c + k, r, hx, hy, &sb[k]);
-      }
-      if (inside) {
-        SumLanes8(sa, pa + c);
-        SumLanes8(sb, pb + c);
-      } else {
-        for (int k = 0; k < 8; ++k) one(c + k);
-      }
     }
-    for (; c < width; ++c) one(c);
   }
 }
 
