@@ -121,6 +121,26 @@ void BM_FloorFftOfOneWindow(benchmark::State& state) {
   state.SetLabel(state.range(1) ? "FFTW_MEASURE" : "FFTW_ESTIMATE (the engine's)");
 }
 
+// The CPU's peak of 8-lane fused multiply-adds (AVX2 where the CPU has it, as the deformation is
+// built), on 16 independent chains: the deformation's arithmetic floor is its vector operations
+// per pixel at this rate. fma_per_s counts 8-lane operations.
+__attribute__((target_clones("arch=x86-64-v3", "default"))) void BM_FloorFmaPeak(
+    benchmark::State& state) {
+  using Lanes = float __attribute__((vector_size(32)));
+  Lanes acc[16];
+  for (int k = 0; k < 16; ++k) acc[k] = Lanes{} + static_cast<float>(k);
+  const Lanes x = Lanes{} + 0.999f, y = Lanes{} + 1e-3f;
+  constexpr int kRounds = 1000;
+  for (auto _ : state) {
+    for (int round = 0; round < kRounds; ++round) {
+      for (int k = 0; k < 16; ++k) acc[k] = acc[k] * x + y;
+    }
+    benchmark::DoNotOptimize(acc);
+  }
+  state.counters["fma_per_s"] =
+      benchmark::Counter(16.0 * kRounds, benchmark::Counter::kIsIterationInvariantRate);
+}
+
 // One window's whole correlation as the engine runs it: means removed, three transforms, the
 // spectrum product, the peak and its ratio.
 void BM_FloorCorrelateOneWindow(benchmark::State& state) {
@@ -188,6 +208,7 @@ int main(int argc, char** argv) {
       ->Unit(benchmark::kMillisecond)
       ->UseRealTime();
   benchmark::RegisterBenchmark("FloorStreamCopy2x1MP", BM_FloorStreamCopy);
+  benchmark::RegisterBenchmark("FloorFmaPeak", BM_FloorFmaPeak);
   benchmark::RegisterBenchmark("FloorFftOfOneWindow", BM_FloorFftOfOneWindow)
       ->ArgsProduct({{16, 32}, {0, 1}})
       ->ArgNames({"size", "measure"});
