@@ -7,8 +7,10 @@ chutelab_module(NAME dem
   DEPS chutelab_core OpenMP::OpenMP_CXX Eigen3::Eigen)
 # No fused multiply-add contraction: the AVX2 clones of the kernels would otherwise fuse where
 # the optimiser happens to see a*b+c, which differs between Release and sanitizer builds; the
-# chaotic flow then diverges. With it off, every build gives the same bits.
-target_compile_options(chutelab_dem PRIVATE -ffp-contract=off)
+# chaotic flow then diverges. With it off, every build gives the same bits. No trapping math:
+# GCC may then compute both sides of a select, so that the kernels with `done ? v : v + h`
+# vectorise (it changes no value: only whether FP exceptions could be raised).
+target_compile_options(chutelab_dem PRIVATE -ffp-contract=off -fno-trapping-math)
 # MPI ranks (`mpirun -np N chutelab dem`) when an MPI library is installed (Debian:
 # libopenmpi-dev); without it the engine runs in one process, as before.
 option(CHUTELAB_MPI "Spread the DEM over MPI ranks when MPI is found" ON)

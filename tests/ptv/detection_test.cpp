@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <random>
 #include <span>
@@ -238,7 +239,12 @@ TEST(Detection, BorderEmptyFramesAndBadInput) {
   EXPECT_TRUE(DetectParticles(empty, o).empty());
   EXPECT_THROW(DetectParticles(cv::Mat(), o), InputError);
   EXPECT_THROW(DetectParticles(cv::Mat(8, 8, CV_8UC3), o), InputError);
-  EXPECT_THROW(DetectParticles(cv::Mat(8, 8, CV_32F), o), InputError);
+  EXPECT_THROW(DetectParticles(cv::Mat(8, 8, CV_64F), o), InputError);
+  // Float images are taken (issue 31, row 16), if finite.
+  cv::Mat flat(8, 8, CV_32F, cv::Scalar(10));
+  EXPECT_TRUE(DetectParticles(flat, o).empty());
+  flat.at<float>(3, 4) = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_THROW(DetectParticles(flat, o), InputError);
   EXPECT_THROW(DetectParticles(empty, o, cv::Mat(), cv::Mat(10, 10, CV_8U)), InputError);
   EXPECT_THROW(DetectParticles(empty, o, cv::Mat(64, 64, CV_16U)), InputError);
   DetectionOptions bad;
