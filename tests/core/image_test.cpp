@@ -228,31 +228,30 @@ TEST_F(ImageTest, MinIsWhiteTiffIsInvertedAndAGreyBmpIsAccepted) {
   EXPECT_EQ(grey.at<std::uint8_t>(0, 1), 200);
 }
 
+// The InputError that reading the fuzz seed `name` (tests/fuzz/seeds/image) gives; a failure if
+// it is read.
+std::string RefusalOfSeed(const std::string& name) {
+  try {
+    ReadImage(std::string(CHUTELAB_SOURCE_DIR) + "/tests/fuzz/seeds/image/" + name);
+    ADD_FAILURE() << name << " was read";
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return {};
+}
+
 // fuzz_image's finding (a planar TIFF claiming 46766 samples a pixel overran the buffer that
 // a Mat of wrapped-around channel count gave): a one-line refusal.
 TEST_F(ImageTest, TiffWithMoreSamplesAPixelThanAMatHoldsIsRefused) {
-  const std::string path =
-      std::string(CHUTELAB_SOURCE_DIR) + "/tests/fuzz/seeds/image/finding_46766_samples.tif";
-  try {
-    ReadImage(path);
-    ADD_FAILURE() << "read";
-  } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("46766 samples a pixel"), std::string::npos) << e.what();
-  }
+  const std::string why = RefusalOfSeed("finding_46766_samples.tif");
+  EXPECT_NE(why.find("46766 samples a pixel"), std::string::npos) << why;
 }
 
 // Issue 31 row 15: a 572-byte TIFF whose header claims 1.18 GB of pixels (found by
 // bench/fuzz/run under its 1 GiB memory bound) is refused before the allocation.
 TEST_F(ImageTest, AnImageClaimingMoreThanTheDecodedLimitIsRefusedBeforeAllocating) {
-  const std::string path =
-      std::string(CHUTELAB_SOURCE_DIR) + "/tests/fuzz/seeds/image/finding_tiff_claiming_1gb.tif";
-  try {
-    ReadImage(path);
-    ADD_FAILURE() << "read";
-  } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("CHUTELAB_MAX_IMAGE_BYTES"), std::string::npos)
-        << e.what();
-  }
+  const std::string why = RefusalOfSeed("finding_tiff_claiming_1gb.tif");
+  EXPECT_NE(why.find("CHUTELAB_MAX_IMAGE_BYTES"), std::string::npos) << why;
 }
 
 TEST_F(ImageTest, TiffHeaderClaimingTenToTheTwelvePixelsIsACleanError) {
