@@ -6,6 +6,17 @@
     bench/piv/independent_check.py build/apps/chutelab OUTDIR clipped [PEER_DIR]
     bench/piv/independent_check.py build/apps/chutelab OUTDIR jpeg
     bench/piv/independent_check.py build/apps/chutelab OUTDIR large [PEER_DIR]
+    bench/piv/independent_check.py build/apps/chutelab OUTDIR turbulent [PEER_DIR] [SETTINGS]
+
+The `turbulent` mode (issue 34's strong gradients; 256 x 256 px) renders divergence-free random-
+phase fields, a streamfunction with the 2-D turbulence spectrum E(k) ~ k^4 / (1 + (k/k0)^2)^3.5
+(k^-3 above the peak, cut off at a 6 px wavelength), its peak k0 set so that the RMS
+displacement gradient (the four components' RMS) has the row's value: 0.08 (mild) to 0.25 px/px
+at 1.5-2 px RMS displacement, as the published DNS and isotropic-turbulence sets have. 0.08 ppp,
+particle diameters uniform in 1-4 px, 1 % noise, the midpoint rule. Nodes one final window inside
+the image are scored against the field averaged over the final 16 px window, as the published
+sets are scored; `off > 1 px` is the share of those nodes off by more than 1 px, `replaced` the
+share chutelab flags 1. SETTINGS: extra `chutelab piv` arguments (e.g. "--set piv.x=y").
 
 The `large` mode (issue 34's large displacements; 800 x 400 px) renders three flows, each clean
 (1 % noise) and with 20 % noise (of the brightest particle's peak) and 20 % of image A's
@@ -25,7 +36,8 @@ The `clipped` mode renders the same pairs with the brightest particle's peak at 
 (issue 34: the sheet's intensity spread kept, the brighter particles' tops flat at 255); with
 PEER_DIR openpiv-python's windef runs on the same files, as in the noise mode.
 
-The `noise` mode renders the two noise rows of the side-by-side (bench/piv/piv_side_by_side.cpp)
+The `noise` mode (SEEDS in the environment: pairs per row, 3) renders the two noise rows of the
+side-by-side (bench/piv/piv_side_by_side.cpp)
 the same independent way: 5 % Gaussian pixel noise (of full scale) and out-of-plane motion of
 half the sheet's half-width (z moves by 0.5; particles drawn over z in [-2, 2] so some enter and
 some leave the sheet), for a uniform (1.3, -0.7) px shift with d = 2.5 px and for the sine
@@ -43,6 +55,7 @@ shift, the RMS error and the mean error (bias) of `chutelab piv` with default se
 nodes one final window (16 px) inside the image.
 """
 import csv
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -145,7 +158,7 @@ def noise_main(chutelab, out, peer):
           "outliers > 0.5 px | openpiv-python RMS px | outliers |\n|---|---|---|---|---|")
     for c, (name, flow, d) in enumerate(cases):
         ours, theirs = [], []
-        for seed in range(3):
+        for seed in range(int(os.environ.get("SEEDS", 3))):
             a, b = noisy_pair(flow, d, 60 + 10 * c + seed)
             stem = f"noise{c}{seed}"
             write_tiff(out / f"{stem}_a.tif", a)
@@ -168,7 +181,6 @@ def noise_main(chutelab, out, peer):
 def run_openpiv(peer, out, stem, a=None, b=None):
     """openpiv-python windef 32 -> 16 px on out/a and out/b (default <stem>_a.tif, _b.tif), one
     thread; its field lands in out/OpenPIV_results_16_<stem>/field_A0000.txt."""
-    import os
     env = dict(os.environ, OPENPIV_SRC=peer, OMP_NUM_THREADS="1")
     subprocess.run(["/usr/bin/python3", f"{peer}/run_windef.py", str(out), a or f"{stem}_a.tif",
                     b or f"{stem}_b.tif", str(out), stem, "32,16", "16,0"], check=True, env=env,
@@ -353,9 +365,140 @@ def large_main(chutelab, out, peer):
         print(f"| {name} | {o[0]:.4f} | {o[1]:.2f} % | {t} |")
 
 
+TURBULENT = 256
+
+
+def turbulent_field(seed, rms_disp, rms_grad):
+    """u, v (px) on a periodic 512 x 512 px grid whose [0, 256) corner is the image: a random-
+    phase streamfunction, the peak wavenumber bisected for the RMS gradient, then scaled."""
+    n = 512
+    rng = np.random.default_rng(seed)
+    k = np.fft.fftfreq(n)
+    kx, ky = np.meshgrid(k, k)
+    kk = np.hypot(kx, ky)
+    phase = np.exp(2j * np.pi * rng.uniform(size=(n, n)))
+    kk[0, 0] = 1.0
+
+    def velocity(k0):
+        energy = kk**4 / (1 + (kk / k0) ** 2) ** 3.5 * np.exp(-((kk * 6.0) ** 2))
+        psi = phase * np.sqrt(energy / kk**3)  # E(k) dk ~ k |u_k|^2 2 pi k dk, u_k = k psi_k
+        psi[0, 0] = 0
+        u = np.real(np.fft.ifft2(2j * np.pi * ky * psi))
+        v = np.real(np.fft.ifft2(-2j * np.pi * kx * psi))
+        return u, v
+
+    def ratio(u, v):
+        grads = [np.gradient(c, axis=a) for c in (u, v) for a in (0, 1)]
+        return np.sqrt(np.sum([np.mean(g**2) for g in grads])) / np.sqrt(np.mean(u**2 + v**2))
+
+    target = rms_grad / rms_disp
+    lo, hi = 1 / 400, 1 / 8
+    for _ in range(30):  # the gradient-to-displacement ratio grows with k0
+        mid = np.sqrt(lo * hi)
+        lo, hi = (mid, hi) if ratio(*velocity(mid)) < target else (lo, mid)
+    u, v = velocity(np.sqrt(lo * hi))
+    scale = rms_disp / np.sqrt(np.mean(u**2 + v**2))
+    return u * scale, v * scale
+
+
+def turbulent_pair(seed, u, v):
+    from scipy.ndimage import map_coordinates
+    rng = np.random.default_rng(seed)
+    margin = 12.0
+    n = rng.poisson(0.08 * (TURBULENT + 2 * margin) ** 2)
+    mid = rng.uniform(-margin, TURBULENT + margin, size=(n, 2))
+    at = lambda c, p: map_coordinates(c, [p[:, 1], p[:, 0]], order=3, mode="grid-wrap")
+    disp = np.stack([at(u, mid), at(v, mid)], axis=1)
+    d = rng.uniform(1.0, 4.0, n)
+    peaks = np.exp(-2 * rng.uniform(-1, 1, n) ** 2)
+    global D
+    images = []
+    try:
+        for points in (mid - 0.5 * disp, mid + 0.5 * disp):
+            image = np.zeros((TURBULENT, TURBULENT))
+            for size in np.unique(np.round(d, 1)):  # render() draws one diameter at a time
+                D = size
+                pick = np.round(d, 1) == size
+                image += render(points[pick], peaks[pick], TURBULENT)
+            images.append(image)
+        D = 2.5
+        brightest = render(np.array([[5.0, 5.0]]), np.array([1.0]), 11).max()
+    finally:
+        D = 2.5
+    scale = 0.8 * 255 / brightest
+    to8 = lambda image: np.clip(np.round(image * scale + rng.normal(0, 0.01 * 255, image.shape)),
+                                0, 255).astype(np.uint8)
+    return to8(images[0]), to8(images[1])
+
+
+def turbulent_errors(path, u, v, peer=False):
+    """Errors against the field averaged over the final 16 px window at each interior node,
+    and the nodes' flags."""
+    rows = np.loadtxt(path, comments="#", delimiter=None if peer else ",",
+                      skiprows=0 if peer else 1)
+    x, y, mu, mv, flag = rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3], rows[:, 4]
+    candidates = [(x, y, mu, mv)]
+    if peer:  # y up from the bottom row, v negated, labels at w/2 or w/2 - 1/2
+        y = y.min() + y.max() - y
+        candidates = [(x - o, y - o, mu, -mv) for o in (0.0, 0.5)]
+    # Window sums by an integral image: the window of a node at x holds the 16 pixels from
+    # round(x - 7.5).
+    sums = [np.pad(c[:TURBULENT, :TURBULENT], ((1, 0), (1, 0))).cumsum(0).cumsum(1) for c in (u, v)]
+    best = None
+    for x, y, mu, mv in candidates:
+        keep = (x >= 16) & (x <= TURBULENT - 17) & (y >= 16) & (y <= TURBULENT - 17)
+        c0 = np.round(x[keep] - 7.5).astype(int)
+        r0 = np.round(y[keep] - 7.5).astype(int)
+        box = lambda s: (s[r0 + 16, c0 + 16] - s[r0, c0 + 16] - s[r0 + 16, c0] + s[r0, c0]) / 256
+        e = np.stack([mu[keep] - box(sums[0]), mv[keep] - box(sums[1])], axis=1)
+        if best is None or (e**2).sum(axis=1).mean() < (best[0] ** 2).sum(axis=1).mean():
+            best = (e, flag[keep])
+    return best
+
+
+def turbulent_main(chutelab, out, peer, settings):
+    print("| field (3 pairs, 256 x 256 px) | RMS gradient | chutelab RMS px | off > 1 px | "
+          "replaced | openpiv-python RMS px | off > 1 px | pairs where chutelab's RMS is lower |\n"
+          "|---|---|---|---|---|---|---|---|")
+    cases = [("mild", 1.5, 0.08), ("DNS-like", 1.5, 0.15), ("strong", 2.0, 0.20),
+             ("strongest", 2.0, 0.25)]
+    for c, (name, rms_disp, rms_grad) in enumerate(cases):
+        ours, flags, theirs = [], [], []
+        for seed in range(3):
+            u, v = turbulent_field(200 + 10 * c + seed, rms_disp, rms_grad)
+            a, b = turbulent_pair(300 + 10 * c + seed, u, v)
+            stem = f"turb{c}{seed}"
+            write_tiff(out / f"{stem}_a.tif", a)
+            write_tiff(out / f"{stem}_b.tif", b)
+            subprocess.run([chutelab, "-q", "piv", str(out / f"{stem}_a.tif"),
+                            str(out / f"{stem}_b.tif"), "--out", str(out / f"{stem}.h5"),
+                            "--csv", str(out / f"{stem}.csv"), "--threads", "1"] + settings,
+                           check=True)
+            e, f = turbulent_errors(out / f"{stem}.csv", u, v)
+            ours.append(e)
+            flags.append(f)
+            if peer:
+                run_openpiv(peer, out, stem)
+                theirs.append(turbulent_errors(out / f"OpenPIV_results_16_{stem}" /
+                                               "field_A0000.txt", u, v, peer=True)[0])
+        stat = lambda es: (np.sqrt((np.concatenate(es) ** 2).sum(axis=1).mean()),
+                           100 * np.mean(np.hypot(*np.concatenate(es).T) > 1.0))
+        o = stat(ours)
+        replaced = 100 * np.mean(np.concatenate(flags) == 1)
+        t = f"{stat(theirs)[0]:.4f} | {stat(theirs)[1]:.2f} %" if peer else " | "
+        lower = (f"{sum(stat([a])[0] < stat([b])[0] for a, b in zip(ours, theirs))} of "
+                 f"{len(ours)}" if peer else "")
+        print(f"| {name} | {rms_grad} | {o[0]:.4f} | {o[1]:.2f} % | {replaced:.1f} % | {t} | "
+              f"{lower} |")
+
+
 def main():
     chutelab, out = sys.argv[1], Path(sys.argv[2])
     out.mkdir(parents=True, exist_ok=True)
+    if len(sys.argv) > 3 and sys.argv[3] == "turbulent":
+        peer = sys.argv[4] if len(sys.argv) > 4 and sys.argv[4] else None
+        turbulent_main(chutelab, out, peer, sys.argv[5].split() if len(sys.argv) > 5 else [])
+        return
     if len(sys.argv) > 3 and sys.argv[3] == "jpeg":
         jpeg_main(chutelab, out)
         return

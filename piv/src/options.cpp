@@ -65,6 +65,9 @@ void ReadPivOptions(const ConfigNode& node, PivOptions* options) {
   v.Get("median_test", &val.median_test);
   v.Get("median_threshold", &val.median_threshold);
   v.Get("median_epsilon", &val.median_epsilon);
+  v.Get("gradient_aware", &val.gradient_aware);
+  v.Get("keep_peak_ratio", &val.keep_peak_ratio);
+  v.Get("keep_max_residual", &val.keep_max_residual);
   v.Get("min_peak_ratio", &val.min_peak_ratio);
   v.Get("u_min", &val.u_min);
   v.Get("u_max", &val.u_max);

@@ -513,6 +513,17 @@ class Processor {
         nodes = Correlate(grid, masked, used ? &*used : nullptr, &report);
         const auto start = Clock::now();
         const std::vector<std::uint8_t> measured = nodes.flag;  // kReplaced: no texture
+        if (used) {
+          nodes.predictor_u.resize(nodes.u.size());
+          nodes.predictor_v.resize(nodes.u.size());
+          for (int j = 0; j < grid.ny; ++j) {
+            for (int i = 0; i < grid.nx; ++i) {
+              const std::size_t k = static_cast<std::size_t>(j) * grid.nx + i;
+              used->At(grid.x0 + i * grid.step, grid.y0 + j * grid.step, &nodes.predictor_u[k],
+                       &nodes.predictor_v[k]);
+            }
+          }
+        }
         report.validation = ValidateAndReplace(options_.validation, &nodes);
         if (used) CorrectReplacedByPredictor(*used, grid, measured, &nodes);
         if (last_pass && options_.freeze_within_noise && iteration > 0) {

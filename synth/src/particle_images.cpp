@@ -145,6 +145,46 @@ AnalyticFlow AnalyticFlow::LambOseen(double x0_px, double y0_px, double peak_px,
   return flow;
 }
 
+AnalyticFlow AnalyticFlow::Turbulent(double rms_px, double rms_gradient, std::uint64_t seed,
+                                     int mode_count) {
+  if (!(rms_px > 0 && rms_gradient > 0 && std::isfinite(rms_px) && std::isfinite(rms_gradient))) {
+    throw InputError(fmt::format("turbulent flow: rms_px = {}, rms_gradient = {}: must be > 0",
+                                 rms_px, rms_gradient));
+  }
+  if (mode_count < 1) throw InputError("turbulent flow: at least one mode");
+  AnalyticFlow flow;
+  flow.kind = FlowKind::kTurbulent;
+  flow.rms_px = rms_px;
+  flow.rms_gradient = rms_gradient;
+  flow.turbulence_seed = seed;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  // Wavenumbers s = k / k0 log-uniform over [1/8, 8]: a mode stands for E(s) ds = E(s) s dln s,
+  // and carries a^2 s^2 / 2 of the mean square displacement.
+  double sum2 = 0.0, sum4 = 0.0;
+  for (int m = 0; m < mode_count; ++m) {
+    const double s = std::exp(std::log(8.0) * (2.0 * unit(rng) - 1.0));
+    const double angle = 2.0 * std::numbers::pi * unit(rng);
+    FlowMode mode;
+    mode.k = s * Eigen::Vector2d(std::cos(angle), std::sin(angle));
+    mode.phase = 2.0 * std::numbers::pi * unit(rng);
+    const double energy = std::pow(s, 4) / std::pow(1.0 + s * s, 3.5);
+    mode.amplitude = std::sqrt(2.0 * energy * s) / s;
+    sum2 += mode.amplitude * mode.amplitude * s * s;
+    sum4 += mode.amplitude * mode.amplitude * std::pow(s, 4);
+    flow.modes.push_back(mode);
+  }
+  // Mean squares over the plane: |u|^2 = sum a^2 k^2 / 2, the gradient's sum a^2 k^4 / 2.
+  // Scaling k by c multiplies their ratio by c; the amplitudes then set the RMS.
+  const double c = rms_gradient / (rms_px * std::sqrt(sum4 / sum2));
+  const double b = rms_px / (c * std::sqrt(0.5 * sum2));
+  for (FlowMode& mode : flow.modes) {
+    mode.k *= c;
+    mode.amplitude *= b;
+  }
+  return flow;
+}
+
 Eigen::Vector2d AnalyticFlow::Displacement(double x_px, double y_px) const {
   Eigen::Vector2d d(u_px, v_px);
   switch (kind) {
@@ -171,6 +211,14 @@ Eigen::Vector2d AnalyticFlow::Displacement(double x_px, double y_px) const {
       d.y() += omega * dx;
       break;
     }
+    case FlowKind::kTurbulent:
+      for (const FlowMode& mode : modes) {
+        const double s =
+            mode.amplitude * std::sin(mode.k.x() * x_px + mode.k.y() * y_px + mode.phase);
+        d.x() -= mode.k.y() * s;
+        d.y() += mode.k.x() * s;
+      }
+      break;
   }
   return d;
 }

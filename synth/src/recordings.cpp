@@ -28,8 +28,18 @@ void ReadFlow(const ConfigNode& node, AnalyticFlow* flow) {
                                    {"peak_px", &flow->peak_px},
                                    {"core_radius_px", &flow->core_radius_px},
                                    {"x0_px", &flow->x0_px},
-                                   {"y0_px", &flow->y0_px}}) {
+                                   {"y0_px", &flow->y0_px},
+                                   {"rms_px", &flow->rms_px},
+                                   {"rms_gradient", &flow->rms_gradient}}) {
     node.Get(key, value);
+  }
+  node.Get("turbulence_seed", &flow->turbulence_seed);
+  if (flow->kind == FlowKind::kTurbulent) {
+    AnalyticFlow turbulent =
+        AnalyticFlow::Turbulent(flow->rms_px, flow->rms_gradient, flow->turbulence_seed);
+    turbulent.u_px = flow->u_px;
+    turbulent.v_px = flow->v_px;
+    *flow = std::move(turbulent);
   }
 }
 

@@ -154,6 +154,37 @@ TEST(AccuracyTest, GranularSurfaceSixPixelBeads) {
   EXPECT_EQ(e.outlier_fraction, 0.0);
 }
 
+// Turbulence that the 16 px grid under-resolves (about four nodes a wavelength at the spectrum's
+// peak; the displacement changes by 2-4 px across a final window): the plain median test took a
+// fifth of the correct vectors for outliers and the replacement missed them by 1-1.7 px; the
+// gradient-aware test keeps them. Scored, as such sets are, against the flow averaged over each
+// final window.
+TEST(AccuracyTest, TurbulenceTheGridUnderResolvesKeepsItsCorrectVectors) {
+  for (const double gradient : {0.15, 0.25}) {
+    for (const std::uint64_t seed : {31, 32}) {
+      synth::ParticleImageOptions image;
+      image.density_ppp = 0.08;
+      image.diameter_spread = 0.25;
+      image.sheet = synth::SheetProfile::kGaussian;
+      image.seed = seed;
+      const auto flow = synth::AnalyticFlow::Turbulent(2.0, gradient, seed);
+      const synth::ImagePair pair = synth::RenderParticlePair(image, flow);
+      PivOptions plain;
+      plain.validation.gradient_aware = false;
+      const FieldError aware = testing::ErrorAgainstWindowMean(
+          ProcessPair(pair.a, pair.b, PivOptions{}), flow, kSize, kBorder);
+      const FieldError before =
+          testing::ErrorAgainstWindowMean(ProcessPair(pair.a, pair.b, plain), flow, kSize, kBorder);
+      // Measured: 0.161-0.170 px and none off by more than 1 px at 0.15 px/px, 0.306-0.311 px
+      // and 1-3 of 196 at 0.25 (plain test: 0.36-0.40 px, 7-10; 0.65-0.72 px, 22-29).
+      SCOPED_TRACE(::testing::Message() << "gradient " << gradient << ", seed " << seed);
+      EXPECT_LE(aware.rms, gradient < 0.2 ? 0.2 : 0.36);
+      EXPECT_LE(aware.beyond_1px, (gradient < 0.2 ? 0.01 : 0.02) * aware.nodes);
+      EXPECT_LE(aware.rms, 0.6 * before.rms) << "plain median test: " << before.rms << " px";
+    }
+  }
+}
+
 // 5 % Gaussian noise (of the particle peak intensity) and 20 % out-of-plane loss.
 TEST(AccuracyTest, NoiseAndOutOfPlaneLoss) {
   synth::ParticleImageOptions image;

@@ -51,4 +51,42 @@ inline FieldError ErrorAgainst(const PivField& field, const synth::AnalyticFlow&
   return e;
 }
 
+// The same against the flow averaged over each node's final window (`window` px square, its
+// pixel centres): what a window measures where the flow changes across it.
+inline FieldError ErrorAgainstWindowMean(const PivField& field, const synth::AnalyticFlow& flow,
+                                         int size, double border, int window = 16) {
+  FieldError e;
+  double sum2 = 0.0, su = 0.0, sv = 0.0;
+  int outliers = 0;
+  for (int j = 0; j < field.ny; ++j) {
+    for (int i = 0; i < field.nx; ++i) {
+      const double x = field.x[i], y = field.y[j];
+      if (x < border || y < border || x > size - 1 - border || y > size - 1 - border) continue;
+      Eigen::Vector2d truth = Eigen::Vector2d::Zero();
+      for (int b = 0; b < window; ++b) {
+        for (int a = 0; a < window; ++a) {
+          truth += flow.Displacement(x - 0.5 * (window - 1) + a, y - 0.5 * (window - 1) + b);
+        }
+      }
+      truth /= window * window;
+      const std::size_t k = field.Index(i, j);
+      const double du = field.u[k] - truth.x(), dv = field.v[k] - truth.y();
+      const double norm = std::hypot(du, dv);
+      sum2 += norm * norm;
+      su += du;
+      sv += dv;
+      e.max_error = std::max(e.max_error, norm);
+      outliers += norm > 0.5;
+      e.beyond_1px += norm > 1.0;
+      ++e.nodes;
+    }
+  }
+  if (e.nodes == 0) return e;
+  e.rms = std::sqrt(sum2 / e.nodes);
+  e.bias_u = su / e.nodes;
+  e.bias_v = sv / e.nodes;
+  e.outlier_fraction = static_cast<double>(outliers) / e.nodes;
+  return e;
+}
+
 }  // namespace chutelab::piv::testing

@@ -12,7 +12,8 @@ namespace chutelab::piv {
 //     (the defaults, PaperPasses)
 //   tolerance_px, subpixel, interpolation, normalised, smooth_predictor, freeze_within_noise,
 //   initial_search, min_mask_fraction,
-//   validation: {median_test, median_threshold, median_epsilon, min_peak_ratio,
+//   validation: {median_test, median_threshold, median_epsilon, gradient_aware,
+//                keep_peak_ratio, keep_max_residual, min_peak_ratio,
 //                u_min, u_max, v_min, v_max, replace_iterations}
 void ReadPivOptions(const ConfigNode& node, PivOptions* options);
 

@@ -23,6 +23,16 @@ struct ValidationOptions {
   bool median_test = true;
   double median_threshold = 2.0;
   double median_epsilon = 0.1;  // px
+  // Gradient-aware median test: a vector the test rejects is kept when its correlation peak is
+  // strong (peak ratio >= keep_peak_ratio) and the grid under-resolves the flow around it, so a
+  // replacement would be worse than the measurement: its neighbours predict one another (the
+  // mean of opposite neighbours, less what the same mean misses on the deforming predictor)
+  // worse than median_epsilon. A vector whose own misfit exceeds keep_max_residual times its
+  // neighbours' is still rejected. In turbulence sampled at four nodes a wavelength the plain
+  // test rejected a fifth of the correct vectors (bench/RESULTS.md, issue 34).
+  bool gradient_aware = true;
+  double keep_peak_ratio = 1.5;
+  double keep_max_residual = 8.0;
   // Reject vectors whose correlation peak ratio is below this (1 = off).
   double min_peak_ratio = 1.0;
   // Optional global limits, px per pair (inactive while min >= max).
@@ -38,6 +48,9 @@ struct NodeField {
   int nx = 0, ny = 0;
   std::vector<double> u, v;
   std::vector<float> peak_ratio;
+  // The deforming predictor at the nodes (empty without one): the gradient-aware test measures
+  // the neighbours' misfit on the field minus what the predictor's own curvature explains.
+  std::vector<double> predictor_u, predictor_v;
   // In: kValid for candidates, kReplaced for nodes already rejected (e.g. no texture: they are
   // replaced, not tested), kInvalid for masked nodes. Out: the final Flag.
   std::vector<std::uint8_t> flag;

@@ -17,16 +17,25 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "chutelab/core/config.h"
 
 namespace chutelab::synth {
 
-enum class FlowKind { kUniform, kShear, kSinusoid, kLambOseen };
-inline constexpr EnumNames<FlowKind, 4> kFlowKindNames{{{"uniform", FlowKind::kUniform},
+enum class FlowKind { kUniform, kShear, kSinusoid, kLambOseen, kTurbulent };
+inline constexpr EnumNames<FlowKind, 5> kFlowKindNames{{{"uniform", FlowKind::kUniform},
                                                         {"shear", FlowKind::kShear},
                                                         {"sinusoid", FlowKind::kSinusoid},
-                                                        {"lamb_oseen", FlowKind::kLambOseen}}};
+                                                        {"lamb_oseen", FlowKind::kLambOseen},
+                                                        {"turbulent", FlowKind::kTurbulent}}};
+
+// One Fourier mode of a turbulent field's streamfunction: amplitude * cos(k . x + phase).
+struct FlowMode {
+  Eigen::Vector2d k = Eigen::Vector2d::Zero();  // rad/px
+  double amplitude = 0.0;                       // px^2
+  double phase = 0.0;
+};
 
 // A displacement field in px per pair.
 struct AnalyticFlow {
@@ -40,11 +49,21 @@ struct AnalyticFlow {
   // (1 - exp(-a r^2 / r0^2)), a = 1.25643 so that its maximum, peak_px, is reached at r = r0.
   double peak_px = 0.0, core_radius_px = 40.0;
   double x0_px = 0.0, y0_px = 0.0;  // centre of the shear or vortex
+  // kTurbulent: u += d psi / dy, v += -d psi / dx (divergence-free) for the streamfunction
+  // psi = sum of `modes`, which Turbulent() draws with random phases from the 2-D turbulence
+  // spectrum E(k) ~ k^4 / (1 + k^2 / k0^2)^3.5 (k^-3 above its peak) over k0 / 8 .. 8 k0, k0
+  // set so that the field's RMS gradient (the square root of the sum of the four components'
+  // mean squares) is rms_gradient while its RMS displacement magnitude is rms_px.
+  double rms_px = 1.5, rms_gradient = 0.15;
+  std::uint64_t turbulence_seed = 1;
+  std::vector<FlowMode> modes;
 
   static AnalyticFlow Uniform(double u_px, double v_px);
   static AnalyticFlow Shear(double rate, double y0_px);
   static AnalyticFlow Sinusoid(double amplitude_px, double wavelength_px);
   static AnalyticFlow LambOseen(double x0_px, double y0_px, double peak_px, double core_radius_px);
+  static AnalyticFlow Turbulent(double rms_px, double rms_gradient, std::uint64_t seed,
+                                int mode_count = 256);
 
   Eigen::Vector2d Displacement(double x_px, double y_px) const;
 };
