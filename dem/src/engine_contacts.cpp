@@ -1,4 +1,6 @@
 // The contact kernels: the forces of the listed pairs in contact and of the wall contacts.
+#include <immintrin.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -7,6 +9,7 @@
 
 namespace chutelab::dem {
 
+using internal::ActivePair;
 using internal::Coef;
 using internal::NearestImage;
 using internal::WallContact;
@@ -112,6 +115,81 @@ namespace {
          0.5 * k_t * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2] - old2);
 }
 
+// The contact test of the pair walk: which active pairs touch (r2 < rs^2 as the force kernel
+// decides it, NaN included) and which of those apart still hold a contact (TOUCH).
+struct PairTest {
+  const double *X, *Y, *Z, *R;
+  const std::uint8_t* TOUCH;
+  double len_z, half_z;
+  int* hit;    // indices in the active list, ascending
+  int* ended;  // the same
+  int nhit = 0, nended = 0;
+};
+
+// One pair, branch-free (the outcome is not predictable: about one pair in fourteen touches).
+template <bool kPeriodic>
+[[gnu::always_inline]] inline void TestPair(PairTest& t, const ActivePair& q, int a) {
+  const int i = q.i, j = q.j;
+  const double dx = t.X[i] - t.X[j], dy = t.Y[i] - t.Y[j];
+  double dz = t.Z[i] - t.Z[j];
+  if constexpr (kPeriodic) dz = NearestImage(dz, t.len_z, t.half_z);
+  const double r2 = dx * dx + dy * dy + dz * dz;
+  const double rs = t.R[i] + t.R[j];
+  const bool apart = r2 >= rs * rs;
+  t.hit[t.nhit] = a;
+  t.nhit += !apart;
+  t.ended[t.nended] = a;
+  t.nended += apart & (t.TOUCH[q.p] != 0);
+}
+
+// The same on four pairs at a time, with the same operations per lane (so the same outcome);
+// returns the pairs done (a multiple of four). The particles' values are loaded lane by lane:
+// as fast here as gathers, or as a packed copy of the positions that the drift would refresh.
+template <bool kPeriodic>
+__attribute__((target("avx2"))) int TestPairsAvx2(PairTest& t, const ActivePair* __restrict ACT,
+                                                  int count) {
+  const double* __restrict X = t.X;
+  const double* __restrict Y = t.Y;
+  const double* __restrict Z = t.Z;
+  const double* __restrict R = t.R;
+  const std::uint8_t* __restrict TOUCH = t.TOUCH;
+  int* __restrict hit = t.hit;
+  int nhit = t.nhit;
+  const __m256d len = _mm256_set1_pd(t.len_z), minus_len = _mm256_set1_pd(-t.len_z);
+  const __m256d half = _mm256_set1_pd(t.half_z), minus_half = _mm256_set1_pd(-t.half_z);
+  int a = 0;
+  for (; a + 4 <= count; a += 4) {
+    const ActivePair &q0 = ACT[a], &q1 = ACT[a + 1], &q2 = ACT[a + 2], &q3 = ACT[a + 3];
+#define CHUTELAB_LANES(V, k) _mm256_set_pd(V[q3.k], V[q2.k], V[q1.k], V[q0.k])
+    const __m256d dx = _mm256_sub_pd(CHUTELAB_LANES(X, i), CHUTELAB_LANES(X, j));
+    const __m256d dy = _mm256_sub_pd(CHUTELAB_LANES(Y, i), CHUTELAB_LANES(Y, j));
+    __m256d dz = _mm256_sub_pd(CHUTELAB_LANES(Z, i), CHUTELAB_LANES(Z, j));
+    const __m256d rs = _mm256_add_pd(CHUTELAB_LANES(R, i), CHUTELAB_LANES(R, j));
+#undef CHUTELAB_LANES
+    if constexpr (kPeriodic) {  // NearestImage
+      const __m256d down = _mm256_and_pd(_mm256_cmp_pd(dz, half, _CMP_GT_OQ), minus_len);
+      const __m256d up = _mm256_and_pd(_mm256_cmp_pd(dz, minus_half, _CMP_LT_OQ), len);
+      dz = _mm256_add_pd(dz, _mm256_add_pd(down, up));
+    }
+    const __m256d r2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                                     _mm256_mul_pd(dz, dz));
+    const int apart = _mm256_movemask_pd(_mm256_cmp_pd(r2, _mm256_mul_pd(rs, rs), _CMP_GE_OQ));
+    for (int l = 0; l < 4; ++l) {
+      hit[nhit] = a + l;
+      nhit += ((apart >> l) & 1) ^ 1;
+    }
+    const int touch = (TOUCH[q0.p] != 0) | (TOUCH[q1.p] != 0) << 1 | (TOUCH[q2.p] != 0) << 2 |
+                      (TOUCH[q3.p] != 0) << 3;
+    if (const int end = apart & touch) {  // rare
+      for (int l = 0; l < 4; ++l) {
+        if ((end >> l) & 1) t.ended[t.nended++] = a + l;
+      }
+    }
+  }
+  t.nhit = nhit;
+  return a;
+}
+
 }  // namespace
 
 template <bool kPeriodic, bool kTrack>
@@ -131,7 +209,6 @@ void Engine::Impl::PairForces(int k, std::int64_t& contacts_out, double& max_ove
   const double* __restrict WZ = wz.data();
   const double* __restrict R = rad.data();
   const double* __restrict M = mass.data();
-  const int* __restrict NB = nbr.data();
   double* __restrict S = shear.data();
   std::uint8_t* __restrict TOUCH = touching.data();
   double* ENDED = kTrack ? ended.data() : nullptr;
@@ -152,14 +229,34 @@ void Engine::Impl::PairForces(int k, std::int64_t& contacts_out, double& max_ove
   part.contacts.clear();
   part.cross.clear();
   const int part_end = part_begin[k + 1];
-  const int nactive = static_cast<int>(part.active.size());
-  const int* __restrict ACT = part.active.data();
-  const int* __restrict PI = pair_i.data();
+  const int nactive = part.active_count;
+  const ActivePair* __restrict ACT = part.active.data();
+  // Two passes: the contact test of every active pair, then the forces of those in contact and
+  // the end of the contacts that ended, in pair order as before. As one loop, the branch on the
+  // test was mispredicted at most contacts, and the test could not use vectors.
+  part.hits.resize(static_cast<std::size_t>(nactive));
+  part.ended.resize(static_cast<std::size_t>(nactive));
+  PairTest test{X, Y, Z, R, TOUCH, len_z, half_z, part.hits.data(), part.ended.data()};
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  int a = avx2 ? TestPairsAvx2<kPeriodic>(test, ACT, nactive) : 0;
+  for (; a < nactive; ++a) TestPair<kPeriodic>(test, ACT[a], a);
+  for (int e = 0; e < test.nended; ++e) {
+    const int p = ACT[test.ended[e]].p;
+    TOUCH[p] = 0;
+    if constexpr (kTrack) {
+      ENDED[ACT[test.ended[e]].i] +=
+          0.5 * c_pp.k_t *
+          (S[3 * p] * S[3 * p] + S[3 * p + 1] * S[3 * p + 1] + S[3 * p + 2] * S[3 * p + 2]);
+    }
+    S[3 * p] = S[3 * p + 1] = S[3 * p + 2] = 0;
+  }
+  const int nhit = test.nhit;
+  const int* __restrict HIT = test.hit;
   {
     {
-      for (int a = 0; a < nactive; ++a) {
-        const int p = ACT[a];
-        const int i = PI[p], j = NB[p];
+      for (int q = 0; q < nhit; ++q) {
+        const ActivePair& pair = ACT[HIT[q]];
+        const int p = pair.p, i = pair.i, j = pair.j;
         const double xi = X[i], yi = Y[i], zi = Z[i], ri = R[i];
         const double dx = xi - X[j], dy = yi - Y[j];
         double dz = zi - Z[j];
@@ -168,19 +265,6 @@ void Engine::Impl::PairForces(int k, std::int64_t& contacts_out, double& max_ove
         }
         const double r2 = dx * dx + dy * dy + dz * dz;
         const double rs = ri + R[j];
-        // Most listed pairs are not in contact: this test is all they cost.
-        if (r2 >= rs * rs) {
-          if (TOUCH[p]) {
-            TOUCH[p] = 0;
-            if constexpr (kTrack) {
-              ENDED[i] +=
-                  0.5 * c_pp.k_t *
-                  (S[3 * p] * S[3 * p] + S[3 * p + 1] * S[3 * p + 1] + S[3 * p + 2] * S[3 * p + 2]);
-            }
-            S[3 * p] = S[3 * p + 1] = S[3 * p + 2] = 0;
-          }
-          continue;
-        }
         // n points from j to i; the force stored is the force on i.
         const double r = std::sqrt(r2);
         const double inv_r = 1.0 / r;

@@ -50,7 +50,7 @@ void Engine::Impl::Partition() {
   for (Part& part : parts) dirty.insert(dirty.end(), part.dirty.begin(), part.dirty.end());
   parts.resize(np);
   for (Part& part : parts) {
-    part.active.clear();
+    part.active_count = 0;
     part.dirty.clear();
     part.busy = 0;
   }
@@ -248,7 +248,7 @@ void Engine::Impl::ComputeForces() {
   face_wait = 0;
   rank_particle_steps += own_end;
   std::int64_t active_pairs = 0;
-  for (const Part& part : parts) active_pairs += static_cast<std::int64_t>(part.active.size());
+  for (const Part& part : parts) active_pairs += part.active_count;
   stats.active_pairs = active_pairs;
   stats.contacts = contacts;
   stats.wall_contacts = wall_contacts;

@@ -46,6 +46,12 @@ std::string Fmt(double v);
   return dz + ((dz > half ? -len : 0.0) + (dz < -half ? len : 0.0));
 }
 
+// An active pair (see Engine::Impl::active_reach): its index in the Verlet list and its
+// particles, so that the walk reads them in sequence rather than from the list's sparse entries.
+struct ActivePair {
+  int p, i, j;
+};
+
 struct HistoryEntry {
   std::int64_t a, b;  // ids, a < b
   double s[3];        // oriented as seen by particle a
@@ -152,7 +158,13 @@ struct Engine::Impl {
   // the slab faces (on two cores a cache line that moves between them costs far more than the
   // arithmetic). The parts never change a result: see Scatter.
   struct alignas(64) Part {
-    std::vector<int> active;             // active pairs of its rows (see below), in pair order
+    // The active pairs of its rows (see below), in pair order: the first active_count (the
+    // vector only grows, so that a relist does not zero it first).
+    std::vector<internal::ActivePair> active;
+    int active_count = 0;
+    // This step: the active pairs in contact, and those apart whose contact ended (index in
+    // active, ascending).
+    std::vector<int> hits, ended;
     std::vector<ContactForce> contacts;  // its pairs in contact this step, in pair order
     std::vector<int> cross;              // indices of those whose second particle a later part owns
     std::vector<int> dirty;              // its particles whose force or torque may be non-zero

@@ -1,5 +1,6 @@
 // Linked cells, the Verlet list with its contact history, the active lists and the wall
 // candidates.
+#include <immintrin.h>
 #include <omp.h>
 
 #include <algorithm>
@@ -25,6 +26,88 @@ constexpr double kGapMargin = 1e-9;
 
 bool KeyLess(const HistoryEntry& h, std::pair<std::int64_t, std::int64_t> key) {
   return h.a < key.first || (h.a == key.first && h.b < key.second);
+}
+
+// The active list's test over the Verlet list (in pair order, not by rows: a row has three or
+// four pairs): a pair stays when its gap is below the reach (cut = (r_i + reach) + r_j) or it is
+// in contact, so that its history is cleared when it separates.
+struct ListTest {
+  const double *X, *Y, *Z, *R;
+  const int *PI, *NB;
+  const std::uint8_t* TOUCH;
+  double len_z, half_z, reach;
+  internal::ActivePair* out;
+  int at;
+};
+
+template <bool kPeriodic>
+[[gnu::always_inline]] inline void ListPair(ListTest& t, int p) {
+  const int i = t.PI[p], j = t.NB[p];
+  const double dx = t.X[i] - t.X[j], dy = t.Y[i] - t.Y[j];
+  double dz = t.Z[i] - t.Z[j];
+  if constexpr (kPeriodic) dz = NearestImage(dz, t.len_z, t.half_z);
+  const double cut = (t.R[i] + t.reach) + t.R[j];
+  t.out[t.at] = {p, i, j};
+  t.at += (dx * dx + dy * dy + dz * dz < cut * cut) | (t.TOUCH[p] != 0);
+}
+
+// The same on four pairs at a time, the same operations per lane; returns the first pair not
+// done.
+template <bool kPeriodic>
+__attribute__((target("avx2"))) int ListPairsAvx2(ListTest& t, int begin, int end) {
+  const double* __restrict X = t.X;
+  const double* __restrict Y = t.Y;
+  const double* __restrict Z = t.Z;
+  const double* __restrict R = t.R;
+  const int* __restrict PI = t.PI;
+  const int* __restrict NB = t.NB;
+  const std::uint8_t* __restrict TOUCH = t.TOUCH;
+  internal::ActivePair* __restrict out = t.out;
+  int at = t.at;
+  const __m256d len = _mm256_set1_pd(t.len_z), minus_len = _mm256_set1_pd(-t.len_z);
+  const __m256d half = _mm256_set1_pd(t.half_z), minus_half = _mm256_set1_pd(-t.half_z);
+  const __m256d reach = _mm256_set1_pd(t.reach);
+  int p = begin;
+  for (; p + 4 <= end; p += 4) {
+    const int i0 = PI[p], i1 = PI[p + 1], i2 = PI[p + 2], i3 = PI[p + 3];
+    const int j0 = NB[p], j1 = NB[p + 1], j2 = NB[p + 2], j3 = NB[p + 3];
+#define CHUTELAB_LANES(V, k) _mm256_set_pd(V[k##3], V[k##2], V[k##1], V[k##0])
+    const __m256d dx = _mm256_sub_pd(CHUTELAB_LANES(X, i), CHUTELAB_LANES(X, j));
+    const __m256d dy = _mm256_sub_pd(CHUTELAB_LANES(Y, i), CHUTELAB_LANES(Y, j));
+    __m256d dz = _mm256_sub_pd(CHUTELAB_LANES(Z, i), CHUTELAB_LANES(Z, j));
+    const __m256d cut =
+        _mm256_add_pd(_mm256_add_pd(CHUTELAB_LANES(R, i), reach), CHUTELAB_LANES(R, j));
+#undef CHUTELAB_LANES
+    if constexpr (kPeriodic) {  // NearestImage
+      const __m256d down = _mm256_and_pd(_mm256_cmp_pd(dz, half, _CMP_GT_OQ), minus_len);
+      const __m256d up = _mm256_and_pd(_mm256_cmp_pd(dz, minus_half, _CMP_LT_OQ), len);
+      dz = _mm256_add_pd(dz, _mm256_add_pd(down, up));
+    }
+    const __m256d r2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                                     _mm256_mul_pd(dz, dz));
+    const int keep = _mm256_movemask_pd(_mm256_cmp_pd(r2, _mm256_mul_pd(cut, cut), _CMP_LT_OQ)) |
+                     (TOUCH[p] != 0) | (TOUCH[p + 1] != 0) << 1 | (TOUCH[p + 2] != 0) << 2 |
+                     (TOUCH[p + 3] != 0) << 3;
+    out[at] = {p, i0, j0};
+    at += keep & 1;
+    out[at] = {p + 1, i1, j1};
+    at += (keep >> 1) & 1;
+    out[at] = {p + 2, i2, j2};
+    at += (keep >> 2) & 1;
+    out[at] = {p + 3, i3, j3};
+    at += (keep >> 3) & 1;
+  }
+  t.at = at;
+  return p;
+}
+
+// Pairs [begin, end) into t.out; returns how many were kept.
+template <bool kPeriodic>
+int ListPairs(ListTest& t, int begin, int end) {
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  int p = avx2 ? ListPairsAvx2<kPeriodic>(t, begin, end) : begin;
+  for (; p < end; ++p) ListPair<kPeriodic>(t, p);
+  return t.at;
 }
 
 }  // namespace
@@ -351,34 +434,23 @@ void Engine::Impl::ListActive(int k) {
   const bool periodic = opt.periodic_z;
   const double len_z = opt.box_hi.z() - opt.box_lo.z(), half_z = 0.5 * len_z;
   const double reach = 2 * active_reach + kGapMargin;
-  const double* X = x.data();
-  const double* Y = y.data();
-  const double* Z = z.data();
-  const double* R = rad.data();
-  const int* NS = nbr_start.data();
-  const int* NB = nbr.data();
-  const std::uint8_t* TOUCH = touching.data();
-  std::vector<int>& mine = parts[k].active;
-  mine.clear();
-  for (int i = part_begin[k]; i < part_begin[k + 1]; ++i) {
-    const int begin = NS[i], end = NS[i + 1];
-    if (begin == end) continue;
-    const double xi = X[i], yi = Y[i], zi = Z[i], ri = R[i] + reach;
-    std::size_t at = mine.size();
-    mine.resize(at + static_cast<std::size_t>(end - begin));
-    int* out = mine.data();
-    for (int p = begin; p < end; ++p) {
-      const int j = NB[p];
-      const double dx = xi - X[j], dy = yi - Y[j];
-      double dz = zi - Z[j];
-      if (periodic) dz = NearestImage(dz, len_z, half_z);
-      const double cut = ri + R[j];
-      out[at] = p;
-      // A pair in contact stays listed, so that its history is cleared when it separates.
-      at += (dx * dx + dy * dy + dz * dz < cut * cut) | (TOUCH[p] != 0);
-    }
-    mine.resize(at);
-  }
+  Part& part = parts[k];
+  const int begin = nbr_start[part_begin[k]], end = nbr_start[part_begin[k + 1]];
+  if (part.active.size() < static_cast<std::size_t>(end - begin)) part.active.resize(end - begin);
+  ListTest t;
+  t.X = x.data();
+  t.Y = y.data();
+  t.Z = z.data();
+  t.R = rad.data();
+  t.PI = pair_i.data();
+  t.NB = nbr.data();
+  t.TOUCH = touching.data();
+  t.len_z = len_z;
+  t.half_z = half_z;
+  t.reach = reach;
+  t.out = part.active.data();
+  t.at = 0;
+  part.active_count = periodic ? ListPairs<true>(t, begin, end) : ListPairs<false>(t, begin, end);
 }
 
 }  // namespace chutelab::dem
