@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <vector>
 
 #include "engine_impl.h"
 
@@ -190,6 +191,178 @@ __attribute__((target("avx2"))) int TestPairsAvx2(PairTest& t, const ActivePair*
   return a;
 }
 
+// The contact forces of the listed contacts, four at a time (AVX2): the law of PairForces without
+// the energy tally, with a tangential spring and the Coulomb cap on the force (not
+// kHistorySpringCap). Each lane does the scalar kernel's operations in its order, the branches
+// as selects (a lane computes both sides and keeps the one the scalar kernel takes), so the bits
+// are the same. Returns the contacts done (a multiple of four); the caller does the rest.
+struct ContactArgs {
+  const double *X, *Y, *Z, *R, *VX, *VY, *VZ, *WX, *WY, *WZ, *M;
+  double* S;
+  std::uint8_t* TOUCH;
+  const ActivePair* ACT;
+  const int* HIT;
+  int nhit, part_end;
+  double len_z, half_z, dt, ox, oy, oz;
+  Coef c;
+};
+
+template <bool kPeriodic, class Contact>
+__attribute__((target("avx2"))) int ContactsAvx2(const ContactArgs& g,
+                                                 std::vector<Contact>& contacts,
+                                                 std::vector<int>& cross, double& max_overlap) {
+  const double* __restrict X = g.X;
+  const double* __restrict Y = g.Y;
+  const double* __restrict Z = g.Z;
+  const double* __restrict R = g.R;
+  const double* __restrict VX = g.VX;
+  const double* __restrict VY = g.VY;
+  const double* __restrict VZ = g.VZ;
+  const double* __restrict WX = g.WX;
+  const double* __restrict WY = g.WY;
+  const double* __restrict WZ = g.WZ;
+  const double* __restrict M = g.M;
+  double* __restrict S = g.S;
+  const __m256d len = _mm256_set1_pd(g.len_z), minus_len = _mm256_set1_pd(-g.len_z);
+  const __m256d half = _mm256_set1_pd(g.half_z), minus_half = _mm256_set1_pd(-g.half_z);
+  const __m256d one = _mm256_set1_pd(1.0), zero = _mm256_setzero_pd();
+  const __m256d sign = _mm256_set1_pd(-0.0);
+  const __m256d k_n = _mm256_set1_pd(g.c.k_n), c_n = _mm256_set1_pd(g.c.c_n);
+  const __m256d c_t = _mm256_set1_pd(g.c.c_t), mu = _mm256_set1_pd(g.c.mu);
+  const __m256d minus_k_t = _mm256_set1_pd(-g.c.k_t), inv_k = _mm256_set1_pd(1.0 / g.c.k_t);
+  const __m256d dt = _mm256_set1_pd(g.dt);
+  const __m256d ox = _mm256_set1_pd(g.ox), oy = _mm256_set1_pd(g.oy), oz = _mm256_set1_pd(g.oz);
+  // The lanes' results, read back one contact at a time in order.
+  alignas(32) double out[10][4];
+  int q = 0;
+  for (; q + 4 <= g.nhit; q += 4) {
+    const ActivePair& a0 = g.ACT[g.HIT[q]];
+    const ActivePair& a1 = g.ACT[g.HIT[q + 1]];
+    const ActivePair& a2 = g.ACT[g.HIT[q + 2]];
+    const ActivePair& a3 = g.ACT[g.HIT[q + 3]];
+#define CHUTELAB_LANES(V, k) _mm256_set_pd(V[a3.k], V[a2.k], V[a1.k], V[a0.k])
+#define CHUTELAB_S(k) \
+  _mm256_set_pd(S[3 * a3.p + k], S[3 * a2.p + k], S[3 * a1.p + k], S[3 * a0.p + k])
+    const __m256d ri = CHUTELAB_LANES(R, i), rj = CHUTELAB_LANES(R, j);
+    const __m256d dx = _mm256_sub_pd(CHUTELAB_LANES(X, i), CHUTELAB_LANES(X, j));
+    const __m256d dy = _mm256_sub_pd(CHUTELAB_LANES(Y, i), CHUTELAB_LANES(Y, j));
+    __m256d dz = _mm256_sub_pd(CHUTELAB_LANES(Z, i), CHUTELAB_LANES(Z, j));
+    if constexpr (kPeriodic) {  // NearestImage
+      const __m256d down = _mm256_and_pd(_mm256_cmp_pd(dz, half, _CMP_GT_OQ), minus_len);
+      const __m256d up = _mm256_and_pd(_mm256_cmp_pd(dz, minus_half, _CMP_LT_OQ), len);
+      dz = _mm256_add_pd(dz, _mm256_add_pd(down, up));
+    }
+    const __m256d r2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                                     _mm256_mul_pd(dz, dz));
+    const __m256d rs = _mm256_add_pd(ri, rj);
+    const __m256d r = _mm256_sqrt_pd(r2);
+    const __m256d inv_r = _mm256_div_pd(one, r);
+    const __m256d nx = _mm256_mul_pd(dx, inv_r), ny = _mm256_mul_pd(dy, inv_r),
+                  nz = _mm256_mul_pd(dz, inv_r);
+    const __m256d delta = _mm256_sub_pd(rs, r);
+    const __m256d rvx = _mm256_sub_pd(CHUTELAB_LANES(VX, i), CHUTELAB_LANES(VX, j));
+    const __m256d rvy = _mm256_sub_pd(CHUTELAB_LANES(VY, i), CHUTELAB_LANES(VY, j));
+    const __m256d rvz = _mm256_sub_pd(CHUTELAB_LANES(VZ, i), CHUTELAB_LANES(VZ, j));
+    const __m256d vn = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(rvx, nx), _mm256_mul_pd(rvy, ny)),
+                                     _mm256_mul_pd(rvz, nz));
+    const __m256d mi = CHUTELAB_LANES(M, i), mj = CHUTELAB_LANES(M, j);
+    const __m256d sqrt_m =
+        _mm256_sqrt_pd(_mm256_div_pd(_mm256_mul_pd(mi, mj), _mm256_add_pd(mi, mj)));
+    const __m256d fn_spring = _mm256_mul_pd(k_n, delta);
+    __m256d fn = _mm256_sub_pd(fn_spring, _mm256_mul_pd(_mm256_mul_pd(c_n, sqrt_m), vn));
+    fn = _mm256_blendv_pd(fn, zero, _mm256_cmp_pd(fn, zero, _CMP_LT_OQ));  // never attractive
+    // slip of the contact points: v_rel - v_n n - (r_i w_i + r_j w_j) x n
+    const __m256d swx = _mm256_add_pd(_mm256_mul_pd(ri, _mm256_sub_pd(CHUTELAB_LANES(WX, i), ox)),
+                                      _mm256_mul_pd(rj, _mm256_sub_pd(CHUTELAB_LANES(WX, j), ox)));
+    const __m256d swy = _mm256_add_pd(_mm256_mul_pd(ri, _mm256_sub_pd(CHUTELAB_LANES(WY, i), oy)),
+                                      _mm256_mul_pd(rj, _mm256_sub_pd(CHUTELAB_LANES(WY, j), oy)));
+    const __m256d swz = _mm256_add_pd(_mm256_mul_pd(ri, _mm256_sub_pd(CHUTELAB_LANES(WZ, i), oz)),
+                                      _mm256_mul_pd(rj, _mm256_sub_pd(CHUTELAB_LANES(WZ, j), oz)));
+    const __m256d vtx =
+        _mm256_sub_pd(_mm256_sub_pd(rvx, _mm256_mul_pd(vn, nx)),
+                      _mm256_sub_pd(_mm256_mul_pd(swy, nz), _mm256_mul_pd(swz, ny)));
+    const __m256d vty =
+        _mm256_sub_pd(_mm256_sub_pd(rvy, _mm256_mul_pd(vn, ny)),
+                      _mm256_sub_pd(_mm256_mul_pd(swz, nx), _mm256_mul_pd(swx, nz)));
+    const __m256d vtz =
+        _mm256_sub_pd(_mm256_sub_pd(rvz, _mm256_mul_pd(vn, nz)),
+                      _mm256_sub_pd(_mm256_mul_pd(swx, ny), _mm256_mul_pd(swy, nx)));
+    // TangentialSpring: the spring turned with the contact plane keeping its length.
+    __m256d sx = CHUTELAB_S(0), sy = CHUTELAB_S(1), sz = CHUTELAB_S(2);
+#undef CHUTELAB_S
+#undef CHUTELAB_LANES
+    const __m256d old2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(sx, sx), _mm256_mul_pd(sy, sy)),
+                                       _mm256_mul_pd(sz, sz));
+    {
+      const __m256d sn = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(sx, nx), _mm256_mul_pd(sy, ny)),
+                                       _mm256_mul_pd(sz, nz));
+      const __m256d px = _mm256_sub_pd(sx, _mm256_mul_pd(sn, nx));
+      const __m256d py = _mm256_sub_pd(sy, _mm256_mul_pd(sn, ny));
+      const __m256d pz = _mm256_sub_pd(sz, _mm256_mul_pd(sn, nz));
+      const __m256d new2 = _mm256_add_pd(
+          _mm256_add_pd(_mm256_mul_pd(px, px), _mm256_mul_pd(py, py)), _mm256_mul_pd(pz, pz));
+      const __m256d scale = _mm256_sqrt_pd(_mm256_div_pd(old2, new2));
+      const __m256d had = _mm256_cmp_pd(old2, zero, _CMP_GT_OQ);
+      const __m256d turned = _mm256_cmp_pd(new2, zero, _CMP_GT_OQ);
+      sx = _mm256_blendv_pd(sx, _mm256_blendv_pd(px, _mm256_mul_pd(px, scale), turned), had);
+      sy = _mm256_blendv_pd(sy, _mm256_blendv_pd(py, _mm256_mul_pd(py, scale), turned), had);
+      sz = _mm256_blendv_pd(sz, _mm256_blendv_pd(pz, _mm256_mul_pd(pz, scale), turned), had);
+    }
+    sx = _mm256_add_pd(sx, _mm256_mul_pd(vtx, dt));
+    sy = _mm256_add_pd(sy, _mm256_mul_pd(vty, dt));
+    sz = _mm256_add_pd(sz, _mm256_mul_pd(vtz, dt));
+    const __m256d eta_t = _mm256_mul_pd(c_t, sqrt_m);
+    __m256d ftx = _mm256_sub_pd(_mm256_mul_pd(minus_k_t, sx), _mm256_mul_pd(eta_t, vtx));
+    __m256d fty = _mm256_sub_pd(_mm256_mul_pd(minus_k_t, sy), _mm256_mul_pd(eta_t, vty));
+    __m256d ftz = _mm256_sub_pd(_mm256_mul_pd(minus_k_t, sz), _mm256_mul_pd(eta_t, vtz));
+    {
+      const __m256d ft2 = _mm256_add_pd(
+          _mm256_add_pd(_mm256_mul_pd(ftx, ftx), _mm256_mul_pd(fty, fty)), _mm256_mul_pd(ftz, ftz));
+      const __m256d cap = _mm256_mul_pd(mu, fn);
+      const __m256d sliding = _mm256_cmp_pd(ft2, _mm256_mul_pd(cap, cap), _CMP_GT_OQ);
+      // Sliding: cap the force and shorten the spring to match it.
+      const __m256d scale = _mm256_div_pd(cap, _mm256_sqrt_pd(ft2));
+      const __m256d cx = _mm256_mul_pd(ftx, scale), cy = _mm256_mul_pd(fty, scale),
+                    cz = _mm256_mul_pd(ftz, scale);
+      const __m256d qx =
+          _mm256_mul_pd(_mm256_xor_pd(_mm256_add_pd(cx, _mm256_mul_pd(eta_t, vtx)), sign), inv_k);
+      const __m256d qy =
+          _mm256_mul_pd(_mm256_xor_pd(_mm256_add_pd(cy, _mm256_mul_pd(eta_t, vty)), sign), inv_k);
+      const __m256d qz =
+          _mm256_mul_pd(_mm256_xor_pd(_mm256_add_pd(cz, _mm256_mul_pd(eta_t, vtz)), sign), inv_k);
+      ftx = _mm256_blendv_pd(ftx, cx, sliding);
+      fty = _mm256_blendv_pd(fty, cy, sliding);
+      ftz = _mm256_blendv_pd(ftz, cz, sliding);
+      sx = _mm256_blendv_pd(sx, qx, sliding);
+      sy = _mm256_blendv_pd(sy, qy, sliding);
+      sz = _mm256_blendv_pd(sz, qz, sliding);
+    }
+    _mm256_store_pd(out[0], _mm256_add_pd(_mm256_mul_pd(fn, nx), ftx));
+    _mm256_store_pd(out[1], _mm256_add_pd(_mm256_mul_pd(fn, ny), fty));
+    _mm256_store_pd(out[2], _mm256_add_pd(_mm256_mul_pd(fn, nz), ftz));
+    _mm256_store_pd(out[3], _mm256_sub_pd(_mm256_mul_pd(ny, ftz), _mm256_mul_pd(nz, fty)));
+    _mm256_store_pd(out[4], _mm256_sub_pd(_mm256_mul_pd(nz, ftx), _mm256_mul_pd(nx, ftz)));
+    _mm256_store_pd(out[5], _mm256_sub_pd(_mm256_mul_pd(nx, fty), _mm256_mul_pd(ny, ftx)));
+    _mm256_store_pd(out[6], sx);
+    _mm256_store_pd(out[7], sy);
+    _mm256_store_pd(out[8], sz);
+    _mm256_store_pd(out[9], delta);
+    const ActivePair* lane[4] = {&a0, &a1, &a2, &a3};
+    for (int l = 0; l < 4; ++l) {
+      const int p = lane[l]->p, j = lane[l]->j;
+      S[3 * p] = out[6][l];
+      S[3 * p + 1] = out[7][l];
+      S[3 * p + 2] = out[8][l];
+      g.TOUCH[p] = 1;
+      if (j >= g.part_end) cross.push_back(static_cast<int>(contacts.size()));
+      contacts.push_back(
+          {lane[l]->i, j, {out[0][l], out[1][l], out[2][l]}, {out[3][l], out[4][l], out[5][l]}, 0});
+      if (out[9][l] > max_overlap) max_overlap = out[9][l];
+    }
+  }
+  return q;
+}
+
 }  // namespace
 
 template <bool kPeriodic, bool kTrack>
@@ -252,9 +425,18 @@ void Engine::Impl::PairForces(int k, std::int64_t& contacts_out, double& max_ove
   }
   const int nhit = test.nhit;
   const int* __restrict HIT = test.hit;
+  int first = 0;
+  if constexpr (!kTrack) {
+    if (avx2 && c_pp.tangential && !c_pp.spring_cap) {
+      const ContactArgs g{X,     Y,   Z,   R,    VX,       VY,    VZ,     WX, WY, WZ, M,  S,
+                          TOUCH, ACT, HIT, nhit, part_end, len_z, half_z, dt, ox, oy, oz, c_pp};
+      first = ContactsAvx2<kPeriodic>(g, part.contacts, part.cross, max_overlap);
+      contacts += first;
+    }
+  }
   {
     {
-      for (int q = 0; q < nhit; ++q) {
+      for (int q = first; q < nhit; ++q) {
         const ActivePair& pair = ACT[HIT[q]];
         const int p = pair.p, i = pair.i, j = pair.j;
         const double xi = X[i], yi = Y[i], zi = Z[i], ri = R[i];
