@@ -143,9 +143,19 @@ template <bool kPeriodic>
   t.nended += apart & (t.TOUCH[q.p] != 0);
 }
 
+// For each 4-bit set of lanes, the lanes in it in ascending order (the rest unused).
+alignas(16) const __m128i kLanes[16] = {
+    _mm_setr_epi32(0, 0, 0, 0), _mm_setr_epi32(0, 0, 0, 0), _mm_setr_epi32(1, 0, 0, 0),
+    _mm_setr_epi32(0, 1, 0, 0), _mm_setr_epi32(2, 0, 0, 0), _mm_setr_epi32(0, 2, 0, 0),
+    _mm_setr_epi32(1, 2, 0, 0), _mm_setr_epi32(0, 1, 2, 0), _mm_setr_epi32(3, 0, 0, 0),
+    _mm_setr_epi32(0, 3, 0, 0), _mm_setr_epi32(1, 3, 0, 0), _mm_setr_epi32(0, 1, 3, 0),
+    _mm_setr_epi32(2, 3, 0, 0), _mm_setr_epi32(0, 2, 3, 0), _mm_setr_epi32(1, 2, 3, 0),
+    _mm_setr_epi32(0, 1, 2, 3)};
+
 // The same on four pairs at a time, with the same operations per lane (so the same outcome);
-// returns the pairs done (a multiple of four). The particles' values are loaded lane by lane:
-// as fast here as gathers, or as a packed copy of the positions that the drift would refresh.
+// returns the pairs done (a multiple of four). The particles' values are loaded lane by lane. A
+// packed x, y, z, r record per particle, copied after the drift, made this pass a little faster
+// but the copy cost the drift as much.
 template <bool kPeriodic>
 __attribute__((target("avx2"))) int TestPairsAvx2(PairTest& t, const ActivePair* __restrict ACT,
                                                   int count) {
@@ -175,10 +185,11 @@ __attribute__((target("avx2"))) int TestPairsAvx2(PairTest& t, const ActivePair*
     const __m256d r2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
                                      _mm256_mul_pd(dz, dz));
     const int apart = _mm256_movemask_pd(_mm256_cmp_pd(r2, _mm256_mul_pd(rs, rs), _CMP_GE_OQ));
-    for (int l = 0; l < 4; ++l) {
-      hit[nhit] = a + l;
-      nhit += ((apart >> l) & 1) ^ 1;
-    }
+    // The lanes in contact, in order, in one store (the list has room for three more).
+    const int in = ~apart & 15;
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(hit + nhit),
+                     _mm_add_epi32(_mm_set1_epi32(a), kLanes[in]));
+    nhit += __builtin_popcount(in);
     const int touch = (TOUCH[q0.p] != 0) | (TOUCH[q1.p] != 0) << 1 | (TOUCH[q2.p] != 0) << 2 |
                       (TOUCH[q3.p] != 0) << 3;
     if (const int end = apart & touch) {  // rare
@@ -407,7 +418,7 @@ void Engine::Impl::PairForces(int k, std::int64_t& contacts_out, double& max_ove
   // Two passes: the contact test of every active pair, then the forces of those in contact and
   // the end of the contacts that ended, in pair order as before. As one loop, the branch on the
   // test was mispredicted at most contacts, and the test could not use vectors.
-  part.hits.resize(static_cast<std::size_t>(nactive));
+  part.hits.resize(static_cast<std::size_t>(nactive) + 3);  // TestPairsAvx2 stores four
   part.ended.resize(static_cast<std::size_t>(nactive));
   PairTest test{X, Y, Z, R, TOUCH, len_z, half_z, part.hits.data(), part.ended.data()};
   static const bool avx2 = __builtin_cpu_supports("avx2");
