@@ -13,6 +13,7 @@ namespace chutelab::dem {
 using internal::ActivePair;
 using internal::Coef;
 using internal::NearestImage;
+using internal::SquaredDistance4;
 using internal::WallContact;
 
 namespace {
@@ -166,8 +167,6 @@ __attribute__((target("avx2"))) int TestPairsAvx2(PairTest& t, const ActivePair*
   const std::uint8_t* __restrict TOUCH = t.TOUCH;
   int* __restrict hit = t.hit;
   int nhit = t.nhit;
-  const __m256d len = _mm256_set1_pd(t.len_z), minus_len = _mm256_set1_pd(-t.len_z);
-  const __m256d half = _mm256_set1_pd(t.half_z), minus_half = _mm256_set1_pd(-t.half_z);
   int a = 0;
   for (; a + 4 <= count; a += 4) {
     const ActivePair &q0 = ACT[a], &q1 = ACT[a + 1], &q2 = ACT[a + 2], &q3 = ACT[a + 3];
@@ -177,13 +176,8 @@ __attribute__((target("avx2"))) int TestPairsAvx2(PairTest& t, const ActivePair*
     __m256d dz = _mm256_sub_pd(CHUTELAB_LANES(Z, i), CHUTELAB_LANES(Z, j));
     const __m256d rs = _mm256_add_pd(CHUTELAB_LANES(R, i), CHUTELAB_LANES(R, j));
 #undef CHUTELAB_LANES
-    if constexpr (kPeriodic) {  // NearestImage
-      const __m256d down = _mm256_and_pd(_mm256_cmp_pd(dz, half, _CMP_GT_OQ), minus_len);
-      const __m256d up = _mm256_and_pd(_mm256_cmp_pd(dz, minus_half, _CMP_LT_OQ), len);
-      dz = _mm256_add_pd(dz, _mm256_add_pd(down, up));
-    }
-    const __m256d r2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-                                     _mm256_mul_pd(dz, dz));
+    __m256d r2;
+    SquaredDistance4<kPeriodic>(dx, dy, dz, t.len_z, t.half_z, r2);
     const int apart = _mm256_movemask_pd(_mm256_cmp_pd(r2, _mm256_mul_pd(rs, rs), _CMP_GE_OQ));
     // The lanes in contact, in order, in one store (the list has room for three more).
     const int in = ~apart & 15;
@@ -234,8 +228,6 @@ __attribute__((target("avx2"))) int ContactsAvx2(const ContactArgs& g,
   const double* __restrict WZ = g.WZ;
   const double* __restrict M = g.M;
   double* __restrict S = g.S;
-  const __m256d len = _mm256_set1_pd(g.len_z), minus_len = _mm256_set1_pd(-g.len_z);
-  const __m256d half = _mm256_set1_pd(g.half_z), minus_half = _mm256_set1_pd(-g.half_z);
   const __m256d one = _mm256_set1_pd(1.0), zero = _mm256_setzero_pd();
   const __m256d sign = _mm256_set1_pd(-0.0);
   const __m256d k_n = _mm256_set1_pd(g.c.k_n), c_n = _mm256_set1_pd(g.c.c_n);
@@ -258,13 +250,8 @@ __attribute__((target("avx2"))) int ContactsAvx2(const ContactArgs& g,
     const __m256d dx = _mm256_sub_pd(CHUTELAB_LANES(X, i), CHUTELAB_LANES(X, j));
     const __m256d dy = _mm256_sub_pd(CHUTELAB_LANES(Y, i), CHUTELAB_LANES(Y, j));
     __m256d dz = _mm256_sub_pd(CHUTELAB_LANES(Z, i), CHUTELAB_LANES(Z, j));
-    if constexpr (kPeriodic) {  // NearestImage
-      const __m256d down = _mm256_and_pd(_mm256_cmp_pd(dz, half, _CMP_GT_OQ), minus_len);
-      const __m256d up = _mm256_and_pd(_mm256_cmp_pd(dz, minus_half, _CMP_LT_OQ), len);
-      dz = _mm256_add_pd(dz, _mm256_add_pd(down, up));
-    }
-    const __m256d r2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-                                     _mm256_mul_pd(dz, dz));
+    __m256d r2;
+    SquaredDistance4<kPeriodic>(dx, dy, dz, g.len_z, g.half_z, r2);
     const __m256d rs = _mm256_add_pd(ri, rj);
     const __m256d r = _mm256_sqrt_pd(r2);
     const __m256d inv_r = _mm256_div_pd(one, r);

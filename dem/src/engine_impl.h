@@ -5,6 +5,8 @@
 // engine_integrate.cpp (kicks, drift, removal, Step), engine_checkpoint.cpp (Save, Load).
 #pragma once
 
+#include <immintrin.h>
+
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -44,6 +46,23 @@ std::string Fmt(double v);
 // The nearest image of a z separation over a periodic length (|dz| < 1.5 len), branch-free.
 [[gnu::always_inline]] inline double NearestImage(double dz, double len, double half) {
   return dz + ((dz > half ? -len : 0.0) + (dz < -half ? len : 0.0));
+}
+
+// Four pairs' squared distance (AVX2) from their coordinate differences, dz taken to its nearest
+// image first when kPeriodic: the operations of NearestImage and of dx^2 + dy^2 + dz^2 per
+// lane, so the bits are the scalar ones.
+template <bool kPeriodic>
+[[gnu::always_inline]] __attribute__((target("avx2"))) inline void SquaredDistance4(
+    const __m256d& dx, const __m256d& dy, __m256d& dz, double len, double half, __m256d& r2) {
+  if constexpr (kPeriodic) {
+    const __m256d down =
+        _mm256_and_pd(_mm256_cmp_pd(dz, _mm256_set1_pd(half), _CMP_GT_OQ), _mm256_set1_pd(-len));
+    const __m256d up =
+        _mm256_and_pd(_mm256_cmp_pd(dz, _mm256_set1_pd(-half), _CMP_LT_OQ), _mm256_set1_pd(len));
+    dz = _mm256_add_pd(dz, _mm256_add_pd(down, up));
+  }
+  r2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                     _mm256_mul_pd(dz, dz));
 }
 
 // An active pair (see Engine::Impl::active_reach): its index in the Verlet list and its

@@ -16,6 +16,7 @@ namespace chutelab::dem {
 using internal::Fmt;
 using internal::HistoryEntry;
 using internal::NearestImage;
+using internal::SquaredDistance4;
 using internal::WallContact;
 
 namespace {
@@ -64,8 +65,6 @@ __attribute__((target("avx2"))) int ListPairsAvx2(ListTest& t, int begin, int en
   const std::uint8_t* __restrict TOUCH = t.TOUCH;
   internal::ActivePair* __restrict out = t.out;
   int at = t.at;
-  const __m256d len = _mm256_set1_pd(t.len_z), minus_len = _mm256_set1_pd(-t.len_z);
-  const __m256d half = _mm256_set1_pd(t.half_z), minus_half = _mm256_set1_pd(-t.half_z);
   const __m256d reach = _mm256_set1_pd(t.reach);
   int p = begin;
   for (; p + 4 <= end; p += 4) {
@@ -78,13 +77,8 @@ __attribute__((target("avx2"))) int ListPairsAvx2(ListTest& t, int begin, int en
     const __m256d cut =
         _mm256_add_pd(_mm256_add_pd(CHUTELAB_LANES(R, i), reach), CHUTELAB_LANES(R, j));
 #undef CHUTELAB_LANES
-    if constexpr (kPeriodic) {  // NearestImage
-      const __m256d down = _mm256_and_pd(_mm256_cmp_pd(dz, half, _CMP_GT_OQ), minus_len);
-      const __m256d up = _mm256_and_pd(_mm256_cmp_pd(dz, minus_half, _CMP_LT_OQ), len);
-      dz = _mm256_add_pd(dz, _mm256_add_pd(down, up));
-    }
-    const __m256d r2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-                                     _mm256_mul_pd(dz, dz));
+    __m256d r2;
+    SquaredDistance4<kPeriodic>(dx, dy, dz, t.len_z, t.half_z, r2);
     const int keep = _mm256_movemask_pd(_mm256_cmp_pd(r2, _mm256_mul_pd(cut, cut), _CMP_LT_OQ)) |
                      (TOUCH[p] != 0) | (TOUCH[p + 1] != 0) << 1 | (TOUCH[p + 2] != 0) << 2 |
                      (TOUCH[p + 3] != 0) << 3;

@@ -171,10 +171,10 @@ TEST(AccuracyTest, TurbulenceTheGridUnderResolvesKeepsItsCorrectVectors) {
       const synth::ImagePair pair = synth::RenderParticlePair(image, flow);
       PivOptions plain;
       plain.validation.gradient_aware = false;
-      const FieldError aware = testing::ErrorAgainstWindowMean(
-          ProcessPair(pair.a, pair.b, PivOptions{}), flow, kSize, kBorder);
+      const FieldError aware =
+          ErrorAgainst(ProcessPair(pair.a, pair.b, PivOptions{}), flow, kSize, kSize, kBorder, 16);
       const FieldError before =
-          testing::ErrorAgainstWindowMean(ProcessPair(pair.a, pair.b, plain), flow, kSize, kBorder);
+          ErrorAgainst(ProcessPair(pair.a, pair.b, plain), flow, kSize, kSize, kBorder, 16);
       // Measured: 0.161-0.170 px and none off by more than 1 px at 0.15 px/px, 0.306-0.311 px
       // and 1-3 of 196 at 0.25 (plain test: 0.36-0.40 px, 7-10; 0.65-0.72 px, 22-29).
       SCOPED_TRACE(::testing::Message() << "gradient " << gradient << ", seed " << seed);

@@ -20,9 +20,11 @@ struct FieldError {
 };
 
 // Error at the nodes at least `border` px inside the image (the issue excludes a one-window
-// border), ignoring nothing else: replaced vectors count.
+// border), ignoring nothing else: replaced vectors count. The truth is the flow at the node, or
+// with `window` > 1 its mean over the node's `window` x `window` px (pixel centres): what a
+// window measures where the flow changes across it.
 inline FieldError ErrorAgainst(const PivField& field, const synth::AnalyticFlow& flow, int width,
-                               int height, double border) {
+                               int height, double border, int window = 1) {
   FieldError e;
   double sum2 = 0.0, su = 0.0, sv = 0.0;
   int outliers = 0;
@@ -30,38 +32,6 @@ inline FieldError ErrorAgainst(const PivField& field, const synth::AnalyticFlow&
     for (int i = 0; i < field.nx; ++i) {
       const double x = field.x[i], y = field.y[j];
       if (x < border || y < border || x > width - 1 - border || y > height - 1 - border) continue;
-      const Eigen::Vector2d truth = flow.Displacement(x, y);
-      const std::size_t k = field.Index(i, j);
-      const double du = field.u[k] - truth.x(), dv = field.v[k] - truth.y();
-      const double norm = std::hypot(du, dv);
-      sum2 += norm * norm;
-      su += du;
-      sv += dv;
-      e.max_error = std::max(e.max_error, norm);
-      outliers += norm > 0.5;
-      e.beyond_1px += norm > 1.0;
-      ++e.nodes;
-    }
-  }
-  if (e.nodes == 0) return e;
-  e.rms = std::sqrt(sum2 / e.nodes);
-  e.bias_u = su / e.nodes;
-  e.bias_v = sv / e.nodes;
-  e.outlier_fraction = static_cast<double>(outliers) / e.nodes;
-  return e;
-}
-
-// The same against the flow averaged over each node's final window (`window` px square, its
-// pixel centres): what a window measures where the flow changes across it.
-inline FieldError ErrorAgainstWindowMean(const PivField& field, const synth::AnalyticFlow& flow,
-                                         int size, double border, int window = 16) {
-  FieldError e;
-  double sum2 = 0.0, su = 0.0, sv = 0.0;
-  int outliers = 0;
-  for (int j = 0; j < field.ny; ++j) {
-    for (int i = 0; i < field.nx; ++i) {
-      const double x = field.x[i], y = field.y[j];
-      if (x < border || y < border || x > size - 1 - border || y > size - 1 - border) continue;
       Eigen::Vector2d truth = Eigen::Vector2d::Zero();
       for (int b = 0; b < window; ++b) {
         for (int a = 0; a < window; ++a) {
