@@ -23,13 +23,14 @@ struct ValidationOptions {
   bool median_test = true;
   double median_threshold = 2.0;
   double median_epsilon = 0.1;  // px
-  // Gradient-aware median test: a vector the test rejects is kept when its correlation peak is
-  // strong (peak ratio >= keep_peak_ratio) and the grid under-resolves the flow around it, so a
-  // replacement would be worse than the measurement: its neighbours predict one another (the
-  // mean of opposite neighbours, less what the same mean misses on the deforming predictor)
-  // worse than median_epsilon. A vector whose own misfit exceeds keep_max_residual times its
-  // neighbours' is still rejected. In turbulence sampled at four nodes a wavelength the plain
-  // test rejected a fifth of the correct vectors (bench/RESULTS.md, issue 34).
+  // Gradient-aware median test: where the grid under-resolves the flow, a vector the test
+  // rejects is kept when its correlation peak is strong (peak ratio >= keep_peak_ratio), since a
+  // replacement would be worse than the measurement. Under-resolved: over the field, nodes are
+  // predicted by their neighbours (the median of opposite neighbours' means, less what the same
+  // prediction misses on the deforming predictor) worse than median_epsilon, the median misfit.
+  // A vector whose own misfit exceeds keep_max_residual times its neighbours' is still rejected.
+  // In turbulence sampled at four nodes a wavelength the plain test rejected a fifth of the
+  // correct vectors (bench/RESULTS.md, issue 34).
   bool gradient_aware = true;
   double keep_peak_ratio = 1.5;
   double keep_max_residual = 8.0;
