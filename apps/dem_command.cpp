@@ -1,4 +1,5 @@
 // chutelab dem --config scene.yaml --out run.h5 [--set dem.rpm=16] [--restart run.h5.checkpoint.h5]
+//              [--other-rate]
 // chutelab dem import --config scene.yaml --out run.h5 DUMP... (another code's dumps as a run)
 // chutelab dem describe --config scene.yaml [--out scene.json] (the derived scene, for peers)
 #include <spdlog/spdlog.h>
@@ -149,8 +150,14 @@ void Setup(CLI::App* command) {
   static std::string restart_path;
   // Required for a run (checked below: `dem import` and `dem describe` have their own).
   command->add_option("--out", out_path, "run file (HDF5); an XDMF sidecar is written beside it");
+  static bool other_rate = false;
   command->add_option("--restart", restart_path, "continue from a checkpoint of the same scene")
       ->check(CLI::ExistingFile);
+  command
+      ->add_flag("--other-rate", other_rate,
+                 "with --restart: the checkpoint may be of another dem.rpm (start from a "
+                 "neighbouring rate's steady bed)")
+      ->needs("--restart");
   SetupImport(command->add_subcommand(
       "import", "LAMMPS/LIGGGHTS dump custom files as a chutelab DEM run (fields for compare)"));
   SetupDescribe(command->add_subcommand(
@@ -172,7 +179,8 @@ void Setup(CLI::App* command) {
     std::optional<CommitGroup> set;
     if (root) set.emplace();
     const auto summary =
-        dem::RunScene(scene, out_path, printer.Callback(), config.EffectiveYaml(), restart_path);
+        dem::RunScene(scene, out_path, printer.Callback(), config.EffectiveYaml(), restart_path,
+                      other_rate ? dem::RestartScene::kOtherRate : dem::RestartScene::kSame);
     printer.Finish();
     if (!root) return;
     app::WriteEffectiveConfig(config, out_path);

@@ -136,10 +136,11 @@ YAML::Node DefaultScene() {
 }
 
 // A restart continues the same physics: every `dem` setting but the run's length and outputs
-// (dem.run, dem.fields) must equal the checkpoint's. A key the checkpoint lacks (written before
-// the key existed) ran with its built-in default.
+// (dem.run, dem.fields), and with RestartScene::kOtherRate the rate, must equal the
+// checkpoint's. A key the checkpoint lacks (written before the key existed) ran with its
+// built-in default.
 void CheckRestartScene(const std::string& checkpoint_yaml, const std::string& config_yaml,
-                       const std::string& restart_path) {
+                       const std::string& restart_path, RestartScene restart_scene) {
   if (checkpoint_yaml.empty() || config_yaml.empty()) return;  // library use without a config
   YAML::Node then, now;
   try {
@@ -152,16 +153,19 @@ void CheckRestartScene(const std::string& checkpoint_yaml, const std::string& co
     throw InputError(restart_path + ": the checkpoint holds no dem configuration to check");
   }
   AddMissingKeys(then, DefaultScene());
-  for (const char* free : {"run", "fields"}) {
-    then.remove(free);
-    now.remove(free);
+  std::vector<std::string> free = {"run", "fields"};
+  if (restart_scene == RestartScene::kOtherRate) free.push_back("rpm");
+  for (const std::string& key : free) {
+    then.remove(key);
+    now.remove(key);
   }
   std::string value_then, value_now;
   const std::string key = FirstDifference(now, then, "dem", &value_now, &value_then);
   if (!key.empty()) {
     throw InputError(restart_path + ": " + key + " = " + value_now + " differs from the " +
                      "checkpoint's " + value_then +
-                     "; a restart may change only dem.run and dem.fields");
+                     "; a restart may change only dem.run and dem.fields" +
+                     (restart_scene == RestartScene::kOtherRate ? ", and dem.rpm" : ""));
   }
 }
 
@@ -189,7 +193,7 @@ std::string RunSummary::BriefReport() const {
 
 RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
                     const ProgressCallback& progress, const std::string& config_yaml,
-                    const std::string& restart_path) {
+                    const std::string& restart_path, RestartScene restart_scene) {
   SceneOptions scene = scene_in;
   std::string why;
   if (!scene.IsValid(&why)) throw InputError(why);
@@ -242,7 +246,7 @@ RunSummary RunScene(const SceneOptions& scene_in, const std::string& out_path,
     CheckRestartScene(checkpoint.HasAttribute("/", "config")
                           ? checkpoint.GetStringAttribute("/", "config")
                           : std::string(),
-                      config_yaml, restart_path);
+                      config_yaml, restart_path, restart_scene);
     engine.Load(checkpoint, "state");
     owed_mass = checkpoint.GetDoubleAttribute("state", "owed_mass");
     next_id = checkpoint.GetIntAttribute("state", "next_id");

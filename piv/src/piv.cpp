@@ -225,34 +225,28 @@ double NoiseLevel(const NodeField& nodes) {
 // the crests of a 2 px sine of 160 px wavelength on a 16 px grid), which the smoothed previous
 // field carries (response 0.99 at 10 nodes per wavelength); the neighbours carry this
 // iteration's level. Windows without texture (`measured` kReplaced) keep the plain mean.
-void CorrectReplacedByPredictor(const GridField& predictor, const Grid& grid,
-                                const std::vector<std::uint8_t>& measured, NodeField* nodes) {
+void CorrectReplacedByPredictor(const std::vector<std::uint8_t>& measured, NodeField* nodes) {
+  bool any = false;
+  for (std::size_t k = 0; k < nodes->u.size(); ++k) {
+    any = any || (nodes->flag[k] == kReplaced && measured[k] == kValid);
+  }
+  if (!any) return;
   NodeField shape;
   shape.nx = nodes->nx;
   shape.ny = nodes->ny;
-  shape.u.resize(nodes->u.size());
-  shape.v.resize(nodes->u.size());
+  shape.u = nodes->predictor_u;
+  shape.v = nodes->predictor_v;
   shape.peak_ratio.assign(nodes->u.size(), 1.0f);
   shape.flag = nodes->flag;
-  bool any = false;
-  for (int j = 0; j < grid.ny; ++j) {
-    for (int i = 0; i < grid.nx; ++i) {
-      const std::size_t k = static_cast<std::size_t>(j) * grid.nx + i;
-      predictor.At(grid.x0 + i * grid.step, grid.y0 + j * grid.step, &shape.u[k], &shape.v[k]);
-      any = any || (nodes->flag[k] == kReplaced && measured[k] == kValid);
-    }
-  }
-  if (!any) return;
   // The same fill of the same nodes from the same neighbours, applied to the predictor.
-  const std::vector<double> pu = shape.u, pv = shape.v;
   ValidationOptions fill;
   fill.median_test = false;
   fill.min_peak_ratio = 0.0;
   ValidateAndReplace(fill, &shape);
   for (std::size_t k = 0; k < nodes->u.size(); ++k) {
     if (nodes->flag[k] != kReplaced || measured[k] != kValid) continue;
-    nodes->u[k] += pu[k] - shape.u[k];
-    nodes->v[k] += pv[k] - shape.v[k];
+    nodes->u[k] += nodes->predictor_u[k] - shape.u[k];
+    nodes->v[k] += nodes->predictor_v[k] - shape.v[k];
   }
 }
 
@@ -525,7 +519,7 @@ class Processor {
           }
         }
         report.validation = ValidateAndReplace(options_.validation, &nodes);
-        if (used) CorrectReplacedByPredictor(*used, grid, measured, &nodes);
+        if (used) CorrectReplacedByPredictor(measured, &nodes);
         if (last_pass && options_.freeze_within_noise && iteration > 0) {
           report.frozen = FreezeWithinNoise(previous, iteration == 1, &within_noise, &frozen,
                                             &nodes, &report.noise_px);

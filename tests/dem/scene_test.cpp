@@ -379,6 +379,70 @@ TEST(DemRun, RestartTakesAKeyTheCheckpointLacksAsItsDefault) {
   }
 }
 
+// A restart from another rate's checkpoint is refused by name unless asked for; asked for, the
+// state is taken as it is and the new rate's frame acts from the first step: at the checkpoint's
+// own rate the continuation is the uninterrupted run, at another it is not.
+TEST(DemRun, RestartAtAnotherRateOnlyWhenAskedAndRunsAtTheNewRate) {
+  auto effective = [](const std::vector<std::string>& overrides, SceneOptions* scene) {
+    Config config = Config::FromString(kShortScene, "scene.yaml");
+    config.ApplyOverrides(overrides);
+    *scene = SceneOptions::FromConfig(config.Root().Child("dem"));
+    config.CheckUnknownKeys();
+    return config.EffectiveYaml();
+  };
+  const std::vector<std::string> common = {"dem.run.snapshot_interval=0",
+                                           "dem.run.checkpoint_interval=0.03"};
+  SceneOptions first, same, faster;
+  std::vector<std::string> first_set = common, same_set = common, faster_set = common;
+  first_set.push_back("dem.run.end_time=0.03");
+  same_set.push_back("dem.run.end_time=0.05");
+  faster_set.insert(faster_set.end(), {"dem.run.end_time=0.05", "dem.rpm=32"});
+  const std::string part = TempPath("rate16.h5");
+  RunScene(first, part, {}, effective(first_set, &first));
+  const std::string checkpoint = part + ".checkpoint.h5";
+  const std::string same_yaml = effective(same_set, &same);
+  const std::string faster_yaml = effective(faster_set, &faster);
+  try {
+    RunScene(faster, TempPath("refused.h5"), {}, faster_yaml, checkpoint);
+    ADD_FAILURE() << "a restart at another rate was accepted without being asked for";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("dem.rpm = 32 differs"), std::string::npos) << e.what();
+  }
+  const std::string at16 = TempPath("at16.h5"), at32 = TempPath("at32.h5");
+  RunScene(same, at16, {}, same_yaml, checkpoint, RestartScene::kOtherRate);
+  RunScene(faster, at32, {}, faster_yaml, checkpoint, RestartScene::kOtherRate);
+  const H5File a = H5File::OpenReadOnly(at16), b = H5File::OpenReadOnly(at32);
+  EXPECT_DOUBLE_EQ(ReadRunInfo(b).rpm, 32);
+  const Snapshot end16 = ReadSnapshot(a, ReadRunInfo(a).snapshots.back().name);
+  const Snapshot end32 = ReadSnapshot(b, ReadRunInfo(b).snapshots.back().name);
+  std::map<std::int64_t, std::size_t> at_16;
+  for (std::size_t i = 0; i < end16.size(); ++i) at_16[end16.id[i]] = i;
+  std::size_t common_ids = 0;
+  double moved = 0;
+  for (std::size_t j = 0; j < end32.size(); ++j) {
+    const auto it = at_16.find(end32.id[j]);
+    if (it == at_16.end()) continue;
+    ++common_ids;
+    for (int k = 0; k < 3; ++k) {
+      moved =
+          std::max(moved, std::abs(end16.position[3 * it->second + k] - end32.position[3 * j + k]));
+    }
+  }
+  EXPECT_GT(common_ids, 100u);
+  EXPECT_GT(moved, 1e-5);  // m: the faster table has moved them
+  // Only the rate may differ: another key is still refused by name.
+  faster_set.push_back("dem.feed.blocked=drop");
+  SceneOptions dropped;
+  const std::string dropped_yaml = effective(faster_set, &dropped);
+  try {
+    RunScene(dropped, TempPath("dropped32.h5"), {}, dropped_yaml, checkpoint,
+             RestartScene::kOtherRate);
+    ADD_FAILURE() << "a restart at another rate with another feed rule was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("dem.feed.blocked"), std::string::npos) << e.what();
+  }
+}
+
 TEST(DemLammps, ImportedBenchStateMatchesLammpsAfter1000Steps) {
   const std::string gz = std::string(CHUTELAB_SHARED_DIR) + "/dem_bench/chute_init.data.gz";
   CHUTELAB_REQUIRE(std::filesystem::exists(gz), gz);

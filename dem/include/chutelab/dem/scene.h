@@ -141,11 +141,19 @@ struct RunSummary {
 // rectangle and the chute, the slab's depth along z in *slab_depth (m).
 std::vector<Eigen::Vector3d> FeedSlab(const SceneOptions& scene, double* slab_depth);
 
+// What a restart may change besides dem.run and dem.fields: nothing (it continues the same
+// run), or also dem.rpm (it starts from the state of a neighbouring rate, e.g. a steady 8 rpm
+// bed for a 16 rpm run; positions, velocities relative to the table, spins and contact history
+// are taken as they are, and the new rate's frame forces act from the first step).
+enum class RestartScene { kSame, kOtherRate };
+
 // Runs the scene, writing `out_path` (HDF5) and `out_path` with .xdmf. `restart_path`: a
-// checkpoint written by an earlier run of the same scene.
+// checkpoint written by an earlier run of the same scene (`restart_scene`: or of the same scene
+// at another rate).
 RunSummary RunScene(const SceneOptions& scene, const std::string& out_path,
                     const ProgressCallback& progress = {}, const std::string& config_yaml = "",
-                    const std::string& restart_path = "");
+                    const std::string& restart_path = "",
+                    RestartScene restart_scene = RestartScene::kSame);
 
 // Reads a LAMMPS data file (atom_style sphere: id type diameter density x y z, plus
 // Velocities id vx vy vz wx wy wz); gzip is not handled here, pass the unpacked file.

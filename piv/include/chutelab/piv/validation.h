@@ -50,7 +50,8 @@ struct NodeField {
   std::vector<double> u, v;
   std::vector<float> peak_ratio;
   // The deforming predictor at the nodes (empty without one): the gradient-aware test measures
-  // the neighbours' misfit on the field minus what the predictor's own curvature explains.
+  // the neighbours' misfit on the field minus what the predictor's own curvature explains, and
+  // the replacement of a deformed iteration adds that curvature.
   std::vector<double> predictor_u, predictor_v;
   // In: kValid for candidates, kReplaced for nodes already rejected (e.g. no texture: they are
   // replaced, not tested), kInvalid for masked nodes. Out: the final Flag.
