@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <iterator>
 #include <limits>
 #include <numbers>
 
@@ -56,6 +57,14 @@ bool CorrespondenceOptions::IsValid(std::string* why) const {
   }
   if (!(ipr_prune_overlap_px >= 0 && ipr_prune_overlap_px <= 5)) {
     return fail(fmt::format("ipr_prune_overlap_px = {}: must be in [0, 5]", ipr_prune_overlap_px));
+  }
+  if (!(ipr_fragment_reach_px >= 0 && ipr_fragment_reach_px <= 5)) {
+    return fail(
+        fmt::format("ipr_fragment_reach_px = {}: must be in [0, 5]", ipr_fragment_reach_px));
+  }
+  if (!(ipr_fragment_intensity >= 0 && ipr_fragment_intensity <= 1)) {
+    return fail(
+        fmt::format("ipr_fragment_intensity = {}: must be in [0, 1]", ipr_fragment_intensity));
   }
   if (!(ipr_min_pair_intensity >= 0 && ipr_min_pair_intensity < 1)) {
     return fail(
@@ -835,6 +844,195 @@ void FitIntensities(const ForegroundView& view, std::span<const Eigen::Vector2d>
   }
 }
 
+// The light of a suspected fragment at `at[m]` beside the particle at `at[k]` in one camera, as a
+// share of that particle's. The frame's signal over the unclipped pixels of a window around both
+// images, less the fitted models of the other particles in `around` (`intensity`, radius sigma),
+// is fitted by the two particles' models with non-negative intensities: m's of radius sigma at
+// its projection, k's adjusted as the subtraction could have got it wrong, its radius within
+// kRadiusRange of sigma and its centre within kMaxRefitShiftPx of its projection (the best of a
+// grid). A fragment is the light an imperfect subtraction left around k (a ring or a crescent),
+// which k's adjusted model takes back; a particle of its own keeps its peak. Returns m's
+// intensity over k's at the best fit (infinity if k gets none).
+double FragmentShare(const ForegroundView& view, std::span<const Eigen::Vector2d> at,
+                     std::span<const float> intensity, std::span<const int> around, int k, int m,
+                     double sigma) {
+  constexpr int kMargin = 3, kMaxSide = 16;
+  constexpr double kInfinity = std::numeric_limits<double>::infinity();
+  const cv::Mat& image = *view.image;
+  const Eigen::Vector2d& pk = at[k];
+  const Eigen::Vector2d& pm = at[m];
+  const int x0 = std::max(0, static_cast<int>(std::floor(std::min(pk.x(), pm.x()))) - kMargin);
+  const int y0 = std::max(0, static_cast<int>(std::floor(std::min(pk.y(), pm.y()))) - kMargin);
+  const int x1 =
+      std::min(image.cols - 1, static_cast<int>(std::ceil(std::max(pk.x(), pm.x()))) + kMargin);
+  const int y1 =
+      std::min(image.rows - 1, static_cast<int>(std::ceil(std::max(pk.y(), pm.y()))) + kMargin);
+  const int w = x1 - x0 + 1, h = y1 - y0 + 1;
+  if (w <= 0 || h <= 0 || w > kMaxSide || h > kMaxSide) return kInfinity;
+  const cv::Mat none;
+  const cv::Mat& background = view.background ? *view.background : none;
+  double v[kMaxSide][kMaxSide];
+  bool use[kMaxSide][kMaxSide];
+  for (int r = 0; r < h; ++r) {
+    for (int c = 0; c < w; ++c) {
+      use[r][c] = !IsClipped(image, *view.detection, x0 + c, y0 + r);
+      v[r][c] = SignalAt(image, background, *view.detection, x0 + c, y0 + r);
+    }
+  }
+  double ex[kMaxSide], ey[kMaxSide], unused[kMaxSide];
+  for (int o : around) {
+    if (o == k || o == m || !(intensity[o] > 0) || !at[o].allFinite()) continue;
+    PixelProfile<kMaxSide>(x0, at[o].x(), sigma, ex, unused, unused);
+    PixelProfile<kMaxSide>(y0, at[o].y(), sigma, ey, unused, unused);
+    for (int r = 0; r < h; ++r) {
+      for (int c = 0; c < w; ++c) v[r][c] -= intensity[o] * ex[c] * ey[r];
+    }
+  }
+  double mx[kMaxSide], my[kMaxSide];
+  PixelProfile<kMaxSide>(x0, pm.x(), sigma, mx, unused, unused);
+  PixelProfile<kMaxSide>(y0, pm.y(), sigma, my, unused, unused);
+  double mm = 0, vm = 0;
+  for (int r = 0; r < h; ++r) {
+    for (int c = 0; c < w; ++c) {
+      if (!use[r][c]) continue;
+      const double g = mx[c] * my[r];
+      mm += g * g;
+      vm += g * v[r][c];
+    }
+  }
+  if (!(mm > 0)) return kInfinity;
+  // k's model: radii from sigma / kRadiusRange to sigma * kRadiusRange evenly in log, centre
+  // offsets -1, -1/2, 0, 1/2, 1 x kMaxRefitShiftPx along each axis.
+  constexpr int kRadii = 9, kShifts = 5;
+  double kx[kShifts][kRadii][kMaxSide], ky[kShifts][kRadii][kMaxSide];
+  for (int t = 0; t < kShifts; ++t) {
+    const double d = kMaxRefitShiftPx * (2.0 * t / (kShifts - 1) - 1.0);
+    for (int i = 0; i < kRadii; ++i) {
+      const double s = sigma * std::pow(kRadiusRange, 2.0 * i / (kRadii - 1) - 1.0);
+      PixelProfile<kMaxSide>(x0, pk.x() + d, s, kx[t][i], unused, unused);
+      PixelProfile<kMaxSide>(y0, pk.y() + d, s, ky[t][i], unused, unused);
+    }
+  }
+  double best_gain = -kInfinity, best_share = kInfinity;
+  for (int sx = 0; sx < kShifts; ++sx) {
+    for (int sy = 0; sy < kShifts; ++sy) {
+      for (int i = 0; i < kRadii; ++i) {
+        const double* gx = kx[sx][i];
+        const double* gy = ky[sy][i];
+        double kk = 0, km = 0, vk = 0;
+        for (int r = 0; r < h; ++r) {
+          for (int c = 0; c < w; ++c) {
+            if (!use[r][c]) continue;
+            const double g = gx[c] * gy[r];
+            kk += g * g;
+            km += g * mx[c] * my[r];
+            vk += g * v[r][c];
+          }
+        }
+        if (!(kk > 0)) continue;
+        // Least squares in (a_k, a_m) >= 0; the residual sum of squares is |v|^2 - gain.
+        const double det = kk * mm - km * km;
+        double a_k = det > 0 ? (vk * mm - vm * km) / det : -1;
+        double a_m = det > 0 ? (vm * kk - vk * km) / det : -1;
+        if (!(a_k >= 0 && a_m >= 0)) {  // one at zero: the better of the two single fits
+          const double only_k = std::max(0.0, vk / kk), only_m = std::max(0.0, vm / mm);
+          const bool k_better = only_k * vk >= only_m * vm;
+          a_k = k_better ? only_k : 0;
+          a_m = k_better ? 0 : only_m;
+        }
+        const double gain =
+            2 * (a_k * vk + a_m * vm) - a_k * a_k * kk - 2 * a_k * a_m * km - a_m * a_m * mm;
+        if (gain > best_gain) {
+          best_gain = gain;
+          best_share = a_k > 0 ? a_m / a_k : kInfinity;
+        }
+      }
+    }
+  }
+  return best_share;
+}
+
+// Marks in `ghost` the fragments of ipr_fragment_reach_px / ipr_fragment_intensity: pairs found
+// in a residual whose images, in both of their cameras, lie within reach of the images of one
+// other particle k not marked, and whose light is below the given share of k's in both
+// (FragmentShare). Matches are judged in index order; a fragment found is no longer a k.
+void MarkFragments(const CorrespondenceOptions& options, std::span<const ForegroundView> images,
+                   const std::array<double, 3>& sigma, const std::vector<std::array<char, 3>>& seen,
+                   const std::array<std::vector<Eigen::Vector2d>, 3>& at,
+                   const std::array<internal::PointGrid<2>, 3>& grids,
+                   const std::vector<Match3D>& matches, std::vector<char>* ghost) {
+  const double reach = options.ipr_fragment_reach_px, share = options.ipr_fragment_intensity;
+  if (!(reach > 0 && share > 0)) return;
+  const std::size_t n = matches.size();
+  struct Suspect {
+    std::size_t m;
+    std::vector<int> near;  // particles within reach of m's images in both of its cameras
+  };
+  std::vector<Suspect> suspects;
+  std::vector<int> here, both;
+  for (std::size_t m = 0; m < n; ++m) {
+    if (matches[m].pass == 0 || matches[m].camera_count != 2 || (*ghost)[m]) continue;
+    std::vector<int> near;
+    bool first = true;
+    for (int c = 0; c < 3; ++c) {
+      if (!seen[m][c]) continue;
+      here.clear();
+      if (at[c][m].allFinite()) {
+        grids[c].ForEachWithin(at[c][m], reach, [&](int k, double) {
+          if (static_cast<std::size_t>(k) != m && !(*ghost)[k]) here.push_back(k);
+        });
+      }
+      std::sort(here.begin(), here.end());
+      if (first) {
+        near = here;
+        first = false;
+      } else {
+        both.clear();
+        std::set_intersection(near.begin(), near.end(), here.begin(), here.end(),
+                              std::back_inserter(both));
+        near = both;
+      }
+    }
+    if (!near.empty()) suspects.push_back({m, std::move(near)});
+  }
+  if (suspects.empty()) return;
+  // The other particles' intensities, fitted jointly as in the faint check.
+  constexpr double kNear = 7.0;
+  std::vector<char> use(n);
+  std::array<std::vector<float>, 3> fitted;
+  for (int c = 0; c < 3; ++c) {
+    std::fill(use.begin(), use.end(), 0);
+    bool any = false;
+    for (const Suspect& f : suspects) {
+      if (!seen[f.m][c]) continue;
+      any = true;
+      grids[c].ForEachWithin(at[c][f.m], 2 * kNear, [&](int k, double) { use[k] = seen[k][c]; });
+      for (int k : f.near) use[k] = 1;  // its light is there if it is a particle
+    }
+    if (any) FitIntensities(images[c], at[c], use, sigma[c], &fitted[c]);
+  }
+  std::vector<int> around;
+  for (const Suspect& f : suspects) {
+    for (int k : f.near) {
+      if ((*ghost)[k]) continue;
+      bool fainter = true;
+      for (int c = 0; c < 3 && fainter; ++c) {
+        if (!seen[f.m][c]) continue;
+        around.clear();
+        const Eigen::Vector2d mid = 0.5 * (at[c][f.m] + at[c][k]);
+        grids[c].ForEachWithin(mid, 0.5 * (at[c][f.m] - at[c][k]).norm() + kNear,
+                               [&](int o, double) { around.push_back(o); });
+        fainter = FragmentShare(images[c], at[c], fitted[c], around, k, static_cast<int>(f.m),
+                                sigma[c]) < share;
+      }
+      if (fainter) {
+        (*ghost)[f.m] = 1;
+        break;
+      }
+    }
+  }
+}
+
 // Removes the matches marked in `ghost`, counting them as pruned.
 void RemoveMarked(const std::vector<char>& ghost, std::vector<Match3D>* matches,
                   CorrespondenceStats* stats) {
@@ -887,6 +1085,7 @@ void Matcher::Prune(std::span<const ForegroundView> images, const std::array<dou
   // particle whose image is near (kNear px), against the typical intensity of isolated particles
   // (no other image within kNear px; a sample of at most about 100 per camera). Triplets too:
   // the fragments of an imperfect subtraction around a bright image meet in all three cameras.
+  MarkFragments(options_, images, sigma, seen, at, grids, *matches, &ghost);
   const double low = options_.ipr_min_pair_intensity;
   std::vector<std::size_t> faint_candidates;
   for (std::size_t m = 0; m < n; ++m) {

@@ -114,6 +114,8 @@ void ReadPtvOptions(const ConfigNode& node, PtvOptions* o) {
   c.Get("ipr_pairs_from_pass", &o->correspondence.ipr_pairs_from_pass);
   c.Get("ipr_prune_overlap_px", &o->correspondence.ipr_prune_overlap_px);
   c.Get("ipr_min_pair_intensity", &o->correspondence.ipr_min_pair_intensity);
+  c.Get("ipr_fragment_reach_px", &o->correspondence.ipr_fragment_reach_px);
+  c.Get("ipr_fragment_intensity", &o->correspondence.ipr_fragment_intensity);
   const ConfigNode t = node.Child("tracking");
   t.Get("dt_s", &o->tracking.dt_s);
   t.Get("max_speed_m_s", &o->tracking.max_speed_m_s);

@@ -34,7 +34,8 @@ synth::TracerImageOptions TestImages() {
 
 const Eigen::Vector3d kLo(-0.018, -0.018, -0.008), kHi(0.018, 0.018, 0.008);
 
-Scene MakeScene(const Rig& rig, int tracers, std::uint64_t seed, bool chute = false) {
+Scene MakeScene(const Rig& rig, int tracers, std::uint64_t seed, bool chute = false,
+                const synth::TracerImageOptions& images = TestImages()) {
   Scene scene;
   scene.detection.background_level = 10;
   synth::TracerSetOptions set;
@@ -55,7 +56,7 @@ Scene MakeScene(const Rig& rig, int tracers, std::uint64_t seed, bool chute = fa
   scene.truth = synth::TruthAtFrame(tracks, 0);
   for (int c = 0; c < 3; ++c) {
     scene.frames[c] = synth::RenderTracerFrame(rig.truth[c], scene.truth.positions, scene.truth.ids,
-                                               TestImages(), seed);
+                                               images, seed);
     scene.detected[c] = DetectParticles(scene.frames[c].image, scene.detection);
     scene.views[c] = {&scene.frames[c].image, nullptr, &scene.detection};
   }
@@ -304,6 +305,14 @@ TEST(Correspondence, IterativeGhostControlOptionsAreChecked) {
   o = {};
   o.ipr_min_pair_intensity = 1;
   EXPECT_FALSE(o.IsValid(&why));
+  o = {};
+  o.ipr_fragment_reach_px = -1;
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_NE(why.find("ipr_fragment_reach_px"), std::string::npos) << why;
+  o = {};
+  o.ipr_fragment_intensity = 1.5;
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_NE(why.find("ipr_fragment_intensity"), std::string::npos) << why;
 }
 
 // Hard case: the reconstruction on frames saturated over half their width (a lamp's reflection)
@@ -471,6 +480,44 @@ TEST(Correspondence, NearParallelLinesOfSightAndForeignRigs) {
   // Empty frames give no matches and no error.
   const std::array<std::vector<Particle2D>, 3> none;
   EXPECT_TRUE(Matcher(rig.pointers(), o).Match(none).empty());
+}
+
+// Issue 35's fragments: particle images wider than the subtraction's model (0.64-0.96 px against
+// 0.55 px) leave rings around them in the residuals, which detection finds about 1.7 px from the
+// images and matches in two cameras: true particles found twice. The fragment check
+// (ipr_fragment_intensity) removes them by their light; without it the ghosts are 1.3 %.
+TEST(Correspondence, FragmentsOfAnImperfectSubtractionAreRemovedByTheirLight) {
+  const cv::Size size(256, 256);
+  const Rig rig = MakeRig(kLo, kHi, size);
+  synth::TracerImageOptions images = TestImages();
+  images.sigma_px = 0.8;
+  images.sigma_spread = 0.2;
+  auto run = [&](double share) {
+    double yield = 0, ghosts = 0;
+    const std::array<std::uint64_t, 4> seeds{31, 32, 33, 34};
+    for (std::uint64_t seed : seeds) {
+      const Scene scene =
+          MakeScene(rig, static_cast<int>(0.005 * size.area()), seed, false, images);
+      CorrespondenceOptions options;
+      options.keep_pairs = true;
+      options.ipr_passes = 4;
+      options.particle_sigma_px = 0.55;
+      options.ipr_fragment_intensity = share;
+      const std::vector<Match3D> matches =
+          Matcher(rig.pointers(), options).Match(scene.detected, nullptr, scene.views);
+      const Score score = Evaluate(scene, matches, 1.5e-4, size);
+      yield += score.yield_all / seeds.size();
+      ghosts += score.ghosts / seeds.size();
+    }
+    return std::pair(yield, ghosts);
+  };
+  const auto [yield_off, ghosts_off] = run(0);
+  const auto [yield, ghosts] = run(CorrespondenceOptions{}.ipr_fragment_intensity);
+  std::printf("fragment check off: yield %.4f, ghosts %.4f; on: yield %.4f, ghosts %.4f\n",
+              yield_off, ghosts_off, yield, ghosts);
+  EXPECT_GT(ghosts_off, 0.006);  // the case makes fragments (measured 0.0130)
+  EXPECT_LE(ghosts, 0.006);      // measured 0.0032
+  EXPECT_GE(yield, 0.99);        // measured 0.9953 (0.9977 without the check)
 }
 
 }  // namespace

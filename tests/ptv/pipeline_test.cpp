@@ -261,7 +261,8 @@ TEST(Pipeline, ACameraCalibratedFromAMirroredPlateImageIsWarnedOf) {
 TEST(Pipeline, ConfigReadsEveryOptionAndRejectsBadValues) {
   Config config = Config::FromString(
       "ptv:\n  correspondence: {tolerance_px: 0.7, keep_pairs: true, ipr_passes: 2,\n"
-      "    particle_sigma_px: 0.6, share_merged_images: true}\n"
+      "    particle_sigma_px: 0.6, share_merged_images: true, ipr_fragment_reach_px: 2,\n"
+      "    ipr_fragment_intensity: 0.5}\n"
       "  detection: {joint_fit_px: 3.5, split_merged: false}\n"
       "  tracking: {criterion: nearest_neighbour, dt_s: 0.001}\n  chunk_frames: 4\n");
   PtvOptions o;
@@ -272,6 +273,8 @@ TEST(Pipeline, ConfigReadsEveryOptionAndRejectsBadValues) {
   EXPECT_EQ(o.correspondence.ipr_passes, 2);
   EXPECT_DOUBLE_EQ(o.correspondence.particle_sigma_px, 0.6);
   EXPECT_TRUE(o.correspondence.share_merged_images);
+  EXPECT_DOUBLE_EQ(o.correspondence.ipr_fragment_reach_px, 2);
+  EXPECT_DOUBLE_EQ(o.correspondence.ipr_fragment_intensity, 0.5);
   EXPECT_EQ(o.tracking.criterion, LinkCriterion::kNearestNeighbour);
   EXPECT_EQ(o.chunk_frames, 4);
   EXPECT_DOUBLE_EQ(o.detection.joint_fit_px, 3.5);

@@ -72,6 +72,15 @@ struct CorrespondenceOptions {
   //   (intensities: integrated counts from a joint non-negative fit of the particles' images,
   //   Gaussians at their reprojections, to the original frame; 0 = off).
   double ipr_min_pair_intensity = 0.25;
+  // - after the last pass, a pair found in a residual whose images, in both of its cameras, lie
+  //   within ipr_fragment_reach_px of the images of one other reconstructed particle is removed
+  //   if, in both, its light is below ipr_fragment_intensity x that particle's: both fitted
+  //   jointly to the frame, the other's model with its radius and centre free to take back what
+  //   an imperfect subtraction left around it (a ring or crescent that detection finds about
+  //   1.7 px from the image, matched in two cameras). A particle of its own keeps its peak
+  //   (px, fraction; either 0 = off).
+  double ipr_fragment_reach_px = 2.5;
+  double ipr_fragment_intensity = 0.7;
 
   bool IsValid(std::string* why) const;
 };
