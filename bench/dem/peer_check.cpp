@@ -147,7 +147,7 @@ int main(int argc, char** argv) {
         "(lists %lld)  contacts "
         "%lld  wall_contacts %lld  "
         "max_overlap %.3g d  seconds: pairs %.3f walls %.3f scatter %.3f integrate %.3f "
-        "rebuild %.3f\n",
+        "rebuild %.3f exchange %.3f\n",
         ranks.size(), ghosts, sent_per_step, all_pairs, moved, t, count, warm, timed, ke, vz,
         seconds, static_cast<double>(count) * timed / seconds, cpu_seconds,
         static_cast<double>(count) * timed / cpu_seconds,
@@ -160,7 +160,8 @@ int main(int argc, char** argv) {
         engine.stats().seconds.pairs - before.pairs, engine.stats().seconds.walls - before.walls,
         engine.stats().seconds.scatter - before.scatter,
         engine.stats().seconds.integrate - before.integrate,
-        engine.stats().seconds.rebuild - before.rebuild);
+        engine.stats().seconds.rebuild - before.rebuild,
+        engine.stats().seconds.exchange - before.exchange);
     std::fflush(stdout);
   }
   return 0;

@@ -485,8 +485,10 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
   if (!std::isfinite(m.finite_sum)) bad = 1;
   if (distributed()) {
     // One collective: the maxima, the leavers (exact in a double) and the finiteness.
+    const double gather_start = omp_get_wtime();
     const std::vector<double> all = ranks.Gather(
         {max_v2, max_u2, static_cast<double>(leaving), bad ? 1.0 : 0.0}, /*everywhere=*/true);
+    stats.seconds.exchange += omp_get_wtime() - gather_start;
     leaving = 0;
     for (std::size_t k = 0; k + 3 < all.size(); k += 4) {
       max_v2 = std::max(max_v2, all[k]);

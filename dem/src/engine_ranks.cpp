@@ -349,7 +349,9 @@ void Engine::Impl::SendGhosts() {
     receive_buffer[k].resize(kState * static_cast<std::size_t>(receive_count[k]));
   }
   for (const auto& out : send_buffer) stats.sent_bytes += 8.0 * out.size();
+  const double trade_start = omp_get_wtime();
   ranks.Trade(send_rank, send_buffer, receive_rank, receive_buffer);
+  stats.seconds.exchange += omp_get_wtime() - trade_start;
   for (std::size_t k = 0; k < receive_rank.size(); ++k) {
     const double* r = receive_buffer[k].data();
     for (int i = receive_at[k]; i < receive_at[k] + receive_count[k]; ++i) {
@@ -378,6 +380,7 @@ void Engine::Impl::SendFaceForces() {
   const double wait_start = omp_get_wtime();  // waiting, not work (the load balance's cost)
   ranks.TradeAnySize(receive_rank, face_out, send_rank, face_in);
   face_wait += omp_get_wtime() - wait_start;
+  stats.seconds.exchange += omp_get_wtime() - wait_start;
   // From the lower ranks in rank order, each in its pair order: the order of one process.
   for (std::size_t k = 0; k < send_rank.size(); ++k) {
     const std::vector<double>& in = face_in[k];

@@ -143,6 +143,8 @@ struct EngineStats {
     double scatter = 0;    // forces summed onto the particles (with the wait for the slowest part)
     double integrate = 0;  // kicks, drift and the removal checks
     double rebuild = 0;    // re-sorting and the Verlet list
+    double exchange = 0;   // with ranks: the per-step trades (ghosts; face forces and maxima,
+                           // which scatter and integrate include as well)
   } seconds;
 };
 
