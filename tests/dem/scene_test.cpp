@@ -49,6 +49,16 @@ SceneOptions Scene(const std::string& yaml, const std::vector<std::string>& over
   return scene;
 }
 
+// The short scene with `overrides` in *scene, and its effective configuration (what a run
+// writes beside its output and a restart checks against).
+std::string EffectiveScene(const std::vector<std::string>& overrides, SceneOptions* scene) {
+  Config config = Config::FromString(kShortScene, "scene.yaml");
+  config.ApplyOverrides(overrides);
+  *scene = SceneOptions::FromConfig(config.Root().Child("dem"));
+  config.CheckUnknownKeys();
+  return config.EffectiveYaml();
+}
+
 TEST(DemScene, PaperSceneHoldsTable1) {
   const std::string path =
       std::string(CHUTELAB_SOURCE_DIR) + "/data_samples/scenes/shirsath2015.yaml";
@@ -346,20 +356,13 @@ TEST(DemRun, RestartFromCheckpointContinuesBitForBit) {
 // A checkpoint written before a key existed (here: dem.feed.blocked) ran with the key's
 // default: a restart with the default continues, one with another value is refused by name.
 TEST(DemRun, RestartTakesAKeyTheCheckpointLacksAsItsDefault) {
-  auto effective = [](const std::vector<std::string>& overrides, SceneOptions* scene) {
-    Config config = Config::FromString(kShortScene, "scene.yaml");
-    config.ApplyOverrides(overrides);
-    *scene = SceneOptions::FromConfig(config.Root().Child("dem"));
-    config.CheckUnknownKeys();
-    return config.EffectiveYaml();
-  };
   const std::vector<std::string> common = {"dem.run.snapshot_interval=0",
                                            "dem.run.checkpoint_interval=0.03"};
   SceneOptions first, longer, other;
   std::vector<std::string> first_set = common, longer_set = common;
   first_set.push_back("dem.run.end_time=0.03");
   longer_set.push_back("dem.run.end_time=0.04");
-  std::string older = effective(first_set, &first);
+  std::string older = EffectiveScene(first_set, &first);
   const std::size_t at = older.find("blocked: defer\n");
   ASSERT_NE(at, std::string::npos) << older;
   older.erase(older.rfind('\n', at) + 1, older.find('\n', at) - older.rfind('\n', at));
@@ -367,10 +370,10 @@ TEST(DemRun, RestartTakesAKeyTheCheckpointLacksAsItsDefault) {
   const std::string part = TempPath("older.h5");
   RunScene(first, part, {}, older);
   const std::string checkpoint = part + ".checkpoint.h5";
-  const std::string now = effective(longer_set, &longer);
+  const std::string now = EffectiveScene(longer_set, &longer);
   EXPECT_NO_THROW(RunScene(longer, TempPath("newer.h5"), {}, now, checkpoint));
   longer_set.push_back("dem.feed.blocked=drop");
-  const std::string dropped = effective(longer_set, &other);
+  const std::string dropped = EffectiveScene(longer_set, &other);
   try {
     RunScene(other, TempPath("dropped.h5"), {}, dropped, checkpoint);
     ADD_FAILURE() << "a restart with another feed rule was accepted";
@@ -380,16 +383,9 @@ TEST(DemRun, RestartTakesAKeyTheCheckpointLacksAsItsDefault) {
 }
 
 // A restart from another rate's checkpoint is refused by name unless asked for; asked for, the
-// state is taken as it is and the new rate's frame acts from the first step: at the checkpoint's
-// own rate the continuation is the uninterrupted run, at another it is not.
+// state is taken as it is and the new rate's frame acts from the first step: the particles move
+// away from where the same continuation at the checkpoint's rate takes them.
 TEST(DemRun, RestartAtAnotherRateOnlyWhenAskedAndRunsAtTheNewRate) {
-  auto effective = [](const std::vector<std::string>& overrides, SceneOptions* scene) {
-    Config config = Config::FromString(kShortScene, "scene.yaml");
-    config.ApplyOverrides(overrides);
-    *scene = SceneOptions::FromConfig(config.Root().Child("dem"));
-    config.CheckUnknownKeys();
-    return config.EffectiveYaml();
-  };
   const std::vector<std::string> common = {"dem.run.snapshot_interval=0",
                                            "dem.run.checkpoint_interval=0.03"};
   SceneOptions first, same, faster;
@@ -398,10 +394,10 @@ TEST(DemRun, RestartAtAnotherRateOnlyWhenAskedAndRunsAtTheNewRate) {
   same_set.push_back("dem.run.end_time=0.05");
   faster_set.insert(faster_set.end(), {"dem.run.end_time=0.05", "dem.rpm=32"});
   const std::string part = TempPath("rate16.h5");
-  RunScene(first, part, {}, effective(first_set, &first));
+  RunScene(first, part, {}, EffectiveScene(first_set, &first));
   const std::string checkpoint = part + ".checkpoint.h5";
-  const std::string same_yaml = effective(same_set, &same);
-  const std::string faster_yaml = effective(faster_set, &faster);
+  const std::string same_yaml = EffectiveScene(same_set, &same);
+  const std::string faster_yaml = EffectiveScene(faster_set, &faster);
   try {
     RunScene(faster, TempPath("refused.h5"), {}, faster_yaml, checkpoint);
     ADD_FAILURE() << "a restart at another rate was accepted without being asked for";
@@ -433,7 +429,7 @@ TEST(DemRun, RestartAtAnotherRateOnlyWhenAskedAndRunsAtTheNewRate) {
   // Only the rate may differ: another key is still refused by name.
   faster_set.push_back("dem.feed.blocked=drop");
   SceneOptions dropped;
-  const std::string dropped_yaml = effective(faster_set, &dropped);
+  const std::string dropped_yaml = EffectiveScene(faster_set, &dropped);
   try {
     RunScene(dropped, TempPath("dropped32.h5"), {}, dropped_yaml, checkpoint,
              RestartScene::kOtherRate);
