@@ -1,5 +1,6 @@
 // Integration: the kicks (plain and in the rotating frame), the fused kick-and-drift kernels,
 // the checks after the drift (finiteness, leaving particles, list validity) and Step.
+#include <immintrin.h>
 #include <omp.h>
 
 #include <Eigen/Geometry>
@@ -7,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 #include <string>
 #include <vector>
@@ -82,41 +84,44 @@ struct FrameKick {
   }
   // The kick of a particle without force (the same map as Apply with zero force, rounded
   // differently; the kernels use this one for every such particle).
-  [[gnu::always_inline]] void ApplyFree(double x, double y, double z, double& vx, double& vy,
-                                        double& vz, double& wx, double& wy, double& wz) const {
-    const double ux = M[0] * vx + M[1] * vy + M[2] * vz + (K[0] * x + K[1] * y + K[2] * z) + k[0];
-    const double uy = M[3] * vx + M[4] * vy + M[5] * vz + (K[3] * x + K[4] * y + K[5] * z) + k[1];
-    const double uz = M[6] * vx + M[7] * vy + M[8] * vz + (K[6] * x + K[7] * y + K[8] * z) + k[2];
+  // T is double, or V4 in the AVX2 kernels: the same operations in the same order per lane.
+  template <class T>
+  [[gnu::always_inline]] void ApplyFree(const T& x, const T& y, const T& z, T& vx, T& vy, T& vz,
+                                        T& wx, T& wy, T& wz) const {
+    const T ux = M[0] * vx + M[1] * vy + M[2] * vz + (K[0] * x + K[1] * y + K[2] * z) + k[0];
+    const T uy = M[3] * vx + M[4] * vy + M[5] * vz + (K[3] * x + K[4] * y + K[5] * z) + k[1];
+    const T uz = M[6] * vx + M[7] * vy + M[8] * vz + (K[6] * x + K[7] * y + K[8] * z) + k[2];
     vx = ux;
     vy = uy;
     vz = uz;
-    const double qx = S[0] * wx + S[1] * wy + S[2] * wz;
-    const double qy = S[3] * wx + S[4] * wy + S[5] * wz;
-    const double qz = S[6] * wx + S[7] * wy + S[8] * wz;
+    const T qx = S[0] * wx + S[1] * wy + S[2] * wz;
+    const T qy = S[3] * wx + S[4] * wy + S[5] * wz;
+    const T qz = S[6] * wx + S[7] * wy + S[8] * wz;
     wx = qx;
     wy = qy;
     wz = qz;
   }
   // f = F / m and t = h T / I (zeros without force: adding them changes no bit).
-  [[gnu::always_inline]] void Apply(double x, double y, double z, double& vx, double& vy,
-                                    double& vz, double& wx, double& wy, double& wz, double fx,
-                                    double fy, double fz, double tx, double ty, double tz) const {
-    const double rx = x - ax, ry = y - ay, rz = z - az;
-    const double od = ox * rx + oy * ry + oz * rz;
-    const double accx = gx + (o2 * rx - od * ox) + fx;
-    const double accy = gy + (o2 * ry - od * oy) + fy;
-    const double accz = gz + (o2 * rz - od * oz) + fz;
-    const double cx = vx - (by * vz - bz * vy) + h * accx;
-    const double cy = vy - (bz * vx - bx * vz) + h * accy;
-    const double cz = vz - (bx * vy - by * vx) + h * accz;
-    const double bc = bx * cx + by * cy + bz * cz;
+  template <class T>
+  [[gnu::always_inline]] void Apply(const T& x, const T& y, const T& z, T& vx, T& vy, T& vz, T& wx,
+                                    T& wy, T& wz, const T& fx, const T& fy, const T& fz,
+                                    const T& tx, const T& ty, const T& tz) const {
+    const T rx = x - ax, ry = y - ay, rz = z - az;
+    const T od = ox * rx + oy * ry + oz * rz;
+    const T accx = gx + (o2 * rx - od * ox) + fx;
+    const T accy = gy + (o2 * ry - od * oy) + fy;
+    const T accz = gz + (o2 * rz - od * oz) + fz;
+    const T cx = vx - (by * vz - bz * vy) + h * accx;
+    const T cy = vy - (bz * vx - bx * vz) + h * accy;
+    const T cz = vz - (bx * vy - by * vx) + h * accz;
+    const T bc = bx * cx + by * cy + bz * cz;
     vx = (cx + bc * bx - (by * cz - bz * cy)) * inv_b;
     vy = (cy + bc * by - (bz * cx - bx * cz)) * inv_b;
     vz = (cz + bc * bz - (bx * cy - by * cx)) * inv_b;
-    const double dx = wx - (sy * wz - sz * wy) + tx;
-    const double dy = wy - (sz * wx - sx * wz) + ty;
-    const double dz = wz - (sx * wy - sy * wx) + tz;
-    const double sd = sx * dx + sy * dy + sz * dz;
+    const T dx = wx - (sy * wz - sz * wy) + tx;
+    const T dy = wy - (sz * wx - sx * wz) + ty;
+    const T dz = wz - (sx * wy - sy * wx) + tz;
+    const T sd = sx * dx + sy * dy + sz * dz;
     wx = (dx + sd * sx - (sy * dz - sz * dy)) * inv_s;
     wy = (dy + sd * sy - (sz * dx - sx * dz)) * inv_s;
     wz = (dz + sd * sz - (sx * dy - sy * dx)) * inv_s;
@@ -225,6 +230,9 @@ struct GravityDrift {
   FrameKick frame;  // for the frame kernels
   // Up to four removal half-spaces (the others never hold a particle): (r - point) . normal > 0.
   double sink_point[4][3] = {}, sink_normal[4][3] = {};
+  int sinks = 0;  // how many of the four are sinks (the AVX2 kernel skips the others)
+  // The forces, for the AVX2 kernel that also kicks the particles with a force.
+  const double *FX, *FY, *FZ, *TX, *TY, *TZ, *IM, *II;
 };
 
 struct DriftMaxima {
@@ -343,6 +351,121 @@ CHUTELAB_DEM_KERNEL(FrameKicksAndDrift2, true, 2, true)
 CHUTELAB_DEM_KERNEL(FrameKickOnly, true, 1, false)
 #undef CHUTELAB_DEM_KERNEL
 
+// Four doubles (a ymm register in the AVX2 kernel), and a lane mask of a comparison.
+typedef double V4 __attribute__((vector_size(32)));
+typedef std::int64_t M4 __attribute__((vector_size(32)));
+
+[[gnu::always_inline]] __attribute__((target("avx2"))) inline V4 Load4(const double* p) {
+  V4 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+
+[[gnu::always_inline]] __attribute__((target("avx2"))) inline void Store4(double* p, const V4& v) {
+  std::memcpy(p, &v, sizeof v);
+}
+
+// The frame kernels (Kicks<true, kKicks, kDrift>) on four particles at a time with AVX2: each
+// lane does the scalar kernel's operations in its order (FrameKick's templates on V4, the
+// selects as blends), so the bits are the same. With kForce the particles with a force get their
+// kicks here too, FrameKick::Apply as Kicker::Rotating gives them, instead of before the kernel
+// (a particle's kicks read and write only its own values, so the order between particles does
+// not matter). Returns the end of the particles done, a multiple of four from begin; the caller
+// does the rest with the scalar kernel and merges the maxima into m.
+template <int kKicks, bool kDrift, bool kForce>
+__attribute__((target("avx2"))) int FrameKicksAvx2(const GravityDrift& g, int begin, int end,
+                                                   DriftMaxima& m) {
+  double* __restrict X = g.X;
+  double* __restrict Y = g.Y;
+  double* __restrict Z = g.Z;
+  double* __restrict UX = g.UX;
+  double* __restrict UY = g.UY;
+  double* __restrict UZ = g.UZ;
+  double* __restrict WX = g.WX;
+  double* __restrict WY = g.WY;
+  double* __restrict WZ = g.WZ;
+  const std::uint8_t* __restrict HF = g.HF;
+  const FrameKick& kick = g.frame;
+  const double dt = g.dt, h = g.frame.h;
+  const V4 one = {1, 1, 1, 1}, zero = {0, 0, 0, 0};
+  const V4 check_z = g.check_z ? one : zero;
+  V4 max_v2 = zero, max_u2 = zero, finite_sum = zero, leaving = zero;
+  int i = begin;
+  for (; i + 4 <= end; i += 4) {
+    const V4 x = Load4(X + i), y = Load4(Y + i), z = Load4(Z + i);
+    V4 vx = Load4(UX + i), vy = Load4(UY + i), vz = Load4(UZ + i);
+    V4 wx = Load4(WX + i), wy = Load4(WY + i), wz = Load4(WZ + i);
+    std::uint32_t flags;
+    std::memcpy(&flags, HF + i, sizeof flags);
+    const V4 has_force = _mm256_cvtepi32_pd(_mm_cvtepu8_epi32(_mm_cvtsi32_si128(flags)));
+    const M4 done = has_force != zero;
+    // Each kick only where a lane keeps it (a dense bed has runs of particles with a force).
+    const int with_force = _mm256_movemask_pd(_mm256_castsi256_pd((__m256i)done));
+    V4 kvx = vx, kvy = vy, kvz = vz, kwx = wx, kwy = wy, kwz = wz;
+    if (with_force != 15) {
+      for (int n = 0; n < kKicks; ++n) kick.ApplyFree(x, y, z, kvx, kvy, kvz, kwx, kwy, kwz);
+    }
+    if (kForce && with_force != 0) {
+      // Kicker::Rotating's arguments: F / m and (h / I) T.
+      const V4 im = Load4(g.IM + i), hi = h * Load4(g.II + i);
+      const V4 fx = Load4(g.FX + i) * im, fy = Load4(g.FY + i) * im, fz = Load4(g.FZ + i) * im;
+      const V4 tx = hi * Load4(g.TX + i), ty = hi * Load4(g.TY + i), tz = hi * Load4(g.TZ + i);
+      for (int n = 0; n < kKicks; ++n) {
+        kick.Apply(x, y, z, vx, vy, vz, wx, wy, wz, fx, fy, fz, tx, ty, tz);
+      }
+    }
+    vx = done ? vx : kvx;
+    vy = done ? vy : kvy;
+    vz = done ? vz : kvz;
+    wx = done ? wx : kwx;
+    wy = done ? wy : kwy;
+    wz = done ? wz : kwz;
+    Store4(WX + i, wx);
+    Store4(WY + i, wy);
+    Store4(WZ + i, wz);
+    Store4(UX + i, vx);
+    Store4(UY + i, vy);
+    Store4(UZ + i, vz);
+    const V4 spin = wx + wy + wz;
+    if constexpr (kDrift) {
+      const V4 px = x + dt * vx, py = y + dt * vy, pz = z + dt * vz;
+      Store4(X + i, px);
+      Store4(Y + i, py);
+      Store4(Z + i, pz);
+      finite_sum += px + py + pz + vx + vy + vz + spin;
+      const V4 v2 = vx * vx + vy * vy + vz * vz;
+      max_v2 = max_v2 < v2 ? v2 : max_v2;  // std::max(max_v2, v2)
+      const V4 rx = vx - g.drift[0], ry = vy - g.drift[1], rz = vz - g.drift[2];
+      const V4 u2 = rx * rx + ry * ry + rz * rz;
+      max_u2 = max_u2 < u2 ? u2 : max_u2;
+      const V4 out_xy =
+          (px < g.lo[0]) | (px >= g.hi[0]) | (py < g.lo[1]) | (py >= g.hi[1]) ? one : zero;
+      const V4 out_z = (pz < g.lo[2]) | (pz >= g.hi[2]) ? check_z : zero;
+      V4 out = out_xy < out_z ? out_z : out_xy;  // std::max(out_xy, out_z)
+      for (int s = 0; s < g.sinks; ++s) {
+        const double* q = g.sink_point[s];
+        const double* n = g.sink_normal[s];
+        const V4 beyond = (px - q[0]) * n[0] + (py - q[1]) * n[1] + (pz - q[2]) * n[2];
+        out = beyond > 0 ? one : out;  // std::max(out, beyond > 0 ? 1.0 : 0.0)
+      }
+      leaving += out;
+    } else {
+      finite_sum += vx + vy + vz + spin;
+    }
+  }
+  // The lanes' sums and maxima (the sums count particles or only test finiteness, so their
+  // order does not matter).
+  DriftMaxima lanes;
+  for (int l = 0; l < 4; ++l) {
+    lanes.v2 = std::max(lanes.v2, max_v2[l]);
+    lanes.u2 = std::max(lanes.u2, max_u2[l]);
+    lanes.finite_sum += finite_sum[l];
+    lanes.leaving += leaving[l];
+  }
+  m.Merge(lanes);
+  return i;
+}
+
 // The kernels' arrays and constants for `kicks` kicks of h and the drift of this step.
 GravityDrift MakeDrift(Engine::Impl& d, const Kicker& kicker, int kicks, double h) {
   GravityDrift g;
@@ -368,12 +491,21 @@ GravityDrift MakeDrift(Engine::Impl& d, const Kicker& kicker, int kicks, double 
   }
   g.check_z = !d.opt.periodic_z;
   g.frame = FrameKick(d.opt, h);
-  for (std::size_t s = 0; s < std::min<std::size_t>(4, d.sinks.size()); ++s) {
+  g.sinks = static_cast<int>(std::min<std::size_t>(4, d.sinks.size()));
+  for (int s = 0; s < g.sinks; ++s) {
     for (int k = 0; k < 3; ++k) {
       g.sink_point[s][k] = d.sinks[s].point[k];
       g.sink_normal[s][k] = d.sinks[s].normal[k];
     }
   }
+  g.FX = d.fx.data();
+  g.FY = d.fy.data();
+  g.FZ = d.fz.data();
+  g.TX = d.tx.data();
+  g.TY = d.ty.data();
+  g.TZ = d.tz.data();
+  g.IM = d.inv_mass.data();
+  g.II = d.inv_inertia.data();
   return g;
 }
 
@@ -388,6 +520,7 @@ void Engine::Impl::Kick(double h) {
   const int np = static_cast<int>(parts.size());
   const bool gravity_only = !k.rotating && sinks.empty();
   const GravityDrift g = MakeDrift(*this, k, 1, h);
+  static const bool avx2 = __builtin_cpu_supports("avx2");
 #pragma omp parallel num_threads(np)
   for (int p = omp_get_thread_num(); p < np; p += omp_get_num_threads()) {
     const int begin = part_begin[p], end = part_begin[p + 1];
@@ -400,7 +533,9 @@ void Engine::Impl::Kick(double h) {
     } else {
       for (const int i : parts[p].dirty) k.rotating ? k.Rotating(i) : k.Plain(i, true);
     }
-    FrameKickOnly(g, begin, end);
+    DriftMaxima unused;
+    const int rest = avx2 ? FrameKicksAvx2<1, false, false>(g, begin, end, unused) : begin;
+    FrameKickOnly(g, rest, end);
   }
 }
 
@@ -428,10 +563,16 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
   const int np = static_cast<int>(parts.size());
   const GravityDrift g = MakeDrift(*this, kicker, kicks, h);
   // Without rotation or sinks: the gravity-only kernel. Otherwise the frame kernel, and the sinks
-  // checked after it. Either way the particles with a force (few, in the dirty lists) get their
-  // kicks first, and the kernel leaves them as they are. A non-finite value anywhere makes the
-  // sum non-finite.
+  // checked after it. Either way the particles with a force (in the dirty lists) get their kicks
+  // first, and the kernel leaves them as they are; except that in the rotating frame with AVX2
+  // the vector kernel kicks them itself (has_force marks the dirty lists' particles; after a
+  // rebuild, when every particle may hold a force, the scalar kicks as before): in the paper's
+  // bed the scalar kicks, scattered by the list, took 18 % of a step against the kernel's 26 %
+  // (issue 30; bench/RESULTS.md). A non-finite value anywhere makes the sum non-finite.
   const bool gravity_only = !rotating && nsink == 0;
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  const bool fused = avx2 && rotating && !zero_all;
+  const std::uint8_t* HF = has_force.data();
   DriftMaxima m;
 #pragma omp parallel num_threads(np)
   {
@@ -449,14 +590,28 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
       };
       if (zero_all) {
         for (int i = begin; i < end; ++i) kick(i);  // every particle may hold a force
-      } else {
+      } else if (!fused) {
         for (const int i : parts[k].dirty) kick(i);
       }
       if (gravity_only) {
         mine.Merge(GravityKickAndDrift(g, begin, end));
       } else {
-        DriftMaxima part =
-            kicks == 2 ? FrameKicksAndDrift2(g, begin, end) : FrameKicksAndDrift1(g, begin, end);
+        DriftMaxima part;
+        int rest = begin;  // the particles from here take the scalar kernel
+        if (avx2) {
+          if (fused) {
+            rest = kicks == 2 ? FrameKicksAvx2<2, true, true>(g, begin, end, part)
+                              : FrameKicksAvx2<1, true, true>(g, begin, end, part);
+            for (int i = rest; i < end; ++i) {
+              if (HF[i]) kick(i);  // the scalar kernel leaves these to the kicks before it
+            }
+          } else {
+            rest = kicks == 2 ? FrameKicksAvx2<2, true, false>(g, begin, end, part)
+                              : FrameKicksAvx2<1, true, false>(g, begin, end, part);
+          }
+        }
+        part.Merge(kicks == 2 ? FrameKicksAndDrift2(g, rest, end)
+                              : FrameKicksAndDrift1(g, rest, end));
         if (nsink > 4) {
           // The kernel checks four sinks: count again with all of them (each particle once).
           part.leaving = 0;
