@@ -1081,11 +1081,12 @@ void Matcher::Prune(std::span<const ForegroundView> images, const std::array<dou
       ghost[m] = covered;
     }
   }
+  // Fragments: residual pairs beside one particle, by their light against its (MarkFragments).
+  MarkFragments(options_, images, sigma, seen, at, grids, *matches, &ghost);
   // Faint particles from the residuals, pairs and triplets: intensities fitted jointly with every
   // particle whose image is near (kNear px), against the typical intensity of isolated particles
   // (no other image within kNear px; a sample of at most about 100 per camera). Triplets too:
   // the fragments of an imperfect subtraction around a bright image meet in all three cameras.
-  MarkFragments(options_, images, sigma, seen, at, grids, *matches, &ghost);
   const double low = options_.ipr_min_pair_intensity;
   std::vector<std::size_t> faint_candidates;
   for (std::size_t m = 0; m < n; ++m) {
