@@ -844,6 +844,10 @@ void FitIntensities(const ForegroundView& view, std::span<const Eigen::Vector2d>
   }
 }
 
+// How near (px) another particle's image must be for its light to reach a particle's: the joint
+// intensity fits of the prune (fragments and faint particles) take in what lies within it.
+constexpr double kNear = 7.0;
+
 // The light of a suspected fragment at `at[m]` beside the particle at `at[k]` in one camera, as a
 // share of that particle's. The frame's signal over the unclipped pixels of a window around both
 // images, less the fitted models of the other particles in `around` (`intensity`, radius sigma),
@@ -997,7 +1001,6 @@ void MarkFragments(const CorrespondenceOptions& options, std::span<const Foregro
   }
   if (suspects.empty()) return;
   // The other particles' intensities, fitted jointly as in the faint check.
-  constexpr double kNear = 7.0;
   std::vector<char> use(n);
   std::array<std::vector<float>, 3> fitted;
   for (int c = 0; c < 3; ++c) {
@@ -1098,7 +1101,6 @@ void Matcher::Prune(std::span<const ForegroundView> images, const std::array<dou
     if (r > 0) RemoveMarked(ghost, matches, stats);
     return;
   }
-  constexpr double kNear = 7.0;
   std::vector<char> use(n), isolated(n);
   std::vector<float> fitted;
   for (int c = 0; c < 3; ++c) {
