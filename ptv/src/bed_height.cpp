@@ -57,8 +57,18 @@ bool BedHeightOptions::IsValid(std::string* why) const {
     return fail(fmt::format("smoothing_sigma_m = {}: must be >= 0", smoothing_sigma_m));
   }
   if (!(band_width_m > 0)) return fail(fmt::format("band_width_m = {}: must be > 0", band_width_m));
+  if (!(max_fill_gap_m >= 0)) {
+    return fail(fmt::format("max_fill_gap_m = {}: must be >= 0", max_fill_gap_m));
+  }
   if (!(particle_diameter_m > 0) || !std::isfinite(particle_diameter_m)) {
     return fail(fmt::format("particle_diameter_m = {}: must be > 0", particle_diameter_m));
+  }
+  if (!(top_window_d > 0) || !std::isfinite(top_window_d)) {
+    return fail(fmt::format("top_window_d = {}: must be > 0", top_window_d));
+  }
+  if (!(std::abs(surface_step_d) < top_window_d)) {
+    return fail(fmt::format("surface_step_d = {}: must lie within +-top_window_d ({})",
+                            surface_step_d, top_window_d));
   }
   if (min_tracks_per_column < 1) {
     return fail(fmt::format("min_tracks_per_column = {}: must be >= 1", min_tracks_per_column));
@@ -74,6 +84,7 @@ TrackDensity::TrackDensity(BedHeightOptions options) : options_(options) {
       static_cast<std::size_t>(options_.z_cells) * options_.x_cells * options_.y_cells;
   density_.assign(cells, 0);
   volume_.assign(cells, 0.0);
+  points_.resize(static_cast<std::size_t>(options_.z_cells) * options_.x_cells);
 }
 
 int TrackDensity::CellIndex(const Eigen::Vector3d& p) const {
@@ -129,8 +140,49 @@ void TrackDensity::AddTrack(std::span<const Eigen::Vector3d> world_positions) {
     if (c < 0 || p.y() + r < y0 || p.y() - r > options_.y_range_m[1]) continue;
     const int column = c - c % options_.y_cells;
     AddSphereSlices(p.y(), r, y0, dy, options_.y_cells, &volume_[column], 1);
+    if (p.y() >= y0 && p.y() < options_.y_range_m[1]) {
+      points_[column / options_.y_cells].emplace_back(static_cast<float>(p.y()),
+                                                      static_cast<std::int32_t>(tracks_));
+    }
   }
 }
+
+namespace {
+
+// kTopCentres on one column's points (sorted by height): the fixed point of h = mean of the
+// heights within `window` of h, plus `step`, from the upper tenth (clear of a slow
+// tracer deep in the column) for up to 100 iterations; NaN if the
+// window ends with fewer than `min_tracks` tracks in it.
+double TopCentresHeight(std::vector<std::pair<float, std::int32_t>> points, double window,
+                        double step, int min_tracks) {
+  if (points.empty()) return std::numeric_limits<double>::quiet_NaN();
+  std::sort(points.begin(), points.end());
+  std::vector<double> sum(points.size() + 1, 0.0);
+  for (std::size_t i = 0; i < points.size(); ++i) sum[i + 1] = sum[i] + points[i].first;
+  auto at = [&](double y) {
+    return static_cast<std::size_t>(
+        std::lower_bound(points.begin(), points.end(), std::make_pair(static_cast<float>(y), -1)) -
+        points.begin());
+  };
+  double h = points[points.size() * 9 / 10].first;
+  std::size_t lo = 0, hi = 0;
+  for (int iteration = 0; iteration < 100; ++iteration) {
+    lo = at(h - window);
+    hi = at(h + window);
+    if (hi == lo) return std::numeric_limits<double>::quiet_NaN();
+    const double next = (sum[hi] - sum[lo]) / static_cast<double>(hi - lo) + step;
+    const bool settled = std::abs(next - h) < 1e-9;
+    h = next;
+    if (settled) break;
+  }
+  std::vector<std::int32_t> tracks;
+  for (std::size_t i = lo; i < hi; ++i) tracks.push_back(points[i].second);
+  std::sort(tracks.begin(), tracks.end());
+  const auto distinct = std::unique(tracks.begin(), tracks.end()) - tracks.begin();
+  return distinct >= min_tracks ? h : std::numeric_limits<double>::quiet_NaN();
+}
+
+}  // namespace
 
 BedHeightMap TrackDensity::Compute() const {
   const auto& o = options_;
@@ -153,6 +205,16 @@ BedHeightMap TrackDensity::Compute() const {
   map.valid.assign(nz * nx, 0);
   for (std::size_t iz = 0; iz < nz; ++iz) {
     for (std::size_t ix = 0; ix < nx; ++ix) {
+      if (o.estimator == HeightEstimator::kTopCentres) {
+        const double d = o.particle_diameter_m;
+        const double h = TopCentresHeight(points_[iz * nx + ix], o.top_window_d * d,
+                                          o.surface_step_d * d, o.min_tracks_per_column);
+        if (std::isfinite(h)) {
+          map.raw_height[iz * nx + ix] = h;
+          map.valid[iz * nx + ix] = 1;
+        }
+        continue;
+      }
       const std::int32_t* col = &density_[(iz * nx + ix) * ny];
       // The highest cell of maximum density: ties go up, towards the free surface.
       std::size_t best = 0;
@@ -205,6 +267,24 @@ BedHeightMap TrackDensity::Compute() const {
       map.height[iz * nx + ix] = sum / weight;
     }
   }
+  // A column without a height between two with one in its z row, at most max_fill_gap_m apart,
+  // takes their linear interpolation across x (valid = 2): on a surface that slopes across the
+  // chute, a band averaged over only its valid columns leans toward them.
+  for (std::size_t iz = 0; iz < nz && o.max_fill_gap_m > 0; ++iz) {
+    std::size_t left = nx;
+    for (std::size_t ix = 0; ix < nx; ++ix) {
+      if (map.valid[iz * nx + ix] != 1) continue;
+      if (left < nx && ix > left + 1 && map.x[ix] - map.x[left] <= o.max_fill_gap_m + 1e-12) {
+        const double h0 = map.height[iz * nx + left], h1 = map.height[iz * nx + ix];
+        for (std::size_t k = left + 1; k < ix; ++k) {
+          const double t = (map.x[k] - map.x[left]) / (map.x[ix] - map.x[left]);
+          map.height[iz * nx + k] = h0 + t * (h1 - h0);
+          map.valid[iz * nx + k] = 2;
+        }
+      }
+      left = ix;
+    }
+  }
   const std::vector<std::size_t> band = BandColumns(map.x, o.band_centre_m, o.band_width_m);
   map.profile.assign(nz, nan);
   map.profile_valid.assign(nz, 0);
@@ -240,8 +320,11 @@ void ReadBedHeightOptions(const ConfigNode& node, BedHeightOptions* o) {
   node.Get("smoothing_sigma_m", &o->smoothing_sigma_m);
   node.Get("band_centre_m", &o->band_centre_m);
   node.Get("band_width_m", &o->band_width_m);
+  node.Get("max_fill_gap_m", &o->max_fill_gap_m);
   node.Get("min_tracks_per_column", &o->min_tracks_per_column);
   node.Get("particle_diameter_m", &o->particle_diameter_m);
+  node.Get("top_window_d", &o->top_window_d);
+  node.Get("surface_step_d", &o->surface_step_d);
   node.GetEnum("estimator", &o->estimator, kHeightEstimatorNames);
   // world_to_chute is the key's older name, still read.
   const ConfigNode frame =
@@ -301,6 +384,10 @@ void WriteBedHeight(const BedHeightMap& map, const std::string& h5_path,
   file.SetAttribute("/", "smoothing_sigma_m", map.options.smoothing_sigma_m);
   file.SetAttribute("/", "estimator",
                     std::string(EnumToString(kHeightEstimatorNames, map.options.estimator)));
+  if (map.options.estimator == HeightEstimator::kTopCentres) {
+    file.SetAttribute("/", "top_window_d", map.options.top_window_d);
+    file.SetAttribute("/", "surface_step_d", map.options.surface_step_d);
+  }
   file.SetAttribute("/", "track_count", map.tracks);
   file.Close();
   target.Commit();

@@ -114,6 +114,86 @@ TEST(BedHeight, SolidFractionEstimatorMatchesTheSolidsHalfMaximum) {
   EXPECT_THROW(TrackDensity{o}, InputError);
 }
 
+// Centres uniform over y in [0, T] and a window of half-width w reaching above T: the window's
+// mean is (h - w + T) / 2, so the fixed point h = mean + c lies at T - w + 2c. A lone point far
+// above the bed (a ghost) is outside the window and moves nothing; a column whose window holds
+// fewer than min_tracks_per_column tracks has no height.
+TEST(BedHeight, TopCentresIsTheWindowMeansFixedPointPlusTheStep) {
+  BedHeightOptions o;
+  o.z_range_m = {0, 0.01};
+  o.z_cells = 1;
+  o.x_range_m = {-0.005, 0.005};
+  o.x_cells = 1;
+  o.y_range_m = {0, 0.05};
+  o.y_cells = 25;
+  o.smoothing_sigma_m = 0;
+  o.particle_diameter_m = 3e-3;
+  o.estimator = HeightEstimator::kTopCentres;
+  o.top_window_d = 1.0;
+  o.surface_step_d = 0.3;
+  const double top = 10e-3, w = 3e-3, c = 0.9e-3;
+  TrackDensity bed(o);
+  for (int k = 0; k < 10000; ++k) {
+    const double y = top * (k + 0.5) / 10000;
+    bed.AddTrack(std::vector<Eigen::Vector3d>{{0, y, 0.005}});
+  }
+  bed.AddTrack(std::vector<Eigen::Vector3d>{{0, top + 10e-3, 0.005}});
+  const BedHeightMap map = bed.Compute();
+  ASSERT_EQ(map.valid[0], 1);
+  EXPECT_NEAR(map.height[0], top - w + 2 * c, 2e-6);
+
+  o.min_tracks_per_column = 3;
+  TrackDensity sparse(o);
+  for (int k = 0; k < 2; ++k) sparse.AddTrack(std::vector<Eigen::Vector3d>{{0, 5e-3, 0.005}});
+  EXPECT_EQ(sparse.Compute().valid[0], 0);
+  sparse.AddTrack(std::vector<Eigen::Vector3d>{{0, 5.5e-3, 0.005}});
+  EXPECT_EQ(sparse.Compute().valid[0], 1);
+  EXPECT_NEAR(sparse.Compute().height[0], (5e-3 + 5e-3 + 5.5e-3) / 3 + c, 1e-9);
+
+  for (auto [window, step] : {std::pair{0.0, 0.0}, {1.0, 1.0}, {1.0, -1.5}, {NAN, 0.0}}) {
+    o.top_window_d = window;
+    o.surface_step_d = step;
+    EXPECT_THROW(TrackDensity{o}, InputError) << window << " " << step;
+  }
+}
+
+// Columns without a height between two with one, in the same z row and within max_fill_gap_m,
+// take the linear interpolation across x (valid = 2), so a band over a sloping surface averages
+// all of its columns; wider gaps stay empty.
+TEST(BedHeight, GapsAcrossTheChuteAreInterpolatedWithinTheFillReach) {
+  BedHeightOptions o;
+  o.z_range_m = {0, 0.01};
+  o.z_cells = 1;
+  o.x_range_m = {-0.005, 0.005};
+  o.x_cells = 5;  // 2 mm columns at -4, -2, 0, 2, 4 mm
+  o.y_range_m = {0, 0.02};
+  o.y_cells = 20;
+  o.smoothing_sigma_m = 0;
+  o.band_width_m = 0.01;
+  o.min_tracks_per_column = 1;
+  o.estimator = HeightEstimator::kTopCentres;
+  o.surface_step_d = 0;
+  o.max_fill_gap_m = 0.008;
+  TrackDensity bed(o);
+  bed.AddTrack(std::vector<Eigen::Vector3d>{{-0.004, 5e-3, 0.005}});
+  bed.AddTrack(std::vector<Eigen::Vector3d>{{0.004, 9e-3, 0.005}});
+  BedHeightMap map = bed.Compute();
+  for (int ix = 0; ix < 5; ++ix) {
+    EXPECT_EQ(map.valid[ix], ix == 0 || ix == 4 ? 1 : 2) << ix;
+    EXPECT_NEAR(map.height[ix], 5e-3 + ix * 1e-3, 1e-9) << ix;
+  }
+  EXPECT_TRUE(std::isnan(map.raw_height[2]));
+  EXPECT_NEAR(map.profile[0], 7e-3, 1e-9);  // the band's five columns, not the two valid ones
+
+  o.max_fill_gap_m = 0.006;
+  TrackDensity wide(o);
+  wide.AddTrack(std::vector<Eigen::Vector3d>{{-0.004, 5e-3, 0.005}});
+  wide.AddTrack(std::vector<Eigen::Vector3d>{{0.004, 9e-3, 0.005}});
+  map = wide.Compute();
+  EXPECT_EQ(map.valid[2], 0);
+  EXPECT_NEAR(map.profile[0], 7e-3, 1e-9);  // the mean of the two valid columns
+}
+
 TEST(BedHeight, DistinctTracksPerCellAndGrid) {
   BedHeightOptions o;
   o.z_range_m = {0, 1};

@@ -30,11 +30,17 @@ namespace chutelab::ptv {
 // the cells of its column by exact slice volumes, and the height is where that profile, scanned
 // from the top, first reaches half of its maximum. Tracks mark bead centres, so the two
 // density estimators sit about a radius below the solid's surface; this one does not.
-enum class HeightEstimator { kMaxDensity, kHalfMaxEdge, kSolidFraction };
-inline constexpr EnumNames<HeightEstimator, 3> kHeightEstimatorNames{
+// kTopCentres is for cameras that see only a bed's top layers (bead recordings): that maximum
+// lies in layers they do not see, so the height is instead the fixed point h = mean of the track
+// points within top_window_d diameters of h, plus surface_step_d diameters. The step is the
+// rig's: how far the half-solid surface lies above the centres it sees
+// (bench/ptv/bed_sampling.py measures it on a render of the rig).
+enum class HeightEstimator { kMaxDensity, kHalfMaxEdge, kSolidFraction, kTopCentres };
+inline constexpr EnumNames<HeightEstimator, 4> kHeightEstimatorNames{
     {{"max_density", HeightEstimator::kMaxDensity},
      {"half_max_edge", HeightEstimator::kHalfMaxEdge},
-     {"solid_fraction", HeightEstimator::kSolidFraction}}};
+     {"solid_fraction", HeightEstimator::kSolidFraction},
+     {"top_centres", HeightEstimator::kTopCentres}}};
 
 // The chute frame from the tracks' world frame: each chute axis is a signed world axis, then
 // `offset_m` (chute metres) is added: chute[k] = sign[k] * world[axis[k]] + offset_m[k].
@@ -67,8 +73,11 @@ struct BedHeightOptions {
   double smoothing_sigma_m = 0.008;   // Gaussian along z; 0 = none
   double band_centre_m = 0.0;         // x of the width band averaged into the profile
   double band_width_m = 0.005;        // centreline band of 0.5 cm
+  double max_fill_gap_m = 0.01;       // columns between valid ones this close: interpolated
   int min_tracks_per_column = 3;      // fewer tracks in the densest cell: no height there
-  double particle_diameter_m = 3e-3;  // kSolidFraction: the tracers' (and bulk's) diameter
+  double particle_diameter_m = 3e-3;  // kSolidFraction, kTopCentres: the beads' diameter
+  double top_window_d = 1;            // kTopCentres: half-width of the window, in diameters
+  double surface_step_d = 0.2;        // kTopCentres: surface above the window's mean, diameters
   HeightEstimator estimator = HeightEstimator::kHalfMaxEdge;  // measured: see bench/ptv
 
   bool IsValid(std::string* why) const;
@@ -80,7 +89,8 @@ struct BedHeightMap {
   // Distinct tracks per cell, [z][x][y] row-major.
   std::vector<std::int32_t> density;
   // Height per column from the estimator (m) [z][x]; valid[i] = 0 where the column
-  // had too few tracks (height then NaN and excluded from smoothing and profiles).
+  // had too few tracks (height then NaN and excluded from smoothing and profiles), 2 where
+  // `height` is interpolated across x (max_fill_gap_m; raw_height NaN).
   std::vector<double> raw_height;
   std::vector<double> height;  // raw_height smoothed along z
   std::vector<std::uint8_t> valid;
@@ -109,6 +119,8 @@ class TrackDensity {
   BedHeightOptions options_;
   std::vector<std::int32_t> density_;
   std::vector<double> volume_;  // sphere volume of every track point, [z][x][y] (m^3)
+  // Every track point's height (chute y) and track number, per [z][x] column (kTopCentres).
+  std::vector<std::vector<std::pair<float, std::int32_t>>> points_;
   std::vector<int> scratch_;
   std::vector<Eigen::Vector3d> chute_;  // the current track in the chute frame
   std::int64_t tracks_ = 0;
