@@ -13,6 +13,10 @@ the station, the same band columns on both sides:
 
     PYTHONPATH=build/python bench/ptv/bed_error_budget.py SCRATCH [RATES]
 
+A is the DEM's definition only for `estimator: solid_fraction`; the bead config now states
+`top_centres`, whose step belongs to what the cameras see (bed_sampling.py measures it), so
+this budget runs solid_fraction, the estimator it was written to split.
+
 SCRATCH as data_samples/paper/make_beads's (SCRATCH/rpmN/beads/ with run.h5 holding view
 frames, render/beads/truth_tracks.csv and tracks.h5); RATES default 0 4 8 16. Prints Markdown.
 """
@@ -36,6 +40,13 @@ PLATE_Z = 0.4      # the PTV world (plate) frame: X = x, Y = -(z - 0.4), Z = y
 def options():
     o = yaml.safe_load((ROOT / "data_samples" / "paper" / "bedheight_beads.yaml").read_text())
     return o["bedheight"]
+
+
+def budget_options():
+    o = {**options(), "estimator": "solid_fraction"}
+    for key in ("top_window_d", "surface_step_d"):
+        o.pop(key, None)
+    return o
 
 
 def view_points(run):
@@ -78,7 +89,6 @@ def score(work, bed):
 def main():
     scratch = sys.argv[1]
     rates = [int(r) for r in sys.argv[2:]] or [0, 4, 8, 16]
-    o = options()
     print("| rpm | A every bead | B every tracer | C tracers half seen by >= 2 cameras | "
           "D the chain's tracks | tracks (D) |")
     print("|---|---|---|---|---|---|")
@@ -94,7 +104,7 @@ def main():
         chain = chutelab.Tracks.load(f"{work}/tracks.h5")
         sets = [tracks(ids, frames, world), tracks(ids[tracer], frames[tracer], world[tracer]),
                 tracks(t[:, 0], t[:, 1], t[:, 2:5]), chain]
-        cells = [score(work, chutelab.bed_height(s, **o)) for s in sets]
+        cells = [score(work, chutelab.bed_height(s, **budget_options())) for s in sets]
         print(f"| {rpm} | " + " | ".join(cells) + f" | {chain.track_count} |")
     print("\nEach cell: mean error / RMS (mm) against the DEM over the station (z cells scored).")
 

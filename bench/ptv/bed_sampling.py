@@ -136,7 +136,7 @@ def main():
                 part = sample[(sample[:, 1] >= start) & (sample[:, 1] < start + WINDOW)]
                 windows.append(error(work, part))
         whole, windows = np.array(whole), np.array(windows)
-        print(f"\nbed height, band mean error / RMS (mm) against the DEM over the station:\n")
+        print("\nbed height, band mean error / RMS (mm) against the DEM over the station:\n")
         print("| points | mean error | RMS | samples |")
         print("|---|---|---|---|")
         print(f"| every seen bead ({frames} frames) | {every[0]:+.2f} | {every[1]:.2f} | 1 |")

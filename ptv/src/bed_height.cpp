@@ -149,10 +149,10 @@ void TrackDensity::AddTrack(std::span<const Eigen::Vector3d> world_positions) {
 
 namespace {
 
-// kTopCentres on one column's points (sorted by height): the fixed point of h = mean of the
-// heights within `window` of h, plus `step`, from the upper tenth (clear of a slow
-// tracer deep in the column) for up to 100 iterations; NaN if the
-// window ends with fewer than `min_tracks` tracks in it.
+// kTopCentres on one column's points: the fixed point of h = mean of the heights within
+// `window` of h, plus `step`, iterated (at most 100 times) from the column's upper tenth, clear
+// of a slow tracer deep in the column; NaN if the window ends with fewer than `min_tracks`
+// tracks in it.
 double TopCentresHeight(std::vector<std::pair<float, std::int32_t>> points, double window,
                         double step, int min_tracks) {
   if (points.empty()) return std::numeric_limits<double>::quiet_NaN();
