@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <numbers>
 
@@ -28,6 +29,20 @@ const std::vector<synth::TruthTrack>& ChuteTracks(const synth::ChuteStreamOption
     return synth::GenerateChuteTracers(flow, set);
   }();
   return tracks;
+}
+
+// A grid of z x x x y cells over these ranges (m), without smoothing.
+BedHeightOptions Grid(std::array<double, 2> z, int nz, std::array<double, 2> x, int nx,
+                      std::array<double, 2> y, int ny) {
+  BedHeightOptions o;
+  o.z_range_m = z;
+  o.z_cells = nz;
+  o.x_range_m = x;
+  o.x_cells = nx;
+  o.y_range_m = y;
+  o.y_cells = ny;
+  o.smoothing_sigma_m = 0;
+  return o;
 }
 
 // The bound: the centreline bed height within one cell (0.5 mm) of the true surface
@@ -73,14 +88,7 @@ TEST(BedHeight, CentrelineProfileWithinOneCellOfTheTrueSurface) {
 // of centres at y = c: the solid reaches half its peak above c (the slice profile of a sphere,
 // integrated over 1 mm cells), the centre-density estimators stay at c.
 TEST(BedHeight, SolidFractionEstimatorMatchesTheSolidsHalfMaximum) {
-  BedHeightOptions o;
-  o.z_range_m = {0, 0.01};
-  o.z_cells = 1;
-  o.x_range_m = {-0.005, 0.005};
-  o.x_cells = 1;
-  o.y_range_m = {0, 0.02};
-  o.y_cells = 20;  // 1 mm cells
-  o.smoothing_sigma_m = 0;
+  BedHeightOptions o = Grid({0, 0.01}, 1, {-0.005, 0.005}, 1, {0, 0.02}, 20);  // 1 mm cells
   o.particle_diameter_m = 3e-3;
   o.estimator = HeightEstimator::kSolidFraction;
   const double height = 6.5e-3;
@@ -119,14 +127,7 @@ TEST(BedHeight, SolidFractionEstimatorMatchesTheSolidsHalfMaximum) {
 // above the bed (a ghost) is outside the window and moves nothing; a column whose window holds
 // fewer than min_tracks_per_column tracks has no height.
 TEST(BedHeight, TopCentresIsTheWindowMeansFixedPointPlusTheStep) {
-  BedHeightOptions o;
-  o.z_range_m = {0, 0.01};
-  o.z_cells = 1;
-  o.x_range_m = {-0.005, 0.005};
-  o.x_cells = 1;
-  o.y_range_m = {0, 0.05};
-  o.y_cells = 25;
-  o.smoothing_sigma_m = 0;
+  BedHeightOptions o = Grid({0, 0.01}, 1, {-0.005, 0.005}, 1, {0, 0.05}, 25);
   o.particle_diameter_m = 3e-3;
   o.estimator = HeightEstimator::kTopCentres;
   o.top_window_d = 1.0;
@@ -161,14 +162,8 @@ TEST(BedHeight, TopCentresIsTheWindowMeansFixedPointPlusTheStep) {
 // take the linear interpolation across x (valid = 2), so a band over a sloping surface averages
 // all of its columns; wider gaps stay empty.
 TEST(BedHeight, GapsAcrossTheChuteAreInterpolatedWithinTheFillReach) {
-  BedHeightOptions o;
-  o.z_range_m = {0, 0.01};
-  o.z_cells = 1;
-  o.x_range_m = {-0.005, 0.005};
-  o.x_cells = 5;  // 2 mm columns at -4, -2, 0, 2, 4 mm
-  o.y_range_m = {0, 0.02};
-  o.y_cells = 20;
-  o.smoothing_sigma_m = 0;
+  // 2 mm columns at -4, -2, 0, 2, 4 mm.
+  BedHeightOptions o = Grid({0, 0.01}, 1, {-0.005, 0.005}, 5, {0, 0.02}, 20);
   o.band_width_m = 0.01;
   o.min_tracks_per_column = 1;
   o.estimator = HeightEstimator::kTopCentres;
