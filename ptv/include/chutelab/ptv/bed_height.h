@@ -77,7 +77,7 @@ struct BedHeightOptions {
   int min_tracks_per_column = 3;      // fewer tracks in the densest cell: no height there
   double particle_diameter_m = 3e-3;  // kSolidFraction, kTopCentres: the beads' diameter
   double top_window_d = 1;            // kTopCentres: half-width of the window, in diameters
-  double surface_step_d = 0.2;        // kTopCentres: surface above the window's mean, diameters
+  double surface_step_d = 0.31;       // kTopCentres: the paper rig's step (bench/RESULTS.md)
   HeightEstimator estimator = HeightEstimator::kHalfMaxEdge;  // measured: see bench/ptv
 
   bool IsValid(std::string* why) const;
