@@ -75,14 +75,23 @@ int main(int argc, char** argv) {
     detection[c].max_radius_px = 1.15 * stats.radius_px;
   }
   std::vector<double> detect_s, match_s, fit_s, total_s, cpu_s;
+  // Per 1-MP image (the three cameras' mean): the detection's stages in thread CPU time.
+  std::vector<double> signal_s, edges_s, circles_s, centroids_s;
   std::vector<std::vector<ptv::BeadImage>> found(3);
+  std::vector<ptv::BeadDetectionStats> stage(3);
   Frame3D result;
   for (int r = 0; r < repeats; ++r) {
     const std::clock_t cpu0 = std::clock();
     const auto t0 = Clock::now();
 #pragma omp parallel for schedule(dynamic, 1)
-    for (int c = 0; c < 3; ++c) found[c] = ptv::DetectTracerBeads(frames[c], colours, detection[c]);
+    for (int c = 0; c < 3; ++c) {
+      found[c] = ptv::DetectTracerBeads(frames[c], colours, detection[c], &stage[c]);
+    }
     const auto t1 = Clock::now();
+    signal_s.push_back((stage[0].signal_s + stage[1].signal_s + stage[2].signal_s) / 3);
+    edges_s.push_back((stage[0].edges_s + stage[1].edges_s + stage[2].edges_s) / 3);
+    circles_s.push_back((stage[0].circles_s + stage[1].circles_s + stage[2].circles_s) / 3);
+    centroids_s.push_back((stage[0].centroids_s + stage[1].centroids_s + stage[2].centroids_s) / 3);
     std::vector<std::vector<ptv::Particle2D>> particles(3);
     for (int c = 0; c < 3; ++c) {
       for (const auto& bead : found[c]) {
@@ -159,5 +168,11 @@ int main(int argc, char** argv) {
       1e3 * median(total_s), 1 / median(total_s), 1e3 * median(cpu_s), result.spheres.size(),
       ghosts, 1e3 * std::sqrt(sq / n), 1e3 * bias / n, 1e3 * std::sqrt(centroid_sq / n),
       1e3 * centroid_bias / n);
+  std::printf(
+      "\nPer 1-MP image, thread CPU ms (median of %d): signal, noise and blobs %.2f | outline "
+      "points %.2f | circles %.2f | blob centroids %.2f; per frame: match %.2f, sphere fits %.2f "
+      "(wall)\n",
+      repeats, 1e3 * median(signal_s), 1e3 * median(edges_s), 1e3 * median(circles_s),
+      1e3 * median(centroids_s), 1e3 * median(match_s), 1e3 * median(fit_s));
   return 0;
 }

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <ctime>
 #include <numeric>
 #include <opencv2/imgproc.hpp>
 
@@ -16,6 +17,13 @@ namespace chutelab::ptv {
 namespace {
 
 constexpr double kDegree = M_PI / 180;
+
+// The calling thread's CPU time (s): stage times that other threads' work does not inflate.
+double ThreadCpuSeconds() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
 
 double Median(std::vector<double> values) {
   if (values.empty()) return 0;
@@ -647,10 +655,17 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
   std::string why;
   if (!options.IsValid(&why)) throw InputError("tracer beads: " + why);
   if (bgr.empty()) throw InputError("tracer beads: empty image");
-  const cv::Mat signal = TracerSignal(bgr, colours);
   BeadDetectionStats local;
   BeadDetectionStats& s = stats != nullptr ? *stats : local;
   s = BeadDetectionStats();
+  double clock = ThreadCpuSeconds();
+  // Adds the CPU time since the last call to `stage`.
+  const auto lap = [&clock](double* stage) {
+    const double now = ThreadCpuSeconds();
+    *stage += now - clock;
+    clock = now;
+  };
+  const cv::Mat signal = TracerSignal(bgr, colours);
   // Noise: the robust spread of the signal over the frame, where bulk beads dominate; never
   // below a tenth of a count (a quantised, noise-free frame has a zero spread).
   std::vector<double> sample;
@@ -665,6 +680,7 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
   const int label_count =
       cv::connectedComponentsWithStats(blob_mask, labels, blob_stats, centroids, 8, CV_32S);
   s.blobs = label_count - 1;
+  lap(&s.signal_s);
   if (s.blobs == 0) return {};
 
   // Sub-pixel outline points: maxima of the gradient magnitude along the gradient (Devernay's
@@ -717,6 +733,8 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
     }
   }
 
+  lap(&s.edges_s);
+
   // Radius range: given, or from a first pass with a wide range over the largest blobs: the median
   // radius of the circles that show most of their outline.
   double r_lo = options.min_radius_px, r_hi = options.max_radius_px;
@@ -744,16 +762,23 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
   }
 
   std::vector<BeadImage> found;
+  // Each blob's circles, found[first[label]] onward.
+  std::vector<std::vector<Circle>> blob_circles(static_cast<std::size_t>(label_count));
+  std::vector<std::size_t> first_bead(static_cast<std::size_t>(label_count), 0);
   for (int label = 1; label < label_count; ++label) {
-    std::vector<Circle> circles = FindCircles(edges[static_cast<std::size_t>(label)], r_lo, r_hi,
-                                              options, static_cast<std::uint64_t>(label), &found);
-    if (circles.empty()) {
-      ++s.rejected_blobs;
-      continue;
-    }
+    first_bead[static_cast<std::size_t>(label)] = found.size();
+    blob_circles[static_cast<std::size_t>(label)] =
+        FindCircles(edges[static_cast<std::size_t>(label)], r_lo, r_hi, options,
+                    static_cast<std::uint64_t>(label), &found);
+    if (blob_circles[static_cast<std::size_t>(label)].empty()) ++s.rejected_blobs;
+  }
+  lap(&s.circles_s);
+  for (int label = 1; label < label_count; ++label) {
+    const std::vector<Circle>& circles = blob_circles[static_cast<std::size_t>(label)];
+    if (circles.empty()) continue;
     // Each blob pixel goes to the circle it lies deepest in; the signal-weighted centroid of a
     // circle's pixels is the blob estimate.
-    const std::size_t first = found.size() - circles.size();
+    const std::size_t first = first_bead[static_cast<std::size_t>(label)];
     std::vector<Eigen::Vector3d> moments(circles.size(), Eigen::Vector3d::Zero());
     std::vector<float> peaks(circles.size(), 0);
     const int x0 = blob_stats.at<int>(label, cv::CC_STAT_LEFT);
@@ -786,6 +811,7 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
           moments[k].z() > 0 ? Eigen::Vector2d(moments[k].head<2>() / moments[k].z()) : bead.centre;
     }
   }
+  lap(&s.centroids_s);
   return found;
 }
 

@@ -102,6 +102,9 @@ struct BeadDetectionStats {
   int blobs = 0;           // connected regions of tracer signal
   int edge_points = 0;     // sub-pixel outline points in them
   int rejected_blobs = 0;  // blobs in which no circle met min_arc_share
+  // The calling thread's CPU time (s) per stage: the tracer signal, its noise and blobs; the
+  // outline points; the circle search (with the radius estimate); the blob centroids.
+  double signal_s = 0, edges_s = 0, circles_s = 0, centroids_s = 0;
 };
 
 // Tracer images in a colour frame (CV_8UC3 or CV_16UC3, BGR): blobs of tracer signal, their
