@@ -220,6 +220,26 @@ BeadColours FitBeadColours(std::span<const cv::Mat> frames, const BeadColourOpti
   return fit;
 }
 
+namespace {
+
+// The 8-bit tracer signal by a table per channel (a third of the time of converting to float and
+// transforming): a pixel's signal is table[0][b] + table[1][g] + table[2][r].
+using SignalTables = std::array<std::array<float, 256>, 3>;
+SignalTables SignalTablesOf(const BeadColours& colours) {
+  SignalTables table;
+  for (int c = 0; c < 3; ++c) {
+    for (int v = 0; v < 256; ++v) table[c][v] = static_cast<float>(colours.axis[c] * v);
+  }
+  return table;
+}
+void SignalRow(const SignalTables& table, const std::uint8_t* in, int cols, float* out) {
+  for (int col = 0; col < cols; ++col, in += 3) {
+    out[col] = table[0][in[0]] + table[1][in[1]] + table[2][in[2]];
+  }
+}
+
+}  // namespace
+
 cv::Mat TracerSignal(const cv::Mat& bgr, const BeadColours& colours) {
   if (bgr.channels() != 3 || (bgr.depth() != CV_8U && bgr.depth() != CV_16U)) {
     throw InputError("tracer signal: an 8- or 16-bit colour image is needed");
@@ -234,18 +254,10 @@ cv::Mat TracerSignal(const cv::Mat& bgr, const BeadColours& colours) {
     cv::transform(as_float, signal, weights);
     return signal;
   }
-  // 8-bit: a table per channel (a third of the time of converting to float and transforming).
-  std::array<std::array<float, 256>, 3> table;
-  for (int c = 0; c < 3; ++c) {
-    for (int v = 0; v < 256; ++v) table[c][v] = static_cast<float>(w[c] * v);
-  }
+  const SignalTables table = SignalTablesOf(colours);
   signal.create(bgr.size(), CV_32F);
   for (int row = 0; row < bgr.rows; ++row) {
-    const std::uint8_t* in = bgr.ptr<std::uint8_t>(row);
-    float* out = signal.ptr<float>(row);
-    for (int col = 0; col < bgr.cols; ++col, in += 3) {
-      out[col] = table[0][in[0]] + table[1][in[1]] + table[2][in[2]];
-    }
+    SignalRow(table, bgr.ptr<std::uint8_t>(row), bgr.cols, signal.ptr<float>(row));
   }
   return signal;
 }
@@ -382,6 +394,130 @@ Eigen::Vector3d BilinearBgr(const cv::Mat& bgr, double x, double y) {
   });
 }
 
+// A row's stretch of tracer signal above the blob level: pixels [begin, end) of `row`.
+struct Run {
+  int row = 0, begin = 0, end = 0;
+};
+
+// The blobs of tracer signal (8-connected pixels above a level) as runs, labelled 1..count in
+// the order cv::connectedComponentsWithStats gives them (its 2 x 2 block scans: by the first
+// block, in raster order of blocks, that holds a pixel of the blob), so that the circle search's
+// seeds and the order of the tracer images do not depend on how the blobs were found. Runs need
+// no label image: a frame's blobs cover a few percent of it, and labelling the whole image was
+// most of this step's time.
+class Blobs {
+ public:
+  // Appends `row`'s runs of `values` above `level`; rows come in order, from 0.
+  void AddRow(const float* values, int cols, float level) {
+    const std::size_t previous = row_first_;
+    const std::size_t previous_end = raster_.size();
+    row_first_ = previous_end;
+    for (int col = 0; col < cols;) {
+      if (!(values[col] > level)) {
+        ++col;
+        continue;
+      }
+      Run run{row_, col, col + 1};
+      while (run.end < cols && values[run.end] > level) ++run.end;
+      col = run.end + 1;
+      raster_.push_back(run);
+      parent_.push_back(static_cast<int>(parent_.size()));
+    }
+    // 8-connected to the previous row's runs that reach a column within one of this run's.
+    std::size_t j = previous;
+    for (std::size_t i = previous_end; i < raster_.size(); ++i) {
+      while (j < previous_end && raster_[j].end < raster_[i].begin) ++j;
+      for (std::size_t k = j; k < previous_end && raster_[k].begin <= raster_[i].end; ++k) {
+        Union(static_cast<int>(i), static_cast<int>(k));
+      }
+    }
+    ++row_;
+  }
+
+  // Labels the blobs once every row is in; `cols` is the image's width.
+  void Finish(int cols) {
+    const int block_cols = (cols + 1) / 2 + 1;
+    std::vector<long> key(raster_.size(), -1);  // per root: the blob's first 2 x 2 block
+    for (std::size_t i = 0; i < raster_.size(); ++i) {
+      const int root = Find(static_cast<int>(i));
+      parent_[i] = root;
+      const long block = static_cast<long>(raster_[i].row / 2) * block_cols + raster_[i].begin / 2;
+      long& k = key[static_cast<std::size_t>(root)];
+      if (k < 0 || block < k) k = block;
+    }
+    std::vector<int> roots;
+    for (std::size_t i = 0; i < raster_.size(); ++i) {
+      if (parent_[i] == static_cast<int>(i)) roots.push_back(static_cast<int>(i));
+    }
+    std::sort(roots.begin(), roots.end(), [&](int a, int b) {
+      return key[static_cast<std::size_t>(a)] < key[static_cast<std::size_t>(b)];
+    });
+    count_ = static_cast<int>(roots.size());
+    std::vector<int> label_of_root(raster_.size(), 0);
+    for (std::size_t n = 0; n < roots.size(); ++n) {
+      label_of_root[static_cast<std::size_t>(roots[n])] = static_cast<int>(n) + 1;
+    }
+    // Each label's runs, in raster order, and its box and area.
+    first_.assign(static_cast<std::size_t>(count_) + 2, 0);
+    for (std::size_t i = 0; i < raster_.size(); ++i) {
+      ++first_[static_cast<std::size_t>(label_of_root[static_cast<std::size_t>(parent_[i])]) + 1];
+    }
+    std::partial_sum(first_.begin(), first_.end(), first_.begin());
+    runs_.resize(raster_.size());
+    std::vector<int> next(first_.begin(), first_.end() - 1);
+    box_.assign(static_cast<std::size_t>(count_) + 1, cv::Rect());
+    area_.assign(static_cast<std::size_t>(count_) + 1, 0);
+    std::vector<cv::Point> low(box_.size(), cv::Point(cols, row_)), high(box_.size());
+    for (std::size_t i = 0; i < raster_.size(); ++i) {
+      const std::size_t label =
+          static_cast<std::size_t>(label_of_root[static_cast<std::size_t>(parent_[i])]);
+      const Run& run = raster_[i];
+      runs_[static_cast<std::size_t>(next[label]++)] = run;
+      area_[label] += run.end - run.begin;
+      low[label] = cv::Point(std::min(low[label].x, run.begin), std::min(low[label].y, run.row));
+      high[label] =
+          cv::Point(std::max(high[label].x, run.end), std::max(high[label].y, run.row + 1));
+    }
+    for (std::size_t label = 1; label < box_.size(); ++label) {
+      box_[label] = cv::Rect(low[label], high[label]);
+    }
+  }
+
+  int count() const { return count_; }
+  const cv::Rect& box(int label) const { return box_[static_cast<std::size_t>(label)]; }
+  int area(int label) const { return area_[static_cast<std::size_t>(label)]; }
+  std::span<const Run> runs(int label) const {
+    return std::span<const Run>(runs_.data() + first_[static_cast<std::size_t>(label)],
+                                runs_.data() + first_[static_cast<std::size_t>(label) + 1]);
+  }
+
+ private:
+  int Find(int i) {
+    while (parent_[static_cast<std::size_t>(i)] != i) {
+      parent_[static_cast<std::size_t>(i)] =
+          parent_[static_cast<std::size_t>(parent_[static_cast<std::size_t>(i)])];
+      i = parent_[static_cast<std::size_t>(i)];
+    }
+    return i;
+  }
+  void Union(int a, int b) {
+    a = Find(a);
+    b = Find(b);
+    if (a < b) parent_[static_cast<std::size_t>(b)] = a;
+    if (b < a) parent_[static_cast<std::size_t>(a)] = b;
+  }
+
+  int row_ = 0;
+  std::size_t row_first_ = 0;  // the previous row's first run in raster_
+  std::vector<Run> raster_;    // every run, in raster order
+  std::vector<int> parent_;    // union-find over raster_
+  int count_ = 0;
+  std::vector<Run> runs_;  // by label
+  std::vector<int> first_;
+  std::vector<cv::Rect> box_;
+  std::vector<int> area_;
+};
+
 // The signal's gradient (Sobel / 8; pixels outside the box are used, the image's border
 // replicated) and its magnitude over a blob's box, and the box's pixels within 2 px of the blob.
 // Written out rather than through cv::Sobel and cv::dilate: a frame has hundreds of small boxes,
@@ -397,14 +533,18 @@ struct BoxGradient {
     return plane.data() + static_cast<std::size_t>(row) * static_cast<std::size_t>(width);
   }
 
-  void Compute(const cv::Mat& signal, const cv::Mat& labels, int label, const cv::Rect& box) {
+  void Compute(const cv::Mat& signal, std::span<const Run> runs, const cv::Rect& box) {
     width = box.width;
     const std::size_t size = static_cast<std::size_t>(box.width) * box.height;
     gx.resize(size);
     gy.resize(size);
     magnitude.resize(size);
     near.assign(size, 0);
-    in_blob.resize(size);
+    in_blob.assign(size, 0);
+    for (const Run& run : runs) {
+      std::uint8_t* at = in_blob.data() + static_cast<std::size_t>(run.row - box.y) * box.width;
+      std::fill(at + (run.begin - box.x), at + (run.end - box.x), std::uint8_t{1});
+    }
     columns.resize(static_cast<std::size_t>(box.width) + 2);
     for (int col = -1; col <= box.width; ++col) {
       columns[static_cast<std::size_t>(col + 1)] = std::clamp(box.x + col, 0, signal.cols - 1);
@@ -414,7 +554,6 @@ struct BoxGradient {
       const float* r0 = signal.ptr<float>(std::max(y - 1, 0));
       const float* r1 = signal.ptr<float>(y);
       const float* r2 = signal.ptr<float>(std::min(y + 1, signal.rows - 1));
-      const int* l = labels.ptr<int>(y);
       const std::size_t at = static_cast<std::size_t>(row) * box.width;
       for (int col = 0; col < box.width; ++col) {
         const int left = columns[static_cast<std::size_t>(col)];
@@ -427,7 +566,6 @@ struct BoxGradient {
         gx[at + col] = dx;
         gy[at + col] = dy;
         magnitude[at + col] = std::sqrt(dx * dx + dy * dy);
-        in_blob[at + col] = l[centre] == label ? 1 : 0;
       }
     }
     // Within 2 px (a 5 x 5 square): a running maximum along rows, then along columns.
@@ -665,20 +803,45 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
     *stage += now - clock;
     clock = now;
   };
-  const cv::Mat signal = TracerSignal(bgr, colours);
   // Noise: the robust spread of the signal over the frame, where bulk beads dominate; never
-  // below a tenth of a count (a quantised, noise-free frame has a zero spread).
+  // below a tenth of a count (a quantised, noise-free frame has a zero spread). 8-bit frames: the
+  // sampled pixels' signal first, then the signal and its blobs in one pass over the frame.
+  if (bgr.channels() != 3 || (bgr.depth() != CV_8U && bgr.depth() != CV_16U)) {
+    throw InputError("tracer signal: an 8- or 16-bit colour image is needed");
+  }
+  const bool tables = bgr.depth() == CV_8U;
+  const SignalTables table = SignalTablesOf(colours);
+  cv::Mat signal;
+  if (tables) {
+    signal.create(bgr.size(), CV_32F);
+  } else {
+    signal = TracerSignal(bgr, colours);
+  }
   std::vector<double> sample;
   const std::size_t stride = std::max<std::size_t>(1, signal.total() / 20000);
   for (std::size_t i = 0; i < signal.total(); i += stride) {
-    sample.push_back(signal.at<float>(static_cast<int>(i)));
+    const int row = static_cast<int>(i / static_cast<std::size_t>(signal.cols));
+    const int col = static_cast<int>(i % static_cast<std::size_t>(signal.cols));
+    float value = 0;
+    if (tables) {
+      SignalRow(table, bgr.ptr<std::uint8_t>(row) + 3 * col, 1, &value);
+    } else {
+      value = signal.at<float>(row, col);
+    }
+    sample.push_back(value);
   }
   s.noise = std::max(0.1, MedianAndSigma(std::move(sample)).second);
 
-  cv::Mat blob_mask = signal > options.blob_snr * s.noise;
-  cv::Mat labels, blob_stats, centroids;
-  const int label_count =
-      cv::connectedComponentsWithStats(blob_mask, labels, blob_stats, centroids, 8, CV_32S);
+  // As `signal > blob_snr * noise` compares: against the level as a float.
+  const float blob_level = static_cast<float>(options.blob_snr * s.noise);
+  Blobs blobs;
+  for (int row = 0; row < signal.rows; ++row) {
+    float* values = signal.ptr<float>(row);
+    if (tables) SignalRow(table, bgr.ptr<std::uint8_t>(row), bgr.cols, values);
+    blobs.AddRow(values, signal.cols, blob_level);
+  }
+  blobs.Finish(signal.cols);
+  const int label_count = blobs.count() + 1;
   s.blobs = label_count - 1;
   lap(&s.signal_s);
   if (s.blobs == 0) return {};
@@ -690,12 +853,11 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
   std::vector<std::vector<EdgePoint>> edges(static_cast<std::size_t>(label_count));
   BoxGradient box_gradient;
   for (int label = 1; label < label_count; ++label) {
-    const cv::Rect box = cv::Rect(blob_stats.at<int>(label, cv::CC_STAT_LEFT) - 4,
-                                  blob_stats.at<int>(label, cv::CC_STAT_TOP) - 4,
-                                  blob_stats.at<int>(label, cv::CC_STAT_WIDTH) + 8,
-                                  blob_stats.at<int>(label, cv::CC_STAT_HEIGHT) + 8) &
-                         cv::Rect(0, 0, signal.cols, signal.rows);
-    box_gradient.Compute(signal, labels, label, box);
+    const cv::Rect& blob_box = blobs.box(label);
+    const cv::Rect box =
+        cv::Rect(blob_box.x - 4, blob_box.y - 4, blob_box.width + 8, blob_box.height + 8) &
+        cv::Rect(0, 0, signal.cols, signal.rows);
+    box_gradient.Compute(signal, blobs.runs(label), box);
     for (int row = 1; row + 1 < box.height; ++row) {
       const float* m = box_gradient.Row(box_gradient.magnitude, row);
       const float* up = box_gradient.Row(box_gradient.magnitude, row - 1);
@@ -742,9 +904,8 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
   if (r_hi <= 0) {
     std::vector<int> order(static_cast<std::size_t>(label_count - 1));
     std::iota(order.begin(), order.end(), 1);
-    std::sort(order.begin(), order.end(), [&](int a, int b) {
-      return blob_stats.at<int>(a, cv::CC_STAT_AREA) > blob_stats.at<int>(b, cv::CC_STAT_AREA);
-    });
+    std::sort(order.begin(), order.end(),
+              [&](int a, int b) { return blobs.area(a) > blobs.area(b); });
     order.resize(std::min<std::size_t>(order.size(), 40));
     BeadDetectionOptions wide = options;
     wide.min_arc_share = std::max(options.min_arc_share, 0.6);
@@ -781,15 +942,10 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
     const std::size_t first = first_bead[static_cast<std::size_t>(label)];
     std::vector<Eigen::Vector3d> moments(circles.size(), Eigen::Vector3d::Zero());
     std::vector<float> peaks(circles.size(), 0);
-    const int x0 = blob_stats.at<int>(label, cv::CC_STAT_LEFT);
-    const int y0 = blob_stats.at<int>(label, cv::CC_STAT_TOP);
-    const int w = blob_stats.at<int>(label, cv::CC_STAT_WIDTH);
-    const int h = blob_stats.at<int>(label, cv::CC_STAT_HEIGHT);
-    for (int row = y0; row < y0 + h; ++row) {
-      const int* l = labels.ptr<int>(row);
+    for (const Run& run : blobs.runs(label)) {
+      const int row = run.row;
       const float* value = signal.ptr<float>(row);
-      for (int col = x0; col < x0 + w; ++col) {
-        if (l[col] != label) continue;
+      for (int col = run.begin; col < run.end; ++col) {
         std::size_t nearest = 0;
         double depth = -1e300;
         for (std::size_t k = 0; k < circles.size() && circles.size() > 1; ++k) {
