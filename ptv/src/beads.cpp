@@ -608,13 +608,31 @@ bool CircleThrough(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eig
   return true;
 }
 
-// An outline point of the circle: on it, and brighter toward its centre.
-bool OnCircle(const EdgePoint& p, const Circle& circle, double tolerance) {
-  const Eigen::Vector2d inward = circle.centre - p.at;
-  const double distance = inward.norm();
-  if (std::abs(distance - circle.radius) > tolerance || distance <= 0) return false;
-  return p.uphill.dot(inward) > 0.7 * distance;
-}
+// An outline point of the circle: on it (within `tolerance`), and brighter toward its centre.
+// Most points tested lie well off the band: their squared distance against the band's squared
+// edges, widened by a billionth, rejects them without the square root, with the same answer.
+class OnCircle {
+ public:
+  OnCircle(const Circle& circle, double tolerance)
+      : circle_(circle),
+        tolerance_(tolerance),
+        outer2_(Square((circle.radius + tolerance) * (1 + 1e-9))),
+        inner2_(circle.radius > tolerance ? Square((circle.radius - tolerance) * (1 - 1e-9)) : 0) {}
+
+  bool operator()(const EdgePoint& p) const {
+    const Eigen::Vector2d inward = circle_.centre - p.at;
+    const double distance2 = inward.squaredNorm();
+    if (distance2 > outer2_ || distance2 < inner2_) return false;
+    const double distance = std::sqrt(distance2);
+    if (std::abs(distance - circle_.radius) > tolerance_ || distance <= 0) return false;
+    return p.uphill.dot(inward) > 0.7 * distance;
+  }
+
+ private:
+  static double Square(double x) { return x * x; }
+  Circle circle_;
+  double tolerance_, outer2_, inner2_;
+};
 
 // Geometric least squares (Gauss-Newton on centre and radius), from `circle`.
 // `fixed_radius`: the centre only (a short arc fixes a centre well at a known radius, and a
@@ -622,16 +640,28 @@ bool OnCircle(const EdgePoint& p, const Circle& circle, double tolerance) {
 void RefineCircle(const std::vector<EdgePoint>& points, const std::vector<int>& members,
                   Circle* circle, bool fixed_radius = false) {
   for (int iteration = 0; iteration < 10; ++iteration) {
-    Eigen::Matrix3d normal = Eigen::Matrix3d::Zero();
+    // Each point's row of the Jacobian is (ux, uy, -1): the normal equations' sums entry by
+    // entry, the symmetric ones once.
+    double xx = 0, xy = 0, x1 = 0, yy = 0, y1 = 0, ones = 0;
     Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
     for (const int m : members) {
       const Eigen::Vector2d d = points[static_cast<std::size_t>(m)].at - circle->centre;
       const double distance = d.norm();
       if (distance <= 0) continue;
-      const Eigen::Vector3d row(-d.x() / distance, -d.y() / distance, -1);
-      normal += row * row.transpose();
-      rhs -= row * (distance - circle->radius);
+      const double ux = -d.x() / distance, uy = -d.y() / distance;
+      const double residual = distance - circle->radius;
+      xx += ux * ux;
+      xy += ux * uy;
+      x1 -= ux;
+      yy += uy * uy;
+      y1 -= uy;
+      ones += 1;
+      rhs.x() -= ux * residual;
+      rhs.y() -= uy * residual;
+      rhs.z() += residual;
     }
+    Eigen::Matrix3d normal;
+    normal << xx, xy, x1, xy, yy, y1, x1, y1, ones;
     Eigen::Vector3d step = Eigen::Vector3d::Zero();
     if (fixed_radius) {
       step.head<2>() = normal.topLeftCorner<2, 2>().ldlt().solve(rhs.head<2>());
@@ -663,22 +693,41 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
   // neighbours[first[i + 1]]): samples are drawn among them (in a cluster of touching tracers
   // three points drawn anywhere rarely share one outline), and a circle through a point has its
   // outline points among them.
-  std::vector<std::pair<int, int>> pairs;  // i < j, in order
-  std::vector<int> first(points.size() + 1, 0);
-  for (std::size_t i = 0; i < points.size(); ++i) {
-    for (std::size_t j = i + 1; j < points.size(); ++j) {
-      if ((points[i].at - points[j].at).squaredNorm() < 4 * r_hi * r_hi) {
-        pairs.emplace_back(static_cast<int>(i), static_cast<int>(j));
-        ++first[i + 1];
-        ++first[j + 1];
-      }
+  // The pair test a row at a time over the coordinates apart (a loop the compiler vectorises),
+  // then each pair (i < j) kept once, in order, in `later`.
+  const std::size_t n = points.size();
+  const double reach2 = 4 * r_hi * r_hi;
+  std::vector<double> xs(n), ys(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    xs[i] = points[i].at.x();
+    ys[i] = points[i].at.y();
+  }
+  std::vector<std::uint8_t> close(n);
+  std::vector<int> later;  // each i's j > i: later[later_first[i]] to later[later_first[i + 1]]
+  std::vector<int> later_first(n + 1, 0), first(n + 1, 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    const double x = xs[i], y = ys[i];
+    for (std::size_t j = i + 1; j < n; ++j) {
+      const double dx = x - xs[j], dy = y - ys[j];
+      close[j] = dx * dx + dy * dy < reach2 ? 1 : 0;
     }
+    for (std::size_t j = i + 1; j < n; ++j) {
+      if (close[j] == 0) continue;
+      later.push_back(static_cast<int>(j));
+      ++first[j + 1];
+    }
+    later_first[i + 1] = static_cast<int>(later.size());
+    first[i + 1] += later_first[i + 1] - later_first[i];
   }
   std::partial_sum(first.begin(), first.end(), first.begin());
-  std::vector<int> neighbours(2 * pairs.size()), next(first.begin(), first.end() - 1);
-  for (const auto& [i, j] : pairs) {  // each point's neighbours in increasing order
-    neighbours[static_cast<std::size_t>(next[static_cast<std::size_t>(i)]++)] = j;
-    neighbours[static_cast<std::size_t>(next[static_cast<std::size_t>(j)]++)] = i;
+  std::vector<int> neighbours(2 * later.size()), next(first.begin(), first.end() - 1);
+  for (std::size_t i = 0; i < n; ++i) {  // each point's neighbours in increasing order
+    for (int k = later_first[i]; k < later_first[i + 1]; ++k) {
+      const int j = later[static_cast<std::size_t>(k)];
+      neighbours[static_cast<std::size_t>(next[i]++)] = j;
+      neighbours[static_cast<std::size_t>(next[static_cast<std::size_t>(j)]++)] =
+          static_cast<int>(i);
+    }
   }
   auto around_of = [&](int i) {
     return std::span<const int>(neighbours.data() + first[static_cast<std::size_t>(i)],
@@ -709,9 +758,8 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
       Circle circle;
       if (!CircleThrough(points[a].at, points[b].at, points[c].at, &circle)) continue;
       if (circle.radius < r_lo || circle.radius > r_hi) continue;
-      if (!OnCircle(points[a], circle, options.inlier_px) ||
-          !OnCircle(points[b], circle, options.inlier_px) ||
-          !OnCircle(points[c], circle, options.inlier_px)) {
+      const OnCircle on_circle(circle, options.inlier_px);
+      if (!on_circle(points[a]) || !on_circle(points[b]) || !on_circle(points[c])) {
         continue;
       }
       inliers.assign(1, a);
@@ -719,7 +767,7 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
       for (const int i : around) {
         if (used[static_cast<std::size_t>(i)]) continue;
         ++free_around;
-        if (OnCircle(points[static_cast<std::size_t>(i)], circle, options.inlier_px)) {
+        if (on_circle(points[static_cast<std::size_t>(i)])) {
           inliers.push_back(i);
         }
       }
@@ -736,8 +784,9 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
     for (int pass = 0; pass < 2; ++pass) {
       RefineCircle(points, best_members, &best);
       best_members.clear();
+      const OnCircle on_best(best, options.inlier_px);
       for (const int i : free) {
-        if (OnCircle(points[static_cast<std::size_t>(i)], best, options.inlier_px)) {
+        if (on_best(points[static_cast<std::size_t>(i)])) {
           best_members.push_back(i);
         }
       }
