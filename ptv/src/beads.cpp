@@ -10,6 +10,9 @@
 #include <ctime>
 #include <numeric>
 #include <opencv2/imgproc.hpp>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "chutelab/core/error.h"
 
@@ -521,11 +524,13 @@ class Blobs {
 // The signal's gradient (Sobel / 8; pixels outside the box are used, the image's border
 // replicated) and its magnitude over a blob's box, and the box's pixels within 2 px of the blob.
 // Written out rather than through cv::Sobel and cv::dilate: a frame has hundreds of small boxes,
-// and the calls' own cost (allocation, dispatch) was most of this step's.
+// and the calls' own cost (allocation, dispatch) was most of this step's. Four pixels at a time
+// (SSE2, the same operations in the same order as one at a time) where the box's columns need
+// no border.
 struct BoxGradient {
   int width = 0;
   std::vector<float> gx, gy, magnitude;
-  std::vector<std::uint8_t> near, in_blob, across;
+  std::vector<std::uint8_t> near;
   std::vector<int> columns;
 
   template <class T>
@@ -539,23 +544,45 @@ struct BoxGradient {
     gx.resize(size);
     gy.resize(size);
     magnitude.resize(size);
-    near.assign(size, 0);
-    in_blob.assign(size, 0);
-    for (const Run& run : runs) {
-      std::uint8_t* at = in_blob.data() + static_cast<std::size_t>(run.row - box.y) * box.width;
-      std::fill(at + (run.begin - box.x), at + (run.end - box.x), std::uint8_t{1});
-    }
     columns.resize(static_cast<std::size_t>(box.width) + 2);
     for (int col = -1; col <= box.width; ++col) {
       columns[static_cast<std::size_t>(col + 1)] = std::clamp(box.x + col, 0, signal.cols - 1);
     }
+    // Columns box.x - 1 .. box.x + box.width inside the image: four at a time up to there.
+    const bool inside = box.x >= 1 && box.x + box.width + 1 <= signal.cols;
     for (int row = 0; row < box.height; ++row) {
       const int y = box.y + row;
       const float* r0 = signal.ptr<float>(std::max(y - 1, 0));
       const float* r1 = signal.ptr<float>(y);
       const float* r2 = signal.ptr<float>(std::min(y + 1, signal.rows - 1));
       const std::size_t at = static_cast<std::size_t>(row) * box.width;
-      for (int col = 0; col < box.width; ++col) {
+      int col = 0;
+#if defined(__SSE2__)
+      if (inside) {
+        const __m128 eighth = _mm_set1_ps(0.125f), two = _mm_set1_ps(2.0f);
+        for (; col + 4 <= box.width; col += 4) {
+          const int x = box.x + col;
+          const __m128 a0 = _mm_loadu_ps(r0 + x - 1), b0 = _mm_loadu_ps(r0 + x),
+                       c0 = _mm_loadu_ps(r0 + x + 1);
+          const __m128 a1 = _mm_loadu_ps(r1 + x - 1), c1 = _mm_loadu_ps(r1 + x + 1);
+          const __m128 a2 = _mm_loadu_ps(r2 + x - 1), b2 = _mm_loadu_ps(r2 + x),
+                       c2 = _mm_loadu_ps(r2 + x + 1);
+          const __m128 dx = _mm_mul_ps(
+              eighth,
+              _mm_add_ps(_mm_add_ps(_mm_sub_ps(c0, a0), _mm_mul_ps(two, _mm_sub_ps(c1, a1))),
+                         _mm_sub_ps(c2, a2)));
+          const __m128 dy = _mm_mul_ps(
+              eighth,
+              _mm_add_ps(_mm_add_ps(_mm_sub_ps(a2, a0), _mm_mul_ps(two, _mm_sub_ps(b2, b0))),
+                         _mm_sub_ps(c2, c0)));
+          _mm_storeu_ps(gx.data() + at + col, dx);
+          _mm_storeu_ps(gy.data() + at + col, dy);
+          _mm_storeu_ps(magnitude.data() + at + col,
+                        _mm_sqrt_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy))));
+        }
+      }
+#endif
+      for (; col < box.width; ++col) {
         const int left = columns[static_cast<std::size_t>(col)];
         const int centre = columns[static_cast<std::size_t>(col + 1)];
         const int right = columns[static_cast<std::size_t>(col + 2)];
@@ -568,23 +595,15 @@ struct BoxGradient {
         magnitude[at + col] = std::sqrt(dx * dx + dy * dy);
       }
     }
-    // Within 2 px (a 5 x 5 square): a running maximum along rows, then along columns.
-    across.assign(size, 0);
-    for (int row = 0; row < box.height; ++row) {
-      const std::size_t at = static_cast<std::size_t>(row) * box.width;
-      for (int col = 0; col < box.width; ++col) {
-        if (in_blob[at + col] == 0) continue;
-        for (int c = std::max(0, col - 2); c <= std::min(box.width - 1, col + 2); ++c) {
-          across[at + c] = 1;
-        }
-      }
-    }
-    for (int row = 0; row < box.height; ++row) {
-      for (int col = 0; col < box.width; ++col) {
-        if (across[static_cast<std::size_t>(row) * box.width + col] == 0) continue;
-        for (int r = std::max(0, row - 2); r <= std::min(box.height - 1, row + 2); ++r) {
-          near[static_cast<std::size_t>(r) * box.width + col] = 1;
-        }
+    // Within 2 px (a 5 x 5 square) of a blob pixel: each run grown by 2 px every way.
+    near.assign(size, 0);
+    for (const Run& run : runs) {
+      const int begin = std::max(0, run.begin - 2 - box.x);
+      const int end = std::min(box.width, run.end + 2 - box.x);
+      for (int r = std::max(0, run.row - 2 - box.y);
+           r <= std::min(box.height - 1, run.row + 2 - box.y); ++r) {
+        std::uint8_t* at = near.data() + static_cast<std::size_t>(r) * box.width;
+        std::fill(at + begin, at + end, std::uint8_t{1});
       }
     }
   }
