@@ -1057,8 +1057,36 @@ bool SilhouetteResiduals(std::span<const calibration::CameraModel* const> camera
     const Eigen::Vector2d projected = cameras[c]->ProjectWithJacobian(centre, &jacobian);
     const Eigen::Matrix2d inverse = (jacobian * jacobian.transpose()).inverse();
     if (!projected.allFinite() || !inverse.allFinite()) return false;
-    for (const Eigen::Vector2d& q : outlines[c]) {
-      const Eigen::Vector2d d = q - projected;
+    const std::vector<Eigen::Vector2d>& outline = outlines[c];
+    std::size_t k = 0;
+#if defined(__SSE2__)
+    // Two points at a time, the same operations as one at a time below (the square roots and
+    // divisions are most of a fit's time).
+    const __m128d px = _mm_set1_pd(projected.x()), py = _mm_set1_pd(projected.y());
+    const __m128d i00 = _mm_set1_pd(inverse(0, 0)), i01 = _mm_set1_pd(inverse(0, 1));
+    const __m128d i10 = _mm_set1_pd(inverse(1, 0)), i11 = _mm_set1_pd(inverse(1, 1));
+    const __m128d radius = _mm_set1_pd(radius_m), offset = _mm_set1_pd(parameters[3]);
+    const __m128d zero = _mm_setzero_pd(), one = _mm_set1_pd(1.0);
+    for (; k + 2 <= outline.size(); k += 2) {
+      const __m128d a = _mm_loadu_pd(outline[k].data()), b = _mm_loadu_pd(outline[k + 1].data());
+      const __m128d dx = _mm_sub_pd(_mm_unpacklo_pd(a, b), px);
+      const __m128d dy = _mm_sub_pd(_mm_unpackhi_pd(a, b), py);
+      const __m128d distance = _mm_sqrt_pd(_mm_add_pd(_mm_mul_pd(dx, dx), _mm_mul_pd(dy, dy)));
+      const __m128d away = _mm_cmpgt_pd(distance, zero);  // else u = (1, 0)
+      const __m128d ux =
+          _mm_or_pd(_mm_and_pd(away, _mm_div_pd(dx, distance)), _mm_andnot_pd(away, one));
+      const __m128d uy = _mm_and_pd(away, _mm_div_pd(dy, distance));
+      const __m128d vx = _mm_add_pd(_mm_mul_pd(i00, ux), _mm_mul_pd(i01, uy));
+      const __m128d vy = _mm_add_pd(_mm_mul_pd(i10, ux), _mm_mul_pd(i11, uy));
+      const __m128d quad = _mm_add_pd(_mm_mul_pd(ux, vx), _mm_mul_pd(uy, vy));
+      const __m128d r =
+          _mm_sub_pd(_mm_sub_pd(distance, _mm_div_pd(radius, _mm_sqrt_pd(quad))), offset);
+      _mm_storeu_pd(residuals->data() + at, r);
+      at += 2;
+    }
+#endif
+    for (; k < outline.size(); ++k) {
+      const Eigen::Vector2d d = outline[k] - projected;
       const double distance = d.norm();
       const Eigen::Vector2d u =
           distance > 0 ? Eigen::Vector2d(d / distance) : Eigen::Vector2d(1, 0);
