@@ -5,6 +5,9 @@
 // excluded). Prints Markdown for RESULTS.md.
 //
 //   bead_bench [repeats=5]
+//   bead_bench --write DIR FRAMES: the same scene as a recording for `chutelab ptv` (cam1.yaml ..
+//     cam3.yaml, camK/NNNNN.png and camK/NNNNN.ppm, uncompressed; each frame its own noise), to
+//     time the whole command with decoding
 #include <omp.h>
 
 #include <algorithm>
@@ -12,6 +15,9 @@
 #include <cstdio>
 #include <cstdlib>
 #include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <string>
 
 #include "bead_scene.h"
 #include "chutelab/ptv/beads.h"
@@ -26,6 +32,25 @@ double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
 }
 
+// Binary PPM (P6): RGB bytes as stored, no compression.
+void WritePpm(const std::string& path, const cv::Mat& bgr) {
+  std::ofstream out(path, std::ios::binary);
+  out << "P6\n" << bgr.cols << " " << bgr.rows << "\n255\n";
+  std::vector<char> row(static_cast<std::size_t>(3 * bgr.cols));
+  for (int y = 0; y < bgr.rows; ++y) {
+    const std::uint8_t* in = bgr.ptr<std::uint8_t>(y);
+    for (int x = 0; x < bgr.cols; ++x) {
+      for (int c = 0; c < 3; ++c)
+        row[static_cast<std::size_t>(3 * x + c)] = static_cast<char>(in[3 * x + 2 - c]);
+    }
+    out.write(row.data(), static_cast<std::streamsize>(row.size()));
+  }
+  if (!out) {
+    std::fprintf(stderr, "cannot write %s\n", path.c_str());
+    std::exit(2);
+  }
+}
+
 struct Frame3D {
   std::vector<ptv::SphereFit> spheres;
   std::vector<Eigen::Vector3d> centroids;
@@ -34,13 +59,37 @@ struct Frame3D {
 }  // namespace
 
 int main(int argc, char** argv) {
-  const int repeats = argc > 1 ? std::atoi(argv[1]) : 5;
+  const bool write = argc > 3 && std::string(argv[1]) == "--write";
+  const int repeats = write ? 0 : argc > 1 ? std::atoi(argv[1]) : 5;
   constexpr double kRadius = 0.5 * ptv::testing::kBeadDiameter;
   double top_z = 0;
   // 1024 x 1024 px at 0.3 m with f = 1700 px sees about 180 mm; the bed fills it.
   const std::vector<synth::Sphere> beads = ptv::testing::PackedBed(0.08, 0.8, 0.095, 2, 11, &top_z);
   const Eigen::Vector3d lo(-0.1, -0.1, 0), hi(0.1, 0.1, top_z + 0.003);
   const ptv::testing::Rig rig = ptv::testing::MakeRig(lo, hi, {1024, 1024}, 0.3, 1700);
+  if (write) {
+    const std::string dir = argv[2];
+    const int count = std::atoi(argv[3]);
+    synth::SceneRenderOptions look = ptv::testing::LabLook();
+    look.supersample = 2;
+    for (int c = 0; c < 3; ++c) {
+      const std::string cam = dir + "/cam" + std::to_string(c + 1);
+      std::filesystem::create_directories(cam);
+      calibration::SaveCameraModel(*rig.models[c], cam + ".yaml");
+    }
+#pragma omp parallel for schedule(dynamic, 1)
+    for (int task = 0; task < 3 * count; ++task) {
+      const int c = task % 3, f = task / 3;
+      const cv::Mat frame =
+          synth::SceneRenderer(rig.truth[c], look).Render(beads, nullptr, 1000 * f + 5 + c);
+      char name[64];
+      std::snprintf(name, sizeof(name), "/cam%d/%05d", c + 1, f);
+      WriteColourImage(dir + name + ".png", frame);
+      WritePpm(dir + name + ".ppm", frame);
+    }
+    std::printf("wrote %d frames of 3 cameras to %s\n", count, dir.c_str());
+    return 0;
+  }
   const auto render_start = Clock::now();
   std::vector<cv::Mat> frames(3);
   std::vector<std::vector<synth::VisibleSphere>> seen(3);
