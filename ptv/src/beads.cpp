@@ -415,7 +415,18 @@ class Blobs {
     const std::size_t previous = row_first_;
     const std::size_t previous_end = raster_.size();
     row_first_ = previous_end;
+#if defined(__SSE2__)
+    const __m128 above = _mm_set1_ps(level);
+#endif
     for (int col = 0; col < cols;) {
+#if defined(__SSE2__)
+      // Most of a frame is below the level: four pixels a test.
+      if (col + 4 <= cols &&
+          _mm_movemask_ps(_mm_cmpgt_ps(_mm_loadu_ps(values + col), above)) == 0) {
+        col += 4;
+        continue;
+      }
+#endif
       if (!(values[col] > level)) {
         ++col;
         continue;
