@@ -708,12 +708,22 @@ void RefineCircle(const std::vector<EdgePoint>& points, const std::vector<int>& 
 // Circles one at a time in a blob's outline points, each by RANSAC over the points no earlier
 // circle took, refined by least squares; those covering min_arc_share of their perimeter are
 // appended to `found` (outline and circle; the blob centroid is the caller's).
+// The circle search's buffers, kept over a frame's blobs (hundreds of calls; their allocations
+// were a tenth of the search's time).
+struct CircleSearch {
+  std::vector<char> used, covered;
+  std::vector<double> xs, ys;
+  std::vector<std::uint8_t> close;
+  std::vector<int> later, later_first, first, neighbours, next, free, inliers, best_members;
+};
+
 std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_lo, double r_hi,
                                 const BeadDetectionOptions& options, std::uint64_t seed,
-                                std::vector<BeadImage>* found) {
+                                CircleSearch* search, std::vector<BeadImage>* found) {
   const double typical_radius = 0.5 * (r_lo + r_hi);
   std::vector<Circle> circles;
-  std::vector<char> used(points.size(), 0);
+  std::vector<char>& used = search->used;
+  used.assign(points.size(), 0);
   cv::RNG rng(seed);
   // A circle needs outline points over min_arc_share of its perimeter, about one a pixel.
   const std::size_t least_points = std::max<std::size_t>(
@@ -727,14 +737,23 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
   // then each pair (i < j) kept once, in order, in `later`.
   const std::size_t n = points.size();
   const double reach2 = 4 * r_hi * r_hi;
-  std::vector<double> xs(n), ys(n);
+  std::vector<double>& xs = search->xs;
+  std::vector<double>& ys = search->ys;
+  xs.resize(n);
+  ys.resize(n);
   for (std::size_t i = 0; i < n; ++i) {
     xs[i] = points[i].at.x();
     ys[i] = points[i].at.y();
   }
-  std::vector<std::uint8_t> close(n);
-  std::vector<int> later;  // each i's j > i: later[later_first[i]] to later[later_first[i + 1]]
-  std::vector<int> later_first(n + 1, 0), first(n + 1, 0);
+  std::vector<std::uint8_t>& close = search->close;
+  close.resize(n);
+  // Each i's j > i: later[later_first[i]] to later[later_first[i + 1]].
+  std::vector<int>& later = search->later;
+  std::vector<int>& later_first = search->later_first;
+  std::vector<int>& first = search->first;
+  later.clear();
+  later_first.assign(n + 1, 0);
+  first.assign(n + 1, 0);
   for (std::size_t i = 0; i < n; ++i) {
     const double x = xs[i], y = ys[i];
     for (std::size_t j = i + 1; j < n; ++j) {
@@ -750,7 +769,10 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
     first[i + 1] += later_first[i + 1] - later_first[i];
   }
   std::partial_sum(first.begin(), first.end(), first.begin());
-  std::vector<int> neighbours(2 * later.size()), next(first.begin(), first.end() - 1);
+  std::vector<int>& neighbours = search->neighbours;
+  std::vector<int>& next = search->next;
+  neighbours.resize(2 * later.size());
+  next.assign(first.begin(), first.end() - 1);
   for (std::size_t i = 0; i < n; ++i) {  // each point's neighbours in increasing order
     for (int k = later_first[i]; k < later_first[i + 1]; ++k) {
       const int j = later[static_cast<std::size_t>(k)];
@@ -763,7 +785,9 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
     return std::span<const int>(neighbours.data() + first[static_cast<std::size_t>(i)],
                                 neighbours.data() + first[static_cast<std::size_t>(i) + 1]);
   };
-  std::vector<int> free, inliers, best_members;
+  std::vector<int>& free = search->free;
+  std::vector<int>& inliers = search->inliers;
+  std::vector<int>& best_members = search->best_members;
   for (int round = 0; round < 8; ++round) {
     free.clear();
     for (std::size_t i = 0; i < points.size(); ++i) {
@@ -825,7 +849,8 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
     // Perimeter covered: sectors of about 2 px that hold an outline point.
     auto arc_share = [&](const Circle& circle) {
       const int sectors = std::clamp(static_cast<int>(M_PI * circle.radius), 8, 64);
-      std::vector<char> covered(static_cast<std::size_t>(sectors), 0);
+      std::vector<char>& covered = search->covered;
+      covered.assign(static_cast<std::size_t>(sectors), 0);
       for (const int i : best_members) {
         const Eigen::Vector2d d = points[static_cast<std::size_t>(i)].at - circle.centre;
         const double turn = (std::atan2(d.y(), d.x()) + M_PI) / (2 * M_PI);
@@ -853,6 +878,7 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
     bead.radius_px = best.radius;
     bead.arc_share = share;
     double sum2 = 0;
+    bead.outline.reserve(best_members.size());
     for (const int i : best_members) {
       const EdgePoint& p = points[static_cast<std::size_t>(i)];
       bead.outline.push_back(p.at);
@@ -976,6 +1002,7 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
 
   lap(&s.edges_s);
 
+  CircleSearch search;
   // Radius range: given, or from a first pass with a wide range over the largest blobs: the median
   // radius of the circles that show most of their outline.
   double r_lo = options.min_radius_px, r_hi = options.max_radius_px;
@@ -991,7 +1018,7 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
     std::vector<BeadImage> trial;
     for (const int label : order) {
       FindCircles(edges[static_cast<std::size_t>(label)], 2, 30, wide,
-                  static_cast<std::uint64_t>(label), &trial);
+                  static_cast<std::uint64_t>(label), &search, &trial);
     }
     std::vector<double> radii;
     for (const BeadImage& bead : trial) radii.push_back(bead.radius_px);
@@ -1009,7 +1036,7 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
     first_bead[static_cast<std::size_t>(label)] = found.size();
     blob_circles[static_cast<std::size_t>(label)] =
         FindCircles(edges[static_cast<std::size_t>(label)], r_lo, r_hi, options,
-                    static_cast<std::uint64_t>(label), &found);
+                    static_cast<std::uint64_t>(label), &search, &found);
     if (blob_circles[static_cast<std::size_t>(label)].empty()) ++s.rejected_blobs;
   }
   lap(&s.circles_s);
