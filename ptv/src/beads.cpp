@@ -916,13 +916,18 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
   }
   const bool tables = bgr.depth() == CV_8U;
   const SignalTables table = SignalTablesOf(colours);
+  // The 8-bit signal in a buffer the thread keeps: a fresh 4 MB image a frame was mapped and
+  // zeroed page by page by the kernel.
+  thread_local cv::Mat signal_buffer;
   cv::Mat signal;
   if (tables) {
-    signal.create(bgr.size(), CV_32F);
+    signal_buffer.create(bgr.size(), CV_32F);
+    signal = signal_buffer;
   } else {
     signal = TracerSignal(bgr, colours);
   }
   std::vector<double> sample;
+  sample.reserve(20001);
   const std::size_t stride = std::max<std::size_t>(1, signal.total() / 20000);
   for (std::size_t i = 0; i < signal.total(); i += stride) {
     const int row = static_cast<int>(i / static_cast<std::size_t>(signal.cols));
