@@ -223,5 +223,12 @@ int main(int argc, char** argv) {
       "(wall)\n",
       repeats, 1e3 * median(signal_s), 1e3 * median(edges_s), 1e3 * median(circles_s),
       1e3 * median(centroids_s), 1e3 * median(match_s), 1e3 * median(fit_s));
+  // On a shared machine the least of the repeats is the steadier figure.
+  auto least = [](const std::vector<double>& v) { return *std::min_element(v.begin(), v.end()); };
+  std::printf(
+      "Least of %d: signal, noise and blobs %.2f | outline points %.2f | circles %.2f | blob "
+      "centroids %.2f; per frame: match %.2f, sphere fits %.2f (wall), CPU %.1f\n",
+      repeats, 1e3 * least(signal_s), 1e3 * least(edges_s), 1e3 * least(circles_s),
+      1e3 * least(centroids_s), 1e3 * least(match_s), 1e3 * least(fit_s), 1e3 * least(cpu_s));
   return 0;
 }

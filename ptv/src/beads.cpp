@@ -336,31 +336,87 @@ float Bilinear(const cv::Mat& image, double x, double y) {
 // pixel's mean of sqrt(depth); two samples inside (at 1 and 2 px) give A and b, hence what the
 // halved pixel reads, 0.5 background + 0.5 A + b (2/3) 0.5^1.5, and the outline is where the
 // profile along the gradient crosses that. Started at the gradient's maximum `at`, twice.
+// The signal at from + t[k] uphill for k < count (Bilinear's values as doubles); two samples at
+// a time (SSE2, Bilinear's operations in its order) where both lie inside the image.
+void Profile(const cv::Mat& signal, const Eigen::Vector2d& from, const Eigen::Vector2d& uphill,
+             const double* t, int count, double* out) {
+  int k = 0;
+#if defined(__SSE2__)
+  const __m128d ex = _mm_set1_pd(from.x()), ey = _mm_set1_pd(from.y());
+  const __m128d ux = _mm_set1_pd(uphill.x()), uy = _mm_set1_pd(uphill.y());
+  const __m128d zero = _mm_setzero_pd(), one = _mm_set1_pd(1.0);
+  const __m128d x_end = _mm_set1_pd(signal.cols - 1), y_end = _mm_set1_pd(signal.rows - 1);
+  for (; k + 2 <= count; k += 2) {
+    const __m128d step = _mm_loadu_pd(t + k);
+    const __m128d x = _mm_add_pd(ex, _mm_mul_pd(step, ux));
+    const __m128d y = _mm_add_pd(ey, _mm_mul_pd(step, uy));
+    const __m128d inside = _mm_and_pd(_mm_and_pd(_mm_cmpge_pd(x, zero), _mm_cmpge_pd(y, zero)),
+                                      _mm_and_pd(_mm_cmplt_pd(x, x_end), _mm_cmplt_pd(y, y_end)));
+    if (_mm_movemask_pd(inside) != 3) {
+      out[k] = Bilinear(signal, from.x() + t[k] * uphill.x(), from.y() + t[k] * uphill.y());
+      out[k + 1] =
+          Bilinear(signal, from.x() + t[k + 1] * uphill.x(), from.y() + t[k + 1] * uphill.y());
+      continue;
+    }
+    const __m128i x0 = _mm_cvttpd_epi32(x), y0 = _mm_cvttpd_epi32(y);
+    const __m128d fx = _mm_sub_pd(x, _mm_cvtepi32_pd(x0)), fy = _mm_sub_pd(y, _mm_cvtepi32_pd(y0));
+    const int xa = _mm_cvtsi128_si32(x0), xb = _mm_cvtsi128_si32(_mm_shuffle_epi32(x0, 1));
+    const int ya = _mm_cvtsi128_si32(y0), yb = _mm_cvtsi128_si32(_mm_shuffle_epi32(y0, 1));
+    const float* top_a = signal.ptr<float>(ya) + xa;
+    const float* bottom_a = signal.ptr<float>(ya + 1) + xa;
+    const float* top_b = signal.ptr<float>(yb) + xb;
+    const float* bottom_b = signal.ptr<float>(yb + 1) + xb;
+    const __m128d t0 = _mm_set_pd(top_b[0], top_a[0]), t1 = _mm_set_pd(top_b[1], top_a[1]);
+    const __m128d b0 = _mm_set_pd(bottom_b[0], bottom_a[0]);
+    const __m128d b1 = _mm_set_pd(bottom_b[1], bottom_a[1]);
+    const __m128d gx = _mm_sub_pd(one, fx), gy = _mm_sub_pd(one, fy);
+    const __m128d top = _mm_add_pd(_mm_mul_pd(gx, t0), _mm_mul_pd(fx, t1));
+    const __m128d bottom = _mm_add_pd(_mm_mul_pd(gx, b0), _mm_mul_pd(fx, b1));
+    const __m128d value = _mm_add_pd(_mm_mul_pd(gy, top), _mm_mul_pd(fy, bottom));
+    _mm_storeu_pd(out + k, _mm_cvtps_pd(_mm_cvtpd_ps(value)));  // as a float, as Bilinear gives
+  }
+#endif
+  for (; k < count; ++k) {
+    out[k] = Bilinear(signal, from.x() + t[k] * uphill.x(), from.y() + t[k] * uphill.y());
+  }
+}
+
+// A lit sphere darkens steeply toward its limb: the surface turns away from the light as
+// sqrt(depth inside the outline), so the pixel the outline halves is darker than half the pixels
+// inside it, and a threshold at half of them, or the gradient's maximum, lands up to 0.7 px
+// inside the outline. Inside, a pixel centred `d` px in from the outline reads A + b m(d), m the
+// pixel's mean of sqrt(depth); two samples inside (at 1 and 2 px) give A and b, hence what the
+// halved pixel reads, 0.5 background + 0.5 A + b (2/3) 0.5^1.5, and the outline is where the
+// profile along the gradient crosses that. Started at the gradient's maximum `at`, twice.
 Eigen::Vector2d OutlineCrossing(const cv::Mat& signal, const Eigen::Vector2d& at,
                                 const Eigen::Vector2d& uphill) {
-  auto value = [&](const Eigen::Vector2d& from, double t) {
-    const Eigen::Vector2d q = from + t * uphill;
-    return static_cast<double>(Bilinear(signal, q.x(), q.y()));
-  };
   auto power = [](double x) { return x * std::sqrt(x); };  // x^1.5
   static const double m1 = (2.0 / 3.0) * (power(1.5) - power(0.5));
   static const double m2 = (2.0 / 3.0) * (power(2.5) - power(1.5));
   static const double m_half = (2.0 / 3.0) * power(0.5);
+  // The samples along the gradient: inside at 1 and 2 px, outside at -1.5, then the steps of the
+  // crossing search, over [-1.5, 1] (first pass) and [-0.5, 0.5] (second).
+  static constexpr std::array<double, 14> kFirst = {1,    2,     -1.5, -1.5, -1.25, -1,   -0.75,
+                                                    -0.5, -0.25, 0,    0.25, 0.5,   0.75, 1};
+  static constexpr std::array<double, 8> kSecond = {1, 2, -1.5, -0.5, -0.25, 0, 0.25, 0.5};
+  std::array<double, 14> samples;
   Eigen::Vector2d edge = at;
   for (int pass = 0; pass < 2; ++pass) {
-    const double s1 = value(edge, 1), s2 = value(edge, 2), outside = value(edge, -1.5);
+    const double* t = pass == 0 ? kFirst.data() : kSecond.data();
+    const int count = pass == 0 ? 14 : 8;
+    Profile(signal, edge, uphill, t, count, samples.data());
+    const double s1 = samples[0], s2 = samples[1], outside = samples[2];
     const double b = std::max(0.0, (s2 - s1) / (m2 - m1));
     const double limb = s1 - b * m1;
     const double level = 0.5 * outside + 0.5 * limb + b * m_half;
-    // The crossing nearest the start, in 0.25 px steps over [-1.5, 1] (the profile is nearly
-    // linear within a step), then within half a pixel of the first answer.
-    const double from = pass == 0 ? -1.5 : -0.5, to = pass == 0 ? 1.0 : 0.5;
+    // The crossing nearest the start, in 0.25 px steps (the profile is nearly linear within a
+    // step), then within half a pixel of the first answer.
     double best = 0, best_distance = 1e9;
-    double previous = value(edge, from) - level;
-    for (double t = from + 0.25; t <= to + 1e-9; t += 0.25) {
-      const double current = value(edge, t) - level;
+    double previous = samples[3] - level;
+    for (int k = 4; k < count; ++k) {
+      const double current = samples[static_cast<std::size_t>(k)] - level;
       if ((previous <= 0 && current > 0) || (previous >= 0 && current < 0)) {
-        const double crossing = t - 0.25 * current / (current - previous);
+        const double crossing = t[k] - 0.25 * current / (current - previous);
         if (std::abs(crossing) < best_distance) {
           best_distance = std::abs(crossing);
           best = crossing;
