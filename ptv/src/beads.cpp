@@ -7,8 +7,12 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <ctime>
 #include <numeric>
 #include <opencv2/imgproc.hpp>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "chutelab/core/error.h"
 
@@ -16,6 +20,13 @@ namespace chutelab::ptv {
 namespace {
 
 constexpr double kDegree = M_PI / 180;
+
+// The calling thread's CPU time (s): stage times that other threads' work does not inflate.
+double ThreadCpuSeconds() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
 
 double Median(std::vector<double> values) {
   if (values.empty()) return 0;
@@ -212,6 +223,26 @@ BeadColours FitBeadColours(std::span<const cv::Mat> frames, const BeadColourOpti
   return fit;
 }
 
+namespace {
+
+// The 8-bit tracer signal by a table per channel (a third of the time of converting to float and
+// transforming): a pixel's signal is table[0][b] + table[1][g] + table[2][r].
+using SignalTables = std::array<std::array<float, 256>, 3>;
+SignalTables SignalTablesOf(const BeadColours& colours) {
+  SignalTables table;
+  for (int c = 0; c < 3; ++c) {
+    for (int v = 0; v < 256; ++v) table[c][v] = static_cast<float>(colours.axis[c] * v);
+  }
+  return table;
+}
+void SignalRow(const SignalTables& table, const std::uint8_t* in, int cols, float* out) {
+  for (int col = 0; col < cols; ++col, in += 3) {
+    out[col] = table[0][in[0]] + table[1][in[1]] + table[2][in[2]];
+  }
+}
+
+}  // namespace
+
 cv::Mat TracerSignal(const cv::Mat& bgr, const BeadColours& colours) {
   if (bgr.channels() != 3 || (bgr.depth() != CV_8U && bgr.depth() != CV_16U)) {
     throw InputError("tracer signal: an 8- or 16-bit colour image is needed");
@@ -226,18 +257,10 @@ cv::Mat TracerSignal(const cv::Mat& bgr, const BeadColours& colours) {
     cv::transform(as_float, signal, weights);
     return signal;
   }
-  // 8-bit: a table per channel (a third of the time of converting to float and transforming).
-  std::array<std::array<float, 256>, 3> table;
-  for (int c = 0; c < 3; ++c) {
-    for (int v = 0; v < 256; ++v) table[c][v] = static_cast<float>(w[c] * v);
-  }
+  const SignalTables table = SignalTablesOf(colours);
   signal.create(bgr.size(), CV_32F);
   for (int row = 0; row < bgr.rows; ++row) {
-    const std::uint8_t* in = bgr.ptr<std::uint8_t>(row);
-    float* out = signal.ptr<float>(row);
-    for (int col = 0; col < bgr.cols; ++col, in += 3) {
-      out[col] = table[0][in[0]] + table[1][in[1]] + table[2][in[2]];
-    }
+    SignalRow(table, bgr.ptr<std::uint8_t>(row), bgr.cols, signal.ptr<float>(row));
   }
   return signal;
 }
@@ -313,31 +336,87 @@ float Bilinear(const cv::Mat& image, double x, double y) {
 // pixel's mean of sqrt(depth); two samples inside (at 1 and 2 px) give A and b, hence what the
 // halved pixel reads, 0.5 background + 0.5 A + b (2/3) 0.5^1.5, and the outline is where the
 // profile along the gradient crosses that. Started at the gradient's maximum `at`, twice.
+// The signal at from + t[k] uphill for k < count (Bilinear's values as doubles); two samples at
+// a time (SSE2, Bilinear's operations in its order) where both lie inside the image.
+void Profile(const cv::Mat& signal, const Eigen::Vector2d& from, const Eigen::Vector2d& uphill,
+             const double* t, int count, double* out) {
+  int k = 0;
+#if defined(__SSE2__)
+  const __m128d ex = _mm_set1_pd(from.x()), ey = _mm_set1_pd(from.y());
+  const __m128d ux = _mm_set1_pd(uphill.x()), uy = _mm_set1_pd(uphill.y());
+  const __m128d zero = _mm_setzero_pd(), one = _mm_set1_pd(1.0);
+  const __m128d x_end = _mm_set1_pd(signal.cols - 1), y_end = _mm_set1_pd(signal.rows - 1);
+  for (; k + 2 <= count; k += 2) {
+    const __m128d step = _mm_loadu_pd(t + k);
+    const __m128d x = _mm_add_pd(ex, _mm_mul_pd(step, ux));
+    const __m128d y = _mm_add_pd(ey, _mm_mul_pd(step, uy));
+    const __m128d inside = _mm_and_pd(_mm_and_pd(_mm_cmpge_pd(x, zero), _mm_cmpge_pd(y, zero)),
+                                      _mm_and_pd(_mm_cmplt_pd(x, x_end), _mm_cmplt_pd(y, y_end)));
+    if (_mm_movemask_pd(inside) != 3) {
+      out[k] = Bilinear(signal, from.x() + t[k] * uphill.x(), from.y() + t[k] * uphill.y());
+      out[k + 1] =
+          Bilinear(signal, from.x() + t[k + 1] * uphill.x(), from.y() + t[k + 1] * uphill.y());
+      continue;
+    }
+    const __m128i x0 = _mm_cvttpd_epi32(x), y0 = _mm_cvttpd_epi32(y);
+    const __m128d fx = _mm_sub_pd(x, _mm_cvtepi32_pd(x0)), fy = _mm_sub_pd(y, _mm_cvtepi32_pd(y0));
+    const int xa = _mm_cvtsi128_si32(x0), xb = _mm_cvtsi128_si32(_mm_shuffle_epi32(x0, 1));
+    const int ya = _mm_cvtsi128_si32(y0), yb = _mm_cvtsi128_si32(_mm_shuffle_epi32(y0, 1));
+    const float* top_a = signal.ptr<float>(ya) + xa;
+    const float* bottom_a = signal.ptr<float>(ya + 1) + xa;
+    const float* top_b = signal.ptr<float>(yb) + xb;
+    const float* bottom_b = signal.ptr<float>(yb + 1) + xb;
+    const __m128d t0 = _mm_set_pd(top_b[0], top_a[0]), t1 = _mm_set_pd(top_b[1], top_a[1]);
+    const __m128d b0 = _mm_set_pd(bottom_b[0], bottom_a[0]);
+    const __m128d b1 = _mm_set_pd(bottom_b[1], bottom_a[1]);
+    const __m128d gx = _mm_sub_pd(one, fx), gy = _mm_sub_pd(one, fy);
+    const __m128d top = _mm_add_pd(_mm_mul_pd(gx, t0), _mm_mul_pd(fx, t1));
+    const __m128d bottom = _mm_add_pd(_mm_mul_pd(gx, b0), _mm_mul_pd(fx, b1));
+    const __m128d value = _mm_add_pd(_mm_mul_pd(gy, top), _mm_mul_pd(fy, bottom));
+    _mm_storeu_pd(out + k, _mm_cvtps_pd(_mm_cvtpd_ps(value)));  // as a float, as Bilinear gives
+  }
+#endif
+  for (; k < count; ++k) {
+    out[k] = Bilinear(signal, from.x() + t[k] * uphill.x(), from.y() + t[k] * uphill.y());
+  }
+}
+
+// A lit sphere darkens steeply toward its limb: the surface turns away from the light as
+// sqrt(depth inside the outline), so the pixel the outline halves is darker than half the pixels
+// inside it, and a threshold at half of them, or the gradient's maximum, lands up to 0.7 px
+// inside the outline. Inside, a pixel centred `d` px in from the outline reads A + b m(d), m the
+// pixel's mean of sqrt(depth); two samples inside (at 1 and 2 px) give A and b, hence what the
+// halved pixel reads, 0.5 background + 0.5 A + b (2/3) 0.5^1.5, and the outline is where the
+// profile along the gradient crosses that. Started at the gradient's maximum `at`, twice.
 Eigen::Vector2d OutlineCrossing(const cv::Mat& signal, const Eigen::Vector2d& at,
                                 const Eigen::Vector2d& uphill) {
-  auto value = [&](const Eigen::Vector2d& from, double t) {
-    const Eigen::Vector2d q = from + t * uphill;
-    return static_cast<double>(Bilinear(signal, q.x(), q.y()));
-  };
   auto power = [](double x) { return x * std::sqrt(x); };  // x^1.5
   static const double m1 = (2.0 / 3.0) * (power(1.5) - power(0.5));
   static const double m2 = (2.0 / 3.0) * (power(2.5) - power(1.5));
   static const double m_half = (2.0 / 3.0) * power(0.5);
+  // The samples along the gradient: inside at 1 and 2 px, outside at -1.5, then the steps of the
+  // crossing search, over [-1.5, 1] (first pass) and [-0.5, 0.5] (second).
+  static constexpr std::array<double, 14> kFirst = {1,    2,     -1.5, -1.5, -1.25, -1,   -0.75,
+                                                    -0.5, -0.25, 0,    0.25, 0.5,   0.75, 1};
+  static constexpr std::array<double, 8> kSecond = {1, 2, -1.5, -0.5, -0.25, 0, 0.25, 0.5};
+  std::array<double, 14> samples;
   Eigen::Vector2d edge = at;
   for (int pass = 0; pass < 2; ++pass) {
-    const double s1 = value(edge, 1), s2 = value(edge, 2), outside = value(edge, -1.5);
+    const double* t = pass == 0 ? kFirst.data() : kSecond.data();
+    const int count = pass == 0 ? 14 : 8;
+    Profile(signal, edge, uphill, t, count, samples.data());
+    const double s1 = samples[0], s2 = samples[1], outside = samples[2];
     const double b = std::max(0.0, (s2 - s1) / (m2 - m1));
     const double limb = s1 - b * m1;
     const double level = 0.5 * outside + 0.5 * limb + b * m_half;
-    // The crossing nearest the start, in 0.25 px steps over [-1.5, 1] (the profile is nearly
-    // linear within a step), then within half a pixel of the first answer.
-    const double from = pass == 0 ? -1.5 : -0.5, to = pass == 0 ? 1.0 : 0.5;
+    // The crossing nearest the start, in 0.25 px steps (the profile is nearly linear within a
+    // step), then within half a pixel of the first answer.
     double best = 0, best_distance = 1e9;
-    double previous = value(edge, from) - level;
-    for (double t = from + 0.25; t <= to + 1e-9; t += 0.25) {
-      const double current = value(edge, t) - level;
+    double previous = samples[3] - level;
+    for (int k = 4; k < count; ++k) {
+      const double current = samples[static_cast<std::size_t>(k)] - level;
       if ((previous <= 0 && current > 0) || (previous >= 0 && current < 0)) {
-        const double crossing = t - 0.25 * current / (current - previous);
+        const double crossing = t[k] - 0.25 * current / (current - previous);
         if (std::abs(crossing) < best_distance) {
           best_distance = std::abs(crossing);
           best = crossing;
@@ -374,14 +453,151 @@ Eigen::Vector3d BilinearBgr(const cv::Mat& bgr, double x, double y) {
   });
 }
 
+// A row's stretch of tracer signal above the blob level: pixels [begin, end) of `row`.
+struct Run {
+  int row = 0, begin = 0, end = 0;
+};
+
+// The blobs of tracer signal (8-connected pixels above a level) as runs, labelled 1..count in
+// the order cv::connectedComponentsWithStats gives them (its 2 x 2 block scans: by the first
+// block, in raster order of blocks, that holds a pixel of the blob), so that the circle search's
+// seeds and the order of the tracer images do not depend on how the blobs were found. Runs need
+// no label image: a frame's blobs cover a few percent of it, and labelling the whole image was
+// most of this step's time.
+class Blobs {
+ public:
+  // Appends `row`'s runs of `values` above `level`; rows come in order, from 0.
+  void AddRow(const float* values, int cols, float level) {
+    const std::size_t previous = row_first_;
+    const std::size_t previous_end = raster_.size();
+    row_first_ = previous_end;
+#if defined(__SSE2__)
+    const __m128 above = _mm_set1_ps(level);
+#endif
+    for (int col = 0; col < cols;) {
+#if defined(__SSE2__)
+      // Most of a frame is below the level: four pixels a test.
+      if (col + 4 <= cols &&
+          _mm_movemask_ps(_mm_cmpgt_ps(_mm_loadu_ps(values + col), above)) == 0) {
+        col += 4;
+        continue;
+      }
+#endif
+      if (!(values[col] > level)) {
+        ++col;
+        continue;
+      }
+      Run run{row_, col, col + 1};
+      while (run.end < cols && values[run.end] > level) ++run.end;
+      col = run.end + 1;
+      raster_.push_back(run);
+      parent_.push_back(static_cast<int>(parent_.size()));
+    }
+    // 8-connected to the previous row's runs that reach a column within one of this run's.
+    std::size_t j = previous;
+    for (std::size_t i = previous_end; i < raster_.size(); ++i) {
+      while (j < previous_end && raster_[j].end < raster_[i].begin) ++j;
+      for (std::size_t k = j; k < previous_end && raster_[k].begin <= raster_[i].end; ++k) {
+        Union(static_cast<int>(i), static_cast<int>(k));
+      }
+    }
+    ++row_;
+  }
+
+  // Labels the blobs once every row is in; `cols` is the image's width.
+  void Finish(int cols) {
+    const int block_cols = (cols + 1) / 2 + 1;
+    std::vector<long> key(raster_.size(), -1);  // per root: the blob's first 2 x 2 block
+    for (std::size_t i = 0; i < raster_.size(); ++i) {
+      const int root = Find(static_cast<int>(i));
+      parent_[i] = root;
+      const long block = static_cast<long>(raster_[i].row / 2) * block_cols + raster_[i].begin / 2;
+      long& k = key[static_cast<std::size_t>(root)];
+      if (k < 0 || block < k) k = block;
+    }
+    std::vector<int> roots;
+    for (std::size_t i = 0; i < raster_.size(); ++i) {
+      if (parent_[i] == static_cast<int>(i)) roots.push_back(static_cast<int>(i));
+    }
+    std::sort(roots.begin(), roots.end(), [&](int a, int b) {
+      return key[static_cast<std::size_t>(a)] < key[static_cast<std::size_t>(b)];
+    });
+    count_ = static_cast<int>(roots.size());
+    std::vector<int> label_of_root(raster_.size(), 0);
+    for (std::size_t n = 0; n < roots.size(); ++n) {
+      label_of_root[static_cast<std::size_t>(roots[n])] = static_cast<int>(n) + 1;
+    }
+    // Each label's runs, in raster order, and its box and area.
+    first_.assign(static_cast<std::size_t>(count_) + 2, 0);
+    for (std::size_t i = 0; i < raster_.size(); ++i) {
+      ++first_[static_cast<std::size_t>(label_of_root[static_cast<std::size_t>(parent_[i])]) + 1];
+    }
+    std::partial_sum(first_.begin(), first_.end(), first_.begin());
+    runs_.resize(raster_.size());
+    std::vector<int> next(first_.begin(), first_.end() - 1);
+    box_.assign(static_cast<std::size_t>(count_) + 1, cv::Rect());
+    area_.assign(static_cast<std::size_t>(count_) + 1, 0);
+    std::vector<cv::Point> low(box_.size(), cv::Point(cols, row_)), high(box_.size());
+    for (std::size_t i = 0; i < raster_.size(); ++i) {
+      const std::size_t label =
+          static_cast<std::size_t>(label_of_root[static_cast<std::size_t>(parent_[i])]);
+      const Run& run = raster_[i];
+      runs_[static_cast<std::size_t>(next[label]++)] = run;
+      area_[label] += run.end - run.begin;
+      low[label] = cv::Point(std::min(low[label].x, run.begin), std::min(low[label].y, run.row));
+      high[label] =
+          cv::Point(std::max(high[label].x, run.end), std::max(high[label].y, run.row + 1));
+    }
+    for (std::size_t label = 1; label < box_.size(); ++label) {
+      box_[label] = cv::Rect(low[label], high[label]);
+    }
+  }
+
+  int count() const { return count_; }
+  const cv::Rect& box(int label) const { return box_[static_cast<std::size_t>(label)]; }
+  int area(int label) const { return area_[static_cast<std::size_t>(label)]; }
+  std::span<const Run> runs(int label) const {
+    return std::span<const Run>(runs_.data() + first_[static_cast<std::size_t>(label)],
+                                runs_.data() + first_[static_cast<std::size_t>(label) + 1]);
+  }
+
+ private:
+  int Find(int i) {
+    while (parent_[static_cast<std::size_t>(i)] != i) {
+      parent_[static_cast<std::size_t>(i)] =
+          parent_[static_cast<std::size_t>(parent_[static_cast<std::size_t>(i)])];
+      i = parent_[static_cast<std::size_t>(i)];
+    }
+    return i;
+  }
+  void Union(int a, int b) {
+    a = Find(a);
+    b = Find(b);
+    if (a < b) parent_[static_cast<std::size_t>(b)] = a;
+    if (b < a) parent_[static_cast<std::size_t>(a)] = b;
+  }
+
+  int row_ = 0;
+  std::size_t row_first_ = 0;  // the previous row's first run in raster_
+  std::vector<Run> raster_;    // every run, in raster order
+  std::vector<int> parent_;    // union-find over raster_
+  int count_ = 0;
+  std::vector<Run> runs_;  // by label
+  std::vector<int> first_;
+  std::vector<cv::Rect> box_;
+  std::vector<int> area_;
+};
+
 // The signal's gradient (Sobel / 8; pixels outside the box are used, the image's border
 // replicated) and its magnitude over a blob's box, and the box's pixels within 2 px of the blob.
 // Written out rather than through cv::Sobel and cv::dilate: a frame has hundreds of small boxes,
-// and the calls' own cost (allocation, dispatch) was most of this step's.
+// and the calls' own cost (allocation, dispatch) was most of this step's. Four pixels at a time
+// (SSE2, the same operations in the same order as one at a time) where the box's columns need
+// no border.
 struct BoxGradient {
   int width = 0;
   std::vector<float> gx, gy, magnitude;
-  std::vector<std::uint8_t> near, in_blob, across;
+  std::vector<std::uint8_t> near;
   std::vector<int> columns;
 
   template <class T>
@@ -389,26 +605,51 @@ struct BoxGradient {
     return plane.data() + static_cast<std::size_t>(row) * static_cast<std::size_t>(width);
   }
 
-  void Compute(const cv::Mat& signal, const cv::Mat& labels, int label, const cv::Rect& box) {
+  void Compute(const cv::Mat& signal, std::span<const Run> runs, const cv::Rect& box) {
     width = box.width;
     const std::size_t size = static_cast<std::size_t>(box.width) * box.height;
     gx.resize(size);
     gy.resize(size);
     magnitude.resize(size);
-    near.assign(size, 0);
-    in_blob.resize(size);
     columns.resize(static_cast<std::size_t>(box.width) + 2);
     for (int col = -1; col <= box.width; ++col) {
       columns[static_cast<std::size_t>(col + 1)] = std::clamp(box.x + col, 0, signal.cols - 1);
     }
+    // Columns box.x - 1 .. box.x + box.width inside the image: four at a time up to there.
+    const bool inside = box.x >= 1 && box.x + box.width + 1 <= signal.cols;
     for (int row = 0; row < box.height; ++row) {
       const int y = box.y + row;
       const float* r0 = signal.ptr<float>(std::max(y - 1, 0));
       const float* r1 = signal.ptr<float>(y);
       const float* r2 = signal.ptr<float>(std::min(y + 1, signal.rows - 1));
-      const int* l = labels.ptr<int>(y);
       const std::size_t at = static_cast<std::size_t>(row) * box.width;
-      for (int col = 0; col < box.width; ++col) {
+      int col = 0;
+#if defined(__SSE2__)
+      if (inside) {
+        const __m128 eighth = _mm_set1_ps(0.125f), two = _mm_set1_ps(2.0f);
+        for (; col + 4 <= box.width; col += 4) {
+          const int x = box.x + col;
+          const __m128 a0 = _mm_loadu_ps(r0 + x - 1), b0 = _mm_loadu_ps(r0 + x),
+                       c0 = _mm_loadu_ps(r0 + x + 1);
+          const __m128 a1 = _mm_loadu_ps(r1 + x - 1), c1 = _mm_loadu_ps(r1 + x + 1);
+          const __m128 a2 = _mm_loadu_ps(r2 + x - 1), b2 = _mm_loadu_ps(r2 + x),
+                       c2 = _mm_loadu_ps(r2 + x + 1);
+          const __m128 dx = _mm_mul_ps(
+              eighth,
+              _mm_add_ps(_mm_add_ps(_mm_sub_ps(c0, a0), _mm_mul_ps(two, _mm_sub_ps(c1, a1))),
+                         _mm_sub_ps(c2, a2)));
+          const __m128 dy = _mm_mul_ps(
+              eighth,
+              _mm_add_ps(_mm_add_ps(_mm_sub_ps(a2, a0), _mm_mul_ps(two, _mm_sub_ps(b2, b0))),
+                         _mm_sub_ps(c2, c0)));
+          _mm_storeu_ps(gx.data() + at + col, dx);
+          _mm_storeu_ps(gy.data() + at + col, dy);
+          _mm_storeu_ps(magnitude.data() + at + col,
+                        _mm_sqrt_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy))));
+        }
+      }
+#endif
+      for (; col < box.width; ++col) {
         const int left = columns[static_cast<std::size_t>(col)];
         const int centre = columns[static_cast<std::size_t>(col + 1)];
         const int right = columns[static_cast<std::size_t>(col + 2)];
@@ -419,26 +660,17 @@ struct BoxGradient {
         gx[at + col] = dx;
         gy[at + col] = dy;
         magnitude[at + col] = std::sqrt(dx * dx + dy * dy);
-        in_blob[at + col] = l[centre] == label ? 1 : 0;
       }
     }
-    // Within 2 px (a 5 x 5 square): a running maximum along rows, then along columns.
-    across.assign(size, 0);
-    for (int row = 0; row < box.height; ++row) {
-      const std::size_t at = static_cast<std::size_t>(row) * box.width;
-      for (int col = 0; col < box.width; ++col) {
-        if (in_blob[at + col] == 0) continue;
-        for (int c = std::max(0, col - 2); c <= std::min(box.width - 1, col + 2); ++c) {
-          across[at + c] = 1;
-        }
-      }
-    }
-    for (int row = 0; row < box.height; ++row) {
-      for (int col = 0; col < box.width; ++col) {
-        if (across[static_cast<std::size_t>(row) * box.width + col] == 0) continue;
-        for (int r = std::max(0, row - 2); r <= std::min(box.height - 1, row + 2); ++r) {
-          near[static_cast<std::size_t>(r) * box.width + col] = 1;
-        }
+    // Within 2 px (a 5 x 5 square) of a blob pixel: each run grown by 2 px every way.
+    near.assign(size, 0);
+    for (const Run& run : runs) {
+      const int begin = std::max(0, run.begin - 2 - box.x);
+      const int end = std::min(box.width, run.end + 2 - box.x);
+      for (int r = std::max(0, run.row - 2 - box.y);
+           r <= std::min(box.height - 1, run.row + 2 - box.y); ++r) {
+        std::uint8_t* at = near.data() + static_cast<std::size_t>(r) * box.width;
+        std::fill(at + begin, at + end, std::uint8_t{1});
       }
     }
   }
@@ -462,13 +694,31 @@ bool CircleThrough(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eig
   return true;
 }
 
-// An outline point of the circle: on it, and brighter toward its centre.
-bool OnCircle(const EdgePoint& p, const Circle& circle, double tolerance) {
-  const Eigen::Vector2d inward = circle.centre - p.at;
-  const double distance = inward.norm();
-  if (std::abs(distance - circle.radius) > tolerance || distance <= 0) return false;
-  return p.uphill.dot(inward) > 0.7 * distance;
-}
+// An outline point of the circle: on it (within `tolerance`), and brighter toward its centre.
+// Most points tested lie well off the band: their squared distance against the band's squared
+// edges, widened by a billionth, rejects them without the square root, with the same answer.
+class OnCircle {
+ public:
+  OnCircle(const Circle& circle, double tolerance)
+      : circle_(circle),
+        tolerance_(tolerance),
+        outer2_(Square((circle.radius + tolerance) * (1 + 1e-9))),
+        inner2_(circle.radius > tolerance ? Square((circle.radius - tolerance) * (1 - 1e-9)) : 0) {}
+
+  bool operator()(const EdgePoint& p) const {
+    const Eigen::Vector2d inward = circle_.centre - p.at;
+    const double distance2 = inward.squaredNorm();
+    if (distance2 > outer2_ || distance2 < inner2_) return false;
+    const double distance = std::sqrt(distance2);
+    if (std::abs(distance - circle_.radius) > tolerance_ || distance <= 0) return false;
+    return p.uphill.dot(inward) > 0.7 * distance;
+  }
+
+ private:
+  static double Square(double x) { return x * x; }
+  Circle circle_;
+  double tolerance_, outer2_, inner2_;
+};
 
 // Geometric least squares (Gauss-Newton on centre and radius), from `circle`.
 // `fixed_radius`: the centre only (a short arc fixes a centre well at a known radius, and a
@@ -476,16 +726,28 @@ bool OnCircle(const EdgePoint& p, const Circle& circle, double tolerance) {
 void RefineCircle(const std::vector<EdgePoint>& points, const std::vector<int>& members,
                   Circle* circle, bool fixed_radius = false) {
   for (int iteration = 0; iteration < 10; ++iteration) {
-    Eigen::Matrix3d normal = Eigen::Matrix3d::Zero();
+    // Each point's row of the Jacobian is (ux, uy, -1): the normal equations' sums entry by
+    // entry, the symmetric ones once.
+    double xx = 0, xy = 0, x1 = 0, yy = 0, y1 = 0, ones = 0;
     Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
     for (const int m : members) {
       const Eigen::Vector2d d = points[static_cast<std::size_t>(m)].at - circle->centre;
       const double distance = d.norm();
       if (distance <= 0) continue;
-      const Eigen::Vector3d row(-d.x() / distance, -d.y() / distance, -1);
-      normal += row * row.transpose();
-      rhs -= row * (distance - circle->radius);
+      const double ux = -d.x() / distance, uy = -d.y() / distance;
+      const double residual = distance - circle->radius;
+      xx += ux * ux;
+      xy += ux * uy;
+      x1 -= ux;
+      yy += uy * uy;
+      y1 -= uy;
+      ones += 1;
+      rhs.x() -= ux * residual;
+      rhs.y() -= uy * residual;
+      rhs.z() += residual;
     }
+    Eigen::Matrix3d normal;
+    normal << xx, xy, x1, xy, yy, y1, x1, y1, ones;
     Eigen::Vector3d step = Eigen::Vector3d::Zero();
     if (fixed_radius) {
       step.head<2>() = normal.topLeftCorner<2, 2>().ldlt().solve(rhs.head<2>());
@@ -502,12 +764,22 @@ void RefineCircle(const std::vector<EdgePoint>& points, const std::vector<int>& 
 // Circles one at a time in a blob's outline points, each by RANSAC over the points no earlier
 // circle took, refined by least squares; those covering min_arc_share of their perimeter are
 // appended to `found` (outline and circle; the blob centroid is the caller's).
+// The circle search's buffers, kept over a frame's blobs (hundreds of calls; their allocations
+// were a tenth of the search's time).
+struct CircleSearch {
+  std::vector<char> used, covered;
+  std::vector<double> xs, ys;
+  std::vector<std::uint8_t> close;
+  std::vector<int> later, later_first, first, neighbours, next, free, inliers, best_members;
+};
+
 std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_lo, double r_hi,
                                 const BeadDetectionOptions& options, std::uint64_t seed,
-                                std::vector<BeadImage>* found) {
+                                CircleSearch* search, std::vector<BeadImage>* found) {
   const double typical_radius = 0.5 * (r_lo + r_hi);
   std::vector<Circle> circles;
-  std::vector<char> used(points.size(), 0);
+  std::vector<char>& used = search->used;
+  used.assign(points.size(), 0);
   cv::RNG rng(seed);
   // A circle needs outline points over min_arc_share of its perimeter, about one a pixel.
   const std::size_t least_points = std::max<std::size_t>(
@@ -517,28 +789,61 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
   // neighbours[first[i + 1]]): samples are drawn among them (in a cluster of touching tracers
   // three points drawn anywhere rarely share one outline), and a circle through a point has its
   // outline points among them.
-  std::vector<std::pair<int, int>> pairs;  // i < j, in order
-  std::vector<int> first(points.size() + 1, 0);
-  for (std::size_t i = 0; i < points.size(); ++i) {
-    for (std::size_t j = i + 1; j < points.size(); ++j) {
-      if ((points[i].at - points[j].at).squaredNorm() < 4 * r_hi * r_hi) {
-        pairs.emplace_back(static_cast<int>(i), static_cast<int>(j));
-        ++first[i + 1];
-        ++first[j + 1];
-      }
+  // The pair test a row at a time over the coordinates apart (a loop the compiler vectorises),
+  // then each pair (i < j) kept once, in order, in `later`.
+  const std::size_t n = points.size();
+  const double reach2 = 4 * r_hi * r_hi;
+  std::vector<double>& xs = search->xs;
+  std::vector<double>& ys = search->ys;
+  xs.resize(n);
+  ys.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    xs[i] = points[i].at.x();
+    ys[i] = points[i].at.y();
+  }
+  std::vector<std::uint8_t>& close = search->close;
+  close.resize(n);
+  // Each i's j > i: later[later_first[i]] to later[later_first[i + 1]].
+  std::vector<int>& later = search->later;
+  std::vector<int>& later_first = search->later_first;
+  std::vector<int>& first = search->first;
+  later.clear();
+  later_first.assign(n + 1, 0);
+  first.assign(n + 1, 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    const double x = xs[i], y = ys[i];
+    for (std::size_t j = i + 1; j < n; ++j) {
+      const double dx = x - xs[j], dy = y - ys[j];
+      close[j] = dx * dx + dy * dy < reach2 ? 1 : 0;
     }
+    for (std::size_t j = i + 1; j < n; ++j) {
+      if (close[j] == 0) continue;
+      later.push_back(static_cast<int>(j));
+      ++first[j + 1];
+    }
+    later_first[i + 1] = static_cast<int>(later.size());
+    first[i + 1] += later_first[i + 1] - later_first[i];
   }
   std::partial_sum(first.begin(), first.end(), first.begin());
-  std::vector<int> neighbours(2 * pairs.size()), next(first.begin(), first.end() - 1);
-  for (const auto& [i, j] : pairs) {  // each point's neighbours in increasing order
-    neighbours[static_cast<std::size_t>(next[static_cast<std::size_t>(i)]++)] = j;
-    neighbours[static_cast<std::size_t>(next[static_cast<std::size_t>(j)]++)] = i;
+  std::vector<int>& neighbours = search->neighbours;
+  std::vector<int>& next = search->next;
+  neighbours.resize(2 * later.size());
+  next.assign(first.begin(), first.end() - 1);
+  for (std::size_t i = 0; i < n; ++i) {  // each point's neighbours in increasing order
+    for (int k = later_first[i]; k < later_first[i + 1]; ++k) {
+      const int j = later[static_cast<std::size_t>(k)];
+      neighbours[static_cast<std::size_t>(next[i]++)] = j;
+      neighbours[static_cast<std::size_t>(next[static_cast<std::size_t>(j)]++)] =
+          static_cast<int>(i);
+    }
   }
   auto around_of = [&](int i) {
     return std::span<const int>(neighbours.data() + first[static_cast<std::size_t>(i)],
                                 neighbours.data() + first[static_cast<std::size_t>(i) + 1]);
   };
-  std::vector<int> free, inliers, best_members;
+  std::vector<int>& free = search->free;
+  std::vector<int>& inliers = search->inliers;
+  std::vector<int>& best_members = search->best_members;
   for (int round = 0; round < 8; ++round) {
     free.clear();
     for (std::size_t i = 0; i < points.size(); ++i) {
@@ -563,9 +868,8 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
       Circle circle;
       if (!CircleThrough(points[a].at, points[b].at, points[c].at, &circle)) continue;
       if (circle.radius < r_lo || circle.radius > r_hi) continue;
-      if (!OnCircle(points[a], circle, options.inlier_px) ||
-          !OnCircle(points[b], circle, options.inlier_px) ||
-          !OnCircle(points[c], circle, options.inlier_px)) {
+      const OnCircle on_circle(circle, options.inlier_px);
+      if (!on_circle(points[a]) || !on_circle(points[b]) || !on_circle(points[c])) {
         continue;
       }
       inliers.assign(1, a);
@@ -573,7 +877,7 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
       for (const int i : around) {
         if (used[static_cast<std::size_t>(i)]) continue;
         ++free_around;
-        if (OnCircle(points[static_cast<std::size_t>(i)], circle, options.inlier_px)) {
+        if (on_circle(points[static_cast<std::size_t>(i)])) {
           inliers.push_back(i);
         }
       }
@@ -590,8 +894,9 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
     for (int pass = 0; pass < 2; ++pass) {
       RefineCircle(points, best_members, &best);
       best_members.clear();
+      const OnCircle on_best(best, options.inlier_px);
       for (const int i : free) {
-        if (OnCircle(points[static_cast<std::size_t>(i)], best, options.inlier_px)) {
+        if (on_best(points[static_cast<std::size_t>(i)])) {
           best_members.push_back(i);
         }
       }
@@ -600,7 +905,8 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
     // Perimeter covered: sectors of about 2 px that hold an outline point.
     auto arc_share = [&](const Circle& circle) {
       const int sectors = std::clamp(static_cast<int>(M_PI * circle.radius), 8, 64);
-      std::vector<char> covered(static_cast<std::size_t>(sectors), 0);
+      std::vector<char>& covered = search->covered;
+      covered.assign(static_cast<std::size_t>(sectors), 0);
       for (const int i : best_members) {
         const Eigen::Vector2d d = points[static_cast<std::size_t>(i)].at - circle.centre;
         const double turn = (std::atan2(d.y(), d.x()) + M_PI) / (2 * M_PI);
@@ -628,6 +934,7 @@ std::vector<Circle> FindCircles(const std::vector<EdgePoint>& points, double r_l
     bead.radius_px = best.radius;
     bead.arc_share = share;
     double sum2 = 0;
+    bead.outline.reserve(best_members.size());
     for (const int i : best_members) {
       const EdgePoint& p = points[static_cast<std::size_t>(i)];
       bead.outline.push_back(p.at);
@@ -647,24 +954,62 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
   std::string why;
   if (!options.IsValid(&why)) throw InputError("tracer beads: " + why);
   if (bgr.empty()) throw InputError("tracer beads: empty image");
-  const cv::Mat signal = TracerSignal(bgr, colours);
   BeadDetectionStats local;
   BeadDetectionStats& s = stats != nullptr ? *stats : local;
   s = BeadDetectionStats();
+  double clock = ThreadCpuSeconds();
+  // Adds the CPU time since the last call to `stage`.
+  const auto lap = [&clock](double* stage) {
+    const double now = ThreadCpuSeconds();
+    *stage += now - clock;
+    clock = now;
+  };
   // Noise: the robust spread of the signal over the frame, where bulk beads dominate; never
-  // below a tenth of a count (a quantised, noise-free frame has a zero spread).
+  // below a tenth of a count (a quantised, noise-free frame has a zero spread). 8-bit frames: the
+  // sampled pixels' signal first, then the signal and its blobs in one pass over the frame.
+  if (bgr.channels() != 3 || (bgr.depth() != CV_8U && bgr.depth() != CV_16U)) {
+    throw InputError("tracer signal: an 8- or 16-bit colour image is needed");
+  }
+  const bool tables = bgr.depth() == CV_8U;
+  const SignalTables table = SignalTablesOf(colours);
+  // The 8-bit signal in a buffer the thread keeps: a fresh 4 MB image a frame was mapped and
+  // zeroed page by page by the kernel.
+  thread_local cv::Mat signal_buffer;
+  cv::Mat signal;
+  if (tables) {
+    signal_buffer.create(bgr.size(), CV_32F);
+    signal = signal_buffer;
+  } else {
+    signal = TracerSignal(bgr, colours);
+  }
   std::vector<double> sample;
+  sample.reserve(20001);
   const std::size_t stride = std::max<std::size_t>(1, signal.total() / 20000);
   for (std::size_t i = 0; i < signal.total(); i += stride) {
-    sample.push_back(signal.at<float>(static_cast<int>(i)));
+    const int row = static_cast<int>(i / static_cast<std::size_t>(signal.cols));
+    const int col = static_cast<int>(i % static_cast<std::size_t>(signal.cols));
+    float value = 0;
+    if (tables) {
+      SignalRow(table, bgr.ptr<std::uint8_t>(row) + 3 * col, 1, &value);
+    } else {
+      value = signal.at<float>(row, col);
+    }
+    sample.push_back(value);
   }
   s.noise = std::max(0.1, MedianAndSigma(std::move(sample)).second);
 
-  cv::Mat blob_mask = signal > options.blob_snr * s.noise;
-  cv::Mat labels, blob_stats, centroids;
-  const int label_count =
-      cv::connectedComponentsWithStats(blob_mask, labels, blob_stats, centroids, 8, CV_32S);
+  // As `signal > blob_snr * noise` compares: against the level as a float.
+  const float blob_level = static_cast<float>(options.blob_snr * s.noise);
+  Blobs blobs;
+  for (int row = 0; row < signal.rows; ++row) {
+    float* values = signal.ptr<float>(row);
+    if (tables) SignalRow(table, bgr.ptr<std::uint8_t>(row), bgr.cols, values);
+    blobs.AddRow(values, signal.cols, blob_level);
+  }
+  blobs.Finish(signal.cols);
+  const int label_count = blobs.count() + 1;
   s.blobs = label_count - 1;
+  lap(&s.signal_s);
   if (s.blobs == 0) return {};
 
   // Sub-pixel outline points: maxima of the gradient magnitude along the gradient (Devernay's
@@ -674,12 +1019,11 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
   std::vector<std::vector<EdgePoint>> edges(static_cast<std::size_t>(label_count));
   BoxGradient box_gradient;
   for (int label = 1; label < label_count; ++label) {
-    const cv::Rect box = cv::Rect(blob_stats.at<int>(label, cv::CC_STAT_LEFT) - 4,
-                                  blob_stats.at<int>(label, cv::CC_STAT_TOP) - 4,
-                                  blob_stats.at<int>(label, cv::CC_STAT_WIDTH) + 8,
-                                  blob_stats.at<int>(label, cv::CC_STAT_HEIGHT) + 8) &
-                         cv::Rect(0, 0, signal.cols, signal.rows);
-    box_gradient.Compute(signal, labels, label, box);
+    const cv::Rect& blob_box = blobs.box(label);
+    const cv::Rect box =
+        cv::Rect(blob_box.x - 4, blob_box.y - 4, blob_box.width + 8, blob_box.height + 8) &
+        cv::Rect(0, 0, signal.cols, signal.rows);
+    box_gradient.Compute(signal, blobs.runs(label), box);
     for (int row = 1; row + 1 < box.height; ++row) {
       const float* m = box_gradient.Row(box_gradient.magnitude, row);
       const float* up = box_gradient.Row(box_gradient.magnitude, row - 1);
@@ -717,6 +1061,9 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
     }
   }
 
+  lap(&s.edges_s);
+
+  CircleSearch search;
   // Radius range: given, or from a first pass with a wide range over the largest blobs: the median
   // radius of the circles that show most of their outline.
   double r_lo = options.min_radius_px, r_hi = options.max_radius_px;
@@ -724,16 +1071,15 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
   if (r_hi <= 0) {
     std::vector<int> order(static_cast<std::size_t>(label_count - 1));
     std::iota(order.begin(), order.end(), 1);
-    std::sort(order.begin(), order.end(), [&](int a, int b) {
-      return blob_stats.at<int>(a, cv::CC_STAT_AREA) > blob_stats.at<int>(b, cv::CC_STAT_AREA);
-    });
+    std::sort(order.begin(), order.end(),
+              [&](int a, int b) { return blobs.area(a) > blobs.area(b); });
     order.resize(std::min<std::size_t>(order.size(), 40));
     BeadDetectionOptions wide = options;
     wide.min_arc_share = std::max(options.min_arc_share, 0.6);
     std::vector<BeadImage> trial;
     for (const int label : order) {
       FindCircles(edges[static_cast<std::size_t>(label)], 2, 30, wide,
-                  static_cast<std::uint64_t>(label), &trial);
+                  static_cast<std::uint64_t>(label), &search, &trial);
     }
     std::vector<double> radii;
     for (const BeadImage& bead : trial) radii.push_back(bead.radius_px);
@@ -744,27 +1090,29 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
   }
 
   std::vector<BeadImage> found;
+  // Each blob's circles, found[first[label]] onward.
+  std::vector<std::vector<Circle>> blob_circles(static_cast<std::size_t>(label_count));
+  std::vector<std::size_t> first_bead(static_cast<std::size_t>(label_count), 0);
   for (int label = 1; label < label_count; ++label) {
-    std::vector<Circle> circles = FindCircles(edges[static_cast<std::size_t>(label)], r_lo, r_hi,
-                                              options, static_cast<std::uint64_t>(label), &found);
-    if (circles.empty()) {
-      ++s.rejected_blobs;
-      continue;
-    }
+    first_bead[static_cast<std::size_t>(label)] = found.size();
+    blob_circles[static_cast<std::size_t>(label)] =
+        FindCircles(edges[static_cast<std::size_t>(label)], r_lo, r_hi, options,
+                    static_cast<std::uint64_t>(label), &search, &found);
+    if (blob_circles[static_cast<std::size_t>(label)].empty()) ++s.rejected_blobs;
+  }
+  lap(&s.circles_s);
+  for (int label = 1; label < label_count; ++label) {
+    const std::vector<Circle>& circles = blob_circles[static_cast<std::size_t>(label)];
+    if (circles.empty()) continue;
     // Each blob pixel goes to the circle it lies deepest in; the signal-weighted centroid of a
     // circle's pixels is the blob estimate.
-    const std::size_t first = found.size() - circles.size();
+    const std::size_t first = first_bead[static_cast<std::size_t>(label)];
     std::vector<Eigen::Vector3d> moments(circles.size(), Eigen::Vector3d::Zero());
     std::vector<float> peaks(circles.size(), 0);
-    const int x0 = blob_stats.at<int>(label, cv::CC_STAT_LEFT);
-    const int y0 = blob_stats.at<int>(label, cv::CC_STAT_TOP);
-    const int w = blob_stats.at<int>(label, cv::CC_STAT_WIDTH);
-    const int h = blob_stats.at<int>(label, cv::CC_STAT_HEIGHT);
-    for (int row = y0; row < y0 + h; ++row) {
-      const int* l = labels.ptr<int>(row);
+    for (const Run& run : blobs.runs(label)) {
+      const int row = run.row;
       const float* value = signal.ptr<float>(row);
-      for (int col = x0; col < x0 + w; ++col) {
-        if (l[col] != label) continue;
+      for (int col = run.begin; col < run.end; ++col) {
         std::size_t nearest = 0;
         double depth = -1e300;
         for (std::size_t k = 0; k < circles.size() && circles.size() > 1; ++k) {
@@ -786,6 +1134,7 @@ std::vector<BeadImage> DetectTracerBeads(const cv::Mat& bgr, const BeadColours& 
           moments[k].z() > 0 ? Eigen::Vector2d(moments[k].head<2>() / moments[k].z()) : bead.centre;
     }
   }
+  lap(&s.centroids_s);
   return found;
 }
 
@@ -807,8 +1156,36 @@ bool SilhouetteResiduals(std::span<const calibration::CameraModel* const> camera
     const Eigen::Vector2d projected = cameras[c]->ProjectWithJacobian(centre, &jacobian);
     const Eigen::Matrix2d inverse = (jacobian * jacobian.transpose()).inverse();
     if (!projected.allFinite() || !inverse.allFinite()) return false;
-    for (const Eigen::Vector2d& q : outlines[c]) {
-      const Eigen::Vector2d d = q - projected;
+    const std::vector<Eigen::Vector2d>& outline = outlines[c];
+    std::size_t k = 0;
+#if defined(__SSE2__)
+    // Two points at a time, the same operations as one at a time below (the square roots and
+    // divisions are most of a fit's time).
+    const __m128d px = _mm_set1_pd(projected.x()), py = _mm_set1_pd(projected.y());
+    const __m128d i00 = _mm_set1_pd(inverse(0, 0)), i01 = _mm_set1_pd(inverse(0, 1));
+    const __m128d i10 = _mm_set1_pd(inverse(1, 0)), i11 = _mm_set1_pd(inverse(1, 1));
+    const __m128d radius = _mm_set1_pd(radius_m), offset = _mm_set1_pd(parameters[3]);
+    const __m128d zero = _mm_setzero_pd(), one = _mm_set1_pd(1.0);
+    for (; k + 2 <= outline.size(); k += 2) {
+      const __m128d a = _mm_loadu_pd(outline[k].data()), b = _mm_loadu_pd(outline[k + 1].data());
+      const __m128d dx = _mm_sub_pd(_mm_unpacklo_pd(a, b), px);
+      const __m128d dy = _mm_sub_pd(_mm_unpackhi_pd(a, b), py);
+      const __m128d distance = _mm_sqrt_pd(_mm_add_pd(_mm_mul_pd(dx, dx), _mm_mul_pd(dy, dy)));
+      const __m128d away = _mm_cmpgt_pd(distance, zero);  // else u = (1, 0)
+      const __m128d ux =
+          _mm_or_pd(_mm_and_pd(away, _mm_div_pd(dx, distance)), _mm_andnot_pd(away, one));
+      const __m128d uy = _mm_and_pd(away, _mm_div_pd(dy, distance));
+      const __m128d vx = _mm_add_pd(_mm_mul_pd(i00, ux), _mm_mul_pd(i01, uy));
+      const __m128d vy = _mm_add_pd(_mm_mul_pd(i10, ux), _mm_mul_pd(i11, uy));
+      const __m128d quad = _mm_add_pd(_mm_mul_pd(ux, vx), _mm_mul_pd(uy, vy));
+      const __m128d r =
+          _mm_sub_pd(_mm_sub_pd(distance, _mm_div_pd(radius, _mm_sqrt_pd(quad))), offset);
+      _mm_storeu_pd(residuals->data() + at, r);
+      at += 2;
+    }
+#endif
+    for (; k < outline.size(); ++k) {
+      const Eigen::Vector2d d = outline[k] - projected;
       const double distance = d.norm();
       const Eigen::Vector2d u =
           distance > 0 ? Eigen::Vector2d(d / distance) : Eigen::Vector2d(1, 0);
