@@ -68,8 +68,9 @@ def tracks(ids, frames, world):
                            world[:, 1], world[:, 2], dt_s=5e-4)
 
 
-def score(work, bed):
-    """beads_paper_score.score_bed on a BedHeight held in memory."""
+def band_errors(work, bed):
+    """beads_paper_score.score_bed on a BedHeight held in memory: the band's mean error and RMS
+    (mm) against the DEM and the z cells scored (NaN, NaN, 0 when none is)."""
     with h5py.File(f"{work}/run.h5", "r") as f:
         fz, fx = np.asarray(f["fields/z"]), np.asarray(f["fields/x"])
         dem_height = np.asarray(f["fields/bed_height"])
@@ -82,8 +83,15 @@ def score(work, bed):
     dem = beads_paper_score.band_profile(fx, dem_height, ok, o["band_centre_m"], o["band_width_m"])
     at = np.interp(np.asarray(bed.z), fz, dem)
     use = np.isfinite(profile) & np.isfinite(at)
+    if not use.any():
+        return np.nan, np.nan, 0
     error = 1e3 * (profile[use] - at[use])
-    return f"{error.mean():+.2f} / {np.sqrt(np.mean(error**2)):.2f} ({use.sum()})"
+    return error.mean(), np.sqrt(np.mean(error**2)), int(use.sum())
+
+
+def score(work, bed):
+    mean, rms, cells = band_errors(work, bed)
+    return f"{mean:+.2f} / {rms:.2f} ({cells})"
 
 
 def main():

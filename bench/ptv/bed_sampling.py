@@ -38,20 +38,16 @@ WINDOW = 200       # frames: issue 29's bound case (0.1 s at 2000 fps)
 DEPTHS = np.array([-6, -4, -3, -2.5, -2, -1.5, -1, -0.5, 0, 0.5, 1, 2, 4])  # mm, centre - surface
 
 
-OVERRIDES = {}
+OVERRIDES = {}  # --set KEY=VALUE
 
 
-def options():
-    return {**budget.options(), **OVERRIDES}
+def options(**more):
+    return {**budget.options(), **OVERRIDES, **more}
 
 
-def band_error(work, tracks):
-    """Band mean error and RMS (mm) of `bedheight` on these tracks, or NaN."""
-    text = budget.score(work, chutelab.bed_height(tracks, **options()))  # "mean / rms (cells)"
-    if "nan" in text:
-        return np.nan, np.nan
-    mean, rms = text.split(" (")[0].split(" / ")
-    return float(mean), float(rms)
+def band_error(work, tracks, **more):
+    """Band mean error and RMS (mm) of `bedheight` on these tracks (NaN when no cell scores)."""
+    return budget.band_errors(work, chutelab.bed_height(tracks, **options(**more)))[:2]
 
 
 def error(work, points):
@@ -66,17 +62,15 @@ def step(work):
     """The surface_step_d that zeroes the chain's band mean error, by bisection (the window
     moves with the step, so the error is not linear in it)."""
     chain = chutelab.Tracks.load(f"{work}/tracks.h5")
-    OVERRIDES["estimator"] = "top_centres"
     window = options().get("top_window_d", 2 / 3)
     lo, hi = -0.5 * window, 0.9 * window
+    at = lambda step: band_error(work, chain, estimator="top_centres", surface_step_d=step)
     for _ in range(30):
-        OVERRIDES["surface_step_d"] = 0.5 * (lo + hi)
-        e = band_error(work, chain)[0]
-        if e < 0:
-            lo = OVERRIDES["surface_step_d"]
+        if at(0.5 * (lo + hi))[0] < 0:
+            lo = 0.5 * (lo + hi)
         else:
-            hi = OVERRIDES["surface_step_d"]
-    return OVERRIDES["surface_step_d"], band_error(work, chain)
+            hi = 0.5 * (lo + hi)
+    return 0.5 * (lo + hi), at(0.5 * (lo + hi))
 
 
 def depth_under_surface(work, seen):
