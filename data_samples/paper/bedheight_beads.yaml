@@ -1,11 +1,10 @@
 # Bed height from the bead recordings' tracks (paper/make_beads): paper/bedheight.yaml's frame
 # and station, on the DEM's 2.5 mm columns (28 across the chute's 70 mm) up to the rim: the
 # 16 rpm surface slopes 0.6 across, and a column's half-maximum height depends on its width
-# (bench/RESULTS.md, issue 29's bound case). The cameras see only the top layers, and
-# `estimator: top_centres` with `top_window_d: 1.0, surface_step_d: 0.31` (the step measured on
-# the 0 rpm recording; bench/RESULTS.md, "Bed height from the centres the cameras see") removes
-# the +0.6-0.9 mm this estimator leaves. The products here are still solid_fraction's: the switch
-# comes with the next paper/make_beads run of all four rates.
+# (bench/RESULTS.md, issue 29's bound case). The cameras see only the top layers: the height is
+# the seen centres' mean within a bead diameter of it plus the rig's step, 0.31 d, measured on
+# the 0 rpm recording (bench/RESULTS.md, "Bed height from the centres the cameras see");
+# solid_fraction's half maximum sits 0.6-0.9 mm high on these recordings.
 bedheight:
   chute_from_world: {x: X, y: Z, z: -Y, offset_m: [0, 0, 0.4]}
   z_range_m: [0.37, 0.43]
@@ -18,5 +17,7 @@ bedheight:
   band_centre_m: 0.0
   band_width_m: 0.01
   min_tracks_per_column: 3
-  estimator: solid_fraction
+  estimator: top_centres
+  top_window_d: 1.0
+  surface_step_d: 0.31
   particle_diameter_m: 3.0e-3

@@ -182,11 +182,10 @@ TEST(PaperSet, FourRateReportPassesInUnderAMinuteWithEveryFigure) {
 
 // The report with its PTV bed height measured on the paper's kind of recording (issue 29,
 // paper/make_beads: every bead in view, 5 % blue, 600 frames of a seed-0 run at each rate):
-// the verdict still passes at every rate. Measured 2026-12-24 (bed RMS, DEM - PTV bias): 0 rpm
-// 0.79 mm (-0.78), 4 rpm 0.25 mm (-0.23), 8 rpm 0.27 mm (+0.18), 16 rpm 1.57 mm (-1.35): in
-// 0.3 s the 16 rpm heap leaves the column at x = +1.25 mm with fewer than 3 tracks at half the
-// station, so the report's 5 mm band holds only the high side of the 0.6 slope
-// (docs/validation.md).
+// the verdict still passes at every rate. Measured 2026-12-25 with bedheight's top_centres
+// (bed RMS, DEM - PTV bias): 0 rpm 0.19 mm (+0.18), 4 rpm 0.67 mm (+0.67), 8 rpm 0.73 mm
+// (+0.73), 16 rpm 0.25 mm (-0.04); the 4 and 8 rpm figures are mostly how few tracers 0.3 s of
+// 5 % holds (docs/validation.md).
 TEST(PaperSet, BeadRecordingsGiveTheBedHeightAndTheVerdictStillPasses) {
 #ifndef CHUTELAB_EXE
   CHUTELAB_REQUIRE(false, "the chutelab executable (not part of this build)");
@@ -207,8 +206,8 @@ TEST(PaperSet, BeadRecordingsGiveTheBedHeightAndTheVerdictStillPasses) {
     EXPECT_TRUE(rate["pass"]);
     const auto& bed = rate["bed_height_metrics"];
     EXPECT_GE(bed["points"].get<int>(), 10);
-    // Within the point-spot recording's largest RMS (0.84 mm) but at 16 rpm (above).
-    EXPECT_LE(bed["rms"].get<double>(), rate["rpm"].get<double>() < 16 ? 0.001 : 0.002);
+    // Within the point-spot recording's largest RMS (0.84 mm).
+    EXPECT_LE(bed["rms"].get<double>(), 0.00084);
   }
 #endif
 }

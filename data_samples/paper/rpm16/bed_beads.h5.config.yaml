@@ -15,9 +15,12 @@ bedheight:
   smoothing_sigma_m: 0.0050000000000000001
   band_centre_m: 0
   band_width_m: 0.01
+  max_fill_gap_m: 0.01
   min_tracks_per_column: 3
   particle_diameter_m: 0.0030000000000000001
-  estimator: solid_fraction
+  top_window_d: 1
+  surface_step_d: 0.31
+  estimator: top_centres
   chute_from_world:
     x: X
     y: Z
