@@ -84,7 +84,9 @@ TrackDensity::TrackDensity(BedHeightOptions options) : options_(options) {
       static_cast<std::size_t>(options_.z_cells) * options_.x_cells * options_.y_cells;
   density_.assign(cells, 0);
   volume_.assign(cells, 0.0);
-  points_.resize(static_cast<std::size_t>(options_.z_cells) * options_.x_cells);
+  if (options_.estimator == HeightEstimator::kTopCentres) {
+    points_.resize(static_cast<std::size_t>(options_.z_cells) * options_.x_cells);
+  }
 }
 
 int TrackDensity::CellIndex(const Eigen::Vector3d& p) const {
@@ -140,7 +142,7 @@ void TrackDensity::AddTrack(std::span<const Eigen::Vector3d> world_positions) {
     if (c < 0 || p.y() + r < y0 || p.y() - r > options_.y_range_m[1]) continue;
     const int column = c - c % options_.y_cells;
     AddSphereSlices(p.y(), r, y0, dy, options_.y_cells, &volume_[column], 1);
-    if (p.y() >= y0 && p.y() < options_.y_range_m[1]) {
+    if (!points_.empty() && p.y() >= y0 && p.y() < options_.y_range_m[1]) {
       points_[column / options_.y_cells].emplace_back(static_cast<float>(p.y()),
                                                       static_cast<std::int32_t>(tracks_));
     }

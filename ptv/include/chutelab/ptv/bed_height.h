@@ -119,7 +119,7 @@ class TrackDensity {
   BedHeightOptions options_;
   std::vector<std::int32_t> density_;
   std::vector<double> volume_;  // sphere volume of every track point, [z][x][y] (m^3)
-  // Every track point's height (chute y) and track number, per [z][x] column (kTopCentres).
+  // Every track point's height (chute y) and track number, per [z][x] column (kTopCentres only).
   std::vector<std::vector<std::pair<float, std::int32_t>>> points_;
   std::vector<int> scratch_;
   std::vector<Eigen::Vector3d> chute_;  // the current track in the chute frame
