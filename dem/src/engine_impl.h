@@ -7,6 +7,7 @@
 
 #include <immintrin.h>
 
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -129,6 +130,9 @@ struct Engine::Impl {
   std::vector<int> send_rank, receive_rank, receive_at, receive_count, ghost_block, ghost_slot;
   std::vector<std::vector<int>> send_index;
   std::vector<std::vector<double>> send_buffer, receive_buffer, face_out, face_in;
+  // True when the ghosts already hold the owners' state after the last drift (it came with the
+  // step's maxima, TradeGhostsAndMaxima), so the force evaluation need not ask again.
+  bool ghosts_current = false;
   // Seconds of work (not waiting for other ranks) and particle-steps since the last rebuild:
   // the cost per particle-step that moves the slab faces.
   double rank_busy = 0;
@@ -261,8 +265,15 @@ struct Engine::Impl {
   void Redistribute(std::vector<internal::HistoryEntry>& history);
   // Keeps only the owned particles (the lists are void until the rebuild).
   void DropGhosts();
-  // The owned particles' positions, velocities and spins to the ranks that hold them as ghosts.
+  // The owned particles' positions, velocities and spins to the ranks that hold them as ghosts
+  // (unless TradeGhostsAndMaxima brought them since the drift).
   void SendGhosts();
+  // After a drift, one trade instead of two: the ghosts' state as SendGhosts sends it, and
+  // `maxima` (the step's largest v^2 and u^2, its leavers and its non-finite flag) to every
+  // rank; returns those reduced over the ranks (max, max, sum, max: exact in any order).
+  std::array<double, 4> TradeGhostsAndMaxima(const std::array<double, 4>& maxima);
+  void PackGhosts();
+  void UnpackGhosts();
   // This rank's pair forces on ghosts to their owners, and theirs on this rank's particles into
   // face_forces (the pairs of an earlier particle, so they come first in one process's sums).
   void SendFaceForces();

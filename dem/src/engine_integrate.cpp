@@ -639,18 +639,14 @@ void Engine::Impl::KickDriftAndCheck(int kicks, double h) {
   leaving = std::llround(m.leaving);
   if (!std::isfinite(m.finite_sum)) bad = 1;
   if (distributed()) {
-    // One collective: the maxima, the leavers (exact in a double) and the finiteness.
-    const double gather_start = omp_get_wtime();
-    const std::vector<double> all = ranks.Gather(
-        {max_v2, max_u2, static_cast<double>(leaving), bad ? 1.0 : 0.0}, /*everywhere=*/true);
-    stats.seconds.exchange += omp_get_wtime() - gather_start;
-    leaving = 0;
-    for (std::size_t k = 0; k + 3 < all.size(); k += 4) {
-      max_v2 = std::max(max_v2, all[k]);
-      max_u2 = std::max(max_u2, all[k + 1]);
-      leaving += std::llround(all[k + 2]);
-      bad = bad || all[k + 3] > 0;
-    }
+    // One trade: the maxima, the leavers (exact in a double) and the finiteness, with the
+    // ghosts' new state for the next force evaluation.
+    const std::array<double, 4> all =
+        TradeGhostsAndMaxima({max_v2, max_u2, static_cast<double>(leaving), bad ? 1.0 : 0.0});
+    max_v2 = all[0];
+    max_u2 = all[1];
+    leaving = std::llround(all[2]);
+    bad = all[3] > 0;
   }
   stats.max_speed = std::sqrt(max_v2);
   time += dt;

@@ -327,37 +327,98 @@ void Engine::Impl::Redistribute(std::vector<HistoryEntry>& history) {
   }
   send_buffer.resize(send_rank.size());
   receive_buffer.resize(receive_rank.size());
+  ghosts_current = false;
   face_out.resize(receive_rank.size());
   face_in.resize(send_rank.size());
   rank_busy = 0;
   rank_particle_steps = 0;
 }
 
-void Engine::Impl::SendGhosts() {
-  if (!distributed()) return;
-  constexpr int kState = 9;
-  std::vector<double>* fields[kState] = {&x, &y, &z, &vx, &vy, &vz, &wx, &wy, &wz};
+namespace {
+constexpr int kGhostState = 9;  // x, y, z, vx, vy, vz, wx, wy, wz
+}  // namespace
+
+void Engine::Impl::PackGhosts() {
+  std::vector<double>* fields[kGhostState] = {&x, &y, &z, &vx, &vy, &vz, &wx, &wy, &wz};
   for (std::size_t k = 0; k < send_rank.size(); ++k) {
     std::vector<double>& out = send_buffer[k];
-    out.resize(kState * send_index[k].size());
+    out.resize(kGhostState * send_index[k].size());
     double* o = out.data();
     for (const int i : send_index[k]) {
       for (const auto* f : fields) *o++ = (*f)[i];
     }
+    stats.sent_bytes += 8.0 * out.size();
   }
   for (std::size_t k = 0; k < receive_rank.size(); ++k) {
-    receive_buffer[k].resize(kState * static_cast<std::size_t>(receive_count[k]));
+    receive_buffer[k].resize(kGhostState * static_cast<std::size_t>(receive_count[k]));
   }
-  for (const auto& out : send_buffer) stats.sent_bytes += 8.0 * out.size();
-  const double trade_start = omp_get_wtime();
-  ranks.Trade(send_rank, send_buffer, receive_rank, receive_buffer);
-  stats.seconds.exchange += omp_get_wtime() - trade_start;
+}
+
+void Engine::Impl::UnpackGhosts() {
+  std::vector<double>* fields[kGhostState] = {&x, &y, &z, &vx, &vy, &vz, &wx, &wy, &wz};
   for (std::size_t k = 0; k < receive_rank.size(); ++k) {
     const double* r = receive_buffer[k].data();
     for (int i = receive_at[k]; i < receive_at[k] + receive_count[k]; ++i) {
       for (auto* f : fields) (*f)[i] = *r++;
     }
   }
+}
+
+void Engine::Impl::SendGhosts() {
+  if (!distributed()) return;
+  if (ghosts_current) {
+    ghosts_current = false;
+    return;
+  }
+  PackGhosts();
+  const double trade_start = omp_get_wtime();
+  ranks.Trade(send_rank, send_buffer, receive_rank, receive_buffer);
+  stats.seconds.exchange += omp_get_wtime() - trade_start;
+  UnpackGhosts();
+}
+
+std::array<double, 4> Engine::Impl::TradeGhostsAndMaxima(const std::array<double, 4>& maxima) {
+  // Every other rank gets the maxima, after the ghosts' state where it holds ghosts of this
+  // rank's particles; with two ranks this is one message each way, where the ghosts and a
+  // collective of the maxima took three waits.
+  PackGhosts();
+  const int nranks = ranks.size(), me = ranks.rank();
+  std::vector<int> peers;
+  for (int q = 0; q < nranks; ++q) {
+    if (q != me) peers.push_back(q);
+  }
+  auto slot = [](const std::vector<int>& list, int q) {
+    const auto it = std::find(list.begin(), list.end(), q);
+    return it == list.end() ? -1 : static_cast<int>(it - list.begin());
+  };
+  std::vector<std::vector<double>> out(peers.size()), in(peers.size());
+  for (std::size_t p = 0; p < peers.size(); ++p) {
+    const int s = slot(send_rank, peers[p]), r = slot(receive_rank, peers[p]);
+    if (s >= 0) out[p].swap(send_buffer[s]);
+    out[p].insert(out[p].end(), maxima.begin(), maxima.end());
+    if (r >= 0) in[p].swap(receive_buffer[r]);
+    in[p].resize((r >= 0 ? kGhostState * static_cast<std::size_t>(receive_count[r]) : 0) + 4);
+  }
+  const double trade_start = omp_get_wtime();
+  ranks.Trade(peers, out, peers, in);
+  stats.seconds.exchange += omp_get_wtime() - trade_start;
+  std::array<double, 4> all = maxima;
+  for (std::size_t p = 0; p < peers.size(); ++p) {
+    const double* m = in[p].data() + in[p].size() - 4;
+    all[0] = std::max(all[0], m[0]);
+    all[1] = std::max(all[1], m[1]);
+    all[2] += m[2];
+    all[3] = std::max(all[3], m[3]);
+    const int s = slot(send_rank, peers[p]), r = slot(receive_rank, peers[p]);
+    if (s >= 0) out[p].swap(send_buffer[s]);
+    if (r >= 0) {
+      in[p].resize(in[p].size() - 4);
+      in[p].swap(receive_buffer[r]);
+    }
+  }
+  UnpackGhosts();
+  ghosts_current = true;
+  return all;
 }
 
 void Engine::Impl::SendFaceForces() {
