@@ -272,16 +272,17 @@ cv::Mat SceneRenderer::RenderRadiance(std::span<const Sphere> spheres, double ti
         }
       }
     }
+    // Depth first, shading after: each pixel is shaded once, by the sphere in front (the bed
+    // is many beads deep, and shading every sphere that was in front so far cost most of a
+    // frame). The winner and the shade are those of shading as it goes, to the bit.
+    std::vector<int> front(depth.size(), -1);
     for (const int p : in_band[static_cast<std::size_t>(band)]) {
       const Placed& s = placed[static_cast<std::size_t>(p)];
-      const Sphere& sphere = spheres[static_cast<std::size_t>(s.index)];
-      const Eigen::Vector3d albedo = albedo_of(sphere);
       const double c2 = s.centre.squaredNorm() - s.radius * s.radius;
       for (int row = std::max(row_begin, s.row0); row <= std::min(row_end - 1, s.row1); ++row) {
         const auto* ray = rays_.ptr<cv::Vec3f>(row);
-        float* out = radiance.ptr<float>(row);
-        int* id = ids.ptr<int>(row);
         float* z = depth.data() + static_cast<std::size_t>((row - row_begin) * size.width);
+        int* in_front = front.data() + static_cast<std::size_t>((row - row_begin) * size.width);
         for (int col = s.col0; col <= s.col1; ++col) {
           const Eigen::Vector3d d(ray[col][0], ray[col][1], ray[col][2]);
           const double dc = d.dot(s.centre);
@@ -290,19 +291,35 @@ cv::Mat SceneRenderer::RenderRadiance(std::span<const Sphere> spheres, double ti
           const double t = dc - std::sqrt(disc);
           if (t <= 0 || t >= z[col]) continue;
           z[col] = static_cast<float>(t);
-          const Eigen::Vector3d normal_cam = (t * d - s.centre) / s.radius;
-          const Eigen::Vector3d normal = rotation.transpose() * normal_cam;
-          const Eigen::Vector3d view = -(rotation.transpose() * d);
-          const double lambert = std::max(0.0, normal.dot(light));
-          const Eigen::Vector3d half = (light + view).normalized();
-          const double highlight = std::pow(std::max(0.0, normal.dot(half)), options_.shininess);
-          const double shade = options_.ambient + options_.diffuse * lambert;
-          for (int ch = 0; ch < channels; ++ch) {
-            out[col * channels + ch] =
-                static_cast<float>(albedo[ch] * shade + options_.specular * highlight);
-          }
-          id[col] = s.index;
+          in_front[col] = p;
         }
+      }
+    }
+    for (int row = row_begin; row < row_end; ++row) {
+      const auto* ray = rays_.ptr<cv::Vec3f>(row);
+      float* out = radiance.ptr<float>(row);
+      int* id = ids.ptr<int>(row);
+      const int* in_front = front.data() + static_cast<std::size_t>((row - row_begin) * size.width);
+      for (int col = 0; col < size.width; ++col) {
+        if (in_front[col] < 0) continue;
+        const Placed& s = placed[static_cast<std::size_t>(in_front[col])];
+        const Eigen::Vector3d albedo = albedo_of(spheres[static_cast<std::size_t>(s.index)]);
+        const double c2 = s.centre.squaredNorm() - s.radius * s.radius;
+        const Eigen::Vector3d d(ray[col][0], ray[col][1], ray[col][2]);
+        const double dc = d.dot(s.centre);
+        const double t = dc - std::sqrt(dc * dc - c2);
+        const Eigen::Vector3d normal_cam = (t * d - s.centre) / s.radius;
+        const Eigen::Vector3d normal = rotation.transpose() * normal_cam;
+        const Eigen::Vector3d view = -(rotation.transpose() * d);
+        const double lambert = std::max(0.0, normal.dot(light));
+        const Eigen::Vector3d half = (light + view).normalized();
+        const double highlight = std::pow(std::max(0.0, normal.dot(half)), options_.shininess);
+        const double shade = options_.ambient + options_.diffuse * lambert;
+        for (int ch = 0; ch < channels; ++ch) {
+          out[col * channels + ch] =
+              static_cast<float>(albedo[ch] * shade + options_.specular * highlight);
+        }
+        id[col] = s.index;
       }
     }
   }
