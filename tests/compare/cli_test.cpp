@@ -181,11 +181,11 @@ TEST(PaperSet, FourRateReportPassesInUnderAMinuteWithEveryFigure) {
 }
 
 // The report with its PTV bed height measured on the paper's kind of recording (issue 29,
-// paper/make_beads: every bead in view, 5 % blue, 600 frames of a seed-0 run at each rate):
-// the verdict still passes at every rate. Measured 2026-12-25 with bedheight's top_centres
-// (bed RMS, DEM - PTV bias): 0 rpm 0.19 mm (+0.18), 4 rpm 0.67 mm (+0.67), 8 rpm 0.73 mm
-// (+0.73), 16 rpm 0.25 mm (-0.04); the 4 and 8 rpm figures are mostly how few tracers 0.3 s of
-// 5 % holds (docs/validation.md).
+// paper/make_beads: every bead in view, 5 % blue, a seed-0 run at each rate): the verdict still
+// passes at every rate. Measured 2026-12-25 with bedheight's top_centres (bed RMS, DEM - PTV
+// bias): 0 rpm 0.19 mm (+0.18), 4 rpm 0.40 mm (+0.39), 8 rpm 0.25 mm (+0.23), 16 rpm 0.25 mm
+// (-0.04); 4 and 8 rpm recorded for 1 s (0.67 and 0.73 mm when recorded for 0.3 s, too few
+// tracers: docs/validation.md), 0 and 16 rpm still for 0.3 s.
 TEST(PaperSet, BeadRecordingsGiveTheBedHeightAndTheVerdictStillPasses) {
 #ifndef CHUTELAB_EXE
   CHUTELAB_REQUIRE(false, "the chutelab executable (not part of this build)");
@@ -206,8 +206,9 @@ TEST(PaperSet, BeadRecordingsGiveTheBedHeightAndTheVerdictStillPasses) {
     EXPECT_TRUE(rate["pass"]);
     const auto& bed = rate["bed_height_metrics"];
     EXPECT_GE(bed["points"].get<int>(), 10);
-    // Within the point-spot recording's largest RMS (0.84 mm).
-    EXPECT_LE(bed["rms"].get<double>(), 0.00084);
+    // Issue 29's RMS bound for the bed against the recording's own run (0.6 mm), here against
+    // the report's other seed (the point-spot recording's largest: 0.84 mm).
+    EXPECT_LE(bed["rms"].get<double>(), 0.0006);
   }
 #endif
 }
