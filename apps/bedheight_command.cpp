@@ -22,7 +22,7 @@ void Run(const chutelab::app::CommonOptions& common, const BedArgs& args) {
   const OutputClaim claim({args.out, args.csv}, {common.config_path, args.tracks});
   const ptv::TrackSet tracks = ptv::ReadTracks(args.tracks);
   const ptv::BedHeightMap map =
-      ptv::BedHeightOfTracks(options, tracks.x, tracks.y, tracks.z, tracks.ranges);
+      ptv::BedHeightOfTracks(options, tracks.x, tracks.y, tracks.z, tracks.ranges, tracks.cameras);
   CommitGroup set;  // the product, its CSV and config as one set
   ptv::WriteBedHeight(map, args.out, args.csv,
                       Provenance{"bed_height", config.EffectiveYaml(), {args.tracks}});

@@ -70,6 +70,10 @@ bool BedHeightOptions::IsValid(std::string* why) const {
     return fail(fmt::format("surface_step_d = {}: must lie within +-top_window_d ({})",
                             surface_step_d, top_window_d));
   }
+  if (top_min_cameras < 0 || top_min_cameras > 3) {
+    return fail(
+        fmt::format("top_min_cameras = {}: must be 0 (all points), 1, 2 or 3", top_min_cameras));
+  }
   if (min_tracks_per_column < 1) {
     return fail(fmt::format("min_tracks_per_column = {}: must be >= 1", min_tracks_per_column));
   }
@@ -102,8 +106,16 @@ int TrackDensity::CellIndex(const Eigen::Vector3d& p) const {
   return (iz * options_.x_cells + ix) * options_.y_cells + iy;
 }
 
-void TrackDensity::AddTrack(std::span<const Eigen::Vector3d> world_positions) {
+void TrackDensity::AddTrack(std::span<const Eigen::Vector3d> world_positions,
+                            std::span<const std::int32_t> cameras) {
   if (world_positions.empty()) return;
+  const bool by_cameras = !points_.empty() && options_.top_min_cameras > 0;
+  if (by_cameras && cameras.size() != world_positions.size()) {
+    throw InputError(fmt::format(
+        "bedheight.top_min_cameras = {}: the tracks carry no camera count per point (products "
+        "of chutelab ptv before 2026-12-25 lack tracks/cameras); run ptv again or set it to 0",
+        options_.top_min_cameras));
+  }
   chute_.resize(world_positions.size());
   for (std::size_t i = 0; i < world_positions.size(); ++i) {
     chute_[i] = options_.chute_from_world.Apply(world_positions[i]);
@@ -135,13 +147,15 @@ void TrackDensity::AddTrack(std::span<const Eigen::Vector3d> world_positions) {
   const double r = 0.5 * options_.particle_diameter_m;
   const double y0 = options_.y_range_m[0];
   const double dy = cell.y();
-  for (const Eigen::Vector3d& p : positions) {
+  for (std::size_t i = 0; i < positions.size(); ++i) {
+    const Eigen::Vector3d& p = positions[i];
     Eigen::Vector3d in_column = p;
     in_column.y() = std::clamp(p.y(), y0 + 0.5 * dy, options_.y_range_m[1] - 0.5 * dy);
     const int c = CellIndex(in_column);
     if (c < 0 || p.y() + r < y0 || p.y() - r > options_.y_range_m[1]) continue;
     const int column = c - c % options_.y_cells;
     AddSphereSlices(p.y(), r, y0, dy, options_.y_cells, &volume_[column], 1);
+    if (by_cameras && cameras[i] < options_.top_min_cameras) continue;
     if (!points_.empty() && p.y() >= y0 && p.y() < options_.y_range_m[1]) {
       points_[column / options_.y_cells].emplace_back(static_cast<float>(p.y()),
                                                       static_cast<std::int32_t>(tracks_));
@@ -327,6 +341,7 @@ void ReadBedHeightOptions(const ConfigNode& node, BedHeightOptions* o) {
   node.Get("particle_diameter_m", &o->particle_diameter_m);
   node.Get("top_window_d", &o->top_window_d);
   node.Get("surface_step_d", &o->surface_step_d);
+  node.Get("top_min_cameras", &o->top_min_cameras);
   node.GetEnum("estimator", &o->estimator, kHeightEstimatorNames);
   // world_to_chute is the key's older name, still read.
   const ConfigNode frame =
@@ -389,6 +404,8 @@ void WriteBedHeight(const BedHeightMap& map, const std::string& h5_path,
   if (map.options.estimator == HeightEstimator::kTopCentres) {
     file.SetAttribute("/", "top_window_d", map.options.top_window_d);
     file.SetAttribute("/", "surface_step_d", map.options.surface_step_d);
+    file.SetAttribute("/", "top_min_cameras",
+                      static_cast<std::int64_t>(map.options.top_min_cameras));
   }
   file.SetAttribute("/", "track_count", map.tracks);
   file.Close();
@@ -404,13 +421,14 @@ void WriteBedHeight(const BedHeightMap& map, const std::string& h5_path,
 
 BedHeightMap BedHeightOfTracks(const BedHeightOptions& options, std::span<const double> x,
                                std::span<const double> y, std::span<const double> z,
-                               std::span<const std::pair<std::size_t, std::size_t>> ranges) {
+                               std::span<const std::pair<std::size_t, std::size_t>> ranges,
+                               std::span<const std::int32_t> cameras) {
   TrackDensity density(options);
   std::vector<Eigen::Vector3d> positions;
   for (const auto& [begin, end] : ranges) {
     positions.clear();
     for (std::size_t i = begin; i < end; ++i) positions.emplace_back(x[i], y[i], z[i]);
-    density.AddTrack(positions);
+    density.AddTrack(positions, cameras.empty() ? cameras : cameras.subspan(begin, end - begin));
   }
   return density.Compute();
 }

@@ -585,7 +585,7 @@ PtvSummary RunPtv(std::span<const PtvCamera> cameras, const PtvOptions& options_
       frame_particles.clear();
       out_particles.clear();
       for (const Match3D& m : matched[i]) {
-        frame_particles.push_back({m.world, m.residual_px});
+        frame_particles.push_back({m.world, m.residual_px, m.camera_count});
         out_particles.push_back({frame, m.world, m.residual_px, m.camera_count});
       }
       summary.particles_3d += static_cast<std::int64_t>(frame_particles.size());

@@ -48,6 +48,7 @@ TrackPoint MakePoint(std::int64_t frame, const Particle3D& p, int index) {
   t.frame = frame;
   t.position = p.position;
   t.residual_px = p.residual_px;
+  t.cameras = p.cameras;
   t.point_index = index;
   return t;
 }

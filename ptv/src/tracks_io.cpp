@@ -19,6 +19,7 @@ struct PointRecord {
   std::int64_t id, frame;
   double p[3], v[3], a[3];
   float residual_px;
+  std::int32_t cameras;
 };
 struct ParticleRecord {
   std::int64_t frame;
@@ -66,7 +67,8 @@ void TrackWriter::AddTrack(const Track& track) {
                   {tp.position.x(), tp.position.y(), tp.position.z()},
                   {tp.velocity.x(), tp.velocity.y(), tp.velocity.z()},
                   {tp.acceleration.x(), tp.acceleration.y(), tp.acceleration.z()},
-                  tp.residual_px};
+                  tp.residual_px,
+                  tp.cameras};
     if (std::fwrite(&r, sizeof(r), 1, track_file_) != 1) {
       throw IoError(track_spool_ + ": write failed (disk full?)");
     }
@@ -119,6 +121,10 @@ void TrackWriter::Finish(const Provenance& provenance, double dt_s, const std::s
   file.Write("tracks/residual_px",
              Column<PointRecord>(
                  f, points_, [](const PointRecord& r) { return r.residual_px; }, float{}, sp),
+             {n});
+  file.Write("tracks/cameras",
+             Column<PointRecord>(
+                 f, points_, [](const PointRecord& r) { return r.cameras; }, std::int32_t{}, sp),
              {n});
   file.SetAttribute("tracks", "dt_s", dt_s);
   if (!dt_source.empty()) file.SetAttribute("tracks", "dt_source", dt_source);
@@ -185,6 +191,11 @@ TrackSet ReadTracks(const std::string& h5_path) {
   const std::size_t n = set.id.size();
   if (set.frame.size() != n || set.x.size() != n || set.y.size() != n || set.z.size() != n) {
     throw InputError(h5_path + ": tracks/{id, frame, X, Y, Z} differ in length");
+  }
+  // Written since 2026-12-25; older products leave it empty.
+  if (file.Exists("tracks/cameras")) {
+    set.cameras = file.Read<std::int32_t>("tracks/cameras").data;
+    if (set.cameras.size() != n) throw InputError(h5_path + ": tracks/cameras differs in length");
   }
   if (file.HasAttribute("tracks", "dt_s")) set.dt_s = file.GetDoubleAttribute("tracks", "dt_s");
   if (set.dt_s < 0)

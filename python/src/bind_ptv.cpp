@@ -29,6 +29,7 @@ struct Tracks {
   std::vector<std::int64_t> id, frame;
   std::vector<double> x, y, z, u, v, w, ax, ay, az;  // velocity columns empty if not known
   std::vector<float> residual_px;
+  std::vector<std::int32_t> cameras;  // per point; empty if not known
   double dt_s = 0;
   std::vector<std::pair<std::size_t, std::size_t>> ranges;  // [begin, end) of each track
 };
@@ -61,6 +62,7 @@ class MemorySink : public ptv::TrackSink {
       t.ay.push_back(p.acceleration.y());
       t.az.push_back(p.acceleration.z());
       t.residual_px.push_back(p.residual_px);
+      t.cameras.push_back(p.cameras);
     }
   }
   void AddParticles(const std::vector<ptv::FrameParticle>& particles) override {
@@ -99,6 +101,7 @@ std::shared_ptr<Tracks> LoadTracks(const std::string& path) {
   t->x = std::move(set.x);
   t->y = std::move(set.y);
   t->z = std::move(set.z);
+  t->cameras = std::move(set.cameras);
   t->dt_s = set.dt_s;
   t->ranges = std::move(set.ranges);
   return t;
@@ -107,10 +110,14 @@ std::shared_ptr<Tracks> LoadTracks(const std::string& path) {
 // Tracks from arrays, checked as ReadTracks checks a file.
 std::shared_ptr<Tracks> MakeTracks(std::vector<std::int64_t> id, std::vector<std::int64_t> frame,
                                    std::vector<double> x, std::vector<double> y,
-                                   std::vector<double> z, double dt_s) {
+                                   std::vector<double> z, double dt_s,
+                                   std::vector<std::int32_t> cameras) {
   const std::size_t n = id.size();
   if (frame.size() != n || x.size() != n || y.size() != n || z.size() != n) {
     throw InputError("Tracks: id, frame, x, y, z differ in length");
+  }
+  if (!cameras.empty() && cameras.size() != n) {
+    throw InputError("Tracks: cameras must be empty or one per point");
   }
   if (!(dt_s >= 0)) throw InputError(fmt::format("Tracks: dt_s = {}: must be >= 0 s", dt_s));
   auto t = std::make_shared<Tracks>();
@@ -133,6 +140,7 @@ std::shared_ptr<Tracks> MakeTracks(std::vector<std::int64_t> id, std::vector<std
   t->x = std::move(x);
   t->y = std::move(y);
   t->z = std::move(z);
+  t->cameras = std::move(cameras);
   t->dt_s = dt_s;
   return t;
 }
@@ -273,7 +281,8 @@ std::shared_ptr<BedHeight> ComputeBedHeight(const py::object& tracks_in, const p
                                              : tracks_in.cast<std::shared_ptr<Tracks>>();
   auto out = std::make_shared<BedHeight>();
   WithoutGil([&] {
-    out->map = ptv::BedHeightOfTracks(options, tracks->x, tracks->y, tracks->z, tracks->ranges);
+    out->map = ptv::BedHeightOfTracks(options, tracks->x, tracks->y, tracks->z, tracks->ranges,
+                                      tracks->cameras);
     return 0;
   });
   return out;
@@ -334,9 +343,9 @@ void BindPtv(py::module_& m) {
                      "ax, ay, az in m/s^2, t = frame * dt_s.");
   tracks
       .def(py::init(&MakeTracks), py::arg("id"), py::arg("frame"), py::arg("x"), py::arg("y"),
-           py::arg("z"), py::arg("dt_s") = 0.0)
+           py::arg("z"), py::arg("dt_s") = 0.0, py::arg("cameras") = std::vector<std::int32_t>{})
       .def_static("load", &LoadTracks, py::arg("path"),
-                  "Reads a ptv_tracks product (id, frame, x, y, z, dt_s) as `chutelab "
+                  "Reads a ptv_tracks product (id, frame, x, y, z, cameras, dt_s) as `chutelab "
                   "bedheight` does.")
       .def_readonly("dt_s", &Tracks::dt_s)
       .def_property_readonly("track_count", [](const Tracks& t) { return t.ranges.size(); })
@@ -371,6 +380,7 @@ void BindPtv(py::module_& m) {
   column("ay", &Tracks::ay);
   column("az", &Tracks::az);
   column("residual_px", &Tracks::residual_px);
+  column("cameras", &Tracks::cameras);
 
   py::class_<PtvResult, std::shared_ptr<PtvResult>>(
       m, "PtvResult",

@@ -158,6 +158,36 @@ TEST(BedHeight, TopCentresIsTheWindowMeansFixedPointPlusTheStep) {
   }
 }
 
+// top_min_cameras keeps the points that fewer cameras saw out of the window (in a bed, often a
+// tracer deeper down, partly hidden): the height is then the 3-camera points' alone. The
+// density counts every track. Tracks without camera counts are refused when it is asked for.
+TEST(BedHeight, TopCentresCanTakeOnlyPointsSeenByEnoughCameras) {
+  BedHeightOptions o = Grid({0, 0.01}, 1, {-0.005, 0.005}, 1, {0, 0.05}, 25);
+  o.particle_diameter_m = 3e-3;
+  o.estimator = HeightEstimator::kTopCentres;
+  o.surface_step_d = 0.3;
+  o.min_tracks_per_column = 1;
+  const std::vector<std::int32_t> three{3}, two{2};
+  auto bed_of = [&](int min_cameras) {
+    o.top_min_cameras = min_cameras;
+    TrackDensity bed(o);
+    for (int k = 0; k < 20; ++k) {
+      bed.AddTrack(std::vector<Eigen::Vector3d>{{0, 10e-3, 0.005}}, three);
+      bed.AddTrack(std::vector<Eigen::Vector3d>{{0, 9e-3, 0.005}}, two);
+    }
+    return bed.Compute();
+  };
+  EXPECT_NEAR(bed_of(0).height[0], 9.5e-3 + 0.9e-3, 1e-9);
+  const BedHeightMap three_only = bed_of(3);
+  EXPECT_NEAR(three_only.height[0], 10e-3 + 0.9e-3, 1e-9);
+  EXPECT_EQ(three_only.tracks, 40);
+  o.top_min_cameras = 3;
+  TrackDensity unknown(o);
+  EXPECT_THROW(unknown.AddTrack(std::vector<Eigen::Vector3d>{{0, 10e-3, 0.005}}), InputError);
+  o.top_min_cameras = 4;
+  EXPECT_THROW(TrackDensity{o}, InputError);
+}
+
 // Columns without a height between two with one, in the same z row and within max_fill_gap_m,
 // take the linear interpolation across x (valid = 2), so a band over a sloping surface averages
 // all of its columns; wider gaps stay empty.

@@ -1,6 +1,7 @@
 #include "chutelab/ptv/pipeline.h"
 
 #include <gtest/gtest.h>
+#include <algorithm>
 
 #include <filesystem>
 #include <fstream>
@@ -124,10 +125,14 @@ TEST(Pipeline, StreamsFilesToTracksMatchingTheTruth) {
   EXPECT_EQ(rows, set.id.size());
   H5File file = H5File::OpenReadOnly(out);
   EXPECT_EQ(file.GetStringAttribute("/", "kind"), "ptv_tracks");
-  for (const char* name :
-       {"tracks/U", "tracks/AX", "tracks/residual_px", "particles/X", "particles/cameras"}) {
+  for (const char* name : {"tracks/U", "tracks/AX", "tracks/residual_px", "tracks/cameras",
+                           "particles/X", "particles/cameras"}) {
     EXPECT_TRUE(file.Exists(name)) << name;
   }
+  // Each track point's camera count is its particle's (2 for a pair, 3 for a triplet).
+  ASSERT_EQ(set.cameras.size(), set.id.size());
+  EXPECT_TRUE(std::all_of(set.cameras.begin(), set.cameras.end(),
+                          [](std::int32_t c) { return c == 2 || c == 3; }));
   fs::remove_all(dir);
 }
 

@@ -78,6 +78,9 @@ struct BedHeightOptions {
   double particle_diameter_m = 3e-3;  // kSolidFraction, kTopCentres: the beads' diameter
   double top_window_d = 1;            // kTopCentres: half-width of the window, in diameters
   double surface_step_d = 0.31;       // kTopCentres: the paper rig's step (bench/RESULTS.md)
+  // kTopCentres: only track points seen by at least this many cameras enter the window (0 = all;
+  // in a bed a point seen by two of three cameras is often a tracer deeper down, partly hidden).
+  int top_min_cameras = 0;
   HeightEstimator estimator = HeightEstimator::kHalfMaxEdge;  // measured: see bench/ptv
 
   bool IsValid(std::string* why) const;
@@ -109,7 +112,9 @@ class TrackDensity {
   explicit TrackDensity(BedHeightOptions options);  // InputError if invalid
   // One track's positions (world frame, see BedHeightOptions::chute_from_world) in frame order;
   // every cell a segment passes through counts once.
-  void AddTrack(std::span<const Eigen::Vector3d> positions);
+  // `cameras`: per position, the cameras that saw it (needed when top_min_cameras > 0).
+  void AddTrack(std::span<const Eigen::Vector3d> positions,
+                std::span<const std::int32_t> cameras = {});
   BedHeightMap Compute() const;
   // The same density turned into heights by another estimator.
   void set_estimator(HeightEstimator estimator) { options_.estimator = estimator; }
@@ -130,11 +135,12 @@ class TrackDensity {
 void ReadBedHeightOptions(const ConfigNode& node, BedHeightOptions* options);
 
 // The bed height of tracks held as position columns with the [begin, end) range of each track
-// (as TrackSet holds them): every track through one TrackDensity. InputError if `options` are
-// invalid.
+// (as TrackSet holds them) and, if known, each point's camera count: every track through one
+// TrackDensity. InputError if `options` are invalid, or ask for camera counts not given.
 BedHeightMap BedHeightOfTracks(const BedHeightOptions& options, std::span<const double> x,
                                std::span<const double> y, std::span<const double> z,
-                               std::span<const std::pair<std::size_t, std::size_t>> ranges);
+                               std::span<const std::pair<std::size_t, std::size_t>> ranges,
+                               std::span<const std::int32_t> cameras = {});
 
 // The bed-height product (docs/formats.md) and, if `csv_path` is not empty, the centreline
 // band profile as `z,height` rows (valid z cells only).

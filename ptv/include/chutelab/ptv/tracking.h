@@ -49,6 +49,7 @@ struct TrackingOptions {
 struct Particle3D {
   Eigen::Vector3d position = Eigen::Vector3d::Zero();  // m
   float residual_px = 0;                               // triangulation RMS reprojection error
+  std::int32_t cameras = 0;                            // cameras that saw it (0: not known)
 };
 
 struct TrackPoint {
@@ -57,7 +58,8 @@ struct TrackPoint {
   Eigen::Vector3d velocity = Eigen::Vector3d::Zero();      // m/s, from the smoothing fit
   Eigen::Vector3d acceleration = Eigen::Vector3d::Zero();  // m/s^2
   float residual_px = 0;
-  int point_index = -1;  // index of the particle in its frame's input list
+  std::int32_t cameras = 0;  // as Particle3D::cameras
+  int point_index = -1;      // index of the particle in its frame's input list
 };
 
 struct Track {

@@ -1,7 +1,7 @@
 // PTV products on disk (docs/formats.md): tracks/{id, frame, X, Y, Z, U, V, W, AX, AY, AZ,
-// residual_px} as parallel 1-D arrays sorted by id then frame, and the per-frame 3-D particles
-// particles/{frame, X, Y, Z, residual_px, cameras}. Written through a spool file so a run of any
-// length holds only one column in memory at the end.
+// residual_px, cameras} as parallel 1-D arrays sorted by id then frame, and the per-frame 3-D
+// particles particles/{frame, X, Y, Z, residual_px, cameras}. Written through a spool file so a run
+// of any length holds only one column in memory at the end.
 #pragma once
 
 #include <Eigen/Core>
@@ -61,6 +61,7 @@ class TrackWriter : public TrackSink {
 struct TrackSet {
   std::vector<std::int64_t> id, frame;
   std::vector<double> x, y, z;
+  std::vector<std::int32_t> cameras;  // per point (empty in products written before it was)
   double dt_s = 0;
   // [begin, end) ranges of each track in the arrays.
   std::vector<std::pair<std::size_t, std::size_t>> ranges;
