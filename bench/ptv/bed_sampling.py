@@ -55,7 +55,8 @@ def error(work, points):
     if len(points) == 0:
         return np.nan, np.nan
     p = points[np.lexsort((points[:, 1], points[:, 0]))]
-    return band_error(work, budget.tracks(p[:, 0], p[:, 1], p[:, 2:5]))
+    # The seen beads are the window's points already (and carry no camera counts).
+    return band_error(work, budget.tracks(p[:, 0], p[:, 1], p[:, 2:5]), top_min_cameras=0)
 
 
 def step(work):

@@ -181,11 +181,11 @@ TEST(PaperSet, FourRateReportPassesInUnderAMinuteWithEveryFigure) {
 }
 
 // The report with its PTV bed height measured on the paper's kind of recording (issue 29,
-// paper/make_beads: every bead in view, 5 % blue, a seed-0 run at each rate): the verdict still
-// passes at every rate. Measured 2026-12-25 with bedheight's top_centres (bed RMS, DEM - PTV
-// bias): 0 rpm 0.19 mm (+0.18), 4 rpm 0.40 mm (+0.39), 8 rpm 0.25 mm (+0.23), 16 rpm 0.25 mm
-// (-0.04); 4 and 8 rpm recorded for 1 s (0.67 and 0.73 mm when recorded for 0.3 s, too few
-// tracers: docs/validation.md), 0 and 16 rpm still for 0.3 s.
+// paper/make_beads: every bead in view, 5 % blue, 2000 frames of a seed-0 run at each rate): the
+// verdict still passes at every rate. Measured 2026-12-25 with bedheight's top_centres on the
+// triplets (bed RMS, DEM - PTV bias): 0 rpm 0.08 mm (+0.08), 4 rpm 0.31 mm (+0.30), 8 rpm
+// 0.19 mm (+0.16), 16 rpm 0.07 mm (-0.06); with 600 frames and every point 0.19-0.73 mm
+// (docs/validation.md).
 TEST(PaperSet, BeadRecordingsGiveTheBedHeightAndTheVerdictStillPasses) {
 #ifndef CHUTELAB_EXE
   CHUTELAB_REQUIRE(false, "the chutelab executable (not part of this build)");

@@ -19,7 +19,8 @@ bedheight:
   min_tracks_per_column: 3
   particle_diameter_m: 0.0030000000000000001
   top_window_d: 1
-  surface_step_d: 0.31
+  surface_step_d: 0.29999999999999999
+  top_min_cameras: 3
   estimator: top_centres
   chute_from_world:
     x: X
