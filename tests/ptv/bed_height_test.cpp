@@ -126,12 +126,19 @@ TEST(BedHeight, SolidFractionEstimatorMatchesTheSolidsHalfMaximum) {
 // mean is (h - w + T) / 2, so the fixed point h = mean + c lies at T - w + 2c. A lone point far
 // above the bed (a ghost) is outside the window and moves nothing; a column whose window holds
 // fewer than min_tracks_per_column tracks has no height.
-TEST(BedHeight, TopCentresIsTheWindowMeansFixedPointPlusTheStep) {
+// One column of 10 mm x 10 mm, 2 mm cells up to 50 mm, top_centres with a window of 1 d (3 mm
+// beads) and a step of 0.3 d.
+BedHeightOptions TopCentresColumn() {
   BedHeightOptions o = Grid({0, 0.01}, 1, {-0.005, 0.005}, 1, {0, 0.05}, 25);
   o.particle_diameter_m = 3e-3;
   o.estimator = HeightEstimator::kTopCentres;
   o.top_window_d = 1.0;
   o.surface_step_d = 0.3;
+  return o;
+}
+
+TEST(BedHeight, TopCentresIsTheWindowMeansFixedPointPlusTheStep) {
+  BedHeightOptions o = TopCentresColumn();
   const double top = 10e-3, w = 3e-3, c = 0.9e-3;
   TrackDensity bed(o);
   for (int k = 0; k < 10000; ++k) {
@@ -162,10 +169,7 @@ TEST(BedHeight, TopCentresIsTheWindowMeansFixedPointPlusTheStep) {
 // tracer deeper down, partly hidden): the height is then the 3-camera points' alone. The
 // density counts every track. Tracks without camera counts are refused when it is asked for.
 TEST(BedHeight, TopCentresCanTakeOnlyPointsSeenByEnoughCameras) {
-  BedHeightOptions o = Grid({0, 0.01}, 1, {-0.005, 0.005}, 1, {0, 0.05}, 25);
-  o.particle_diameter_m = 3e-3;
-  o.estimator = HeightEstimator::kTopCentres;
-  o.surface_step_d = 0.3;
+  BedHeightOptions o = TopCentresColumn();
   o.min_tracks_per_column = 1;
   const std::vector<std::int32_t> three{3}, two{2};
   auto bed_of = [&](int min_cameras) {
