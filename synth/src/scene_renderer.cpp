@@ -273,7 +273,7 @@ cv::Mat SceneRenderer::RenderRadiance(std::span<const Sphere> spheres, double ti
       }
     }
     // Depth first, shading after: each pixel is shaded once, by the sphere in front (the bed
-    // is many beads deep, and shading every sphere that was in front so far cost most of a
+    // is many beads deep, and shading every sphere that was in front so far cost about 40 % of a
     // frame). The winner and the shade are those of shading as it goes, to the bit.
     std::vector<int> front(depth.size(), -1);
     for (const int p : in_band[static_cast<std::size_t>(band)]) {
